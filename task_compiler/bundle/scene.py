@@ -1,0 +1,139 @@
+"""Assemble the task scene (table, robot on its wrist, object) with MjSpec, and write it.
+
+The scene is one self-contained MJCF: every mesh it names lives under ``meshes/``
+inside the bundle, and unused materials and textures are pruned.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from task_compiler.errors import BundleError
+from task_compiler.robots.spec import RobotSpec
+from task_compiler.types import ControlSettings
+
+OBJECT_BODY = "object"
+OBJECT_JOINT = "object_root"
+TABLE_GEOM = "table_top"
+PREGRASP_KEY = "pregrasp"
+#: Table top half-extents [m]; top surface at z = 0 (TCDM's table).
+TABLE_HALF = (0.45, 0.45, 0.025)
+
+
+def _add_environment(spec: mujoco.MjSpec, control: ControlSettings) -> None:
+    spec.option.timestep = control.timestep
+    spec.visual.global_.offwidth = 1280
+    spec.visual.global_.offheight = 960
+    spec.add_texture(name="tc_grid", type=mujoco.mjtTexture.mjTEXTURE_2D, builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
+                     rgb1=[0.32, 0.34, 0.36], rgb2=[0.26, 0.28, 0.30], width=256, height=256)
+    spec.add_texture(name="tc_sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX, builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
+                     rgb1=[0.55, 0.65, 0.75], rgb2=[0.1, 0.1, 0.12], width=256, height=256)
+    floor_mat = spec.add_material(name="tc_floor", texrepeat=[8, 8], reflectance=0.05)
+    floor_mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "tc_grid"
+    spec.add_material(name="tc_table", rgba=[0.62, 0.55, 0.47, 1.0], specular=0.2)
+    spec.add_material(name="tc_leg", rgba=[0.3, 0.3, 0.32, 1.0])
+    wb = spec.worldbody
+    wb.add_light(name="key", pos=[0.6, -0.8, 2.0], dir=[-0.3, 0.4, -1.0], diffuse=[0.7, 0.7, 0.7], castshadow=True)
+    wb.add_light(name="fill", pos=[-0.8, 0.6, 1.6], dir=[0.4, -0.3, -1.0], diffuse=[0.35, 0.35, 0.38], castshadow=False)
+    wb.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[3, 3, 0.1], pos=[0, 0, -1.0], material="tc_floor")
+    table = wb.add_body(name="table")
+    table.add_geom(name=TABLE_GEOM, type=mujoco.mjtGeom.mjGEOM_BOX, size=list(TABLE_HALF), pos=[0, 0, -TABLE_HALF[2]], material="tc_table")
+    for sx in (-1, 1):
+        for sy in (-1, 1):
+            table.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.03, 0.4875], pos=[0.4 * sx, 0.4 * sy, -0.5375],
+                           contype=0, conaffinity=0, material="tc_leg")
+    # cameras look at the object's start (the origin); "front" faces the hand
+    wb.add_camera(name="front", pos=[0.0, 0.75, 0.45], xyaxes=[-1, 0, 0, 0, -0.5, 0.866])
+    wb.add_camera(name="side", pos=[0.75, -0.1, 0.4], xyaxes=[0, 1, 0, -0.45, 0, 0.9])
+    wb.add_camera(name="top", pos=[0.0, -0.15, 0.9], xyaxes=[1, 0, 0, 0, 1, 0])
+
+
+def _add_object(spec: mujoco.MjSpec, obj: dict[str, Any], folder: Path) -> dict[str, Path]:
+    """Object body with a free joint, explicit inertial, a visual mesh and convex collision parts."""
+    files: dict[str, Path] = {}
+    mp = obj["mass_properties"]
+    body = spec.worldbody.add_body(name=OBJECT_BODY, pos=[0, 0, 0])
+    body.add_freejoint(name=OBJECT_JOINT)
+    body.explicitinertial = True
+    body.mass = float(mp["mass"])
+    body.ipos = mp["com"]
+    body.fullinertia = mp["inertia"]
+    rel = f"object/{obj['visual']}"
+    spec.add_mesh(name="object_visual", file=str(folder / obj["visual"]), scale=[1, 1, 1])
+    files["object_visual"] = (rel, folder / obj["visual"])
+    body.add_geom(name="object_visual", type=mujoco.mjtGeom.mjGEOM_MESH, meshname="object_visual", contype=0, conaffinity=0,
+                  group=1, rgba=obj["rgba"], mass=0)
+    for i, part in enumerate(obj["parts"]):
+        mname = f"object_hull_{i:03d}"
+        spec.add_mesh(name=mname, file=str(folder / part["file"]), scale=[1, 1, 1])
+        files[mname] = (f"object/{part['file']}", folder / part["file"])
+        body.add_geom(name=mname, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=mname, group=3, condim=4,
+                      friction=obj["friction"], rgba=[0.2, 0.8, 0.2, 0.4], mass=0)
+    return files
+
+
+def _prune_unused(spec: mujoco.MjSpec) -> None:
+    """Delete materials no geom or site uses, then textures no material uses."""
+    m = spec.compile()
+    used = {m.mat(int(i)).name for i in np.concatenate([m.geom_matid, m.site_matid]) if i >= 0}
+    for mat in list(spec.materials):
+        if mat.name not in used:
+            spec.delete(mat)
+    m = spec.compile()
+    used_tex = {m.tex(int(t)).name for t in m.mat_texid.ravel() if t >= 0}
+    for tex in list(spec.textures):
+        if tex.name not in used_tex and tex.type != mujoco.mjtTexture.mjTEXTURE_SKYBOX:
+            spec.delete(tex)
+
+
+def build_scene(
+    robot: RobotSpec, obj: dict[str, Any], object_folder: Path, control: ControlSettings, pregrasp_qpos: np.ndarray, object_start: np.ndarray
+) -> tuple[mujoco.MjSpec, dict[str, tuple[str, Path]]]:
+    """The whole task scene; returns the spec (absolute mesh paths) and mesh name -> (bundle path, source)."""
+    spec = robot.build()
+    spec.modelname = f"task-compiler:{robot.name}"
+    mesh_root = Path(spec.meshdir)
+    files: dict[str, tuple[str, Path]] = {}
+    for mesh in spec.meshes:
+        src = Path(mesh.file) if Path(mesh.file).is_absolute() else mesh_root / mesh.file
+        files[mesh.name] = (f"robot/{src.name}", src)
+        mesh.file = str(src)
+    tex_root = Path(spec.texturedir)
+    for tex in spec.textures:
+        if tex.file:
+            tex.file = str(Path(tex.file) if Path(tex.file).is_absolute() else tex_root / tex.file)
+    spec.meshdir = ""
+    spec.texturedir = ""
+    _add_environment(spec, control)
+    files.update(_add_object(spec, obj, object_folder))
+    _prune_unused(spec)
+    for tex in spec.textures:
+        if tex.file:
+            raise BundleError(f"texture '{tex.name}' needs file {tex.file}; bundles carry no texture files yet")
+    qpos = np.concatenate([pregrasp_qpos, object_start])
+    spec.add_key(name=PREGRASP_KEY, qpos=qpos.tolist(), ctrl=pregrasp_qpos.tolist())
+    return spec, files
+
+
+def scene_xml(spec: mujoco.MjSpec, files: dict[str, tuple[str, Path]]) -> str:
+    """MJCF text with mesh paths relative to the bundle's ``meshes/`` folder."""
+    spec.compile()
+    root = ET.fromstring(spec.to_xml())
+    compiler = root.find("compiler")
+    if compiler is None:
+        compiler = ET.Element("compiler")
+        root.insert(0, compiler)
+    compiler.set("meshdir", "meshes")
+    compiler.attrib.pop("texturedir", None)
+    for mesh in root.find("asset").iter("mesh"):
+        name = mesh.get("name")
+        if name not in files:
+            raise BundleError(f"mesh '{name}' has no file recorded for the bundle")
+        mesh.set("file", files[name][0])
+    ET.indent(root, space="  ")
+    return ET.tostring(root, encoding="unicode") + "\n"

@@ -1,0 +1,1 @@
+"""Objects stage: mesh loading and repair, convex decomposition, mass properties."""

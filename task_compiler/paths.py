@@ -1,0 +1,74 @@
+"""One resolver for package resources, user data and caches.
+
+Order everywhere: an explicit argument (CLI flag), then an environment
+variable, then a default. Nothing here runs at import time.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+from pathlib import Path
+
+from task_compiler.errors import DataNotFoundError
+
+ENV_RAW_DATA = "TASK_COMPILER_RAW_DATA"
+ENV_CACHE = "TASK_COMPILER_CACHE"
+ENV_OUTPUT = "TASK_COMPILER_OUTPUT"
+ENV_REFERENCE = "TASK_COMPILER_REFERENCE"
+
+
+def raw_data_dir(explicit: str | Path | None = None) -> Path:
+    """Folder holding the embedded tasks (``raw_data/`` of a checkout).
+
+    Flag, then ``TASK_COMPILER_RAW_DATA``, then ``./raw_data``.
+    """
+    for cand in (explicit, os.environ.get(ENV_RAW_DATA), Path.cwd() / "raw_data"):
+        if cand and Path(cand).is_dir():
+            return Path(cand).resolve()
+    raise DataNotFoundError(
+        "no raw_data folder found",
+        where=explicit or Path.cwd() / "raw_data",
+        fix=f"run from the repository root, pass --raw-data DIR or set {ENV_RAW_DATA}",
+    )
+
+
+def cache_dir(explicit: str | Path | None = None) -> Path:
+    """Pipeline cache: flag, ``TASK_COMPILER_CACHE``, ``$XDG_CACHE_HOME/task-compiler``."""
+    if explicit:
+        return Path(explicit).resolve()
+    if os.environ.get(ENV_CACHE):
+        return Path(os.environ[ENV_CACHE]).resolve()
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return (Path(base) / "task-compiler").resolve()
+
+
+def output_dir(explicit: str | Path | None = None) -> Path:
+    """Where bundles go: flag, ``TASK_COMPILER_OUTPUT``, ``./compiled_tasks``."""
+    if explicit:
+        return Path(explicit).resolve()
+    if os.environ.get(ENV_OUTPUT):
+        return Path(os.environ[ENV_OUTPUT]).resolve()
+    return (Path.cwd() / "compiled_tasks").resolve()
+
+
+def reference_data_dir() -> Path | None:
+    """Optional reference data (TCDM task files, DAPG demos): ``TASK_COMPILER_REFERENCE``.
+
+    Returns None when unset or missing; callers that need it skip or raise.
+    """
+    env = os.environ.get(ENV_REFERENCE)
+    if env and Path(env).is_dir():
+        return Path(env).resolve()
+    return None
+
+
+def package_dir(name: str) -> Path:
+    """Folder of an installed package, found without importing it."""
+    spec = importlib.util.find_spec(name)
+    if spec is None or not spec.submodule_search_locations:
+        raise DataNotFoundError(
+            f"python package '{name}' is not installed",
+            fix=f"pip install {name.replace('_', '-')}",
+        )
+    return Path(next(iter(spec.submodule_search_locations)))

@@ -1,0 +1,46 @@
+"""Progress reporting for long steps (tqdm on stderr; quiet when not a terminal unless forced)."""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from contextlib import contextmanager
+from typing import Callable, Iterator
+
+from tqdm import tqdm
+
+ENV_PROGRESS = "TASK_COMPILER_PROGRESS"  # "1" forces bars on, "0" off
+
+
+def _enabled() -> bool | None:
+    v = os.environ.get(ENV_PROGRESS)
+    if v == "1":
+        return True
+    if v == "0":
+        return False
+    return sys.stderr.isatty()
+
+
+@contextmanager
+def spinner(desc: str) -> Iterator[Callable[[], None]]:
+    """A bar of unknown length showing elapsed seconds; call the yielded function to refresh it."""
+    bar = tqdm(desc=desc, total=None, disable=not _enabled(), leave=False, bar_format="{desc}: {elapsed}", file=sys.stderr)
+    try:
+        yield lambda: bar.update(0) or bar.refresh()
+    finally:
+        bar.close()
+
+
+def bar(iterable, desc: str, total: int | None = None):
+    """tqdm over an iterable, on stderr."""
+    return tqdm(iterable, desc=desc, total=total, disable=not _enabled(), leave=False, file=sys.stderr)
+
+
+class Stopwatch:
+    def __init__(self) -> None:
+        self.t0 = time.perf_counter()
+
+    @property
+    def seconds(self) -> float:
+        return time.perf_counter() - self.t0

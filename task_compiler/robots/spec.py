@@ -1,0 +1,67 @@
+"""RobotSpec: what the compiler needs to know about a hand on a 6-dof wrist."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import mujoco
+
+from task_compiler.errors import RobotError
+
+#: MANO finger order, used to map human fingers onto robot fingers.
+MANO_FINGERS = ("thumb", "index", "middle", "ring", "pinky")
+
+
+@dataclass(frozen=True)
+class ModelSource:
+    """Where a robot model's files come from (recorded in bundle provenance)."""
+
+    description: str
+    licence: str
+    files: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """A robot hand mounted on a 6-dof wrist (3 slides + 3 hinges, as in TCDM).
+
+    build: returns a fresh MjSpec holding the robot in its worldbody (meshdir absolute).
+    wrist_joints: the 6 mount joints; finger_joints: the rest, in qpos order.
+    fingertips: robot finger -> (tip site, distal collision geom), in MANO order of the
+      human fingers that drive them (``finger_map``).
+    """
+
+    name: str
+    build: Callable[[], mujoco.MjSpec]
+    wrist_joints: tuple[str, ...]
+    finger_joints: tuple[str, ...]
+    fingertips: dict[str, tuple[str, str]]
+    finger_map: dict[str, str]
+    source: ModelSource
+    rest_pose: dict[str, float] = field(default_factory=dict)
+    root_body: str = "forearm"
+
+    def __post_init__(self) -> None:
+        if len(self.wrist_joints) != 6:
+            raise RobotError(f"robot '{self.name}' needs 6 wrist joints, got {len(self.wrist_joints)}")
+        unknown = set(self.finger_map) - set(MANO_FINGERS)
+        if unknown:
+            raise RobotError(f"robot '{self.name}' maps unknown human fingers {sorted(unknown)}", fix=f"known: {', '.join(MANO_FINGERS)}")
+        missing = set(self.finger_map.values()) - set(self.fingertips)
+        if missing:
+            raise RobotError(f"robot '{self.name}' maps onto fingers without tips {sorted(missing)}")
+
+    @property
+    def joints(self) -> tuple[str, ...]:
+        return self.wrist_joints + self.finger_joints
+
+    @property
+    def nq(self) -> int:
+        return len(self.joints)
+
+    def tip_sites(self) -> list[str]:
+        return [self.fingertips[f][0] for f in self.fingertips]
+
+    def tip_geoms(self) -> list[str]:
+        return [self.fingertips[f][1] for f in self.fingertips]

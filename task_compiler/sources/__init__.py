@@ -1,0 +1,1 @@
+"""Sources: one module per input format, each yielding a ``Demonstration``."""

@@ -1,0 +1,195 @@
+"""Animator keyframes: object poses at a few times, interpolated to the control rate.
+
+Format (inside a task file, see docs/task-format.md)::
+
+    [trajectory]
+    position_interpolation = "cubic"     # "linear" | "cubic" (clamped: starts and ends at rest)
+    orientation_interpolation = "slerp"  # "slerp" | "spline" (scipy RotationSpline, C2)
+
+    [[trajectory.keyframes]]
+    t = 0.0                          # [s], strictly increasing, first must be 0
+    position = [0.0, 0.0, 0.105]     # [m], task frame (table top z = 0)
+    euler = [0.0, 0.0, 90.0]         # [deg], extrinsic x-y-z; or quat = [w, x, y, z]
+
+    [pregrasp.joints]                # labelled pre-grasp, robot joint values by name
+    ARTx = 0.01
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from typing import Any
+
+import numpy as np
+from scipy.interpolate import CubicSpline, interp1d
+from scipy.spatial.transform import Rotation, RotationSpline, Slerp
+
+from task_compiler.errors import TaskFileError
+from task_compiler.taskspec import TaskSpec
+from task_compiler.types import Demonstration, ObjectTrajectory, SourceFile
+
+log = logging.getLogger(__name__)
+
+STAGE_VERSION = 1
+POSITION_MODES = ("linear", "cubic")
+ORIENTATION_MODES = ("slerp", "spline")
+#: |q| within this of 1 is normalised with a warning; beyond it, refused.
+QUAT_NORM_TOLERANCE = 0.05
+#: Object bottom must be within this of the table top at t = 0 [m].
+RESTING_TOLERANCE = 0.002
+
+
+def _vec(kf: dict[str, Any], key: str, n: int, where: str, path) -> np.ndarray:
+    v = kf.get(key)
+    if not isinstance(v, (list, tuple)) or len(v) != n:
+        raise TaskFileError(f"{where}: '{key}' must be a list of {n} numbers, got {v!r}", where=path, fix=f"write {key} = [{', '.join(['0.0'] * n)}]")
+    try:
+        arr = np.asarray(v, dtype=float)
+    except (TypeError, ValueError):
+        raise TaskFileError(f"{where}: '{key}' has a non-number in {v!r}", where=path, fix="use plain numbers") from None
+    if not np.all(np.isfinite(arr)):
+        raise TaskFileError(f"{where}: '{key}' = {v!r} is not finite", where=path, fix="replace nan/inf with finite values")
+    return arr
+
+
+def parse_keyframes(spec: TaskSpec) -> tuple[np.ndarray, np.ndarray, Rotation, str, str]:
+    """Check the keyframes; returns times (K,), positions (K, 3), rotations (K), modes."""
+    path = spec.path
+    traj = spec.raw.get("trajectory")
+    if not isinstance(traj, dict):
+        raise TaskFileError("missing [trajectory] section", where=path, fix="add [trajectory] with [[trajectory.keyframes]] entries")
+    pos_mode = str(traj.get("position_interpolation", "cubic"))
+    rot_mode = str(traj.get("orientation_interpolation", "slerp"))
+    if pos_mode not in POSITION_MODES:
+        raise TaskFileError(f"position_interpolation '{pos_mode}' unknown", where=path, fix=f"known: {', '.join(POSITION_MODES)}")
+    if rot_mode not in ORIENTATION_MODES:
+        raise TaskFileError(f"orientation_interpolation '{rot_mode}' unknown", where=path, fix=f"known: {', '.join(ORIENTATION_MODES)}")
+    kfs = traj.get("keyframes")
+    if not isinstance(kfs, list) or len(kfs) < 2:
+        raise TaskFileError("trajectory needs at least 2 keyframes", where=path, fix="add [[trajectory.keyframes]] entries with t, position and euler or quat")
+    times, positions, quats = [], [], []
+    for i, kf in enumerate(kfs):
+        where = f"keyframe {i}"
+        if not isinstance(kf, dict):
+            raise TaskFileError(f"{where} is not a table", where=path, fix="write each as [[trajectory.keyframes]]")
+        t = kf.get("t")
+        if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t):
+            raise TaskFileError(f"{where}: t = {t!r} is not a finite number", where=path, fix="give the time in seconds, e.g. t = 0.5")
+        times.append(float(t))
+        positions.append(_vec(kf, "position", 3, where, path))
+        has_q, has_e = "quat" in kf, "euler" in kf
+        if has_q and has_e:
+            raise TaskFileError(f"{where} gives both quat and euler", where=path, fix="keep one of them")
+        if has_q:
+            q = _vec(kf, "quat", 4, where, path)
+            norm = float(np.linalg.norm(q))
+            if abs(norm - 1.0) > QUAT_NORM_TOLERANCE:
+                raise TaskFileError(
+                    f"{where}: quat {kf['quat']} has norm {norm:.3f}, not a unit quaternion",
+                    where=path,
+                    fix="give a unit quaternion [w, x, y, z] or use euler = [x, y, z] degrees",
+                )
+            if abs(norm - 1.0) > 1e-9:
+                log.warning("%s: %s quat norm %.4f normalised to 1", path, where, norm)
+            quats.append(q / norm)
+        elif has_e:
+            e = _vec(kf, "euler", 3, where, path)
+            xyzw = Rotation.from_euler("xyz", e, degrees=True).as_quat()
+            quats.append(np.array([xyzw[3], xyzw[0], xyzw[1], xyzw[2]]))
+        else:
+            quats.append(np.array([1.0, 0.0, 0.0, 0.0]))
+    t_arr = np.asarray(times)
+    if t_arr[0] != 0.0:
+        raise TaskFileError(f"keyframe 0 has t = {t_arr[0]}, must be 0", where=path, fix="start the keyframes at t = 0")
+    bad = np.nonzero(np.diff(t_arr) <= 0)[0]
+    if bad.size:
+        i = int(bad[0]) + 1
+        raise TaskFileError(
+            f"keyframe times not strictly increasing: keyframe {i} t = {t_arr[i]} <= keyframe {i - 1} t = {t_arr[i - 1]}",
+            where=path,
+            fix="sort the keyframes by time and remove duplicates",
+        )
+    q = np.asarray(quats)
+    rot = Rotation.from_quat(q[:, [1, 2, 3, 0]])
+    return t_arr, np.asarray(positions), rot, pos_mode, rot_mode
+
+
+def interpolate(
+    times: np.ndarray, positions: np.ndarray, rotations: Rotation, dt: float, pos_mode: str, rot_mode: str
+) -> ObjectTrajectory:
+    """Resample keyframes at the control period dt [s] (frames at 0, dt, 2 dt, ... <= last keyframe)."""
+    n = int(math.floor(times[-1] / dt + 1e-9)) + 1
+    t = np.arange(n) * dt
+    if pos_mode == "cubic":
+        pos = CubicSpline(times, positions, axis=0, bc_type="clamped")(t)
+    else:
+        pos = interp1d(times, positions, axis=0)(t)
+    if rot_mode == "spline" and len(times) >= 3:
+        r = RotationSpline(times, rotations)(t)
+    else:
+        r = Slerp(times, rotations)(t)
+    xyzw = r.as_quat()
+    quat = xyzw[:, [3, 0, 1, 2]]
+    quat = make_sign_continuous(quat)
+    return ObjectTrajectory(time=t, position=pos, quaternion=quat)
+
+
+def make_sign_continuous(quat: np.ndarray) -> np.ndarray:
+    """Flip quaternions (N, 4) so consecutive ones have a non-negative dot product; first has w >= 0."""
+    q = np.array(quat, dtype=float, copy=True)
+    if q[0, 0] < 0:
+        q[0] = -q[0]
+    for i in range(1, len(q)):
+        if np.dot(q[i], q[i - 1]) < 0:
+            q[i] = -q[i]
+    return q
+
+
+def parse_pregrasp(spec: TaskSpec) -> dict[str, float] | None:
+    pre = spec.raw.get("pregrasp")
+    if pre is None:
+        return None
+    joints = pre.get("joints") if isinstance(pre, dict) else None
+    if not isinstance(joints, dict) or not joints:
+        raise TaskFileError("[pregrasp] needs a [pregrasp.joints] table of joint values by name", where=spec.path, fix="add e.g. ARTx = 0.0 under [pregrasp.joints]")
+    out = {}
+    for name, v in joints.items():
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise TaskFileError(f"pre-grasp joint {name} = {v!r} is not a finite number", where=spec.path, fix="give the joint value in rad (hinge) or m (slide)")
+        out[str(name)] = float(v)
+    return out
+
+
+def load(spec: TaskSpec) -> Demonstration:
+    """Read the animator source of a task file."""
+    times, positions, rotations, pos_mode, rot_mode = parse_keyframes(spec)
+    traj = interpolate(times, positions, rotations, spec.control.control_dt, pos_mode, rot_mode)
+    return Demonstration(
+        task_id=str(spec.task_id),
+        trajectory=traj,
+        robot=spec.robot,
+        pregrasp_joints=parse_pregrasp(spec),
+        sources=(SourceFile(path=spec.path.name, sha256=spec.sha256, licence=spec.licence, role="animator keyframes and pre-grasp label"),),
+        source_kind="animator",
+        notes=(f"{len(times)} keyframes, {pos_mode} positions, {rot_mode} orientations",),
+    )
+
+
+def check_resting(traj: ObjectTrajectory, vertices: np.ndarray, path, tol: float = RESTING_TOLERANCE) -> None:
+    """Refuse a trajectory whose object does not start resting on the table (bottom at z = 0).
+
+    vertices: (V, 3) object mesh in the object frame [m].
+    """
+    q = traj.quaternion[0]
+    rot = Rotation.from_quat([q[1], q[2], q[3], q[0]])
+    z = rot.apply(vertices)[:, 2] + traj.position[0, 2]
+    bottom = float(z.min())
+    if abs(bottom) > tol:
+        fixed = traj.position[0, 2] - bottom
+        raise TaskFileError(
+            f"object does not start resting on the table: its lowest point is at z = {bottom * 1000:.1f} mm at t = 0 "
+            f"(tolerance {tol * 1000:.0f} mm)",
+            where=path,
+            fix=f"set keyframe 0 position z to {fixed:.4f}",
+        )

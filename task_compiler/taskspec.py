@@ -1,0 +1,141 @@
+"""The human-written task file (TOML): what to compile. Documented in docs/task-format.md."""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from task_compiler.errors import TaskCompilerError, TaskFileError
+from task_compiler.hashing import sha256_file
+from task_compiler.types import ControlSettings, ObjectSpec, RewardParams, TaskId
+
+TASK_FILE_SCHEMA = 1
+_TOP_LEVEL = {"schema", "task", "control", "object", "trajectory", "pregrasp", "reward"}
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """A parsed task file. Sections other than [object] and [control] are read by the source."""
+
+    path: Path
+    sha256: str
+    task_id: TaskId
+    description: str
+    robot: str
+    licence: str
+    source: str
+    control: ControlSettings
+    reward: RewardParams
+    object: ObjectSpec
+    raw: dict[str, Any]
+
+
+def _section(raw: dict[str, Any], name: str, path: Path, required: bool = True) -> dict[str, Any]:
+    sec = raw.get(name)
+    if sec is None:
+        if required:
+            raise TaskFileError(f"missing [{name}] section", where=path, fix=f"add a [{name}] table (docs/task-format.md)")
+        return {}
+    if not isinstance(sec, dict):
+        raise TaskFileError(f"'{name}' must be a table", where=path, fix=f"write it as [{name}]")
+    return sec
+
+
+def _number(sec: dict[str, Any], key: str, default: float, path: Path, where: str) -> float:
+    v = sec.get(key, default)
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise TaskFileError(f"{where}.{key} = {v!r} is not a finite number", where=path, fix=f"set {key} to a number")
+    return float(v)
+
+
+def load_task_file(path: str | Path) -> TaskSpec:
+    """Parse and check a task file; every problem is a one-line TaskFileError naming the file."""
+    path = Path(path).resolve()
+    if not path.is_file():
+        raise TaskFileError("task file not found", where=path, fix="check the path or the task id (task-compiler list --embedded)")
+    try:
+        raw = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        raise TaskFileError(f"not valid TOML ({e})", where=path, fix="fix the syntax at the position given") from None
+    schema = raw.get("schema", TASK_FILE_SCHEMA)
+    if schema != TASK_FILE_SCHEMA:
+        raise TaskFileError(f"task file schema {schema!r} unknown", where=path, fix=f"this task-compiler reads schema {TASK_FILE_SCHEMA}")
+    unknown = sorted(set(raw) - _TOP_LEVEL)
+    if unknown:
+        raise TaskFileError(f"unknown section '{unknown[0]}'", where=path, fix=f"known: {', '.join(sorted(_TOP_LEVEL))}")
+
+    task = _section(raw, "task", path)
+    try:
+        task_id = TaskId.parse(str(task.get("id", path.stem)))
+    except TaskCompilerError as e:
+        raise TaskFileError(e.what, where=path, fix=e.fix) from None
+    control_sec = _section(raw, "control", path, required=False)
+    reward_sec = _section(raw, "reward", path, required=False)
+    obj = _section(raw, "object", path)
+    try:
+        control = ControlSettings(
+            timestep=_number(control_sec, "timestep", 0.004, path, "control"),
+            substeps=int(_number(control_sec, "substeps", 10, path, "control")),
+        )
+        defaults = RewardParams()
+        reward = RewardParams(**{k: _number(reward_sec, k, v, path, "reward") for k, v in defaults.to_dict().items()})
+        params = {k: v for k, v in obj.items() if k not in _OBJECT_KEYS}
+        if "file" in params:
+            mesh_path = (path.parent / str(params["file"])).resolve()
+            params["file"] = str(mesh_path)
+        decomp = obj.get("decomposition", {})
+        object_spec = ObjectSpec(
+            name=str(obj.get("name", task_id.value.split("-")[0])),
+            shape=str(obj.get("shape", "")),
+            params=params,
+            mass=None if "mass" not in obj else _number(obj, "mass", 0.0, path, "object"),
+            density=_number(obj, "density", 1250.0, path, "object"),
+            mass_from=str(obj.get("mass_from", "mesh")),
+            threshold=_number(decomp, "threshold", 0.05, path, "object.decomposition"),
+            max_hulls=int(_number(decomp, "max_hulls", 32, path, "object.decomposition")),
+            friction=tuple(obj.get("friction", (1.0, 0.5, 0.01))),
+            rgba=tuple(obj.get("rgba", (0.85, 0.55, 0.25, 1.0))),
+        )
+    except TaskFileError:
+        raise
+    except TaskCompilerError as e:
+        raise TaskFileError(e.what, where=path, fix=e.fix) from None
+    return TaskSpec(
+        path=path,
+        sha256=sha256_file(path),
+        task_id=task_id,
+        description=str(task.get("description", "")),
+        robot=str(task.get("robot", "adroit")),
+        licence=str(task.get("licence", "unknown")),
+        source=str(task.get("source", "animator")),
+        control=control,
+        reward=reward,
+        object=object_spec,
+        raw=raw,
+    )
+
+
+_OBJECT_KEYS = {"name", "shape", "mass", "density", "mass_from", "decomposition", "friction", "rgba"}
+
+
+def find_task(task: str, raw_data: Path) -> Path:
+    """Resolve a task argument: a path to a .toml file, or an embedded task id."""
+    p = Path(task)
+    if p.suffix == ".toml" or p.is_file():
+        return p.resolve()
+    tid = TaskId.parse(task)
+    cand = raw_data / "tasks" / f"{tid}.toml"
+    if cand.is_file():
+        return cand
+    known = sorted(f.stem for f in (raw_data / "tasks").glob("*.toml"))
+    raise TaskFileError(
+        f"task '{tid}' not found in {raw_data / 'tasks'}",
+        fix=f"known: {', '.join(known) or '(none)'}; or pass a path to a task .toml file",
+    )
+
+
+def embedded_tasks(raw_data: Path) -> list[Path]:
+    return sorted((raw_data / "tasks").glob("*.toml"))

@@ -1,0 +1,209 @@
+"""Types that cross stage boundaries. Frozen dataclasses that validate themselves."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, asdict
+from typing import Any
+
+import numpy as np
+
+from task_compiler.errors import TaskCompilerError
+
+#: PLA, the density TCDM used for every object [kg/m^3].
+PLA_DENSITY = 1250.0
+
+
+@dataclass(frozen=True)
+class ControlSettings:
+    """Simulation timing of a task.
+
+    timestep: physics timestep [s].
+    substeps: physics steps per control step.
+    """
+
+    timestep: float = 0.004
+    substeps: int = 10
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.timestep) and 0 < self.timestep <= 0.05):
+            raise TaskCompilerError(f"timestep {self.timestep} s outside (0, 0.05]", fix="use e.g. 0.004")
+        if int(self.substeps) != self.substeps or self.substeps < 1:
+            raise TaskCompilerError(f"substeps {self.substeps} is not a positive integer", fix="use e.g. 10")
+
+    @property
+    def control_dt(self) -> float:
+        """Duration of one control step [s]."""
+        return self.timestep * self.substeps
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"timestep": self.timestep, "substeps": int(self.substeps), "control_dt": self.control_dt}
+
+
+@dataclass(frozen=True)
+class RewardParams:
+    """PGDM / TCDM reward constants (paper eq. 1 and the released code).
+
+    reward = lambda1 * exp(-alpha * |dx| - beta * rot_err / pi) + lambda2 * lifted,
+    lifted when target and object are both higher than start + zeta [m];
+    terminate when |dx| >= omega [m]. beta = alpha * 0.1 in TCDM's code.
+    """
+
+    lambda1: float = 10.0
+    lambda2: float = 2.5
+    alpha: float = 50.0
+    beta: float = 5.0
+    zeta: float = 0.02
+    omega: float = 0.25
+
+    def to_dict(self) -> dict[str, float]:
+        return asdict(self)
+
+
+OBJECT_SHAPES: dict[str, tuple[str, ...]] = {
+    # shape -> required parameters [m]
+    "sphere": ("radius",),
+    "box": ("size",),
+    "cylinder": ("radius", "height"),
+    "capsule": ("radius", "length"),
+    "torus": ("major_radius", "minor_radius"),
+    "pyramid": ("base", "height"),
+    "cup": ("radius", "height", "wall"),
+    "mesh": ("file",),
+}
+
+MASS_FROM = ("mesh", "hulls")
+
+
+@dataclass(frozen=True)
+class ObjectSpec:
+    """What the objects stage builds: a procedural primitive or a mesh file.
+
+    params: shape parameters [m] (see OBJECT_SHAPES); for "mesh", ``file`` (absolute
+      path after loading) and optional ``scale``.
+    mass: measured mass [kg], or None to use ``density`` [kg/m^3].
+    mass_from: "mesh" (exact, watertight mesh) or "hulls" (sum of convex parts, as TCDM).
+    threshold: coacd concavity threshold.
+    """
+
+    name: str
+    shape: str
+    params: dict[str, Any]
+    mass: float | None = None
+    density: float = PLA_DENSITY
+    mass_from: str = "mesh"
+    threshold: float = 0.05
+    max_hulls: int = 32
+    friction: tuple[float, float, float] = (1.0, 0.5, 0.01)
+    rgba: tuple[float, float, float, float] = (0.85, 0.55, 0.25, 1.0)
+
+    def __post_init__(self) -> None:
+        if self.shape not in OBJECT_SHAPES:
+            raise TaskCompilerError(
+                f"object shape '{self.shape}' unknown", fix=f"known: {', '.join(OBJECT_SHAPES)}"
+            )
+        missing = [p for p in OBJECT_SHAPES[self.shape] if p not in self.params]
+        if missing:
+            raise TaskCompilerError(
+                f"object shape '{self.shape}' needs {', '.join(missing)}",
+                fix=f"add {missing[0]} = ... to [object]",
+            )
+        if self.mass_from not in MASS_FROM:
+            raise TaskCompilerError(f"mass_from '{self.mass_from}' unknown", fix=f"known: {', '.join(MASS_FROM)}")
+        if self.mass is not None and not (math.isfinite(self.mass) and self.mass > 0):
+            raise TaskCompilerError(f"object mass {self.mass} kg is not positive", fix="give the measured mass in kg")
+        if not (math.isfinite(self.density) and self.density > 0):
+            raise TaskCompilerError(f"object density {self.density} is not positive", fix="use e.g. 1250 (PLA)")
+        if not (0.0 < self.threshold <= 1.0):
+            raise TaskCompilerError(f"decomposition threshold {self.threshold} outside (0, 1]", fix="use e.g. 0.05")
+
+    def to_config(self) -> dict[str, Any]:
+        """Canonical config for the cache key (the mesh file enters by hash, not path)."""
+        d = asdict(self)
+        d["params"] = {k: v for k, v in self.params.items() if k != "file"}
+        return d
+
+
+@dataclass(frozen=True)
+class ObjectTrajectory:
+    """Object pose per control step, in the task frame (table top at z = 0).
+
+    time: (N,) [s]; position: (N, 3) [m]; quaternion: (N, 4) wxyz, unit, sign-continuous.
+    """
+
+    time: np.ndarray
+    position: np.ndarray
+    quaternion: np.ndarray
+
+    def __post_init__(self) -> None:
+        n = self.time.shape[0]
+        if self.time.ndim != 1 or n < 2:
+            raise TaskCompilerError(f"trajectory needs >= 2 frames, got shape {self.time.shape}")
+        if self.position.shape != (n, 3) or self.quaternion.shape != (n, 4):
+            raise TaskCompilerError(
+                f"trajectory shapes disagree: time {self.time.shape}, position {self.position.shape}, "
+                f"quaternion {self.quaternion.shape}"
+            )
+        for name, arr in (("time", self.time), ("position", self.position), ("quaternion", self.quaternion)):
+            if not np.all(np.isfinite(arr)):
+                raise TaskCompilerError(f"trajectory {name} has non-finite values")
+
+    def __len__(self) -> int:
+        return int(self.time.shape[0])
+
+
+@dataclass(frozen=True)
+class SourceFile:
+    """A file a task was compiled from, with its hash and licence."""
+
+    path: str
+    sha256: str
+    licence: str
+    role: str
+
+    def to_dict(self) -> dict[str, str]:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class Demonstration:
+    """What every source yields: an object trajectory plus hand information and provenance.
+
+    pregrasp_joints: labelled pre-grasp as robot joint values by name [rad or m], or None.
+    robot: the robot the labels are for.
+    """
+
+    task_id: str
+    trajectory: ObjectTrajectory
+    robot: str
+    pregrasp_joints: dict[str, float] | None
+    sources: tuple[SourceFile, ...]
+    source_kind: str
+    notes: tuple[str, ...] = field(default_factory=tuple)
+
+
+_TASK_ID_CHARS = set("abcdefghijklmnopqrstuvwxyz0123456789-")
+
+
+@dataclass(frozen=True, order=True)
+class TaskId:
+    """A task id such as ``crackerbox-lift`` or ``flute-pass1``: lowercase words joined by '-'.
+
+    ``TaskId.parse`` also accepts TCDM's file spelling (``flute_pass1``).
+    """
+
+    value: str
+
+    def __post_init__(self) -> None:
+        v = self.value
+        if not v or set(v) - _TASK_ID_CHARS or v.startswith("-") or v.endswith("-") or "--" in v:
+            raise TaskCompilerError(
+                f"task id '{v}' is not lowercase words joined by '-'", fix="e.g. crackerbox-lift"
+            )
+
+    @classmethod
+    def parse(cls, text: str) -> "TaskId":
+        return cls(text.strip().lower().replace("_", "-"))
+
+    def __str__(self) -> str:
+        return self.value
