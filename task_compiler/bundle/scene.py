@@ -48,9 +48,27 @@ def _add_environment(spec: mujoco.MjSpec, control: ControlSettings) -> None:
             table.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.03, 0.4875], pos=[0.4 * sx, 0.4 * sy, -0.5375],
                            contype=0, conaffinity=0, material="tc_leg")
     # cameras look at the object's start (the origin); "front" faces the hand
-    wb.add_camera(name="front", pos=[0.0, 0.75, 0.45], xyaxes=[-1, 0, 0, 0, -0.5, 0.866])
-    wb.add_camera(name="side", pos=[0.75, -0.1, 0.4], xyaxes=[0, 1, 0, -0.45, 0, 0.9])
-    wb.add_camera(name="top", pos=[0.0, -0.15, 0.9], xyaxes=[1, 0, 0, 0, 1, 0])
+    for name, pos, target in (
+        ("front", [0.0, 0.7, 0.45], [0.0, -0.05, 0.12]),
+        ("side", [0.75, -0.15, 0.35], [0.0, -0.1, 0.12]),
+        ("top", [0.0, -0.05, 0.95], [0.0, 0.0, 0.05]),
+        ("skew", [-0.55, 0.55, 0.55], [0.0, -0.05, 0.12]),
+    ):
+        wb.add_camera(name=name, pos=pos, quat=look_at(np.array(pos), np.array(target)), fovy=45)
+
+
+def look_at(pos: np.ndarray, target: np.ndarray, up: np.ndarray = np.array([0.0, 0.0, 1.0])) -> list[float]:
+    """Camera quaternion (wxyz) looking from pos at target: camera -z forward, +y up."""
+    z = pos - target
+    z = z / np.linalg.norm(z)
+    if abs(np.dot(z, up)) > 0.999:
+        up = np.array([0.0, 1.0, 0.0])
+    x = np.cross(up, z)
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, np.stack([x, y, z], axis=1).ravel())
+    return quat.tolist()
 
 
 def _add_object(spec: mujoco.MjSpec, obj: dict[str, Any], folder: Path) -> dict[str, Path]:

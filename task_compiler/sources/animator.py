@@ -3,7 +3,8 @@
 Format (inside a task file, see docs/task-format.md)::
 
     [trajectory]
-    position_interpolation = "cubic"     # "linear" | "cubic" (clamped: starts and ends at rest)
+    position_interpolation = "pchip"     # "pchip" (monotone cubic: holds stay flat, no overshoot)
+                                         # | "cubic" (clamped spline, C2, may overshoot) | "linear"
     orientation_interpolation = "slerp"  # "slerp" | "spline" (scipy RotationSpline, C2)
 
     [[trajectory.keyframes]]
@@ -22,7 +23,7 @@ import math
 from typing import Any
 
 import numpy as np
-from scipy.interpolate import CubicSpline, interp1d
+from scipy.interpolate import CubicSpline, PchipInterpolator, interp1d
 from scipy.spatial.transform import Rotation, RotationSpline, Slerp
 
 from task_compiler.errors import TaskFileError
@@ -32,7 +33,7 @@ from task_compiler.types import Demonstration, ObjectTrajectory, SourceFile
 log = logging.getLogger(__name__)
 
 STAGE_VERSION = 1
-POSITION_MODES = ("linear", "cubic")
+POSITION_MODES = ("pchip", "cubic", "linear")
 ORIENTATION_MODES = ("slerp", "spline")
 #: |q| within this of 1 is normalised with a warning; beyond it, refused.
 QUAT_NORM_TOLERANCE = 0.05
@@ -59,7 +60,7 @@ def parse_keyframes(spec: TaskSpec) -> tuple[np.ndarray, np.ndarray, Rotation, s
     traj = spec.raw.get("trajectory")
     if not isinstance(traj, dict):
         raise TaskFileError("missing [trajectory] section", where=path, fix="add [trajectory] with [[trajectory.keyframes]] entries")
-    pos_mode = str(traj.get("position_interpolation", "cubic"))
+    pos_mode = str(traj.get("position_interpolation", "pchip"))
     rot_mode = str(traj.get("orientation_interpolation", "slerp"))
     if pos_mode not in POSITION_MODES:
         raise TaskFileError(f"position_interpolation '{pos_mode}' unknown", where=path, fix=f"known: {', '.join(POSITION_MODES)}")
@@ -121,7 +122,9 @@ def interpolate(
     """Resample keyframes at the control period dt [s] (frames at 0, dt, 2 dt, ... <= last keyframe)."""
     n = int(math.floor(times[-1] / dt + 1e-9)) + 1
     t = np.arange(n) * dt
-    if pos_mode == "cubic":
+    if pos_mode == "pchip":
+        pos = PchipInterpolator(times, positions, axis=0)(t)
+    elif pos_mode == "cubic":
         pos = CubicSpline(times, positions, axis=0, bc_type="clamped")(t)
     else:
         pos = interp1d(times, positions, axis=0)(t)

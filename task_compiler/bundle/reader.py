@@ -1,0 +1,130 @@
+"""Bundle reader: verifies schema version, paths and hashes; loads arrays without pickle."""
+
+from __future__ import annotations
+
+import json
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from task_compiler.bundle.schema import LATEST, MANIFEST, REFERENCE, REQUIRED_ARRAYS, SCENE, SUPPORTED_SCHEMAS, check_relpath
+from task_compiler.errors import BundleError, HashMismatchError, SchemaVersionError
+from task_compiler.hashing import sha256_file
+
+
+@dataclass(frozen=True)
+class Bundle:
+    """A compiled task read from disk. ``arrays`` maps names to read-only numpy arrays."""
+
+    path: Path
+    manifest: dict[str, Any]
+    arrays: dict[str, np.ndarray]
+
+    @property
+    def scene_path(self) -> Path:
+        return self.path / self.manifest.get("scene", SCENE)
+
+    @property
+    def task_id(self) -> str:
+        return self.manifest["task_id"]
+
+    @property
+    def robot(self) -> str:
+        return self.manifest["robot"]["name"]
+
+    @property
+    def version(self) -> str:
+        return self.manifest.get("version", self.path.name)
+
+
+def resolve_bundle(path: str | Path) -> Path:
+    """A version folder (holds manifest.json), or a task/robot folder (its LATEST version)."""
+    p = Path(path)
+    if (p / MANIFEST).is_file():
+        return p
+    latest = p / LATEST
+    if latest.is_file():
+        v = latest.read_text().strip()
+        check_relpath(v, str(latest))
+        if (p / v / MANIFEST).is_file():
+            return p / v
+    if p.is_dir():
+        versions = sorted(d for d in p.iterdir() if (d / MANIFEST).is_file())
+        if versions:
+            return versions[-1]
+    raise BundleError("no bundle here (no manifest.json)", where=p, fix="pass a folder under compiled_tasks/ (see task-compiler list)")
+
+
+def read_manifest(path: Path) -> dict[str, Any]:
+    mpath = path / MANIFEST
+    if not mpath.is_file():
+        raise BundleError("bundle has no manifest.json", where=path, fix="recompile the task: the bundle is incomplete")
+    try:
+        manifest = json.loads(mpath.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise BundleError(f"manifest.json is not valid JSON ({e})", where=mpath, fix="recompile the task") from None
+    if not isinstance(manifest, dict):
+        raise BundleError("manifest.json is not a JSON object", where=mpath, fix="recompile the task")
+    version = manifest.get("schema_version")
+    if version not in SUPPORTED_SCHEMAS:
+        raise SchemaVersionError(
+            f"bundle schema version {version!r} is not supported (this task-compiler reads {', '.join(map(str, SUPPORTED_SCHEMAS))})",
+            where=mpath,
+            fix="upgrade task-compiler (pip install -U task-compiler) or recompile the task with this version",
+        )
+    return manifest
+
+
+def verify_files(path: Path, manifest: dict[str, Any]) -> None:
+    """Every listed file exists inside the bundle and matches its sha256."""
+    files = manifest.get("files")
+    if not isinstance(files, dict) or not files:
+        raise BundleError("manifest lists no files", where=path / MANIFEST, fix="recompile the task")
+    root = path.resolve()
+    for rel, digest in files.items():
+        check_relpath(rel, str(path / MANIFEST))
+        f = (path / rel).resolve()
+        if root not in f.parents:
+            raise BundleError(f"path '{rel}' escapes the bundle", where=path / MANIFEST, fix="recompile the task")
+        if not f.is_file():
+            raise BundleError(f"file '{rel}' listed in the manifest is missing", where=path, fix="recompile the task (task-compiler compile TASK)")
+        actual = sha256_file(f)
+        if actual != digest:
+            raise HashMismatchError(
+                f"file '{rel}' does not match its sha256 (manifest {digest[:12]}, file {actual[:12]})",
+                where=path,
+                fix="the bundle was modified after compiling: recompile the task",
+            )
+    for key in ("scene", "reference"):
+        rel = manifest.get(key)
+        if rel is not None and rel not in files:
+            check_relpath(str(rel), str(path / MANIFEST))
+            raise BundleError(f"manifest {key} '{rel}' is not among its hashed files", where=path / MANIFEST, fix="recompile the task")
+
+
+def load_arrays(path: Path, manifest: dict[str, Any]) -> dict[str, np.ndarray]:
+    rel = manifest.get("reference", REFERENCE)
+    check_relpath(rel, str(path / MANIFEST))
+    try:
+        with np.load(path / rel, allow_pickle=False) as npz:
+            arrays = {k: npz[k] for k in npz.files}
+    except (ValueError, OSError, zipfile.BadZipFile) as e:
+        raise BundleError(f"cannot read {rel} ({e})", where=path, fix="recompile the task") from None
+    missing = set(REQUIRED_ARRAYS) - set(arrays)
+    if missing:
+        raise BundleError(f"{rel} lacks arrays {sorted(missing)}", where=path, fix="recompile the task")
+    for a in arrays.values():
+        a.setflags(write=False)
+    return arrays
+
+
+def read_bundle(path: str | Path, verify: bool = True) -> Bundle:
+    """Read a bundle; with ``verify`` every file's sha256 is checked first."""
+    p = resolve_bundle(path)
+    manifest = read_manifest(p)
+    if verify:
+        verify_files(p, manifest)
+    return Bundle(path=p, manifest=manifest, arrays=load_arrays(p, manifest))

@@ -1,0 +1,45 @@
+"""Bundle format constants (schema v1). Any change to the layout bumps SCHEMA_VERSION."""
+
+from __future__ import annotations
+
+from pathlib import PurePosixPath
+
+from task_compiler.errors import BundleError
+
+#: The one schema version constant. Readers accept SUPPORTED_SCHEMAS.
+SCHEMA_VERSION = 1
+SUPPORTED_SCHEMAS = (1,)
+
+MANIFEST = "manifest.json"
+SCENE = "scene.xml"
+REFERENCE = "reference.npz"
+VALIDATION = "validation.json"
+LATEST = "LATEST"
+
+#: Required arrays of reference.npz and their shapes (N frames, nq robot joints).
+REQUIRED_ARRAYS = {
+    "time": "(N,) [s]",
+    "object_pos": "(N, 3) [m], task frame",
+    "object_quat": "(N, 4) wxyz, unit, sign-continuous",
+    "pregrasp_qpos": "(nq,) robot joint values [rad | m], manifest robot.joints order",
+}
+#: Optional arrays filled by later stages.
+OPTIONAL_ARRAYS = {
+    "approach_start_qpos": "(nq,) robot qpos where the approach starts",
+    "approach_actions": "(K, nu) actuator targets replayed from approach_start_qpos",
+    "hand_qpos": "(N, nq) robot hand trajectory (retargeted demonstration)",
+    "human_keypoints": "(N, 21, 3) [m] MANO-order hand keypoints, task frame",
+    "contact_targets": "(N, F, 3) [m] fingertip contact targets, task frame",
+}
+
+
+def check_relpath(rel: str, where: str) -> PurePosixPath:
+    """A bundle-relative POSIX path that cannot escape the bundle folder."""
+    p = PurePosixPath(rel)
+    if not rel or p.is_absolute() or ".." in p.parts or "\\" in rel or rel.startswith("~") or ":" in p.parts[0]:
+        raise BundleError(
+            f"path '{rel}' escapes the bundle or is not a relative POSIX path",
+            where=where,
+            fix="the bundle is corrupt or hand-edited: recompile the task",
+        )
+    return p

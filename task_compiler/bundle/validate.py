@@ -1,0 +1,188 @@
+"""Validation gate: hard checks fail a compile, soft checks warn; every check carries its numbers."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+
+from task_compiler.bundle.scene import OBJECT_BODY, PREGRASP_KEY, TABLE_GEOM
+
+#: Limits (documented in docs/bundle.md).
+RESTING_TOL = 0.002  # object bottom vs table top at t = 0 [m]
+FINGERTIP_MAX_GAP = 0.03  # mapped fingertip to object surface at the pre-grasp [m]
+PENETRATION_TOL = 0.0  # any hand-object contact at or below 0 m is a touch
+TABLE_PENETRATION_TOL = 0.001  # hand-table penetration allowed [m]
+HOLD_STEPS = 1000  # physics steps simulated at the pre-grasp
+HOLD_DRIFT_MAX = 0.005  # object displacement while the hand holds the pre-grasp [m]
+QUAT_TOL = 1e-6
+
+
+@dataclass
+class Check:
+    name: str
+    passed: bool
+    hard: bool
+    value: float | str | None
+    limit: str
+    message: str = ""
+
+
+@dataclass
+class Report:
+    checks: list[Check] = field(default_factory=list)
+
+    def add(self, name: str, passed: bool, hard: bool, value: Any, limit: str, message: str = "") -> None:
+        if isinstance(value, (np.floating, np.integer)):
+            value = value.item()
+        self.checks.append(Check(name, bool(passed), hard, value, limit, message))
+
+    @property
+    def ok(self) -> bool:
+        return all(c.passed for c in self.checks if c.hard)
+
+    @property
+    def failures(self) -> list[Check]:
+        return [c for c in self.checks if c.hard and not c.passed]
+
+    @property
+    def warnings(self) -> list[Check]:
+        return [c for c in self.checks if not c.hard and not c.passed]
+
+    def to_json(self) -> str:
+        return json.dumps({"ok": self.ok, "checks": [asdict(c) for c in self.checks]}, indent=2, allow_nan=False, default=str)
+
+    def table(self) -> str:
+        rows = [("check", "result", "value", "limit")]
+        for c in self.checks:
+            res = "ok" if c.passed else ("FAIL" if c.hard else "warn")
+            v = f"{c.value:.4g}" if isinstance(c.value, float) else str(c.value)
+            rows.append((c.name, res, v, c.limit))
+        w = [max(len(r[i]) for r in rows) for i in range(4)]
+        return "\n".join("  ".join(col.ljust(w[i]) for i, col in enumerate(r)) for r in rows)
+
+
+def _warnings(data: mujoco.MjData) -> list[str]:
+    by_value = {int(v): k for k, v in mujoco.mjtWarning.__members__.items() if k != "mjNWARNING"}
+    out = []
+    for i in range(len(data.warning)):
+        if data.warning[i].number > 0:
+            out.append(by_value.get(i, str(i)))
+    return out
+
+
+def _geoms_of(model: mujoco.MjModel, body_id: int, subtree: bool) -> list[int]:
+    if subtree:
+        bodies = {b for b in range(model.nbody) if _is_descendant(model, b, body_id)}
+    else:
+        bodies = {body_id}
+    return [g for g in range(model.ngeom) if model.geom_bodyid[g] in bodies and (model.geom_contype[g] or model.geom_conaffinity[g])]
+
+
+def _is_descendant(model: mujoco.MjModel, b: int, root: int) -> bool:
+    while b > 0:
+        if b == root:
+            return True
+        b = model.body_parentid[b]
+    return root == 0
+
+
+def object_bottom_z(model: mujoco.MjModel, data: mujoco.MjData, geoms: list[int]) -> float:
+    zs = []
+    for g in geoms:
+        mid = model.geom_dataid[g]
+        if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH and mid >= 0:
+            a, n = model.mesh_vertadr[mid], model.mesh_vertnum[mid]
+            v = model.mesh_vert[a : a + n] @ data.geom_xmat[g].reshape(3, 3).T + data.geom_xpos[g]
+            zs.append(v[:, 2].min())
+        else:
+            zs.append(data.geom_xpos[g][2] - model.geom_rbound[g])
+    return float(min(zs))
+
+
+def validate(bundle_dir: Path, manifest: dict[str, Any], arrays: dict[str, np.ndarray]) -> Report:
+    """Run every check on a bundle folder (written or about to be renamed into place)."""
+    rep = Report()
+    rc = manifest["robot"]
+    control = manifest["control"]
+    # arrays
+    t, pos, quat, pre = arrays["time"], arrays["object_pos"], arrays["object_quat"], arrays["pregrasp_qpos"]
+    finite = all(np.all(np.isfinite(a)) for a in arrays.values())
+    rep.add("arrays finite", finite, True, "yes" if finite else "no", "all finite")
+    qerr = float(np.max(np.abs(np.linalg.norm(quat, axis=1) - 1.0))) if len(quat) else 0.0
+    rep.add("quaternions unit", finite and qerr <= QUAT_TOL, True, qerr, f"| |q|-1 | <= {QUAT_TOL}")
+    dt = np.diff(t)
+    tok = bool(len(dt) and np.all(np.abs(dt - control["control_dt"]) < 1e-9))
+    rep.add("time at control rate", tok, True, float(dt.mean()) if len(dt) else "-", f"dt = {control['control_dt']:g} s")
+    shape_ok = pre.shape == (len(rc["joints"]),)
+    rep.add("pre-grasp shape", shape_ok, True, str(pre.shape), f"({len(rc['joints'])},)")
+    mp = manifest["object"]["mass_properties"]
+    ixx, iyy, izz = mp["inertia"][:3]
+    tri = ixx + iyy >= izz * (1 - 1e-9) and iyy + izz >= ixx * (1 - 1e-9) and ixx + izz >= iyy * (1 - 1e-9)
+    rep.add("object mass positive", mp["mass"] > 0, True, mp["mass"], "> 0 kg")
+    rep.add("object inertia physical", tri and min(ixx, iyy, izz) > 0, True, f"{ixx:.3g} {iyy:.3g} {izz:.3g}", "positive, triangle inequality")
+    # the scene
+    try:
+        model = mujoco.MjModel.from_xml_path(str(bundle_dir / manifest["scene"]))
+    except ValueError as e:
+        rep.add("scene compiles", False, True, str(e).splitlines()[0], "MjModel.from_xml_path")
+        return rep
+    rep.add("scene compiles", True, True, f"nq {model.nq}, nu {model.nu}", "MjModel.from_xml_path")
+    if not (finite and shape_ok):
+        return rep
+    data = mujoco.MjData(model)
+    key = model.key(PREGRASP_KEY).id
+    obj_body = model.body(OBJECT_BODY).id
+    robot_root = model.body(rc["root_body"]).id
+    obj_geoms = _geoms_of(model, obj_body, subtree=False)
+    hand_geoms = set(_geoms_of(model, robot_root, subtree=True))
+    table_geom = model.geom(TABLE_GEOM).id
+
+    mujoco.mj_resetDataKeyframe(model, data, key)
+    mujoco.mj_forward(model, data)
+    bottom = object_bottom_z(model, data, obj_geoms)
+    rep.add("object starts on the table", abs(bottom) <= RESTING_TOL, True, bottom, f"|z_bottom| <= {RESTING_TOL * 1000:g} mm")
+
+    # contacts at the pre-grasp
+    obj_set, worst_obj, worst_table = set(obj_geoms), 0.0, 0.0
+    for c in data.contact[: data.ncon]:
+        g1, g2 = int(c.geom1), int(c.geom2)
+        pair = {g1, g2}
+        if pair & hand_geoms and pair & obj_set:
+            worst_obj = min(worst_obj, float(c.dist))
+        if pair & hand_geoms and table_geom in pair:
+            worst_table = min(worst_table, float(c.dist))
+    touching = any(
+        ({int(c.geom1), int(c.geom2)} & hand_geoms) and ({int(c.geom1), int(c.geom2)} & obj_set) and c.dist <= PENETRATION_TOL
+        for c in data.contact[: data.ncon]
+    )
+    rep.add("pre-grasp: no hand-object contact", not touching, True, max(0.0, -worst_obj), "penetration 0 mm (no touch)")
+    rep.add("pre-grasp: hand-table penetration", -worst_table <= TABLE_PENETRATION_TOL, True, max(0.0, -worst_table), f"<= {TABLE_PENETRATION_TOL * 1000:g} mm")
+    # fingertip gaps
+    fromto = np.zeros(6)
+    gaps = {}
+    for finger, (site, geom) in rc["fingertips"].items():
+        g = model.geom(geom).id
+        gaps[finger] = min(mujoco.mj_geomDistance(model, data, g, og, 1.0, fromto) for og in obj_geoms)
+    worst_f = max(gaps, key=gaps.get)
+    rep.add(
+        "pre-grasp: fingertips near object",
+        gaps[worst_f] <= FINGERTIP_MAX_GAP,
+        True,
+        float(gaps[worst_f]),
+        f"every tip <= {FINGERTIP_MAX_GAP * 100:g} cm (worst: {worst_f})",
+        ", ".join(f"{k} {v * 1000:.1f} mm" for k, v in gaps.items()),
+    )
+    # hold the pre-grasp: steps without warnings, object undisturbed
+    start = data.xpos[obj_body].copy()
+    for _ in range(HOLD_STEPS):
+        mujoco.mj_step(model, data)
+    warns = _warnings(data)
+    rep.add(f"steps {HOLD_STEPS}x without MuJoCo warnings", not warns, True, ", ".join(warns) or "none", "no warnings")
+    drift = float(np.linalg.norm(data.xpos[obj_body] - start))
+    rep.add("object still while hand holds pre-grasp", drift <= HOLD_DRIFT_MAX, False, drift, f"<= {HOLD_DRIFT_MAX * 1000:g} mm over {HOLD_STEPS} steps")
+    return rep

@@ -1,0 +1,193 @@
+"""Command line: thin commands over library functions. Errors are one line; --debug shows the traceback."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+from pathlib import Path
+
+from task_compiler import __version__
+from task_compiler.errors import TaskCompilerError
+
+
+def _cache(args):
+    from task_compiler.paths import cache_dir
+    from task_compiler.pipeline import Cache
+
+    return Cache(cache_dir(args.cache))
+
+
+def _task_file(args) -> Path:
+    from task_compiler.paths import raw_data_dir
+    from task_compiler.taskspec import find_task
+
+    p = Path(args.task)
+    if p.suffix == ".toml" or p.is_file():
+        return find_task(args.task, Path("."))
+    return find_task(args.task, raw_data_dir(args.raw_data))
+
+
+def cmd_compile(args) -> int:
+    from task_compiler.paths import output_dir
+    from task_compiler.pipeline import compile_task
+
+    res = compile_task(_task_file(args), args.robot, output_dir(args.out), _cache(args), allow_warnings=not args.strict)
+    hits = ", ".join(f"{k} {'cached' if v else 'ran'}" for k, v in res.hits.items())
+    if res.report_table:
+        print(res.report_table)
+    print(f"{res.status}: {res.bundle}  ({res.seconds:.2f} s; {hits})")
+    for w in res.warnings:
+        print(f"warning: {w}", file=sys.stderr)
+    return 0
+
+
+def cmd_list(args) -> int:
+    from task_compiler.bundle.reader import read_manifest
+    from task_compiler.paths import output_dir, raw_data_dir
+    from task_compiler.pipeline import list_versions
+    from task_compiler.taskspec import embedded_tasks, load_task_file
+
+    if args.embedded:
+        for f in embedded_tasks(raw_data_dir(args.raw_data)):
+            spec = load_task_file(f)
+            print(f"{str(spec.task_id):24s} {spec.robot:8s} {spec.object.shape:9s} {spec.description}")
+        return 0
+    root = output_dir(args.out)
+    rows = []
+    for home in sorted(p for p in root.glob("*/*") if p.is_dir()):
+        latest = (home / "LATEST").read_text().strip() if (home / "LATEST").is_file() else ""
+        for v in list_versions(home):
+            m = read_manifest(v)
+            rows.append((m["task_id"], m["robot"]["name"], v.name + (" *" if v.name == latest else ""), m["created"], m["build_key"][:12], str(v)))
+    if not rows:
+        print(f"no bundles under {root} (compile one: task-compiler compile crackerbox-lift)")
+        return 0
+    head = ("task", "robot", "version", "created", "build key", "path")
+    w = [max(len(r[i]) for r in rows + [head]) for i in range(6)]
+    for r in [head] + rows:
+        print("  ".join(c.ljust(w[i]) for i, c in enumerate(r)))
+    print("* = LATEST")
+    return 0
+
+
+def cmd_status(args) -> int:
+    from task_compiler.paths import output_dir
+    from task_compiler.pipeline import status
+
+    for st in status(_task_file(args), args.robot, output_dir(args.out), _cache(args)):
+        if st.fresh:
+            print(f"{st.stage:8s} fresh")
+        else:
+            print(f"{st.stage:8s} stale: {'; '.join(st.reasons)}")
+    return 0
+
+
+def cmd_validate(args) -> int:
+    from task_compiler.bundle.reader import read_bundle
+    from task_compiler.bundle.validate import validate
+
+    b = read_bundle(args.bundle, verify=True)
+    rep = validate(b.path, b.manifest, dict(b.arrays))
+    print(f"{b.path}: hashes ok ({len(b.manifest['files'])} files)")
+    print(rep.table())
+    if not rep.ok:
+        f = rep.failures[0]
+        print(f"error: {b.path}: validation failed: {f.name} ({f.value}; limit {f.limit}); recompile after fixing the task file", file=sys.stderr)
+        return 1
+    if rep.warnings and args.strict:
+        print(f"error: {b.path}: {len(rep.warnings)} warning(s) in strict mode", file=sys.stderr)
+        return 1
+    print("valid" + (f" with {len(rep.warnings)} warning(s)" if rep.warnings else ""))
+    return 0
+
+
+def cmd_show(args) -> int:
+    from task_compiler.bundle.reader import read_bundle
+
+    b = read_bundle(args.bundle, verify=True)
+    m = b.manifest
+    o = m["object"]
+    mp = o["mass_properties"]
+    print(f"{m['task_id']} on {m['robot']['name']}  {b.version}  (schema {m['schema_version']}, task-compiler {m['compiler']['version']})")
+    print(f"  path       {b.path}")
+    print(f"  length     {m['length']} control steps of {m['control']['control_dt']:g} s ({m['control']['timestep']:g} s x {m['control']['substeps']})")
+    print(f"  object     {o['name']} ({o['shape']}): {mp['mass'] * 1000:.1f} g ({o['mass_source']}, from {o['mass_from']}), {len(o['parts'])} convex parts")
+    pos = b.arrays["object_pos"]
+    print(f"  motion     start {pos[0].round(3).tolist()} -> end {pos[-1].round(3).tolist()}, max height {pos[:, 2].max():.3f} m")
+    print(f"  arrays     " + ", ".join(f"{k} {list(v.shape)}" for k, v in b.arrays.items()))
+    for s in m["sources"]:
+        print(f"  source     {s['role']}: {s['path']} ({s['licence']}) {s['sha256'][:12]}")
+    if args.json:
+        print(json.dumps(m, indent=2))
+    if args.png:
+        from task_compiler.bundle.render import render_pregrasp
+
+        out = render_pregrasp(b, Path(args.png), camera=args.camera)
+        print(f"  rendered   {out}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="task-compiler", description="Compile demonstrations into dexterous manipulation task bundles.")
+    p.add_argument("--version", action="version", version=f"task-compiler {__version__}")
+    p.add_argument("--debug", action="store_true", help="show tracebacks")
+    p.add_argument("-v", "--verbose", action="store_true", help="log progress messages")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    def common(sp, task=True):
+        if task:
+            sp.add_argument("task", help="embedded task id (raw_data/tasks/<id>.toml) or a path to a task .toml")
+            sp.add_argument("--robot", help="robot name (default: the task file's)")
+        sp.add_argument("--out", help="bundle root (default: ./compiled_tasks or TASK_COMPILER_OUTPUT)")
+        sp.add_argument("--cache", help="pipeline cache (default: ~/.cache/task-compiler or TASK_COMPILER_CACHE)")
+        sp.add_argument("--raw-data", help="folder of embedded tasks (default: ./raw_data or TASK_COMPILER_RAW_DATA)")
+
+    sp = sub.add_parser("compile", help="compile a task into a bundle")
+    common(sp)
+    sp.add_argument("--strict", action="store_true", help="fail on validation warnings too")
+    sp.add_argument("--allow-warnings", action="store_false", dest="strict", help="keep bundles with warnings (default)")
+    sp.set_defaults(fn=cmd_compile)
+    sp = sub.add_parser("list", help="list compiled bundles and their versions")
+    common(sp, task=False)
+    sp.add_argument("--embedded", action="store_true", help="list the embedded task files instead")
+    sp.set_defaults(fn=cmd_list)
+    sp = sub.add_parser("status", help="say which stages of a task are stale and why")
+    common(sp)
+    sp.set_defaults(fn=cmd_status)
+    sp = sub.add_parser("validate", help="verify a bundle's hashes and run the validation gate")
+    sp.add_argument("bundle", help="bundle folder (a version, or task/robot for its LATEST)")
+    sp.add_argument("--strict", action="store_true", help="fail on warnings too")
+    sp.set_defaults(fn=cmd_validate)
+    sp = sub.add_parser("show", help="summarise a bundle; --png renders its pre-grasp")
+    sp.add_argument("bundle")
+    sp.add_argument("--json", action="store_true", help="print the whole manifest")
+    sp.add_argument("--png", help="write a picture of the pre-grasp to this file")
+    sp.add_argument("--camera", default="front", help="scene camera: front, side, top (default front)")
+    sp.set_defaults(fn=cmd_show)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(levelname)s: %(message)s")
+    try:
+        return args.fn(args)
+    except TaskCompilerError as e:
+        if args.debug:
+            raise
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted: no bundle was written", file=sys.stderr)
+        return 130
+    except Exception as e:  # an unexpected failure: still one line, exit non-zero
+        if args.debug:
+            raise
+        print(f"internal error: {type(e).__name__}: {e} (rerun with --debug for the traceback)", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,439 @@
+"""Wire the stages and cache each by content hash.
+
+A stage's key is sha256 of (stage name, stage version, config, input hashes, tool
+versions). A cached stage output is a folder ``<cache>/<stage>/<key>/`` written
+atomically; a hit skips the stage function entirely. The last key components of
+each (task, robot) are recorded so ``status`` can say why a stage is stale.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import time
+import uuid
+from dataclasses import asdict, dataclass, field
+from datetime import datetime, timezone
+from importlib import metadata
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+import task_compiler
+from task_compiler.bundle import schema as bundle_schema
+from task_compiler.bundle.reader import read_bundle, read_manifest
+from task_compiler.bundle.scene import build_scene, scene_xml
+from task_compiler.bundle.validate import validate
+from task_compiler.bundle.writer import write_bundle
+from task_compiler.errors import BundleError, TaskCompilerError, TaskFileError, ValidationError
+from task_compiler.hashing import sha256_file, sha256_json
+from task_compiler.objects import build as objects_stage
+from task_compiler.robots import RobotSpec, get_robot
+from task_compiler.sources import animator
+from task_compiler.taskspec import TaskSpec, load_task_file
+from task_compiler.types import Demonstration, ObjectTrajectory, SourceFile
+
+BUNDLE_STAGE_VERSION = 1
+KEY_FILE = "key.json"
+
+
+def tool_versions(*names: str) -> dict[str, str]:
+    out = {}
+    for n in names:
+        try:
+            out[n] = metadata.version(n)
+        except metadata.PackageNotFoundError:
+            out[n] = "absent"
+    return out
+
+
+@dataclass(frozen=True)
+class StageKey:
+    """Everything a stage's output depends on."""
+
+    stage: str
+    version: int
+    config: dict[str, Any]
+    inputs: dict[str, str]
+    tools: dict[str, str]
+
+    @property
+    def digest(self) -> str:
+        return sha256_json(asdict(self))
+
+    def diff(self, old: dict[str, Any]) -> list[str]:
+        """Human-readable reasons this key differs from an older one."""
+        reasons = []
+        new = asdict(self)
+        if old.get("version") != self.version:
+            reasons.append(f"stage version {old.get('version')} -> {self.version}")
+        for part in ("config", "inputs", "tools"):
+            a, b = old.get(part, {}), new[part]
+            for k in sorted(set(a) | set(b)):
+                if a.get(k) != b.get(k):
+                    av, bv = _short(a.get(k)), _short(b.get(k))
+                    reasons.append(f"{part}.{k}: {av} -> {bv}")
+        return reasons
+
+
+def _short(v: Any) -> str:
+    s = json.dumps(v, sort_keys=True, default=str) if not isinstance(v, str) else v
+    return s if len(s) <= 40 else s[:16] + "..." + s[-8:]
+
+
+class Cache:
+    """Content-addressed stage outputs under ``root``."""
+
+    def __init__(self, root: Path):
+        self.root = Path(root)
+
+    def path(self, key: StageKey) -> Path:
+        return self.root / key.stage / key.digest
+
+    def has(self, key: StageKey) -> bool:
+        return (self.path(key) / KEY_FILE).is_file()
+
+    def run(self, key: StageKey, fn: Callable[[Path], None]) -> tuple[Path, bool]:
+        """Return (output folder, hit). On a miss, ``fn(tmp)`` fills a temporary folder renamed into place."""
+        final = self.path(key)
+        if self.has(key):
+            return final, True
+        final.parent.mkdir(parents=True, exist_ok=True)
+        tmp = final.parent / f".tmp-{final.name}-{os.getpid()}-{uuid.uuid4().hex[:6]}"
+        tmp.mkdir()
+        try:
+            fn(tmp)
+            (tmp / KEY_FILE).write_text(json.dumps(asdict(key), indent=2, sort_keys=True, default=str))
+            if final.exists():  # a concurrent run finished first
+                shutil.rmtree(tmp)
+            else:
+                os.rename(tmp, final)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+        return final, False
+
+    def _run_record(self, task: str, robot: str) -> Path:
+        return self.root / "runs" / f"{task}__{robot}.json"
+
+    def record_run(self, task: str, robot: str, keys: dict[str, StageKey]) -> None:
+        p = self._run_record(task, robot)
+        p.parent.mkdir(parents=True, exist_ok=True)
+        tmp = p.with_suffix(f".{os.getpid()}.tmp")
+        tmp.write_text(json.dumps({k: asdict(v) for k, v in keys.items()}, indent=2, sort_keys=True, default=str))
+        os.replace(tmp, p)
+
+    def last_run(self, task: str, robot: str) -> dict[str, Any] | None:
+        p = self._run_record(task, robot)
+        return json.loads(p.read_text()) if p.is_file() else None
+
+
+# ---------------------------------------------------------------- stage keys
+
+
+def source_key(spec: TaskSpec) -> StageKey:
+    config = {
+        "source": spec.source,
+        "task_id": str(spec.task_id),
+        "robot": spec.robot,
+        "trajectory": spec.raw.get("trajectory"),
+        "pregrasp": spec.raw.get("pregrasp"),
+        "control": spec.control.to_dict(),
+        "licence": spec.licence,
+    }
+    return StageKey("source", animator.STAGE_VERSION, config, {}, tool_versions("numpy", "scipy"))
+
+
+def objects_key(spec: TaskSpec) -> StageKey:
+    inputs = {}
+    if spec.object.shape == "mesh":
+        f = Path(spec.object.params["file"])
+        inputs["mesh"] = sha256_file(f) if f.is_file() else "missing"
+    return StageKey("objects", objects_stage.STAGE_VERSION, spec.object.to_config(), inputs, tool_versions("numpy", "trimesh", "coacd"))
+
+
+def robot_model_hash(robot: RobotSpec) -> str:
+    from task_compiler.robots import adroit
+
+    if robot.name == "adroit":
+        root = adroit.assets_dir()
+        return sha256_json({f: sha256_file(root / f) for f in robot.source.files})
+    return sha256_json(robot.source.description)
+
+
+def bundle_key(spec: TaskSpec, robot: RobotSpec, src: StageKey, obj: StageKey) -> StageKey:
+    config = {"robot": robot.name, "control": spec.control.to_dict(), "reward": spec.reward.to_dict(), "task_id": str(spec.task_id)}
+    inputs = {"source": src.digest, "objects": obj.digest, "robot_model": robot_model_hash(robot)}
+    tools = tool_versions("task-compiler", "mujoco", "gymnasium-robotics")
+    return StageKey("bundle", BUNDLE_STAGE_VERSION, config, inputs, tools)
+
+
+# ---------------------------------------------------------------- stages
+
+
+def run_source(spec: TaskSpec, out: Path) -> None:
+    if spec.source != "animator":
+        raise TaskFileError(f"source '{spec.source}' not supported yet", where=spec.path, fix="use source = \"animator\"")
+    demo = animator.load(spec)
+    tr = demo.trajectory
+    np.savez(out / "demo.npz", time=tr.time, position=tr.position, quaternion=tr.quaternion)
+    meta = {
+        "task_id": demo.task_id,
+        "robot": demo.robot,
+        "pregrasp_joints": demo.pregrasp_joints,
+        "sources": [s.to_dict() for s in demo.sources],
+        "source_kind": demo.source_kind,
+        "notes": list(demo.notes),
+    }
+    (out / "demo.json").write_text(json.dumps(meta, indent=2))
+
+
+def load_source(folder: Path) -> Demonstration:
+    meta = json.loads((folder / "demo.json").read_text())
+    with np.load(folder / "demo.npz", allow_pickle=False) as z:
+        traj = ObjectTrajectory(time=z["time"], position=z["position"], quaternion=z["quaternion"])
+    return Demonstration(
+        task_id=meta["task_id"],
+        trajectory=traj,
+        robot=meta["robot"],
+        pregrasp_joints=meta["pregrasp_joints"],
+        sources=tuple(SourceFile(**s) for s in meta["sources"]),
+        source_kind=meta["source_kind"],
+        notes=tuple(meta["notes"]),
+    )
+
+
+def pregrasp_vector(robot: RobotSpec, joints: dict[str, float] | None, model_ranges: dict[str, tuple[float, float]], where: Path) -> np.ndarray:
+    """Joint values by name -> (nq,) in robot.joints order; unnamed joints take the rest pose."""
+    joints = dict(joints or {})
+    unknown = sorted(set(joints) - set(robot.joints))
+    if unknown:
+        raise TaskFileError(
+            f"pre-grasp names joint '{unknown[0]}' which robot '{robot.name}' does not have",
+            where=where,
+            fix=f"known joints: {', '.join(robot.joints)}",
+        )
+    q = np.zeros(robot.nq)
+    for i, name in enumerate(robot.joints):
+        lo, hi = model_ranges[name]
+        v = joints.get(name, robot.rest_pose.get(name, float(np.clip(0.0, lo, hi))))
+        if not (lo - 1e-9 <= v <= hi + 1e-9):
+            raise TaskFileError(f"pre-grasp {name} = {v} outside its range [{lo}, {hi}]", where=where, fix=f"set {name} within [{lo}, {hi}]")
+        q[i] = v
+    return q
+
+
+# ---------------------------------------------------------------- compile
+
+
+@dataclass
+class CompileResult:
+    bundle: Path
+    status: str  # "written" | "up to date"
+    hits: dict[str, bool]
+    seconds: float
+    warnings: list[str] = field(default_factory=list)
+    report_table: str = ""
+
+
+def bundle_home(out_root: Path, task_id: str, robot: str) -> Path:
+    return out_root / task_id / robot
+
+
+def list_versions(home: Path) -> list[Path]:
+    if not home.is_dir():
+        return []
+    vs = [d for d in home.iterdir() if d.is_dir() and d.name.startswith("v") and d.name[1:].isdigit() and (d / bundle_schema.MANIFEST).is_file()]
+    return sorted(vs, key=lambda d: int(d.name[1:]))
+
+
+def _set_latest(home: Path, version: str) -> None:
+    tmp = home / f".{bundle_schema.LATEST}.{os.getpid()}.tmp"
+    tmp.write_text(version + "\n")
+    os.replace(tmp, home / bundle_schema.LATEST)
+
+
+def find_up_to_date(home: Path, build_key: str) -> Path | None:
+    for v in reversed(list_versions(home)):
+        try:
+            m = read_manifest(v)
+        except BundleError:
+            continue
+        if m.get("build_key") == build_key:
+            try:
+                read_bundle(v, verify=True)
+            except BundleError:
+                continue
+            return v
+    return None
+
+
+def stage_keys(spec: TaskSpec, robot: RobotSpec) -> dict[str, StageKey]:
+    src, obj = source_key(spec), objects_key(spec)
+    return {"source": src, "objects": obj, "bundle": bundle_key(spec, robot, src, obj)}
+
+
+def compile_task(
+    task_file: Path,
+    robot_name: str | None,
+    out_root: Path,
+    cache: Cache,
+    allow_warnings: bool = True,
+) -> CompileResult:
+    """Compile one task file onto one robot; returns where the bundle is and what was cached."""
+    t0 = time.perf_counter()
+    spec = load_task_file(task_file)
+    robot = get_robot(robot_name or spec.robot)
+    keys = stage_keys(spec, robot)
+    hits: dict[str, bool] = {}
+
+    src_dir, hits["source"] = cache.run(keys["source"], lambda out: run_source(spec, out))
+    obj_dir, hits["objects"] = cache.run(keys["objects"], lambda out: objects_stage.build_object(spec.object, out))
+    demo = load_source(src_dir)
+    obj = objects_stage.load_object(obj_dir)
+
+    home = bundle_home(out_root, str(spec.task_id), robot.name)
+    existing = find_up_to_date(home, keys["bundle"].digest)
+    if existing is not None:
+        hits["bundle"] = True
+        cache.record_run(str(spec.task_id), robot.name, keys)
+        _set_latest(home, existing.name)
+        return CompileResult(existing, "up to date", hits, time.perf_counter() - t0)
+    hits["bundle"] = False
+
+    import trimesh
+
+    visual = trimesh.load(obj_dir / obj["visual"], force="mesh", process=False)
+    animator.check_resting(demo.trajectory, np.asarray(visual.vertices), spec.path)
+    if demo.robot != robot.name and demo.pregrasp_joints:
+        raise TaskFileError(
+            f"pre-grasp is labelled for robot '{demo.robot}', not '{robot.name}'",
+            where=spec.path,
+            fix=f"compile with --robot {demo.robot} (retargeting onto other hands comes with the retarget stage)",
+        )
+    robot_model = robot.build().compile()
+    ranges = {n: tuple(map(float, robot_model.joint(n).range)) for n in robot.joints}
+    pre = pregrasp_vector(robot, demo.pregrasp_joints, ranges, spec.path)
+    tr = demo.trajectory
+    object_start = np.concatenate([tr.position[0], tr.quaternion[0]])
+    scene_spec, files = build_scene(robot, obj, obj_dir, spec.control, pre, object_start)
+    model = scene_spec.compile()
+    xml = scene_xml(scene_spec, files)
+    bundle_files: dict[str, Any] = {bundle_schema.SCENE: xml}
+    for rel, src in files.values():
+        bundle_files[f"meshes/{rel}"] = Path(src)
+
+    versions = list_versions(home)
+    version = f"v{int(versions[-1].name[1:]) + 1 if versions else 1}"
+    manifest = {
+        "task_id": str(spec.task_id),
+        "version": version,
+        "description": spec.description,
+        "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "compiler": {"name": "task-compiler", "version": task_compiler.__version__},
+        "tools": tool_versions("mujoco", "numpy", "scipy", "trimesh", "coacd", "gymnasium-robotics"),
+        "build_key": keys["bundle"].digest,
+        "stages": {name: {"key": k.digest, "version": k.version} for name, k in keys.items()},
+        "sources": [s.to_dict() for s in demo.sources]
+        + [{"path": f, "sha256": sha256_file(_robot_file(robot, f)), "licence": robot.source.licence, "role": "robot model"} for f in robot.source.files],
+        "provenance": {"source_kind": demo.source_kind, "notes": list(demo.notes), "robot_model": robot.source.description},
+        "control": spec.control.to_dict(),
+        "reward": spec.reward.to_dict(),
+        "robot": {
+            "name": robot.name,
+            "joints": list(robot.joints),
+            "wrist_joints": list(robot.wrist_joints),
+            "actuators": [model.actuator(i).name for i in range(model.nu)],
+            "fingertips": {k: list(v) for k, v in robot.fingertips.items()},
+            "finger_map": dict(robot.finger_map),
+            "root_body": robot.root_body,
+            "nq": robot.nq,
+            "nu": int(model.nu),
+        },
+        "object": {
+            "name": obj["name"],
+            "shape": obj["shape"],
+            "body": "object",
+            "joint": "object_root",
+            "mass_properties": obj["mass_properties"],
+            "mass_from": obj["mass_from"],
+            "mass_source": obj["mass_source"],
+            "exact_mesh_mass": obj["exact_mesh_mass"],
+            "hulls_mass": obj["hulls_mass"],
+            "visual": f"meshes/object/{obj['visual']}",
+            "parts": [{"file": f"meshes/object/{p['file']}", "volume": p["volume"]} for p in obj["parts"]],
+            "decomposition": {"tool": "coacd", "threshold": obj["threshold"]},
+            "repair": obj["repair"],
+        },
+        "scene": bundle_schema.SCENE,
+        "reference": bundle_schema.REFERENCE,
+        "length": len(tr),
+    }
+    arrays = {
+        "time": tr.time,
+        "object_pos": tr.position,
+        "object_quat": tr.quaternion,
+        "pregrasp_qpos": pre,
+    }
+    report_holder: dict[str, Any] = {}
+
+    def gate(tmp: Path) -> dict[str, str]:
+        rep = validate(tmp, {**manifest, "scene": bundle_schema.SCENE}, arrays)
+        report_holder["report"] = rep
+        if not rep.ok:
+            f = rep.failures[0]
+            raise ValidationError(
+                f"validation failed: {f.name} ({f.value}; limit {f.limit}{'; ' + f.message if f.message else ''})",
+                where=spec.path,
+                fix="fix the task file (run task-compiler validate on a bundle for the full table)",
+            )
+        if rep.warnings and not allow_warnings:
+            w = rep.warnings[0]
+            raise ValidationError(f"validation warning in strict mode: {w.name} ({w.value}; limit {w.limit})", where=spec.path, fix="fix it or drop --strict")
+        return {bundle_schema.VALIDATION: rep.to_json()}
+
+    dest = write_bundle(home / version, manifest, arrays, bundle_files, check=gate)
+    _set_latest(home, version)
+    cache.record_run(str(spec.task_id), robot.name, keys)
+    rep = report_holder["report"]
+    return CompileResult(dest, "written", hits, time.perf_counter() - t0, [w.name for w in rep.warnings], rep.table())
+
+
+def _robot_file(robot: RobotSpec, name: str) -> Path:
+    from task_compiler.robots import adroit
+
+    return adroit.assets_dir() / name
+
+
+# ---------------------------------------------------------------- status
+
+
+@dataclass
+class StageStatus:
+    stage: str
+    fresh: bool
+    reasons: list[str]
+
+
+def status(task_file: Path, robot_name: str | None, out_root: Path, cache: Cache) -> list[StageStatus]:
+    """Which stages would run on the next compile, and why."""
+    spec = load_task_file(task_file)
+    robot = get_robot(robot_name or spec.robot)
+    keys = stage_keys(spec, robot)
+    last = cache.last_run(str(spec.task_id), robot.name) or {}
+    out = []
+    for name, key in keys.items():
+        if name == "bundle":
+            fresh = find_up_to_date(bundle_home(out_root, str(spec.task_id), robot.name), key.digest) is not None
+        else:
+            fresh = cache.has(key)
+        reasons: list[str] = []
+        if not fresh:
+            if name in last:
+                reasons = key.diff(last[name]) or ["output missing from the cache"]
+            else:
+                reasons = ["never compiled"]
+        out.append(StageStatus(name, fresh, reasons))
+    return out
