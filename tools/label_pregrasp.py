@@ -91,6 +91,7 @@ def main() -> None:
     hi = np.array([model.jnt_range[model.joint(n).id][1] for n in robot.joints])
     sites = [model.site(robot.fingertips[t.split("=")[0]][0]).id for t in args.tip]
     pairs = [(model.geom(a).id, model.geom(b).id) for a in hand_geoms for b in obj_geoms + [TABLE_GEOM]]
+    pairs += [(int(a), int(b)) for a, b in zip(model.pair_geom1, model.pair_geom2)]  # finger-finger pairs
     data = cfg.data
     q_start = data.qpos[qadr].copy()
     fromto = np.zeros(6)

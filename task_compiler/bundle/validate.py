@@ -17,6 +17,7 @@ RESTING_TOL = 0.002  # object bottom vs table top at t = 0 [m]
 FINGERTIP_MAX_GAP = 0.03  # mapped fingertip to object surface at the pre-grasp [m]
 PENETRATION_TOL = 0.0  # any hand-object contact at or below 0 m is a touch
 TABLE_PENETRATION_TOL = 0.001  # hand-table penetration allowed [m]
+SELF_PENETRATION_TOL = 0.001  # finger-finger penetration allowed at the pre-grasp [m]
 HOLD_STEPS = 1000  # physics steps simulated at the pre-grasp
 HOLD_DRIFT_MAX = 0.005  # object displacement while the hand holds the pre-grasp [m]
 QUAT_TOL = 1e-6
@@ -148,7 +149,7 @@ def validate(bundle_dir: Path, manifest: dict[str, Any], arrays: dict[str, np.nd
     rep.add("object starts on the table", abs(bottom) <= RESTING_TOL, True, bottom, f"|z_bottom| <= {RESTING_TOL * 1000:g} mm")
 
     # contacts at the pre-grasp
-    obj_set, worst_obj, worst_table = set(obj_geoms), 0.0, 0.0
+    obj_set, worst_obj, worst_table, worst_self = set(obj_geoms), 0.0, 0.0, 0.0
     for c in data.contact[: data.ncon]:
         g1, g2 = int(c.geom1), int(c.geom2)
         pair = {g1, g2}
@@ -156,12 +157,15 @@ def validate(bundle_dir: Path, manifest: dict[str, Any], arrays: dict[str, np.nd
             worst_obj = min(worst_obj, float(c.dist))
         if pair & hand_geoms and table_geom in pair:
             worst_table = min(worst_table, float(c.dist))
+        if pair <= hand_geoms:
+            worst_self = min(worst_self, float(c.dist))
     touching = any(
         ({int(c.geom1), int(c.geom2)} & hand_geoms) and ({int(c.geom1), int(c.geom2)} & obj_set) and c.dist <= PENETRATION_TOL
         for c in data.contact[: data.ncon]
     )
     rep.add("pre-grasp: no hand-object contact", not touching, True, max(0.0, -worst_obj), "penetration 0 mm (no touch)")
     rep.add("pre-grasp: hand-table penetration", -worst_table <= TABLE_PENETRATION_TOL, True, max(0.0, -worst_table), f"<= {TABLE_PENETRATION_TOL * 1000:g} mm")
+    rep.add("pre-grasp: hand self-penetration", -worst_self <= SELF_PENETRATION_TOL, True, max(0.0, -worst_self), f"<= {SELF_PENETRATION_TOL * 1000:g} mm")
     # fingertip gaps
     fromto = np.zeros(6)
     gaps = {}
