@@ -66,7 +66,7 @@ class StageKey:
     def diff(self, old: dict[str, Any]) -> list[str]:
         """Human-readable reasons this key differs from an older one."""
         reasons = []
-        new = asdict(self)
+        new = json.loads(json.dumps(asdict(self), sort_keys=True, default=str))
         if old.get("version") != self.version:
             reasons.append(f"stage version {old.get('version')} -> {self.version}")
         for part in ("config", "inputs", "tools"):

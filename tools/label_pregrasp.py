@@ -96,12 +96,19 @@ def main() -> None:
     q_start = data.qpos[qadr].copy()
     fromto = np.zeros(6)
 
+    limited = np.nonzero(model.tendon_limited)[0]
+    t_lo, t_hi = model.tendon_range[limited, 0], model.tendon_range[limited, 1]
+
     def residual(q):
         data.qpos[qadr] = q
         mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        mujoco.mj_tendon(model, data)
         r = [(data.site_xpos[s] - t) for s, t in zip(sites, targets)]
         pen = [max(0.0, args.clearance - mujoco.mj_geomDistance(model, data, a, b, 0.05, fromto)) * 10.0 for a, b in pairs]
-        return np.concatenate([np.ravel(r), pen, 1e-3 * (q - q_start)])
+        length = data.ten_length[limited]
+        ten = 100.0 * (np.maximum(0.0, t_lo - length) + np.maximum(0.0, length - t_hi))  # coupled finger joints
+        return np.concatenate([np.ravel(r), pen, ten, 1e-3 * (q - q_start)])
 
     sol = least_squares(residual, np.clip(q_start, lo, hi), bounds=(lo, hi), diff_step=1e-4, max_nfev=args.iters)
     residual(sol.x)

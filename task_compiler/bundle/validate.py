@@ -21,6 +21,8 @@ SELF_PENETRATION_TOL = 0.001  # finger-finger penetration allowed at the pre-gra
 HOLD_STEPS = 1000  # physics steps simulated at the pre-grasp
 HOLD_DRIFT_MAX = 0.005  # object displacement while the hand holds the pre-grasp [m]
 QUAT_TOL = 1e-6
+TENDON_TOL = 1e-4  # tendon length outside its range at the pre-grasp [m]
+HOLD_JOINT_DRIFT_MAX = 0.05  # robot joint drift while holding the pre-grasp [rad | m]
 
 
 @dataclass
@@ -166,6 +168,11 @@ def validate(bundle_dir: Path, manifest: dict[str, Any], arrays: dict[str, np.nd
     rep.add("pre-grasp: no hand-object contact", not touching, True, max(0.0, -worst_obj), "penetration 0 mm (no touch)")
     rep.add("pre-grasp: hand-table penetration", -worst_table <= TABLE_PENETRATION_TOL, True, max(0.0, -worst_table), f"<= {TABLE_PENETRATION_TOL * 1000:g} mm")
     rep.add("pre-grasp: hand self-penetration", -worst_self <= SELF_PENETRATION_TOL, True, max(0.0, -worst_self), f"<= {SELF_PENETRATION_TOL * 1000:g} mm")
+    limited = np.nonzero(model.tendon_limited)[0]
+    length = data.ten_length[limited]
+    lo, hi = model.tendon_range[limited, 0], model.tendon_range[limited, 1]
+    viol = float(np.max(np.maximum(lo - length, 0) + np.maximum(length - hi, 0))) if len(limited) else 0.0
+    rep.add("pre-grasp: within tendon limits", viol <= TENDON_TOL, True, viol, f"<= {TENDON_TOL * 1000:g} mm (coupled joints)")
     # fingertip gaps
     fromto = np.zeros(6)
     gaps = {}
@@ -187,6 +194,9 @@ def validate(bundle_dir: Path, manifest: dict[str, Any], arrays: dict[str, np.nd
         mujoco.mj_step(model, data)
     warns = _warnings(data)
     rep.add(f"steps {HOLD_STEPS}x without MuJoCo warnings", not warns, True, ", ".join(warns) or "none", "no warnings")
+    adr = [model.joint(n).qposadr[0] for n in rc["joints"]]
+    jdrift = float(np.max(np.abs(data.qpos[adr] - pre)))
+    rep.add("hand holds its pre-grasp", jdrift <= HOLD_JOINT_DRIFT_MAX, False, jdrift, f"<= {HOLD_JOINT_DRIFT_MAX:g} rad over {HOLD_STEPS} steps")
     drift = float(np.linalg.norm(data.xpos[obj_body] - start))
     rep.add("object still while hand holds pre-grasp", drift <= HOLD_DRIFT_MAX, False, drift, f"<= {HOLD_DRIFT_MAX * 1000:g} mm over {HOLD_STEPS} steps")
     return rep

@@ -1,0 +1,35 @@
+"""Shared fixtures. Tests never write into the repository: outputs and caches go to tmp folders."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+RAW_DATA = REPO / "raw_data"
+
+os.environ.setdefault("TASK_COMPILER_PROGRESS", "0")
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+
+@pytest.fixture(scope="session")
+def shared_cache(tmp_path_factory) -> Path:
+    """One pipeline cache for the session, so each object is decomposed once."""
+    return tmp_path_factory.mktemp("cache")
+
+
+@pytest.fixture
+def out_dir(tmp_path) -> Path:
+    return tmp_path / "compiled_tasks"
+
+
+@pytest.fixture(scope="session")
+def reference_data() -> Path:
+    """../shared/data (TCDM task files, models): TASK_COMPILER_REFERENCE, else ../shared/data beside the repo."""
+    env = os.environ.get("TASK_COMPILER_REFERENCE")
+    for cand in (env, REPO.parent / "shared" / "data"):
+        if cand and Path(cand).is_dir():
+            return Path(cand)
+    pytest.skip("reference data absent: set TASK_COMPILER_REFERENCE to ../shared/data (.ci/run does)")

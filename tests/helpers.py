@@ -1,0 +1,48 @@
+"""Small builders used by several tests."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from task_compiler.robots import get_robot
+from task_compiler.taskspec import load_task_file
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def sphere_task_with_pregrasp(tmp: Path, threshold: float = 0.05, task_id: str = "test-sphere") -> Path:
+    """The embedded sphere-pass task's object and pre-grasp with a shorter trajectory."""
+    src = load_task_file(REPO / "raw_data" / "tasks" / "sphere-pass.toml")
+    joints = "\n".join(f"{k} = {v}" for k, v in src.raw["pregrasp"]["joints"].items())
+    body = f"""
+schema = 1
+[task]
+id = "{task_id}"
+robot = "adroit"
+licence = "MIT (test fixture)"
+[object]
+name = "ball"
+shape = "sphere"
+radius = 0.04
+[object.decomposition]
+threshold = {threshold}
+[trajectory]
+[[trajectory.keyframes]]
+t = 0.0
+position = [0.0, 0.0, 0.04]
+[[trajectory.keyframes]]
+t = 0.4
+position = [0.0, 0.0, 0.04]
+[[trajectory.keyframes]]
+t = 1.0
+position = [0.0, 0.0, 0.14]
+[pregrasp.joints]
+{joints}
+"""
+    p = tmp / f"{task_id}.toml"
+    p.write_text(body)
+    return p
+
+
+def adroit():
+    return get_robot("adroit")

@@ -1,0 +1,135 @@
+"""Animator keyframes: interpolation properties and every bad-file error."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from task_compiler.errors import TaskFileError
+from task_compiler.sources import animator
+from task_compiler.taskspec import load_task_file
+
+HEAD = """
+schema = 1
+[task]
+id = "kf-test"
+[object]
+shape = "box"
+size = [0.1, 0.1, 0.1]
+[trajectory]
+{traj}
+"""
+
+
+def _task(tmp_path: Path, keyframes: str, traj: str = "") -> Path:
+    p = tmp_path / "kf-test.toml"
+    p.write_text(HEAD.format(traj=traj) + keyframes)
+    return p
+
+
+def _kf(t, pos, extra=""):
+    return f"[[trajectory.keyframes]]\nt = {t}\nposition = {pos}\n{extra}\n"
+
+
+GOOD = _kf(0.0, "[0, 0, 0.05]") + _kf(0.5, "[0, 0, 0.05]", "euler = [0, 0, 0]") + _kf(1.5, "[0.1, 0, 0.25]", "euler = [0, 0, 90]") + _kf(2.0, "[0.1, 0, 0.25]", "euler = [0, 0, 90]")
+
+
+def load(path):
+    return animator.load(load_task_file(path))
+
+
+def test_resampled_at_control_rate_and_hits_keyframes(tmp_path):
+    demo = load(_task(tmp_path, GOOD))
+    tr = demo.trajectory
+    assert np.allclose(np.diff(tr.time), 0.04)
+    assert tr.time[-1] == pytest.approx(2.0)
+    # keyframes at 0, 0.5 (frame 12.5 -> not on grid), 1.5 (frame 37.5), 2.0 (frame 50)
+    assert np.allclose(tr.position[0], [0, 0, 0.05])
+    assert np.allclose(tr.position[-1], [0.1, 0, 0.25])
+    assert np.allclose(np.linalg.norm(tr.quaternion, axis=1), 1.0)
+    # final yaw 90 degrees about z: wxyz = (cos 45, 0, 0, sin 45)
+    assert np.allclose(tr.quaternion[-1], [np.sqrt(0.5), 0, 0, np.sqrt(0.5)], atol=1e-9)
+
+
+def test_pchip_holds_stay_flat(tmp_path):
+    tr = load(_task(tmp_path, GOOD)).trajectory
+    assert tr.position[:, 2].max() <= 0.25 + 1e-12  # no overshoot above the last keyframe
+    hold = tr.time <= 0.5
+    assert np.allclose(tr.position[hold], [0, 0, 0.05])
+
+
+def test_cubic_spline_option_overshoots_but_is_smooth(tmp_path):
+    tr = load(_task(tmp_path, GOOD, 'position_interpolation = "cubic"')).trajectory
+    assert tr.position[:, 2].max() > 0.25  # documented: a clamped spline overshoots holds
+
+
+def test_quaternion_sign_continuity():
+    q = np.array([[1, 0, 0, 0], [-0.999, -0.0447, 0, 0], [0.99, 0.141, 0, 0]], dtype=float)
+    out = animator.make_sign_continuous(q / np.linalg.norm(q, axis=1, keepdims=True))
+    assert np.all(np.sum(out[1:] * out[:-1], axis=1) > 0)
+
+
+def test_slightly_off_unit_quaternion_is_normalised_with_warning(tmp_path, caplog):
+    kfs = _kf(0.0, "[0, 0, 0.05]", "quat = [1.01, 0, 0, 0]") + _kf(1.0, "[0, 0, 0.1]")
+    with caplog.at_level(logging.WARNING):
+        tr = load(_task(tmp_path, kfs)).trajectory
+    assert "normalised" in caplog.text
+    assert np.allclose(tr.quaternion[0], [1, 0, 0, 0])
+
+
+@pytest.mark.parametrize(
+    "keyframes, message",
+    [
+        (_kf(0.0, "[0, 0, 0.05]") + _kf(1.0, "[0, 0, 0.1]") + _kf(1.0, "[0, 0, 0.2]"), "not strictly increasing: keyframe 2"),
+        (_kf(0.0, "[0, 0, 0.05]") + _kf(1.0, "[0, 0, 0.1]") + _kf(0.5, "[0, 0, 0.2]"), "not strictly increasing"),
+        (_kf(0.0, "[0, 0, 0.05]") + _kf(1.0, "[0, nan, 0.1]"), "is not finite"),
+        (_kf(0.0, "[0, 0, 0.05]") + _kf("inf", "[0, 0, 0.1]"), "t = inf is not a finite number"),
+        (_kf(0.0, "[0, 0, 0.05]", "quat = [2, 0, 0, 0]") + _kf(1.0, "[0, 0, 0.1]"), "not a unit quaternion"),
+        (_kf(0.0, "[0, 0, 0.05]", "quat = [0, 0, 0, 0]") + _kf(1.0, "[0, 0, 0.1]"), "not a unit quaternion"),
+        (_kf(0.0, "[0, 0, 0.05]", "quat = [1, 0, 0]") + _kf(1.0, "[0, 0, 0.1]"), "'quat' must be a list of 4"),
+        (_kf(0.0, "[0, 0, 0.05]", "quat = [1, 0, 0, 0]\neuler = [0, 0, 0]") + _kf(1.0, "[0, 0, 0.1]"), "both quat and euler"),
+        (_kf(0.0, "[0, 0]") + _kf(1.0, "[0, 0, 0.1]"), "'position' must be a list of 3"),
+        (_kf(0.0, "[0, 0, 0.05]"), "at least 2 keyframes"),
+        (_kf(0.2, "[0, 0, 0.05]") + _kf(1.0, "[0, 0, 0.1]"), "keyframe 0 has t = 0.2"),
+    ],
+)
+def test_bad_keyframes_give_one_line_errors(tmp_path, keyframes, message):
+    path = _task(tmp_path, keyframes)
+    with pytest.raises(TaskFileError) as e:
+        load(path)
+    text = str(e.value)
+    assert message in text
+    assert str(path) in text and "\n" not in text
+    assert ";" in text  # carries a fix
+
+
+def test_unknown_interpolation_refused(tmp_path):
+    with pytest.raises(TaskFileError, match="position_interpolation 'bezier' unknown; known: pchip, cubic, linear"):
+        load(_task(tmp_path, GOOD, 'position_interpolation = "bezier"'))
+
+
+def test_object_must_start_resting_on_table(tmp_path):
+    tr = load(_task(tmp_path, GOOD)).trajectory  # box 0.1 m, centre at 0.05: bottom at 0
+    cube = np.array([[x, y, z] for x in (-0.05, 0.05) for y in (-0.05, 0.05) for z in (-0.05, 0.05)])
+    animator.check_resting(tr, cube, "t.toml")
+    floating = load(_task(tmp_path, GOOD.replace("[0, 0, 0.05]", "[0, 0, 0.10]", 1))).trajectory
+    with pytest.raises(TaskFileError, match=r"lowest point is at z = 50.0 mm.*set keyframe 0 position z to 0.0500"):
+        animator.check_resting(floating, cube, "t.toml")
+
+
+def test_bad_toml_and_missing_sections(tmp_path):
+    p = tmp_path / "broken.toml"
+    p.write_text("[task\nid = 1")
+    with pytest.raises(TaskFileError, match="not valid TOML"):
+        load_task_file(p)
+    p.write_text('[task]\nid = "x-y"\n')
+    with pytest.raises(TaskFileError, match=r"missing \[object\] section"):
+        load_task_file(p)
+    p.write_text('[task]\nid = "x-y"\n[object]\nshape = "blob"\n')
+    with pytest.raises(TaskFileError, match="object shape 'blob' unknown; known: sphere, box"):
+        load_task_file(p)
+    with pytest.raises(TaskFileError, match="task file not found"):
+        load_task_file(tmp_path / "nope.toml")

@@ -1,0 +1,145 @@
+"""Bundle format v1: round trip, tampering, schema, atomic writes, path safety."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from task_compiler.bundle import schema
+from task_compiler.bundle.reader import read_bundle
+from task_compiler.bundle.writer import TMP_PREFIX, write_bundle
+from task_compiler.errors import BundleError, HashMismatchError, SchemaVersionError
+
+
+def _arrays(n=5, nq=3):
+    t = np.arange(n) * 0.04
+    q = np.tile([1.0, 0, 0, 0], (n, 1))
+    return {"time": t, "object_pos": np.random.default_rng(0).normal(size=(n, 3)), "object_quat": q, "pregrasp_qpos": np.linspace(0, 1, nq)}
+
+
+def _write(dest: Path, **kw):
+    manifest = {"task_id": "t-x", "robot": {"name": "adroit"}, "scene": "scene.xml", "reference": "reference.npz", "note": "ünïcode"}
+    files = {"scene.xml": "<mujoco/>", "meshes/object/a.stl": b"\x00\x01solid"}
+    return write_bundle(dest, manifest, _arrays(), files, **kw)
+
+
+def test_round_trip_identical(tmp_path):
+    dest = _write(tmp_path / "v1")
+    b = read_bundle(dest)
+    for k, v in _arrays().items():
+        assert np.array_equal(b.arrays[k], v) and b.arrays[k].dtype == v.dtype
+    m = json.loads((dest / schema.MANIFEST).read_text())
+    assert b.manifest == m
+    assert m["schema_version"] == schema.SCHEMA_VERSION
+    assert set(m["files"]) == {"scene.xml", "meshes/object/a.stl", "reference.npz"}
+    assert m["arrays"]["object_pos"] == [5, 3]
+    with pytest.raises(ValueError):
+        b.arrays["time"][0] = 1.0  # read-only
+
+
+def test_tampered_file_detected(tmp_path):
+    dest = _write(tmp_path / "v1")
+    (dest / "meshes/object/a.stl").write_bytes(b"evil")
+    with pytest.raises(HashMismatchError, match="meshes/object/a.stl' does not match its sha256"):
+        read_bundle(dest)
+
+
+def test_tampered_arrays_detected(tmp_path):
+    dest = _write(tmp_path / "v1")
+    np.savez(dest / "reference.npz", **{**_arrays(), "time": np.zeros(5)})
+    with pytest.raises(HashMismatchError, match="reference.npz"):
+        read_bundle(dest)
+
+
+def test_missing_file_detected(tmp_path):
+    dest = _write(tmp_path / "v1")
+    os.remove(dest / "scene.xml")
+    with pytest.raises(BundleError, match="'scene.xml' listed in the manifest is missing; recompile"):
+        read_bundle(dest)
+
+
+def test_unknown_schema_refused(tmp_path):
+    dest = _write(tmp_path / "v1")
+    m = json.loads((dest / schema.MANIFEST).read_text())
+    m["schema_version"] = 99
+    (dest / schema.MANIFEST).write_text(json.dumps(m))
+    with pytest.raises(SchemaVersionError, match="schema version 99 is not supported .*reads 1.*upgrade task-compiler"):
+        read_bundle(dest)
+
+
+@pytest.mark.parametrize("evil", ["../outside.txt", "/etc/passwd", "meshes/../../x", "C:\\x", "~/x"])
+def test_path_traversal_refused(tmp_path, evil):
+    dest = _write(tmp_path / "v1")
+    (tmp_path / "outside.txt").write_text("x")
+    m = json.loads((dest / schema.MANIFEST).read_text())
+    m["files"][evil] = "0" * 64
+    (dest / schema.MANIFEST).write_text(json.dumps(m))
+    with pytest.raises(BundleError, match="escapes the bundle"):
+        read_bundle(dest)
+
+
+def test_writer_refuses_escaping_paths_and_object_arrays(tmp_path):
+    with pytest.raises(BundleError, match="escapes"):
+        write_bundle(tmp_path / "v1", {}, _arrays(), {"../x": "y"})
+    assert not (tmp_path / "v1").exists() and not list(tmp_path.glob(f"{TMP_PREFIX}*"))
+    with pytest.raises(BundleError, match="dtype object"):
+        write_bundle(tmp_path / "v2", {}, {**_arrays(), "bad": np.array([{}], dtype=object)}, {})
+
+
+def test_reader_loads_without_pickle(tmp_path):
+    dest = _write(tmp_path / "v1")
+    np.savez(dest / "reference.npz", **_arrays(), evil=np.array([{"a": 1}], dtype=object))
+    m = json.loads((dest / schema.MANIFEST).read_text())
+    from task_compiler.hashing import sha256_file
+
+    m["files"]["reference.npz"] = sha256_file(dest / "reference.npz")
+    (dest / schema.MANIFEST).write_text(json.dumps(m))
+    with pytest.raises(BundleError, match="cannot read reference.npz"):
+        read_bundle(dest)
+
+
+def test_failed_check_leaves_no_bundle(tmp_path):
+    def check(tmp):
+        raise RuntimeError("gate said no")
+
+    with pytest.raises(RuntimeError):
+        _write(tmp_path / "v1", check=check)
+    assert list(tmp_path.iterdir()) == []
+
+
+WRITER = """
+import sys, time
+sys.path.insert(0, {repo!r})
+from tests.test_bundle import _write
+from pathlib import Path
+def slow(rel):
+    print("wrote", rel, flush=True)
+    time.sleep(60)
+_write(Path({dest!r}), on_file=slow)
+"""
+
+
+def test_killed_writer_leaves_no_bundle_and_keeps_previous(tmp_path):
+    repo = str(Path(__file__).resolve().parent.parent)
+    v1 = _write(tmp_path / "v1")
+    before = {p.name: p.read_bytes() for p in v1.rglob("*") if p.is_file()}
+    proc = subprocess.Popen([sys.executable, "-c", WRITER.format(repo=repo, dest=str(tmp_path / "v2"))], stdout=subprocess.PIPE, text=True)
+    line = proc.stdout.readline()  # the writer is mid-way: one file written, sleeping
+    assert line.startswith("wrote")
+    assert list(tmp_path.glob(f"{TMP_PREFIX}v2-*"))
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=10)
+    assert not (tmp_path / "v2").exists()
+    assert read_bundle(v1).manifest["task_id"] == "t-x"
+    assert {p.name: p.read_bytes() for p in v1.rglob("*") if p.is_file()} == before
+    # the next write cleans the dead writer's temporary folder
+    _write(tmp_path / "v3")
+    assert not list(tmp_path.glob(f"{TMP_PREFIX}*"))

@@ -1,0 +1,116 @@
+"""Pipeline: content-hash cache, versions, status, compile errors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from task_compiler.bundle.reader import read_bundle
+from task_compiler.errors import TaskFileError, ValidationError
+from task_compiler.objects import build as objects_stage
+from task_compiler.pipeline import Cache, compile_task, list_versions, status
+
+from tests.helpers import sphere_task_with_pregrasp
+
+
+def test_second_compile_is_full_cache_hit(tmp_path, shared_cache, out_dir, monkeypatch):
+    task = sphere_task_with_pregrasp(tmp_path)
+    cache = Cache(shared_cache)
+    first = compile_task(task, None, out_dir, cache)
+    assert first.status == "written"
+
+    def must_not_run(*a, **k):
+        raise AssertionError("objects stage ran on a cache hit")
+
+    monkeypatch.setattr(objects_stage, "build_object", must_not_run)
+    second = compile_task(task, None, out_dir, cache)
+    assert second.status == "up to date" and all(second.hits.values())
+    assert second.bundle == first.bundle
+    assert [s.fresh for s in status(task, None, out_dir, cache)] == [True, True, True]
+
+
+def test_changed_input_gives_new_version_and_keeps_old(tmp_path, shared_cache, out_dir):
+    cache = Cache(shared_cache)
+    task = sphere_task_with_pregrasp(tmp_path)
+    v1 = compile_task(task, None, out_dir, cache).bundle
+    task.write_text(task.read_text().replace("position = [0.0, 0.0, 0.14]", "position = [0.05, 0.0, 0.14]"))
+    st = {s.stage: s for s in status(task, None, out_dir, cache)}
+    assert st["objects"].fresh and not st["source"].fresh and not st["bundle"].fresh
+    assert any("config.trajectory" in r for r in st["source"].reasons)
+    v2 = compile_task(task, None, out_dir, cache)
+    assert v2.hits == {"source": False, "objects": True, "bundle": False}
+    assert [p.name for p in list_versions(v1.parent)] == ["v1", "v2"]
+    assert read_bundle(v1).arrays["object_pos"][-1, 0] == pytest.approx(0.0)
+    assert read_bundle(v1.parent).arrays["object_pos"][-1, 0] == pytest.approx(0.05)  # LATEST
+
+
+def test_status_explains_object_change(tmp_path, shared_cache, out_dir):
+    cache = Cache(shared_cache)
+    task = sphere_task_with_pregrasp(tmp_path)
+    compile_task(task, None, out_dir, cache)
+    task.write_text(task.read_text().replace("threshold = 0.05", "threshold = 0.08"))
+    st = {s.stage: s for s in status(task, None, out_dir, cache)}
+    assert not st["objects"].fresh
+    assert st["objects"].reasons == ["config.threshold: 0.05 -> 0.08"]
+
+
+def test_bundle_contents(tmp_path, shared_cache, out_dir):
+    import mujoco
+
+    res = compile_task(sphere_task_with_pregrasp(tmp_path), None, out_dir, Cache(shared_cache))
+    b = read_bundle(res.bundle)
+    m = b.manifest
+    assert m["schema_version"] == 1 and m["control"] == {"timestep": 0.004, "substeps": 10, "control_dt": 0.04}
+    assert m["reward"] == {"lambda1": 10.0, "lambda2": 2.5, "alpha": 50.0, "beta": 5.0, "zeta": 0.02, "omega": 0.25}
+    assert set(m["stages"]) == {"source", "objects", "bundle"}
+    assert m["robot"]["nq"] == 30 and len(m["robot"]["actuators"]) == 30
+    assert m["object"]["mass_properties"]["mass"] == pytest.approx(4 / 3 * np.pi * 0.04**3 * 1250, rel=0.01)
+    assert {s["role"] for s in m["sources"]} >= {"animator keyframes and pre-grasp label", "robot model"}
+    assert "validation.json" in m["files"]
+    # the scene is self-contained: every mesh file it names is inside the bundle
+    import xml.etree.ElementTree as ET
+
+    root = ET.parse(b.scene_path).getroot()
+    for mesh in root.find("asset").iter("mesh"):
+        assert (b.path / "meshes" / mesh.get("file")).is_file()
+    model = mujoco.MjModel.from_xml_path(str(b.scene_path))
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, model.key("pregrasp").id)
+    for _ in range(1000):
+        mujoco.mj_step(model, data)
+    assert all(w.number == 0 for w in data.warning)
+    assert model.opt.timestep == 0.004
+    assert np.allclose(data.qpos[:30], b.arrays["pregrasp_qpos"], atol=0.05)  # the hand holds its pre-grasp
+
+
+def test_penetrating_pregrasp_fails_the_gate_and_leaves_no_bundle(tmp_path, shared_cache, out_dir):
+    task = sphere_task_with_pregrasp(tmp_path)
+    task.write_text(task.read_text().replace("ARTy = ", "ARTy = -0.12 #"))  # 6 cm lower: into the ball and table
+    with pytest.raises(ValidationError, match="validation failed: pre-grasp"):
+        compile_task(task, None, out_dir, Cache(shared_cache))
+    assert not list_versions(out_dir / "test-sphere" / "adroit")
+
+
+def test_pregrasp_errors(tmp_path, shared_cache, out_dir):
+    task = sphere_task_with_pregrasp(tmp_path)
+    text = task.read_text()
+    task.write_text(text.replace("ARTx = ", "BOGUS = 0.0\nARTx = "))
+    with pytest.raises(TaskFileError, match="joint 'BOGUS' which robot 'adroit' does not have"):
+        compile_task(task, None, out_dir, Cache(shared_cache))
+    task.write_text(text.replace("FFJ2 = ", "FFJ2 = 5.0 #"))
+    with pytest.raises(TaskFileError, match=r"FFJ2 = 5.0 outside its range \[0.0, 1.571\]"):
+        compile_task(task, None, out_dir, Cache(shared_cache))
+
+
+def test_floating_object_refused(tmp_path, shared_cache, out_dir):
+    task = sphere_task_with_pregrasp(tmp_path)
+    task.write_text(task.read_text().replace("position = [0.0, 0.0, 0.04]", "position = [0.0, 0.0, 0.09]", 1))
+    with pytest.raises(TaskFileError, match="does not start resting on the table.*set keyframe 0 position z to 0.0400"):
+        compile_task(task, None, out_dir, Cache(shared_cache))
+
+
+def test_unknown_robot(tmp_path, shared_cache, out_dir):
+    from task_compiler.errors import RobotError
+
+    with pytest.raises(RobotError, match="robot 'dmanu' unknown; known: adroit"):
+        compile_task(sphere_task_with_pregrasp(tmp_path), "dmanu", out_dir, Cache(shared_cache))
