@@ -7,8 +7,6 @@ import json
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 _CHUNK = 1 << 20
 
 
@@ -25,10 +23,8 @@ def sha256_file(path: str | Path) -> str:
 
 
 def _default(obj: Any) -> Any:
-    if isinstance(obj, np.ndarray):
+    if type(obj).__module__ == "numpy" and hasattr(obj, "tolist"):  # arrays and numpy scalars
         return obj.tolist()
-    if isinstance(obj, (np.floating, np.integer, np.bool_)):
-        return obj.item()
     if isinstance(obj, Path):
         return obj.as_posix()
     raise TypeError(f"cannot hash object of type {type(obj).__name__}")

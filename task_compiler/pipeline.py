@@ -14,39 +14,64 @@ import shutil
 import time
 import uuid
 from dataclasses import asdict, dataclass, field
+from functools import cached_property, lru_cache
 from datetime import datetime, timezone
-from importlib import metadata
 from pathlib import Path
 from typing import Any, Callable
 
-import numpy as np
-
 import task_compiler
 from task_compiler.bundle import schema as bundle_schema
-from task_compiler.bundle.reader import read_bundle, read_manifest
-from task_compiler.bundle.scene import build_scene, scene_xml
-from task_compiler.bundle.validate import validate
-from task_compiler.bundle.writer import write_bundle
-from task_compiler.errors import BundleError, TaskCompilerError, TaskFileError, ValidationError
+from task_compiler import objects, sources
+from task_compiler.bundle.reader import read_manifest, verify_files
+from task_compiler.errors import BundleError, TaskFileError, ValidationError
 from task_compiler.hashing import sha256_file, sha256_json
-from task_compiler.objects import build as objects_stage
 from task_compiler.robots import RobotSpec, get_robot
-from task_compiler.sources import animator
 from task_compiler.taskspec import TaskSpec, load_task_file
 from task_compiler.types import Demonstration, ObjectTrajectory, SourceFile
+
+# Stage implementations (mujoco, trimesh, coacd, scipy) are imported inside the
+# functions that run them, so a fully cached compile never pays for their import.
 
 BUNDLE_STAGE_VERSION = 1
 KEY_FILE = "key.json"
 
 
-def tool_versions(*names: str) -> dict[str, str]:
-    out = {}
-    for n in names:
+def _norm(name: str) -> str:
+    return name.lower().replace("-", "_").replace(".", "_")
+
+
+@lru_cache(maxsize=1)
+def _installed() -> dict[str, str]:
+    """name -> version from the ``*.dist-info`` folder names on sys.path (fast: no METADATA parsing)."""
+    import sys
+
+    found: dict[str, str] = {}
+    for entry in sys.path:
         try:
-            out[n] = metadata.version(n)
-        except metadata.PackageNotFoundError:
-            out[n] = "absent"
-    return out
+            names = os.listdir(entry or ".")
+        except OSError:
+            continue
+        for n in names:
+            if n.endswith(".dist-info") and "-" in n:
+                dist, _, ver = n[: -len(".dist-info")].partition("-")
+                found.setdefault(_norm(dist), ver)
+    return found
+
+
+def _version(name: str) -> str:
+    v = _installed().get(_norm(name))
+    if v is not None:
+        return v
+    from importlib import metadata
+
+    try:
+        return metadata.version(name)
+    except metadata.PackageNotFoundError:
+        return "absent"
+
+
+def tool_versions(*names: str) -> dict[str, str]:
+    return {n: _version(n) for n in names}
 
 
 @dataclass(frozen=True)
@@ -59,7 +84,7 @@ class StageKey:
     inputs: dict[str, str]
     tools: dict[str, str]
 
-    @property
+    @cached_property
     def digest(self) -> str:
         return sha256_json(asdict(self))
 
@@ -143,7 +168,7 @@ def source_key(spec: TaskSpec) -> StageKey:
         "control": spec.control.to_dict(),
         "licence": spec.licence,
     }
-    return StageKey("source", animator.STAGE_VERSION, config, {}, tool_versions("numpy", "scipy"))
+    return StageKey("source", sources.STAGE_VERSIONS[spec.source] if spec.source in sources.STAGE_VERSIONS else 0, config, {}, tool_versions("numpy", "scipy"))
 
 
 def objects_key(spec: TaskSpec) -> StageKey:
@@ -151,7 +176,7 @@ def objects_key(spec: TaskSpec) -> StageKey:
     if spec.object.shape == "mesh":
         f = Path(spec.object.params["file"])
         inputs["mesh"] = sha256_file(f) if f.is_file() else "missing"
-    return StageKey("objects", objects_stage.STAGE_VERSION, spec.object.to_config(), inputs, tool_versions("numpy", "trimesh", "coacd"))
+    return StageKey("objects", objects.STAGE_VERSION, spec.object.to_config(), inputs, tool_versions("numpy", "trimesh", "coacd"))
 
 
 def robot_model_hash(robot: RobotSpec) -> str:
@@ -174,6 +199,10 @@ def bundle_key(spec: TaskSpec, robot: RobotSpec, src: StageKey, obj: StageKey) -
 
 
 def run_source(spec: TaskSpec, out: Path) -> None:
+    import numpy as np
+
+    from task_compiler.sources import animator
+
     if spec.source != "animator":
         raise TaskFileError(f"source '{spec.source}' not supported yet", where=spec.path, fix="use source = \"animator\"")
     demo = animator.load(spec)
@@ -191,6 +220,8 @@ def run_source(spec: TaskSpec, out: Path) -> None:
 
 
 def load_source(folder: Path) -> Demonstration:
+    import numpy as np
+
     meta = json.loads((folder / "demo.json").read_text())
     with np.load(folder / "demo.npz", allow_pickle=False) as z:
         traj = ObjectTrajectory(time=z["time"], position=z["position"], quaternion=z["quaternion"])
@@ -205,8 +236,10 @@ def load_source(folder: Path) -> Demonstration:
     )
 
 
-def pregrasp_vector(robot: RobotSpec, joints: dict[str, float] | None, model_ranges: dict[str, tuple[float, float]], where: Path) -> np.ndarray:
-    """Joint values by name -> (nq,) in robot.joints order; unnamed joints take the rest pose."""
+def pregrasp_vector(robot: RobotSpec, joints: dict[str, float] | None, model_ranges: dict[str, tuple[float, float]], where: Path):
+    """Joint values by name -> (nq,) array in robot.joints order; unnamed joints take the rest pose."""
+    import numpy as np
+
     joints = dict(joints or {})
     unknown = sorted(set(joints) - set(robot.joints))
     if unknown:
@@ -263,7 +296,7 @@ def find_up_to_date(home: Path, build_key: str) -> Path | None:
             continue
         if m.get("build_key") == build_key:
             try:
-                read_bundle(v, verify=True)
+                verify_files(v, m)
             except BundleError:
                 continue
             return v
@@ -289,10 +322,13 @@ def compile_task(
     keys = stage_keys(spec, robot)
     hits: dict[str, bool] = {}
 
+    def run_objects(out: Path) -> None:
+        from task_compiler.objects.build import build_object
+
+        build_object(spec.object, out)
+
     src_dir, hits["source"] = cache.run(keys["source"], lambda out: run_source(spec, out))
-    obj_dir, hits["objects"] = cache.run(keys["objects"], lambda out: objects_stage.build_object(spec.object, out))
-    demo = load_source(src_dir)
-    obj = objects_stage.load_object(obj_dir)
+    obj_dir, hits["objects"] = cache.run(keys["objects"], run_objects)
 
     home = bundle_home(out_root, str(spec.task_id), robot.name)
     existing = find_up_to_date(home, keys["bundle"].digest)
@@ -303,8 +339,17 @@ def compile_task(
         return CompileResult(existing, "up to date", hits, time.perf_counter() - t0)
     hits["bundle"] = False
 
+    import numpy as np
     import trimesh
 
+    from task_compiler.bundle.writer import write_bundle
+
+    from task_compiler.bundle.scene import build_scene, scene_xml
+    from task_compiler.bundle.validate import validate
+    from task_compiler.sources import animator
+
+    demo = load_source(src_dir)
+    obj = json.loads((obj_dir / objects.OBJECT_JSON).read_text())
     visual = trimesh.load(obj_dir / obj["visual"], force="mesh", process=False)
     animator.check_resting(demo.trajectory, np.asarray(visual.vertices), spec.path)
     if demo.robot != robot.name and demo.pregrasp_joints:

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, asdict
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
+if TYPE_CHECKING:
+    import numpy as np
 
 from task_compiler.errors import TaskCompilerError
 
@@ -136,6 +137,8 @@ class ObjectTrajectory:
     quaternion: np.ndarray
 
     def __post_init__(self) -> None:
+        import numpy as np
+
         n = self.time.shape[0]
         if self.time.ndim != 1 or n < 2:
             raise TaskCompilerError(f"trajectory needs >= 2 frames, got shape {self.time.shape}")

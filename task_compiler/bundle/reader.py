@@ -6,13 +6,14 @@ import json
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
-
-import numpy as np
+from typing import TYPE_CHECKING, Any
 
 from task_compiler.bundle.schema import LATEST, MANIFEST, REFERENCE, REQUIRED_ARRAYS, SCENE, SUPPORTED_SCHEMAS, check_relpath
 from task_compiler.errors import BundleError, HashMismatchError, SchemaVersionError
 from task_compiler.hashing import sha256_file
+
+if TYPE_CHECKING:
+    import numpy as np
 
 
 @dataclass(frozen=True)
@@ -106,6 +107,8 @@ def verify_files(path: Path, manifest: dict[str, Any]) -> None:
 
 
 def load_arrays(path: Path, manifest: dict[str, Any]) -> dict[str, np.ndarray]:
+    import numpy as np
+
     rel = manifest.get("reference", REFERENCE)
     check_relpath(rel, str(path / MANIFEST))
     try:

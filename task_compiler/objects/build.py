@@ -12,8 +12,8 @@ from task_compiler.objects import decompose as _decompose
 from task_compiler.objects import inertia, mesh as _mesh, primitives
 from task_compiler.types import ObjectSpec
 
-STAGE_VERSION = 1
-OBJECT_JSON = "object.json"
+from task_compiler.objects import OBJECT_JSON, STAGE_VERSION  # noqa: F401  (re-exported)
+
 VISUAL_FILE = "visual.stl"
 
 

@@ -15,8 +15,7 @@ from __future__ import annotations
 import re
 from functools import lru_cache
 from pathlib import Path
-
-import mujoco
+from typing import TYPE_CHECKING
 
 from task_compiler.paths import package_dir
 from task_compiler.robots.spec import ModelSource, RobotSpec
@@ -81,8 +80,14 @@ def _model_xml() -> str:
 </mujoco>"""
 
 
-def build() -> mujoco.MjSpec:
+if TYPE_CHECKING:
+    import mujoco
+
+
+def build() -> "mujoco.MjSpec":
     """A fresh MjSpec of the Adroit hand on its wrist mount, position-controlled, gravity-compensated."""
+    import mujoco
+
     spec = mujoco.MjSpec.from_string(_model_xml())
     for body in spec.worldbody.find_all(mujoco.mjtObj.mjOBJ_BODY):
         body.gravcomp = 1.0

@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
-import mujoco
+if TYPE_CHECKING:
+    import mujoco
 
 from task_compiler.errors import RobotError
 
@@ -33,7 +34,7 @@ class RobotSpec:
     """
 
     name: str
-    build: Callable[[], mujoco.MjSpec]
+    build: Callable[[], "mujoco.MjSpec"]
     wrist_joints: tuple[str, ...]
     finger_joints: tuple[str, ...]
     fingertips: dict[str, tuple[str, str]]

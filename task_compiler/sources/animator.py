@@ -32,7 +32,6 @@ from task_compiler.types import Demonstration, ObjectTrajectory, SourceFile
 
 log = logging.getLogger(__name__)
 
-STAGE_VERSION = 1
 POSITION_MODES = ("pchip", "cubic", "linear")
 ORIENTATION_MODES = ("slerp", "spline")
 #: |q| within this of 1 is normalised with a warning; beyond it, refused.

@@ -1,0 +1,99 @@
+"""CLI: thin commands, one-line errors with the fix, non-zero exits."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from task_compiler.cli import main
+
+from tests.conftest import RAW_DATA
+from tests.helpers import sphere_task_with_pregrasp
+
+
+@pytest.fixture
+def env(monkeypatch, shared_cache, out_dir):
+    monkeypatch.setenv("TASK_COMPILER_CACHE", str(shared_cache))
+    monkeypatch.setenv("TASK_COMPILER_OUTPUT", str(out_dir))
+    monkeypatch.setenv("TASK_COMPILER_RAW_DATA", str(RAW_DATA))
+    return out_dir
+
+
+def test_compile_validate_show_list_status(env, tmp_path, capsys):
+    task = sphere_task_with_pregrasp(tmp_path)
+    assert main(["compile", str(task)]) == 0
+    out = capsys.readouterr().out
+    assert "written:" in out and "pre-grasp: no hand-object contact" in out
+    bundle = env / "test-sphere" / "adroit"
+    assert main(["validate", str(bundle)]) == 0
+    assert "valid" in capsys.readouterr().out
+    assert main(["compile", str(task)]) == 0
+    assert "up to date" in capsys.readouterr().out
+    assert main(["show", str(bundle)]) == 0
+    assert "test-sphere on adroit  v1" in capsys.readouterr().out
+    assert main(["list"]) == 0
+    assert "test-sphere" in capsys.readouterr().out
+    assert main(["status", str(task)]) == 0
+    assert capsys.readouterr().out.split() == ["source", "fresh", "objects", "fresh", "bundle", "fresh"]
+    assert main(["list", "--embedded"]) == 0
+    assert "crackerbox-lift" in capsys.readouterr().out
+
+
+def test_validate_fails_on_tampered_bundle(env, tmp_path, capsys):
+    task = sphere_task_with_pregrasp(tmp_path)
+    main(["compile", str(task)])
+    bundle = env / "test-sphere" / "adroit" / "v1"
+    (bundle / "scene.xml").write_text((bundle / "scene.xml").read_text() + " ")
+    capsys.readouterr()
+    assert main(["validate", str(bundle)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: ") and "scene.xml' does not match its sha256" in err and "recompile" in err
+    assert len(err.splitlines()) == 1
+
+
+def test_unknown_task_lists_known(env, capsys):
+    assert main(["compile", "no-such-task"]) == 2
+    err = capsys.readouterr().err
+    assert "task 'no-such-task' not found" in err and "crackerbox-lift" in err
+
+
+def test_bad_task_file_exit_code_and_debug(env, tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[task\n")
+    assert main(["compile", str(bad)]) == 2
+    assert "not valid TOML" in capsys.readouterr().err
+    from task_compiler.errors import TaskFileError
+
+    with pytest.raises(TaskFileError):
+        main(["--debug", "compile", str(bad)])
+
+
+def test_console_script_runs(env):
+    exe = Path(sys.executable).parent / "task-compiler"
+    if not exe.exists():
+        pytest.skip("console script not installed (pip install -e .)")
+    r = subprocess.run([str(exe), "validate", "/nonexistent"], capture_output=True, text=True, env=os.environ.copy())
+    assert r.returncode == 2 and r.stderr.startswith("error: /nonexistent: no bundle here")
+
+
+def test_render_png(env, tmp_path, capsys):
+    pytest.importorskip("PIL")
+    task = sphere_task_with_pregrasp(tmp_path)
+    main(["compile", str(task)])
+    png = tmp_path / "pg.png"
+    code = main(["show", str(env / "test-sphere" / "adroit"), "--png", str(png)])
+    err = capsys.readouterr().err
+    if code != 0 and "offscreen rendering failed" in err:
+        pytest.skip(f"no offscreen GL here: {err.strip()}")
+    assert code == 0
+    from PIL import Image
+
+    img = Image.open(png)
+    assert img.size == (640, 480)
+    pixels = np.asarray(img).reshape(-1, np.asarray(img).shape[-1])
+    assert len(np.unique(pixels, axis=0)) > 100  # a real picture, not a blank frame

@@ -1,0 +1,40 @@
+"""Every embedded task compiles from the raw_data folder and passes the validation gate."""
+
+from __future__ import annotations
+
+import pytest
+
+from task_compiler.bundle.reader import read_bundle
+from task_compiler.bundle.validate import validate
+from task_compiler.pipeline import Cache, compile_task
+from task_compiler.taskspec import embedded_tasks, load_task_file
+
+from tests.conftest import RAW_DATA
+
+TASKS = embedded_tasks(RAW_DATA)
+
+
+def test_at_least_three_embedded_tasks():
+    assert len(TASKS) >= 3
+    for t in TASKS:
+        spec = load_task_file(t)
+        assert spec.raw.get("pregrasp"), f"{t.name} has no labelled pre-grasp"
+        assert "MIT" in spec.licence
+
+
+@pytest.mark.parametrize("task", TASKS, ids=[t.stem for t in TASKS])
+def test_embedded_task_compiles_and_validates(task, shared_cache, out_dir):
+    res = compile_task(task, None, out_dir, Cache(shared_cache), allow_warnings=False)
+    b = read_bundle(res.bundle)
+    rep = validate(b.path, b.manifest, dict(b.arrays))
+    assert rep.ok and not rep.warnings, rep.table()
+    checks = {c.name: c for c in rep.checks}
+    assert checks["pre-grasp: no hand-object contact"].passed
+    assert checks["pre-grasp: fingertips near object"].value <= 0.03
+    lift = b.arrays["object_pos"][:, 2].max() - b.arrays["object_pos"][0, 2]
+    assert lift >= 0.1  # every embedded task lifts its object
+
+
+def test_crackerbox_is_the_papers_box():
+    spec = load_task_file(RAW_DATA / "tasks" / "crackerbox-lift.toml")
+    assert spec.object.params["size"] == [0.060, 0.158, 0.210] and spec.object.mass == 0.411
