@@ -35,4 +35,4 @@ bench: setup
 clean:
 	find compiled_tasks -mindepth 1 -maxdepth 1 ! -name README.md -exec rm -rf {} +
 	rm -rf .pytest_cache build dist *.egg-info
-	find . -name __pycache__ -prune -not -path './$(VENV)/*' -exec rm -rf {} +
+	find task_compiler tests bench tools -name __pycache__ -exec rm -rf {} +

@@ -134,7 +134,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=f"task-compiler {__version__}")
     p.add_argument("--debug", action="store_true", help="show tracebacks")
     p.add_argument("-v", "--verbose", action="store_true", help="log progress messages")
-    sub = p.add_subparsers(dest="command", required=True)
+    # the same flags after the command name (task-compiler compile X --debug)
+    flags = argparse.ArgumentParser(add_help=False)
+    flags.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
+    flags.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS, help="log progress messages")
+    _sub = p.add_subparsers(dest="command", required=True)
+
+    class _Sub:
+        def add_parser(self, *a, **k):
+            return _sub.add_parser(*a, parents=[flags], **k)
+
+    sub = _Sub()
 
     def common(sp, task=True):
         if task:
