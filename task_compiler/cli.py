@@ -122,10 +122,59 @@ def cmd_show(args) -> int:
     if args.json:
         print(json.dumps(m, indent=2))
     if args.png:
-        from task_compiler.bundle.render import render_pregrasp
+        from task_compiler.runtime.render import render_pregrasp
 
         out = render_pregrasp(b, Path(args.png), camera=args.camera)
         print(f"  rendered   {out}")
+    return 0
+
+
+def cmd_render(args) -> int:
+    from task_compiler.bundle.reader import read_bundle
+    from task_compiler.runtime.render import render_goal, render_pregrasp
+
+    b = read_bundle(args.bundle)
+    out = Path(args.out or f"renders/{b.task_id}-{b.robot}-{b.version}")
+    png = render_pregrasp(b, out.with_name(out.name + "-pregrasp.png"), camera=args.camera, width=args.width, height=args.height)
+    print(f"pre-grasp  {png}")
+    if not args.no_video:
+        vid = render_goal(b, out.with_name(out.name + f"-goal.{args.format}"), camera=args.camera, width=args.width, height=args.height)
+        print(f"goal       {vid}  ({len(b.arrays['time'])} frames)")
+    return 0
+
+
+def cmd_train(args) -> int:
+    from task_compiler.train.ppo import PPOConfig, TrainConfig, train
+
+    cfg = TrainConfig(
+        bundle=args.bundle, steps=args.steps, seed=args.seed, out=args.out, n_envs=args.n_envs, baseline=args.baseline,
+        pregrasp=args.pregrasp, eval_every=args.eval_every, checkpoint_every=args.checkpoint_every, resume=args.resume,
+        ppo=PPOConfig(warm_start=not args.no_warm_start),
+    )
+    path = train(cfg)
+    print(f"policy: {path}  (TensorBoard: tensorboard --logdir {Path(args.out) / 'tb'})")
+    if args.plot:
+        from task_compiler.train.plot import plot_learning_curves
+
+        print(f"curves: {plot_learning_curves(Path(args.out), Path(args.out) / 'learning_curves.png', title=str(args.bundle))}")
+    return 0
+
+
+def cmd_eval(args) -> int:
+    from task_compiler.train.evaluate import evaluate
+
+    policy = None if args.policy == "hold" else args.policy
+    res = evaluate(args.bundle, policy, episodes=args.episodes, seed=args.seed, video=args.video, pregrasp=args.pregrasp)
+    print(res.line())
+    if args.video:
+        print(f"video: {args.video}")
+    return 0
+
+
+def cmd_plot(args) -> int:
+    from task_compiler.train.plot import plot_learning_curves
+
+    print(plot_learning_curves(Path(args.run), Path(args.png or Path(args.run) / "learning_curves.png"), title=args.title or ""))
     return 0
 
 
@@ -176,6 +225,42 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--png", help="write a picture of the pre-grasp to this file")
     sp.add_argument("--camera", default="front", help="scene camera: front, side, top (default front)")
     sp.set_defaults(fn=cmd_show)
+    sp = sub.add_parser("render", help="PNG of the pre-grasp and MP4 of the goal trajectory")
+    sp.add_argument("bundle")
+    sp.add_argument("-o", "--out", help="output path prefix (default renders/<task>-<robot>-<version>)")
+    sp.add_argument("--camera", default="front")
+    sp.add_argument("--width", type=int, default=640)
+    sp.add_argument("--height", type=int, default=480)
+    sp.add_argument("--format", default="mp4", choices=["mp4", "gif"])
+    sp.add_argument("--no-video", action="store_true", help="only the PNG")
+    sp.set_defaults(fn=cmd_render)
+    sp = sub.add_parser("train", help="train PPO on a bundle (the paper's hyper-parameters)")
+    sp.add_argument("bundle")
+    sp.add_argument("--steps", type=int, required=True, help="environment steps")
+    sp.add_argument("--seed", type=int, default=0)
+    sp.add_argument("--out", default="runs/ppo", help="run folder: checkpoints, TensorBoard logs, policy.zip")
+    sp.add_argument("--n-envs", type=int, default=2, help="parallel envs (SubprocVecEnv)")
+    sp.add_argument("--baseline", default="pgdm", choices=["pgdm", "deepmimic", "graff", "curriculum"])
+    sp.add_argument("--pregrasp", default="initialized", choices=["initialized", "motion_planned"])
+    sp.add_argument("--eval-every", type=int, default=20_480, help="env steps between deterministic evaluations")
+    sp.add_argument("--checkpoint-every", type=int, default=20_480)
+    sp.add_argument("--resume", action="store_true", help="continue from the run folder's latest checkpoint")
+    sp.add_argument("--no-warm-start", action="store_true", help="do not start the policy mean at the pre-grasp")
+    sp.add_argument("--plot", action="store_true", help="write learning_curves.png at the end")
+    sp.set_defaults(fn=cmd_train)
+    sp = sub.add_parser("eval", help="evaluate a policy: TCDM success and error")
+    sp.add_argument("bundle")
+    sp.add_argument("policy", help="policy.zip from train, or 'hold' (keep the pre-grasp)")
+    sp.add_argument("--episodes", type=int, default=10)
+    sp.add_argument("--seed", type=int, default=0)
+    sp.add_argument("--pregrasp", default="initialized", choices=["initialized", "motion_planned"])
+    sp.add_argument("--video", help="record the first episode to this .mp4 or .gif")
+    sp.set_defaults(fn=cmd_eval)
+    sp = sub.add_parser("plot", help="learning curves (PNG) from a training run's TensorBoard logs")
+    sp.add_argument("run", help="the train --out folder")
+    sp.add_argument("--png")
+    sp.add_argument("--title")
+    sp.set_defaults(fn=cmd_plot)
     return p
 
 

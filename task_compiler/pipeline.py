@@ -392,6 +392,7 @@ def compile_task(
             "wrist_joints": list(robot.wrist_joints),
             "actuators": [model.actuator(i).name for i in range(model.nu)],
             "fingertips": {k: list(v) for k, v in robot.fingertips.items()},
+            "keypoints": [list(k) for k in robot.keypoints],
             "finger_map": dict(robot.finger_map),
             "root_body": robot.root_body,
             "nq": robot.nq,

@@ -116,6 +116,18 @@ ADROIT = RobotSpec(
         "lf": ("S_lftip", "C_lfdistal"),
     },
     finger_map={"thumb": "th", "index": "ff", "middle": "mf", "ring": "rf", "pinky": "lf"},
+    # 21 keypoints in MANO's layout: wrist, then per finger (MANO order) knuckle, middle, distal, tip
+    keypoints=(("wrist", "body", "palm"),)
+    + tuple(
+        kp
+        for f in ("th", "ff", "mf", "rf", "lf")
+        for kp in (
+            (f"{f}_knuckle", "body", f"{f}proximal"),
+            (f"{f}_middle", "body", f"{f}middle"),
+            (f"{f}_distal", "body", f"{f}distal"),
+            (f"{f}_tip", "site", f"S_{f}tip"),
+        )
+    ),
     source=ModelSource(
         description="Adroit hand (ShadowHand) from gymnasium-robotics envs/assets/adroit_hand; "
         "wrist mount and actuator gains from TCDM robots/adroit",

@@ -31,6 +31,8 @@ class RobotSpec:
     wrist_joints: the 6 mount joints; finger_joints: the rest, in qpos order.
     fingertips: robot finger -> (tip site, distal collision geom), in MANO order of the
       human fingers that drive them (``finger_map``).
+    keypoints: (name, "body" | "site", element) tracked by the runtime's observation and
+      by retargeting: the wrist, then per finger knuckle / middle / distal / tip.
     """
 
     name: str
@@ -40,6 +42,7 @@ class RobotSpec:
     fingertips: dict[str, tuple[str, str]]
     finger_map: dict[str, str]
     source: ModelSource
+    keypoints: tuple[tuple[str, str, str], ...] = ()
     rest_pose: dict[str, float] = field(default_factory=dict)
     root_body: str = "forearm"
 
@@ -52,6 +55,9 @@ class RobotSpec:
         missing = set(self.finger_map.values()) - set(self.fingertips)
         if missing:
             raise RobotError(f"robot '{self.name}' maps onto fingers without tips {sorted(missing)}")
+        bad = [k for k in self.keypoints if len(k) != 3 or k[1] not in ("body", "site")]
+        if bad:
+            raise RobotError(f"robot '{self.name}' keypoint {bad[0]} is not (name, 'body' | 'site', element)")
 
     @property
     def joints(self) -> tuple[str, ...]:

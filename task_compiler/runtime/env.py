@@ -1,0 +1,317 @@
+"""TaskEnv: a Gymnasium env that reads a bundle (and only a bundle), faithful to TCDM's object-mimic task.
+
+Observation (float32, layout in ``TaskEnv.obs_layout``; nq robot joints, K keypoints):
+
+| slice | size | content |
+|---|---|---|
+| robot_qpos | nq | robot joint positions [rad, m] (manifest robot.joints order) |
+| robot_qvel | nq | robot joint velocities |
+| keypoints | 3K | keypoint positions [m], world frame (manifest robot.keypoints) |
+| object_pos | 3 | object body frame position [m] |
+| object_quat | 4 | object orientation, wxyz |
+| object_vel | 6 | object free-joint velocity: linear (world frame), angular (body frame) |
+| goal | 21 | reference object quat (4) + position (3) at steps t+1, t+5, t+10 (clipped), as TCDM |
+| time | 8 | sin and cos of [1, 4, 6, 8] * t, t = step / N, as TCDM |
+
+Action: (nu,) float32 in [-1, 1] -> ctrl = mid + a * half_range of each actuator's ctrlrange
+(joint-position targets). One env step = ``substeps`` physics steps of ``timestep``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+
+from task_compiler.bundle.reader import Bundle, read_bundle
+from task_compiler.errors import BundleError, TaskCompilerError
+from task_compiler.runtime.reward import ErrorTracker, RewardConstants, mimic_reward
+
+PREGRASP_MODES = ("initialized", "motion_planned")
+BASELINES = ("pgdm", "deepmimic", "graff", "curriculum")
+GOAL_OFFSETS = (1, 5, 10)
+TIME_FREQS = np.array([1.0, 4.0, 6.0, 8.0])
+
+
+@dataclass(frozen=True)
+class BaselineParams:
+    """Paper baselines (PGDM sec. V). DeepMimic: + lambda3 exp(-eta e_h), e_h = mean |q - q_ref| over
+    robot joints, terminate when e_h > h_term. GRAFF*: + lambda_c exp(-eta e_c), e_c = mean fingertip
+    distance to its contact target [m]. Curriculum: lambda1 ramped 0 -> lambda1 over ramp_steps env steps."""
+
+    lambda3: float = 1.0
+    eta: float = 15.0
+    h_term: float = 0.1
+    lambda_c: float = 1.0
+    ramp_steps: int = 4_000_000
+
+
+@dataclass(frozen=True)
+class Randomization:
+    """Domain randomisation sampled per reset (off unless given).
+
+    width_scale: (lo, hi) scale of the object along its frame's x and y axes (its width,
+      as the paper's cracker box); realised with ``width_bins`` pre-compiled models.
+    mass_scale: (lo, hi) multiplier of the object's mass and inertia.
+    friction: (lo, hi) sliding friction of the object's collision geoms.
+    """
+
+    width_scale: tuple[float, float] | None = None
+    mass_scale: tuple[float, float] | None = None
+    friction: tuple[float, float] | None = None
+    width_bins: int = 5
+
+    def __post_init__(self) -> None:
+        for name in ("width_scale", "mass_scale", "friction"):
+            r = getattr(self, name)
+            if r is not None and not (len(r) == 2 and 0 < r[0] <= r[1]):
+                raise TaskCompilerError(f"randomization {name} = {r} is not a positive (lo, hi) range", fix="e.g. (0.8, 1.2)")
+
+
+def _load_models(bundle: Bundle, rnd: Randomization | None) -> tuple[list[mujoco.MjModel], list[float]]:
+    if rnd is None or rnd.width_scale is None:
+        return [mujoco.MjModel.from_xml_path(str(bundle.scene_path))], [1.0]
+    lo, hi = rnd.width_scale
+    scales = list(np.linspace(lo, hi, max(1, rnd.width_bins))) if hi > lo else [lo]
+    models = []
+    for s in scales:
+        spec = mujoco.MjSpec.from_file(str(bundle.scene_path))
+        for mesh in spec.meshes:
+            if mesh.name.startswith("object_"):
+                mesh.scale = [mesh.scale[0] * s, mesh.scale[1] * s, mesh.scale[2]]
+        body = spec.body("object")
+        body.mass = body.mass * s * s
+        body.fullinertia = [v * s**4 for v in body.fullinertia]  # mass x s^2 x length^2
+        models.append(spec.compile())
+    return models, [float(s) for s in scales]
+
+
+class TaskEnv(gym.Env):
+    """Follow the bundle's object trajectory from its pre-grasp. See the module docstring for spaces."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 25}
+
+    def __init__(
+        self,
+        bundle: str | Path | Bundle,
+        pregrasp: str = "initialized",
+        baseline: str = "pgdm",
+        randomization: Randomization | None = None,
+        n_envs: int = 1,
+        baseline_params: BaselineParams = BaselineParams(),
+        render_mode: str | None = None,
+        camera: str = "front",
+        width: int = 480,
+        height: int = 360,
+    ):
+        self.bundle = bundle if isinstance(bundle, Bundle) else read_bundle(bundle)
+        m = self.bundle.manifest
+        where = self.bundle.path
+        if pregrasp not in PREGRASP_MODES:
+            raise TaskCompilerError(f"pregrasp mode '{pregrasp}' unknown", fix=f"known: {', '.join(PREGRASP_MODES)}")
+        if baseline not in BASELINES:
+            raise TaskCompilerError(f"baseline '{baseline}' unknown", fix=f"known: {', '.join(BASELINES)}")
+        arrays = self.bundle.arrays
+        need = {"motion_planned": ("approach_start_qpos", "approach_actions")}.get(pregrasp, ())
+        need += {"deepmimic": ("hand_qpos",), "graff": ("contact_targets",)}.get(baseline, ())
+        for name in need:
+            if name not in arrays:
+                use = "pregrasp='initialized'" if name.startswith("approach") else "another baseline"
+                raise BundleError(f"bundle lacks array '{name}' needed by {pregrasp if name.startswith('approach') else baseline}", where=where, fix=f"compile a bundle that has it, or use {use}")
+        if render_mode not in (None, "rgb_array"):
+            raise TaskCompilerError(f"render_mode '{render_mode}' unknown", fix="use 'rgb_array' or None")
+        self.pregrasp_mode, self.baseline, self.bp = pregrasp, baseline, baseline_params
+        self.render_mode, self.camera, self.width, self.height = render_mode, camera, width, height
+        self.randomization, self.n_envs = randomization, max(1, int(n_envs))
+        self.constants = RewardConstants.from_manifest(m["reward"])
+        self.substeps = int(m["control"]["substeps"])
+        self.ref_pos = np.asarray(arrays["object_pos"], dtype=float)
+        self.ref_quat = np.asarray(arrays["object_quat"], dtype=float)
+        self.length = len(self.ref_pos)
+        if self.length < 2:
+            raise BundleError(f"reference has {self.length} frame(s)", where=where, fix="recompile with a longer trajectory")
+        self.pre_qpos = np.asarray(arrays["pregrasp_qpos"], dtype=float)
+
+        self._models, self._scales = _load_models(self.bundle, randomization)
+        self.model = self._models[0]
+        self.data = mujoco.MjData(self.model)
+        model = self.model
+        rc = m["robot"]
+        self.robot_qpos_idx = np.array([model.joint(n).qposadr[0] for n in rc["joints"]])
+        self.robot_qvel_idx = np.array([model.joint(n).dofadr[0] for n in rc["joints"]])
+        obj_joint = model.joint(m["object"]["joint"])
+        self.obj_qpos_idx = np.arange(obj_joint.qposadr[0], obj_joint.qposadr[0] + 7)
+        self.obj_qvel_idx = np.arange(obj_joint.dofadr[0], obj_joint.dofadr[0] + 6)
+        self.obj_body = model.body(m["object"]["body"]).id
+        self.obj_geoms = np.array([g for g in range(model.ngeom) if model.geom_bodyid[g] == self.obj_body and model.geom_contype[g]])
+        kps = rc.get("keypoints") or [[f"{k}_tip", "site", v[0]] for k, v in rc["fingertips"].items()]
+        self.keypoint_names = [k[0] for k in kps]
+        self._kp_body = np.array([model.body(k[2]).id for k in kps if k[1] == "body"], dtype=int)
+        self._kp_site = np.array([model.site(k[2]).id for k in kps if k[1] == "site"], dtype=int)
+        order = [i for i, k in enumerate(kps) if k[1] == "body"] + [i for i, k in enumerate(kps) if k[1] == "site"]
+        self._kp_order = np.argsort(order)
+        self.tip_sites = np.array([model.site(v[0]).id for v in rc["fingertips"].values()])
+        lo, hi = model.actuator_ctrlrange[:, 0].copy(), model.actuator_ctrlrange[:, 1].copy()
+        self.ctrl_mid, self.ctrl_half = (hi + lo) / 2.0, (hi - lo) / 2.0
+        self._act_joint_qpos = np.array([model.jnt_qposadr[j] for j in model.actuator_trnid[:, 0]])
+
+        nq, k = len(self.robot_qpos_idx), len(kps)
+        sizes = [("robot_qpos", nq), ("robot_qvel", nq), ("keypoints", 3 * k), ("object_pos", 3), ("object_quat", 4), ("object_vel", 6), ("goal", 7 * len(GOAL_OFFSETS)), ("time", 8)]
+        self.obs_layout: dict[str, slice] = {}
+        at = 0
+        for name, n in sizes:
+            self.obs_layout[name] = slice(at, at + n)
+            at += n
+        self.observation_space = self._observation_space(at)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(model.nu,), dtype=np.float32)
+        self._obs = np.zeros(at, dtype=np.float64)
+        self._renderer = None
+        self._total_steps = 0
+        self.t = 0
+
+    # ------------------------------------------------------------------ helpers
+
+    def _observation_space(self, size: int) -> gym.spaces.Box:
+        """Finite bounds: joint ranges (+0.5 margin), positions within 10 m, unit quaternions,
+        velocities within 1000 (rad or m)/s, phases in [-1, 1]."""
+        lo, hi = np.full(size, -10.0), np.full(size, 10.0)
+        L = self.obs_layout
+        rng = self.model.jnt_range[[self.model.dof_jntid[i] for i in self.robot_qvel_idx]]
+        lo[L["robot_qpos"]], hi[L["robot_qpos"]] = rng[:, 0] - 0.5, rng[:, 1] + 0.5
+        for name in ("robot_qvel", "object_vel"):
+            lo[L[name]], hi[L[name]] = -1e3, 1e3
+        for name in ("object_quat", "time"):
+            lo[L[name]], hi[L[name]] = -1.0, 1.0
+        g = L["goal"].start
+        for _ in GOAL_OFFSETS:
+            lo[g : g + 4], hi[g : g + 4] = -1.0, 1.0
+            g += 7
+        return gym.spaces.Box(lo.astype(np.float32), hi.astype(np.float32), dtype=np.float32)
+
+    def normalize(self, ctrl: np.ndarray) -> np.ndarray:
+        """Actuator targets -> actions in [-1, 1]."""
+        return np.clip((np.asarray(ctrl) - self.ctrl_mid) / self.ctrl_half, -1.0, 1.0)
+
+    def zero_action(self) -> np.ndarray:
+        """The action that holds the current joint positions (TCDM's ``zero_ac``)."""
+        return self.normalize(self.data.qpos[self._act_joint_qpos]).astype(np.float32)
+
+    def _randomize(self) -> None:
+        rnd = self.randomization
+        if rnd is None:
+            return
+        i = int(self.np_random.integers(len(self._models))) if len(self._models) > 1 else 0
+        if self._models[i] is not self.model:
+            self.model = self._models[i]
+            self.data = mujoco.MjData(self.model)
+            self._renderer = None
+        base = self._models[i]
+        if not hasattr(self, "_base_mass"):
+            self._base_mass = [mm.body_mass[self.obj_body].copy() for mm in self._models]
+            self._base_inertia = [mm.body_inertia[self.obj_body].copy() for mm in self._models]
+            self._base_friction = [mm.geom_friction[self.obj_geoms].copy() for mm in self._models]
+        f = 1.0 if rnd.mass_scale is None else float(self.np_random.uniform(*rnd.mass_scale))
+        base.body_mass[self.obj_body] = self._base_mass[i] * f
+        base.body_inertia[self.obj_body] = self._base_inertia[i] * f
+        fr = self._base_friction[i].copy()
+        if rnd.friction is not None:
+            fr[:, 0] = self.np_random.uniform(*rnd.friction)
+        base.geom_friction[self.obj_geoms] = fr
+        self.sample = {"width_scale": self._scales[i], "mass_scale": f, "friction": float(fr[0, 0])}
+
+    def _observation(self) -> np.ndarray:
+        d, o, L = self.data, self._obs, self.obs_layout
+        o[L["robot_qpos"]] = d.qpos[self.robot_qpos_idx]
+        o[L["robot_qvel"]] = d.qvel[self.robot_qvel_idx]
+        kp = np.concatenate([d.xpos[self._kp_body], d.site_xpos[self._kp_site]])[self._kp_order]
+        o[L["keypoints"]] = kp.ravel()
+        o[L["object_pos"]] = d.xpos[self.obj_body]
+        o[L["object_quat"]] = d.xquat[self.obj_body]
+        o[L["object_vel"]] = d.qvel[self.obj_qvel_idx]
+        g = L["goal"].start
+        for off in GOAL_OFFSETS:
+            i = min(self.t + off, self.length - 1)
+            o[g : g + 4] = self.ref_quat[i]
+            o[g + 4 : g + 7] = self.ref_pos[i]
+            g += 7
+        ph = TIME_FREQS * (self.t / self.length)
+        o[L["time"]] = np.concatenate([np.sin(ph), np.cos(ph)])
+        return o.astype(np.float32)
+
+    def _set_state(self, qpos_robot: np.ndarray) -> None:
+        d = self.data
+        mujoco.mj_resetData(self.model, d)
+        d.qpos[self.robot_qpos_idx] = qpos_robot
+        d.qpos[self.obj_qpos_idx] = np.concatenate([self.ref_pos[0], self.ref_quat[0]])
+        d.ctrl[:] = np.clip(d.qpos[self._act_joint_qpos], self.model.actuator_ctrlrange[:, 0], self.model.actuator_ctrlrange[:, 1])
+        mujoco.mj_forward(self.model, d)
+
+    # ------------------------------------------------------------------ gym API
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        self._randomize()
+        arrays = self.bundle.arrays
+        if self.pregrasp_mode == "motion_planned":
+            self._set_state(np.asarray(arrays["approach_start_qpos"], dtype=float))
+            for a in np.asarray(arrays["approach_actions"], dtype=float):
+                self.data.ctrl[:] = a
+                mujoco.mj_step(self.model, self.data, nstep=self.substeps)
+            mujoco.mj_forward(self.model, self.data)
+        else:
+            self._set_state(self.pre_qpos)
+        self.t = 0
+        self.start_z = float(self.data.xpos[self.obj_body][2])
+        self.tracker = ErrorTracker(self.ref_pos[1:])
+        info = {"time_frac": 0.0}
+        if self.randomization is not None:
+            info["randomization"] = dict(self.sample)
+        return self._observation(), info
+
+    def _lambda1(self) -> float:
+        if self.baseline != "curriculum":
+            return self.constants.lambda1
+        frac = min(1.0, self._total_steps * self.n_envs / float(self.bp.ramp_steps))
+        return self.constants.lambda1 * frac
+
+    def step(self, action):
+        a = np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
+        self.data.ctrl[:] = self.ctrl_mid + a * self.ctrl_half
+        mujoco.mj_step(self.model, self.data, nstep=self.substeps)
+        self.t += 1
+        self._total_steps += 1
+        d = self.data
+        pos, quat = d.xpos[self.obj_body], d.xquat[self.obj_body]
+        reward, dx, rot, lifted, terminated = mimic_reward(pos, quat, self.ref_pos[self.t], self.ref_quat[self.t], self.start_z, self.constants, self._lambda1())
+        self.tracker.append(pos)
+        info = {"time_frac": self.t / self.length, "obj_err": self.tracker.error, "obj_success": self.tracker.success, "step_obj_err": dx, "step_rot_err": rot, "lifted": lifted}
+        if self.baseline == "deepmimic":
+            err = float(np.mean(np.abs(d.qpos[self.robot_qpos_idx] - self.bundle.arrays["hand_qpos"][self.t])))
+            reward += self.bp.lambda3 * math.exp(-self.bp.eta * err)
+            info["hand_err"] = err
+            terminated = terminated or err > self.bp.h_term
+        elif self.baseline == "graff":
+            tgt = self.bundle.arrays["contact_targets"][self.t]
+            err = float(np.mean(np.linalg.norm(d.site_xpos[self.tip_sites] - tgt, axis=1)))
+            reward += self.bp.lambda_c * math.exp(-self.bp.eta * err)
+            info["contact_err"] = err
+        truncated = (not terminated) and self.t >= self.length - 1
+        return self._observation(), float(reward), bool(terminated), bool(truncated), info
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        if self._renderer is None:
+            self._renderer = mujoco.Renderer(self.model, height=self.height, width=self.width)
+        self._renderer.update_scene(self.data, camera=self.camera)
+        return self._renderer.render()
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

@@ -1,0 +1,85 @@
+"""TCDM's object-mimic reward, termination and success metric, as pure functions.
+
+reward = lambda1 * exp(-alpha * |dx| - beta * rot_err / pi) + lambda2 * lifted
+  (TCDM writes exp(-50 * (|dx| + 0.1 * rot_err / pi)): alpha 50, beta = 0.1 * alpha = 5)
+lifted = target z >= z0 + zeta and object z >= z0 + zeta  (z0: the object's height at reset)
+terminated when |dx| >= omega.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class RewardConstants:
+    lambda1: float = 10.0
+    lambda2: float = 2.5
+    alpha: float = 50.0
+    beta: float = 5.0
+    zeta: float = 0.02
+    omega: float = 0.25
+
+    @classmethod
+    def from_manifest(cls, reward: dict) -> "RewardConstants":
+        return cls(**{k: float(reward[k]) for k in cls.__dataclass_fields__})
+
+
+def rotation_distance(q1: np.ndarray, q2: np.ndarray) -> float:
+    """Geodesic angle [rad, 0..pi] between two unit quaternions (wxyz); q and -q are the same."""
+    d = abs(float(q1[0] * q2[0] + q1[1] * q2[1] + q1[2] * q2[2] + q1[3] * q2[3]))
+    return 2.0 * math.acos(min(1.0, d))
+
+
+def object_reward(dx: float, rot_err: float, c: RewardConstants) -> float:
+    """exp(-alpha |dx| - beta rot_err / pi), in (0, 1]."""
+    return math.exp(-c.alpha * dx - c.beta * rot_err / math.pi)
+
+
+def is_lifted(target_z: float, object_z: float, start_z: float, c: RewardConstants) -> bool:
+    lift_z = start_z + c.zeta
+    return target_z >= lift_z and object_z >= lift_z
+
+
+def mimic_reward(obj_pos, obj_quat, tgt_pos, tgt_quat, start_z: float, c: RewardConstants, lambda1: float | None = None):
+    """Returns (reward, dx [m], rot_err [rad], lifted, terminated)."""
+    dx = float(np.linalg.norm(np.asarray(obj_pos) - np.asarray(tgt_pos)))
+    rot = rotation_distance(obj_quat, tgt_quat)
+    lifted = is_lifted(float(tgt_pos[2]), float(obj_pos[2]), start_z, c)
+    l1 = c.lambda1 if lambda1 is None else lambda1
+    reward = l1 * object_reward(dx, rot, c) + c.lambda2 * float(lifted)
+    return reward, dx, rot, lifted, dx >= c.omega
+
+
+class ErrorTracker:
+    """TCDM's per-episode metric (rewards.py ``_ErrorTracker``), reproduced exactly.
+
+    targets: (N-1, 3) the reference positions from frame 1 on. Each step's value is
+    written to its slot and to every later slot, so an episode that ends early keeps
+    its last position for the steps it never reached.
+    obj_err = ||values - targets||_F / (N-1); obj_success = mean(|v_i - t_i| <= thresh).
+    """
+
+    def __init__(self, targets: np.ndarray, thresh: float = 0.01):
+        self.targets = np.array(targets, dtype=float)
+        self.values = np.zeros_like(self.targets)
+        self.thresh = thresh
+        self.i = 0
+
+    def append(self, v: np.ndarray) -> None:
+        if self.i >= len(self.values):
+            return
+        self.values[self.i :] = v
+        self.i += 1
+
+    @property
+    def error(self) -> float:
+        return float(np.linalg.norm(self.values - self.targets) / len(self.targets))
+
+    @property
+    def success(self) -> float:
+        d = np.linalg.norm(self.values - self.targets, axis=-1)
+        return float(np.mean(d <= self.thresh))

@@ -1,0 +1,1 @@
+"""Training: PPO (stable-baselines3) with the paper's hyper-parameters and baselines; evaluation."""

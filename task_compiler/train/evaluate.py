@@ -1,0 +1,67 @@
+"""Evaluate a trained policy on a bundle: TCDM's success and error over episodes, optional video."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from task_compiler.errors import TaskCompilerError
+
+
+@dataclass
+class EvalResult:
+    episodes: int
+    success_mean: float
+    success_std: float
+    err_mean: float
+    return_mean: float
+    length_mean: float
+
+    def line(self) -> str:
+        return (
+            f"{self.episodes} episodes: obj_success {self.success_mean:.3f} +- {self.success_std:.3f}, "
+            f"obj_err {self.err_mean:.4f}, return {self.return_mean:.1f}, length {self.length_mean:.1f}"
+        )
+
+
+def evaluate(bundle, policy: str | Path | None, episodes: int = 10, seed: int = 0, deterministic: bool = True, video: str | Path | None = None, pregrasp: str = "initialized") -> EvalResult:
+    """policy: a stable-baselines3 PPO zip, or None for the hold-the-pre-grasp policy (zero action)."""
+    from task_compiler.runtime.env import TaskEnv
+
+    env = TaskEnv(bundle, pregrasp=pregrasp, render_mode="rgb_array" if video else None)
+    model = None
+    if policy is not None:
+        p = Path(policy)
+        if not p.is_file():
+            raise TaskCompilerError("policy file not found", where=p, fix="pass the policy.zip written by task-compiler train")
+        from stable_baselines3 import PPO
+
+        model = PPO.load(p, device="cpu")
+        if model.observation_space.shape != env.observation_space.shape:
+            raise TaskCompilerError(f"policy expects observations of shape {model.observation_space.shape}, the bundle gives {env.observation_space.shape}", where=p, fix="evaluate on the bundle it was trained on")
+    succ, errs, rets, lens, frames = [], [], [], [], []
+    for ep in range(episodes):
+        obs, _ = env.reset(seed=seed + ep)
+        ret, done, info = 0.0, False, {}
+        while not done:
+            if model is None:
+                action = env.zero_action()
+            else:
+                action, _ = model.predict(obs, deterministic=deterministic)
+            obs, r, term, trunc, info = env.step(action)
+            ret += r
+            done = term or trunc
+            if video and ep == 0:
+                frames.append(env.render())
+        succ.append(info["obj_success"])
+        errs.append(info["obj_err"])
+        rets.append(ret)
+        lens.append(env.t)
+    env.close()
+    if video:
+        from task_compiler.runtime.render import write_video
+
+        write_video(frames, Path(video), fps=round(1.0 / env.bundle.manifest["control"]["control_dt"]))
+    return EvalResult(episodes, float(np.mean(succ)), float(np.std(succ)), float(np.mean(errs)), float(np.mean(rets)), float(np.mean(lens)))

@@ -1,0 +1,52 @@
+"""Learning curves from TensorBoard logs (PNG)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from task_compiler.errors import TaskCompilerError
+
+TAGS = ("rollout/ep_rew_mean", "env/obj_success", "env/obj_err", "rollout/ep_len_mean", "eval/mean_reward")
+
+
+def read_scalars(run_dir: Path) -> dict[str, tuple[list[int], list[float]]]:
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    files = sorted(Path(run_dir).rglob("events.out.tfevents.*"))
+    if not files:
+        raise TaskCompilerError("no TensorBoard event files", where=run_dir, fix="pass the --out folder of task-compiler train")
+    out: dict[str, tuple[list[int], list[float]]] = {}
+    for f in files:
+        acc = EventAccumulator(str(f))
+        acc.Reload()
+        for tag in acc.Tags().get("scalars", []):
+            steps, vals = out.setdefault(tag, ([], []))
+            for e in acc.Scalars(tag):
+                steps.append(e.step)
+                vals.append(e.value)
+    return out
+
+
+def plot_learning_curves(run_dir: Path, png: Path, title: str = "") -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    data = read_scalars(run_dir)
+    tags = [t for t in TAGS if t in data]
+    fig, axes = plt.subplots(1, len(tags), figsize=(4 * len(tags), 3.2), squeeze=False)
+    for ax, tag in zip(axes[0], tags):
+        steps, vals = data[tag]
+        order = sorted(range(len(steps)), key=steps.__getitem__)
+        ax.plot([steps[i] for i in order], [vals[i] for i in order])
+        ax.set_title(tag)
+        ax.set_xlabel("env steps")
+        ax.grid(alpha=0.3)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    png.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(png, dpi=110)
+    plt.close(fig)
+    return png

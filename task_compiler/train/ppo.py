@@ -1,0 +1,244 @@
+"""PPO on a bundle, with PGDM's Table 3 hyper-parameters and TCDM's warm-started policy mean.
+
+Needs the ``train`` extra (torch CPU 2.13.0, stable-baselines3, tensorboard).
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import sys
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from task_compiler.errors import TaskCompilerError
+
+CHECKPOINTS = "checkpoints"
+FINAL = "policy.zip"
+INFO = "policy.json"
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    """PGDM Table 3 (and TCDM's experiments/agent/ppo.yaml)."""
+
+    gamma: float = 0.95
+    gae_lambda: float = 0.95
+    learning_rate: float = 1e-5
+    vf_coef: float = 0.5
+    ent_coef: float = 0.001
+    clip_range: float = 0.2
+    steps_per_iteration: int = 4096  # across all envs
+    batch_size: int = 256
+    n_epochs: int = 5
+    net_arch: tuple[int, ...] = (256, 128)
+    log_std_init: float = -1.6
+    warm_start: bool = True
+
+
+@dataclass
+class TrainConfig:
+    bundle: str
+    steps: int
+    seed: int = 0
+    out: str = "runs/ppo"
+    n_envs: int = 2
+    baseline: str = "pgdm"
+    pregrasp: str = "initialized"
+    eval_every: int = 20_480
+    eval_episodes: int = 5
+    checkpoint_every: int = 20_480
+    resume: bool = False
+    progress: bool = True
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+
+
+def _require():
+    try:
+        import stable_baselines3  # noqa: F401
+        import torch  # noqa: F401
+    except ImportError:
+        raise TaskCompilerError("training needs torch and stable-baselines3", fix="pip install -e '.[train]' (pins the CPU build torch==2.13.0)") from None
+
+
+def warm_start_action(env) -> np.ndarray:
+    """TCDM's warm start: the action holding the reset pose, +0.2 on the second wrist coordinate
+    and on every finger joint (action index 1 and 6..), clipped to [-1, 1]."""
+    env.reset(seed=0)
+    a = env.zero_action().astype(np.float32)
+    a[1] += 0.2
+    a[6:] += 0.2
+    return np.clip(a, -1.0, 1.0)
+
+
+def _env_factory(bundle: str, rank: int, seed: int, n_envs: int, baseline: str, pregrasp: str):
+    def make():
+        from stable_baselines3.common.monitor import Monitor
+
+        from task_compiler.runtime.env import TaskEnv
+
+        env = TaskEnv(bundle, pregrasp=pregrasp, baseline=baseline, n_envs=n_envs)
+        env = Monitor(env, info_keywords=("obj_err", "obj_success"))
+        env.reset(seed=seed + rank)
+        return env
+
+    return make
+
+
+def make_vec_env(bundle: str, n_envs: int, seed: int, baseline: str = "pgdm", pregrasp: str = "initialized"):
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    fns = [_env_factory(bundle, i, seed, n_envs, baseline, pregrasp) for i in range(n_envs)]
+    return SubprocVecEnv(fns, start_method="spawn") if n_envs > 1 else DummyVecEnv(fns)
+
+
+def versions() -> dict[str, str]:
+    from task_compiler.pipeline import tool_versions
+
+    v = tool_versions("task-compiler", "stable-baselines3", "torch", "gymnasium", "mujoco", "numpy")
+    v["python"] = platform.python_version()
+    return v
+
+
+def _callbacks(cfg: TrainConfig, out: Path, bundle_info: dict[str, Any]):
+    from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback, EvalCallback
+    from tqdm import tqdm
+
+    class InfoCallback(BaseCallback):
+        """Episode means of obj_err / obj_success to TensorBoard (as TCDM's InfoCallback)."""
+
+        def _on_rollout_end(self) -> None:
+            buf = list(self.model.ep_info_buffer)
+            for key in ("obj_err", "obj_success"):
+                vals = [e[key] for e in buf if key in e]
+                if vals:
+                    self.model.logger.record(f"env/{key}", float(np.mean(vals)))
+
+        def _on_step(self) -> bool:
+            return True
+
+    class Progress(BaseCallback):
+        def _on_training_start(self) -> None:
+            self.bar = tqdm(total=cfg.steps, initial=self.model.num_timesteps, desc="PPO", unit="step", disable=not cfg.progress, file=sys.stderr)
+
+        def _on_step(self) -> bool:
+            self.bar.n = self.model.num_timesteps
+            if self.n_calls % 64 == 0:
+                self.bar.refresh()
+            return True
+
+        def _on_training_end(self) -> None:
+            self.bar.n = self.model.num_timesteps
+            self.bar.close()
+
+    class VersionedCheckpoint(CheckpointCallback):
+        """Checkpoints with the versions and bundle id written beside each."""
+
+        def _on_step(self) -> bool:
+            ok = super()._on_step()
+            if self.n_calls % self.save_freq == 0:
+                path = Path(self._checkpoint_path(extension="zip"))
+                _write_info(path.with_suffix(".json"), cfg, bundle_info, self.model.num_timesteps)
+                _write_info(out / CHECKPOINTS / "latest.json", cfg, bundle_info, self.model.num_timesteps, checkpoint=path.name)
+            return ok
+
+    per_env = lambda n: max(1, n // cfg.n_envs)  # noqa: E731
+    eval_env = make_vec_env(cfg.bundle, 1, cfg.seed + 10_000, cfg.baseline, cfg.pregrasp)
+    cbs = [
+        InfoCallback(),
+        Progress(),
+        VersionedCheckpoint(save_freq=per_env(cfg.checkpoint_every), save_path=str(out / CHECKPOINTS), name_prefix="ppo"),
+        EvalCallback(eval_env, n_eval_episodes=cfg.eval_episodes, eval_freq=per_env(cfg.eval_every), deterministic=True, log_path=str(out / "eval"), verbose=0),
+    ]
+    return CallbackList(cbs), eval_env
+
+
+def _write_info(path: Path, cfg: TrainConfig, bundle_info: dict[str, Any], steps: int, **extra) -> None:
+    info = {"bundle": bundle_info, "steps": int(steps), "config": asdict(cfg), "versions": versions(), **extra}
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(info, indent=2, default=str))
+
+
+def build_model(cfg: TrainConfig, env, tb_dir: Path | None):
+    import torch
+    from stable_baselines3 import PPO
+
+    p = cfg.ppo
+    if p.steps_per_iteration % cfg.n_envs:
+        raise TaskCompilerError(f"steps per iteration {p.steps_per_iteration} not divisible by n_envs {cfg.n_envs}", fix="use n_envs 1, 2, 4, 8 or 16")
+    model = PPO(
+        "MlpPolicy",
+        env,
+        n_steps=p.steps_per_iteration // cfg.n_envs,
+        batch_size=p.batch_size,
+        n_epochs=p.n_epochs,
+        gamma=p.gamma,
+        gae_lambda=p.gae_lambda,
+        learning_rate=p.learning_rate,
+        ent_coef=p.ent_coef,
+        vf_coef=p.vf_coef,
+        clip_range=p.clip_range,
+        policy_kwargs=dict(
+            net_arch=dict(pi=list(p.net_arch), vf=list(p.net_arch)),
+            activation_fn=torch.nn.Tanh,
+            ortho_init=True,
+            log_std_init=p.log_std_init,
+        ),
+        tensorboard_log=str(tb_dir) if tb_dir else None,
+        seed=cfg.seed,
+        device="cpu",
+        verbose=0,
+    )
+    return model
+
+
+def apply_warm_start(model, action: np.ndarray) -> None:
+    """Policy mean at the pre-grasp: the action layer's bias = the warm-start action."""
+    import torch
+
+    with torch.no_grad():
+        model.policy.action_net.bias.copy_(torch.as_tensor(action, dtype=torch.float32))
+
+
+def train(cfg: TrainConfig) -> Path:
+    """Train and return the final policy path (out/policy.zip, with policy.json beside it)."""
+    _require()
+    from stable_baselines3 import PPO
+
+    from task_compiler.bundle.reader import read_bundle, resolve_bundle
+    from task_compiler.runtime.env import TaskEnv
+
+    bundle_path = resolve_bundle(cfg.bundle)
+    cfg.bundle = str(bundle_path)
+    b = read_bundle(bundle_path)
+    bundle_info = {"path": str(bundle_path), "task_id": b.task_id, "robot": b.robot, "version": b.version, "build_key": b.manifest["build_key"]}
+    TaskEnv(b, pregrasp=cfg.pregrasp, baseline=cfg.baseline)  # fail fast on a missing array
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    env = make_vec_env(cfg.bundle, cfg.n_envs, cfg.seed, cfg.baseline, cfg.pregrasp)
+    latest = out / CHECKPOINTS / "latest.json"
+    try:
+        if cfg.resume and latest.is_file():
+            ck = json.loads(latest.read_text())
+            if ck["bundle"]["build_key"] != bundle_info["build_key"]:
+                raise TaskCompilerError("checkpoint was trained on another bundle", where=latest, fix="use a new --out folder or the same bundle")
+            model = PPO.load(out / CHECKPOINTS / ck["checkpoint"], env=env, device="cpu")
+            reset = False
+        else:
+            model = build_model(cfg, env, out / "tb")
+            if cfg.ppo.warm_start:
+                apply_warm_start(model, warm_start_action(TaskEnv(b, pregrasp=cfg.pregrasp)))
+            reset = True
+        callbacks, eval_env = _callbacks(cfg, out, bundle_info)
+        remaining = cfg.steps - (0 if reset else model.num_timesteps)
+        if remaining > 0:
+            model.learn(total_timesteps=remaining, callback=callbacks, reset_num_timesteps=reset, tb_log_name="ppo")
+        eval_env.close()
+        model.save(out / FINAL)
+        _write_info(out / INFO, cfg, bundle_info, model.num_timesteps)
+    finally:
+        env.close()
+    return out / FINAL
