@@ -13,7 +13,8 @@ from tqdm import tqdm
 ENV_PROGRESS = "TASK_COMPILER_PROGRESS"  # "1" forces bars on, "0" off
 
 
-def _enabled() -> bool | None:
+def _enabled() -> bool:
+    """Bars on a terminal, unless TASK_COMPILER_PROGRESS forces them on (1) or off (0)."""
     v = os.environ.get(ENV_PROGRESS)
     if v == "1":
         return True

@@ -46,3 +46,11 @@ position = [0.0, 0.0, 0.14]
 
 def adroit():
     return get_robot("adroit")
+
+
+def compiled_sphere(tmp_root: Path, cache_root: Path) -> Path:
+    """Compile the short sphere task; returns the bundle folder."""
+    from task_compiler.pipeline import Cache, compile_task
+
+    tmp_root.mkdir(parents=True, exist_ok=True)
+    return compile_task(sphere_task_with_pregrasp(tmp_root), None, tmp_root / "out", Cache(cache_root)).bundle

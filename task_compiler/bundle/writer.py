@@ -107,3 +107,18 @@ def write_bundle(
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return dest
+
+
+def derive_bundle(src, dest: Path, arrays: dict[str, np.ndarray], manifest_update: dict[str, Any] | None = None, role: str = "") -> Path:
+    """A new bundle from ``src`` (a read Bundle) with arrays added or replaced (later stages use this:
+    the approach planner adds approach_*, retargeting adds hand_qpos). Every other file is carried over."""
+    from task_compiler.bundle.schema import MANIFEST
+
+    manifest = {k: v for k, v in src.manifest.items() if k not in ("files", "arrays", "schema_version")}
+    manifest["version"] = Path(dest).name
+    if manifest_update:
+        manifest.update(manifest_update)
+    if role:
+        manifest.setdefault("derived", []).append({"from": src.version, "role": role})
+    files = {rel: src.path / rel for rel in src.manifest["files"] if rel not in (REFERENCE, MANIFEST)}
+    return write_bundle(Path(dest), manifest, {**dict(src.arrays), **arrays}, files)

@@ -153,8 +153,8 @@ class TaskEnv(gym.Env):
         self.keypoint_names = [k[0] for k in kps]
         self._kp_body = np.array([model.body(k[2]).id for k in kps if k[1] == "body"], dtype=int)
         self._kp_site = np.array([model.site(k[2]).id for k in kps if k[1] == "site"], dtype=int)
-        order = [i for i, k in enumerate(kps) if k[1] == "body"] + [i for i, k in enumerate(kps) if k[1] == "site"]
-        self._kp_order = np.argsort(order)
+        self._kp_body_slot = np.array([i for i, k in enumerate(kps) if k[1] == "body"], dtype=int)
+        self._kp_site_slot = np.array([i for i, k in enumerate(kps) if k[1] == "site"], dtype=int)
         self.tip_sites = np.array([model.site(v[0]).id for v in rc["fingertips"].values()])
         lo, hi = model.actuator_ctrlrange[:, 0].copy(), model.actuator_ctrlrange[:, 1].copy()
         self.ctrl_mid, self.ctrl_half = (hi + lo) / 2.0, (hi - lo) / 2.0
@@ -170,6 +170,7 @@ class TaskEnv(gym.Env):
         self.observation_space = self._observation_space(at)
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(model.nu,), dtype=np.float32)
         self._obs = np.zeros(at, dtype=np.float64)
+        self._act = np.zeros(model.nu, dtype=np.float64)
         self._renderer = None
         self._total_steps = 0
         self.t = 0
@@ -228,8 +229,9 @@ class TaskEnv(gym.Env):
         d, o, L = self.data, self._obs, self.obs_layout
         o[L["robot_qpos"]] = d.qpos[self.robot_qpos_idx]
         o[L["robot_qvel"]] = d.qvel[self.robot_qvel_idx]
-        kp = np.concatenate([d.xpos[self._kp_body], d.site_xpos[self._kp_site]])[self._kp_order]
-        o[L["keypoints"]] = kp.ravel()
+        kp = o[L["keypoints"]].reshape(-1, 3)
+        kp[self._kp_body_slot] = d.xpos[self._kp_body]
+        kp[self._kp_site_slot] = d.site_xpos[self._kp_site]
         o[L["object_pos"]] = d.xpos[self.obj_body]
         o[L["object_quat"]] = d.xquat[self.obj_body]
         o[L["object_vel"]] = d.qvel[self.obj_qvel_idx]
@@ -280,16 +282,25 @@ class TaskEnv(gym.Env):
         return self.constants.lambda1 * frac
 
     def step(self, action):
-        a = np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
-        self.data.ctrl[:] = self.ctrl_mid + a * self.ctrl_half
+        np.clip(action, -1.0, 1.0, out=self._act)
+        np.multiply(self._act, self.ctrl_half, out=self.data.ctrl)
+        self.data.ctrl += self.ctrl_mid
         mujoco.mj_step(self.model, self.data, nstep=self.substeps)
         self.t += 1
         self._total_steps += 1
+        reward, terminated, info = self.evaluate_state()
+        truncated = (not terminated) and self.t >= self.length - 1
+        return self._observation(), reward, terminated, bool(truncated), info
+
+    def evaluate_state(self) -> tuple[float, bool, dict[str, Any]]:
+        """Reward, termination and info of the current physics state against reference frame ``t``
+        (called by ``step`` after the physics; tests call it on constructed states)."""
         d = self.data
         pos, quat = d.xpos[self.obj_body], d.xquat[self.obj_body]
         reward, dx, rot, lifted, terminated = mimic_reward(pos, quat, self.ref_pos[self.t], self.ref_quat[self.t], self.start_z, self.constants, self._lambda1())
         self.tracker.append(pos)
-        info = {"time_frac": self.t / self.length, "obj_err": self.tracker.error, "obj_success": self.tracker.success, "step_obj_err": dx, "step_rot_err": rot, "lifted": lifted}
+        err, succ = self.tracker.stats()
+        info = {"time_frac": self.t / self.length, "obj_err": err, "obj_success": succ, "step_obj_err": dx, "step_rot_err": rot, "lifted": lifted}
         if self.baseline == "deepmimic":
             err = float(np.mean(np.abs(d.qpos[self.robot_qpos_idx] - self.bundle.arrays["hand_qpos"][self.t])))
             reward += self.bp.lambda3 * math.exp(-self.bp.eta * err)
@@ -300,8 +311,7 @@ class TaskEnv(gym.Env):
             err = float(np.mean(np.linalg.norm(d.site_xpos[self.tip_sites] - tgt, axis=1)))
             reward += self.bp.lambda_c * math.exp(-self.bp.eta * err)
             info["contact_err"] = err
-        truncated = (not terminated) and self.t >= self.length - 1
-        return self._observation(), float(reward), bool(terminated), bool(truncated), info
+        return float(reward), bool(terminated), info
 
     def render(self):
         if self.render_mode != "rgb_array":

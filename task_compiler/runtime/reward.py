@@ -30,8 +30,14 @@ class RewardConstants:
 
 def rotation_distance(q1: np.ndarray, q2: np.ndarray) -> float:
     """Geodesic angle [rad, 0..pi] between two unit quaternions (wxyz); q and -q are the same."""
-    d = abs(float(q1[0] * q2[0] + q1[1] * q2[1] + q1[2] * q2[2] + q1[3] * q2[3]))
-    return 2.0 * math.acos(min(1.0, d))
+    w1, x1, y1, z1 = q1[0], q1[1], q1[2], q1[3]
+    w2, x2, y2, z2 = q2[0], q2[1], q2[2], q2[3]
+    # relative rotation q2 * conj(q1); angle = 2 atan2(|v|, |w|) (stable near 0, unlike acos)
+    w = w2 * w1 + x2 * x1 + y2 * y1 + z2 * z1
+    x = -w2 * x1 + x2 * w1 - y2 * z1 + z2 * y1
+    y = -w2 * y1 + x2 * z1 + y2 * w1 - z2 * x1
+    z = -w2 * z1 - x2 * y1 + y2 * x1 + z2 * w1
+    return 2.0 * math.atan2(math.sqrt(x * x + y * y + z * z), abs(w))
 
 
 def object_reward(dx: float, rot_err: float, c: RewardConstants) -> float:
@@ -46,7 +52,8 @@ def is_lifted(target_z: float, object_z: float, start_z: float, c: RewardConstan
 
 def mimic_reward(obj_pos, obj_quat, tgt_pos, tgt_quat, start_z: float, c: RewardConstants, lambda1: float | None = None):
     """Returns (reward, dx [m], rot_err [rad], lifted, terminated)."""
-    dx = float(np.linalg.norm(np.asarray(obj_pos) - np.asarray(tgt_pos)))
+    ex, ey, ez = obj_pos[0] - tgt_pos[0], obj_pos[1] - tgt_pos[1], obj_pos[2] - tgt_pos[2]
+    dx = math.sqrt(ex * ex + ey * ey + ez * ez)
     rot = rotation_distance(obj_quat, tgt_quat)
     lifted = is_lifted(float(tgt_pos[2]), float(obj_pos[2]), start_z, c)
     l1 = c.lambda1 if lambda1 is None else lambda1
@@ -75,11 +82,16 @@ class ErrorTracker:
         self.values[self.i :] = v
         self.i += 1
 
+    def stats(self) -> tuple[float, float]:
+        """(obj_err, obj_success) in one pass."""
+        diff = self.values - self.targets
+        sq = np.einsum("ij,ij->i", diff, diff)
+        return math.sqrt(float(sq.sum())) / len(self.targets), float(np.count_nonzero(sq <= self.thresh**2)) / len(sq)
+
     @property
     def error(self) -> float:
-        return float(np.linalg.norm(self.values - self.targets) / len(self.targets))
+        return self.stats()[0]
 
     @property
     def success(self) -> float:
-        d = np.linalg.norm(self.values - self.targets, axis=-1)
-        return float(np.mean(d <= self.thresh))
+        return self.stats()[1]

@@ -8,6 +8,7 @@ from __future__ import annotations
 import json
 import platform
 import sys
+import warnings
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -122,7 +123,10 @@ def _callbacks(cfg: TrainConfig, out: Path, bundle_info: dict[str, Any]):
 
     class Progress(BaseCallback):
         def _on_training_start(self) -> None:
-            self.bar = tqdm(total=cfg.steps, initial=self.model.num_timesteps, desc="PPO", unit="step", disable=not cfg.progress, file=sys.stderr)
+            from task_compiler.progress import _enabled
+
+            show = cfg.progress and _enabled()
+            self.bar = tqdm(total=cfg.steps, initial=self.model.num_timesteps, desc="PPO", unit="step", disable=not show, file=sys.stderr)
 
         def _on_step(self) -> bool:
             self.bar.n = self.model.num_timesteps
@@ -235,7 +239,9 @@ def train(cfg: TrainConfig) -> Path:
         callbacks, eval_env = _callbacks(cfg, out, bundle_info)
         remaining = cfg.steps - (0 if reset else model.num_timesteps)
         if remaining > 0:
-            model.learn(total_timesteps=remaining, callback=callbacks, reset_num_timesteps=reset, tb_log_name="ppo")
+            with warnings.catch_warnings():
+                warnings.filterwarnings("ignore", message="Training and eval env are not of the same type")
+                model.learn(total_timesteps=remaining, callback=callbacks, reset_num_timesteps=reset, tb_log_name="ppo")
         eval_env.close()
         model.save(out / FINAL)
         _write_info(out / INFO, cfg, bundle_info, model.num_timesteps)

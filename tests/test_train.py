@@ -1,0 +1,78 @@
+"""PPO trainer smoke tests (tiny budgets), warm start, evaluation, resume, curves."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+pytest.importorskip("torch")
+
+from task_compiler.cli import main  # noqa: E402
+from task_compiler.runtime.env import TaskEnv  # noqa: E402
+from task_compiler.train.evaluate import evaluate  # noqa: E402
+from task_compiler.train.ppo import PPOConfig, TrainConfig, apply_warm_start, build_model, make_vec_env, train, warm_start_action  # noqa: E402
+
+from tests.helpers import compiled_sphere  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def bundle(tmp_path_factory, shared_cache):
+    return compiled_sphere(tmp_path_factory.mktemp("tr"), shared_cache)
+
+
+def test_warm_start_mean_holds_and_closes_the_pregrasp(bundle):
+    env = TaskEnv(bundle)
+    warm = warm_start_action(env)
+    zero = env.zero_action()
+    assert warm[1] == pytest.approx(min(1.0, zero[1] + 0.2), abs=1e-6)
+    assert np.allclose(warm[6:], np.clip(zero[6:] + 0.2, -1, 1), atol=1e-6)
+    assert np.allclose(warm[[0, 2, 3, 4, 5]], zero[[0, 2, 3, 4, 5]], atol=1e-6)
+    cfg = TrainConfig(bundle=str(bundle), steps=0, n_envs=1)
+    vec = make_vec_env(str(bundle), 1, 0)
+    model = build_model(cfg, vec, None)
+    apply_warm_start(model, warm)
+    obs, _ = env.reset(seed=0)
+    mean, _ = model.predict(obs, deterministic=True)
+    assert np.max(np.abs(mean - warm)) < 0.05  # the untrained policy's mean is the warm start
+    std = np.exp(model.policy.log_std.detach().numpy())
+    assert np.allclose(std, np.exp(-1.6))
+    p = model.policy
+    assert [m.out_features for m in p.mlp_extractor.policy_net if hasattr(m, "out_features")] == [256, 128]
+    assert model.gamma == 0.95 and model.gae_lambda == 0.95 and model.n_epochs == 5 and model.batch_size == 256
+    assert model.ent_coef == 0.001 and model.vf_coef == 0.5 and model.n_steps == 4096
+    vec.close()
+
+
+def test_ppo_smoke_train_eval_resume_plot(bundle, tmp_path, capsys):
+    out = tmp_path / "run"
+    ppo = PPOConfig(steps_per_iteration=1024, batch_size=256)
+    cfg = TrainConfig(bundle=str(bundle), steps=2048, seed=1, out=str(out), n_envs=2, eval_every=1024, eval_episodes=1, checkpoint_every=1024, progress=False, ppo=ppo)
+    policy = train(cfg)
+    assert policy.is_file()
+    info = json.loads((out / "policy.json").read_text())
+    assert info["steps"] == 2048 and info["bundle"]["build_key"] and info["versions"]["stable-baselines3"]
+    assert (out / "checkpoints" / "ppo_1024_steps.zip").is_file() and (out / "checkpoints" / "ppo_1024_steps.json").is_file()
+    assert list((out / "tb").rglob("events.out.tfevents.*"))
+    res = evaluate(bundle, policy, episodes=2)
+    assert 0.0 <= res.success_mean <= 1.0 and res.length_mean > 0
+    # resume continues from the latest checkpoint to the new total
+    cfg2 = TrainConfig(**{**cfg.__dict__, "steps": 3072, "resume": True})
+    train(cfg2)
+    assert json.loads((out / "policy.json").read_text())["steps"] == 3072
+    assert main(["plot", str(out), "--png", str(tmp_path / "c.png")]) == 0
+    assert (tmp_path / "c.png").stat().st_size > 1000
+    assert main(["eval", str(bundle), str(policy), "--episodes", "1"]) == 0
+    assert "obj_success" in capsys.readouterr().out
+
+
+def test_train_refuses_missing_baseline_array(bundle, tmp_path, capsys):
+    assert main(["train", str(bundle), "--steps", "10", "--baseline", "deepmimic", "--out", str(tmp_path / "x")]) == 2
+    assert "lacks array 'hand_qpos' needed by deepmimic" in capsys.readouterr().err
+
+
+def test_eval_hold_policy_cli(bundle, capsys):
+    assert main(["eval", str(bundle), "hold", "--episodes", "2"]) == 0
+    assert "2 episodes: obj_success" in capsys.readouterr().out
