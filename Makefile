@@ -7,7 +7,10 @@ TASK   ?= crackerbox-lift
 ROBOT  ?=
 ARGS   ?=
 
-.PHONY: setup compile compile-embedded test bench clean
+STEPS  ?= 200000
+OUT    ?= runs/$(TASK)-$(or $(ROBOT),default)
+
+.PHONY: setup compile compile-embedded train test bench clean
 
 setup: $(STAMP)
 
@@ -25,12 +28,18 @@ compile: setup
 compile-embedded: setup
 	@for f in raw_data/tasks/*.toml; do $(BIN)/task-compiler compile $$f || exit 1; done
 
+# compile the task (cached), then train PPO on its latest bundle
+train: compile
+	$(BIN)/task-compiler train compiled_tasks/$(TASK)/$(or $(ROBOT),adroit) --steps $(STEPS) --out $(OUT) --plot
+
 test: setup
 	$(BIN)/python -m pytest -q
 
 bench: setup
 	$(BIN)/python bench/bench_cache.py
 	$(BIN)/python bench/bench_mass.py
+	$(BIN)/python bench/bench_env.py
+	@echo "bench/bench_ppo.py (a 200k-step PPO run, ~10 min) is run by hand"
 
 clean:
 	find compiled_tasks -mindepth 1 -maxdepth 1 ! -name README.md -exec rm -rf {} +

@@ -24,10 +24,15 @@ from task_compiler.runtime.env import TaskEnv  # noqa: E402
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("bundle", nargs="?", default=str(REPO / "compiled_tasks" / "sphere-pass" / "adroit"))
+    ap.add_argument("bundle", nargs="?", help="a bundle folder (default: compile the embedded sphere-pass)")
     ap.add_argument("--steps", type=int, default=3000)
     ap.add_argument("--repeat", type=int, default=7)
     args = ap.parse_args()
+    if args.bundle is None:
+        from task_compiler.paths import cache_dir
+        from task_compiler.pipeline import Cache, compile_task
+
+        args.bundle = compile_task(REPO / "raw_data" / "tasks" / "sphere-pass.toml", None, REPO / "compiled_tasks", Cache(cache_dir())).bundle
     env = TaskEnv(args.bundle)
     model, substeps = env.model, env.substeps
     raw_rates, env_rates = [], []
