@@ -180,12 +180,7 @@ def objects_key(spec: TaskSpec) -> StageKey:
 
 
 def robot_model_hash(robot: RobotSpec) -> str:
-    from task_compiler.robots import adroit
-
-    if robot.name == "adroit":
-        root = adroit.assets_dir()
-        return sha256_json({f: sha256_file(root / f) for f in robot.source.files})
-    return sha256_json(robot.source.description)
+    return sha256_json({p.name: sha256_file(p) for p in robot.source.files()})
 
 
 def bundle_key(spec: TaskSpec, robot: RobotSpec, src: StageKey, obj: StageKey) -> StageKey:
@@ -382,7 +377,7 @@ def compile_task(
         "build_key": keys["bundle"].digest,
         "stages": {name: {"key": k.digest, "version": k.version} for name, k in keys.items()},
         "sources": [s.to_dict() for s in demo.sources]
-        + [{"path": f, "sha256": sha256_file(_robot_file(robot, f)), "licence": robot.source.licence, "role": "robot model"} for f in robot.source.files],
+        + [{"path": p.name, "sha256": sha256_file(p), "licence": robot.source.licence, "role": "robot model"} for p in robot.source.files()],
         "provenance": {"source_kind": demo.source_kind, "notes": list(demo.notes), "robot_model": robot.source.description},
         "control": spec.control.to_dict(),
         "reward": spec.reward.to_dict(),
@@ -445,12 +440,6 @@ def compile_task(
     cache.record_run(str(spec.task_id), robot.name, keys)
     rep = report_holder["report"]
     return CompileResult(dest, "written", hits, time.perf_counter() - t0, [w.name for w in rep.warnings], rep.table())
-
-
-def _robot_file(robot: RobotSpec, name: str) -> Path:
-    from task_compiler.robots import adroit
-
-    return adroit.assets_dir() / name
 
 
 # ---------------------------------------------------------------- status

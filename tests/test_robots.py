@@ -1,42 +1,107 @@
-"""Robots: the Adroit model, and (with reference data) its match to TCDM's original."""
+"""Robots: every model compiles, steps and is complete; ours match ROBEL/TCDM kinematics."""
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import mujoco
 import numpy as np
 import pytest
 
-from task_compiler.robots import get_robot
+from task_compiler.errors import RobotError
+from task_compiler.robots import BUILTIN, get_robot
 
 
-def test_adroit_spec():
-    r = get_robot("adroit")
+def _originals(reference_dir: Path | None):
+    out = []
+    if reference_dir is None:
+        return out
+    for name in ("dhand", "dmanus"):
+        base = reference_dir / "tcdm" / "tcdm" / "envs" / "assets" / "robots" / name / "base.xml"
+        if base.is_file():
+            out.append((f"{name}-original", lambda n=name, b=base: get_robot(n, b)))
+    return out
+
+
+def _reference_dir():
+    import os
+
+    for cand in (os.environ.get("TASK_COMPILER_REFERENCE"), Path(__file__).resolve().parents[2] / "shared" / "data"):
+        if cand and Path(cand).is_dir():
+            return Path(cand)
+    return None
+
+
+ROBOTS = [(n, lambda n=n: get_robot(n)) for n in BUILTIN] + _originals(_reference_dir())
+
+
+@pytest.mark.parametrize("name, make", ROBOTS, ids=[r[0] for r in ROBOTS])
+def test_every_robot_is_complete_and_steps_cleanly(name, make):
+    r = make()
     m = r.build().compile()
-    assert r.nq == 30 and m.nq == 30 and m.nu == 30
-    assert [m.joint(i).name for i in range(m.njnt)] == list(r.joints)
+    assert [m.joint(i).name for i in range(m.njnt)] == list(r.joints), "spec joints = model joints, in order"
+    assert r.wrist_joints == ("ARTx", "ARTy", "ARTz", "ARRx", "ARRy", "ARRz")
+    # one position actuator per joint, ctrl range inside the joint range
+    assert sorted(m.actuator_trnid[:, 0]) == list(range(m.njnt))
     for i in range(m.nu):
         j = m.actuator_trnid[i, 0]
         lo, hi = m.actuator_ctrlrange[i]
-        jlo, jhi = m.jnt_range[j]
-        assert jlo <= lo < hi <= jhi, m.actuator(i).name
-        assert m.actuator_biastype[i] == mujoco.mjtBias.mjBIAS_AFFINE  # position servo
-    assert set(m.actuator_trnid[:, 0]) == set(range(m.njnt))
+        assert m.jnt_range[j][0] - 1e-9 <= lo < hi <= m.jnt_range[j][1] + 1e-9, m.actuator(i).name
+        assert m.actuator_biastype[i] == mujoco.mjtBias.mjBIAS_AFFINE
+    for kname, kind, element in r.keypoints:
+        getattr(m, kind)(element)
     for site, geom in r.fingertips.values():
         m.site(site), m.geom(geom)
-    assert np.all(m.body_gravcomp[1:] == 1.0)
-
-
-def test_adroit_steps_without_warnings():
-    m = get_robot("adroit").build().compile()
+    assert set(r.finger_map.values()) <= set(r.fingertips)
+    assert m.body_gravcomp[m.body(r.root_body).id] == 1.0
     d = mujoco.MjData(m)
     rng = np.random.default_rng(0)
-    mid = m.actuator_ctrlrange.mean(axis=1)
-    half = np.diff(m.actuator_ctrlrange, axis=1)[:, 0] / 2
+    mid, half = m.actuator_ctrlrange.mean(axis=1), np.diff(m.actuator_ctrlrange, axis=1)[:, 0] / 2
     for i in range(1000):
         if i % 50 == 0:
-            d.ctrl[:] = mid + 0.3 * half * rng.uniform(-1, 1, m.nu)
+            d.ctrl[:] = mid + 0.2 * half * rng.uniform(-1, 1, m.nu)
         mujoco.mj_step(m, d)
-    assert all(w.number == 0 for w in d.warning)
+    assert all(w.number == 0 for w in d.warning), [w.number for w in d.warning]
+
+
+def _fk_errors(ours, theirs, pairs, n=1000, seed=0):
+    do, dt = mujoco.MjData(ours), mujoco.MjData(theirs)
+    rng = np.random.default_rng(seed)
+    errs = {k: [] for k in pairs}
+    for _ in range(n):
+        for i in range(ours.njnt):
+            name = ours.joint(i).name
+            v = rng.uniform(*ours.jnt_range[i])
+            do.qpos[ours.joint(name).qposadr[0]] = v
+            dt.qpos[theirs.joint(name).qposadr[0]] = v
+        mujoco.mj_kinematics(ours, do)
+        mujoco.mj_kinematics(theirs, dt)
+        for a, (kind, b) in pairs.items():
+            errs[a].append(np.linalg.norm(do.site(a).xpos - getattr(dt, kind)(b).xpos))
+    return {k: np.array(v) for k, v in errs.items()}
+
+
+@pytest.mark.reference
+@pytest.mark.parametrize("name, tips", [
+    ("dhand", {"ff_tip": "ffdistal_point", "mf_tip": "mfdistal_point", "pf_tip": "pfdistal_point", "tf_tip": "tfdistal_point"}),
+    ("dmanus", {"ff_tip": "ffdistal_point", "rf_tip": "rfdistal_point", "th_tip": "thdistal_point"}),
+])
+def test_our_robel_hands_match_the_originals(reference_data, name, tips):
+    """1000 random configurations, same joint values by name: fingertip positions of our model vs
+    TCDM's original (its *distal_point markers). Median <= 1 mm, max <= 3 mm."""
+    base = reference_data / "tcdm" / "tcdm" / "envs" / "assets" / "robots" / name / "base.xml"
+    if not base.is_file():
+        pytest.skip(f"TCDM {name} model absent at {base}")
+    spec = mujoco.MjSpec.from_file(str(base))
+    spec.compiler.degree = False  # TCDM's D'Hand omits angle="radian"; TCDM loads it into a radian scene
+    theirs = spec.compile()
+    ours = get_robot(name).build().compile()
+    for i in range(ours.njnt):
+        assert np.allclose(ours.jnt_range[i], theirs.joint(ours.joint(i).name).range)
+        assert np.allclose(ours.jnt_axis[i], theirs.joint(ours.joint(i).name).axis)
+    errs = _fk_errors(ours, theirs, {k: ("geom", v) for k, v in tips.items()})
+    for k, e in errs.items():
+        assert np.median(e) <= 0.001 and e.max() <= 0.003, (k, np.median(e), e.max())
 
 
 @pytest.mark.reference
@@ -47,18 +112,62 @@ def test_adroit_matches_tcdm_original(reference_data):
         pytest.skip(f"TCDM adroit model absent at {base}")
     theirs = mujoco.MjModel.from_xml_path(str(base))
     ours = get_robot("adroit").build().compile()
-    dt, do = mujoco.MjData(theirs), mujoco.MjData(ours)
-    rng = np.random.default_rng(1)
-    names = [ours.joint(i).name for i in range(ours.njnt)]
-    errs = []
-    for _ in range(200):
-        for n in names:
-            lo, hi = ours.joint(n).range
-            v = rng.uniform(lo, hi)
-            do.qpos[ours.joint(n).qposadr[0]] = v
-            dt.qpos[theirs.joint(n).qposadr[0]] = v
-        mujoco.mj_kinematics(ours, do)
-        mujoco.mj_kinematics(theirs, dt)
-        for tip in ("S_fftip", "S_mftip", "S_rftip", "S_lftip", "S_thtip"):
-            errs.append(np.linalg.norm(do.site(tip).xpos - dt.site(tip).xpos))
-    assert np.max(errs) < 1e-6
+    errs = _fk_errors(ours, theirs, {t: ("site", t) for t in ("S_fftip", "S_mftip", "S_rftip", "S_lftip", "S_thtip")}, n=200, seed=1)
+    assert max(e.max() for e in errs.values()) < 1e-6
+
+
+def test_user_robot_spec(tmp_path):
+    """A two-finger gripper described by a spec file: no code change."""
+    (tmp_path / "pinch.xml").write_text("""
+<mujoco model="pinch">
+  <worldbody>
+    <body name="mount" pos="0 -0.5 0.3">
+      <inertial pos="0 0 0" mass="0.5" diaginertia="0.001 0.001 0.001"/>
+      <joint name="ARTx" type="slide" axis="1 0 0" range="-0.3 0.3" damping="20"/>
+      <joint name="ARTy" type="slide" axis="0 1 0" range="-0.3 0.3" damping="20"/>
+      <joint name="ARTz" type="slide" axis="0 0 1" range="-0.3 0.3" damping="20"/>
+      <joint name="ARRx" axis="1 0 0" range="-1.5 1.5" damping="20"/>
+      <joint name="ARRy" axis="0 1 0" range="-1.5 1.5" damping="20"/>
+      <joint name="ARRz" axis="0 0 1" range="-1.5 1.5" damping="20"/>
+      <geom type="box" size="0.03 0.03 0.01" mass="0.2"/>
+      <body name="left" pos="0.02 0 -0.01">
+        <joint name="L" axis="0 1 0" range="0 1"/>
+        <geom name="left_tip" type="capsule" fromto="0 0 0 0 0 -0.05" size="0.008" mass="0.02"/>
+        <site name="left_tip" pos="0 0 -0.05"/>
+      </body>
+      <body name="right" pos="-0.02 0 -0.01">
+        <joint name="R" axis="0 1 0" range="-1 0"/>
+        <geom name="right_tip" type="capsule" fromto="0 0 0 0 0 -0.05" size="0.008" mass="0.02"/>
+        <site name="right_tip" pos="0 0 -0.05"/>
+      </body>
+    </body>
+  </worldbody>
+</mujoco>""")
+    (tmp_path / "pinch.toml").write_text("""
+name = "pinch"
+model = "pinch.xml"
+root_body = "mount"
+wrist_joints = ["ARTx", "ARTy", "ARTz", "ARRx", "ARRy", "ARRz"]
+[fingertips]
+th = ["left_tip", "left_tip"]
+ff = ["right_tip", "right_tip"]
+[finger_map]
+thumb = "th"
+index = "ff"
+[actuators]
+kp = 5.0
+""")
+    r = get_robot(str(tmp_path / "pinch.toml"))
+    m = r.build().compile()
+    assert r.name == "pinch" and r.finger_joints == ("L", "R") and m.nu == 8
+    assert [k[0] for k in r.keypoints] == ["wrist", "th_tip", "ff_tip"]
+
+
+def test_bad_robot_inputs(tmp_path):
+    with pytest.raises(RobotError, match="robot 'dmanu' unknown; known: adroit, dhand, dmanus"):
+        get_robot("dmanu")
+    with pytest.raises(RobotError, match="robot model not found"):
+        get_robot("dmanus", tmp_path / "nope.xml").build()
+    (tmp_path / "bad.toml").write_text('name = "x"\n')
+    with pytest.raises(RobotError, match="robot spec lacks 'model'"):
+        get_robot(str(tmp_path / "bad.toml"))

@@ -132,6 +132,6 @@ ADROIT = RobotSpec(
         description="Adroit hand (ShadowHand) from gymnasium-robotics envs/assets/adroit_hand; "
         "wrist mount and actuator gains from TCDM robots/adroit",
         licence="Apache-2.0 (ADROIT model, gymnasium-robotics); MIT (TCDM mount numbers)",
-        files=("adroit_assets.xml", "adroit_model.xml"),
+        files=lambda: (assets_dir() / "adroit_assets.xml", assets_dir() / "adroit_model.xml"),
     ),
 )

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import TYPE_CHECKING, Callable
 
 if TYPE_CHECKING:
@@ -16,11 +17,14 @@ MANO_FINGERS = ("thumb", "index", "middle", "ring", "pinky")
 
 @dataclass(frozen=True)
 class ModelSource:
-    """Where a robot model's files come from (recorded in bundle provenance)."""
+    """Where a robot model's files come from (recorded in bundle provenance).
+
+    files: a callable returning the model files (absolute paths) whose hashes identify the model.
+    """
 
     description: str
     licence: str
-    files: tuple[str, ...] = ()
+    files: Callable[[], tuple[Path, ...]] = lambda: ()
 
 
 @dataclass(frozen=True)
@@ -45,6 +49,9 @@ class RobotSpec:
     keypoints: tuple[tuple[str, str, str], ...] = ()
     rest_pose: dict[str, float] = field(default_factory=dict)
     root_body: str = "forearm"
+    #: robot hand length / human hand length (0.18 m, wrist to middle fingertip); scales human
+    #: keypoints about the wrist before retargeting. None: measured from the model at rest.
+    hand_scale: float | None = None
 
     def __post_init__(self) -> None:
         if len(self.wrist_joints) != 6:
@@ -55,9 +62,9 @@ class RobotSpec:
         missing = set(self.finger_map.values()) - set(self.fingertips)
         if missing:
             raise RobotError(f"robot '{self.name}' maps onto fingers without tips {sorted(missing)}")
-        bad = [k for k in self.keypoints if len(k) != 3 or k[1] not in ("body", "site")]
+        bad = [k for k in self.keypoints if len(k) != 3 or k[1] not in ("body", "site", "geom")]
         if bad:
-            raise RobotError(f"robot '{self.name}' keypoint {bad[0]} is not (name, 'body' | 'site', element)")
+            raise RobotError(f"robot '{self.name}' keypoint {bad[0]} is not (name, 'body' | 'site' | 'geom', element)")
 
     @property
     def joints(self) -> tuple[str, ...]:
