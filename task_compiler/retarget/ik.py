@@ -1,0 +1,274 @@
+"""Keypoint IK with mink: per frame, position tasks on the wrist and mapped keypoints (fingertips
+weighted most), posture regularisation towards the previous frame and the rest pose, joint
+limits, and collision avoidance between the hand and the table (and the object, for pre-grasps).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from task_compiler.errors import TaskCompilerError
+from task_compiler.retarget.keypoints import KeypointError, KeypointTrajectory, hand_length, to_mano_names
+from task_compiler.robots.spec import RobotSpec
+
+#: Approximate adult hand, flat: wrist to fingertip [m] per MANO finger (anthropometric means).
+HUMAN_FINGER_LENGTH = {"thumb": 0.12, "index": 0.175, "middle": 0.185, "ring": 0.175, "pinky": 0.155}
+TABLE_GEOM = "table_top"
+
+
+@dataclass(frozen=True)
+class RetargetConfig:
+    tip_weight: float = 1.0
+    wrist_weight: float = 1.0
+    other_weight: float = 0.05  # knuckle / middle / distal keypoints
+    smooth_weight: float = 1e-3  # posture task towards the previous frame
+    rest_weight: float = 1e-5  # posture task towards the rest pose
+    tolerance: float = 1e-3  # per-fingertip residual that ends a frame's iterations [m]
+    max_iters: int = 40
+    damping: float = 1e-6
+    table: bool = True  # avoid the table top (z < 0)
+    clearance: float = 0.0  # minimum hand-object / hand-table distance [m]
+    scale: float | None = None  # override the human->robot scale
+
+
+@dataclass
+class RetargetResult:
+    qpos: np.ndarray  # (N, nq) robot joints, robot.joints order
+    residuals: np.ndarray  # (N, F) mapped-fingertip residual [m]
+    fingers: tuple[str, ...]
+    tolerance: float
+    seconds: float
+    iterations: np.ndarray  # (N,)
+    scale: float = 1.0
+    extras: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def frames_over(self) -> np.ndarray:
+        return np.nonzero(self.residuals.max(axis=1) > 3 * self.tolerance)[0]
+
+    def report(self) -> dict[str, Any]:
+        r = self.residuals
+        return {
+            "frames": int(r.shape[0]),
+            "fingers": list(self.fingers),
+            "median_m": float(np.median(r)),
+            "p95_m": float(np.percentile(r, 95)),
+            "max_m": float(r.max()),
+            "frames_over_tolerance": [int(i) for i in self.frames_over],
+            "tolerance_m": 3 * self.tolerance,
+            "frames_per_s": float(r.shape[0] / self.seconds) if self.seconds > 0 else None,
+            "scale": self.scale,
+            **self.extras,
+        }
+
+    def report_line(self) -> str:
+        rep = self.report()
+        over = rep["frames_over_tolerance"]
+        return (
+            f"{rep['frames']} frames: fingertip residual median {rep['median_m'] * 1000:.2f} mm, p95 {rep['p95_m'] * 1000:.2f} mm, "
+            f"max {rep['max_m'] * 1000:.2f} mm; {len(over)} frame(s) over {rep['tolerance_m'] * 1000:.0f} mm"
+            + (f" (first: {over[0]})" if over else "")
+            + (f"; {rep['frames_per_s']:.0f} frames/s" if rep["frames_per_s"] else "")
+        )
+
+
+class Retargeter:
+    """Retarget keypoints onto ``robot``. ``source``: None for MANO-named input, else the robot
+    whose keypoints (its own names) are given. ``obstacles``: callback(spec) adding static
+    geoms (an object for pre-grasps) named in ``avoid``."""
+
+    def __init__(self, robot: RobotSpec, source: RobotSpec | None = None, config: RetargetConfig = RetargetConfig(), obstacles=None, avoid: tuple[str, ...] = ()):
+        import mink
+        import mujoco
+
+        self.robot, self.source, self.cfg = robot, source, config
+        spec = robot.build()
+        if config.table:
+            spec.worldbody.add_geom(name=TABLE_GEOM, type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.6, 0.6, 0.025], pos=[0, 0, -0.025])
+        if obstacles is not None:
+            obstacles(spec)
+        self.model = spec.compile()
+        self.cfg_mj = mink.Configuration(self.model)
+        self.data = self.cfg_mj.data
+        m = self.model
+        self.qadr = np.array([m.joint(n).qposadr[0] for n in robot.joints])
+        lo, hi = m.jnt_range[[m.joint(n).id for n in robot.joints]].T
+        self.rest = np.array([robot.rest_pose.get(n, float(np.clip(0.0, l, h))) for n, l, h in zip(robot.joints, lo, hi)])
+        self._mink = mink
+        self.hand_geoms = [g for g in range(m.ngeom) if m.geom_contype[g] and self._in_robot(m.geom_bodyid[g])]
+        self.avoid = [m.geom(n).id for n in ((TABLE_GEOM,) if config.table else ()) + tuple(avoid)]
+        self.limits = [mink.ConfigurationLimit(m)]
+        if self.avoid and self.hand_geoms:
+            self.limits.append(mink.CollisionAvoidanceLimit(m, [(self.hand_geoms, self.avoid)], minimum_distance_from_collisions=config.clearance, collision_detection_distance=max(0.02, 2 * config.clearance)))
+        self.posture_prev = mink.PostureTask(m, cost=config.smooth_weight)
+        self.posture_rest = mink.PostureTask(m, cost=config.rest_weight)
+        q = self.data.qpos.copy()
+        q[self.qadr] = self.rest
+        self.posture_rest.set_target(q)
+        self.scale = config.scale if config.scale is not None else self._scale()
+
+    def _in_robot(self, body: int) -> bool:
+        root = self.model.body(self.robot.root_body).id
+        while body > 0:
+            if body == root:
+                return True
+            body = self.model.body_parentid[body]
+        return False
+
+    def _scale(self) -> float:
+        """Human (or source robot) -> robot hand scale about the wrist."""
+        import mujoco
+
+        def measured(robot: RobotSpec) -> float:
+            if robot.hand_scale is not None:
+                return robot.hand_scale
+            m = robot.build().compile()
+            d = mujoco.MjData(m)
+            mujoco.mj_kinematics(m, d)
+            return hand_length(robot, m, d) / np.mean([HUMAN_FINGER_LENGTH[f] for f in robot.finger_map])
+
+        target = measured(self.robot)
+        return target / (measured(self.source) if self.source is not None else 1.0)
+
+    # -------------------------------------------------------------- targets
+
+    def _plan_targets(self, names: tuple[str, ...]):
+        """(input index, robot frame name, frame type, weight, is_tip) for every usable keypoint."""
+        mano = to_mano_names(names, self.source)
+        by_mano = {mano[n]: i for i, n in enumerate(names) if n in mano}
+        robot_kp = {k[0]: (k[2], k[1]) for k in self.robot.keypoints}
+        plan = []
+        if "wrist" in by_mano and "wrist" in robot_kp:
+            el, kind = robot_kp["wrist"]
+            plan.append((by_mano["wrist"], el, kind, self.cfg.wrist_weight, None))
+        missing = []
+        for mano_f, robot_f in self.robot.finger_map.items():
+            for part in ("knuckle", "middle", "distal", "tip"):
+                key = f"{robot_f}_{part}"
+                src = by_mano.get(f"{mano_f}_{part}")
+                if part == "tip" and src is None:
+                    missing.append(f"{mano_f}_tip")
+                if src is None or key not in robot_kp:
+                    continue
+                el, kind = robot_kp[key]
+                plan.append((src, el, kind, self.cfg.tip_weight if part == "tip" else self.cfg.other_weight, robot_f if part == "tip" else None))
+        if missing:
+            raise KeypointError(
+                f"keypoints lack {', '.join(missing)} needed by {self.robot.name}'s finger map",
+                fix=f"give {'MANO' if self.source is None else self.source.name} keypoints incl. every mapped fingertip (have: {', '.join(names)})",
+            )
+        if "wrist" not in by_mano:
+            raise KeypointError("keypoints lack 'wrist'", fix="give the wrist keypoint: the scale is applied about it")
+        return plan, by_mano["wrist"]
+
+    def _setup_tasks(self, plan):
+        from task_compiler.retarget.tasks import KeypointsTask
+
+        self.points = KeypointsTask(self.model, [(el, kind) for _, el, kind, _, _ in plan], np.array([w for *_, w, _ in plan]))
+        self.src_index = np.array([src for src, *_ in plan])
+        self.tip_rows = np.array([i for i, p in enumerate(plan) if p[4] is not None])
+        self.tip_fingers = [p[4] for p in plan if p[4] is not None]
+        self.tip_sites = [(p[1], p[2]) for p in plan if p[4] is not None]
+        self.plan = plan
+
+    # -------------------------------------------------------------- solving
+
+    def _solve(self, targets: np.ndarray, q_prev: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+        mink = self._mink
+        cfg = self.cfg_mj
+        pts = targets[self.src_index]
+        self.points.set_targets(pts)
+        tip_targets = pts[self.tip_rows]
+        full = cfg.data.qpos.copy()
+        full[self.qadr] = q_prev
+        self.posture_prev.set_target(full)
+        tasks = [self.points, self.posture_prev, self.posture_rest]
+        it, res = 0, None
+        for it in range(1, self.cfg.max_iters + 1):
+            v = mink.solve_ik(cfg, tasks, 1.0, "daqp", damping=self.cfg.damping, limits=self.limits)
+            cfg.integrate_inplace(v, 1.0)
+            res = self._tip_residuals(tip_targets)
+            if res.max() <= self.cfg.tolerance or np.linalg.norm(v) < 1e-7:
+                break
+        return cfg.data.qpos[self.qadr].copy(), res, it
+
+    def _tip_residuals(self, tip_targets: np.ndarray) -> np.ndarray:
+        pos = self.points.positions(self.data)[self.tip_rows]
+        return np.linalg.norm(pos - tip_targets, axis=1)
+
+    def _scaled(self, kp: np.ndarray, wrist: int) -> np.ndarray:
+        w = kp[..., wrist : wrist + 1, :]
+        return w + self.scale * (kp - w)
+
+    def trajectory(self, traj: KeypointTrajectory, q0: np.ndarray | None = None, progress: bool = False) -> RetargetResult:
+        """Retarget every frame, warm-starting each from the last."""
+        from task_compiler.progress import bar
+
+        plan, wrist = self._plan_targets(traj.names)
+        self._setup_tasks(plan)
+        kp = self._scaled(traj.keypoints, wrist)
+        q = self.rest.copy() if q0 is None else np.asarray(q0, dtype=float).copy()
+        self.cfg_mj.data.qpos[self.qadr] = q
+        self.cfg_mj.update()
+        n = len(traj)
+        out, res, iters = np.zeros((n, len(self.qadr))), np.zeros((n, len(self.tip_sites))), np.zeros(n, dtype=int)
+        t0 = time.perf_counter()
+        frames = bar(range(n), desc=f"retarget -> {self.robot.name}", total=n) if progress else range(n)
+        for i in frames:
+            q, res[i], iters[i] = self._solve(kp[i], q)
+            out[i] = q
+        return RetargetResult(out, res, tuple(self.tip_fingers), self.cfg.tolerance, time.perf_counter() - t0, iters, self.scale)
+
+    def pregrasp(self, keypoints: np.ndarray, names: tuple[str, ...], q0: np.ndarray | None = None, restarts: int = 1) -> RetargetResult:
+        """One configuration from target keypoints (K, 3), keeping ``config.clearance`` from the
+        avoided geoms; iterated longer than a trajectory frame."""
+        import mujoco
+
+        traj = KeypointTrajectory(np.asarray(keypoints, dtype=float)[None], tuple(names), 1.0)
+        plan, wrist = self._plan_targets(traj.names)
+        self._setup_tasks(plan)
+        kp = self._scaled(traj.keypoints, wrist)[0]
+        q = self.rest.copy() if q0 is None else np.asarray(q0, dtype=float).copy()
+        self.cfg_mj.data.qpos[self.qadr] = q
+        self.cfg_mj.update()
+        t0 = time.perf_counter()
+        total = 0
+        for _ in range(max(1, restarts)):
+            q, res, it = self._solve(kp, q)
+            total += it
+        mujoco.mj_forward(self.model, self.data)
+        clear = self.min_distance()
+        return RetargetResult(q[None], res[None], tuple(self.tip_fingers), self.cfg.tolerance, time.perf_counter() - t0, np.array([total]), self.scale, {"min_clearance_m": clear})
+
+    def min_distance(self) -> float:
+        """Smallest hand-to-avoided-geom signed distance at the current configuration [m]."""
+        import mujoco
+
+        if not self.avoid:
+            return float("inf")
+        ft = np.zeros(6)
+        return float(min(mujoco.mj_geomDistance(self.model, self.data, h, a, 0.1, ft) for h in self.hand_geoms for a in self.avoid))
+
+
+def fk_keypoints(robot: RobotSpec, qpos: np.ndarray) -> tuple[np.ndarray, tuple[str, ...]]:
+    """Forward kinematics: (N, nq) joint values -> (N, K, 3) keypoints with the robot's names."""
+    import mujoco
+
+    from task_compiler.retarget.keypoints import robot_keypoint_positions
+
+    m = robot.build().compile()
+    d = mujoco.MjData(m)
+    adr = np.array([m.joint(n).qposadr[0] for n in robot.joints])
+    q = np.atleast_2d(qpos)
+    if q.shape[1] != len(adr):
+        raise TaskCompilerError(f"joint values have {q.shape[1]} columns, robot '{robot.name}' has {len(adr)} joints", fix="give values in robot.joints order")
+    out = np.zeros((len(q), len(robot.keypoints), 3))
+    for i, qi in enumerate(q):
+        d.qpos[adr] = qi
+        mujoco.mj_kinematics(m, d)
+        out[i] = robot_keypoint_positions(robot, m, d)
+    return out, tuple(k[0] for k in robot.keypoints)
