@@ -1,0 +1,64 @@
+"""Retargeting self-consistency and throughput, per robot, one thread.
+
+    python bench/bench_retarget.py [--frames 120] [--clips 5]
+
+Random smooth joint trajectories (cubic through 5 random poses in the middle 60 % of each
+joint's range) -> forward kinematics -> the robot's own keypoints -> retarget -> fingertip
+residuals. Targets: median <= 1 mm, p95 <= 3 mm; Adroit >= 1500 frames/s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import sys  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO))
+
+import numpy as np  # noqa: E402
+from scipy.interpolate import CubicSpline  # noqa: E402
+
+from task_compiler.retarget.ik import RetargetConfig, Retargeter, fk_keypoints  # noqa: E402
+from task_compiler.retarget.keypoints import KeypointTrajectory  # noqa: E402
+from task_compiler.robots import BUILTIN, get_robot  # noqa: E402
+
+
+def smooth_trajectory(robot, frames: int, rng) -> np.ndarray:
+    m = robot.build().compile()
+    lo, hi = m.jnt_range[[m.joint(n).id for n in robot.joints]].T
+    keys = rng.uniform(lo + 0.2 * (hi - lo), hi - 0.2 * (hi - lo), size=(5, robot.nq))
+    return np.clip(CubicSpline(np.linspace(0, frames - 1, 5), keys, axis=0)(np.arange(frames)), lo, hi)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--frames", type=int, default=120)
+    ap.add_argument("--clips", type=int, default=5)
+    args = ap.parse_args()
+    print(f"{args.clips} clips x {args.frames} frames per robot, 1 mm iteration tolerance")
+    print(f"{'robot':8s} {'median mm':>10s} {'p95 mm':>8s} {'max mm':>8s} {'over 3mm':>9s} {'iters':>6s} {'frames/s':>9s}")
+    for name in BUILTIN:
+        robot = get_robot(name)
+        rt = Retargeter(robot, source=robot, config=RetargetConfig(table=False))
+        rng = np.random.default_rng(0)
+        res, secs, iters, over = [], 0.0, [], 0
+        for _ in range(args.clips):
+            q = smooth_trajectory(robot, args.frames, rng)
+            kp, names = fk_keypoints(robot, q)
+            r = rt.trajectory(KeypointTrajectory(kp, names, 30.0), q0=q[0])
+            res.append(r.residuals.ravel())
+            secs += r.seconds
+            iters.append(r.iterations.mean())
+            over += len(r.frames_over)
+        res = np.concatenate(res)
+        print(f"{name:8s} {np.median(res) * 1e3:10.3f} {np.percentile(res, 95) * 1e3:8.3f} {res.max() * 1e3:8.3f} {over:9d} {np.mean(iters):6.2f} {args.clips * args.frames / secs:9.0f}")
+
+
+if __name__ == "__main__":
+    main()

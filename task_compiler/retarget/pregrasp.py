@@ -1,0 +1,134 @@
+"""Pre-grasp transfer: a hand pose near an object, not touching it, from target fingertip keypoints.
+
+Stage 1 is the keypoint IK (mink) with the table avoided; stage 2 refines with a least-squares
+penalty on every hand-object, hand-table and finger-finger distance below the clearance and on
+tendon-limit violations, which, unlike a velocity-level collision limit, can leave a
+penetrating start.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+from scipy.optimize import least_squares
+
+from task_compiler.retarget.ik import RetargetConfig, Retargeter, fk_keypoints
+from task_compiler.robots.spec import RobotSpec
+
+PENALTY = 30.0  # weight of a clearance violation [1/m] relative to fingertip error [1/m]
+NEAR = 10.0  # weight of a mapped fingertip farther than ``near`` from the object [1/m]
+
+
+@dataclass
+class PregraspResult:
+    qpos: np.ndarray  # (nq,)
+    tip_residual: np.ndarray  # (F,) distance of each mapped tip site to its target [m]
+    tip_gap: dict[str, float]  # finger -> tip collision geom to object surface [m]
+    min_clearance: float  # smallest hand-object distance [m] (negative: penetration)
+    table_clearance: float
+    fingers: tuple[str, ...]
+
+    def score(self, near: float = 0.015, clearance: float = 0.005) -> float:
+        """Lower is better: violations of the pre-grasp conditions first, then tip residual."""
+        over = sum(max(0.0, g - near) for g in self.tip_gap.values())
+        pen = max(0.0, clearance - self.min_clearance - 0.001)
+        return 10.0 * over + 30.0 * pen + float(self.tip_residual.mean())
+
+    def line(self) -> str:
+        gaps = ", ".join(f"{k} {v * 1000:.1f}" for k, v in self.tip_gap.items())
+        return f"fingertip gaps to the object [mm]: {gaps}; closest hand-object {self.min_clearance * 1000:.1f} mm; tip residual max {self.tip_residual.max() * 1000:.1f} mm"
+
+
+def solve_pregrasp(rt: Retargeter, keypoints: np.ndarray, names: tuple[str, ...], object_geoms: list[str], q0: np.ndarray | None = None, clearance: float = 0.005, near: float = 0.015, max_nfev: int = 1000) -> PregraspResult:
+    """clearance: least hand-object (and hand-table, finger-finger) distance [m]; near: the
+    farthest a mapped fingertip should be from the object [m] (a pre-grasp is near, not touching)."""
+    first = rt.pregrasp(keypoints, names, q0=q0, restarts=3)
+    m, d = rt.model, rt.data
+    qadr = rt.qadr
+    lo, hi = m.jnt_range[[m.joint(n).id for n in rt.robot.joints]].T
+    targets = rt._scaled(np.asarray(keypoints, dtype=float)[None], names.index("wrist") if "wrist" in names else 0)[0][rt.src_index][rt.tip_rows]
+    sites = rt.tip_sites
+    obj = [m.geom(g).id for g in object_geoms]
+    table = [m.geom("table_top").id] if rt.cfg.table else []
+    hand = rt.hand_geoms
+    pairs = [(h, o) for h in hand for o in obj + table] + [(int(a), int(b)) for a, b in zip(m.pair_geom1, m.pair_geom2)]
+    limited = np.nonzero(m.tendon_limited)[0]
+    t_lo, t_hi = m.tendon_range[limited].T if len(limited) else (np.zeros(0), np.zeros(0))
+    ft = np.zeros(6)
+    q_start = first.qpos[0]
+    tip_geoms = [m.geom(rt.robot.fingertips[f][1]).id for f in rt.tip_fingers]
+
+    def residual(q):
+        d.qpos[qadr] = q
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_tendon(m, d)
+        tips = np.array([getattr(d, kind)(el).xpos for el, kind in sites])
+        r = (tips - targets).ravel()
+        pen = [PENALTY * max(0.0, clearance - mujoco.mj_geomDistance(m, d, a, b, 0.05, ft)) for a, b in pairs]
+        gap = [NEAR * max(0.0, min(mujoco.mj_geomDistance(m, d, g, o, 0.2, ft) for o in obj) - near) for g in tip_geoms]
+        length = d.ten_length[limited]
+        ten = 100.0 * (np.maximum(0, t_lo - length) + np.maximum(0, length - t_hi))
+        return np.concatenate([r, pen, gap, ten, 1e-3 * (q - q_start)])
+
+    sol = least_squares(residual, np.clip(q_start, lo, hi), bounds=(lo, hi), diff_step=1e-4, max_nfev=max_nfev)
+    residual(sol.x)
+    mujoco.mj_forward(m, d)
+    tips = np.array([getattr(d, kind)(el).xpos for el, kind in sites])
+    gaps = {}
+    for finger in rt.tip_fingers:
+        g = m.geom(rt.robot.fingertips[finger][1]).id
+        gaps[finger] = float(min(mujoco.mj_geomDistance(m, d, g, o, 0.1, ft) for o in obj))
+    min_obj = float(min(mujoco.mj_geomDistance(m, d, h, o, 0.1, ft) for h in hand for o in obj))
+    min_tab = float(min((mujoco.mj_geomDistance(m, d, h, t, 0.1, ft) for h in hand for t in table), default=np.inf))
+    return PregraspResult(sol.x.copy(), np.linalg.norm(tips - targets, axis=1), gaps, min_obj, min_tab, tuple(rt.tip_fingers))
+
+
+def transfer_pregrasp(source: RobotSpec, source_qpos: np.ndarray, target: RobotSpec, obstacles, object_geoms: list[str], clearance: float = 0.005) -> PregraspResult:
+    """Source robot pre-grasp -> its keypoints (FK) -> the target robot's pre-grasp near the same object.
+
+    No hand-size scaling (the object is the same size for both hands); the wrist keypoint is
+    weighted low so the target's wrist moves to let its fingertips reach."""
+    kp, names = fk_keypoints(source, source_qpos)
+    cfg = RetargetConfig(scale=1.0, wrist_weight=0.05, other_weight=0.01, tolerance=1e-3, max_iters=200, clearance=0.0)
+    rt = Retargeter(target, source=source, config=cfg, obstacles=obstacles, avoid=tuple(object_geoms))
+    q0 = rt.rest.copy()
+    wrist = {n: v for n, v in zip(source.joints, source_qpos) if n in target.wrist_joints}
+    for i, n in enumerate(target.joints):
+        if n in wrist:
+            lo, hi = rt.model.joint(n).range
+            q0[i] = np.clip(wrist[n], lo, hi)
+    # a few starts: the source wrist, and the fingertip targets pushed outwards from the hand's
+    # centre (room for thicker fingertips); the best by the pre-grasp conditions wins
+    best = None
+    centre = kp[0].mean(axis=0)
+    starts = [(0.0, 0.0), (0.01, 0.0), (0.02, 0.0), (0.0, 0.03), (0.02, 0.03)]  # (push [m], lift [m])
+    for push, lift in starts:
+        k = kp[0] + push * (kp[0] - centre) / (np.linalg.norm(kp[0] - centre, axis=1, keepdims=True) + 1e-9)
+        qs = _lifted(rt, q0, lift) if lift else q0
+        res = solve_pregrasp(rt, k, names, object_geoms, q0=qs, clearance=clearance)
+        if best is None or res.score(clearance=clearance) < best.score(clearance=clearance):
+            best = res
+        if best.score(clearance=clearance) < 0.05:
+            break
+    return best
+
+
+
+def _lifted(rt: Retargeter, q0: np.ndarray, lift: float) -> np.ndarray:
+    """q0 with the wrist slides moved so the hand rises ``lift`` metres in world z. The slides come
+    first in the root body, so their axes are fixed in the root's frame (its body_quat)."""
+    m = rt.model
+    root = m.body(rt.robot.root_body).id
+    rot = np.zeros(9)
+    mujoco.mju_quat2Mat(rot, m.body_quat[root])
+    slides = rt.robot.wrist_joints[:3]
+    axes = rot.reshape(3, 3) @ np.stack([m.jnt_axis[m.joint(n).id] for n in slides], axis=1)
+    delta = np.linalg.lstsq(axes, np.array([0.0, 0.0, lift]), rcond=None)[0]
+    q = q0.copy()
+    for n, dv in zip(slides, delta):
+        k = rt.robot.joints.index(n)
+        q[k] = np.clip(q[k] + dv, *m.joint(n).range)
+    return q
