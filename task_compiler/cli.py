@@ -171,6 +171,18 @@ def cmd_eval(args) -> int:
     return 0
 
 
+def cmd_retarget(args) -> int:
+    from task_compiler.retarget.run import retarget_input, write_output
+    from task_compiler.robots import get_robot
+
+    robot = get_robot(args.robot, args.robot_model)
+    res = retarget_input(args.input, robot, source=args.source, tcdm_root=args.tcdm_root, clearance=args.clearance)
+    npz, rep = write_output(Path(args.out), robot, res)
+    print(f"{robot.name}: {res.line}")
+    print(f"wrote {npz} ({', '.join(res.arrays)}) and {rep}")
+    return 0
+
+
 def cmd_plot(args) -> int:
     from task_compiler.train.plot import plot_learning_curves
 
@@ -256,6 +268,15 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--pregrasp", default="initialized", choices=["initialized", "motion_planned"])
     sp.add_argument("--video", help="record the first episode to this .mp4 or .gif")
     sp.set_defaults(fn=cmd_eval)
+    sp = sub.add_parser("retarget", help="retarget keypoints, a TCDM task's or a bundle's pre-grasp onto a robot")
+    sp.add_argument("input", help="keypoint .npz (keypoints, names, fps), TCDM task .npz, or a bundle folder")
+    sp.add_argument("--robot", required=True, help="adroit, dhand, dmanus, or a robot spec .toml")
+    sp.add_argument("--robot-model", help="TCDM's original model (robots/<name>/base.xml or its folder) for dhand/dmanus")
+    sp.add_argument("--source", help="for keypoint files: mano (default) or the robot whose keypoint names they use")
+    sp.add_argument("--tcdm-root", help="TCDM clone for a task file's object (default TCDM_ROOT, or the file's ../..)")
+    sp.add_argument("--clearance", type=float, default=0.005, help="pre-grasp hand-object clearance [m]")
+    sp.add_argument("-o", "--out", required=True, help="output .npz (a .json report is written beside it)")
+    sp.set_defaults(fn=cmd_retarget)
     sp = sub.add_parser("plot", help="learning curves (PNG) from a training run's TensorBoard logs")
     sp.add_argument("run", help="the train --out folder")
     sp.add_argument("--png")

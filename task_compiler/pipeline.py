@@ -183,9 +183,11 @@ def robot_model_hash(robot: RobotSpec) -> str:
     return sha256_json({p.name: sha256_file(p) for p in robot.source.files()})
 
 
-def bundle_key(spec: TaskSpec, robot: RobotSpec, src: StageKey, obj: StageKey) -> StageKey:
+def bundle_key(spec: TaskSpec, robot: RobotSpec, src: StageKey, obj: StageKey, rt: StageKey | None = None) -> StageKey:
     config = {"robot": robot.name, "control": spec.control.to_dict(), "reward": spec.reward.to_dict(), "task_id": str(spec.task_id)}
     inputs = {"source": src.digest, "objects": obj.digest, "robot_model": robot_model_hash(robot)}
+    if rt is not None:
+        inputs["retarget"] = rt.digest
     tools = tool_versions("task-compiler", "mujoco", "gymnasium-robotics")
     return StageKey("bundle", BUNDLE_STAGE_VERSION, config, inputs, tools)
 
@@ -298,9 +300,46 @@ def find_up_to_date(home: Path, build_key: str) -> Path | None:
     return None
 
 
+RETARGET_STAGE_VERSION = 1
+PREGRASP_CLEARANCE = 0.005  # [m] hand-object clearance of a transferred pre-grasp
+
+
+def retarget_key(spec: TaskSpec, robot: RobotSpec, src: StageKey, obj: StageKey) -> StageKey | None:
+    """The pre-grasp transfer stage: only when the label is for another robot than the target."""
+    if robot.name == spec.robot or not spec.raw.get("pregrasp"):
+        return None
+    source = get_robot(spec.robot)
+    config = {"from": source.name, "to": robot.name, "clearance": PREGRASP_CLEARANCE}
+    inputs = {"source": src.digest, "objects": obj.digest, "from_model": robot_model_hash(source), "to_model": robot_model_hash(robot)}
+    return StageKey("retarget", RETARGET_STAGE_VERSION, config, inputs, tool_versions("mujoco", "mink", "daqp", "scipy"))
+
+
 def stage_keys(spec: TaskSpec, robot: RobotSpec) -> dict[str, StageKey]:
     src, obj = source_key(spec), objects_key(spec)
-    return {"source": src, "objects": obj, "bundle": bundle_key(spec, robot, src, obj)}
+    keys = {"source": src, "objects": obj}
+    rt = retarget_key(spec, robot, src, obj)
+    if rt is not None:
+        keys["retarget"] = rt
+    keys["bundle"] = bundle_key(spec, robot, src, obj, rt)
+    return keys
+
+
+def run_transfer(spec: TaskSpec, robot: RobotSpec, src_dir: Path, obj_dir: Path, out: Path) -> None:
+    """Transfer the labelled pre-grasp onto ``robot`` (FK -> keypoint IK -> clearance refine)."""
+    import numpy as np
+
+    from task_compiler.retarget.pregrasp import static_object, transfer_pregrasp
+
+    demo = load_source(src_dir)
+    obj = json.loads((obj_dir / objects.OBJECT_JSON).read_text())
+    source = get_robot(demo.robot)
+    m = source.build().compile()
+    q = pregrasp_vector(source, demo.pregrasp_joints, {n: tuple(map(float, m.joint(n).range)) for n in source.joints}, spec.path)
+    tr = demo.trajectory
+    add, names = static_object([obj_dir / p["file"] for p in obj["parts"]], tr.position[0], tr.quaternion[0])
+    res = transfer_pregrasp(source, q, robot, add, names, clearance=PREGRASP_CLEARANCE)
+    np.save(out / "pregrasp_qpos.npy", res.qpos)
+    (out / "report.json").write_text(json.dumps({"from": source.name, "to": robot.name, "tip_gap_m": res.tip_gap, "min_clearance_m": res.min_clearance, "tip_residual_m": res.tip_residual.tolist(), "line": res.line()}, indent=2))
 
 
 def compile_task(
@@ -324,6 +363,9 @@ def compile_task(
 
     src_dir, hits["source"] = cache.run(keys["source"], lambda out: run_source(spec, out))
     obj_dir, hits["objects"] = cache.run(keys["objects"], run_objects)
+    rt_dir = None
+    if "retarget" in keys:
+        rt_dir, hits["retarget"] = cache.run(keys["retarget"], lambda out: run_transfer(spec, robot, src_dir, obj_dir, out))
 
     home = bundle_home(out_root, str(spec.task_id), robot.name)
     existing = find_up_to_date(home, keys["bundle"].digest)
@@ -347,15 +389,15 @@ def compile_task(
     obj = json.loads((obj_dir / objects.OBJECT_JSON).read_text())
     visual = trimesh.load(obj_dir / obj["visual"], force="mesh", process=False)
     animator.check_resting(demo.trajectory, np.asarray(visual.vertices), spec.path)
-    if demo.robot != robot.name and demo.pregrasp_joints:
-        raise TaskFileError(
-            f"pre-grasp is labelled for robot '{demo.robot}', not '{robot.name}'",
-            where=spec.path,
-            fix=f"compile with --robot {demo.robot} (retargeting onto other hands comes with the retarget stage)",
-        )
     robot_model = robot.build().compile()
     ranges = {n: tuple(map(float, robot_model.joint(n).range)) for n in robot.joints}
-    pre = pregrasp_vector(robot, demo.pregrasp_joints, ranges, spec.path)
+    notes = list(demo.notes)
+    if rt_dir is not None:
+        pre = np.load(rt_dir / "pregrasp_qpos.npy", allow_pickle=False)
+        rep = json.loads((rt_dir / "report.json").read_text())
+        notes.append(f"pre-grasp transferred from the {rep['from']} label: {rep['line']}")
+    else:
+        pre = pregrasp_vector(robot, demo.pregrasp_joints, ranges, spec.path)
     tr = demo.trajectory
     object_start = np.concatenate([tr.position[0], tr.quaternion[0]])
     scene_spec, files = build_scene(robot, obj, obj_dir, spec.control, pre, object_start)
@@ -378,7 +420,7 @@ def compile_task(
         "stages": {name: {"key": k.digest, "version": k.version} for name, k in keys.items()},
         "sources": [s.to_dict() for s in demo.sources]
         + [{"path": p.name, "sha256": sha256_file(p), "licence": robot.source.licence, "role": "robot model"} for p in robot.source.files()],
-        "provenance": {"source_kind": demo.source_kind, "notes": list(demo.notes), "robot_model": robot.source.description},
+        "provenance": {"source_kind": demo.source_kind, "notes": notes, "robot_model": robot.source.description},
         "control": spec.control.to_dict(),
         "reward": spec.reward.to_dict(),
         "robot": {

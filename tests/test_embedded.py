@@ -38,3 +38,15 @@ def test_embedded_task_compiles_and_validates(task, shared_cache, out_dir):
 def test_crackerbox_is_the_papers_box():
     spec = load_task_file(RAW_DATA / "tasks" / "crackerbox-lift.toml")
     assert spec.object.params["size"] == [0.060, 0.158, 0.210] and spec.object.mass == 0.411
+
+
+@pytest.mark.parametrize("robot", ["dhand", "dmanus"])
+@pytest.mark.parametrize("task", TASKS, ids=[t.stem for t in TASKS])
+def test_embedded_task_compiles_onto_robel_hands(task, robot, shared_cache, out_dir):
+    """The Adroit label is transferred (FK -> IK -> clearance refine) and passes the gate."""
+    res = compile_task(task, robot, out_dir, Cache(shared_cache))
+    b = read_bundle(res.bundle)
+    assert b.robot == robot and res.hits.get("retarget") is False
+    rep = validate(b.path, b.manifest, dict(b.arrays))
+    assert rep.ok, rep.table()
+    assert any("transferred from the adroit label" in n for n in b.manifest["provenance"]["notes"])

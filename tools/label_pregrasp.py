@@ -3,8 +3,8 @@
 Solves fingertip targets (offsets from the object start position, task-frame axes) for the Adroit
 hand with mink, with collision avoidance between the hand and the object and table,
 then prints a [pregrasp.joints] table to paste into the task file. The compiler
-itself reads only the joint values; this tool needs the retarget extra
-(pip install -e '.[retarget]').
+itself reads only the joint values; this tool uses mink
+(installed with the package).
 
     python tools/label_pregrasp.py raw_data/tasks/crackerbox-lift.toml \
         --tip th=0,-0.047,0.16 --tip ff=-0.03,0.047,0.16 ... [--png out.png]

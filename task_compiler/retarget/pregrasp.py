@@ -86,6 +86,20 @@ def solve_pregrasp(rt: Retargeter, keypoints: np.ndarray, names: tuple[str, ...]
     return PregraspResult(sol.x.copy(), np.linalg.norm(tips - targets, axis=1), gaps, min_obj, min_tab, tuple(rt.tip_fingers))
 
 
+def static_object(parts: list, pos: np.ndarray, quat: np.ndarray):
+    """Callback adding convex part meshes (files, object frame) as a static body at (pos, quat wxyz);
+    returns (callback, geom names)."""
+    names = [f"object_hull_{i:03d}" for i in range(len(parts))]
+
+    def add(spec):
+        body = spec.worldbody.add_body(name="object", pos=list(map(float, pos)), quat=list(map(float, quat)))
+        for name, f in zip(names, parts):
+            spec.add_mesh(name=name, file=str(f), scale=[1, 1, 1])
+            body.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=name, contype=1, conaffinity=1)
+
+    return add, names
+
+
 def transfer_pregrasp(source: RobotSpec, source_qpos: np.ndarray, target: RobotSpec, obstacles, object_geoms: list[str], clearance: float = 0.005) -> PregraspResult:
     """Source robot pre-grasp -> its keypoints (FK) -> the target robot's pre-grasp near the same object.
 

@@ -1,0 +1,147 @@
+"""Retargeting: self-consistency on every hand, bad keypoints, MANO input, pre-grasp transfer."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.interpolate import CubicSpline
+
+from task_compiler.cli import main
+from task_compiler.retarget.ik import RetargetConfig, Retargeter, fk_keypoints
+from task_compiler.retarget.keypoints import MANO_KEYPOINTS, KeypointError, KeypointTrajectory, load_keypoints, save_keypoints
+from task_compiler.robots import BUILTIN, get_robot
+
+
+def _clip(robot, frames=40, seed=0):
+    m = robot.build().compile()
+    lo, hi = m.jnt_range[[m.joint(n).id for n in robot.joints]].T
+    rng = np.random.default_rng(seed)
+    keys = rng.uniform(lo + 0.2 * (hi - lo), hi - 0.2 * (hi - lo), size=(4, robot.nq))
+    return np.clip(CubicSpline(np.linspace(0, frames - 1, 4), keys, axis=0)(np.arange(frames)), lo, hi)
+
+
+@pytest.mark.parametrize("name", BUILTIN)
+def test_self_consistency(name):
+    """Forward kinematics of a smooth joint trajectory -> keypoints -> retarget reproduces them."""
+    robot = get_robot(name)
+    q = _clip(robot)
+    kp, names = fk_keypoints(robot, q)
+    res = Retargeter(robot, source=robot, config=RetargetConfig(table=False)).trajectory(KeypointTrajectory(kp, names, 30.0), q0=q[0])
+    assert res.qpos.shape == q.shape and res.residuals.shape == (len(q), len(robot.finger_map))
+    assert np.median(res.residuals) <= 1e-3 and np.percentile(res.residuals, 95) <= 3e-3
+    kp2, _ = fk_keypoints(robot, res.qpos)
+    tips = [names.index(f"{f}_tip") for f in robot.finger_map.values()]
+    assert np.allclose(np.linalg.norm(kp2[:, tips] - kp[:, tips], axis=2), res.residuals, atol=1e-9)
+    assert not len(res.frames_over)
+
+
+def _mano_from_adroit(q):
+    adroit = get_robot("adroit")
+    kp, names = fk_keypoints(adroit, q)
+    inv = {v: k for k, v in adroit.finger_map.items()}
+    mano = [n if n == "wrist" else f"{inv[n.split('_')[0]]}_{n.split('_')[1]}" for n in names]
+    return kp, tuple(mano)
+
+
+def test_mano_named_input_and_other_hands():
+    q = _clip(get_robot("adroit"), frames=10)
+    kp, names = _mano_from_adroit(q)
+    assert set(names) == set(MANO_KEYPOINTS)
+    res = Retargeter(get_robot("adroit"), config=RetargetConfig(table=False, scale=1.0)).trajectory(KeypointTrajectory(kp, names, 30.0), q0=q[0])
+    assert np.median(res.residuals) <= 1e-3
+    rt = Retargeter(get_robot("dmanus"), config=RetargetConfig(table=False))
+    assert rt.scale > 1.1  # D'Manus is larger than a human hand
+    out = rt.trajectory(KeypointTrajectory(kp, names, 30.0))
+    assert out.fingers == ("th", "ff", "rf") and np.all(np.isfinite(out.residuals))
+
+
+def test_unreachable_targets_are_flagged_not_hidden():
+    robot = get_robot("dmanus")
+    q = _clip(robot, frames=6)
+    kp, names = fk_keypoints(robot, q)
+    kp[3, names.index("ff_tip")] += [1.0, 0, 0]  # a fingertip 1 m away in frame 3
+    res = Retargeter(robot, source=robot, config=RetargetConfig(table=False)).trajectory(KeypointTrajectory(kp, names, 30.0), q0=q[0])
+    assert 3 in res.frames_over and res.report()["frames_over_tolerance"] == list(res.frames_over)
+    assert "frame(s) over 3 mm" in res.report_line()
+
+
+def test_bad_keypoints(tmp_path):
+    robot = get_robot("dmanus")
+    kp, names = fk_keypoints(robot, _clip(robot, frames=3))
+    bad = kp.copy()
+    bad[1, 2, 0] = np.nan
+    with pytest.raises(KeypointError, match=f"keypoint '{names[2]}' is not finite at frame 1"):
+        KeypointTrajectory(bad, names, 30.0)
+    with pytest.raises(KeypointError, match=r"shape \(3, 13, 3\), expected \(N, 12, 3\)"):
+        KeypointTrajectory(kp[:, :, :], names[:12], 30.0)
+    with pytest.raises(KeypointError, match=r"shape \(3, 13, 2\)"):
+        KeypointTrajectory(kp[:, :, :2], names, 30.0)
+    keep = [i for i, n in enumerate(names) if n != "rf_tip"]
+    short = KeypointTrajectory(kp[:, keep], tuple(names[i] for i in keep), 30.0)
+    with pytest.raises(KeypointError, match="keypoints lack ring_tip needed by dmanus's finger map"):
+        Retargeter(robot, source=robot).trajectory(short)
+    np.savez(tmp_path / "k.npz", keypoints=kp)
+    with pytest.raises(KeypointError, match="lacks 'names'"):
+        load_keypoints(tmp_path / "k.npz")
+
+
+def test_keypoint_file_and_cli(tmp_path, capsys):
+    q = _clip(get_robot("adroit"), frames=8)
+    kp, names = _mano_from_adroit(q)
+    save_keypoints(tmp_path / "hand.npz", KeypointTrajectory(kp, names, 30.0))
+    assert load_keypoints(tmp_path / "hand.npz").names == names
+    assert main(["retarget", "--robot", "dhand", str(tmp_path / "hand.npz"), "-o", str(tmp_path / "out")]) == 0
+    z = np.load(tmp_path / "out.npz", allow_pickle=False)
+    assert z["hand_qpos"].shape == (8, 24) and list(z["joints"])[:6] == ["ARTx", "ARTy", "ARTz", "ARRx", "ARRy", "ARRz"]
+    assert (tmp_path / "out.json").is_file() and "fingertip residual median" in capsys.readouterr().out
+
+
+TCDM_TASKS = ["banana_pass1", "spheremedium_lift", "duck_lift", "flute_pass1", "mug_drink3"]
+
+
+@pytest.mark.reference
+@pytest.mark.parametrize("target", ["dmanus", "dhand"])
+def test_tcdm_pregrasps_transfer_to_robel_hands(reference_data, target):
+    """Adroit pre-grasps of 5 TCDM tasks -> FK -> D'Hand / D'Manus: every mapped fingertip within
+    2 cm of the object surface, no penetration deeper than 1 mm."""
+    from task_compiler.retarget.pregrasp import transfer_pregrasp
+    from task_compiler.sources.tcdm import add_static_object, load_tcdm_task
+
+    root = reference_data / "tcdm"
+    for task in TCDM_TASKS:
+        t = load_tcdm_task(root / "trajectories" / f"{task}.npz")
+        geoms = add_static_object(get_robot(target).build(), root, t.object_name, t.object_qpos)
+        res = transfer_pregrasp(get_robot("adroit"), t.robot_qpos, get_robot(target), lambda s, t=t: add_static_object(s, root, t.object_name, t.object_qpos), geoms)
+        assert max(res.tip_gap.values()) <= 0.02, (task, res.line())
+        assert res.min_clearance >= -0.001 and res.table_clearance >= -0.001, (task, res.line())
+
+
+@pytest.mark.reference
+def test_cli_retarget_tcdm_task_file(reference_data, tmp_path, capsys):
+    f = reference_data / "tcdm" / "trajectories" / "spheremedium_lift.npz"
+    assert main(["retarget", "--robot", "dmanus", str(f), "-o", str(tmp_path / "pg.npz")]) == 0
+    z = np.load(tmp_path / "pg.npz", allow_pickle=False)
+    assert z["pregrasp_qpos"].shape == (16,) and str(z["robot"]) == "dmanus"
+    assert "fingertip gaps to the object" in capsys.readouterr().out
+
+
+def test_restricted_unpickler_refuses_code(tmp_path):
+    import pickle
+
+    from task_compiler.errors import TaskFileError
+    from task_compiler.sources.tcdm import load_tcdm_task
+
+    marker = tmp_path / "pwned"
+
+    class Evil:
+        def __reduce__(self):
+            import os
+
+            return (os.system, (f"touch {marker}",))
+
+    s0 = np.empty((), dtype=object)
+    s0[()] = {"initialized": Evil()}
+    np.savez(tmp_path / "evil_task.npz", object_translation=np.zeros((2, 3)), object_orientation=np.tile([1.0, 0, 0, 0], (2, 1)), s_0=s0)
+    with pytest.raises(TaskFileError, match="refused by the restricted unpickler"):
+        load_tcdm_task(tmp_path / "evil_task.npz")
+    assert not marker.exists()
