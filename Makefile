@@ -39,6 +39,7 @@ bench: setup
 	$(BIN)/python bench/bench_cache.py
 	$(BIN)/python bench/bench_mass.py
 	$(BIN)/python bench/bench_env.py
+	$(BIN)/python bench/bench_retarget.py
 	@echo "bench/bench_ppo.py (a 200k-step PPO run, ~10 min) is run by hand"
 
 clean:

@@ -209,6 +209,7 @@ def run_source(spec: TaskSpec, out: Path) -> None:
         "task_id": demo.task_id,
         "robot": demo.robot,
         "pregrasp_joints": demo.pregrasp_joints,
+        "pregrasp_fingertips": demo.pregrasp_fingertips,
         "sources": [s.to_dict() for s in demo.sources],
         "source_kind": demo.source_kind,
         "notes": list(demo.notes),
@@ -227,6 +228,7 @@ def load_source(folder: Path) -> Demonstration:
         trajectory=traj,
         robot=meta["robot"],
         pregrasp_joints=meta["pregrasp_joints"],
+        pregrasp_fingertips={k: tuple(v) for k, v in meta["pregrasp_fingertips"].items()} if meta.get("pregrasp_fingertips") else None,
         sources=tuple(SourceFile(**s) for s in meta["sources"]),
         source_kind=meta["source_kind"],
         notes=tuple(meta["notes"]),
@@ -305,12 +307,16 @@ PREGRASP_CLEARANCE = 0.005  # [m] hand-object clearance of a transferred pre-gra
 
 
 def retarget_key(spec: TaskSpec, robot: RobotSpec, src: StageKey, obj: StageKey) -> StageKey | None:
-    """The pre-grasp transfer stage: only when the label is for another robot than the target."""
-    if robot.name == spec.robot or not spec.raw.get("pregrasp"):
+    """The pre-grasp IK stage: fingertip targets (any robot), or a joint label for another robot."""
+    pre = spec.raw.get("pregrasp") or {}
+    by_tips = "fingertips" in pre
+    if not pre or (not by_tips and robot.name == spec.robot):
         return None
-    source = get_robot(spec.robot)
-    config = {"from": source.name, "to": robot.name, "clearance": PREGRASP_CLEARANCE}
-    inputs = {"source": src.digest, "objects": obj.digest, "from_model": robot_model_hash(source), "to_model": robot_model_hash(robot)}
+    config = {"mode": "fingertips" if by_tips else "transfer", "to": robot.name, "clearance": PREGRASP_CLEARANCE}
+    inputs = {"source": src.digest, "objects": obj.digest, "to_model": robot_model_hash(robot)}
+    if not by_tips:
+        config["from"] = spec.robot
+        inputs["from_model"] = robot_model_hash(get_robot(spec.robot))
     return StageKey("retarget", RETARGET_STAGE_VERSION, config, inputs, tool_versions("mujoco", "mink", "daqp", "scipy"))
 
 
@@ -330,16 +336,28 @@ def run_transfer(spec: TaskSpec, robot: RobotSpec, src_dir: Path, obj_dir: Path,
 
     from task_compiler.retarget.pregrasp import static_object, transfer_pregrasp
 
+    from scipy.spatial.transform import Rotation
+
+    from task_compiler.retarget.pregrasp import pregrasp_from_fingertips
+
     demo = load_source(src_dir)
     obj = json.loads((obj_dir / objects.OBJECT_JSON).read_text())
-    source = get_robot(demo.robot)
-    m = source.build().compile()
-    q = pregrasp_vector(source, demo.pregrasp_joints, {n: tuple(map(float, m.joint(n).range)) for n in source.joints}, spec.path)
     tr = demo.trajectory
     add, names = static_object([obj_dir / p["file"] for p in obj["parts"]], tr.position[0], tr.quaternion[0])
-    res = transfer_pregrasp(source, q, robot, add, names, clearance=PREGRASP_CLEARANCE)
+    if demo.pregrasp_fingertips:
+        q0 = tr.quaternion[0]
+        rot = Rotation.from_quat([q0[1], q0[2], q0[3], q0[0]])
+        targets = {f: tr.position[0] + rot.apply(np.asarray(v)) for f, v in demo.pregrasp_fingertips.items()}
+        res = pregrasp_from_fingertips(robot, targets, add, names, clearance=PREGRASP_CLEARANCE)
+        origin = "fingertip targets"
+    else:
+        source = get_robot(demo.robot)
+        m = source.build().compile()
+        q = pregrasp_vector(source, demo.pregrasp_joints, {n: tuple(map(float, m.joint(n).range)) for n in source.joints}, spec.path)
+        res = transfer_pregrasp(source, q, robot, add, names, clearance=PREGRASP_CLEARANCE)
+        origin = f"the {source.name} label"
     np.save(out / "pregrasp_qpos.npy", res.qpos)
-    (out / "report.json").write_text(json.dumps({"from": source.name, "to": robot.name, "tip_gap_m": res.tip_gap, "min_clearance_m": res.min_clearance, "tip_residual_m": res.tip_residual.tolist(), "line": res.line()}, indent=2))
+    (out / "report.json").write_text(json.dumps({"from": origin, "to": robot.name, "tip_gap_m": res.tip_gap, "min_clearance_m": res.min_clearance, "tip_residual_m": res.tip_residual.tolist(), "line": res.line()}, indent=2))
 
 
 def compile_task(
@@ -395,7 +413,7 @@ def compile_task(
     if rt_dir is not None:
         pre = np.load(rt_dir / "pregrasp_qpos.npy", allow_pickle=False)
         rep = json.loads((rt_dir / "report.json").read_text())
-        notes.append(f"pre-grasp transferred from the {rep['from']} label: {rep['line']}")
+        notes.append(f"pre-grasp solved by IK from {rep['from']}: {rep['line']}")
     else:
         pre = pregrasp_vector(robot, demo.pregrasp_joints, ranges, spec.path)
     tr = demo.trajectory

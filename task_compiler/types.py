@@ -183,6 +183,9 @@ class Demonstration:
     sources: tuple[SourceFile, ...]
     source_kind: str
     notes: tuple[str, ...] = field(default_factory=tuple)
+    #: pre-grasp given as fingertip targets instead: MANO finger -> (x, y, z) [m] in the object's
+    #: start frame; solved for each robot by IK (mapped fingers only).
+    pregrasp_fingertips: dict[str, tuple[float, float, float]] | None = None
 
 
 _TASK_ID_CHARS = set("abcdefghijklmnopqrstuvwxyz0123456789-")

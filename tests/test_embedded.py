@@ -49,4 +49,4 @@ def test_embedded_task_compiles_onto_robel_hands(task, robot, shared_cache, out_
     assert b.robot == robot and res.hits.get("retarget") is False
     rep = validate(b.path, b.manifest, dict(b.arrays))
     assert rep.ok, rep.table()
-    assert any("transferred from the adroit label" in n for n in b.manifest["provenance"]["notes"])
+    assert any("solved by IK from the adroit label" in n for n in b.manifest["provenance"]["notes"])

@@ -114,3 +114,61 @@ def test_unknown_robot(tmp_path, shared_cache, out_dir):
 
     with pytest.raises(RobotError, match="robot 'dmanu' unknown; known: adroit"):
         compile_task(sphere_task_with_pregrasp(tmp_path), "dmanu", out_dir, Cache(shared_cache))
+
+
+FINGERTIP_TASK = """
+schema = 1
+[task]
+id = "ball-tips"
+robot = "adroit"
+licence = "MIT (test fixture)"
+[object]
+name = "ball"
+shape = "sphere"
+radius = 0.04
+[trajectory]
+[[trajectory.keyframes]]
+t = 0.0
+position = [0.0, 0.0, 0.04]
+[[trajectory.keyframes]]
+t = 1.0
+position = [0.0, 0.0, 0.14]
+[pregrasp.fingertips]
+thumb = [-0.009, -0.051, 0.0]
+index = [-0.026, 0.045, 0.0]
+middle = [-0.0045, 0.052, 0.0]
+ring = [0.018, 0.049, 0.0]
+pinky = [0.037, 0.037, 0.005]
+"""
+
+
+@pytest.mark.parametrize("robot", ["adroit", "dmanus"])
+def test_pregrasp_from_fingertip_targets(tmp_path, shared_cache, out_dir, robot):
+    """[pregrasp.fingertips] is solved by IK for whichever robot; the gate accepts the result."""
+    from task_compiler.bundle.validate import validate
+
+    task = tmp_path / "ball-tips.toml"
+    task.write_text(FINGERTIP_TASK)
+    res = compile_task(task, robot, out_dir, Cache(shared_cache))
+    assert res.hits["retarget"] is False
+    b = read_bundle(res.bundle)
+    assert validate(b.path, b.manifest, dict(b.arrays)).ok
+
+
+@pytest.mark.parametrize("edit, message", [
+    ("[pregrasp.joints]\nARTx = 0.0\n", "gives both joints and fingertips"),
+    (None, "'wrist' is not a MANO finger"),
+    ("", "need the thumb"),
+])
+def test_bad_fingertip_pregrasps(tmp_path, shared_cache, out_dir, edit, message):
+    text = FINGERTIP_TASK
+    if edit is None:
+        text = text.replace("pinky =", "wrist =")
+    elif edit == "":
+        text = text.replace("thumb = [-0.009, -0.051, 0.0]\n", "")
+    else:
+        text = text + edit
+    task = tmp_path / "ball-tips.toml"
+    task.write_text(text)
+    with pytest.raises(TaskFileError, match=message):
+        compile_task(task, None, out_dir, Cache(shared_cache))

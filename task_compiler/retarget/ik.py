@@ -162,7 +162,9 @@ class Retargeter:
                 fix=f"give {'MANO' if self.source is None else self.source.name} keypoints incl. every mapped fingertip (have: {', '.join(names)})",
             )
         if "wrist" not in by_mano:
-            raise KeypointError("keypoints lack 'wrist'", fix="give the wrist keypoint: the scale is applied about it")
+            if self.scale != 1.0:
+                raise KeypointError("keypoints lack 'wrist'", fix="give the wrist keypoint: the scale is applied about it")
+            return plan, None
         return plan, by_mano["wrist"]
 
     def _setup_tasks(self, plan):
@@ -200,7 +202,9 @@ class Retargeter:
         pos = self.points.positions(self.data)[self.tip_rows]
         return np.linalg.norm(pos - tip_targets, axis=1)
 
-    def _scaled(self, kp: np.ndarray, wrist: int) -> np.ndarray:
+    def _scaled(self, kp: np.ndarray, wrist: int | None) -> np.ndarray:
+        if wrist is None or self.scale == 1.0:
+            return kp
         w = kp[..., wrist : wrist + 1, :]
         return w + self.scale * (kp - w)
 

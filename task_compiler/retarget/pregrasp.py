@@ -48,7 +48,7 @@ def solve_pregrasp(rt: Retargeter, keypoints: np.ndarray, names: tuple[str, ...]
     m, d = rt.model, rt.data
     qadr = rt.qadr
     lo, hi = m.jnt_range[[m.joint(n).id for n in rt.robot.joints]].T
-    targets = rt._scaled(np.asarray(keypoints, dtype=float)[None], names.index("wrist") if "wrist" in names else 0)[0][rt.src_index][rt.tip_rows]
+    targets = rt._scaled(np.asarray(keypoints, dtype=float)[None], names.index("wrist") if "wrist" in names else None)[0][rt.src_index][rt.tip_rows]
     sites = rt.tip_sites
     obj = [m.geom(g).id for g in object_geoms]
     table = [m.geom("table_top").id] if rt.cfg.table else []
@@ -114,13 +114,17 @@ def transfer_pregrasp(source: RobotSpec, source_qpos: np.ndarray, target: RobotS
         if n in wrist:
             lo, hi = rt.model.joint(n).range
             q0[i] = np.clip(wrist[n], lo, hi)
-    # a few starts: the source wrist, and the fingertip targets pushed outwards from the hand's
-    # centre (room for thicker fingertips); the best by the pre-grasp conditions wins
+    return best_of_starts(rt, kp[0], names, object_geoms, q0, clearance)
+
+
+def best_of_starts(rt: Retargeter, kp: np.ndarray, names: tuple[str, ...], object_geoms: list[str], q0: np.ndarray, clearance: float) -> PregraspResult:
+    """A few starts: as given, the fingertip targets pushed outwards from their centre (room for
+    thicker fingertips), the hand lifted 3 cm; the best by the pre-grasp conditions wins."""
     best = None
-    centre = kp[0].mean(axis=0)
+    centre = kp.mean(axis=0)
     starts = [(0.0, 0.0), (0.01, 0.0), (0.02, 0.0), (0.0, 0.03), (0.02, 0.03)]  # (push [m], lift [m])
     for push, lift in starts:
-        k = kp[0] + push * (kp[0] - centre) / (np.linalg.norm(kp[0] - centre, axis=1, keepdims=True) + 1e-9)
+        k = kp + push * (kp - centre) / (np.linalg.norm(kp - centre, axis=1, keepdims=True) + 1e-9)
         qs = _lifted(rt, q0, lift) if lift else q0
         res = solve_pregrasp(rt, k, names, object_geoms, q0=qs, clearance=clearance)
         if best is None or res.score(clearance=clearance) < best.score(clearance=clearance):
@@ -128,7 +132,6 @@ def transfer_pregrasp(source: RobotSpec, source_qpos: np.ndarray, target: RobotS
         if best.score(clearance=clearance) < 0.05:
             break
     return best
-
 
 
 def _lifted(rt: Retargeter, q0: np.ndarray, lift: float) -> np.ndarray:
@@ -146,3 +149,17 @@ def _lifted(rt: Retargeter, q0: np.ndarray, lift: float) -> np.ndarray:
         k = rt.robot.joints.index(n)
         q[k] = np.clip(q[k] + dv, *m.joint(n).range)
     return q
+
+
+def pregrasp_from_fingertips(robot: RobotSpec, targets: dict[str, np.ndarray], obstacles, object_geoms: list[str], clearance: float = 0.005) -> PregraspResult:
+    """A pre-grasp from fingertip targets given by MANO finger (world frame); the robot's
+    mapped fingers reach for them, the others stay free."""
+    names = tuple(f"{f}_tip" for f in targets if f in robot.finger_map)
+    if not names:
+        from task_compiler.errors import TaskCompilerError
+
+        raise TaskCompilerError(f"no fingertip target is for a finger {robot.name} has", fix=f"give targets for {', '.join(robot.finger_map)}")
+    kp = np.array([targets[n[:-4]] for n in names])
+    cfg = RetargetConfig(scale=1.0, other_weight=0.0, tolerance=1e-3, max_iters=200)
+    rt = Retargeter(robot, source=None, config=cfg, obstacles=obstacles, avoid=tuple(object_geoms))
+    return best_of_starts(rt, kp, names, object_geoms, rt.rest.copy(), clearance)

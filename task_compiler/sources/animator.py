@@ -148,13 +148,37 @@ def make_sign_continuous(quat: np.ndarray) -> np.ndarray:
     return q
 
 
+def parse_fingertips(spec: TaskSpec) -> dict[str, tuple[float, float, float]] | None:
+    """[pregrasp.fingertips]: MANO finger -> [x, y, z] in the object's start frame [m]."""
+    from task_compiler.robots.spec import MANO_FINGERS
+
+    pre = spec.raw.get("pregrasp")
+    tips = pre.get("fingertips") if isinstance(pre, dict) else None
+    if tips is None:
+        return None
+    if not isinstance(tips, dict) or not tips:
+        raise TaskFileError("[pregrasp.fingertips] must map MANO fingers to [x, y, z]", where=spec.path, fix="e.g. thumb = [0.0, -0.05, 0.0]")
+    out = {}
+    for finger, v in tips.items():
+        if finger not in MANO_FINGERS:
+            raise TaskFileError(f"pre-grasp fingertip '{finger}' is not a MANO finger", where=spec.path, fix=f"known: {', '.join(MANO_FINGERS)}")
+        out[finger] = tuple(_vec({"v": v}, "v", 3, f"pre-grasp fingertip {finger}", spec.path).tolist())
+    if "thumb" not in out:
+        raise TaskFileError("pre-grasp fingertips need the thumb", where=spec.path, fix="add thumb = [x, y, z]")
+    return out
+
+
 def parse_pregrasp(spec: TaskSpec) -> dict[str, float] | None:
     pre = spec.raw.get("pregrasp")
     if pre is None:
         return None
     joints = pre.get("joints") if isinstance(pre, dict) else None
+    if joints is None and isinstance(pre, dict) and "fingertips" in pre:
+        return None
     if not isinstance(joints, dict) or not joints:
-        raise TaskFileError("[pregrasp] needs a [pregrasp.joints] table of joint values by name", where=spec.path, fix="add e.g. ARTx = 0.0 under [pregrasp.joints]")
+        raise TaskFileError("[pregrasp] needs [pregrasp.joints] (joint values by name) or [pregrasp.fingertips] (targets)", where=spec.path, fix="add e.g. ARTx = 0.0 under [pregrasp.joints]")
+    if "fingertips" in pre:
+        raise TaskFileError("[pregrasp] gives both joints and fingertips", where=spec.path, fix="keep one of them")
     out = {}
     for name, v in joints.items():
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
@@ -172,6 +196,7 @@ def load(spec: TaskSpec) -> Demonstration:
         trajectory=traj,
         robot=spec.robot,
         pregrasp_joints=parse_pregrasp(spec),
+        pregrasp_fingertips=parse_fingertips(spec),
         sources=(SourceFile(path=spec.path.name, sha256=spec.sha256, licence=spec.licence, role="animator keyframes and pre-grasp label"),),
         source_kind="animator",
         notes=(f"{len(times)} keyframes, {pos_mode} positions, {rot_mode} orientations",),
