@@ -26,7 +26,7 @@ def test_self_consistency(name):
     robot = get_robot(name)
     q = _clip(robot)
     kp, names = fk_keypoints(robot, q)
-    res = Retargeter(robot, source=robot, config=RetargetConfig(table=False)).trajectory(KeypointTrajectory(kp, names, 30.0), q0=q[0])
+    res = Retargeter(robot, source=robot, config=RetargetConfig(table=False)).trajectory(KeypointTrajectory(kp, names, 10.0), q0=q[0])
     assert res.qpos.shape == q.shape and res.residuals.shape == (len(q), len(robot.finger_map))
     assert np.median(res.residuals) <= 1e-3 and np.percentile(res.residuals, 95) <= 3e-3
     kp2, _ = fk_keypoints(robot, res.qpos)
@@ -145,3 +145,17 @@ def test_restricted_unpickler_refuses_code(tmp_path):
     with pytest.raises(TaskFileError, match="refused by the restricted unpickler"):
         load_tcdm_task(tmp_path / "evil_task.npz")
     assert not marker.exists()
+
+
+def test_joint_speed_is_limited_between_frames():
+    """A target that jumps is followed no faster than the speed limits allow."""
+    robot = get_robot("dmanus")
+    q = _clip(robot, frames=2)
+    q[1] = q[0]
+    q[1][robot.joints.index("IFJ2")] = min(q[0][robot.joints.index("IFJ2")] + 1.0, 1.7)
+    kp, names = fk_keypoints(robot, q)
+    cfg = RetargetConfig(table=False, max_joint_speed=6.0)
+    res = Retargeter(robot, source=robot, config=cfg).trajectory(KeypointTrajectory(kp, names, 30.0), q0=q[0])
+    step = np.abs(res.qpos[1] - res.qpos[0])
+    assert step.max() <= 6.0 / 30.0 + 1e-6
+    assert 1 in res.frames_over  # the jump could not be followed in one frame, and that is reported

@@ -33,6 +33,8 @@ class RetargetConfig:
     table: bool = True  # avoid the table top (z < 0)
     clearance: float = 0.0  # minimum hand-object / hand-table distance [m]
     scale: float | None = None  # override the human->robot scale
+    max_joint_speed: float = 20.0  # hinge speed limit between frames [rad/s] (fast human fingers)
+    max_slide_speed: float = 3.0  # slide speed limit between frames [m/s] (fast human wrist)
 
 
 @dataclass
@@ -101,7 +103,12 @@ class Retargeter:
         self._mink = mink
         self.hand_geoms = [g for g in range(m.ngeom) if m.geom_contype[g] and self._in_robot(m.geom_bodyid[g])]
         self.avoid = [m.geom(n).id for n in ((TABLE_GEOM,) if config.table else ()) + tuple(avoid)]
-        self.limits = [mink.ConfigurationLimit(m)]
+        from task_compiler.retarget.tasks import FrameStepLimit
+
+        dofs = np.array([m.joint(n).dofadr[0] for n in robot.joints])
+        vmax = np.array([config.max_slide_speed if m.jnt_type[m.joint(n).id] == mujoco.mjtJoint.mjJNT_SLIDE else config.max_joint_speed for n in robot.joints])
+        self.step_limit = FrameStepLimit(m, self.qadr, dofs, vmax)
+        self.limits = [mink.ConfigurationLimit(m), self.step_limit]
         if self.avoid and self.hand_geoms:
             self.limits.append(mink.CollisionAvoidanceLimit(m, [(self.hand_geoms, self.avoid)], minimum_distance_from_collisions=config.clearance, collision_detection_distance=max(0.02, 2 * config.clearance)))
         self.posture_prev = mink.PostureTask(m, cost=config.smooth_weight)
@@ -219,12 +226,15 @@ class Retargeter:
         self.cfg_mj.data.qpos[self.qadr] = q
         self.cfg_mj.update()
         n = len(traj)
+        first_free = q0 is None  # without a start pose, frame 0 may move as far as it needs
         out, res, iters = np.zeros((n, len(self.qadr))), np.zeros((n, len(self.tip_sites))), np.zeros(n, dtype=int)
         t0 = time.perf_counter()
         frames = bar(range(n), desc=f"retarget -> {self.robot.name}", total=n) if progress else range(n)
         for i in frames:
+            self.step_limit.start_frame(q, np.inf if (i == 0 and first_free) else 1.0 / traj.fps)
             q, res[i], iters[i] = self._solve(kp[i], q)
             out[i] = q
+        self.step_limit.start_frame(q, np.inf)
         return RetargetResult(out, res, tuple(self.tip_fingers), self.cfg.tolerance, time.perf_counter() - t0, iters, self.scale)
 
     def pregrasp(self, keypoints: np.ndarray, names: tuple[str, ...], q0: np.ndarray | None = None, restarts: int = 1) -> RetargetResult:

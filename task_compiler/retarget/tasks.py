@@ -39,3 +39,34 @@ class KeypointsTask(mink.Task):
             else:
                 mujoco.mj_jacBody(m, d, jac, None, i)
         return self._jac
+
+
+class FrameStepLimit(mink.Limit):
+    """Joint velocity limit between frames: |q - q_prev| <= v_max * frame_dt for every robot joint.
+
+    Unlike mink's VelocityLimit (a bound on one solver step), this bounds the motion between two
+    retargeted frames, however many IK iterations a frame takes.
+    dofs: robot dof indices; v_max: (len(dofs),) [rad/s or m/s].
+    """
+
+    def __init__(self, model: mujoco.MjModel, qpos_adr: np.ndarray, dofs: np.ndarray, v_max: np.ndarray):
+        self.model = model
+        self.qadr, self.dofs = np.asarray(qpos_adr), np.asarray(dofs)
+        self.v_max = np.asarray(v_max, dtype=float)
+        self.q_prev: np.ndarray | None = None
+        self.frame_dt = np.inf
+        n = len(self.dofs)
+        self._G = np.zeros((2 * n, model.nv))
+        self._G[np.arange(n), self.dofs] = 1.0
+        self._G[n + np.arange(n), self.dofs] = -1.0
+
+    def start_frame(self, q_prev: np.ndarray, frame_dt: float) -> None:
+        self.q_prev, self.frame_dt = np.asarray(q_prev, dtype=float).copy(), float(frame_dt)
+
+    def compute_qp_inequalities(self, configuration: mink.Configuration, dt: float) -> mink.Constraint:
+        if self.q_prev is None or not np.isfinite(self.frame_dt):
+            return mink.Constraint()
+        step = self.v_max * self.frame_dt
+        moved = configuration.q[self.qadr] - self.q_prev
+        h = np.concatenate([step - moved, step + moved])
+        return mink.Constraint(G=self._G, h=np.maximum(h, 0.0))
