@@ -50,3 +50,13 @@ def test_embedded_task_compiles_onto_robel_hands(task, robot, shared_cache, out_
     rep = validate(b.path, b.manifest, dict(b.arrays))
     assert rep.ok, rep.table()
     assert any("solved by IK from the adroit label" in n for n in b.manifest["provenance"]["notes"])
+    import warnings
+
+    from gymnasium.utils.env_checker import check_env
+
+    from task_compiler.runtime.env import TaskEnv
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(TaskEnv(b), skip_render_check=True)
+    assert not caught, [str(w.message) for w in caught]
