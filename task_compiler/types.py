@@ -60,6 +60,11 @@ class RewardParams:
     def to_dict(self) -> dict[str, float]:
         return asdict(self)
 
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "RewardParams":
+        """From a manifest's ``reward`` table (every constant required)."""
+        return cls(**{k: float(d[k]) for k in cls.__dataclass_fields__})
+
 
 OBJECT_SHAPES: dict[str, tuple[str, ...]] = {
     # shape -> required parameters [m]

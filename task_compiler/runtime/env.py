@@ -128,7 +128,7 @@ class TaskEnv(gym.Env):
         self.pregrasp_mode, self.baseline, self.bp = pregrasp, baseline, baseline_params
         self.render_mode, self.camera, self.width, self.height = render_mode, camera, width, height
         self.randomization, self.n_envs = randomization, max(1, int(n_envs))
-        self.constants = RewardConstants.from_manifest(m["reward"])
+        self.constants = RewardConstants.from_dict(m["reward"])
         self.substeps = int(m["control"]["substeps"])
         self.ref_pos = np.asarray(arrays["object_pos"], dtype=float)
         self.ref_quat = np.asarray(arrays["object_quat"], dtype=float)

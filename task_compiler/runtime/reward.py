@@ -9,23 +9,9 @@ terminated when |dx| >= omega.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-
 import numpy as np
 
-
-@dataclass(frozen=True)
-class RewardConstants:
-    lambda1: float = 10.0
-    lambda2: float = 2.5
-    alpha: float = 50.0
-    beta: float = 5.0
-    zeta: float = 0.02
-    omega: float = 0.25
-
-    @classmethod
-    def from_manifest(cls, reward: dict) -> "RewardConstants":
-        return cls(**{k: float(reward[k]) for k in cls.__dataclass_fields__})
+from task_compiler.types import RewardParams as RewardConstants  # the bundle's reward table
 
 
 def rotation_distance(q1: np.ndarray, q2: np.ndarray) -> float:
