@@ -2,7 +2,9 @@
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
-STAMP  := $(VENV)/.installed-$(shell cksum pyproject.toml | cut -d' ' -f1)
+SUM    := $(shell cksum pyproject.toml | cut -d' ' -f1)
+STAMP  := $(VENV)/.installed-$(SUM)
+TSTAMP := $(VENV)/.installed-test-$(SUM)
 TASK   ?= crackerbox-lift
 ROBOT  ?=
 ARGS   ?=
@@ -10,17 +12,24 @@ ARGS   ?=
 STEPS  ?= 200000
 OUT    ?= runs/$(TASK)-$(or $(ROBOT),default)
 
-.PHONY: setup compile compile-embedded train test bench clean
+.PHONY: setup setup-test compile compile-embedded train test bench clean
 
 setup: $(STAMP)
+setup-test: $(TSTAMP)
 
-# idempotent: reinstalls only when pyproject.toml changes
+# idempotent: each reinstalls only when pyproject.toml changes
 $(STAMP): pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
-	$(BIN)/python -m pip install -q -e '.[test]'
-	@rm -f $(VENV)/.installed-*
+	$(BIN)/python -m pip install -q -e '.[render]'
+	@rm -f $(VENV)/.installed-[0-9]*
 	@touch $(STAMP)
+
+# the tests also need the training stack (torch CPU 2.13.0, stable-baselines3)
+$(TSTAMP): $(STAMP)
+	$(BIN)/python -m pip install -q -e '.[test]'
+	@rm -f $(VENV)/.installed-test-*
+	@touch $(TSTAMP)
 
 compile: setup
 	$(BIN)/task-compiler compile $(TASK) $(if $(ROBOT),--robot $(ROBOT)) $(ARGS)
@@ -29,13 +38,13 @@ compile-embedded: setup
 	@for f in raw_data/tasks/*.toml; do $(BIN)/task-compiler compile $$f || exit 1; done
 
 # compile the task (cached), then train PPO on its latest bundle
-train: compile
+train: compile setup-test
 	$(BIN)/task-compiler train compiled_tasks/$(TASK)/$(or $(ROBOT),adroit) --steps $(STEPS) --out $(OUT) --plot
 
-test: setup
+test: setup-test
 	$(BIN)/python -m pytest -q
 
-bench: setup
+bench: setup-test
 	$(BIN)/python bench/bench_cache.py
 	$(BIN)/python bench/bench_mass.py
 	$(BIN)/python bench/bench_env.py

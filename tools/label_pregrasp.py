@@ -69,7 +69,6 @@ def main() -> None:
     hand_geoms = [model.geom(g).name for g in range(model.ngeom)
                   if model.geom_contype[g] and model.body(model.geom_bodyid[g]).name not in (OBJECT_BODY, "table", "world")]
     obj_geoms = [model.geom(g).name for g in range(model.ngeom) if model.body(model.geom_bodyid[g]).name == OBJECT_BODY and model.geom_contype[g]]
-    print("# collision geoms:", len(hand_geoms), "hand,", len(obj_geoms), "object")
     limits = [
         mink.ConfigurationLimit(model),
         # bounded steps, so no step jumps past the collision detection distance
