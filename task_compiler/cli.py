@@ -24,7 +24,7 @@ def _task_file(args) -> Path:
     from task_compiler.taskspec import find_task
 
     p = Path(args.task)
-    if p.suffix == ".toml" or p.is_file():
+    if p.suffix in (".toml", ".npz") or p.is_file():
         return find_task(args.task, Path("."))
     return find_task(args.task, raw_data_dir(args.raw_data))
 
@@ -33,7 +33,7 @@ def cmd_compile(args) -> int:
     from task_compiler.paths import output_dir
     from task_compiler.pipeline import compile_task
 
-    res = compile_task(_task_file(args), args.robot, output_dir(args.out), _cache(args), allow_warnings=not args.strict)
+    res = compile_task(_task_file(args), args.robot, output_dir(args.out), _cache(args), allow_warnings=not args.strict, tcdm_root=args.tcdm_root)
     hits = ", ".join(f"{k} {'cached' if v else 'ran'}" for k, v in res.hits.items())
     if res.report_table:
         print(res.report_table)
@@ -76,7 +76,7 @@ def cmd_status(args) -> int:
     from task_compiler.paths import output_dir
     from task_compiler.pipeline import status
 
-    for st in status(_task_file(args), args.robot, output_dir(args.out), _cache(args)):
+    for st in status(_task_file(args), args.robot, output_dir(args.out), _cache(args), tcdm_root=args.tcdm_root):
         if st.fresh:
             print(f"{st.stage:8s} fresh")
         else:
@@ -209,8 +209,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     def common(sp, task=True):
         if task:
-            sp.add_argument("task", help="embedded task id (raw_data/tasks/<id>.toml) or a path to a task .toml")
+            sp.add_argument("task", help="embedded task id (raw_data/tasks/<id>.toml), a task .toml, or a TCDM task .npz")
             sp.add_argument("--robot", help="robot name (default: the task file's)")
+            sp.add_argument("--tcdm-root", help="TCDM clone for a TCDM task file's object (default TCDM_ROOT, or the file's ../..)")
         sp.add_argument("--out", help="bundle root (default: ./compiled_tasks or TASK_COMPILER_OUTPUT)")
         sp.add_argument("--cache", help="pipeline cache (default: ~/.cache/task-compiler or TASK_COMPILER_CACHE)")
         sp.add_argument("--raw-data", help="folder of embedded tasks (default: ./raw_data or TASK_COMPILER_RAW_DATA)")

@@ -159,6 +159,9 @@ class Cache:
 
 
 def source_key(spec: TaskSpec) -> StageKey:
+    if spec.source == "tcdm":
+        config = {"source": "tcdm", "file": spec.sha256, "task_id": str(spec.task_id), "control": spec.control.to_dict(), "object_model": objects_key(spec).inputs.get("model")}
+        return StageKey("source", sources.STAGE_VERSIONS["tcdm"], config, {}, tool_versions("numpy", "scipy", "mujoco"))
     config = {
         "source": spec.source,
         "task_id": str(spec.task_id),
@@ -176,6 +179,10 @@ def objects_key(spec: TaskSpec) -> StageKey:
     if spec.object.shape == "mesh":
         f = Path(spec.object.params["file"])
         inputs["mesh"] = sha256_file(f) if f.is_file() else "missing"
+    if spec.object.shape == "mjcf":
+        from task_compiler.objects.mjcf_object import model_files
+
+        inputs["model"] = sha256_json({p.name: sha256_file(p) for p in model_files(Path(spec.object.params["xml"]))})
     return StageKey("objects", objects.STAGE_VERSION, spec.object.to_config(), inputs, tool_versions("numpy", "trimesh", "coacd"))
 
 
@@ -198,11 +205,16 @@ def bundle_key(spec: TaskSpec, robot: RobotSpec, src: StageKey, obj: StageKey, r
 def run_source(spec: TaskSpec, out: Path) -> None:
     import numpy as np
 
-    from task_compiler.sources import animator
+    if spec.source == "animator":
+        from task_compiler.sources import animator
 
-    if spec.source != "animator":
-        raise TaskFileError(f"source '{spec.source}' not supported yet", where=spec.path, fix="use source = \"animator\"")
-    demo = animator.load(spec)
+        demo = animator.load(spec)
+    elif spec.source == "tcdm":
+        from task_compiler.sources import tcdm
+
+        demo = tcdm.load(spec)
+    else:
+        raise TaskFileError(f"source '{spec.source}' not supported", where=spec.path, fix="use source = \"animator\" (or compile a TCDM task .npz)")
     tr = demo.trajectory
     np.savez(out / "demo.npz", time=tr.time, position=tr.position, quaternion=tr.quaternion)
     meta = {
@@ -235,8 +247,11 @@ def load_source(folder: Path) -> Demonstration:
     )
 
 
-def pregrasp_vector(robot: RobotSpec, joints: dict[str, float] | None, model_ranges: dict[str, tuple[float, float]], where: Path):
-    """Joint values by name -> (nq,) array in robot.joints order; unnamed joints take the rest pose."""
+def pregrasp_vector(robot: RobotSpec, joints: dict[str, float] | None, model_ranges: dict[str, tuple[float, float]], where: Path, clip: list | None = None):
+    """Joint values by name -> (nq,) array in robot.joints order; unnamed joints take the rest pose.
+
+    clip: None refuses values outside a joint's range; a list clips them and records
+    (joint, value, clipped) in it (recorded data such as TCDM's exceeds soft limits)."""
     import numpy as np
 
     joints = dict(joints or {})
@@ -252,7 +267,10 @@ def pregrasp_vector(robot: RobotSpec, joints: dict[str, float] | None, model_ran
         lo, hi = model_ranges[name]
         v = joints.get(name, robot.rest_pose.get(name, float(np.clip(0.0, lo, hi))))
         if not (lo - 1e-9 <= v <= hi + 1e-9):
-            raise TaskFileError(f"pre-grasp {name} = {v} outside its range [{lo}, {hi}]", where=where, fix=f"set {name} within [{lo}, {hi}]")
+            if clip is None:
+                raise TaskFileError(f"pre-grasp {name} = {v} outside its range [{lo}, {hi}]", where=where, fix=f"set {name} within [{lo}, {hi}]")
+            clip.append((name, v, float(np.clip(v, lo, hi))))
+            v = float(np.clip(v, lo, hi))
         q[i] = v
     return q
 
@@ -302,8 +320,11 @@ def find_up_to_date(home: Path, build_key: str) -> Path | None:
     return None
 
 
-RETARGET_STAGE_VERSION = 1
+RETARGET_STAGE_VERSION = 3
 PREGRASP_CLEARANCE = 0.005  # [m] hand-object clearance of a transferred pre-grasp
+#: How far the object's lowest point may be from the table top at t = 0 [m], per source: authored
+#: keyframes must rest (2 mm); recorded tracks carry mocap noise (TCDM's frame 0 is up to ~3 mm off).
+RESTING_TOLERANCE = {"animator": 0.002, "tcdm": 0.005}
 
 
 def retarget_key(spec: TaskSpec, robot: RobotSpec, src: StageKey, obj: StageKey) -> StageKey | None:
@@ -353,7 +374,10 @@ def run_transfer(spec: TaskSpec, robot: RobotSpec, src_dir: Path, obj_dir: Path,
     else:
         source = get_robot(demo.robot)
         m = source.build().compile()
-        q = pregrasp_vector(source, demo.pregrasp_joints, {n: tuple(map(float, m.joint(n).range)) for n in source.joints}, spec.path)
+        if demo.source_kind == "animator":
+            q = pregrasp_vector(source, demo.pregrasp_joints, {n: tuple(map(float, m.joint(n).range)) for n in source.joints}, spec.path)
+        else:  # recorded states may exceed soft joint limits: their keypoints are what the hand did
+            q = np.array([float(demo.pregrasp_joints.get(n, 0.0)) for n in source.joints])
         res = transfer_pregrasp(source, q, robot, add, names, clearance=PREGRASP_CLEARANCE)
         origin = f"the {source.name} label"
     np.save(out / "pregrasp_qpos.npy", res.qpos)
@@ -366,10 +390,11 @@ def compile_task(
     out_root: Path,
     cache: Cache,
     allow_warnings: bool = True,
+    tcdm_root: Path | None = None,
 ) -> CompileResult:
-    """Compile one task file onto one robot; returns where the bundle is and what was cached."""
+    """Compile one task file (TOML, or a TCDM task .npz) onto one robot; returns where the bundle is and what was cached."""
     t0 = time.perf_counter()
-    spec = load_task_file(task_file)
+    spec = load_spec(task_file, tcdm_root)
     robot = get_robot(robot_name or spec.robot)
     keys = stage_keys(spec, robot)
     hits: dict[str, bool] = {}
@@ -405,8 +430,10 @@ def compile_task(
 
     demo = load_source(src_dir)
     obj = json.loads((obj_dir / objects.OBJECT_JSON).read_text())
-    visual = trimesh.load(obj_dir / obj["visual"], force="mesh", process=False)
-    animator.check_resting(demo.trajectory, np.asarray(visual.vertices), spec.path)
+    # resting is judged on the collision parts (what touches the table), as the gate does
+    hull_vertices = np.concatenate([trimesh.load(obj_dir / p["file"], force="mesh", process=False).vertices for p in obj["parts"]])
+    resting_tol = RESTING_TOLERANCE.get(demo.source_kind, RESTING_TOLERANCE["animator"])
+    animator.check_resting(demo.trajectory, hull_vertices, spec.path, tol=resting_tol)
     robot_model = robot.build().compile()
     ranges = {n: tuple(map(float, robot_model.joint(n).range)) for n in robot.joints}
     notes = list(demo.notes)
@@ -415,7 +442,10 @@ def compile_task(
         rep = json.loads((rt_dir / "report.json").read_text())
         notes.append(f"pre-grasp solved by IK from {rep['from']}: {rep['line']}")
     else:
-        pre = pregrasp_vector(robot, demo.pregrasp_joints, ranges, spec.path)
+        clipped: list = [] if demo.source_kind != "animator" else None
+        pre = pregrasp_vector(robot, demo.pregrasp_joints, ranges, spec.path, clip=clipped)
+        if clipped:
+            notes.append("pre-grasp clipped into joint ranges: " + ", ".join(f"{n} {v:.3f} -> {c:.3f}" for n, v, c in clipped))
     tr = demo.trajectory
     object_start = np.concatenate([tr.position[0], tr.quaternion[0]])
     scene_spec, files = build_scene(robot, obj, obj_dir, spec.control, pre, object_start)
@@ -471,6 +501,7 @@ def compile_task(
         "scene": bundle_schema.SCENE,
         "reference": bundle_schema.REFERENCE,
         "length": len(tr),
+        "validation": {"resting_tolerance": resting_tol},
     }
     arrays = {
         "time": tr.time,
@@ -512,9 +543,18 @@ class StageStatus:
     reasons: list[str]
 
 
-def status(task_file: Path, robot_name: str | None, out_root: Path, cache: Cache) -> list[StageStatus]:
+def load_spec(task_file: Path, tcdm_root: Path | None = None) -> TaskSpec:
+    """A task file (TOML) or a TCDM task file (.npz)."""
+    if Path(task_file).suffix == ".npz":
+        from task_compiler.sources import tcdm
+
+        return tcdm.task_spec(task_file, tcdm_root)
+    return load_task_file(task_file)
+
+
+def status(task_file: Path, robot_name: str | None, out_root: Path, cache: Cache, tcdm_root: Path | None = None) -> list[StageStatus]:
     """Which stages would run on the next compile, and why."""
-    spec = load_task_file(task_file)
+    spec = load_spec(task_file, tcdm_root)
     robot = get_robot(robot_name or spec.robot)
     keys = stage_keys(spec, robot)
     last = cache.last_run(str(spec.task_id), robot.name) or {}

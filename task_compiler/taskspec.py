@@ -124,7 +124,7 @@ _OBJECT_KEYS = {"name", "shape", "mass", "density", "mass_from", "decomposition"
 def find_task(task: str, raw_data: Path) -> Path:
     """Resolve a task argument: a path to a .toml file, or an embedded task id."""
     p = Path(task)
-    if p.suffix == ".toml" or p.is_file():
+    if p.suffix in (".toml", ".npz") or p.is_file():
         return p.resolve()
     tid = TaskId.parse(task)
     cand = raw_data / "tasks" / f"{tid}.toml"

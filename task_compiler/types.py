@@ -76,6 +76,7 @@ OBJECT_SHAPES: dict[str, tuple[str, ...]] = {
     "pyramid": ("base", "height"),
     "cup": ("radius", "height", "wall"),
     "mesh": ("file",),
+    "mjcf": ("xml",),  # a body of an MJCF file (TCDM's objects): its geoms and MuJoCo's mass
 }
 
 MASS_FROM = ("mesh", "hulls")

@@ -101,19 +101,22 @@ TCDM_TASKS = ["banana_pass1", "spheremedium_lift", "duck_lift", "flute_pass1", "
 
 @pytest.mark.reference
 @pytest.mark.parametrize("target", ["dmanus", "dhand"])
-def test_tcdm_pregrasps_transfer_to_robel_hands(reference_data, target):
-    """Adroit pre-grasps of 5 TCDM tasks -> FK -> D'Hand / D'Manus: every mapped fingertip within
-    2 cm of the object surface, no penetration deeper than 1 mm."""
-    from task_compiler.retarget.pregrasp import transfer_pregrasp
-    from task_compiler.sources.tcdm import add_static_object, load_tcdm_task
+def test_tcdm_pregrasps_transfer_to_robel_hands_into_bundles(reference_data, target, tmp_path, shared_cache):
+    """5 TCDM task files compiled onto D'Hand / D'Manus: the Adroit pre-grasp is transferred
+    (FK -> IK -> clearance refine) into a bundle; every mapped fingertip is within 2 cm of the
+    object surface, no penetration deeper than 1 mm (hand-object: none at all)."""
+    from task_compiler.bundle.reader import read_bundle
+    from task_compiler.bundle.validate import validate
+    from task_compiler.pipeline import Cache, compile_task
 
-    root = reference_data / "tcdm"
     for task in TCDM_TASKS:
-        t = load_tcdm_task(root / "trajectories" / f"{task}.npz")
-        geoms = add_static_object(get_robot(target).build(), root, t.object_name, t.object_qpos)
-        res = transfer_pregrasp(get_robot("adroit"), t.robot_qpos, get_robot(target), lambda s, t=t: add_static_object(s, root, t.object_name, t.object_qpos), geoms)
-        assert max(res.tip_gap.values()) <= 0.02, (task, res.line())
-        assert res.min_clearance >= -0.001 and res.table_clearance >= -0.001, (task, res.line())
+        res = compile_task(reference_data / "tcdm" / "trajectories" / f"{task}.npz", target, tmp_path / "out", Cache(shared_cache))
+        b = read_bundle(res.bundle)
+        checks = {c.name: c for c in validate(b.path, b.manifest, dict(b.arrays)).checks}
+        assert checks["pre-grasp: fingertips near object"].value <= 0.02, (task, checks["pre-grasp: fingertips near object"].message)
+        assert checks["pre-grasp: no hand-object contact"].passed, task
+        assert checks["pre-grasp: hand-table penetration"].value <= 0.001, task
+        assert checks["pre-grasp: hand self-penetration"].value <= 0.001, task
 
 
 @pytest.mark.reference

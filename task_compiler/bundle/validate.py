@@ -148,7 +148,8 @@ def validate(bundle_dir: Path, manifest: dict[str, Any], arrays: dict[str, np.nd
     mujoco.mj_resetDataKeyframe(model, data, key)
     mujoco.mj_forward(model, data)
     bottom = object_bottom_z(model, data, obj_geoms)
-    rep.add("object starts on the table", abs(bottom) <= RESTING_TOL, True, bottom, f"|z_bottom| <= {RESTING_TOL * 1000:g} mm")
+    rest_tol = float(manifest.get("validation", {}).get("resting_tolerance", RESTING_TOL))
+    rep.add("object starts on the table", abs(bottom) <= rest_tol, True, bottom, f"|z_bottom| <= {rest_tol * 1000:g} mm")
 
     # contacts at the pre-grasp
     obj_set, worst_obj, worst_table, worst_self = set(obj_geoms), 0.0, 0.0, 0.0

@@ -25,9 +25,37 @@ def source_mesh(spec: ObjectSpec) -> tuple[trimesh.Trimesh, _mesh.RepairReport]:
     return _mesh.repair_mesh(primitives.build_primitive(spec), where=f"procedural {spec.shape} '{spec.name}'")
 
 
+def build_mjcf_object(spec: ObjectSpec, out_dir: Path) -> dict[str, Any]:
+    """An object taken from an MJCF body as it is (TCDM-faithful: its convex pieces and mass)."""
+    from task_compiler.objects import mjcf_object
+
+    visual, hulls, props = mjcf_object.extract(Path(spec.params["xml"]), spec.params.get("body", "object"))
+    if visual is None:
+        visual = trimesh.util.concatenate(hulls)
+    visual.export(out_dir / VISUAL_FILE, file_type="stl")
+    parts = []
+    for i, h in enumerate(hulls):
+        name = f"hull_{i:03d}.stl"
+        h.export(out_dir / name, file_type="stl")
+        parts.append({"file": name, "volume": float(h.volume), "vertices": int(len(h.vertices))})
+    lo, hi = visual.bounds
+    info = {
+        "name": spec.name, "shape": spec.shape, "visual": VISUAL_FILE, "parts": parts,
+        "mass_from": "model", "mass_source": f"MuJoCo model {Path(spec.params['xml']).name} (its geoms at their density or mass)",
+        "mass_properties": props, "exact_mesh_mass": None, "hulls_mass": props["mass"],
+        "exact_volume": None, "hulls_volume": props["volume"],
+        "bounds": [[float(x) for x in lo], [float(x) for x in hi]], "threshold": None,
+        "repair": {"notes": ["taken as-is from the model's convex pieces"]}, "friction": list(spec.friction), "rgba": list(spec.rgba),
+    }
+    (out_dir / OBJECT_JSON).write_text(json.dumps(info, indent=2))
+    return info
+
+
 def build_object(spec: ObjectSpec, out_dir: Path) -> dict[str, Any]:
     """Write visual.stl, hull_NNN.stl and object.json into out_dir; return the object.json content."""
     out_dir.mkdir(parents=True, exist_ok=True)
+    if spec.shape == "mjcf":
+        return build_mjcf_object(spec, out_dir)
     mesh, report = source_mesh(spec)
     hulls = _decompose.decompose(mesh, spec.threshold, spec.max_hulls, label=spec.name)
     exact = inertia.from_mesh(mesh, spec.density)

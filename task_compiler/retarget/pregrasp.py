@@ -33,7 +33,7 @@ class PregraspResult:
     def score(self, near: float = 0.015, clearance: float = 0.005) -> float:
         """Lower is better: violations of the pre-grasp conditions first, then tip residual."""
         over = sum(max(0.0, g - near) for g in self.tip_gap.values())
-        pen = max(0.0, clearance - self.min_clearance - 0.001)
+        pen = max(0.0, clearance - self.min_clearance - 0.001) + max(0.0, -self.table_clearance - 0.001)
         return 10.0 * over + 30.0 * pen + float(self.tip_residual.mean())
 
     def line(self) -> str:

@@ -170,3 +170,70 @@ def add_static_object(spec, root: Path, object_name: str, object_qpos: np.ndarra
     body.quat = [1, 0, 0, 0]
     frame.attach_body(body, prefix, "")
     return [g.name for g in spec.geoms if g.name.startswith(prefix)]
+
+
+# ---------------------------------------------------------------- a TCDM task file as a source
+
+STAGE_VERSION = 1
+
+
+def task_spec(path: str | Path, root: str | Path | None = None):
+    """A TaskSpec for a TCDM task file: its object from the asset tree (convex pieces as TCDM
+    simulated them), TCDM's timing, and its labelled pre-grasp for the robot it was made for."""
+    from task_compiler.hashing import sha256_file
+    from task_compiler.taskspec import TaskSpec
+    from task_compiler.types import ControlSettings, ObjectSpec, RewardParams, TaskId
+
+    path = Path(path).resolve()
+    t = load_tcdm_task(path)
+    tree = tcdm_root(root or path.parent.parent)
+    xml = object_xml(tree, t.object_name)
+    timestep = 0.002 if t.object_name == "hammer" and "strike" in t.name else 0.004
+    return TaskSpec(
+        path=path,
+        sha256=sha256_file(path),
+        task_id=TaskId.parse(t.name),
+        description=f"TCDM task {t.name} ({t.object_name}, {len(t.object_pos)} frames)",
+        robot=t.robot,
+        licence=TCDM_LICENCE,
+        source="tcdm",
+        control=ControlSettings(timestep=timestep, substeps=t.substeps),
+        reward=RewardParams(),
+        object=ObjectSpec(name=t.object_name, shape="mjcf", params={"xml": str(xml), "body": "object"}, mass_from="hulls"),
+        raw={"tcdm": {"file": path.name, "object": t.object_name, "robot": t.robot}, "pregrasp": {"joints": "from s_0"}},
+    )
+
+
+def load(spec):
+    """The Demonstration of a TCDM task file. TCDM stores the object's centre of mass (xipos);
+    bundles store its body frame origin: origin = com - R(q) @ com_in_body."""
+    import mujoco
+    from scipy.spatial.transform import Rotation
+
+    from task_compiler.robots import get_robot
+    from task_compiler.sources.animator import make_sign_continuous
+    from task_compiler.types import Demonstration, ObjectTrajectory, SourceFile
+
+    t = load_tcdm_task(spec.path)
+    xml = Path(spec.object.params["xml"])
+    ospec = mujoco.MjSpec.from_file(str(xml))
+    from task_compiler.robots.mjcf import absolutize_assets
+
+    absolutize_assets(ospec, xml.parent)
+    model = ospec.compile()
+    com_local = model.body_ipos[model.body("object").id].copy()
+    quat = make_sign_continuous(t.object_quat / np.linalg.norm(t.object_quat, axis=1, keepdims=True))
+    rot = Rotation.from_quat(quat[:, [1, 2, 3, 0]])
+    origin = t.object_pos - rot.apply(com_local)
+    n = len(origin)
+    robot = get_robot(t.robot)
+    joints = dict(zip(robot.joints, map(float, t.robot_qpos)))
+    return Demonstration(
+        task_id=str(spec.task_id),
+        trajectory=ObjectTrajectory(time=np.arange(n) * spec.control.control_dt, position=origin, quaternion=quat),
+        robot=t.robot,
+        pregrasp_joints=joints,
+        sources=(SourceFile(path=spec.path.name, sha256=spec.sha256, licence=TCDM_LICENCE, role="TCDM task file (object trajectory, s_0 pre-grasp)"),),
+        source_kind="tcdm",
+        notes=(f"TCDM {t.name}: {n} frames; object origin from TCDM's COM track (offset {np.linalg.norm(com_local) * 1000:.1f} mm)",),
+    )
