@@ -183,6 +183,19 @@ def cmd_retarget(args) -> int:
     return 0
 
 
+def cmd_plan(args) -> int:
+    from task_compiler.plan.run import plan_bundle
+
+    res = plan_bundle(args.bundle, steps=args.steps, seed=args.seed, iterations=args.iterations, population=args.population)
+    print(res.verification.line() + f"  ({res.seconds:.1f} s)")
+    if res.bundle is None:
+        print(f"error: {args.bundle}: the planner could not reach the pre-grasp: it failed in {res.verification.phase_failed}; "
+              "check the pre-grasp (task-compiler show --png) or raise --iterations", file=sys.stderr)
+        return 1
+    print(f"written: {res.bundle}  (approach_start_qpos, approach_actions {list(res.actions_shape)})")
+    return 0
+
+
 def cmd_plot(args) -> int:
     from task_compiler.train.plot import plot_learning_curves
 
@@ -278,6 +291,13 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--clearance", type=float, default=0.005, help="pre-grasp hand-object clearance [m]")
     sp.add_argument("-o", "--out", required=True, help="output .npz (a .json report is written beside it)")
     sp.set_defaults(fn=cmd_retarget)
+    sp = sub.add_parser("plan", help="plan the approach to a bundle's pre-grasp; writes a new bundle version")
+    sp.add_argument("bundle")
+    sp.add_argument("--steps", type=int, default=40, help="control steps of the approach (TCDM: 40)")
+    sp.add_argument("--seed", type=int, default=0)
+    sp.add_argument("--iterations", type=int, default=8, help="CEM iterations")
+    sp.add_argument("--population", type=int, default=24, help="CEM samples per iteration")
+    sp.set_defaults(fn=cmd_plan)
     sp = sub.add_parser("plot", help="learning curves (PNG) from a training run's TensorBoard logs")
     sp.add_argument("run", help="the train --out folder")
     sp.add_argument("--png")

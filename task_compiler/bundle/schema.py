@@ -27,6 +27,7 @@ REQUIRED_ARRAYS = {
 OPTIONAL_ARRAYS = {
     "approach_start_qpos": "(nq,) robot qpos where the approach starts",
     "approach_actions": "(K, nu) actuator targets replayed from approach_start_qpos",
+    "approach_reached_qpos": "(nq,) robot qpos the planned approach reached (verified in simulation)",
     "hand_qpos": "(N, nq) robot hand trajectory (retargeted demonstration)",
     "human_keypoints": "(N, 21, 3) [m] MANO-order hand keypoints, task frame",
     "contact_targets": "(N, F, 3) [m] fingertip contact targets, task frame",

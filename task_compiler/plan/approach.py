@@ -1,0 +1,247 @@
+"""A geometry-free approach planner, in the manner of PGDM: three phases of joint-space targets
+(wrist down to the pre-grasp wrist pose, then the thumb, then the other fingers), refined by the
+cross-entropy method (CEM) with rollouts of the bundle's own scene and servos.
+
+The search is over a small set of plan parameters (a wrist via-point offset in world space, the
+phase boundaries, an over-opening of the fingers during the descent), so a plan costs a few
+hundred 40-step rollouts. Costs: final joint error to the pre-grasp, hand-object and hand-table
+contact, object displacement, action smoothness.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from task_compiler.bundle.scene import OBJECT_BODY, PREGRASP_KEY, TABLE_GEOM
+
+
+@dataclass(frozen=True)
+class PlanConfig:
+    steps: int = 40  # control steps (TCDM's motion_planned used 40)
+    lift: float = 0.30  # start height above the pre-grasp wrist [m], as far as the mount allows
+    population: int = 24
+    elites: int = 6
+    iterations: int = 8
+    seed: int = 0
+    w_joint: float = 10.0  # final joint error [rad]
+    w_contact: float = 50.0  # hand-object penetration [m] summed over steps
+    w_table: float = 50.0
+    w_object: float = 200.0  # object displacement [m]
+    w_smooth: float = 0.05
+
+
+@dataclass
+class Plan:
+    start_qpos: np.ndarray  # (nq,) robot joints
+    actions: np.ndarray  # (K, nu) actuator targets
+    reached_qpos: np.ndarray  # (nq,)
+    cost: float
+    params: np.ndarray
+    history: list[float] = field(default_factory=list)
+
+
+@dataclass
+class Verification:
+    max_joint_error: float  # [rad | m]
+    max_tip_error: float  # [m]
+    object_shift: float  # [m]
+    object_rotation: float  # [deg]
+    table_contact: bool
+    phase_failed: str | None
+
+    @property
+    def ok(self) -> bool:
+        return self.phase_failed is None
+
+    def line(self) -> str:
+        status = "ok" if self.ok else f"FAILED in {self.phase_failed}"
+        return (
+            f"approach {status}: joint error {self.max_joint_error:.3f}, tip error {self.max_tip_error * 1000:.1f} mm, "
+            f"object moved {self.object_shift * 1000:.1f} mm / {self.object_rotation:.2f} deg, table contact {'yes' if self.table_contact else 'no'}"
+        )
+
+
+class ApproachPlanner:
+    """Plans on a bundle's scene model (robot joints first in qpos, object free joint)."""
+
+    def __init__(self, model: mujoco.MjModel, robot: dict, pregrasp: np.ndarray, substeps: int, config: PlanConfig = PlanConfig()):
+        self.m, self.cfg, self.substeps = model, config, substeps
+        self.d = mujoco.MjData(model)
+        self.robot = robot
+        self.qadr = np.array([model.joint(n).qposadr[0] for n in robot["joints"]])
+        self.pre = np.asarray(pregrasp, dtype=float)
+        self.act_joint = [model.joint(model.actuator_trnid[i, 0]).name for i in range(model.nu)]
+        self.act_index = np.array([robot["joints"].index(n) for n in self.act_joint])
+        lo, hi = model.actuator_ctrlrange.T
+        self.ctrl_lo, self.ctrl_hi = lo, hi
+        self.obj = model.body(OBJECT_BODY).id
+        self.table = model.geom(TABLE_GEOM).id
+        root = model.body(robot["root_body"]).id
+        self.hand_geoms = {g for g in range(model.ngeom) if self._under(model.geom_bodyid[g], root) and model.geom_contype[g]}
+        self.obj_geoms = {g for g in range(model.ngeom) if model.geom_bodyid[g] == self.obj}
+        names = robot["joints"]
+        self.wrist = np.array([names.index(n) for n in robot["wrist_joints"]])
+        thumb_prefix = {"adroit": "TH", "dhand": "TF_", "dmanus": "TF"}.get(robot["name"], "")
+        self.thumb = np.array([i for i, n in enumerate(names) if thumb_prefix and n.startswith(thumb_prefix)], dtype=int)
+        self.fingers = np.array([i for i in range(len(names)) if i not in set(self.wrist) | set(self.thumb)], dtype=int)
+        lo_j, hi_j = model.jnt_range[[model.joint(n).id for n in names]].T
+        self.open = np.clip(np.zeros(len(names)), lo_j, hi_j)  # fingers straight
+        self.start = self._start_pose()
+
+    def _under(self, body: int, root: int) -> bool:
+        while body > 0:
+            if body == root:
+                return True
+            body = int(self.m.body_parentid[body])
+        return False
+
+    # ------------------------------------------------------------ plan shape
+
+    def _slide_axes(self) -> np.ndarray:
+        m = self.m
+        root = m.body(self.robot["root_body"]).id
+        rot = np.zeros(9)
+        mujoco.mju_quat2Mat(rot, m.body_quat[root])
+        slides = self.robot["wrist_joints"][:3]
+        return rot.reshape(3, 3) @ np.stack([m.jnt_axis[m.joint(n).id] for n in slides], axis=1)
+
+    def _move_wrist(self, q: np.ndarray, world_delta: np.ndarray) -> np.ndarray:
+        delta = np.linalg.lstsq(self._slide_axes(), world_delta, rcond=None)[0]
+        out = q.copy()
+        for k, dv in zip(self.wrist[:3], delta):
+            lo, hi = self.m.jnt_range[self.m.joint(self.robot["joints"][k]).id]
+            out[k] = np.clip(out[k] + dv, lo, hi)
+        return out
+
+    def _start_pose(self) -> np.ndarray:
+        q = self.pre.copy()
+        q[self.thumb] = self.open[self.thumb]
+        q[self.fingers] = self.open[self.fingers]
+        return self._move_wrist(q, np.array([0.0, 0.0, self.cfg.lift]))
+
+    def initial_params(self) -> tuple[np.ndarray, np.ndarray]:
+        """Mean and spread of the plan parameters: via-point offset (3), phase ends (2), finger
+        over-opening (1), then one start delay per thumb joint (fraction of phase 2): the thumb's
+        joints may move one after another (e.g. swing, then flex), which is what keeps it off the object."""
+        n = len(self.thumb)
+        mean = np.concatenate([[0.0, 0.0, 0.0, 0.55, 0.78, 0.1], np.zeros(n)])
+        std = np.concatenate([[0.03, 0.03, 0.03, 0.1, 0.06, 0.1], np.full(n, 0.3)])
+        return mean, std
+
+    def nominal(self, params: np.ndarray) -> np.ndarray:
+        """Targets (K, nq) from params (see ``initial_params``)."""
+        K = self.cfg.steps
+        via_off, t1, t2, over = params[:3], np.clip(params[3], 0.3, 0.8), np.clip(params[4], 0.5, 0.95), params[5]
+        delays = np.clip(params[6 : 6 + len(self.thumb)], 0.0, 0.8)
+        t2 = max(t2, t1 + 0.05)
+        k1, k2 = int(round(t1 * K)), int(round(t2 * K))
+        above = self._move_wrist(self.pre, np.array([0.0, 0.0, 0.06]) + via_off)  # a via-point above the pre-grasp
+        targets = np.zeros((K, len(self.pre)))
+        opened = self.start.copy()
+        opened[self.fingers] = opened[self.fingers] - over
+        for k in range(K):
+            q = opened.copy()
+            if k < k1:  # phase 1: wrist descends (through the via-point)
+                s = (k + 1) / k1
+                mid = 0.6
+                if s < mid:
+                    q[self.wrist] = self.start[self.wrist] + (above[self.wrist] - self.start[self.wrist]) * (s / mid)
+                else:
+                    q[self.wrist] = above[self.wrist] + (self.pre[self.wrist] - above[self.wrist]) * ((s - mid) / (1 - mid))
+            else:
+                q[self.wrist] = self.pre[self.wrist]
+                s2 = min(1.0, (k + 1 - k1) / max(1, k2 - k1))
+                s2j = np.clip((s2 - delays) / np.maximum(1e-6, 1.0 - delays), 0.0, 1.0)
+                q[self.thumb] = opened[self.thumb] + (self.pre[self.thumb] - opened[self.thumb]) * s2j
+                if k >= k2:
+                    s3 = min(1.0, (k + 1 - k2) / max(1, (K - 4) - k2))
+                    q[self.fingers] = opened[self.fingers] + (self.pre[self.fingers] - opened[self.fingers]) * s3
+            targets[k] = q
+        return targets
+
+    def actions(self, targets: np.ndarray) -> np.ndarray:
+        return np.clip(targets[:, self.act_index], self.ctrl_lo, self.ctrl_hi)
+
+    # ------------------------------------------------------------ simulation
+
+    def reset(self) -> None:
+        m, d = self.m, self.d
+        mujoco.mj_resetDataKeyframe(m, d, m.key(PREGRASP_KEY).id)
+        d.qpos[self.qadr] = self.start
+        d.qvel[:] = 0
+        d.ctrl[:] = np.clip(self.start[self.act_index], self.ctrl_lo, self.ctrl_hi)
+        mujoco.mj_forward(m, d)
+
+    def rollout(self, actions: np.ndarray) -> tuple[float, dict]:
+        m, d = self.m, self.d
+        self.reset()
+        p0, q0 = d.xpos[self.obj].copy(), d.xquat[self.obj].copy()
+        pen_obj = pen_table = 0.0
+        for a in actions:
+            d.ctrl[:] = a
+            for _ in range(self.substeps):
+                mujoco.mj_step(m, d)
+                for c in d.contact[: d.ncon]:
+                    g1, g2 = int(c.geom1), int(c.geom2)
+                    if (g1 in self.hand_geoms and g2 in self.obj_geoms) or (g2 in self.hand_geoms and g1 in self.obj_geoms):
+                        pen_obj += max(0.0, -c.dist) + 1e-4
+                    elif (g1 in self.hand_geoms and g2 == self.table) or (g2 in self.hand_geoms and g1 == self.table):
+                        pen_table += max(0.0, -c.dist) + 1e-4
+        q = d.qpos[self.qadr].copy()
+        shift = float(np.linalg.norm(d.xpos[self.obj] - p0))
+        rot = 2 * np.degrees(np.arccos(min(1.0, abs(float(np.dot(d.xquat[self.obj], q0))))))
+        jerr = float(np.max(np.abs(q - self.pre)))
+        smooth = float(np.sum(np.diff(actions, axis=0) ** 2))
+        c = self.cfg
+        cost = c.w_joint * jerr + c.w_contact * pen_obj + c.w_table * pen_table + c.w_object * shift + c.w_smooth * smooth
+        return cost, {"joint_error": jerr, "pen_obj": pen_obj, "pen_table": pen_table, "shift": shift, "rot": rot, "q": q}
+
+    def plan(self) -> Plan:
+        """CEM over the plan parameters; deterministic for config.seed."""
+        c = self.cfg
+        rng = np.random.default_rng(c.seed)
+        mean, std = self.initial_params()
+        best, best_cost, history = mean.copy(), np.inf, []
+        for _ in range(c.iterations):
+            samples = mean + std * rng.standard_normal((c.population, len(mean)))
+            samples[0] = mean
+            costs = np.array([self.rollout(self.actions(self.nominal(p)))[0] for p in samples])
+            order = np.argsort(costs)
+            if costs[order[0]] < best_cost:
+                best, best_cost = samples[order[0]].copy(), float(costs[order[0]])
+            elite = samples[order[: c.elites]]
+            mean, std = elite.mean(axis=0), np.maximum(elite.std(axis=0), 1e-3)
+            history.append(best_cost)
+        acts = self.actions(self.nominal(best))
+        _, info = self.rollout(acts)
+        return Plan(self.start.copy(), acts, info["q"], best_cost, best, history)
+
+    def verify(self, start: np.ndarray, actions: np.ndarray, tip_sites: list[str], joint_tol=0.05, tip_tol=0.005, shift_tol=0.005, rot_tol=2.0) -> Verification:
+        """Replay stored actions from the stored start; which phase failed, if any."""
+        saved = self.start
+        self.start = np.asarray(start, dtype=float)
+        _, info = self.rollout(np.asarray(actions))
+        self.start = saved
+        m, d = self.m, self.d
+        tips_now = np.array([d.site(s).xpos.copy() for s in tip_sites])
+        mujoco.mj_resetDataKeyframe(m, d, m.key(PREGRASP_KEY).id)
+        mujoco.mj_forward(m, d)
+        tips_goal = np.array([d.site(s).xpos.copy() for s in tip_sites])
+        tip_err = float(np.max(np.linalg.norm(tips_now - tips_goal, axis=1)))
+        q = info["q"]
+        wrist_err = float(np.max(np.abs(q[self.wrist] - self.pre[self.wrist])))
+        thumb_err = float(np.max(np.abs(q[self.thumb] - self.pre[self.thumb]))) if len(self.thumb) else 0.0
+        finger_err = float(np.max(np.abs(q[self.fingers] - self.pre[self.fingers]))) if len(self.fingers) else 0.0
+        phase = None
+        if info["shift"] > shift_tol or info["rot"] > rot_tol or info["pen_table"] > 0:
+            phase = "the approach (object disturbed or table touched)"
+        elif wrist_err > joint_tol:
+            phase = "phase 1 (wrist)"
+        elif thumb_err > joint_tol:
+            phase = "phase 2 (thumb)"
+        elif finger_err > joint_tol or tip_err > tip_tol:
+            phase = "phase 3 (fingers)"
+        return Verification(max(wrist_err, thumb_err, finger_err), tip_err, info["shift"], info["rot"], info["pen_table"] > 0, phase)

@@ -1,0 +1,54 @@
+"""Plan a bundle's approach and write it into a new bundle version (when verification passes)."""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from task_compiler.plan.approach import ApproachPlanner, PlanConfig, Verification
+
+
+@dataclass
+class PlanResult:
+    bundle: Path | None
+    verification: Verification
+    seconds: float
+    actions_shape: tuple[int, ...]
+
+
+def plan_bundle(path, steps: int = 40, seed: int = 0, iterations: int = 8, population: int = 24) -> PlanResult:
+    import mujoco
+
+    from task_compiler.bundle.reader import read_bundle
+    from task_compiler.bundle.writer import derive_bundle
+
+    b = read_bundle(path)
+    model = mujoco.MjModel.from_xml_path(str(b.scene_path))
+    cfg = PlanConfig(steps=steps, seed=seed, iterations=iterations, population=population)
+    t0 = time.perf_counter()
+    planner = ApproachPlanner(model, b.manifest["robot"], np.asarray(b.arrays["pregrasp_qpos"]), int(b.manifest["control"]["substeps"]), cfg)
+    plan = planner.plan()
+    tips = [site for site, _ in b.manifest["robot"]["fingertips"].values()]
+    ver = planner.verify(plan.start_qpos, plan.actions, tips)
+    seconds = time.perf_counter() - t0
+    if not ver.ok:
+        return PlanResult(None, ver, seconds, plan.actions.shape)
+    home = b.path.parent
+    versions = sorted(int(d.name[1:]) for d in home.iterdir() if d.is_dir() and d.name[:1] == "v" and d.name[1:].isdigit())
+    dest = home / f"v{versions[-1] + 1 if versions else 1}"
+    approach = {"planner": "CEM over a three-phase joint-space plan", "config": asdict(cfg), "params": plan.params.tolist(), "cost": plan.cost, "verification": asdict(ver)}
+    new = derive_bundle(
+        b,
+        dest,
+        {"approach_start_qpos": plan.start_qpos, "approach_actions": plan.actions, "approach_reached_qpos": plan.reached_qpos},
+        manifest_update={"approach": approach},
+        role="approach planned",
+    )
+    tmp = home / f".LATEST.{os.getpid()}.tmp"
+    tmp.write_text(new.name + "\n")
+    os.replace(tmp, home / "LATEST")
+    return PlanResult(new, ver, seconds, plan.actions.shape)

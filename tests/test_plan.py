@@ -1,0 +1,45 @@
+"""Approach planner: a verified plan lands in a new bundle version; failures name their phase."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from task_compiler.bundle.reader import read_bundle
+from task_compiler.cli import main
+
+from tests.helpers import compiled_sphere
+
+
+@pytest.fixture(scope="module")
+def bundle(tmp_path_factory, shared_cache):
+    return compiled_sphere(tmp_path_factory.mktemp("plan"), shared_cache)
+
+
+def test_plan_reaches_the_pregrasp_without_disturbing_the_object(bundle, capsys):
+    assert main(["plan", str(bundle), "--iterations", "6"]) == 0
+    out = capsys.readouterr().out
+    assert "approach ok" in out and "written:" in out
+    b = read_bundle(bundle.parent)  # LATEST: the planned version
+    assert b.version == "v2" and b.manifest["derived"][-1]["role"] == "approach planned"
+    ver = b.manifest["approach"]["verification"]
+    assert ver["max_joint_error"] <= 0.05 and ver["max_tip_error"] <= 0.005
+    assert ver["object_shift"] <= 0.005 and ver["object_rotation"] <= 2.0 and not ver["table_contact"]
+    assert b.arrays["approach_actions"].shape == (40, 30)
+    start = b.arrays["approach_start_qpos"]
+    assert start[1] > b.arrays["pregrasp_qpos"][1] + 0.1  # starts well above (ARTy is vertical)
+    # the runtime's motion_planned mode replays it and arrives at the pre-grasp
+    from task_compiler.runtime.env import TaskEnv
+
+    env = TaskEnv(b, pregrasp="motion_planned")
+    obs, _ = env.reset(seed=0)
+    assert np.max(np.abs(obs[env.obs_layout["robot_qpos"]] - b.arrays["pregrasp_qpos"])) <= 0.05
+    assert np.linalg.norm(obs[env.obs_layout["object_pos"]] - b.arrays["object_pos"][0]) <= 0.005
+
+
+def test_unreachable_plan_reports_its_phase_and_writes_nothing(bundle, capsys):
+    before = sorted(p.name for p in bundle.parent.iterdir())
+    assert main(["plan", str(bundle.parent / "v1"), "--steps", "3", "--iterations", "1", "--population", "4"]) == 1
+    err = capsys.readouterr().err
+    assert "could not reach the pre-grasp: it failed in phase" in err
+    assert sorted(p.name for p in bundle.parent.iterdir()) == before
