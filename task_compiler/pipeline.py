@@ -320,7 +320,7 @@ def find_up_to_date(home: Path, build_key: str) -> Path | None:
     return None
 
 
-RETARGET_STAGE_VERSION = 3
+RETARGET_STAGE_VERSION = 5
 PREGRASP_CLEARANCE = 0.005  # [m] hand-object clearance of a transferred pre-grasp
 #: How far the object's lowest point may be from the table top at t = 0 [m], per source: authored
 #: keyframes must rest (2 mm); recorded tracks carry mocap noise (TCDM's frame 0 is up to ~3 mm off).
@@ -328,12 +328,16 @@ RESTING_TOLERANCE = {"animator": 0.002, "tcdm": 0.005}
 
 
 def retarget_key(spec: TaskSpec, robot: RobotSpec, src: StageKey, obj: StageKey) -> StageKey | None:
-    """The pre-grasp IK stage: fingertip targets (any robot), or a joint label for another robot."""
+    """The pre-grasp IK stage: fingertip targets (any robot); a joint label for another robot
+    (transfer); a recorded label on its own robot (repair: recorded pre-grasps touch their object
+    or break the hand's tendon couplings, e.g. most of TCDM's; the refine keeps them near)."""
     pre = spec.raw.get("pregrasp") or {}
     by_tips = "fingertips" in pre
-    if not pre or (not by_tips and robot.name == spec.robot):
+    recorded = spec.source != "animator"
+    if not pre or (not by_tips and robot.name == spec.robot and not recorded):
         return None
-    config = {"mode": "fingertips" if by_tips else "transfer", "to": robot.name, "clearance": PREGRASP_CLEARANCE}
+    mode = "fingertips" if by_tips else ("repair" if robot.name == spec.robot else "transfer")
+    config = {"mode": mode, "to": robot.name, "clearance": PREGRASP_CLEARANCE}
     inputs = {"source": src.digest, "objects": obj.digest, "to_model": robot_model_hash(robot)}
     if not by_tips:
         config["from"] = spec.robot
@@ -379,7 +383,7 @@ def run_transfer(spec: TaskSpec, robot: RobotSpec, src_dir: Path, obj_dir: Path,
         else:  # recorded states may exceed soft joint limits: their keypoints are what the hand did
             q = np.array([float(demo.pregrasp_joints.get(n, 0.0)) for n in source.joints])
         res = transfer_pregrasp(source, q, robot, add, names, clearance=PREGRASP_CLEARANCE)
-        origin = f"the {source.name} label"
+        origin = f"the {source.name} label" + (" (repaired: clearance, tendon limits)" if source.name == robot.name else "")
     np.save(out / "pregrasp_qpos.npy", res.qpos)
     (out / "report.json").write_text(json.dumps({"from": origin, "to": robot.name, "tip_gap_m": res.tip_gap, "min_clearance_m": res.min_clearance, "tip_residual_m": res.tip_residual.tolist(), "line": res.line()}, indent=2))
 

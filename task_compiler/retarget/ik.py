@@ -83,11 +83,12 @@ class Retargeter:
     whose keypoints (its own names) are given. ``obstacles``: callback(spec) adding static
     geoms (an object for pre-grasps) named in ``avoid``."""
 
-    def __init__(self, robot: RobotSpec, source: RobotSpec | None = None, config: RetargetConfig = RetargetConfig(), obstacles=None, avoid: tuple[str, ...] = ()):
+    def __init__(self, robot: RobotSpec, source: RobotSpec | None = None, config: RetargetConfig = RetargetConfig(), obstacles=None, avoid: tuple[str, ...] = (), require_all_tips: bool = True):
         import mink
         import mujoco
 
         self.robot, self.source, self.cfg = robot, source, config
+        self.require_all_tips = require_all_tips
         spec = robot.build()
         if config.table:
             spec.worldbody.add_geom(name=TABLE_GEOM, type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.6, 0.6, 0.025], pos=[0, 0, -0.025])
@@ -163,7 +164,7 @@ class Retargeter:
                     continue
                 el, kind = robot_kp[key]
                 plan.append((src, el, kind, self.cfg.tip_weight if part == "tip" else self.cfg.other_weight, robot_f if part == "tip" else None))
-        if missing:
+        if missing and (self.require_all_tips or len(missing) == len(self.robot.finger_map)):
             raise KeypointError(
                 f"keypoints lack {', '.join(missing)} needed by {self.robot.name}'s finger map",
                 fix=f"give {'MANO' if self.source is None else self.source.name} keypoints incl. every mapped fingertip (have: {', '.join(names)})",
@@ -198,7 +199,10 @@ class Retargeter:
         tasks = [self.points, self.posture_prev, self.posture_rest]
         it, res = 0, None
         for it in range(1, self.cfg.max_iters + 1):
-            v = mink.solve_ik(cfg, tasks, 1.0, "daqp", damping=self.cfg.damping, limits=self.limits)
+            try:
+                v = mink.solve_ik(cfg, tasks, 1.0, "daqp", damping=self.cfg.damping, limits=self.limits)
+            except mink.NoSolutionFound:  # infeasible limits (e.g. deep in a collision): damped, unconstrained step
+                v = mink.solve_ik(cfg, tasks, 1.0, "daqp", damping=1e-3, limits=self.limits[:1])
             cfg.integrate_inplace(v, 1.0)
             res = self._tip_residuals(tip_targets)
             if res.max() <= self.cfg.tolerance or np.linalg.norm(v) < 1e-7:

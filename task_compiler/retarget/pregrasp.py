@@ -58,7 +58,9 @@ def solve_pregrasp(rt: Retargeter, keypoints: np.ndarray, names: tuple[str, ...]
     t_lo, t_hi = m.tendon_range[limited].T if len(limited) else (np.zeros(0), np.zeros(0))
     ft = np.zeros(6)
     q_start = first.qpos[0]
-    tip_geoms = [m.geom(rt.robot.fingertips[f][1]).id for f in rt.tip_fingers]
+    # every fingertip the gate will check should end near the object, targeted or not
+    near_fingers = list(dict.fromkeys(list(rt.tip_fingers) + list(rt.robot.finger_map.values())))
+    tip_geoms = [m.geom(rt.robot.fingertips[f][1]).id for f in near_fingers]
 
     def residual(q):
         d.qpos[qadr] = q
@@ -78,7 +80,7 @@ def solve_pregrasp(rt: Retargeter, keypoints: np.ndarray, names: tuple[str, ...]
     mujoco.mj_forward(m, d)
     tips = np.array([getattr(d, kind)(el).xpos for el, kind in sites])
     gaps = {}
-    for finger in rt.tip_fingers:
+    for finger in near_fingers:
         g = m.geom(rt.robot.fingertips[finger][1]).id
         gaps[finger] = float(min(mujoco.mj_geomDistance(m, d, g, o, 0.1, ft) for o in obj))
     min_obj = float(min(mujoco.mj_geomDistance(m, d, h, o, 0.1, ft) for h in hand for o in obj))
@@ -107,7 +109,8 @@ def transfer_pregrasp(source: RobotSpec, source_qpos: np.ndarray, target: RobotS
     weighted low so the target's wrist moves to let its fingertips reach."""
     kp, names = fk_keypoints(source, source_qpos)
     cfg = RetargetConfig(scale=1.0, wrist_weight=0.05, other_weight=0.01, tolerance=1e-3, max_iters=200, clearance=0.0)
-    rt = Retargeter(target, source=source, config=cfg, obstacles=obstacles, avoid=tuple(object_geoms))
+    # fingers the source hand lacks (D'Manus has no middle finger) are left free
+    rt = Retargeter(target, source=source, config=cfg, obstacles=obstacles, avoid=tuple(object_geoms), require_all_tips=False)
     q0 = rt.rest.copy()
     wrist = {n: v for n, v in zip(source.joints, source_qpos) if n in target.wrist_joints}
     for i, n in enumerate(target.joints):
