@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from task_compiler.bundle.reader import read_bundle
-from task_compiler.errors import TaskFileError, ValidationError
+from task_compiler.errors import TaskFileError
 from task_compiler.pipeline import Cache, compile_task
 
 @pytest.mark.reference
@@ -36,11 +36,24 @@ def test_bundle_trajectory_is_the_tcdm_trajectory(reference_data, tmp_path, shar
 
 
 @pytest.mark.reference
-def test_penetrating_tcdm_label_fails_the_gate_on_its_own_robot(reference_data, tmp_path, shared_cache):
-    """duck_lift's Adroit pre-grasp penetrates the duck by ~9 mm: the gate says so."""
+def test_penetrating_tcdm_label_is_repaired_on_its_own_robot(reference_data, tmp_path, shared_cache):
+    """duck_lift's Adroit label penetrates the duck by ~9 mm; compiled onto Adroit it is repaired
+    (5 mm clearance, tendon limits) near the label, and the bundle passes the gate."""
+    from task_compiler.bundle.validate import validate
+    from task_compiler.retarget.ik import fk_keypoints
+    from task_compiler.robots import get_robot
+    from task_compiler.sources.tcdm import load_tcdm_task
+
     f = reference_data / "tcdm" / "trajectories" / "duck_lift.npz"
-    with pytest.raises(ValidationError, match="pre-grasp: no hand-object contact"):
-        compile_task(f, None, tmp_path / "out", Cache(shared_cache))
+    b = read_bundle(compile_task(f, None, tmp_path / "out", Cache(shared_cache)).bundle)
+    assert validate(b.path, b.manifest, dict(b.arrays)).ok
+    assert any("repaired" in n for n in b.manifest["provenance"]["notes"])
+    adroit = get_robot("adroit")
+    label, names = fk_keypoints(adroit, load_tcdm_task(f).robot_qpos)
+    ours, _ = fk_keypoints(adroit, np.asarray(b.arrays["pregrasp_qpos"]))
+    tips = [i for i, n in enumerate(names) if n.endswith("_tip")]
+    moved = np.linalg.norm(label[0, tips] - ours[0, tips], axis=1)
+    assert np.median(moved) <= 0.015 and moved.max() <= 0.04  # measured: 7.3 mm median, 36 mm max (the pinky)
 
 
 def test_truncated_tcdm_file(tmp_path):
