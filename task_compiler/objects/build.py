@@ -25,6 +25,17 @@ def source_mesh(spec: ObjectSpec) -> tuple[trimesh.Trimesh, _mesh.RepairReport]:
     return _mesh.repair_mesh(primitives.build_primitive(spec), where=f"procedural {spec.shape} '{spec.name}'")
 
 
+def _write_meshes(out_dir: Path, visual: trimesh.Trimesh, hulls: list[trimesh.Trimesh]) -> list[dict[str, Any]]:
+    """visual.stl and hull_NNN.stl; returns the parts' records for object.json."""
+    visual.export(out_dir / VISUAL_FILE, file_type="stl")
+    parts = []
+    for i, h in enumerate(hulls):
+        name = f"hull_{i:03d}.stl"
+        h.export(out_dir / name, file_type="stl")
+        parts.append({"file": name, "volume": float(h.volume), "vertices": int(len(h.vertices))})
+    return parts
+
+
 def build_mjcf_object(spec: ObjectSpec, out_dir: Path) -> dict[str, Any]:
     """An object taken from an MJCF body as it is (TCDM-faithful: its convex pieces and mass)."""
     from task_compiler.objects import mjcf_object
@@ -32,12 +43,7 @@ def build_mjcf_object(spec: ObjectSpec, out_dir: Path) -> dict[str, Any]:
     visual, hulls, props = mjcf_object.extract(Path(spec.params["xml"]), spec.params.get("body", "object"))
     if visual is None:
         visual = trimesh.util.concatenate(hulls)
-    visual.export(out_dir / VISUAL_FILE, file_type="stl")
-    parts = []
-    for i, h in enumerate(hulls):
-        name = f"hull_{i:03d}.stl"
-        h.export(out_dir / name, file_type="stl")
-        parts.append({"file": name, "volume": float(h.volume), "vertices": int(len(h.vertices))})
+    parts = _write_meshes(out_dir, visual, hulls)
     lo, hi = visual.bounds
     info = {
         "name": spec.name, "shape": spec.shape, "visual": VISUAL_FILE, "parts": parts,
@@ -63,12 +69,7 @@ def build_object(spec: ObjectSpec, out_dir: Path) -> dict[str, Any]:
     props = exact if spec.mass_from == "mesh" else from_hulls
     if spec.mass is not None:
         props = props.scaled_to(spec.mass)
-    mesh.export(out_dir / VISUAL_FILE, file_type="stl")
-    parts = []
-    for i, h in enumerate(hulls):
-        name = f"hull_{i:03d}.stl"
-        h.export(out_dir / name, file_type="stl")
-        parts.append({"file": name, "volume": float(h.volume), "vertices": int(len(h.vertices))})
+    parts = _write_meshes(out_dir, mesh, hulls)
     lo, hi = mesh.bounds
     info = {
         "name": spec.name,
