@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import os
 import sys
-import time
 from contextlib import contextmanager
 from typing import Callable, Iterator
 
@@ -37,11 +36,3 @@ def bar(iterable, desc: str, total: int | None = None):
     """tqdm over an iterable, on stderr."""
     return tqdm(iterable, desc=desc, total=total, disable=not _enabled(), leave=False, file=sys.stderr)
 
-
-class Stopwatch:
-    def __init__(self) -> None:
-        self.t0 = time.perf_counter()
-
-    @property
-    def seconds(self) -> float:
-        return time.perf_counter() - self.t0

@@ -28,8 +28,15 @@ def out_dir(tmp_path) -> Path:
 @pytest.fixture(scope="session")
 def reference_data() -> Path:
     """../shared/data (TCDM task files, models): TASK_COMPILER_REFERENCE, else ../shared/data beside the repo."""
-    env = os.environ.get("TASK_COMPILER_REFERENCE")
-    for cand in (env, REPO.parent / "shared" / "data"):
-        if cand and Path(cand).is_dir():
-            return Path(cand)
-    pytest.skip("reference data absent: set TASK_COMPILER_REFERENCE to ../shared/data (.ci/run does)")
+    found = find_reference_data()
+    if found is None:
+        pytest.skip("reference data absent: set TASK_COMPILER_REFERENCE to ../shared/data (.ci/run does)")
+    return found
+
+
+def find_reference_data() -> Path | None:
+    """TASK_COMPILER_REFERENCE (the package's resolver), else ../shared/data beside the checkout."""
+    from task_compiler.paths import reference_data_dir
+
+    beside = REPO.parent / "shared" / "data"
+    return reference_data_dir() or (beside if beside.is_dir() else None)

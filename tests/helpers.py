@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from task_compiler.robots import get_robot
 from task_compiler.taskspec import load_task_file
 
 REPO = Path(__file__).resolve().parent.parent
@@ -42,10 +41,6 @@ position = [0.0, 0.0, 0.14]
     p = tmp / f"{task_id}.toml"
     p.write_text(body)
     return p
-
-
-def adroit():
-    return get_robot("adroit")
 
 
 def compiled_sphere(tmp_root: Path, cache_root: Path) -> Path:

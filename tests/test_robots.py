@@ -11,6 +11,8 @@ import pytest
 from task_compiler.errors import RobotError
 from task_compiler.robots import BUILTIN, get_robot
 
+from tests.conftest import find_reference_data
+
 
 def _originals(reference_dir: Path | None):
     out = []
@@ -23,16 +25,7 @@ def _originals(reference_dir: Path | None):
     return out
 
 
-def _reference_dir():
-    import os
-
-    for cand in (os.environ.get("TASK_COMPILER_REFERENCE"), Path(__file__).resolve().parents[2] / "shared" / "data"):
-        if cand and Path(cand).is_dir():
-            return Path(cand)
-    return None
-
-
-ROBOTS = [(n, lambda n=n: get_robot(n)) for n in BUILTIN] + _originals(_reference_dir())
+ROBOTS = [(n, lambda n=n: get_robot(n)) for n in BUILTIN] + _originals(find_reference_data())
 
 
 @pytest.mark.parametrize("name, make", ROBOTS, ids=[r[0] for r in ROBOTS])
