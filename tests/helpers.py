@@ -9,11 +9,9 @@ from task_compiler.taskspec import load_task_file
 REPO = Path(__file__).resolve().parent.parent
 
 
-def sphere_task_with_pregrasp(tmp: Path, threshold: float = 0.05, task_id: str = "test-sphere") -> Path:
-    """The embedded sphere-pass task's object and pre-grasp with a shorter trajectory."""
-    src = load_task_file(REPO / "raw_data" / "tasks" / "sphere-pass.toml")
-    joints = "\n".join(f"{k} = {v}" for k, v in src.raw["pregrasp"]["joints"].items())
-    body = f"""
+def sphere_task_text(task_id: str, pregrasp: str, threshold: float = 0.05) -> str:
+    """A short task file: an 8 cm ball lifted 10 cm, with the given [pregrasp...] block."""
+    return f"""
 schema = 1
 [task]
 id = "{task_id}"
@@ -35,11 +33,16 @@ position = [0.0, 0.0, 0.04]
 [[trajectory.keyframes]]
 t = 1.0
 position = [0.0, 0.0, 0.14]
-[pregrasp.joints]
-{joints}
+{pregrasp}
 """
+
+
+def sphere_task_with_pregrasp(tmp: Path, threshold: float = 0.05, task_id: str = "test-sphere") -> Path:
+    """The embedded sphere-pass task's object and pre-grasp with a shorter trajectory."""
+    src = load_task_file(REPO / "raw_data" / "tasks" / "sphere-pass.toml")
+    joints = "\n".join(f"{k} = {v}" for k, v in src.raw["pregrasp"]["joints"].items())
     p = tmp / f"{task_id}.toml"
-    p.write_text(body)
+    p.write_text(sphere_task_text(task_id, "[pregrasp.joints]\n" + joints, threshold))
     return p
 
 

@@ -10,7 +10,7 @@ from task_compiler.errors import TaskFileError, ValidationError
 from task_compiler.objects import build as objects_stage
 from task_compiler.pipeline import Cache, compile_task, list_versions, status
 
-from tests.helpers import sphere_task_with_pregrasp
+from tests.helpers import sphere_task_text, sphere_task_with_pregrasp
 
 
 def test_second_compile_is_full_cache_hit(tmp_path, shared_cache, out_dir, monkeypatch):
@@ -116,30 +116,12 @@ def test_unknown_robot(tmp_path, shared_cache, out_dir):
         compile_task(sphere_task_with_pregrasp(tmp_path), "dmanu", out_dir, Cache(shared_cache))
 
 
-FINGERTIP_TASK = """
-schema = 1
-[task]
-id = "ball-tips"
-robot = "adroit"
-licence = "MIT (test fixture)"
-[object]
-name = "ball"
-shape = "sphere"
-radius = 0.04
-[trajectory]
-[[trajectory.keyframes]]
-t = 0.0
-position = [0.0, 0.0, 0.04]
-[[trajectory.keyframes]]
-t = 1.0
-position = [0.0, 0.0, 0.14]
-[pregrasp.fingertips]
+FINGERTIP_TASK = sphere_task_text("ball-tips", """[pregrasp.fingertips]
 thumb = [-0.009, -0.051, 0.0]
 index = [-0.026, 0.045, 0.0]
 middle = [-0.0045, 0.052, 0.0]
 ring = [0.018, 0.049, 0.0]
-pinky = [0.037, 0.037, 0.005]
-"""
+pinky = [0.037, 0.037, 0.005]""")
 
 
 @pytest.mark.parametrize("robot", ["adroit", "dmanus"])

@@ -71,9 +71,9 @@ def look_at(pos: np.ndarray, target: np.ndarray, up: np.ndarray = np.array([0.0,
     return quat.tolist()
 
 
-def _add_object(spec: mujoco.MjSpec, obj: dict[str, Any], folder: Path) -> dict[str, Path]:
+def _add_object(spec: mujoco.MjSpec, obj: dict[str, Any], folder: Path) -> dict[str, tuple[str, Path]]:
     """Object body with a free joint, explicit inertial, a visual mesh and convex collision parts."""
-    files: dict[str, Path] = {}
+    files: dict[str, tuple[str, Path]] = {}
     mp = obj["mass_properties"]
     body = spec.worldbody.add_body(name=OBJECT_BODY, pos=[0, 0, 0])
     body.add_freejoint(name=OBJECT_JOINT)

@@ -71,12 +71,10 @@ def retarget_input(path: str | Path, robot: RobotSpec, source: str | None = None
         t = load_tcdm_task(path)
         root = find_root(tcdm_root or (os.environ.get("TCDM_ROOT") or path.parent.parent))
         src = get_robot(t.robot)
-        names: list[str] = []
-
         def add(spec):
-            names[:] = add_static_object(spec, root, t.object_name, t.object_qpos)
+            add_static_object(spec, root, t.object_name, t.object_qpos)
 
-        probe = robot.build()
+        probe = robot.build()  # the attached geoms' names, for the avoidance list
         geoms = add_static_object(probe, root, t.object_name, t.object_qpos)
         res = transfer_pregrasp(src, t.robot_qpos, robot, add, geoms, clearance=clearance)
         report = {"input": str(path), "kind": "TCDM task pre-grasp", "task": t.name, "object": t.object_name, "from_robot": src.name, "tip_gap_m": res.tip_gap, "min_clearance_m": res.min_clearance, "tip_residual_m": res.tip_residual.tolist()}
