@@ -56,7 +56,7 @@ def cmd_compile(args) -> int:
         from task_compiler.sources import grabnet
 
         task = grabnet.with_grasps(task, args.grasp, args.mano_dir, args.grasp_index)
-    res = compile_task(task, args.robot, output_dir(args.out), _cache(args), allow_warnings=not args.strict, tcdm_root=args.tcdm_root)
+    res = compile_task(task, args.robot, output_dir(args.out), _cache(args), allow_warnings=not args.strict, tcdm_root=args.tcdm_root, fidelity=args.fidelity)
     hits = ", ".join(f"{k} {'cached' if v else 'ran'}" for k, v in res.hits.items())
     if res.report_table:
         print(res.report_table)
@@ -76,6 +76,9 @@ def _plan_after_compile(bundle: Path, strict: bool) -> int:
     from task_compiler.plan.run import plan_bundle
 
     b = read_bundle(bundle)
+    if "planned_qpos" in b.arrays:
+        print("approach: TCDM profile: motion_planned starts from the TCDM file's planned state (TCDM's own), no planning")
+        return 0
     if "approach_actions" in b.arrays:
         print(f"approach: already planned ({b.manifest.get('approach', {}).get('verification', {}).get('phase_failed') or 'verified'})")
         return 0
@@ -309,6 +312,8 @@ def build_parser() -> argparse.ArgumentParser:
     common(sp)
     sp.add_argument("--strict", action="store_true", help="fail on validation warnings too")
     sp.add_argument("--plan", action="store_true", help="also plan and verify the approach to the pre-grasp (a new bundle version with approach_* arrays)")
+    sp.add_argument("--fidelity", choices=("tcdm", "compiler"), default=None,
+                    help="a TCDM task file: tcdm (default on its own robot: TCDM's models, physics and s_0, step for step) or compiler (our models, repaired pre-grasp)")
     sp.add_argument("--tcdm-decompose", choices=("as-is", "coacd"), default="as-is",
                     help="a TCDM object's collision: its convex pieces as TCDM simulated them (default), or coacd on its visual mesh")
     sp.add_argument("--grasp", help="GrabNet predictions (.npz, format in sources/grabnet.py): the pre-grasp comes from them (Learned)")

@@ -544,11 +544,21 @@ def compile_task(
     cache: Cache,
     allow_warnings: bool = True,
     tcdm_root: Path | None = None,
+    fidelity: str | None = None,
 ) -> CompileResult:
     """Compile one task (a TOML file, a TCDM task .npz, or a TaskSpec, e.g. ADROIT's) onto one
-    robot; returns where the bundle is and what was cached."""
+    robot; returns where the bundle is and what was cached.
+
+    fidelity: for a TCDM task file, "tcdm" (the default on the file's own robot: TCDM's models,
+    physics and s_0, see ``sources/tcdm_profile.py``) or "compiler" (our models, repaired
+    pre-grasp; the only choice onto another robot)."""
     t0 = time.perf_counter()
     spec = load_spec(task_file, tcdm_root)
+    fidelity = resolve_fidelity(spec, robot_name, fidelity)
+    if fidelity == "tcdm":
+        from task_compiler.sources import tcdm_profile
+
+        return tcdm_profile.compile_profile(spec, out_root, tcdm_root, allow_warnings=allow_warnings)
     robot = get_robot(robot_name or spec.robot)
     keys = stage_keys(spec, robot)
     hits: dict[str, bool] = {}
@@ -600,6 +610,8 @@ def compile_task(
     robot_model = robot.build().compile()
     ranges = {n: tuple(map(float, robot_model.joint(n).range)) for n in robot.joints}
     notes = list(demo.notes)
+    if spec.source == "tcdm":
+        notes.append("compiler profile: our robot model, table and physics; the pre-grasp repaired by IK" + (f" (the TCDM profile needs the file's own robot, {spec.robot})" if robot.name != spec.robot else ""))
     retarget_figures: dict[str, float] = {}
     if rt_dir is not None:
         pre = np.load(rt_dir / "pregrasp_qpos.npy", allow_pickle=False)
@@ -725,6 +737,24 @@ def compile_task(
     cache.record_run(str(spec.task_id), robot.name, keys)
     rep = report_holder["report"]
     return CompileResult(dest, "written", hits, time.perf_counter() - t0, [w.name for w in rep.warnings], rep.table())
+
+
+def resolve_fidelity(spec: TaskSpec, robot_name: str | None, fidelity: str | None) -> str:
+    """The profile a compile uses: "tcdm" for a TCDM task file on its own robot unless asked
+    otherwise; "compiler" for everything else."""
+    from task_compiler.bundle.schema import FIDELITIES
+
+    if fidelity is not None and fidelity not in FIDELITIES:
+        raise TaskFileError(f"fidelity '{fidelity}' unknown", fix=f"known: {', '.join(FIDELITIES)}")
+    own = robot_name is None or robot_name == spec.robot
+    if spec.source != "tcdm":
+        if fidelity == "tcdm":
+            raise TaskFileError("--fidelity tcdm is for TCDM task files", where=spec.path, fix="drop --fidelity, or compile a TCDM trajectories/*.npz")
+        return "compiler"
+    if fidelity == "tcdm" and not own:
+        raise TaskFileError(f"the TCDM profile uses TCDM's own {spec.robot} model; this file cannot be compiled onto {robot_name} in it", where=spec.path,
+                            fix="use --fidelity compiler to transfer the task onto another robot")
+    return fidelity or ("tcdm" if own else "compiler")
 
 
 # ---------------------------------------------------------------- status

@@ -129,6 +129,21 @@ def load_arrays(path: Path, manifest: dict[str, Any]) -> dict[str, np.ndarray]:
     return arrays
 
 
+def load_model(path: Path, manifest: dict[str, Any]):
+    """The bundle's compiled MjModel: ``scene_binary`` (exact) where the manifest lists one and this
+    MuJoCo reads it, else ``scene.xml``. Returns (model, which)."""
+    import mujoco
+
+    binary = manifest.get("scene_binary")
+    if binary:
+        check_relpath(binary, str(path / MANIFEST))
+        try:
+            return mujoco.MjModel.from_binary_path(str(path / binary)), binary
+        except (ValueError, RuntimeError):  # another MuJoCo version's binary: the XML (6-digit numbers) is near, not exact
+            pass
+    return mujoco.MjModel.from_xml_path(str(path / manifest.get("scene", SCENE))), manifest.get("scene", SCENE)
+
+
 def read_bundle(path: str | Path, verify: bool = True) -> Bundle:
     """Read a bundle; with ``verify`` every file's sha256 is checked first."""
     p = resolve_bundle(path)

@@ -4,6 +4,11 @@ v1: a free object (``object_root`` free joint) tracked by its body frame.
 v2: adds ``object.kind`` ("free" | "articulated"); an articulated object (a hinged door, the DAPG
     suite's jointed hammer and ball) lists its scene ``joints``, ``roots`` and ``mass_body`` and
     stores ``object_joint_qpos``. A v1 bundle reads as kind "free".
+v3: adds ``fidelity`` ("tcdm" | "compiler"; absent = "compiler"), the TCDM profile's
+    ``scene_binary`` (the compiled model, exact), ``episode`` (length, end), ``control``
+    gravity_compensation / stepping, ``scene_names``, ``robot.tcdm_bodies``, and the arrays
+    ``object_com``, ``start_qpos``/``start_qvel``, ``planned_qpos``/``planned_qvel`` and
+    ``tcdm_approach_actions``. v1 and v2 bundles read as the compiler profile.
 """
 
 from __future__ import annotations
@@ -13,8 +18,9 @@ from pathlib import PurePosixPath
 from task_compiler.errors import BundleError
 
 #: The one schema version constant. Readers accept SUPPORTED_SCHEMAS.
-SCHEMA_VERSION = 2
-SUPPORTED_SCHEMAS = (1, 2)
+SCHEMA_VERSION = 3
+SUPPORTED_SCHEMAS = (1, 2, 3)
+FIDELITIES = ("compiler", "tcdm")
 OBJECT_KINDS = ("free", "articulated")
 
 MANIFEST = "manifest.json"
@@ -39,7 +45,24 @@ OPTIONAL_ARRAYS = {
     "human_keypoints": "(N, 21, 3) [m] MANO-order hand keypoints, task frame",
     "contact_targets": "(N, F, 3) [m] fingertip contact targets, task frame",
     "object_joint_qpos": "(N, J) an articulated object's joint values (manifest object.joints order); required for kind 'articulated'",
+    "object_com": "(N, 3) [m] the reference of the object's centre of mass (what the reward tracks); absent: object_pos + R(q) com",
+    "start_qpos": "(nq_all,) the whole scene's qpos at reset, initialized mode (TCDM's s_0, robot and object)",
+    "start_qvel": "(nv_all,) ... and its qvel",
+    "planned_qpos": "(nq_all,) the whole scene's qpos at reset, motion_planned mode (TCDM's s_0)",
+    "planned_qvel": "(nv_all,) ... and its qvel",
+    "tcdm_approach_actions": "(K, nu) the TCDM file's planned approach actions, kept for the record",
 }
+
+
+def fidelity(manifest: dict) -> str:
+    """The bundle's profile: "tcdm" (TCDM's own task, step for step) or "compiler" (v1/v2 bundles)."""
+    return manifest.get("fidelity") or "compiler"
+
+
+def episode(manifest: dict, n_frames: int) -> dict:
+    """Episode length [control steps of reference] and how it ends ("terminate" | "truncate")."""
+    ep = manifest.get("episode") or {}
+    return {"length": int(ep.get("length", n_frames)), "end": ep.get("end", "truncate")}
 
 
 def object_kind(manifest: dict) -> str:

@@ -188,12 +188,16 @@ def validate(bundle_dir: Path, manifest: dict[str, Any], arrays: dict[str, np.nd
         rep.add("object angular speed", w.max() <= MAX_ANGULAR_SPEED, True, float(w.max()), f"<= {MAX_ANGULAR_SPEED:g} rad/s", f"at frame {int(np.argmax(w))}")
     rep.add("object inertia physical", tri and min(ixx, iyy, izz) > 0, True, f"{ixx:.3g} {iyy:.3g} {izz:.3g}", "positive, triangle inequality")
     # the scene
+    from task_compiler.bundle.reader import load_model
+
     try:
-        model = mujoco.MjModel.from_xml_path(str(bundle_dir / manifest["scene"]))
+        model, loaded = load_model(bundle_dir, manifest)
     except ValueError as e:
         rep.add("scene compiles", False, True, str(e).splitlines()[0], "MjModel.from_xml_path")
         return rep
-    rep.add("scene compiles", True, True, f"nq {model.nq}, nu {model.nu}", "MjModel.from_xml_path")
+    rep.add("scene compiles", True, True, f"nq {model.nq}, nu {model.nu}", f"MjModel from {loaded}")
+    # TCDM's profile keeps TCDM's labels and start states as stored: what they break is reported, not refused
+    recorded_hard = manifest.get("validation", {}).get("profile") != "tcdm"
     if not (finite and shape_ok):
         return rep
     data = mujoco.MjData(model)
@@ -206,7 +210,7 @@ def validate(bundle_dir: Path, manifest: dict[str, Any], arrays: dict[str, np.nd
     else:
         obj_geoms = _geoms_of(model, obj_body, subtree=False)
     hand_geoms = set(_geoms_of(model, robot_root, subtree=True))
-    table_geom = model.geom(TABLE_GEOM).id
+    table_geom = model.geom((manifest.get("scene_names") or {}).get("table_geom", TABLE_GEOM)).id
 
     lo_b, hi_b = reachable_box(model, data, rc, key)
     out = np.maximum(lo_b - pos, 0).max(axis=1) + np.maximum(pos - hi_b, 0).max(axis=1)
@@ -226,11 +230,11 @@ def validate(bundle_dir: Path, manifest: dict[str, Any], arrays: dict[str, np.nd
         dpos = float(np.linalg.norm(data.xpos[obj_body] - pos[0]))
         drot = float(np.degrees(quat_angle(data.xquat[obj_body], quat[0])))
         ok = dpos <= START_POS_TOL and drot <= START_ROT_TOL
-        rep.add("object at the reference's first frame", ok, True, dpos, f"<= {START_POS_TOL * 1000:g} mm, <= {START_ROT_TOL:g} deg", f"rotation {drot:.3f} deg")
+        rep.add("object at the reference's first frame", ok, recorded_hard, dpos, f"<= {START_POS_TOL * 1000:g} mm, <= {START_ROT_TOL:g} deg", f"rotation {drot:.3f} deg")
     else:
         bottom = object_bottom_z(model, data, obj_geoms)
         rest_tol = float(manifest.get("validation", {}).get("resting_tolerance", RESTING_TOL))
-        rep.add("object starts on the table", abs(bottom) <= rest_tol, True, bottom, f"|z_bottom| <= {rest_tol * 1000:g} mm")
+        rep.add("object starts on the table", abs(bottom) <= rest_tol, recorded_hard, bottom, f"|z_bottom| <= {rest_tol * 1000:g} mm")
 
     # contacts at the pre-grasp
     obj_set, worst_obj, worst_table, worst_self = set(obj_geoms), 0.0, 0.0, 0.0
@@ -247,14 +251,14 @@ def validate(bundle_dir: Path, manifest: dict[str, Any], arrays: dict[str, np.nd
         ({int(c.geom1), int(c.geom2)} & hand_geoms) and ({int(c.geom1), int(c.geom2)} & obj_set) and c.dist <= PENETRATION_TOL
         for c in data.contact[: data.ncon]
     )
-    rep.add("pre-grasp: no hand-object contact", not touching, True, max(0.0, -worst_obj), "penetration 0 mm (no touch)")
-    rep.add("pre-grasp: hand-table penetration", -worst_table <= TABLE_PENETRATION_TOL, True, max(0.0, -worst_table), f"<= {TABLE_PENETRATION_TOL * 1000:g} mm")
-    rep.add("pre-grasp: hand self-penetration", -worst_self <= SELF_PENETRATION_TOL, True, max(0.0, -worst_self), f"<= {SELF_PENETRATION_TOL * 1000:g} mm")
+    rep.add("pre-grasp: no hand-object contact", not touching, recorded_hard, max(0.0, -worst_obj), "penetration 0 mm (no touch)")
+    rep.add("pre-grasp: hand-table penetration", -worst_table <= TABLE_PENETRATION_TOL, recorded_hard, max(0.0, -worst_table), f"<= {TABLE_PENETRATION_TOL * 1000:g} mm")
+    rep.add("pre-grasp: hand self-penetration", -worst_self <= SELF_PENETRATION_TOL, recorded_hard, max(0.0, -worst_self), f"<= {SELF_PENETRATION_TOL * 1000:g} mm")
     limited = np.nonzero(model.tendon_limited)[0]
     length = data.ten_length[limited]
     lo, hi = model.tendon_range[limited, 0], model.tendon_range[limited, 1]
     viol = float(np.max(np.maximum(lo - length, 0) + np.maximum(length - hi, 0))) if len(limited) else 0.0
-    rep.add("pre-grasp: within tendon limits", viol <= TENDON_TOL, True, viol, f"<= {TENDON_TOL * 1000:g} mm (coupled joints)")
+    rep.add("pre-grasp: within tendon limits", viol <= TENDON_TOL, recorded_hard, viol, f"<= {TENDON_TOL * 1000:g} mm (coupled joints)")
     # fingertip gaps
     fromto = np.zeros(6)
     gaps = {}
@@ -265,7 +269,7 @@ def validate(bundle_dir: Path, manifest: dict[str, Any], arrays: dict[str, np.nd
     rep.add(
         "pre-grasp: fingertips near object",
         gaps[worst_f] <= FINGERTIP_MAX_GAP,
-        True,
+        recorded_hard,
         float(gaps[worst_f]),
         f"every tip <= {FINGERTIP_MAX_GAP * 100:g} cm (worst: {worst_f})",
         ", ".join(f"{k} {v * 1000:.1f} mm" for k, v in gaps.items()),

@@ -7,14 +7,28 @@ Observation (float32, layout in ``TaskEnv.obs_layout``; nq robot joints, K keypo
 | robot_qpos | nq | robot joint positions [rad, m] (manifest robot.joints order) |
 | robot_qvel | nq | robot joint velocities |
 | keypoints | 3K | keypoint positions [m], world frame (manifest robot.keypoints) |
-| object_pos | 3 | object body frame position [m] |
+| object_pos | 3 | object centre of mass [m] (``xipos``: what the reward tracks, as TCDM) |
 | object_quat | 4 | object orientation, wxyz |
 | object_vel | 6 | object body velocity: linear (world frame), angular (body frame), as a free joint's qvel |
-| goal | 21 | reference object quat (4) + position (3) at steps t+1, t+5, t+10 (clipped), as TCDM |
+| goal | 21 | reference object quat (4) + centre of mass (3) at steps t+1, t+5, t+10 (clipped), as TCDM |
 | time | 8 | sin and cos of [1, 4, 6, 8] * t, t = step / N, as TCDM |
+
+With ``obs_layout="tcdm"`` (bundles of the TCDM profile) the observation is TCDM's ``state``,
+element for element: qpos (robot and object), the keypoint geoms' positions and their bodies'
+quaternions, the object's centre of mass and quaternion, qvel, the keypoints' and the object's
+(linear, angular) velocities, the goals, the time phases.
 
 Action: (nu,) float32 in [-1, 1] -> ctrl = mid + a * half_range of each actuator's ctrlrange
 (joint-position targets). One env step = ``substeps`` physics steps of ``timestep``.
+
+The object error (reward, lift bonus, termination, success) is measured at the object's centre of
+mass against the reference's (``object_com``, or ``object_pos`` + R(q) com for v1/v2 bundles). An
+episode lasts the bundle's episode length minus one steps; at its end the episode is truncated, or
+terminated where the bundle says so (TCDM's profile: TCDM ends the episode with discount 0).
+
+A new MuJoCo warning during a step (bad qacc / qvel / qpos, buffer overflows: MuJoCo then resets
+the state on its own) ends the episode: ``terminated=True``, ``info["physics_error"]`` names it,
+reward 0, and the observation returned is the last one before the step (never the reset state).
 """
 
 from __future__ import annotations
@@ -28,12 +42,16 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from task_compiler.bundle.reader import Bundle, read_bundle
-from task_compiler.bundle.schema import object_kind
+from task_compiler.bundle.reader import Bundle, load_model, read_bundle
+from task_compiler.bundle.schema import episode as episode_of, fidelity as fidelity_of, object_kind
 from task_compiler.errors import BundleError, TaskCompilerError
 from task_compiler.runtime.reward import ErrorTracker, RewardConstants, mimic_reward
 
 PREGRASP_MODES = ("initialized", "motion_planned")
+OBS_LAYOUTS = ("compiler", "tcdm")
+#: MuJoCo warnings that mean the state is no longer trustworthy (MuJoCo resets on bad qacc)
+PHYSICS_WARNINGS = {w.name: int(w) for w in (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQPOS,
+                                               mujoco.mjtWarning.mjWARN_CONTACTFULL, mujoco.mjtWarning.mjWARN_CNSTRFULL, mujoco.mjtWarning.mjWARN_INERTIA)}
 BASELINES = ("pgdm", "deepmimic", "graff", "curriculum")
 GOAL_OFFSETS = (1, 5, 10)
 TIME_FREQS = np.array([1.0, 4.0, 6.0, 8.0])
@@ -76,7 +94,7 @@ class Randomization:
 
 def _load_models(bundle: Bundle, rnd: Randomization | None) -> tuple[list[mujoco.MjModel], list[float]]:
     if rnd is None or rnd.width_scale is None:
-        return [mujoco.MjModel.from_xml_path(str(bundle.scene_path))], [1.0]
+        return [load_model(bundle.path, bundle.manifest)[0]], [1.0]
     lo, hi = rnd.width_scale
     scales = list(np.linspace(lo, hi, max(1, rnd.width_bins))) if hi > lo else [lo]
     models = []
@@ -109,6 +127,7 @@ class TaskEnv(gym.Env):
         camera: str = "front",
         width: int = 480,
         height: int = 360,
+        obs_layout: str | None = None,
     ):
         self.bundle = bundle if isinstance(bundle, Bundle) else read_bundle(bundle)
         m = self.bundle.manifest
@@ -118,7 +137,15 @@ class TaskEnv(gym.Env):
         if baseline not in BASELINES:
             raise TaskCompilerError(f"baseline '{baseline}' unknown", fix=f"known: {', '.join(BASELINES)}")
         arrays = self.bundle.arrays
-        need = {"motion_planned": ("approach_start_qpos", "approach_actions")}.get(pregrasp, ())
+        self.fidelity = fidelity_of(m)
+        self.obs_kind = obs_layout or ("tcdm" if self.fidelity == "tcdm" else "compiler")
+        if self.obs_kind not in OBS_LAYOUTS:
+            raise TaskCompilerError(f"obs_layout '{obs_layout}' unknown", fix=f"known: {', '.join(OBS_LAYOUTS)}")
+        if self.obs_kind == "tcdm" and "tcdm_bodies" not in m["robot"]:
+            raise BundleError("obs_layout 'tcdm' needs TCDM's keypoint bodies, which this bundle's robot model lacks", where=where,
+                              fix="compile the TCDM task file in the TCDM profile (--fidelity tcdm), or use obs_layout='compiler'")
+        planned = "planned_qpos" in arrays
+        need = {"motion_planned": () if planned else ("approach_start_qpos", "approach_actions")}.get(pregrasp, ())
         need += {"deepmimic": ("hand_qpos",), "graff": ("contact_targets",)}.get(baseline, ())
         for name in need:
             if name not in arrays:
@@ -133,9 +160,14 @@ class TaskEnv(gym.Env):
         self.substeps = int(m["control"]["substeps"])
         self.ref_pos = np.asarray(arrays["object_pos"], dtype=float)
         self.ref_quat = np.asarray(arrays["object_quat"], dtype=float)
-        self.length = len(self.ref_pos)
+        ep = episode_of(m, len(self.ref_pos))
+        self.length, self.end_terminates = min(ep["length"], len(self.ref_pos)), ep["end"] == "terminate"
         if self.length < 2:
             raise BundleError(f"reference has {self.length} frame(s)", where=where, fix="recompile with a longer trajectory")
+        gc = m["control"].get("gravity_compensation")
+        #: TCDM's gravity compensation: qfrc_applied[:dofs] = qfrc_bias[:dofs] once per control step
+        self._bias_dofs = int(gc["dofs"]) if isinstance(gc, dict) and gc.get("kind") == "qfrc_bias" else 0
+        self._dmc_stepping = m["control"].get("stepping") == "dm_control"
         self.pre_qpos = np.asarray(arrays["pregrasp_qpos"], dtype=float)
 
         self.object_kind = object_kind(m)
@@ -157,6 +189,13 @@ class TaskEnv(gym.Env):
             self.obj_qpos_idx = np.arange(obj_joint.qposadr[0], obj_joint.qposadr[0] + 7)
             self.obj_qvel_idx = np.arange(obj_joint.dofadr[0], obj_joint.dofadr[0] + 6)
         self.obj_body = model.body(m["object"]["body"]).id
+        if "object_com" in arrays:
+            self.ref_com = np.asarray(arrays["object_com"], dtype=float)
+        else:  # v1/v2 bundles: the body origin's track moved to the centre of mass
+            from scipy.spatial.transform import Rotation
+
+            q = self.ref_quat / np.linalg.norm(self.ref_quat, axis=1, keepdims=True)
+            self.ref_com = self.ref_pos + Rotation.from_quat(q[:, [1, 2, 3, 0]]).apply(model.body_ipos[self.obj_body])
         #: the body whose mass and friction are randomised (an articulated object's moving part)
         self.mass_body = model.body(m["object"].get("mass_body") or m["object"]["body"]).id
         self.obj_geoms = np.array([g for g in range(model.ngeom) if model.geom_bodyid[g] == self.mass_body and model.geom_contype[g]], dtype=int)
@@ -174,6 +213,13 @@ class TaskEnv(gym.Env):
 
         nq, k = len(self.robot_qpos_idx), len(kps)
         sizes = [("robot_qpos", nq), ("robot_qvel", nq), ("keypoints", 3 * k), ("object_pos", 3), ("object_quat", 4), ("object_vel", 6), ("goal", 7 * len(GOAL_OFFSETS)), ("time", 8)]
+        if self.obs_kind == "tcdm":  # TCDM's state: position, velocity, goal, time
+            tb = m["robot"]["tcdm_bodies"]
+            self._tcdm_geoms = np.array([model.geom(b).id for b in tb], dtype=int)
+            self._tcdm_bodies = np.array([model.body(b).id for b in tb], dtype=int)
+            self._vel_buf = np.zeros((len(tb) + 1, 6))
+            nb = len(tb) + 1
+            sizes = [("qpos", model.nq), ("body_pos", 3 * nb), ("body_quat", 4 * nb), ("qvel", model.nv), ("body_vel", 6 * nb), ("goal", 7 * len(GOAL_OFFSETS)), ("time", 8)]
         self.obs_layout: dict[str, slice] = {}
         at = 0
         for name, n in sizes:
@@ -186,6 +232,8 @@ class TaskEnv(gym.Env):
         self._renderer = None
         self._total_steps = 0
         self.t = 0
+        self.physics_errors = 0  # episodes ended by a MuJoCo warning since construction
+        self._last_obs = np.zeros(at, dtype=self.observation_space.dtype)
 
     # ------------------------------------------------------------------ helpers
 
@@ -194,6 +242,12 @@ class TaskEnv(gym.Env):
         velocities within 1000 (rad or m)/s, phases in [-1, 1]."""
         lo, hi = np.full(size, -10.0), np.full(size, 10.0)
         L = self.obs_layout
+        if self.obs_kind == "tcdm":  # TCDM's state is unbounded in its own spec: generous finite bounds
+            lo[L["qpos"]], hi[L["qpos"]] = -100.0, 100.0
+            for name in ("qvel", "body_vel"):
+                lo[L[name]], hi[L[name]] = -1e4, 1e4
+            lo[L["time"]], hi[L["time"]] = -1.0, 1.0
+            return gym.spaces.Box(lo, hi, dtype=np.float64)  # TCDM's state is float64
         rng = self.model.jnt_range[[self.model.dof_jntid[i] for i in self.robot_qvel_idx]]
         lo[L["robot_qpos"]], hi[L["robot_qpos"]] = rng[:, 0] - 0.5, rng[:, 1] + 0.5
         for name in ("robot_qvel", "object_vel"):
@@ -237,14 +291,27 @@ class TaskEnv(gym.Env):
         base.geom_friction[self.obj_geoms] = fr
         self.sample = {"width_scale": self._scales[i], "mass_scale": f, "friction": float(fr[0, 0])}
 
+    def _goals_and_time(self, o: np.ndarray) -> None:
+        L = self.obs_layout
+        g = L["goal"].start
+        for off in GOAL_OFFSETS:
+            i = min(self.t + off, self.length - 1)
+            o[g : g + 4] = self.ref_quat[i]
+            o[g + 4 : g + 7] = self.ref_com[i]
+            g += 7
+        ph = TIME_FREQS * (self.t / self.length)
+        o[L["time"]] = np.concatenate([np.sin(ph), np.cos(ph)])
+
     def _observation(self) -> np.ndarray:
+        if self.obs_kind == "tcdm":
+            return self._tcdm_observation()
         d, o, L = self.data, self._obs, self.obs_layout
         o[L["robot_qpos"]] = d.qpos[self.robot_qpos_idx]
         o[L["robot_qvel"]] = d.qvel[self.robot_qvel_idx]
         kp = o[L["keypoints"]].reshape(-1, 3)
         kp[self._kp_body_slot] = d.xpos[self._kp_body]
         kp[self._kp_site_slot] = d.site_xpos[self._kp_site]
-        o[L["object_pos"]] = d.xpos[self.obj_body]
+        o[L["object_pos"]] = d.xipos[self.obj_body]
         o[L["object_quat"]] = d.xquat[self.obj_body]
         if self.obj_qvel_idx is not None:
             o[L["object_vel"]] = d.qvel[self.obj_qvel_idx]
@@ -253,15 +320,34 @@ class TaskEnv(gym.Env):
             v = o[L["object_vel"]]
             v[:3] = d.xmat[self.obj_body].reshape(3, 3) @ self._vel6[3:]
             v[3:] = self._vel6[:3]
-        g = L["goal"].start
-        for off in GOAL_OFFSETS:
-            i = min(self.t + off, self.length - 1)
-            o[g : g + 4] = self.ref_quat[i]
-            o[g + 4 : g + 7] = self.ref_pos[i]
-            g += 7
-        ph = TIME_FREQS * (self.t / self.length)
-        o[L["time"]] = np.concatenate([np.sin(ph), np.cos(ph)])
+        self._goals_and_time(o)
         return o.astype(np.float32)
+
+    def _tcdm_observation(self) -> np.ndarray:
+        """TCDM's ``state`` (control.py SingleObjectTask / ReferenceMotionTask, suite ObjMimicTask)."""
+        d, o, L, m = self.data, self._obs, self.obs_layout, self.model
+        o[L["qpos"]] = d.qpos
+        bp = o[L["body_pos"]].reshape(-1, 3)
+        bp[:-1] = d.geom_xpos[self._tcdm_geoms]
+        bp[-1] = d.xipos[self.obj_body]
+        bq = o[L["body_quat"]].reshape(-1, 4)
+        bq[:-1] = d.xquat[self._tcdm_bodies]
+        bq[-1] = d.xquat[self.obj_body]
+        o[L["qvel"]] = d.qvel
+        v, tmp = self._vel_buf, self._vel6
+        for i, g in enumerate(self._tcdm_geoms):  # dm_control's object_velocity: (linear, angular), world frame
+            mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_GEOM, int(g), tmp, 0)
+            v[i, :3], v[i, 3:] = tmp[3:], tmp[:3]
+        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, self.obj_body, tmp, 0)
+        v[-1, :3], v[-1, 3:] = tmp[3:], tmp[:3]
+        o[L["body_vel"]] = v.ravel()
+        self._goals_and_time(o)
+        # TCDM's state is float64: position, velocity and goals rounded through float32, then the
+        # time phases (float64) appended
+        out = o.copy()
+        k = L["time"].start
+        out[:k] = out[:k].astype(np.float32)
+        return out
 
     def _set_state(self, qpos_robot: np.ndarray) -> None:
         d = self.data
@@ -274,27 +360,42 @@ class TaskEnv(gym.Env):
         d.ctrl[:] = np.clip(d.qpos[self._act_joint_qpos], self.model.actuator_ctrlrange[:, 0], self.model.actuator_ctrlrange[:, 1])
         mujoco.mj_forward(self.model, d)
 
+    def _set_full_state(self, qpos: np.ndarray, qvel: np.ndarray) -> None:
+        """The whole scene's state as stored (TCDM's s_0): TCDM's reset_context (reset, set, forward)."""
+        d = self.data
+        mujoco.mj_resetData(self.model, d)
+        d.qpos[:] = qpos
+        d.qvel[:] = qvel
+        mujoco.mj_forward(self.model, d)
+
     # ------------------------------------------------------------------ gym API
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
         self._randomize()
         arrays = self.bundle.arrays
-        if self.pregrasp_mode == "motion_planned":
+        if self.pregrasp_mode == "motion_planned" and "planned_qpos" in arrays:
+            self._set_full_state(arrays["planned_qpos"], arrays["planned_qvel"])
+        elif self.pregrasp_mode == "motion_planned":
             self._set_state(np.asarray(arrays["approach_start_qpos"], dtype=float))
             for a in np.asarray(arrays["approach_actions"], dtype=float):
                 self.data.ctrl[:] = a
                 mujoco.mj_step(self.model, self.data, nstep=self.substeps)
             mujoco.mj_forward(self.model, self.data)
+        elif "start_qpos" in arrays:
+            self._set_full_state(arrays["start_qpos"], arrays["start_qvel"])
         else:
             self._set_state(self.pre_qpos)
         self.t = 0
-        self.start_z = float(self.data.xpos[self.obj_body][2])
-        self.tracker = ErrorTracker(self.ref_pos[1:])
+        self.start_z = float(self.data.xipos[self.obj_body][2])
+        self.tracker = ErrorTracker(self.ref_com[1:])
+        self._warn0 = self.data.warning.number.copy()
         info = {"time_frac": 0.0}
         if self.randomization is not None:
             info["randomization"] = dict(self.sample)
-        return self._observation(), info
+        obs = self._observation()
+        self._last_obs = obs
+        return obs, info
 
     def _lambda1(self) -> float:
         if self.baseline != "curriculum":
@@ -302,23 +403,57 @@ class TaskEnv(gym.Env):
         frac = min(1.0, self._total_steps * self.n_envs / float(self.bp.ramp_steps))
         return self.constants.lambda1 * frac
 
+    def _physics(self) -> None:
+        """One control step of physics: TCDM's gravity compensation and dm_control's stepping where
+        the bundle asks for them, else ``mj_step`` x substeps (gravity compensated in the model)."""
+        m, d = self.model, self.data
+        if self._bias_dofs:
+            d.qfrc_applied[: self._bias_dofs] = d.qfrc_bias[: self._bias_dofs]
+        if self._dmc_stepping and m.opt.integrator != mujoco.mjtIntegrator.mjINT_RK4:
+            mujoco.mj_step2(m, d)
+            if self.substeps > 1:
+                mujoco.mj_step(m, d, nstep=self.substeps - 1)
+            mujoco.mj_step1(m, d)
+        else:
+            mujoco.mj_step(m, d, nstep=self.substeps)
+            if self._dmc_stepping:
+                mujoco.mj_step1(m, d)
+
+    def new_physics_warnings(self) -> list[str]:
+        """Names of the MuJoCo warnings raised since the last check (and remembers the counts)."""
+        now = self.data.warning.number
+        new = [name for name, i in PHYSICS_WARNINGS.items() if now[i] > self._warn0[i]]
+        if new:
+            self._warn0 = now.copy()
+        return new
+
     def step(self, action):
         np.clip(action, -1.0, 1.0, out=self._act)
         np.multiply(self._act, self.ctrl_half, out=self.data.ctrl)
         self.data.ctrl += self.ctrl_mid
-        mujoco.mj_step(self.model, self.data, nstep=self.substeps)
+        self._physics()
         self.t += 1
         self._total_steps += 1
+        bad = self.new_physics_warnings()
+        if bad:  # MuJoCo reset the state on its own: end here, never show that state
+            self.physics_errors += 1
+            info = {"time_frac": self.t / self.length, "physics_error": ", ".join(bad), "obj_err": self.tracker.error, "obj_success": self.tracker.success}
+            return self._last_obs, 0.0, True, False, info
         reward, terminated, info = self.evaluate_state()
-        truncated = (not terminated) and self.t >= self.length - 1
-        return self._observation(), reward, terminated, bool(truncated), info
+        end = self.t >= self.length - 1
+        if end and self.end_terminates:
+            terminated = True
+        truncated = (not terminated) and end
+        obs = self._observation()
+        self._last_obs = obs
+        return obs, reward, terminated, bool(truncated), info
 
     def evaluate_state(self) -> tuple[float, bool, dict[str, Any]]:
         """Reward, termination and info of the current physics state against reference frame ``t``
         (called by ``step`` after the physics; tests call it on constructed states)."""
         d = self.data
-        pos, quat = d.xpos[self.obj_body], d.xquat[self.obj_body]
-        reward, dx, rot, lifted, terminated = mimic_reward(pos, quat, self.ref_pos[self.t], self.ref_quat[self.t], self.start_z, self.constants, self._lambda1())
+        pos, quat = d.xipos[self.obj_body], d.xquat[self.obj_body]
+        reward, dx, rot, lifted, terminated = mimic_reward(pos, quat, self.ref_com[self.t], self.ref_quat[self.t], self.start_z, self.constants, self._lambda1())
         self.tracker.append(pos)
         err, succ = self.tracker.stats()
         info = {"time_frac": self.t / self.length, "obj_err": err, "obj_success": succ, "step_obj_err": dx, "step_rot_err": rot, "lifted": lifted}

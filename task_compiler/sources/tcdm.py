@@ -38,6 +38,7 @@ class TcdmTask:
     object_pos: np.ndarray  # (N, 3) as stored (TCDM tracks the object's COM, xipos)
     object_quat: np.ndarray  # (N, 4) wxyz
     substeps: int
+    length: int  # the episode's reference length (TCDM's ``length``; <= frames)
     initialized_qpos: np.ndarray  # robot + 6 object joints
     motion_planned_qpos: np.ndarray
     motion_planned_actions: np.ndarray | None
@@ -77,9 +78,15 @@ def load_tcdm_task(path: str | Path) -> TcdmTask:
         path=path, name=name, object_name=obj, robot=robot,
         object_pos=np.asarray(arrays["object_translation"], dtype=float), object_quat=np.asarray(arrays["object_orientation"], dtype=float),
         substeps=int(arrays.get("SIM_SUBSTEPS", 10)),
+        length=int(arrays["length"]) if "length" in arrays else len(arrays["object_translation"]),
         initialized_qpos=np.asarray(init["position"], dtype=float), motion_planned_qpos=np.asarray(mp["position"], dtype=float),
         motion_planned_actions=np.asarray(mp["actions"], dtype=float) if "actions" in mp else None,
     )
+
+
+def load_s0(path: str | Path) -> dict:
+    """The file's ``s_0`` (restricted unpickler): {'initialized': {position, velocity}, 'motion_planned': {position, velocity, actions}}."""
+    return load_npz(Path(path), keys=("s_0",))["s_0"]
 
 
 def tcdm_root(explicit: str | Path | None = None) -> Path:

@@ -1,0 +1,263 @@
+"""The TCDM-faithful profile: a TCDM task file compiled onto its own robot *is* TCDM's task.
+
+What the bundle then holds, each as TCDM's env has it (``tcdm/envs``):
+
+- the scene of ``tcdm_scene.build`` (TCDM's table, robot model with its actuators, gains and
+  control ranges, the object with its 3 slides + 3 hinges, armature, friction loss, margins and
+  convex pieces, TCDM's physics options), as ``scene.mjb`` (the compiled model, bit for bit) and
+  ``scene.xml`` (readable; MuJoCo's XML writer keeps 6 digits, so it is near but not exact);
+- TCDM's gravity compensation (``qfrc_applied = qfrc_bias`` on the robot's dofs, once per control
+  step) and dm_control's stepping (``mj_step2``, ``mj_step`` x (n - 1), ``mj_step1``);
+- the initial state ``s_0`` as stored, robot and object, position and velocity, for both
+  modes (``initialized``; ``motion_planned``: TCDM's env starts from the stored planned state, it
+  does not replay the actions; they are kept as ``tcdm_approach_actions``); no IK repair;
+- the reference as stored: the object's centre of mass (``object_com``, TCDM's
+  ``object_translation``) and orientation (no sign change), the file's ``length`` as the episode
+  length, the episode ending (terminated) at the end of the reference;
+- the gate's contact and start-pose checks as warnings (TCDM's labels touch their objects).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+FIDELITIES = ("tcdm", "compiler")
+PROFILE_STAGE_VERSION = 1
+SCENE_MJB = "scene.mjb"
+
+
+def profile_key(spec, root: Path):
+    """The bundle key of a TCDM-profile compile: the task file and every TCDM model file read."""
+    from task_compiler.hashing import sha256_file, sha256_json
+    from task_compiler.pipeline import StageKey, tool_versions
+    from task_compiler.sources import tcdm, tcdm_scene
+
+    t = tcdm.load_tcdm_task(spec.path)
+    scene = tcdm_scene.build(root, t.robot, t.object_name, t.name.partition("_")[2])
+    files = {str(p.relative_to(root)) if p.is_relative_to(root) else str(p): sha256_file(p) for p in scene.files}
+    config = {"fidelity": "tcdm", "task_id": str(spec.task_id), "robot": t.robot, "file": spec.sha256, "reward": spec.reward.to_dict()}
+    key = StageKey("bundle", PROFILE_STAGE_VERSION, config, {"tcdm_models": sha256_json(files)}, tool_versions("task-compiler", "mujoco"))
+    return key, t, scene
+
+
+def _joint_values(quat_base: np.ndarray, pos_base: np.ndarray, com_local: np.ndarray, com: np.ndarray, quat: np.ndarray) -> np.ndarray:
+    """The 6 object joints (slides x, y, z; hinges x, y, z in that chain) that put the body's
+    centre of mass at ``com`` with orientation ``quat`` (wxyz): (N, 6)."""
+    from scipy.spatial.transform import Rotation
+
+    rb = Rotation.from_quat(quat_base[[1, 2, 3, 0]])
+    r = Rotation.from_quat(quat[:, [1, 2, 3, 0]])
+    origin = com - r.apply(com_local)
+    slides = rb.inv().apply(origin - pos_base)
+    hinges = (rb.inv() * r).as_euler("XYZ")
+    return np.concatenate([slides, hinges], axis=1)
+
+
+def compile_profile(spec, out_root: Path, root: Path | None = None, allow_warnings: bool = True):
+    """Compile a TCDM task file (a TaskSpec from ``tcdm.task_spec``) in the TCDM profile."""
+    import mujoco
+
+    import task_compiler
+    from task_compiler.bundle import schema as bundle_schema
+    from task_compiler.bundle.validate import validate
+    from task_compiler.bundle.writer import write_bundle
+    from task_compiler.errors import ValidationError
+    from task_compiler.hashing import sha256_file
+    from task_compiler.pipeline import CompileResult, _set_latest, bundle_home, find_up_to_date, list_versions, tool_versions
+    from task_compiler.sources import tcdm
+
+    t0 = time.perf_counter()
+    root = tcdm.tcdm_root(root or spec.path.parent.parent)
+    key, t, scene = profile_key(spec, root)
+    home = bundle_home(out_root, str(spec.task_id), t.robot)
+    existing = find_up_to_date(home, key.digest)
+    if existing is not None:
+        _set_latest(home, existing.name)
+        return CompileResult(existing, "up to date", {"bundle": True}, time.perf_counter() - t0)
+
+    s0 = tcdm.load_s0(spec.path)
+    sp = scene.spec
+    model0 = sp.compile()
+    nq_robot = len(scene.robot_joints)
+    if len(s0["initialized"]["position"]) != model0.nq or len(s0["initialized"]["velocity"]) != model0.nv:
+        raise tcdm.TaskFileError(f"s_0 holds {len(s0['initialized']['position'])} positions and {len(s0['initialized']['velocity'])} velocities; TCDM's {t.robot} scene has nq {model0.nq}, nv {model0.nv}",
+                                 where=spec.path, fix="is this file for this robot? (its name's prefix picks the robot)")
+    # fingertip sites (no mass, no contact: the physics is unchanged) for the gate, planner and renderer
+    for finger, (body, _) in scene.fingertips.items():
+        sp.body(body).add_site(name=f"{scene.robot_prefix}tc_{finger}_tip", size=[0.004, 0, 0], rgba=[1, 0.3, 0.3, 0.0], group=4)
+    from task_compiler.bundle.scene import PREGRASP_KEY, look_at
+
+    for name, pos, target in (("front", [0.0, 0.7, 0.45], [0.0, -0.05, 0.12]), ("side", [0.75, -0.15, 0.35], [0.0, -0.1, 0.12]),
+                              ("top", [0.0, -0.05, 0.95], [0.0, 0.0, 0.05]), ("skew", [-0.55, 0.55, 0.55], [0.0, -0.05, 0.12])):
+        if name in {c.name for c in sp.cameras}:  # TCDM's table has its own "side" view
+            continue
+        sp.worldbody.add_camera(name=name, pos=pos, quat=look_at(np.array(pos), np.array(target)), fovy=45)
+    qpos0 = np.asarray(s0["initialized"]["position"], dtype=float)
+    model = sp.compile()
+    lo, hi = model.actuator_ctrlrange.T
+    act_q = np.array([qpos0[model.jnt_qposadr[j]] for j in model.actuator_trnid[:, 0]])
+    sp.add_key(name=PREGRASP_KEY, qpos=qpos0.tolist(), qvel=np.asarray(s0["initialized"]["velocity"], dtype=float).tolist(), ctrl=np.clip(act_q, lo, hi).tolist())
+    model = sp.compile()
+
+    tracked = model.body(scene.tracked).id
+    com_local = model.body_ipos[tracked].copy()
+    from scipy.spatial.transform import Rotation
+
+    quat = np.asarray(t.object_quat, dtype=float)
+    com = np.asarray(t.object_pos, dtype=float)
+    unit = quat / np.linalg.norm(quat, axis=1, keepdims=True)
+    origin = com - Rotation.from_quat(unit[:, [1, 2, 3, 0]]).apply(com_local)
+    n = len(com)
+    length = int(t.length)
+    control_dt = scene.timestep * t.substeps
+    obj_adr = [model.joint(j).qposadr[0] for j in scene.object_joints]
+    if len(scene.object_joints) == 6 and scene.tracked == scene.mass_body:
+        mb = model.body(scene.mass_body).id
+        parent = model.body_parentid[mb]
+        assert model.body_parentid[parent] == 0 and not np.any(model.body_pos[parent]), "the object's holder body sits at the world origin"
+        joint_q = _joint_values(model.body_quat[mb].copy(), model.body_pos[mb].copy(), com_local, com, unit)
+        joint_q[0] = qpos0[obj_adr]
+    else:  # hammer-strike: the tracked body is a site-like point on the hammer; its start state is s_0's
+        joint_q = np.repeat(qpos0[obj_adr][None], n, axis=0)
+    arrays: dict[str, np.ndarray] = {
+        "time": np.arange(n) * control_dt,
+        "object_pos": origin,
+        "object_quat": quat,
+        "object_com": com,
+        "pregrasp_qpos": qpos0[:nq_robot].copy(),
+        "object_joint_qpos": joint_q,
+        "start_qpos": qpos0,
+        "start_qvel": np.asarray(s0["initialized"]["velocity"], dtype=float),
+    }
+    mp_state = s0.get("motion_planned") or {}
+    if "position" in mp_state:
+        arrays["planned_qpos"] = np.asarray(mp_state["position"], dtype=float)
+        arrays["planned_qvel"] = np.asarray(mp_state.get("velocity", np.zeros(model.nv)), dtype=float)
+        if "actions" in mp_state:
+            arrays["tcdm_approach_actions"] = np.asarray(mp_state["actions"], dtype=float)
+
+    # the bundle's files: the exact compiled model, and the readable scene with its meshes
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmpd:
+        mjb = Path(tmpd) / SCENE_MJB
+        mujoco.mj_saveModel(model, str(mjb), None)
+        mjb_bytes = mjb.read_bytes()
+    files: dict[str, tuple[str, Path]] = {}
+    used: set[str] = set()
+    for mesh in sp.meshes:
+        src = Path(mesh.file)
+        rel = f"tcdm/{src.parent.name}/{src.name}"
+        k = 1
+        while rel in used:  # the same file name in two folders
+            rel = f"tcdm/{src.parent.name}_{k}/{src.name}"
+            k += 1
+        used.add(rel)
+        files[mesh.name] = (rel, src)
+    from task_compiler.bundle.scene import scene_xml
+
+    xml = scene_xml(sp, files)
+    bundle_files: dict[str, Any] = {bundle_schema.SCENE: xml, SCENE_MJB: mjb_bytes}
+    for rel, src in files.values():
+        bundle_files[f"meshes/{rel}"] = src
+    tm = model.body(scene.mass_body).id
+    diag, off = _full_inertia(model, tm)
+    nu = int(model.nu)
+    versions = list_versions(home)
+    version = f"v{int(versions[-1].name[1:]) + 1 if versions else 1}"
+    notes = [f"TCDM profile: TCDM's {t.robot} model, table, object and physics options from the TCDM clone at {root}",
+             f"s_0 as stored (no IK repair); episode length {length} of {n} frames (the file's length)"] + scene.notes
+    manifest = {
+        "task_id": str(spec.task_id),
+        "version": version,
+        "description": spec.description,
+        "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "compiler": {"name": "task-compiler", "version": task_compiler.__version__},
+        "tools": tool_versions("mujoco", "numpy", "scipy"),
+        "build_key": key.digest,
+        "fidelity": "tcdm",
+        "stages": {"bundle": {"key": key.digest, "version": key.version}},
+        "sources": [{"path": spec.path.name, "sha256": spec.sha256, "licence": tcdm.TCDM_LICENCE, "role": "TCDM task file (object trajectory, s_0)"}]
+        + [{"path": str(p.relative_to(root)) if p.is_relative_to(root) else p.name, "sha256": sha256_file(p), "licence": "TCDM clone (MIT; meshes Apache-2.0 / MIT)", "role": "TCDM model file"} for p in scene.files if p.suffix == ".xml"],
+        "provenance": {"source_kind": "tcdm", "pregrasp_source": "Labeled", "notes": notes, "robot_model": f"TCDM's {t.robot} (base.xml + actuators.xml from the TCDM clone)"},
+        "control": {"timestep": scene.timestep, "substeps": int(t.substeps), "control_dt": control_dt, "gravity_compensation": {"kind": "qfrc_bias", "dofs": nu}, "stepping": "dm_control"},
+        "episode": {"length": length, "data_substeps": 1, "end": "terminate"},
+        "reward": spec.reward.to_dict(),
+        "robot": {
+            "name": t.robot,
+            "joints": scene.robot_joints,
+            "wrist_joints": scene.robot_joints[:6],
+            "actuators": [model.actuator(i).name for i in range(nu)],
+            "fingertips": {f: [f"{scene.robot_prefix}tc_{f}_tip", g] for f, (_, g) in scene.fingertips.items()},
+            "keypoints": [[b[len(scene.robot_prefix):], "body", b] for b in scene.bodies],
+            "tcdm_bodies": scene.bodies,
+            "finger_map": {f: f for f in scene.fingertips},
+            "root_body": scene.robot_prefix,
+            "nq": nq_robot,
+            "nu": nu,
+        },
+        "object": {
+            "name": t.object_name,
+            "shape": "mjcf",
+            "kind": "articulated",
+            "body": scene.tracked,
+            "joint": None,
+            "joints": scene.object_joints,
+            "roots": scene.object_roots,
+            "mass_body": scene.mass_body,
+            "mass_properties": {"mass": float(model.body_mass[tm]), "com": model.body_ipos[tm].tolist(), "inertia": diag + off, "volume": None, "density": None},
+            "mass_from": "tcdm",
+            "mass_source": "TCDM's object XML (density 1250 over its convex pieces, as MuJoCo computes it)",
+            "exact_mesh_mass": None,
+            "hulls_mass": float(model.body_mass[tm]),
+            "visual": None,
+            "parts": [],
+            "decomposition": {"tool": "as-is", "note": "TCDM's convex pieces"},
+            "repair": None,
+        },
+        "scene": bundle_schema.SCENE,
+        "scene_binary": SCENE_MJB,
+        "scene_names": {"table_geom": scene.table_geom},
+        "reference": bundle_schema.REFERENCE,
+        "length": n,
+        "validation": {"profile": "tcdm", "resting_tolerance": 0.005},
+    }
+    report_holder: dict[str, Any] = {}
+
+    def gate(tmp: Path) -> dict[str, str]:
+        rep = validate(tmp, manifest, arrays)
+        report_holder["report"] = rep
+        if not rep.ok:
+            f = rep.failures[0]
+            raise ValidationError(f"validation failed: {f.name} ({f.value}; limit {f.limit}{'; ' + f.message if f.message else ''})", where=spec.path,
+                                  fix="the TCDM file or clone is damaged; compare with the TCDM repository")
+        if rep.warnings and not allow_warnings:
+            w = rep.warnings[0]
+            raise ValidationError(f"validation warning in strict mode: {w.name} ({w.value}; limit {w.limit})", where=spec.path, fix="drop --strict (TCDM's labels touch their objects)")
+        return {bundle_schema.VALIDATION: rep.to_json()}
+
+    dest = write_bundle(home / version, manifest, arrays, bundle_files, check=gate)
+    _set_latest(home, version)
+    rep = report_holder["report"]
+    return CompileResult(dest, "written", {"bundle": False}, time.perf_counter() - t0, [w.name for w in rep.warnings], rep.table())
+
+
+def _full_inertia(model, b: int) -> tuple[list[float], list[float]]:
+    """(ixx, iyy, izz), (ixy, ixz, iyz) of a body's inertia about its COM in the body frame."""
+    import mujoco
+
+    r = np.zeros(9)
+    mujoco.mju_quat2Mat(r, model.body_iquat[b])
+    r = r.reshape(3, 3)
+    full = r @ np.diag(model.body_inertia[b]) @ r.T
+    return [float(full[0, 0]), float(full[1, 1]), float(full[2, 2])], [float(full[0, 1]), float(full[0, 2]), float(full[1, 2])]
+
+
+def describe(manifest: dict[str, Any]) -> str:
+    return json.dumps({k: manifest.get(k) for k in ("fidelity", "control", "episode")})
