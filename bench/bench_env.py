@@ -1,9 +1,12 @@
 """TaskEnv throughput vs the raw physics ceiling on the same compiled scene, single-threaded.
 
     python bench/bench_env.py [BUNDLE] [--steps 3000]
+    python bench/bench_env.py --tcdm banana_pass1,duck_lift,dhand_cup,dmanus_crackerbox
 
 Raw: mj_step x substeps with a fixed ctrl (no observation, reward or bookkeeping).
 Env: TaskEnv.step with the hold-the-pre-grasp action, resetting at episode ends.
+--tcdm: each TCDM task file compiled in the TCDM profile, and the original TCDM env (dm_control,
+from TCDM_ROOT) stepped with the same action beside TaskEnv and raw mj_step on the same model.
 """
 
 from __future__ import annotations
@@ -27,7 +30,10 @@ def main() -> None:
     ap.add_argument("bundle", nargs="?", help="a bundle folder (default: compile the embedded sphere-pass)")
     ap.add_argument("--steps", type=int, default=3000)
     ap.add_argument("--repeat", type=int, default=7)
+    ap.add_argument("--tcdm", help="comma-separated TCDM task file stems: TaskEnv vs the original env vs raw mj_step")
     args = ap.parse_args()
+    if args.tcdm:
+        return tcdm_side_by_side(args.tcdm.split(","), args.steps, args.repeat)
     if args.bundle is None:
         from task_compiler.paths import cache_dir
         from task_compiler.pipeline import Cache, compile_task
@@ -56,6 +62,60 @@ def main() -> None:
     print(f"bundle {env.bundle.task_id}/{env.bundle.robot}, {substeps} substeps of {model.opt.timestep} s, nq {model.nq}")
     print(f"  raw mj_step x {substeps}: {raw:8.0f} control steps/s")
     print(f"  TaskEnv.step:        {envr:8.0f} env steps/s   ({100 * envr / raw:.1f} % of raw; resets included)")
+
+
+def _rate(step, reset, n: int) -> float:
+    reset()
+    t0 = time.perf_counter()
+    for _ in range(n):
+        if step():
+            reset()
+    return n / (time.perf_counter() - t0)
+
+
+def tcdm_side_by_side(stems: list[str], steps: int, repeat: int) -> None:
+    import tempfile
+
+    sys.path.insert(0, str(REPO / "bench"))
+    import tcdm_reference
+
+    from task_compiler.pipeline import Cache, compile_task
+
+    why = tcdm_reference.why_unavailable()
+    if why:
+        sys.exit(f"bench_env --tcdm: {why}")
+    root = tcdm_reference.tcdm_root()
+    print(f"{'task':20s} {'raw mj_step':>11s} {'TaskEnv':>8s} {'TCDM env':>8s}  TaskEnv/TCDM  TaskEnv/raw   (control steps/s, one thread, median of {repeat})")
+    with tempfile.TemporaryDirectory() as tmp:
+        for stem in stems:
+            b = compile_task(root / "trajectories" / f"{stem}.npz", None, Path(tmp) / "out", Cache(Path(tmp) / "cache"), tcdm_root=root).bundle
+            env = TaskEnv(b)
+            ref = tcdm_reference.load(stem)
+            model, data = env.model, mujoco.MjData(env.model)
+            hold = np.asarray(ref.reset().observation["zero_ac"], dtype=np.float32)
+            key = model.key("pregrasp").id
+
+            def raw_reset():
+                mujoco.mj_resetDataKeyframe(model, data, key)
+
+            def raw_step():
+                mujoco.mj_step(model, data, nstep=env.substeps)
+                return False
+
+            def env_step():
+                _, _, term, trunc, _ = env.step(hold)
+                return term or trunc
+
+            def ref_step():
+                return ref.step(hold).last()
+
+            rates = {k: [] for k in ("raw", "env", "ref")}
+            for _ in range(repeat):
+                rates["raw"].append(_rate(raw_step, raw_reset, steps))
+                rates["env"].append(_rate(env_step, lambda: env.reset(seed=0), steps))
+                rates["ref"].append(_rate(ref_step, ref.reset, steps))
+            r = {k: float(np.median(v)) for k, v in rates.items()}
+            print(f"{stem:20s} {r['raw']:11.0f} {r['env']:8.0f} {r['ref']:8.0f}  {r['env'] / r['ref']:11.2f}x  {100 * r['env'] / r['raw']:10.1f} %")
 
 
 if __name__ == "__main__":

@@ -51,8 +51,9 @@ def smooth_actions(n: int, nu: int, seed: int) -> np.ndarray:
 
 
 def _angle(q1: np.ndarray, q2: np.ndarray) -> float:
-    d = abs(float(np.dot(q1 / np.linalg.norm(q1), q2 / np.linalg.norm(q2))))
-    return 2.0 * float(np.arccos(min(1.0, d)))
+    from task_compiler.runtime.reward import rotation_distance
+
+    return rotation_distance(q1 / np.linalg.norm(q1), q2 / np.linalg.norm(q2))
 
 
 def rollout_pair(ref, env, actions: np.ndarray | None, mode: str):

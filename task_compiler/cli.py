@@ -237,6 +237,12 @@ def cmd_eval(args) -> int:
     policy = None if args.policy == "hold" else args.policy
     res = evaluate(args.bundle, policy, episodes=args.episodes, seed=args.seed, video=args.video, pregrasp=args.pregrasp)
     print(res.line())
+    from task_compiler import catalog
+    from task_compiler.bundle.reader import read_manifest, resolve_bundle
+
+    t = catalog.CATALOG.get(read_manifest(resolve_bundle(args.bundle))["task_id"])
+    if t is not None and t.paper is not None:
+        print(f"paper (PGDM Table 4, 3 seeds, 50M steps): success {t.paper[0]:g} %, error {t.paper[1] * 1000:.2f} mm")
     if args.video:
         print(f"video: {args.video}")
     return 0

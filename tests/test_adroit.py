@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from tests.adroit_fixtures import synthetic_episode, to_d4rl, to_minari, write_dapg
+from task_compiler.bundle import schema
 from task_compiler.errors import DataNotFoundError, TaskFileError
 from task_compiler.sources import adroit
 
@@ -134,7 +135,7 @@ def test_door_open_compiles_onto_three_robots(door_pickle, tmp_path, shared_cach
         res = _compile("door-open", door_pickle, robot, tmp_path / "out", shared_cache)
         b = read_bundle(res.bundle)
         m = b.manifest
-        assert m["schema_version"] == 2 and m["object"]["kind"] == "articulated"
+        assert m["schema_version"] == schema.SCHEMA_VERSION and m["object"]["kind"] == "articulated"
         assert m["object"]["joints"] == ["dapg_door_hinge", "dapg_latch"]
         assert "chosen demo 16" in " ".join(m["provenance"]["notes"])  # the widest final hinge angle
         assert b.arrays["object_joint_qpos"].shape == (len(b.arrays["time"]), 2)

@@ -19,14 +19,15 @@ def test_catalog_holds_the_benchmark():
     d = catalog.get("dmanus-crackerbox")
     assert (d.robot, d.object, d.pregrasp) == ("dmanus", "crackerbox", "Labeled")
     assert catalog.get("door-open").tcdm_file is None and catalog.get("door-open").pregrasp == "Tele-Op"
-    assert all(t.paper is None for t in catalog.CATALOG.values())  # Table 4 not entered, never guessed
+    assert all(t.paper is not None for t in catalog.CATALOG.values())  # Table 4: all 50
+    assert catalog.get("banana-pass1").paper == (99.7, 4.11e-04) and catalog.get("dmanus-coffeecan").paper == (62.9, 1.46e-03)
     assert str(TaskId.parse("Flute_Pass1")) == "flute-pass1"
 
 
 def test_list_catalog_and_missing_data_errors(monkeypatch, capsys, tmp_path):
     assert main(["list", "--catalog"]) == 0
     out = capsys.readouterr().out
-    assert out.count("\n") == 51 and "flute-pass1" in out and "not entered" in out
+    assert out.count("\n") == 51 and "flute-pass1" in out and "not entered" not in out and "99.7 %" in out
     for var in ("TCDM_ROOT", "GRAB_ROOT", "MANO_DIR", "ADROIT_DATA"):
         monkeypatch.delenv(var, raising=False)
     monkeypatch.chdir(tmp_path)
@@ -60,3 +61,13 @@ def test_compile_all_summary(reference_data, tmp_path, shared_cache, monkeypatch
     assert [(r.task, r.status) for r in rows] == [("banana-pass1", "written"), ("door-open", "no data")]
     table = compile_all.summary(rows, 1.0)
     assert "2 tasks in 1 s: 1 written, 1 no data" in table
+
+
+@pytest.mark.reference
+def test_table4_equals_the_papers_file(reference_data):
+    """Every figure entered in the catalog is the one in ../shared's copy of Table 4 (and no row is missing)."""
+    rows = [line.rstrip("\n").split("\t") for line in (reference_data / "pgdm" / "table4.tsv").read_text().splitlines() if line and not line.startswith("#")][1:]
+    assert len(rows) == 50
+    for tid, pre, _traj, succ, err in rows:
+        t = catalog.get("dmanus-coffeecan" if tid == "dmanus-coffecan" else tid)
+        assert t.paper == (float(succ), float(err)) and t.paper_pregrasp == pre

@@ -7,7 +7,8 @@ Facts and where they come from (see robots/README.md):
 - forearm mount pose, inertial, wrist joint ranges and damping, actuator gains
   (arm slides kp 175, arm hinges kp 150, wrist kp 5, fingers kp 1): TCDM's
   ``tcdm/envs/assets/robots/adroit/{base,actuators}.xml`` (MIT);
-- actuator ctrlrange = joint range (TCDM used 0..1.6 on 0..1.571 joints; we clip to the joint).
+- actuator ctrlrange: TCDM's ``actuators.xml`` (``_CTRLRANGE``; e.g. FFJ2 0..1.6 on a 0..1.571
+  joint: the servo may aim past the joint's limit, as in TCDM, so actions map to the same targets).
 """
 
 from __future__ import annotations
@@ -84,6 +85,18 @@ if TYPE_CHECKING:
     import mujoco
 
 
+#: servo ctrlrange per joint, TCDM ``tcdm/envs/assets/robots/adroit/actuators.xml`` (MIT)
+_CTRLRANGE = {
+    "ARTx": (-0.25, 0.25), "ARTy": (-0.2, 0.1), "ARTz": (-0.3, 0.5), "ARRx": (-1.75, 1.75), "ARRy": (-1.75, 1.75), "ARRz": (-2.5, 2.5),
+    "WRJ1": (-0.524, 0.175), "WRJ0": (-0.79, 0.61),
+    "FFJ3": (-0.44, 0.44), "FFJ2": (0.0, 1.6), "FFJ1": (0.0, 1.6), "FFJ0": (0.0, 1.6),
+    "MFJ3": (-0.44, 0.44), "MFJ2": (0.0, 1.6), "MFJ1": (0.0, 1.6), "MFJ0": (0.0, 1.6),
+    "RFJ3": (-0.44, 0.44), "RFJ2": (0.0, 1.6), "RFJ1": (0.0, 1.6), "RFJ0": (0.0, 1.6),
+    "LFJ4": (0.0, 0.7), "LFJ3": (-0.44, 0.44), "LFJ2": (0.0, 1.6), "LFJ1": (0.0, 1.6), "LFJ0": (0.0, 1.6),
+    "THJ4": (-1.0, 1.0), "THJ3": (0.0, 1.3), "THJ2": (-0.26, 0.26), "THJ1": (-0.52, 0.52), "THJ0": (-1.571, 0.0),
+}  # fmt: skip
+
+
 def build() -> "mujoco.MjSpec":
     """A fresh MjSpec of the Adroit hand on its wrist mount, position-controlled, gravity-compensated."""
     import mujoco
@@ -93,8 +106,7 @@ def build() -> "mujoco.MjSpec":
         body.gravcomp = 1.0
     spec.body("forearm").gravcomp = 1.0
     for name in WRIST_JOINTS + FINGER_JOINTS:
-        j = spec.joint(name)
-        lo, hi = float(j.range[0]), float(j.range[1])
+        lo, hi = _CTRLRANGE[name]
         kp = _KP.get(name, _FINGER_KP)
         act = spec.add_actuator(name=f"A_{name}", target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
         act.set_to_position(kp=kp)

@@ -183,7 +183,6 @@ def load(spec):
     from scipy.spatial.transform import Rotation
 
     from task_compiler.robots import get_robot
-    from task_compiler.sources.animator import make_sign_continuous
     from task_compiler.types import Demonstration, ObjectTrajectory, SourceFile
 
     t = load_tcdm_task(spec.path)
@@ -194,10 +193,12 @@ def load(spec):
     absolutize_assets(ospec, xml.parent)
     model = ospec.compile()
     com_local = model.body_ipos[model.body("object").id].copy()
-    quat = make_sign_continuous(t.object_quat / np.linalg.norm(t.object_quat, axis=1, keepdims=True))
+    # the file's quaternions keep their sign (TCDM's goal observations show them as stored); the
+    # episode is the file's ``length`` frames (TCDM's; duck_lift stores 38 frames for 21)
+    n = min(t.length, len(t.object_pos))
+    quat = t.object_quat[:n] / np.linalg.norm(t.object_quat[:n], axis=1, keepdims=True)
     rot = Rotation.from_quat(quat[:, [1, 2, 3, 0]])
-    origin = t.object_pos - rot.apply(com_local)
-    n = len(origin)
+    origin = t.object_pos[:n] - rot.apply(com_local)
     robot = get_robot(t.robot)
     joints = dict(zip(robot.joints, map(float, t.robot_qpos)))
     return Demonstration(
@@ -207,7 +208,7 @@ def load(spec):
         pregrasp_joints=joints,
         sources=(SourceFile(path=spec.path.name, sha256=spec.sha256, licence=TCDM_LICENCE, role="TCDM task file (object trajectory, s_0 pre-grasp)"),),
         source_kind="tcdm",
-        notes=(f"TCDM {t.name}: {n} frames; object origin from TCDM's COM track (offset {np.linalg.norm(com_local) * 1000:.1f} mm)",),
+        notes=(f"TCDM {t.name}: {n} frames (the file's length; {len(t.object_pos)} stored); object origin from TCDM's COM track (offset {np.linalg.norm(com_local) * 1000:.1f} mm)",),
     )
 
 
@@ -229,8 +230,10 @@ def trajectory_error(bundle, task_file: str | Path, root: str | Path | None = No
     com_local = _com_local(ospec)
     q = np.asarray(bundle.arrays["object_quat"])
     com = bundle.arrays["object_pos"] + Rotation.from_quat(q[:, [1, 2, 3, 0]]).apply(com_local)
-    dots = np.abs(np.sum(q * t.object_quat / np.linalg.norm(t.object_quat, axis=1, keepdims=True), axis=1))
-    return float(np.max(np.abs(com - t.object_pos))), float(np.max(np.abs(1.0 - dots)))
+    n = len(q)  # the bundle holds the file's ``length`` frames
+    fq = t.object_quat[:n]
+    dots = np.abs(np.sum(q * fq / np.linalg.norm(fq, axis=1, keepdims=True), axis=1))
+    return float(np.max(np.abs(com - t.object_pos[:n]))), float(np.max(np.abs(1.0 - dots)))
 
 
 def _com_local(ospec) -> np.ndarray:

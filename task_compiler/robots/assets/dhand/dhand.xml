@@ -44,7 +44,7 @@
       </default>
       <default class="WR">
         <joint damping="100" frictionloss="1"/>
-        <position kp="5"/>
+        <position kp="1600"/>
       </default>
     </default>
   </default>
@@ -228,7 +228,7 @@
          ctrlrange = joint range -->
     <position name="A_ARTx" joint="ARTx" kp="175" ctrlrange="-0.25 0.25"/>
     <position name="A_ARTy" joint="ARTy" kp="175" ctrlrange="-0.2 0.1"/>
-    <position name="A_ARTz" joint="ARTz" kp="175" ctrlrange="-0.1 0.7"/>
+    <position name="A_ARTz" joint="ARTz" kp="175" ctrlrange="-0.3 0.5"/>
     <position name="A_ARRx" joint="ARRx" kp="150" ctrlrange="-1.75 1.75"/>
     <position name="A_ARRy" joint="ARRy" kp="150" ctrlrange="-1.75 1.75"/>
     <position name="A_ARRz" joint="ARRz" kp="150" ctrlrange="-2.5 2.5"/>

@@ -146,7 +146,7 @@
     <!-- gains from TCDM robots/dmanus/actuators.xml; ctrlrange = joint range -->
     <position name="A_ARTx" joint="ARTx" kp="50" ctrlrange="-0.25 0.25"/>
     <position name="A_ARTy" joint="ARTy" kp="50" ctrlrange="-0.2 0.1"/>
-    <position name="A_ARTz" joint="ARTz" kp="50" ctrlrange="-0.1 0.7"/>
+    <position name="A_ARTz" joint="ARTz" kp="50" ctrlrange="-0.3 0.5"/>
     <position name="A_ARRx" joint="ARRx" kp="25" ctrlrange="-1.75 1.75"/>
     <position name="A_ARRy" joint="ARRy" kp="25" ctrlrange="-1.75 1.75"/>
     <position name="A_ARRz" joint="ARRz" kp="25" ctrlrange="-2.5 2.5"/>
