@@ -40,16 +40,23 @@ def suite():
     root = str(tcdm_root())
     if root not in sys.path:
         sys.path.insert(0, root)
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    added = []
     if "gym" not in sys.modules:
         import gymnasium
 
         gym = types.ModuleType("gym")
         gym.core, gym.spaces = gymnasium.core, gymnasium.spaces
         sys.modules["gym"] = gym
-    sys.modules.setdefault("cv2", types.ModuleType("cv2"))
-    os.environ.setdefault("MUJOCO_GL", "egl")
-    from tcdm.envs import suite as s
-
+        added.append("gym")
+    if "cv2" not in sys.modules:
+        sys.modules["cv2"] = types.ModuleType("cv2")
+        added.append("cv2")
+    try:
+        from tcdm.envs import suite as s
+    finally:  # TCDM's modules keep what they bound; nobody else sees the shims (SB3 probes for gym)
+        for name in added:
+            sys.modules.pop(name, None)
     return s
 
 

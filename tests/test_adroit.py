@@ -146,7 +146,7 @@ def test_door_open_compiles_onto_three_robots(door_pickle, tmp_path, shared_cach
         check_env(env, skip_render_check=True)
         TaskEnv(b, baseline="deepmimic").reset(seed=0)
         obs, _ = env.reset(seed=0)
-        np.testing.assert_allclose(obs[env.obs_layout["object_pos"]], b.arrays["object_pos"][0], atol=1e-5)
+        np.testing.assert_allclose(obs[env.obs_layout["object_pos"]], env.ref_com[0], atol=1e-5)  # the centre of mass
 
 
 def test_adroit_bundle_hand_trajectory_matches_replay(door_pickle, tmp_path, shared_cache):

@@ -34,13 +34,15 @@ def test_every_robot_is_complete_and_steps_cleanly(name, make):
     m = r.build().compile()
     assert [m.joint(i).name for i in range(m.njnt)] == list(r.joints), "spec joints = model joints, in order"
     assert r.wrist_joints == ("ARTx", "ARTy", "ARTz", "ARRx", "ARRy", "ARRz")
-    # one position actuator per joint, ctrl range inside the joint range
+    # one position actuator per joint; ctrl ranges as TCDM's actuators.xml has them: within 0.3 of the
+    # joint's range (TCDM aims the ARTz slide at -0.3..0.5 on a -0.1..0.7 joint, Adroit's fingers at 0..1.6 on 0..1.571)
     assert sorted(m.actuator_trnid[:, 0]) == list(range(m.njnt))
     for i in range(m.nu):
         j = m.actuator_trnid[i, 0]
         lo, hi = m.actuator_ctrlrange[i]
-        assert m.jnt_range[j][0] - 1e-9 <= lo < hi <= m.jnt_range[j][1] + 1e-9, m.actuator(i).name
+        assert lo < hi and m.jnt_range[j][0] - 0.3 <= lo and hi <= m.jnt_range[j][1] + 0.3, m.actuator(i).name
         assert m.actuator_biastype[i] == mujoco.mjtBias.mjBIAS_AFFINE
+    assert tuple(m.actuator("A_ARTz").ctrlrange) == (-0.3, 0.5)  # TCDM's, on every hand
     for kname, kind, element in r.keypoints:
         getattr(m, kind)(element)
     for site, geom in r.fingertips.values():

@@ -110,6 +110,24 @@ def test_physics_error_ends_the_episode(tcdm_root, tmp_path):
             break
     assert term and "physics_error" in info, "the unstable model ran 200 steps without a MuJoCo warning"
     assert np.array_equal(obs, last) and r == 0.0 and env.physics_errors == 1
-    from task_compiler.runtime.env import PHYSICS_WARNINGS
+    from task_compiler.bundle.validate import PHYSICS_WARNINGS
 
     assert set(info["physics_error"].split(", ")) <= set(PHYSICS_WARNINGS)
+
+
+def test_gate_stress_check_names_the_warning(tcdm_root, tmp_path):
+    """The gate's short stress run: clean on the TCDM bundle, a failure naming the body and dof on a
+    copy made unstable on purpose."""
+    from task_compiler.bundle.reader import load_model, read_bundle
+    from task_compiler.bundle.validate import Report, stress_check
+
+    b = read_bundle(_compile(tcdm_root, "duck_lift", tmp_path).bundle)
+    model, _ = load_model(b.path, b.manifest)
+    rep = Report()
+    stress_check(rep, model, b.manifest)
+    assert rep.ok and rep.checks[0].value == "none"
+    model.actuator_gainprm[:, 0] *= 1e6
+    model.actuator_biasprm[:, 1] *= 1e6
+    rep = Report()
+    stress_check(rep, model, b.manifest)
+    assert not rep.ok and "mjWARN_" in rep.checks[0].value and ("body '" in rep.checks[0].value or "info" in rep.checks[0].value)

@@ -45,7 +45,7 @@ def test_penetrating_tcdm_label_is_repaired_on_its_own_robot(reference_data, tmp
     from task_compiler.sources.tcdm import load_tcdm_task
 
     f = reference_data / "tcdm" / "trajectories" / "duck_lift.npz"
-    b = read_bundle(compile_task(f, None, tmp_path / "out", Cache(shared_cache)).bundle)
+    b = read_bundle(compile_task(f, None, tmp_path / "out", Cache(shared_cache), fidelity="compiler").bundle)
     assert validate(b.path, b.manifest, dict(b.arrays)).ok
     assert any("repaired" in n for n in b.manifest["provenance"]["notes"])
     adroit = get_robot("adroit")

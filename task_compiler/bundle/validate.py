@@ -38,6 +38,10 @@ RETARGET_TIP_TOL = 0.05  # pre-grasp IK: the farthest mapped fingertip from its 
 HAND_TRAJ_TOL = 0.01  # retargeted hand trajectory: median fingertip residual [m] (soft)
 TENDON_TOL = 1e-4  # tendon length outside its range at the pre-grasp [m]
 HOLD_JOINT_DRIFT_MAX = 0.05  # robot joint drift while holding the pre-grasp [rad | m]
+#: MuJoCo warnings that mean the state is no longer trustworthy (MuJoCo resets the state on bad qacc)
+PHYSICS_WARNINGS = {w.name: int(w) for w in (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQPOS,
+                                               mujoco.mjtWarning.mjWARN_CONTACTFULL, mujoco.mjtWarning.mjWARN_CNSTRFULL, mujoco.mjtWarning.mjWARN_INERTIA)}
+STRESS_STEPS = 2000  # physics steps of smooth random actions from the pre-grasp (an exploring policy)
 
 
 @dataclass
@@ -149,6 +153,42 @@ def object_bottom_z(model: mujoco.MjModel, data: mujoco.MjData, geoms: list[int]
         else:
             zs.append(data.geom_xpos[g][2] - model.geom_rbound[g])
     return float(min(zs))
+
+
+def stress_check(rep: Report, model: mujoco.MjModel, manifest: dict[str, Any], seed: int = 0) -> None:
+    """STRESS_STEPS physics steps of low-pass random servo targets over the whole control range
+    (with bang-bang stretches) from the pre-grasp, stepped as the runtime steps: a new MuJoCo
+    warning fails the gate, naming the body and dof."""
+    data = mujoco.MjData(model)
+    mujoco.mj_resetDataKeyframe(model, data, model.key(PREGRASP_KEY).id)
+    mujoco.mj_forward(model, data)
+    control = manifest["control"]
+    n = int(control["substeps"])
+    gc = control.get("gravity_compensation")
+    dofs = int(gc["dofs"]) if isinstance(gc, dict) and gc.get("kind") == "qfrc_bias" else 0
+    lo, hi = model.actuator_ctrlrange.T
+    mid, half = (hi + lo) / 2, (hi - lo) / 2
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(-1, 1, model.nu)
+    before = data.warning.number.copy()
+    found = None
+    for k in range(max(1, STRESS_STEPS // n)):
+        x = 0.85 * x + 0.15 * rng.normal(0, 1.5, model.nu)
+        a = np.sign(x) if (k // 10) % 4 == 3 else np.clip(x, -1, 1)
+        data.ctrl[:] = mid + a * half
+        if dofs:
+            data.qfrc_applied[:dofs] = data.qfrc_bias[:dofs]
+        mujoco.mj_step(model, data, nstep=n)
+        if dofs:
+            mujoco.mj_step1(model, data)
+        new = [(name, i) for name, i in PHYSICS_WARNINGS.items() if data.warning.number[i] > before[i]]
+        if new:
+            name, i = new[0]
+            idx = int(data.warning[i].lastinfo)
+            where = f"dof {idx} of body '{model.body(int(model.dof_bodyid[idx])).name}'" if name in ("mjWARN_BADQACC", "mjWARN_BADQVEL") and 0 <= idx < model.nv else f"info {idx}"
+            found = f"{name} at control step {k + 1}: {where}"
+            break
+    rep.add(f"random actions {STRESS_STEPS} steps without MuJoCo warnings", found is None, True, found or "none", "no warnings (smooth random servo targets, bang-bang stretches)")
 
 
 def validate(bundle_dir: Path, manifest: dict[str, Any], arrays: dict[str, np.ndarray]) -> Report:
@@ -285,6 +325,7 @@ def validate(bundle_dir: Path, manifest: dict[str, Any], arrays: dict[str, np.nd
     rep.add("hand holds its pre-grasp", jdrift <= HOLD_JOINT_DRIFT_MAX, False, jdrift, f"<= {HOLD_JOINT_DRIFT_MAX:g} rad over {HOLD_STEPS} steps")
     drift = float(np.linalg.norm(data.xpos[obj_body] - start))
     rep.add("object still while hand holds pre-grasp", drift <= HOLD_DRIFT_MAX, False, drift, f"<= {HOLD_DRIFT_MAX * 1000:g} mm over {HOLD_STEPS} steps")
+    stress_check(rep, model, manifest, seed=0)
     if "approach_actions" in arrays:  # a planned bundle: its stored approach must still replay to the pre-grasp
         from task_compiler.plan.approach import ApproachPlanner
 

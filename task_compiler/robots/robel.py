@@ -95,10 +95,8 @@ def _build_original(name: str, base: Path):
     spec = load_mjcf(base, radians=True, gravcomp_root=_ORIGINAL_ROOT[name], actuators=base.parent / "actuators.xml")
     for site, (body, pos) in _ORIGINAL_SITES[name].items():
         spec.body(body).add_site(name=site, pos=list(pos), size=[0.006, 0, 0], group=4)
-    # clip each servo's ctrlrange into its joint's range (TCDM's ARTz servo exceeds its joint)
-    for act in spec.actuators:
-        j = spec.joint(act.target)
-        act.ctrlrange = [max(act.ctrlrange[0], j.range[0]), min(act.ctrlrange[1], j.range[1])]
+    # the servos' ctrlranges stay TCDM's (its ARTz servo aims at -0.3..0.5 on a -0.1..0.7 joint): the same
+    # action gives the same target as in TCDM
     return spec
 
 

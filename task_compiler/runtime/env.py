@@ -43,15 +43,14 @@ import mujoco
 import numpy as np
 
 from task_compiler.bundle.reader import Bundle, load_model, read_bundle
+from task_compiler.bundle.validate import PHYSICS_WARNINGS
 from task_compiler.bundle.schema import episode as episode_of, fidelity as fidelity_of, object_kind
 from task_compiler.errors import BundleError, TaskCompilerError
 from task_compiler.runtime.reward import ErrorTracker, RewardConstants, mimic_reward
 
 PREGRASP_MODES = ("initialized", "motion_planned")
 OBS_LAYOUTS = ("compiler", "tcdm")
-#: MuJoCo warnings that mean the state is no longer trustworthy (MuJoCo resets on bad qacc)
-PHYSICS_WARNINGS = {w.name: int(w) for w in (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQPOS,
-                                               mujoco.mjtWarning.mjWARN_CONTACTFULL, mujoco.mjtWarning.mjWARN_CNSTRFULL, mujoco.mjtWarning.mjWARN_INERTIA)}
+
 BASELINES = ("pgdm", "deepmimic", "graff", "curriculum")
 GOAL_OFFSETS = (1, 5, 10)
 TIME_FREQS = np.array([1.0, 4.0, 6.0, 8.0])

@@ -109,7 +109,10 @@ def _callbacks(cfg: TrainConfig, out: Path, bundle_info: dict[str, Any]):
     from tqdm import tqdm
 
     class InfoCallback(BaseCallback):
-        """Episode means of obj_err / obj_success to TensorBoard (as TCDM's InfoCallback)."""
+        """Episode means of obj_err / obj_success to TensorBoard (as TCDM's InfoCallback), and the
+        episodes ended by a MuJoCo warning (``env/physics_errors``, cumulative; total printed at the end)."""
+
+        physics_errors = 0
 
         def _on_rollout_end(self) -> None:
             buf = list(self.model.ep_info_buffer)
@@ -117,9 +120,16 @@ def _callbacks(cfg: TrainConfig, out: Path, bundle_info: dict[str, Any]):
                 vals = [e[key] for e in buf if key in e]
                 if vals:
                     self.model.logger.record(f"env/{key}", float(np.mean(vals)))
+            self.model.logger.record("env/physics_errors", InfoCallback.physics_errors)
 
         def _on_step(self) -> bool:
+            for info in self.locals.get("infos", ()):
+                if "physics_error" in info:
+                    InfoCallback.physics_errors += 1
             return True
+
+        def _on_training_end(self) -> None:
+            print(f"physics errors (episodes ended by a MuJoCo warning): {InfoCallback.physics_errors}", file=sys.stderr)
 
     class Progress(BaseCallback):
         def _on_training_start(self) -> None:
@@ -218,7 +228,11 @@ def train(cfg: TrainConfig) -> Path:
     bundle_path = resolve_bundle(cfg.bundle)
     cfg.bundle = str(bundle_path)
     b = read_bundle(bundle_path)
-    bundle_info = {"path": str(bundle_path), "task_id": b.task_id, "robot": b.robot, "version": b.version, "build_key": b.manifest["build_key"]}
+    from task_compiler.bundle.schema import fidelity
+
+    # the observation layout the policy reads (TaskEnv's default: TCDM's state for TCDM-profile bundles)
+    bundle_info = {"path": str(bundle_path), "task_id": b.task_id, "robot": b.robot, "version": b.version, "build_key": b.manifest["build_key"],
+                   "fidelity": fidelity(b.manifest), "obs_layout": "tcdm" if fidelity(b.manifest) == "tcdm" else "compiler"}
     TaskEnv(b, pregrasp=cfg.pregrasp, baseline=cfg.baseline)  # fail fast on a missing array
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
