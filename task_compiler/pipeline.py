@@ -596,7 +596,6 @@ def compile_task(
     from task_compiler.bundle.writer import write_bundle
 
     from task_compiler.bundle.scene import build_scene, scene_xml
-    from task_compiler.bundle.validate import validate
     from task_compiler.sources import animator
 
     demo = load_source(src_dir)
@@ -716,27 +715,33 @@ def compile_task(
         by_robot = {v: k for k, v in robot.finger_map.items()}
         arrays["contact_targets"] = np.stack([demo.contact_targets[:, MANO_FINGERS.index(by_robot[f])] for f in robot.fingertips], axis=1)
     report_holder: dict[str, Any] = {}
-
-    def gate(tmp: Path) -> dict[str, str]:
-        rep = validate(tmp, {**manifest, "scene": bundle_schema.SCENE}, arrays)
-        report_holder["report"] = rep
-        if not rep.ok:
-            f = rep.failures[0]
-            raise ValidationError(
-                f"validation failed: {f.name} ({f.value}; limit {f.limit}{'; ' + f.message if f.message else ''})",
-                where=spec.path,
-                fix="fix the task file (run task-compiler validate on a bundle for the full table)",
-            )
-        if rep.warnings and not allow_warnings:
-            w = rep.warnings[0]
-            raise ValidationError(f"validation warning in strict mode: {w.name} ({w.value}; limit {w.limit})", where=spec.path, fix="fix it or drop --strict")
-        return {bundle_schema.VALIDATION: rep.to_json()}
+    gate = make_gate(manifest, arrays, spec.path, allow_warnings, report_holder,
+                     fix="fix the task file (run task-compiler validate on a bundle for the full table)", strict_fix="fix it or drop --strict")
 
     dest = write_bundle(home / version, manifest, arrays, bundle_files, check=gate)
     _set_latest(home, version)
     cache.record_run(str(spec.task_id), robot.name, keys)
     rep = report_holder["report"]
     return CompileResult(dest, "written", hits, time.perf_counter() - t0, [w.name for w in rep.warnings], rep.table())
+
+
+def make_gate(manifest: dict[str, Any], arrays: dict[str, Any], where: Path, allow_warnings: bool, holder: dict[str, Any], fix: str, strict_fix: str):
+    """The writer's check: the validation gate on the temporary bundle folder; a hard failure (or a
+    warning with --strict) raises one line naming the check; the report lands in ``holder``."""
+    from task_compiler.bundle.validate import validate
+
+    def gate(tmp: Path) -> dict[str, str]:
+        rep = validate(tmp, {**manifest, "scene": bundle_schema.SCENE}, arrays)
+        holder["report"] = rep
+        if not rep.ok:
+            f = rep.failures[0]
+            raise ValidationError(f"validation failed: {f.name} ({f.value}; limit {f.limit}{'; ' + f.message if f.message else ''})", where=where, fix=fix)
+        if rep.warnings and not allow_warnings:
+            w = rep.warnings[0]
+            raise ValidationError(f"validation warning in strict mode: {w.name} ({w.value}; limit {w.limit})", where=where, fix=strict_fix)
+        return {bundle_schema.VALIDATION: rep.to_json()}
+
+    return gate
 
 
 def resolve_fidelity(spec: TaskSpec, robot_name: str | None, fidelity: str | None) -> str:

@@ -65,11 +65,9 @@ def compile_profile(spec, out_root: Path, root: Path | None = None, allow_warnin
 
     import task_compiler
     from task_compiler.bundle import schema as bundle_schema
-    from task_compiler.bundle.validate import validate
     from task_compiler.bundle.writer import write_bundle
-    from task_compiler.errors import ValidationError
     from task_compiler.hashing import sha256_file
-    from task_compiler.pipeline import CompileResult, _set_latest, bundle_home, find_up_to_date, list_versions, tool_versions
+    from task_compiler.pipeline import CompileResult, _set_latest, bundle_home, find_up_to_date, list_versions, make_gate, tool_versions
     from task_compiler.sources import tcdm
 
     t0 = time.perf_counter()
@@ -229,18 +227,8 @@ def compile_profile(spec, out_root: Path, root: Path | None = None, allow_warnin
         "validation": {"profile": "tcdm", "resting_tolerance": 0.005},
     }
     report_holder: dict[str, Any] = {}
-
-    def gate(tmp: Path) -> dict[str, str]:
-        rep = validate(tmp, manifest, arrays)
-        report_holder["report"] = rep
-        if not rep.ok:
-            f = rep.failures[0]
-            raise ValidationError(f"validation failed: {f.name} ({f.value}; limit {f.limit}{'; ' + f.message if f.message else ''})", where=spec.path,
-                                  fix="the TCDM file or clone is damaged; compare with the TCDM repository")
-        if rep.warnings and not allow_warnings:
-            w = rep.warnings[0]
-            raise ValidationError(f"validation warning in strict mode: {w.name} ({w.value}; limit {w.limit})", where=spec.path, fix="drop --strict (TCDM's labels touch their objects)")
-        return {bundle_schema.VALIDATION: rep.to_json()}
+    gate = make_gate(manifest, arrays, spec.path, allow_warnings, report_holder,
+                     fix="the TCDM file or clone is damaged; compare with the TCDM repository", strict_fix="drop --strict (TCDM's labels touch their objects)")
 
     dest = write_bundle(home / version, manifest, arrays, bundle_files, check=gate)
     _set_latest(home, version)
