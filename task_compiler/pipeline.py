@@ -32,7 +32,7 @@ from task_compiler.types import Demonstration, ObjectTrajectory, SourceFile
 # Stage implementations (mujoco, trimesh, coacd, scipy) are imported inside the
 # functions that run them, so a fully cached compile never pays for their import.
 
-BUNDLE_STAGE_VERSION = 2
+BUNDLE_STAGE_VERSION = 3
 KEY_FILE = "key.json"
 
 
@@ -595,7 +595,7 @@ def compile_task(
 
     from task_compiler.bundle.writer import write_bundle
 
-    from task_compiler.bundle.scene import build_scene, scene_xml
+    from task_compiler.bundle.scene import OBJECT_ARMATURE, build_scene, scene_xml
     from task_compiler.sources import animator
 
     demo = load_source(src_dir)
@@ -686,6 +686,7 @@ def compile_task(
             "visual": f"meshes/object/{obj['visual']}" if obj["visual"] else None,
             "parts": [{"file": f"meshes/object/{p['file']}", "volume": p["volume"]} for p in obj["parts"]],
             "decomposition": None if articulated else obj.get("decomposition") or {"tool": "coacd", "threshold": obj["threshold"]},
+            **({} if articulated else {"joint_armature": OBJECT_ARMATURE}),
             "repair": obj["repair"],
         },
         "scene": bundle_schema.SCENE,

@@ -21,6 +21,10 @@ OBJECT_BODY = "object"
 OBJECT_JOINT = "object_root"
 TABLE_GEOM = "table_top"
 PREGRASP_KEY = "pregrasp"
+#: armature of the object's free joint [kg m^2 | kg], TCDM's object-joint value (common.xml). Without it a thin,
+#: light object (TCDM's flute: 60 g, 2.2e-6 kg m^2 about its long axis) blew up under random actions
+#: (bad qacc at its spin dof within 2000 steps on 2 of 12 seeds, Adroit and D'Hand; 0 of 18 with it)
+OBJECT_ARMATURE = 0.001
 #: Table top half-extents [m]; top surface at z = 0 (TCDM's table).
 TABLE_HALF = (0.45, 0.45, 0.025)
 
@@ -83,7 +87,8 @@ def _add_object(spec: mujoco.MjSpec, obj: dict[str, Any], folder: Path) -> dict[
     files: dict[str, tuple[str, Path]] = {}
     mp = obj["mass_properties"]
     body = spec.worldbody.add_body(name=OBJECT_BODY, pos=[0, 0, 0])
-    body.add_freejoint(name=OBJECT_JOINT)
+    joint = body.add_freejoint(name=OBJECT_JOINT)
+    joint.armature = OBJECT_ARMATURE
     body.explicitinertial = True
     body.mass = float(mp["mass"])
     body.ipos = mp["com"]

@@ -1,0 +1,135 @@
+"""Stress: bundles under an exploring policy. Counts MuJoCo warnings, energy blow-ups and deep penetration.
+
+    python bench/bench_stress.py [--steps 200000] [--embedded] [--tcdm banana_pass1,...|all] [--fidelity tcdm,compiler] [-j 2]
+
+For every bundle (the embedded tasks on Adroit, D'Hand and D'Manus; TCDM task files on their own
+robot, in each profile asked for) it drives the runtime's own physics (``TaskEnv._physics``:
+the bundle's gravity compensation and stepping) with smooth random actions over the full range
+(low-pass filtered noise, every fourth stretch of 10 steps bang-bang) from the pre-grasp,
+restarting from the pre-grasp every ``--segment`` control steps, without the reward's
+termination (an exploring policy is what PPO runs for millions of steps). Per bundle it prints
+the count of new MuJoCo warnings (bad qacc / qvel / qpos, buffer overflows) with the first one's
+step, kind, body and dof, the steps where the object moved faster than 10 m/s, the deepest
+contact penetration past 5 mm, and the steps/s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO))
+
+import numpy as np  # noqa: E402
+
+SPEED_MAX = 10.0  # [m/s]
+PENETRATION_MAX = 0.005  # [m]
+
+
+def stress(bundle: str, steps: int, segment: int = 100, seed: int = 0) -> dict:
+    import mujoco
+
+    from task_compiler.bundle.validate import PHYSICS_WARNINGS
+    from task_compiler.runtime.env import TaskEnv
+
+    env = TaskEnv(bundle)
+    m = env.model
+    rng = np.random.default_rng(seed)
+    out = {"bundle": bundle, "steps": steps, "warnings": 0, "first": "", "blowups": 0, "penetration": 0.0, "pair": ""}
+    ob = env.obj_body
+    vel = np.zeros(6)
+    t0 = time.perf_counter()
+    x = rng.uniform(-1, 1, m.nu)
+    for k in range(steps):
+        if k % segment == 0:
+            env.reset(seed=int(rng.integers(1 << 30)))
+            before = env.data.warning.number.copy()
+        x = 0.85 * x + 0.15 * rng.normal(0, 1.5, m.nu)
+        a = np.sign(x) if (k // 10) % 4 == 3 else np.clip(x, -1, 1)
+        d = env.data
+        d.ctrl[:] = env.ctrl_mid + a * env.ctrl_half
+        env._physics()
+        now = d.warning.number
+        new = [(n, i) for n, i in PHYSICS_WARNINGS.items() if now[i] > before[i]]
+        if new:
+            out["warnings"] += 1
+            if not out["first"]:
+                name, i = new[0]
+                idx = int(d.warning[i].lastinfo)
+                where = f"dof {idx} ({m.body(int(m.dof_bodyid[idx])).name})" if name in ("mjWARN_BADQACC", "mjWARN_BADQVEL") and 0 <= idx < m.nv else f"info {idx}"
+                out["first"] = f"step {k}: {name[7:]} {where}"
+            env.reset(seed=int(rng.integers(1 << 30)))  # MuJoCo reset the state: start a new segment
+            before = env.data.warning.number.copy()
+            continue
+        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, ob, vel, 0)
+        if np.linalg.norm(vel[3:]) > SPEED_MAX:
+            out["blowups"] += 1
+        if d.ncon:
+            i = int(np.argmin(d.contact.dist[: d.ncon]))
+            if -d.contact.dist[i] > out["penetration"]:
+                out["penetration"] = float(-d.contact.dist[i])
+                g1, g2 = int(d.contact.geom1[i]), int(d.contact.geom2[i])
+                out["pair"] = f"{m.geom(g1).name or m.body(int(m.geom_bodyid[g1])).name}~{m.geom(g2).name or m.body(int(m.geom_bodyid[g2])).name}"
+    out["rate"] = steps / (time.perf_counter() - t0)
+    return out
+
+
+def _compile_all(args, tmp: Path) -> list[tuple[str, str]]:
+    from task_compiler.pipeline import Cache, compile_task
+
+    out_root, cache = tmp / "out", Cache(tmp / "cache")
+    found = []
+    if args.embedded:
+        for toml in sorted((REPO / "raw_data" / "tasks").glob("*.toml")):
+            for robot in ("adroit", "dhand", "dmanus"):
+                found.append((f"{toml.stem}/{robot}", str(compile_task(toml, robot, out_root, cache).bundle)))
+    if args.tcdm:
+        sys.path.insert(0, str(REPO / "bench"))
+        import tcdm_reference
+
+        root = tcdm_reference.tcdm_root()
+        if root is None:
+            sys.exit("bench_stress: --tcdm needs a TCDM clone (TCDM_ROOT or TASK_COMPILER_REFERENCE)")
+        stems = sorted(p.stem for p in (root / "trajectories").glob("*.npz") if p.stem != "dmanus_sim2real") if args.tcdm == "all" else args.tcdm.split(",")
+        for fid in args.fidelity.split(","):
+            for stem in stems:
+                try:
+                    b = compile_task(root / "trajectories" / f"{stem}.npz", None, out_root / fid, cache, tcdm_root=root, fidelity=fid).bundle
+                    found.append((f"{stem} [{fid}]", str(b)))
+                except Exception as e:  # noqa: BLE001 - a row, not a crash
+                    print(f"{stem} [{fid}]: not compiled: {str(e)[:160]}", flush=True)
+    return found
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--steps", type=int, default=200_000, help="control steps per bundle")
+    ap.add_argument("--segment", type=int, default=100, help="control steps between restarts from the pre-grasp")
+    ap.add_argument("--embedded", action="store_true", help="the embedded tasks on the three hands")
+    ap.add_argument("--tcdm", help="TCDM task file stems, comma-separated, or 'all'")
+    ap.add_argument("--fidelity", default="tcdm,compiler")
+    ap.add_argument("-j", type=int, default=2)
+    args = ap.parse_args()
+    if not args.embedded and not args.tcdm:
+        args.embedded = True
+    with tempfile.TemporaryDirectory() as tmp:
+        bundles = _compile_all(args, Path(tmp))
+        print(f"{'bundle':36s} {'steps':>7s} {'warn':>5s} {'>10m/s':>6s} {'pen mm':>6s} {'steps/s':>7s}  deepest pair; first warning", flush=True)
+        clean = 0
+        with ProcessPoolExecutor(args.j) as pool:
+            futs = [(name, pool.submit(stress, b, args.steps, args.segment)) for name, b in bundles]
+            for name, f in futs:
+                r = f.result()
+                bad = r["warnings"] or r["blowups"] or r["penetration"] > PENETRATION_MAX
+                clean += not bad
+                print(f"{name:36s} {r['steps']:7d} {r['warnings']:5d} {r['blowups']:6d} {r['penetration'] * 1000:6.1f} {r['rate']:7.0f}  {r['pair']}; {r['first'] or '-'}", flush=True)
+        print(f"{clean}/{len(bundles)} bundles clean: no MuJoCo warning, no object above {SPEED_MAX:g} m/s, no penetration past {PENETRATION_MAX * 1000:g} mm")
+
+
+if __name__ == "__main__":
+    main()
