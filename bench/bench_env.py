@@ -64,16 +64,11 @@ def main() -> None:
     print(f"  TaskEnv.step:        {envr:8.0f} env steps/s   ({100 * envr / raw:.1f} % of raw; resets included)")
 
 
-def _rate(step, reset, n: int) -> float:
-    reset()
-    t0 = time.perf_counter()
-    for _ in range(n):
-        if step():
-            reset()
-    return n / (time.perf_counter() - t0)
-
-
 def tcdm_side_by_side(stems: list[str], steps: int, repeat: int) -> None:
+    """Per task: TaskEnv.step and the original env's step with TCDM's hold action, same episodes
+    (both end where TCDM ends them); "physics" is the time TaskEnv spent in its physics call
+    (the bundle's stepping and gravity compensation) within the same run: the raw ceiling of
+    this scene on these states."""
     import tempfile
 
     sys.path.insert(0, str(REPO / "bench"))
@@ -85,37 +80,42 @@ def tcdm_side_by_side(stems: list[str], steps: int, repeat: int) -> None:
     if why:
         sys.exit(f"bench_env --tcdm: {why}")
     root = tcdm_reference.tcdm_root()
-    print(f"{'task':20s} {'raw mj_step':>11s} {'TaskEnv':>8s} {'TCDM env':>8s}  TaskEnv/TCDM  TaskEnv/raw   (control steps/s, one thread, median of {repeat})")
+    print(f"{'task':20s} {'physics':>8s} {'TaskEnv':>8s} {'TCDM env':>8s}  TaskEnv/TCDM  TaskEnv/physics   (control steps/s, one thread, median of {repeat})")
     with tempfile.TemporaryDirectory() as tmp:
         for stem in stems:
             b = compile_task(root / "trajectories" / f"{stem}.npz", None, Path(tmp) / "out", Cache(Path(tmp) / "cache"), tcdm_root=root).bundle
             env = TaskEnv(b)
             ref = tcdm_reference.load(stem)
-            model, data = env.model, mujoco.MjData(env.model)
             hold = np.asarray(ref.reset().observation["zero_ac"], dtype=np.float32)
-            key = model.key("pregrasp").id
+            physics = env._physics
+            spent = [0.0]
 
-            def raw_reset():
-                mujoco.mj_resetDataKeyframe(model, data, key)
+            def timed():
+                t = time.perf_counter()
+                physics()
+                spent[0] += time.perf_counter() - t
 
-            def raw_step():
-                mujoco.mj_step(model, data, nstep=env.substeps)
-                return False
-
-            def env_step():
-                _, _, term, trunc, _ = env.step(hold)
-                return term or trunc
-
-            def ref_step():
-                return ref.step(hold).last()
-
-            rates = {k: [] for k in ("raw", "env", "ref")}
+            rates = {k: [] for k in ("physics", "env", "ref")}
             for _ in range(repeat):
-                rates["raw"].append(_rate(raw_step, raw_reset, steps))
-                rates["env"].append(_rate(env_step, lambda: env.reset(seed=0), steps))
-                rates["ref"].append(_rate(ref_step, ref.reset, steps))
+                env._physics = timed
+                spent[0] = 0.0
+                env.reset(seed=0)
+                t0 = time.perf_counter()
+                for _ in range(steps):
+                    _, _, term, trunc, _ = env.step(hold)
+                    if term or trunc:
+                        env.reset(seed=0)
+                wall = time.perf_counter() - t0
+                rates["env"].append(steps / wall)
+                rates["physics"].append(steps / spent[0])
+                ref.reset()
+                t0 = time.perf_counter()
+                for _ in range(steps):
+                    if ref.step(hold).last():
+                        ref.reset()
+                rates["ref"].append(steps / (time.perf_counter() - t0))
             r = {k: float(np.median(v)) for k, v in rates.items()}
-            print(f"{stem:20s} {r['raw']:11.0f} {r['env']:8.0f} {r['ref']:8.0f}  {r['env'] / r['ref']:11.2f}x  {100 * r['env'] / r['raw']:10.1f} %")
+            print(f"{stem:20s} {r['physics']:8.0f} {r['env']:8.0f} {r['ref']:8.0f}  {r['env'] / r['ref']:11.2f}x  {100 * r['env'] / r['physics']:14.1f} %")
 
 
 if __name__ == "__main__":

@@ -740,6 +740,8 @@ def make_gate(manifest: dict[str, Any], arrays: dict[str, Any], where: Path, all
         if rep.warnings and not allow_warnings:
             w = rep.warnings[0]
             raise ValidationError(f"validation warning in strict mode: {w.name} ({w.value}; limit {w.limit})", where=where, fix=strict_fix)
+        if rep.warnings:  # recorded with the bundle (the TCDM profile keeps what TCDM's labels break)
+            manifest.setdefault("validation", {})["warnings"] = [f"{w.name}: {w.value}" for w in rep.warnings]
         return {bundle_schema.VALIDATION: rep.to_json()}
 
     return gate

@@ -142,3 +142,16 @@ def test_killed_writer_leaves_no_bundle_and_keeps_previous(tmp_path):
     # the next write cleans the dead writer's temporary folder
     _write(tmp_path / "v3")
     assert not list(tmp_path.glob(f"{TMP_PREFIX}*"))
+
+
+def test_without_latest_the_highest_version_by_number_wins(tmp_path):
+    """v10 is newer than v9 (string order would pick v9)."""
+    from task_compiler.bundle.reader import resolve_bundle
+    from task_compiler.bundle.schema import MANIFEST
+
+    for v in ("v2", "v9", "v10"):
+        (tmp_path / v).mkdir()
+        (tmp_path / v / MANIFEST).write_text("{}")
+    assert resolve_bundle(tmp_path).name == "v10"
+    (tmp_path / "LATEST").write_text("v11\n")  # pointing at a missing version: the fallback
+    assert resolve_bundle(tmp_path).name == "v10"

@@ -52,8 +52,8 @@ def resolve_bundle(path: str | Path) -> Path:
         check_relpath(v, str(latest))
         if (p / v / MANIFEST).is_file():
             return p / v
-    if p.is_dir():
-        versions = sorted(d for d in p.iterdir() if (d / MANIFEST).is_file())
+    if p.is_dir():  # no usable LATEST: the highest version, by number (v10 after v9)
+        versions = sorted((d for d in p.iterdir() if d.name[:1] == "v" and d.name[1:].isdigit() and (d / MANIFEST).is_file()), key=lambda d: int(d.name[1:]))
         if versions:
             return versions[-1]
     raise BundleError("no bundle here (no manifest.json)", where=p, fix="pass a folder under compiled_tasks/ (see task-compiler list)")
