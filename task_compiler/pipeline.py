@@ -657,7 +657,7 @@ def compile_task(
         "sources": [s.to_dict() for s in demo.sources]
         + [{"path": p.name, "sha256": sha256_file(p), "licence": robot.source.licence, "role": "robot model"} for p in robot.source.files()],
         "provenance": {"source_kind": demo.source_kind, "pregrasp_source": pregrasp_source(spec), "notes": notes, "robot_model": robot.source.description},
-        "control": spec.control.to_dict(),
+        "control": {**spec.control.to_dict(), "integrator": "implicitfast"},
         "reward": spec.reward.to_dict(),
         "robot": {
             "name": robot.name,

@@ -27,8 +27,9 @@ def test_bundle_trajectory_is_the_tcdm_trajectory(reference_data, tmp_path, shar
     q = np.asarray(b.arrays["object_quat"])
     com = b.arrays["object_pos"] + Rotation.from_quat(q[:, [1, 2, 3, 0]]).apply(com_local)
     assert np.max(np.abs(com - t.object_pos)) <= 1e-6
-    dots = np.abs(np.sum(q * t.object_quat / np.linalg.norm(t.object_quat, axis=1, keepdims=True), axis=1))
-    assert np.allclose(dots, 1.0, atol=1e-9)
+    # the file's quaternions as stored, sign included (TCDM's goals show them so)
+    assert np.allclose(q, t.object_quat / np.linalg.norm(t.object_quat, axis=1, keepdims=True), atol=1e-12)
+    assert "compiler profile" in " ".join(b.manifest["provenance"]["notes"])
     m = b.manifest
     assert m["control"]["substeps"] == t.substeps and m["object"]["mass_from"] == "model"
     assert any(s["role"].startswith("TCDM task file") and "MIT" in s["licence"] for s in m["sources"])
@@ -81,3 +82,22 @@ def test_tcdm_tasks_onto_three_robots_keep_the_trajectory(task, reference_data, 
         dpos, dq = trajectory_error(b, f)
         assert dpos <= 1e-6 and dq <= 1e-9, (robot, dpos, dq)
     assert np.median(pregrasp_roundtrip(f)) <= 0.001
+
+
+@pytest.mark.reference
+def test_compiler_profile_keeps_the_files_length(reference_data, tmp_path, shared_cache):
+    """duck_lift stores 38 frames for a 21-frame episode: the bundle holds 21 (20 steps, as TCDM)."""
+    from task_compiler.runtime.env import TaskEnv
+
+    f = reference_data / "tcdm" / "trajectories" / "duck_lift.npz"
+    b = read_bundle(compile_task(f, "dmanus", tmp_path / "out", Cache(shared_cache)).bundle)
+    assert b.manifest["length"] == 21 and len(b.arrays["object_pos"]) == 21
+    env = TaskEnv(b)
+    env.reset(seed=0)
+    n = 0
+    while True:
+        _, _, term, trunc, _ = env.step(env.zero_action())
+        n += 1
+        if term or trunc:
+            break
+    assert n <= 20

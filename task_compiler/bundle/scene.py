@@ -33,6 +33,10 @@ def _add_environment(spec: mujoco.MjSpec, control: ControlSettings, focus: np.nd
     """Table, floor, lights and cameras; the cameras look at the origin, or at ``focus``
     (an articulated object's start, e.g. a door handle 0.4 m up)."""
     spec.option.timestep = control.timestep
+    # implicitfast, not Euler: under random actions a free object knocked into a fast spin (1000 rad/s)
+    # diverged through Euler's explicit Coriolis term (bad qacc on hammer-use1, stanfordbunny-inspect1,
+    # dhand-elephant within 10k steps of bench/bench_stress.py; none with implicitfast)
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     spec.visual.global_.offwidth = 1280
     spec.visual.global_.offheight = 960
     spec.add_texture(name="tc_grid", type=mujoco.mjtTexture.mjTEXTURE_2D, builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,

@@ -184,7 +184,7 @@ def compile_profile(spec, out_root: Path, root: Path | None = None, allow_warnin
         "sources": [{"path": spec.path.name, "sha256": spec.sha256, "licence": tcdm.TCDM_LICENCE, "role": "TCDM task file (object trajectory, s_0)"}]
         + [{"path": str(p.relative_to(root)) if p.is_relative_to(root) else p.name, "sha256": sha256_file(p), "licence": "TCDM clone (MIT; meshes Apache-2.0 / MIT)", "role": "TCDM model file"} for p in scene.files if p.suffix == ".xml"],
         "provenance": {"source_kind": "tcdm", "pregrasp_source": "Labeled", "notes": notes, "robot_model": f"TCDM's {t.robot} (base.xml + actuators.xml from the TCDM clone)"},
-        "control": {"timestep": scene.timestep, "substeps": int(t.substeps), "control_dt": control_dt, "gravity_compensation": {"kind": "qfrc_bias", "dofs": nu}, "stepping": "dm_control"},
+        "control": {"timestep": scene.timestep, "substeps": int(t.substeps), "control_dt": control_dt, "gravity_compensation": {"kind": "qfrc_bias", "dofs": nu}, "stepping": "dm_control", "integrator": "euler"},
         "episode": {"length": length, "data_substeps": 1, "end": "terminate"},
         "reward": spec.reward.to_dict(),
         "robot": {
