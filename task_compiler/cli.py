@@ -112,7 +112,7 @@ def cmd_compile_all(args) -> int:
 def cmd_list(args) -> int:
     from task_compiler.bundle.reader import read_manifest
     from task_compiler.paths import output_dir, raw_data_dir
-    from task_compiler.pipeline import list_versions
+    from task_compiler.bundle.store import list_versions
     from task_compiler.taskspec import embedded_tasks, load_task_file
 
     if args.catalog:

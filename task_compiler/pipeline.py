@@ -22,8 +22,8 @@ from typing import Any, Callable
 import task_compiler
 from task_compiler.bundle import schema as bundle_schema
 from task_compiler import objects, sources
-from task_compiler.bundle.reader import read_manifest, verify_files
-from task_compiler.errors import BundleError, TaskFileError, ValidationError
+from task_compiler.bundle.store import bundle_home, find_up_to_date, lock, next_version, set_latest
+from task_compiler.errors import TaskFileError, ValidationError
 from task_compiler.hashing import sha256_file, sha256_json
 from task_compiler.robots import RobotSpec, get_robot
 from task_compiler.taskspec import TaskSpec, load_task_file
@@ -131,10 +131,12 @@ class Cache:
         try:
             fn(tmp)
             (tmp / KEY_FILE).write_text(json.dumps(asdict(key), indent=2, sort_keys=True, default=str))
-            if final.exists():  # a concurrent run finished first
-                shutil.rmtree(tmp)
-            else:
+            try:
                 os.rename(tmp, final)
+            except OSError:
+                if not (final / KEY_FILE).is_file():
+                    raise
+                shutil.rmtree(tmp)  # a concurrent run finished the same stage first: keep its output
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
             raise
@@ -318,38 +320,6 @@ class CompileResult:
     seconds: float
     warnings: list[str] = field(default_factory=list)
     report_table: str = ""
-
-
-def bundle_home(out_root: Path, task_id: str, robot: str) -> Path:
-    return out_root / task_id / robot
-
-
-def list_versions(home: Path) -> list[Path]:
-    if not home.is_dir():
-        return []
-    vs = [d for d in home.iterdir() if d.is_dir() and d.name.startswith("v") and d.name[1:].isdigit() and (d / bundle_schema.MANIFEST).is_file()]
-    return sorted(vs, key=lambda d: int(d.name[1:]))
-
-
-def _set_latest(home: Path, version: str) -> None:
-    tmp = home / f".{bundle_schema.LATEST}.{os.getpid()}.tmp"
-    tmp.write_text(version + "\n")
-    os.replace(tmp, home / bundle_schema.LATEST)
-
-
-def find_up_to_date(home: Path, build_key: str) -> Path | None:
-    for v in reversed(list_versions(home)):
-        try:
-            m = read_manifest(v)
-        except BundleError:
-            continue
-        if m.get("build_key") == build_key:
-            try:
-                verify_files(v, m)
-            except BundleError:
-                continue
-            return v
-    return None
 
 
 RETARGET_STAGE_VERSION = 7
@@ -582,11 +552,17 @@ def compile_task(
         rt_dir, hits["retarget"] = cache.run(keys["retarget"], lambda out: run_transfer(spec, robot, src_dir, obj_dir, out))
 
     home = bundle_home(out_root, str(spec.task_id), robot.name)
+    with lock(home):  # one writer per task/robot at a time: a concurrent compile finds this one's bundle
+        return _assemble(spec, robot, keys, hits, src_dir, obj_dir, rt_dir, home, cache, allow_warnings, t0)
+
+
+def _assemble(spec, robot, keys, hits, src_dir, obj_dir, rt_dir, home, cache, allow_warnings, t0) -> CompileResult:
+    """The bundle stage (under the store's lock): up to date, or a new version written and validated."""
     existing = find_up_to_date(home, keys["bundle"].digest)
     if existing is not None:
         hits["bundle"] = True
         cache.record_run(str(spec.task_id), robot.name, keys)
-        _set_latest(home, existing.name)
+        set_latest(home, existing.name)
         return CompileResult(existing, "up to date", hits, time.perf_counter() - t0)
     hits["bundle"] = False
 
@@ -643,8 +619,7 @@ def compile_task(
     for rel, src in files.values():
         bundle_files[f"meshes/{rel}"] = Path(src)
 
-    versions = list_versions(home)
-    version = f"v{int(versions[-1].name[1:]) + 1 if versions else 1}"
+    version = next_version(home)
     manifest = {
         "task_id": str(spec.task_id),
         "version": version,
@@ -720,7 +695,7 @@ def compile_task(
                      fix="fix the task file (run task-compiler validate on a bundle for the full table)", strict_fix="fix it or drop --strict")
 
     dest = write_bundle(home / version, manifest, arrays, bundle_files, check=gate)
-    _set_latest(home, version)
+    set_latest(home, version)
     cache.record_run(str(spec.task_id), robot.name, keys)
     rep = report_holder["report"]
     return CompileResult(dest, "written", hits, time.perf_counter() - t0, [w.name for w in rep.warnings], rep.table())

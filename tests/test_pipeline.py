@@ -8,8 +8,10 @@ import pytest
 from task_compiler.bundle.reader import read_bundle
 from task_compiler.errors import TaskFileError, ValidationError
 from task_compiler.objects import build as objects_stage
-from task_compiler.pipeline import Cache, compile_task, list_versions, status
+from task_compiler.bundle.store import list_versions
+from task_compiler.pipeline import Cache, compile_task, status
 
+from tests.conftest import RAW_DATA
 from tests.helpers import sphere_task_text, sphere_task_with_pregrasp
 
 
@@ -154,3 +156,21 @@ def test_bad_fingertip_pregrasps(tmp_path, shared_cache, out_dir, edit, message)
     task.write_text(text)
     with pytest.raises(TaskFileError, match=message):
         compile_task(task, None, out_dir, Cache(shared_cache))
+
+
+def test_four_concurrent_compiles_of_one_task(tmp_path):
+    """Four processes compile one task at once into one output and one cache: every one succeeds,
+    one version is written (the others find it up to date) and LATEST names it."""
+    import subprocess
+    import sys
+
+    out, cache = tmp_path / "out", tmp_path / "cache"
+    cmd = [sys.executable, "-m", "task_compiler.cli", "compile", str(RAW_DATA / "tasks" / "sphere-pass.toml"), "--out", str(out), "--cache", str(cache)]
+    procs = [subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for _ in range(4)]
+    results = [p.communicate(timeout=600) + (p.returncode,) for p in procs]
+    assert all(rc == 0 for _, _, rc in results), [err for _, err, rc in results if rc]
+    home = out / "sphere-pass" / "adroit"
+    assert [v.name for v in list_versions(home)] == ["v1"]
+    assert (home / "LATEST").read_text().strip() == "v1"
+    assert sum("written" in o for o, _, _ in results) == 1 and sum("up to date" in o for o, _, _ in results) == 3
+    assert not [p for p in home.iterdir() if p.name.startswith(".tmp")]

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -46,18 +45,17 @@ def plan_bundle(path, steps: int = PlanConfig.steps, seed: int = 0, iterations: 
     seconds = time.perf_counter() - t0
     if not ver.ok:
         return PlanResult(None, ver, seconds, plan.actions.shape)
+    from task_compiler.bundle.store import lock, next_version, set_latest
+
     home = b.path.parent
-    versions = sorted(int(d.name[1:]) for d in home.iterdir() if d.is_dir() and d.name[:1] == "v" and d.name[1:].isdigit())
-    dest = home / f"v{versions[-1] + 1 if versions else 1}"
     approach = {"planner": "CEM over a three-phase joint-space plan", "config": asdict(cfg), "params": plan.params.tolist(), "correction": plan.correction.tolist(), "cost": plan.cost, "verification": asdict(ver)}
-    new = derive_bundle(
-        b,
-        dest,
-        {"approach_start_qpos": plan.start_qpos, "approach_actions": plan.actions, "approach_reached_qpos": plan.reached_qpos},
-        manifest_update={"approach": approach},
-        role="approach planned",
-    )
-    tmp = home / f".LATEST.{os.getpid()}.tmp"
-    tmp.write_text(new.name + "\n")
-    os.replace(tmp, home / "LATEST")
+    with lock(home):  # the store's writer lock: a concurrent compile or plan takes the next version
+        new = derive_bundle(
+            b,
+            home / next_version(home),
+            {"approach_start_qpos": plan.start_qpos, "approach_actions": plan.actions, "approach_reached_qpos": plan.reached_qpos},
+            manifest_update={"approach": approach},
+            role="approach planned",
+        )
+        set_latest(home, new.name)
     return PlanResult(new, ver, seconds, plan.actions.shape)

@@ -61,23 +61,34 @@ def _joint_values(quat_base: np.ndarray, pos_base: np.ndarray, com_local: np.nda
 
 def compile_profile(spec, out_root: Path, root: Path | None = None, allow_warnings: bool = True):
     """Compile a TCDM task file (a TaskSpec from ``tcdm.task_spec``) in the TCDM profile."""
-    import mujoco
-
-    import task_compiler
-    from task_compiler.bundle import schema as bundle_schema
-    from task_compiler.bundle.writer import write_bundle
-    from task_compiler.hashing import sha256_file
-    from task_compiler.pipeline import CompileResult, _set_latest, bundle_home, find_up_to_date, list_versions, make_gate, tool_versions
+    from task_compiler.bundle.store import bundle_home, find_up_to_date, lock, set_latest
+    from task_compiler.pipeline import CompileResult
     from task_compiler.sources import tcdm
 
     t0 = time.perf_counter()
     root = tcdm.tcdm_root(root or spec.path.parent.parent)
     key, t, scene = profile_key(spec, root)
     home = bundle_home(out_root, str(spec.task_id), t.robot)
-    existing = find_up_to_date(home, key.digest)
-    if existing is not None:
-        _set_latest(home, existing.name)
-        return CompileResult(existing, "up to date", {"bundle": True}, time.perf_counter() - t0)
+    with lock(home):  # one writer per task/robot at a time
+        existing = find_up_to_date(home, key.digest)
+        if existing is not None:
+            set_latest(home, existing.name)
+            return CompileResult(existing, "up to date", {"bundle": True}, time.perf_counter() - t0)
+        return _write(spec, t, scene, key, home, root, allow_warnings, t0)
+
+
+def _write(spec, t, scene, key, home: Path, root: Path, allow_warnings: bool, t0: float):
+    """The TCDM-profile bundle, written as a new version (under the store's lock)."""
+    import mujoco
+
+    import task_compiler
+    from task_compiler.bundle import schema as bundle_schema
+    from task_compiler.bundle.store import next_version, set_latest
+    from task_compiler.bundle.writer import write_bundle
+    from task_compiler.hashing import sha256_file
+    from task_compiler.pipeline import CompileResult, make_gate, tool_versions
+    from task_compiler.sources import tcdm
+
 
     s0 = tcdm.load_s0(spec.path)
     sp = scene.spec
@@ -167,8 +178,7 @@ def compile_profile(spec, out_root: Path, root: Path | None = None, allow_warnin
     tm = model.body(scene.mass_body).id
     diag, off = _full_inertia(model, tm)
     nu = int(model.nu)
-    versions = list_versions(home)
-    version = f"v{int(versions[-1].name[1:]) + 1 if versions else 1}"
+    version = next_version(home)
     notes = [f"TCDM profile: TCDM's {t.robot} model, table, object and physics options from the TCDM clone at {root}",
              f"s_0 as stored (no IK repair); episode length {length} of {n} frames (the file's length)"] + scene.notes
     manifest = {
@@ -231,7 +241,7 @@ def compile_profile(spec, out_root: Path, root: Path | None = None, allow_warnin
                      fix="the TCDM file or clone is damaged; compare with the TCDM repository", strict_fix="drop --strict (TCDM's labels touch their objects)")
 
     dest = write_bundle(home / version, manifest, arrays, bundle_files, check=gate)
-    _set_latest(home, version)
+    set_latest(home, version)
     rep = report_holder["report"]
     return CompileResult(dest, "written", {"bundle": False}, time.perf_counter() - t0, [w.name for w in rep.warnings], rep.table())
 
