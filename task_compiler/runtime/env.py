@@ -217,6 +217,9 @@ class TaskEnv(gym.Env):
             self._tcdm_geoms = np.array([model.geom(b).id for b in tb], dtype=int)
             self._tcdm_bodies = np.array([model.body(b).id for b in tb], dtype=int)
             self._vel_buf = np.zeros((len(tb) + 1, 6))
+            self._vel_bodies = np.concatenate([model.geom_bodyid[self._tcdm_geoms], [self.obj_body]]).astype(int)
+            self._vel_roots = model.body_rootid[self._vel_bodies]
+            self._vel_points = lambda d: np.concatenate([d.geom_xpos[self._tcdm_geoms], d.xipos[self.obj_body][None]])
             nb = len(tb) + 1
             sizes = [("qpos", model.nq), ("body_pos", 3 * nb), ("body_quat", 4 * nb), ("qvel", model.nv), ("body_vel", 6 * nb), ("goal", 7 * len(GOAL_OFFSETS)), ("time", 8)]
         self.obs_layout: dict[str, slice] = {}
@@ -333,12 +336,16 @@ class TaskEnv(gym.Env):
         bq[:-1] = d.xquat[self._tcdm_bodies]
         bq[-1] = d.xquat[self.obj_body]
         o[L["qvel"]] = d.qvel
-        v, tmp = self._vel_buf, self._vel6
-        for i, g in enumerate(self._tcdm_geoms):  # dm_control's object_velocity: (linear, angular), world frame
-            mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_GEOM, int(g), tmp, 0)
-            v[i, :3], v[i, 3:] = tmp[3:], tmp[:3]
-        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, self.obj_body, tmp, 0)
-        v[-1, :3], v[-1, 3:] = tmp[3:], tmp[:3]
+        # dm_control's object_velocity (linear, angular; world frame) for the keypoint geoms and the
+        # object body, as mj_objectVelocity computes it: cvel moved from the root's subtree COM to the point
+        cv = d.cvel[self._vel_bodies]  # (K+1, 6) angular, linear at subtree_com[root]
+        off = self._vel_points(d) - d.subtree_com[self._vel_roots]
+        v = self._vel_buf
+        v[:, 3:] = cv[:, :3]
+        w = cv[:, :3]  # lin - off x w, component by component as mju_cross (np.cross costs 4x more)
+        v[:, 0] = cv[:, 3] - (off[:, 1] * w[:, 2] - off[:, 2] * w[:, 1])
+        v[:, 1] = cv[:, 4] - (off[:, 2] * w[:, 0] - off[:, 0] * w[:, 2])
+        v[:, 2] = cv[:, 5] - (off[:, 0] * w[:, 1] - off[:, 1] * w[:, 0])
         o[L["body_vel"]] = v.ravel()
         self._goals_and_time(o)
         # TCDM's state is float64: position, velocity and goals rounded through float32, then the
