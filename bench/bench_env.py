@@ -31,9 +31,10 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=3000)
     ap.add_argument("--repeat", type=int, default=7)
     ap.add_argument("--tcdm", help="comma-separated TCDM task file stems: TaskEnv vs the original env vs raw mj_step")
+    ap.add_argument("--fidelity", default="tcdm", choices=("tcdm", "compiler"), help="with --tcdm: the profile the files are compiled in")
     args = ap.parse_args()
     if args.tcdm:
-        return tcdm_side_by_side(args.tcdm.split(","), args.steps, args.repeat)
+        return tcdm_side_by_side(args.tcdm.split(","), args.steps, args.repeat, args.fidelity)
     if args.bundle is None:
         from task_compiler.paths import cache_dir
         from task_compiler.pipeline import Cache, compile_task
@@ -64,7 +65,7 @@ def main() -> None:
     print(f"  TaskEnv.step:        {envr:8.0f} env steps/s   ({100 * envr / raw:.1f} % of raw; resets included)")
 
 
-def tcdm_side_by_side(stems: list[str], steps: int, repeat: int) -> None:
+def tcdm_side_by_side(stems: list[str], steps: int, repeat: int, fidelity: str = "tcdm") -> None:
     """Per task: TaskEnv.step and the original env's step with TCDM's hold action, same episodes
     (both end where TCDM ends them); "physics" is the time TaskEnv spent in its physics call
     (the bundle's stepping and gravity compensation) within the same run: the raw ceiling of
@@ -80,13 +81,14 @@ def tcdm_side_by_side(stems: list[str], steps: int, repeat: int) -> None:
     if why:
         sys.exit(f"bench_env --tcdm: {why}")
     root = tcdm_reference.tcdm_root()
+    print(f"profile: {fidelity}")
     print(f"{'task':20s} {'physics':>8s} {'TaskEnv':>8s} {'TCDM env':>8s}  TaskEnv/TCDM  TaskEnv/physics   (control steps/s, one thread, median of {repeat})")
     with tempfile.TemporaryDirectory() as tmp:
         for stem in stems:
-            b = compile_task(root / "trajectories" / f"{stem}.npz", None, Path(tmp) / "out", Cache(Path(tmp) / "cache"), tcdm_root=root).bundle
+            b = compile_task(root / "trajectories" / f"{stem}.npz", None, Path(tmp) / "out", Cache(Path(tmp) / "cache"), tcdm_root=root, fidelity=fidelity).bundle
             env = TaskEnv(b)
             ref = tcdm_reference.load(stem)
-            hold = np.asarray(ref.reset().observation["zero_ac"], dtype=np.float32)
+            hold = np.asarray(ref.reset().observation["zero_ac"], dtype=np.float32) if fidelity == "tcdm" else None
             physics = env._physics
             spent = [0.0]
 
@@ -100,9 +102,10 @@ def tcdm_side_by_side(stems: list[str], steps: int, repeat: int) -> None:
                 env._physics = timed
                 spent[0] = 0.0
                 env.reset(seed=0)
+                ours = hold if hold is not None else env.zero_action()  # the compiler profile's own hold action
                 t0 = time.perf_counter()
                 for _ in range(steps):
-                    _, _, term, trunc, _ = env.step(hold)
+                    _, _, term, trunc, _ = env.step(ours)
                     if term or trunc:
                         env.reset(seed=0)
                 wall = time.perf_counter() - t0
@@ -110,8 +113,9 @@ def tcdm_side_by_side(stems: list[str], steps: int, repeat: int) -> None:
                 rates["physics"].append(steps / spent[0])
                 ref.reset()
                 t0 = time.perf_counter()
+                ref_hold = hold if hold is not None else np.asarray(ref.reset().observation["zero_ac"], dtype=np.float32)
                 for _ in range(steps):
-                    if ref.step(hold).last():
+                    if ref.step(ref_hold).last():
                         ref.reset()
                 rates["ref"].append(steps / (time.perf_counter() - t0))
             r = {k: float(np.median(v)) for k, v in rates.items()}

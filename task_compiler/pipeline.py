@@ -571,7 +571,7 @@ def _assemble(spec, robot, keys, hits, src_dir, obj_dir, rt_dir, home, cache, al
 
     from task_compiler.bundle.writer import write_bundle
 
-    from task_compiler.bundle.scene import OBJECT_ARMATURE, build_scene, scene_xml
+    from task_compiler.bundle.scene import build_scene, scene_xml
     from task_compiler.sources import animator
 
     demo = load_source(src_dir)
@@ -661,7 +661,6 @@ def _assemble(spec, robot, keys, hits, src_dir, obj_dir, rt_dir, home, cache, al
             "visual": f"meshes/object/{obj['visual']}" if obj["visual"] else None,
             "parts": [{"file": f"meshes/object/{p['file']}", "volume": p["volume"]} for p in obj["parts"]],
             "decomposition": None if articulated else obj.get("decomposition") or {"tool": "coacd", "threshold": obj["threshold"]},
-            **({} if articulated else {"joint_armature": OBJECT_ARMATURE}),
             "repair": obj["repair"],
         },
         "scene": bundle_schema.SCENE,

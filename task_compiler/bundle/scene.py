@@ -21,10 +21,7 @@ OBJECT_BODY = "object"
 OBJECT_JOINT = "object_root"
 TABLE_GEOM = "table_top"
 PREGRASP_KEY = "pregrasp"
-#: armature of the object's free joint [kg m^2 | kg], TCDM's object-joint value (common.xml). Without it a thin,
-#: light object (TCDM's flute: 60 g, 2.2e-6 kg m^2 about its long axis) blew up under random actions
-#: (bad qacc at its spin dof within 2000 steps on 2 of 12 seeds, Adroit and D'Hand; 0 of 18 with it)
-OBJECT_ARMATURE = 0.001
+
 #: Table top half-extents [m]; top surface at z = 0 (TCDM's table).
 TABLE_HALF = (0.45, 0.45, 0.025)
 
@@ -35,7 +32,9 @@ def _add_environment(spec: mujoco.MjSpec, control: ControlSettings, focus: np.nd
     spec.option.timestep = control.timestep
     # implicitfast, not Euler: under random actions a free object knocked into a fast spin (1000 rad/s)
     # diverged through Euler's explicit Coriolis term (bad qacc on hammer-use1, stanfordbunny-inspect1,
-    # dhand-elephant within 10k steps of bench/bench_stress.py; none with implicitfast)
+    # dhand-elephant within 10k steps of bench/bench_stress.py, and on TCDM's thin flute, 60 g with
+    # 2.2e-6 kg m^2 about its axis, in 1 of 24 gate stress runs; none with implicitfast). TCDM's object
+    # armature (0.001) also cured the flute but is 28x a small sphere's own rotational inertia: not used
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     spec.visual.global_.offwidth = 1280
     spec.visual.global_.offheight = 960
@@ -91,8 +90,7 @@ def _add_object(spec: mujoco.MjSpec, obj: dict[str, Any], folder: Path) -> dict[
     files: dict[str, tuple[str, Path]] = {}
     mp = obj["mass_properties"]
     body = spec.worldbody.add_body(name=OBJECT_BODY, pos=[0, 0, 0])
-    joint = body.add_freejoint(name=OBJECT_JOINT)
-    joint.armature = OBJECT_ARMATURE
+    body.add_freejoint(name=OBJECT_JOINT)
     body.explicitinertial = True
     body.mass = float(mp["mass"])
     body.ipos = mp["com"]
