@@ -51,6 +51,18 @@ def _number(sec: dict[str, Any], key: str, default: float, path: Path, where: st
     return float(v)
 
 
+def _check_finite(node: Any, path: Path, at: str = "") -> None:
+    """TOML reads inf and nan as floats: every number in a task file must be finite."""
+    if isinstance(node, dict):
+        for k, v in node.items():
+            _check_finite(v, path, f"{at}.{k}" if at else str(k))
+    elif isinstance(node, list):
+        for i, v in enumerate(node):
+            _check_finite(v, path, f"{at}[{i}]")
+    elif isinstance(node, float) and not math.isfinite(node):
+        raise TaskFileError(f"{at} = {node} is not a finite number", where=path, fix=f"write a finite value for {at}")
+
+
 def load_task_file(path: str | Path) -> TaskSpec:
     """Parse and check a task file; every problem is a one-line TaskFileError naming the file."""
     path = Path(path).resolve()
@@ -60,6 +72,7 @@ def load_task_file(path: str | Path) -> TaskSpec:
         raw = tomllib.loads(path.read_text(encoding="utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
         raise TaskFileError(f"not valid TOML ({e})", where=path, fix="fix the syntax at the position given") from None
+    _check_finite(raw, path)
     schema = raw.get("schema", TASK_FILE_SCHEMA)
     if schema != TASK_FILE_SCHEMA:
         raise TaskFileError(f"task file schema {schema!r} unknown", where=path, fix=f"this task-compiler reads schema {TASK_FILE_SCHEMA}")

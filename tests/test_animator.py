@@ -133,3 +133,33 @@ def test_bad_toml_and_missing_sections(tmp_path):
         load_task_file(p)
     with pytest.raises(TaskFileError, match="task file not found"):
         load_task_file(tmp_path / "nope.toml")
+
+
+@pytest.mark.parametrize("old, new, named", [
+    ("position = [0.0, 0.0, 0.14]", "position = [0.0, nan, 0.14]", "trajectory.keyframes[2].position[1]"),
+    ("t = 0.4", "t = inf", "trajectory.keyframes[1].t"),
+    ("radius = 0.04", "radius = -inf", "object.radius"),
+    ("t = 1.0", "t = 1e9", "1e+09 s"),
+])
+def test_non_finite_and_absurd_numbers_are_named(tmp_path, old, new, named):
+    """NaN / Inf anywhere in a task file, or a keyframe at 1e9 s, is a one-line error naming the key
+    (not a JSON or memory error deep in a stage); status says the same."""
+    from task_compiler.cli import main
+    from tests.helpers import sphere_task_text
+
+    f = tmp_path / "bad.toml"
+    text = sphere_task_text("bad-task", "")
+    assert old in text
+    f.write_text(text.replace(old, new, 1))
+    cmds = [["compile", str(f), "--out", str(tmp_path / "o"), "--cache", str(tmp_path / "c")]]
+    if "e9" not in new:  # status reads the file, not the keyframes' times
+        cmds.append(["status", str(f), "--out", str(tmp_path / "o"), "--cache", str(tmp_path / "c")])
+    for cmd in cmds:
+        import io
+        from contextlib import redirect_stderr
+
+        err = io.StringIO()
+        with redirect_stderr(err):
+            assert main(cmd) == 2
+        line = err.getvalue().strip()
+        assert "\n" not in line and named in line and "internal error" not in line, line

@@ -53,6 +53,11 @@ def _vec(kf: dict[str, Any], key: str, n: int, where: str, path) -> np.ndarray:
     return arr
 
 
+#: the longest authored task [s]: TCDM's longest episode is 3.7 s; a keyframe at 1e9 s would
+#: otherwise allocate 2.5e10 frames
+MAX_DURATION = 600.0
+
+
 def parse_keyframes(spec: TaskSpec) -> tuple[np.ndarray, np.ndarray, Rotation, str, str]:
     """Check the keyframes; returns times (K,), positions (K, 3), rotations (K), modes."""
     path = spec.path
@@ -110,6 +115,9 @@ def parse_keyframes(spec: TaskSpec) -> tuple[np.ndarray, np.ndarray, Rotation, s
             where=path,
             fix="sort the keyframes by time and remove duplicates",
         )
+    if t_arr[-1] > MAX_DURATION:
+        raise TaskFileError(f"the last keyframe is at t = {t_arr[-1]:g} s; a task lasts at most {MAX_DURATION:g} s", where=path,
+                            fix="check the keyframe times (seconds, not frames or milliseconds)")
     q = np.asarray(quats)
     rot = Rotation.from_quat(q[:, [1, 2, 3, 0]])
     return t_arr, np.asarray(positions), rot, pos_mode, rot_mode
