@@ -85,7 +85,7 @@ def test_slightly_off_unit_quaternion_is_normalised_with_warning(tmp_path, caplo
     [
         (_kf(0.0, "[0, 0, 0.05]") + _kf(1.0, "[0, 0, 0.1]") + _kf(1.0, "[0, 0, 0.2]"), "not strictly increasing: keyframe 2"),
         (_kf(0.0, "[0, 0, 0.05]") + _kf(1.0, "[0, 0, 0.1]") + _kf(0.5, "[0, 0, 0.2]"), "not strictly increasing"),
-        (_kf(0.0, "[0, 0, 0.05]") + _kf(1.0, "[0, nan, 0.1]"), "is not finite"),
+        (_kf(0.0, "[0, 0, 0.05]") + _kf(1.0, "[0, nan, 0.1]"), "is not a finite number"),
         (_kf(0.0, "[0, 0, 0.05]") + _kf("inf", "[0, 0, 0.1]"), "t = inf is not a finite number"),
         (_kf(0.0, "[0, 0, 0.05]", "quat = [2, 0, 0, 0]") + _kf(1.0, "[0, 0, 0.1]"), "not a unit quaternion"),
         (_kf(0.0, "[0, 0, 0.05]", "quat = [0, 0, 0, 0]") + _kf(1.0, "[0, 0, 0.1]"), "not a unit quaternion"),
