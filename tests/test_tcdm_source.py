@@ -101,3 +101,37 @@ def test_compiler_profile_keeps_the_files_length(reference_data, tmp_path, share
         if term or trunc:
             break
     assert n <= 20
+
+
+def _variant(src, dest, **change):
+    """A copy of a real TCDM file with some members replaced (s_0 pickled as numpy saves it)."""
+    from task_compiler.sources.safe_pickle import load_npz
+
+    a = load_npz(src, keys=("object_translation", "object_orientation", "SIM_SUBSTEPS", "length", "s_0"))
+    a.update(change)
+    np.savez(dest, **{k: (np.array(v, dtype=object) if isinstance(v, dict) else v) for k, v in a.items() if v is not None})
+    return dest
+
+
+@pytest.mark.reference
+@pytest.mark.parametrize("what, change, says", [
+    ("wrong shape", lambda a: {"object_translation": a["object_translation"][:, :2]}, "shape"),
+    ("one frame", lambda a: {"object_translation": a["object_translation"][:1], "object_orientation": a["object_orientation"][:1]}, "shape"),
+    ("strings", lambda a: {"object_translation": a["object_translation"].astype(str)}, "not numbers"),
+    ("NaN quaternion", lambda a: {"object_orientation": np.where(np.arange(len(a["object_orientation"]))[:, None] == 3, np.nan, a["object_orientation"])}, "non-finite"),
+    ("zero quaternion", lambda a: {"object_orientation": np.where(np.arange(len(a["object_orientation"]))[:, None] == 3, 0.0, a["object_orientation"])}, "zero quaternion"),
+    ("no initialized", lambda a: {"s_0": {"motion_planned": a["s_0"]["motion_planned"]}}, "'initialized'"),
+    ("5 positions", lambda a: {"s_0": {**a["s_0"], "initialized": {"position": np.zeros(5), "velocity": np.zeros(5)}}}, "at least 36"),
+    ("length past the frames", lambda a: {"length": np.array(10_000)}, "length"),
+])
+def test_malformed_tcdm_arrays_are_named(reference_data, tmp_path, what, change, says):
+    from task_compiler.sources.safe_pickle import load_npz
+    from task_compiler.sources.tcdm import load_tcdm_task
+
+    src = reference_data / "tcdm" / "trajectories" / "duck_lift.npz"
+    a = load_npz(src, keys=("object_translation", "object_orientation", "s_0"))
+    bad = _variant(src, tmp_path / "duck_lift.npz", **change(a))
+    with pytest.raises(TaskFileError) as e:
+        load_tcdm_task(bad)
+    msg = str(e.value)
+    assert says in msg and "duck_lift.npz" in msg and "\n" not in msg, (what, msg)

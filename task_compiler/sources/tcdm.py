@@ -73,15 +73,58 @@ def load_tcdm_task(path: str | Path) -> TcdmTask:
     first, _, rest = name.partition("_")
     robot = first if first in ROBOT_PREFIXES else "adroit"
     obj = rest if robot != "adroit" else first
-    init, mp = s0["initialized"], s0["motion_planned"]
+    pos = _array(arrays["object_translation"], "object_translation", path, width=3)
+    quat = _array(arrays["object_orientation"], "object_orientation", path, width=4)
+    if len(pos) != len(quat):
+        raise TaskFileError(f"object_translation has {len(pos)} frames, object_orientation {len(quat)}", where=path, fix="the two tracks must have one row per frame")
+    norms = np.linalg.norm(quat, axis=1)
+    if np.any(norms < 1e-6):
+        raise TaskFileError(f"object_orientation frame {int(np.argmin(norms))} is a zero quaternion", where=path, fix="every frame needs a unit quaternion (w, x, y, z)")
+    n = len(pos)
+    length = _scalar(arrays.get("length", n), "length", path)
+    if not 2 <= length <= n:
+        raise TaskFileError(f"length = {length} outside 2..{n} (the frames stored)", where=path, fix="length is the episode's frame count, at most the frames in object_translation")
+    substeps = _scalar(arrays.get("SIM_SUBSTEPS", 10), "SIM_SUBSTEPS", path)
+    if substeps < 1:
+        raise TaskFileError(f"SIM_SUBSTEPS = {substeps}", where=path, fix="physics steps per control step: a positive integer (TCDM: 10)")
+    states = {}
+    for mode in ("initialized", "motion_planned"):
+        st = s0.get(mode)
+        if not isinstance(st, dict) or "position" not in st:
+            raise TaskFileError(f"s_0 has no '{mode}' state with a 'position'", where=path, fix="TCDM's s_0 holds {'initialized': {position, velocity}, 'motion_planned': {...}}")
+        q = _array(st["position"], f"s_0['{mode}']['position']", path)
+        need = ROBOT_NQ[robot] + 6
+        if q.ndim != 1 or len(q) < need:
+            raise TaskFileError(f"s_0['{mode}']['position'] holds {q.size} values; {robot} + the object's 6 joints need at least {need}", where=path,
+                                fix="is the file's name prefix (dhand_, dmanus_, else Adroit) the robot its s_0 was recorded on?")
+        states[mode] = q
+    mp = s0["motion_planned"]
+    actions = _array(mp["actions"], "s_0['motion_planned']['actions']", path) if "actions" in mp else None
     return TcdmTask(
-        path=path, name=name, object_name=obj, robot=robot,
-        object_pos=np.asarray(arrays["object_translation"], dtype=float), object_quat=np.asarray(arrays["object_orientation"], dtype=float),
-        substeps=int(arrays.get("SIM_SUBSTEPS", 10)),
-        length=int(arrays["length"]) if "length" in arrays else len(arrays["object_translation"]),
-        initialized_qpos=np.asarray(init["position"], dtype=float), motion_planned_qpos=np.asarray(mp["position"], dtype=float),
-        motion_planned_actions=np.asarray(mp["actions"], dtype=float) if "actions" in mp else None,
+        path=path, name=name, object_name=obj, robot=robot, object_pos=pos, object_quat=quat, substeps=substeps, length=length,
+        initialized_qpos=states["initialized"], motion_planned_qpos=states["motion_planned"], motion_planned_actions=actions,
     )
+
+
+def _array(value, key: str, path: Path, width: int | None = None) -> np.ndarray:
+    """A finite float array (N, width) or 1-D, or a one-line error naming the key."""
+    a = np.asarray(value)
+    if a.dtype.kind not in "fiub":
+        raise TaskFileError(f"'{key}' holds {a.dtype} values, not numbers", where=path, fix="TCDM files hold float arrays")
+    a = a.astype(float)
+    if width is not None and (a.ndim != 2 or a.shape[1] != width or len(a) < 2):
+        raise TaskFileError(f"'{key}' has shape {a.shape}; expected (N, {width}) with N >= 2 frames", where=path, fix="is this a TCDM trajectories/*.npz file?")
+    if not np.all(np.isfinite(a)):
+        bad = np.argwhere(~np.isfinite(a))[0]
+        raise TaskFileError(f"'{key}' holds a non-finite value at {tuple(int(i) for i in bad)}", where=path, fix="the file is damaged: download it again")
+    return a
+
+
+def _scalar(value, key: str, path: Path) -> int:
+    a = np.asarray(value)
+    if a.size != 1 or a.dtype.kind not in "iuf" or not np.isfinite(a).all() or float(a) != int(float(a)):
+        raise TaskFileError(f"'{key}' = {value!r} is not an integer", where=path, fix="TCDM stores it as one integer")
+    return int(float(a))
 
 
 def load_s0(path: str | Path) -> dict:
