@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
+from pathlib import Path
+
 import pytest
 
 from task_compiler.bundle.reader import read_bundle
@@ -120,3 +122,39 @@ def test_thumb_joints_come_from_the_hand_description(bundle):
     assert not {"WRJ1", "WRJ0"} & {names[i] for i in p.thumb}
     p.robot = {**p.robot, "finger_map": {k: v for k, v in p.robot["finger_map"].items() if k != "thumb"}}
     assert len(p._thumb_joints()) == 0
+
+
+def _children(pid: int) -> list[int]:
+    out = []
+    for p in Path("/proc").iterdir():
+        if p.name.isdigit():
+            try:
+                if int((p / "stat").read_text().rsplit(")", 1)[1].split()[1]) == pid:
+                    out.append(int(p.name))
+            except (OSError, IndexError, ValueError):
+                pass
+    return out
+
+
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="needs /proc to find the workers")
+def test_planner_workers_die_with_a_killed_parent(bundle):
+    """kill -9 of a planning process: its CEM workers are gone 5 s later (they used to run on)."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    proc = subprocess.Popen([sys.executable, "-m", "task_compiler.cli", "plan", str(bundle), "--iterations", "50"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    kids: list[int] = []
+    deadline = time.time() + 60
+    while not kids and time.time() < deadline:
+        time.sleep(0.2)
+        kids = _children(proc.pid)
+    assert kids, "the planner started no workers"
+    time.sleep(0.5)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    time.sleep(5)
+    alive = [k for k in kids if Path(f"/proc/{k}").exists() and "Z" not in (Path(f"/proc/{k}/stat").read_text().rsplit(")", 1)[1].split()[0])]
+    assert not alive, f"workers still running: {alive}"

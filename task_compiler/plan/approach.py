@@ -365,7 +365,7 @@ class ApproachPlanner:
         if workers > 1 and not multiprocessing.current_process().daemon:
             ctx = multiprocessing.get_context("fork")
             args = [(self.m, self.robot, self.pre, self.substeps, self.cfg, self._obj_table, i) for i in range(len(starts))]
-            with ProcessPoolExecutor(min(workers, len(starts)), mp_context=ctx) as pool:
+            with ProcessPoolExecutor(min(workers, len(starts)), mp_context=ctx, initializer=_die_with_parent, initargs=(os.getpid(),)) as pool:
                 results = list(pool.map(_cem_start, args))
         else:
             results = [self.cem(i) for i in range(len(starts))]
@@ -474,3 +474,31 @@ def _cem_start(args) -> tuple[np.ndarray, float, list[float]]:
     """One CEM start in a worker process (the model arrives pickled)."""
     model, robot, pre, substeps, cfg, obj, start = args
     return ApproachPlanner(model, robot, pre, substeps, cfg, obj=obj).cem(start)
+
+
+def _die_with_parent(parent: int) -> None:
+    """Worker initializer: the worker ends when the planning process dies (kill -9 included). Linux:
+    the kernel sends SIGKILL on the parent's death (prctl PR_SET_PDEATHSIG); elsewhere a thread
+    polls the parent's pid."""
+    import signal
+    import threading
+
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.prctl(1, int(signal.SIGKILL), 0, 0, 0) == 0:  # PR_SET_PDEATHSIG = 1
+            if os.getppid() != parent:  # died before the call
+                os._exit(1)
+            return
+    except (OSError, AttributeError):
+        pass
+
+    def watch() -> None:
+        import time
+
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True).start()
