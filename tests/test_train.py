@@ -7,6 +7,8 @@ import json
 import numpy as np
 import pytest
 
+from task_compiler.errors import TaskCompilerError
+
 pytest.importorskip("stable_baselines3")
 pytest.importorskip("torch")
 
@@ -58,10 +60,23 @@ def test_ppo_smoke_train_eval_resume_plot(bundle, tmp_path, capsys):
     assert list((out / "tb").rglob("events.out.tfevents.*"))
     res = evaluate(bundle, policy, episodes=2)
     assert 0.0 <= res.success_mean <= 1.0 and res.length_mean > 0
-    # resume continues from the latest checkpoint to the new total
+    ck = out / "checkpoints"
+    assert (ck / "ppo_2048_steps.zip").is_file() and json.loads((ck / "latest.json").read_text())["checkpoint"] == "ppo_2048_steps.zip"  # at exit
+    assert not list(ck.glob(".*.tmp*"))
+    # damaged: latest.json truncated and the newest zip cut short -> the previous checkpoint, said in a line
+    (ck / "latest.json").write_text('{"bundle": ')
+    z = (ck / "ppo_2048_steps.zip").read_bytes()
+    (ck / "ppo_2048_steps.zip").write_bytes(z[: len(z) // 3])
+    capsys.readouterr()
+    # resume continues from the newest checkpoint that loads to the new total
     cfg2 = TrainConfig(**{**cfg.__dict__, "steps": 3072, "resume": True})
     train(cfg2)
+    err = capsys.readouterr().err
+    assert "latest.json is damaged" in err and "ppo_2048_steps.zip does not load" in err
     assert json.loads((out / "policy.json").read_text())["steps"] == 3072
+    # --resume with nothing to resume from says so
+    with pytest.raises(TaskCompilerError, match="no checkpoint"):
+        train(TrainConfig(**{**cfg.__dict__, "out": str(tmp_path / "empty"), "resume": True}))
     assert main(["plot", str(out), "--png", str(tmp_path / "c.png")]) == 0
     assert (tmp_path / "c.png").stat().st_size > 1000
     assert main(["eval", str(bundle), str(policy), "--episodes", "1"]) == 0

@@ -6,6 +6,7 @@ Needs the ``train`` extra (torch CPU 2.13.0, stable-baselines3, tensorboard).
 from __future__ import annotations
 
 import json
+import os
 import platform
 import sys
 import warnings
@@ -105,7 +106,7 @@ def versions() -> dict[str, str]:
 
 
 def _callbacks(cfg: TrainConfig, out: Path, bundle_info: dict[str, Any]):
-    from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback, EvalCallback
+    from stable_baselines3.common.callbacks import BaseCallback, CallbackList, EvalCallback
     from tqdm import tqdm
 
     class InfoCallback(BaseCallback):
@@ -148,23 +149,35 @@ def _callbacks(cfg: TrainConfig, out: Path, bundle_info: dict[str, Any]):
             self.bar.n = self.model.num_timesteps
             self.bar.close()
 
-    class VersionedCheckpoint(CheckpointCallback):
-        """Checkpoints with the versions and bundle id written beside each."""
+    class VersionedCheckpoint(BaseCallback):
+        """A checkpoint at the end of the first PPO iteration after every ``checkpoint_every`` steps,
+        and at the end of training: the policy zip and its versions JSON each written to a temporary
+        file and renamed into place, then ``latest.json`` (also atomically)."""
+
+        def _on_training_start(self) -> None:
+            self.last = self.model.num_timesteps
+
+        def _on_rollout_end(self) -> None:
+            if self.model.num_timesteps - self.last >= cfg.checkpoint_every:
+                self.save()
+
+        def _on_training_end(self) -> None:
+            if self.model.num_timesteps != self.last:
+                self.save()
 
         def _on_step(self) -> bool:
-            ok = super()._on_step()
-            if self.n_calls % self.save_freq == 0:
-                path = Path(self._checkpoint_path(extension="zip"))
-                _write_info(path.with_suffix(".json"), cfg, bundle_info, self.model.num_timesteps)
-                _write_info(out / CHECKPOINTS / "latest.json", cfg, bundle_info, self.model.num_timesteps, checkpoint=path.name)
-            return ok
+            return True
+
+        def save(self) -> None:
+            self.last = n = self.model.num_timesteps
+            save_checkpoint(self.model, out / CHECKPOINTS, cfg, bundle_info, n)
 
     per_env = lambda n: max(1, n // cfg.n_envs)  # noqa: E731
     eval_env = make_vec_env(cfg.bundle, 1, cfg.seed + 10_000, cfg.baseline, cfg.pregrasp)
     cbs = [
         InfoCallback(),
         Progress(),
-        VersionedCheckpoint(save_freq=per_env(cfg.checkpoint_every), save_path=str(out / CHECKPOINTS), name_prefix="ppo"),
+        VersionedCheckpoint(),
         EvalCallback(eval_env, n_eval_episodes=cfg.eval_episodes, eval_freq=per_env(cfg.eval_every), deterministic=True, log_path=str(out / "eval"), verbose=0),
     ]
     return CallbackList(cbs), eval_env
@@ -173,7 +186,48 @@ def _callbacks(cfg: TrainConfig, out: Path, bundle_info: dict[str, Any]):
 def _write_info(path: Path, cfg: TrainConfig, bundle_info: dict[str, Any], steps: int, **extra) -> None:
     info = {"bundle": bundle_info, "steps": int(steps), "config": asdict(cfg), "versions": versions(), **extra}
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(info, indent=2, default=str))
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(info, indent=2, default=str))
+    os.replace(tmp, path)
+
+
+def save_checkpoint(model, folder: Path, cfg: TrainConfig, bundle_info: dict[str, Any], steps: int) -> Path:
+    """``ppo_<steps>_steps.zip`` + its JSON, each atomically, then ``latest.json`` pointing at it."""
+    folder.mkdir(parents=True, exist_ok=True)
+    name = f"ppo_{steps}_steps.zip"
+    tmp = folder / f".{name}.{os.getpid()}.tmp.zip"
+    model.save(tmp)
+    os.replace(tmp, folder / name)
+    _write_info((folder / name).with_suffix(".json"), cfg, bundle_info, steps)
+    _write_info(folder / "latest.json", cfg, bundle_info, steps, checkpoint=name)
+    return folder / name
+
+
+def load_checkpoint(folder: Path, env, bundle_info: dict[str, Any]):
+    """The newest loadable checkpoint: ``latest.json``'s, else (damaged) the previous ones by step
+    count, each failure said in one line. None when the folder holds no checkpoint."""
+    from stable_baselines3 import PPO
+
+    cands: list[Path] = []
+    try:
+        cands.append(folder / json.loads((folder / "latest.json").read_text())["checkpoint"])
+    except (OSError, ValueError, KeyError, TypeError):
+        if (folder / "latest.json").exists():
+            print(f"warning: {folder / 'latest.json'} is damaged; looking for the newest checkpoint that loads", file=sys.stderr)
+    steps = lambda p: int(p.name.split("_")[1]) if p.name.split("_")[1].isdigit() else -1  # noqa: E731
+    cands += sorted((p for p in folder.glob("ppo_*_steps.zip") if p not in cands), key=steps, reverse=True)
+    for ck in cands:
+        meta = ck.with_suffix(".json")
+        try:
+            info = json.loads(meta.read_text())
+            if info["bundle"]["build_key"] != bundle_info["build_key"]:
+                raise TaskCompilerError("checkpoint was trained on another bundle", where=meta, fix="use a new --out folder or the same bundle")
+            return PPO.load(ck, env=env, device="cpu")
+        except TaskCompilerError:
+            raise
+        except Exception as e:  # noqa: BLE001 - a truncated zip or JSON: try the previous checkpoint
+            print(f"warning: checkpoint {ck.name} does not load ({type(e).__name__}); trying the previous one", file=sys.stderr)
+    return None
 
 
 def build_model(cfg: TrainConfig, env, tb_dir: Path | None):
@@ -220,8 +274,6 @@ def apply_warm_start(model, action: np.ndarray) -> None:
 def train(cfg: TrainConfig) -> Path:
     """Train and return the final policy path (out/policy.zip, with policy.json beside it)."""
     _require()
-    from stable_baselines3 import PPO
-
     from task_compiler.bundle.reader import read_bundle, resolve_bundle
     from task_compiler.runtime.env import TaskEnv
 
@@ -237,13 +289,11 @@ def train(cfg: TrainConfig) -> Path:
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
     env = make_vec_env(cfg.bundle, cfg.n_envs, cfg.seed, cfg.baseline, cfg.pregrasp)
-    latest = out / CHECKPOINTS / "latest.json"
     try:
-        if cfg.resume and latest.is_file():
-            ck = json.loads(latest.read_text())
-            if ck["bundle"]["build_key"] != bundle_info["build_key"]:
-                raise TaskCompilerError("checkpoint was trained on another bundle", where=latest, fix="use a new --out folder or the same bundle")
-            model = PPO.load(out / CHECKPOINTS / ck["checkpoint"], env=env, device="cpu")
+        model = load_checkpoint(out / CHECKPOINTS, env, bundle_info) if cfg.resume else None
+        if cfg.resume and model is None:
+            raise TaskCompilerError("--resume: no checkpoint to continue from", where=out / CHECKPOINTS, fix="drop --resume to start a new run in this folder")
+        if model is not None:
             reset = False
         else:
             model = build_model(cfg, env, out / "tb")
