@@ -219,7 +219,7 @@ def cmd_train(args) -> int:
 
     cfg = TrainConfig(
         bundle=args.bundle, steps=args.steps, seed=args.seed, out=args.out, n_envs=args.n_envs, baseline=args.baseline,
-        pregrasp=args.pregrasp, eval_every=args.eval_every, checkpoint_every=args.checkpoint_every, resume=args.resume,
+        pregrasp=args.pregrasp, eval_every=args.eval_every, checkpoint_every=args.checkpoint_every, resume=args.resume, vec_env=args.vec_env,
         ppo=PPOConfig(warm_start=not args.no_warm_start),
     )
     path = train(cfg)
@@ -368,9 +368,11 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--steps", type=int, required=True, help="environment steps")
     sp.add_argument("--seed", type=int, default=0)
     sp.add_argument("--out", default="runs/ppo", help="run folder: checkpoints, TensorBoard logs, policy.zip")
-    sp.add_argument("--n-envs", type=int, default=2, help="parallel envs (SubprocVecEnv)")
+    sp.add_argument("--n-envs", type=int, default=32, help="parallel envs (TCDM's 32; batched in this process, physics on all cores)")
+    sp.add_argument("--vec-env", choices=("batched", "subproc"), default="batched", help="batched (default; the pgdm baseline) or TaskEnvs in subprocesses (every baseline)")
     sp.add_argument("--baseline", default="pgdm", choices=["pgdm", "deepmimic", "graff", "curriculum"])
-    sp.add_argument("--pregrasp", default="initialized", choices=["initialized", "motion_planned"])
+    sp.add_argument("--pregrasp", default="auto", choices=["auto", "initialized", "motion_planned"],
+                    help="auto (PGDM's): motion_planned where the bundle has an approach, else initialized")
     sp.add_argument("--eval-every", type=int, default=20_480, help="env steps between deterministic evaluations")
     sp.add_argument("--checkpoint-every", type=int, default=20_480)
     sp.add_argument("--resume", action="store_true", help="continue from the run folder's latest checkpoint")

@@ -91,3 +91,21 @@ def test_train_refuses_missing_baseline_array(bundle, tmp_path, capsys):
 def test_eval_hold_policy_cli(bundle, capsys):
     assert main(["eval", str(bundle), "hold", "--episodes", "2"]) == 0
     assert "2 episodes: obj_success" in capsys.readouterr().out
+
+
+def test_ppo_4096_steps_on_the_batched_env(bundle, tmp_path, capsys):
+    """The default trainer: SB3's PPO on the batched env (8 simulations in this process)."""
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from task_compiler.train.vecenv import BatchedVecEnv
+
+    out = tmp_path / "run"
+    cfg = TrainConfig(bundle=str(bundle), steps=4096, seed=0, out=str(out), n_envs=8, eval_every=4096, eval_episodes=2, checkpoint_every=4096, progress=False)
+    assert cfg.vec_env == "batched" and cfg.pregrasp == "auto"
+    venv = make_vec_env(str(bundle), 8, 0)
+    assert isinstance(venv, VecMonitor) and isinstance(venv.venv, BatchedVecEnv)
+    venv.close()
+    policy = train(cfg)
+    info = json.loads((out / "policy.json").read_text())
+    assert policy.is_file() and info["steps"] == 4096 and info["config"]["pregrasp"] == "initialized"  # the fixture has no approach
+    assert "physics errors" in capsys.readouterr().err

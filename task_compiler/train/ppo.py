@@ -47,9 +47,10 @@ class TrainConfig:
     steps: int
     seed: int = 0
     out: str = "runs/ppo"
-    n_envs: int = 2
+    n_envs: int = 32  # TCDM's
     baseline: str = "pgdm"
-    pregrasp: str = "initialized"
+    pregrasp: str = "auto"  # motion_planned where the bundle has an approach (PGDM), else initialized
+    vec_env: str = "batched"
     eval_every: int = 20_480
     eval_episodes: int = 5
     checkpoint_every: int = 20_480
@@ -90,11 +91,40 @@ def _env_factory(bundle: str, rank: int, seed: int, n_envs: int, baseline: str, 
     return make
 
 
-def make_vec_env(bundle: str, n_envs: int, seed: int, baseline: str = "pgdm", pregrasp: str = "initialized"):
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+VEC_ENVS = ("batched", "subproc")
 
+
+def make_vec_env(bundle: str, n_envs: int, seed: int, baseline: str = "pgdm", pregrasp: str = "initialized", vec_env: str = "batched"):
+    """The training envs: the batched env (all envs in this process, physics on all cores; the pgdm
+    baseline) or, for the other baselines and randomisation, TaskEnvs in subprocesses."""
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
+
+    if vec_env not in VEC_ENVS:
+        raise TaskCompilerError(f"vec env '{vec_env}' unknown", fix=f"known: {', '.join(VEC_ENVS)}")
+    if vec_env == "batched" and baseline == "pgdm":
+        from task_compiler.runtime.vector import BatchedTaskEnv
+        from task_compiler.train.vecenv import BatchedVecEnv
+
+        venv = BatchedVecEnv(BatchedTaskEnv(bundle, n_envs, pregrasp=pregrasp))
+        venv.seed(seed)
+        return VecMonitor(venv, info_keywords=("obj_err", "obj_success"))
     fns = [_env_factory(bundle, i, seed, n_envs, baseline, pregrasp) for i in range(n_envs)]
     return SubprocVecEnv(fns, start_method="spawn") if n_envs > 1 else DummyVecEnv(fns)
+
+
+def _torch_threads() -> None:
+    """One torch thread: PGDM's 256-128 MLP updates faster on one (SB3 alone on this machine: 11.1k
+    env steps/s at 1 thread, 7.9k at 2, docs/perf-notes); the physics threads have the cores while
+    rollouts are collected."""
+    import torch
+
+    torch.set_num_threads(1)
+
+
+def default_pregrasp(bundle) -> str:
+    """PGDM's set-up: motion_planned where the bundle has an approach (planned, or TCDM's s_0)."""
+    arrays = bundle.arrays
+    return "motion_planned" if "planned_qpos" in arrays or "approach_actions" in arrays else "initialized"
 
 
 def versions() -> dict[str, str]:
@@ -173,7 +203,8 @@ def _callbacks(cfg: TrainConfig, out: Path, bundle_info: dict[str, Any]):
             save_checkpoint(self.model, out / CHECKPOINTS, cfg, bundle_info, n)
 
     per_env = lambda n: max(1, n // cfg.n_envs)  # noqa: E731
-    eval_env = make_vec_env(cfg.bundle, 1, cfg.seed + 10_000, cfg.baseline, cfg.pregrasp)
+    # evaluation batched too: one env per evaluation episode (at most 8)
+    eval_env = make_vec_env(cfg.bundle, max(1, min(cfg.eval_episodes, 8)), cfg.seed + 10_000, cfg.baseline, cfg.pregrasp, cfg.vec_env)
     cbs = [
         InfoCallback(),
         Progress(),
@@ -285,10 +316,13 @@ def train(cfg: TrainConfig) -> Path:
     # the observation layout the policy reads (TaskEnv's default: TCDM's state for TCDM-profile bundles)
     bundle_info = {"path": str(bundle_path), "task_id": b.task_id, "robot": b.robot, "version": b.version, "build_key": b.manifest["build_key"],
                    "fidelity": fidelity(b.manifest), "obs_layout": "tcdm" if fidelity(b.manifest) == "tcdm" else "compiler"}
+    if cfg.pregrasp == "auto":
+        cfg.pregrasp = default_pregrasp(b)
     TaskEnv(b, pregrasp=cfg.pregrasp, baseline=cfg.baseline)  # fail fast on a missing array
+    _torch_threads()
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
-    env = make_vec_env(cfg.bundle, cfg.n_envs, cfg.seed, cfg.baseline, cfg.pregrasp)
+    env = make_vec_env(cfg.bundle, cfg.n_envs, cfg.seed, cfg.baseline, cfg.pregrasp, cfg.vec_env)
     try:
         model = load_checkpoint(out / CHECKPOINTS, env, bundle_info) if cfg.resume else None
         if cfg.resume and model is None:

@@ -1,0 +1,305 @@
+"""BatchedTaskEnv: N simulations of one bundle in one process, stepped on all cores.
+
+``TaskEnv`` (env.py) is the readable reference: one simulation, one Python step. This is the
+same task for N simulations at once, equal to N ``TaskEnv`` s with the same seeds and actions
+to 1e-9 (tests/test_vector.py):
+
+- one ``MjModel`` shared by N ``MjData``;
+- the physics of each control step (the bundle's gravity compensation and stepping, as
+  ``TaskEnv._physics``) runs in a thread pool: MuJoCo's stepping releases the GIL, so the
+  threads step their share of the envs in parallel (measured against ``mujoco.rollout``:
+  ``bench/bench_train.py``); each thread also copies the few state arrays the task reads
+  (object centre of mass and orientation, qpos, qvel, keypoints, warnings);
+- reward, lift bonus, termination, truncation, TCDM's success metric and the observation
+  are computed for all envs at once in numpy from those arrays (no Python loop over envs);
+- a reset restores a stored start state (``mj_setState``, the integration state), so
+  ``motion_planned`` replays the approach once at construction (the physics is deterministic).
+
+Gymnasium 1.x ``VectorEnv`` semantics with **same-step autoreset**
+(``AutoresetMode.SAME_STEP``): when an env's episode ends, ``step`` returns that step's
+reward, terminated and truncated, the observation of the env already reset, and
+``info["final_obs"]`` / ``info["final_info"]`` (masked by ``info["_final_obs"]``) with the last
+observation and info of the finished episode, as SB3 expects (``runtime/sb3.py``).
+
+Supported: the pgdm baseline, both pre-grasp modes, both observation layouts. Domain
+randomisation and the DeepMimic / GRAFF* / curriculum baselines run on ``TaskEnv``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+
+from task_compiler.bundle.reader import Bundle, read_bundle
+from task_compiler.bundle.validate import PHYSICS_WARNINGS
+from task_compiler.errors import TaskCompilerError
+from task_compiler.runtime.env import GOAL_OFFSETS, TIME_FREQS, TaskEnv
+
+STATE = mujoco.mjtState.mjSTATE_INTEGRATION
+_WARN_IDX = np.array(list(PHYSICS_WARNINGS.values()), dtype=int)
+_WARN_NAMES = list(PHYSICS_WARNINGS)
+
+
+def rotation_distance(q1: np.ndarray, q2: np.ndarray) -> np.ndarray:
+    """``reward.rotation_distance`` for (N, 4) arrays (the same expression, term by term)."""
+    w1, x1, y1, z1 = q1.T
+    w2, x2, y2, z2 = q2.T
+    w = w2 * w1 + x2 * x1 + y2 * y1 + z2 * z1
+    x = -w2 * x1 + x2 * w1 - y2 * z1 + z2 * y1
+    y = -w2 * y1 + x2 * z1 + y2 * w1 - z2 * x1
+    z = -w2 * z1 - x2 * y1 + y2 * x1 + z2 * w1
+    return 2.0 * np.arctan2(np.sqrt(x * x + y * y + z * z), np.abs(w))
+
+
+class BatchedTaskEnv(gym.vector.VectorEnv):
+    """N copies of ``TaskEnv(bundle, pregrasp, obs_layout)`` stepped together. See the module doc."""
+
+    metadata = {"autoreset_mode": gym.vector.AutoresetMode.SAME_STEP}
+
+    def __init__(self, bundle: str | Path | Bundle, num_envs: int, pregrasp: str = "initialized", obs_layout: str | None = None,
+                 nthread: int | None = None, baseline: str = "pgdm"):
+        if baseline != "pgdm":
+            raise TaskCompilerError(f"the batched env runs the pgdm baseline, not '{baseline}'", fix="use TaskEnv (train --baseline runs it in subprocesses)")
+        if num_envs < 1:
+            raise TaskCompilerError(f"num_envs = {num_envs}", fix="use 1 or more")
+        b = bundle if isinstance(bundle, Bundle) else read_bundle(bundle)
+        self.ref = TaskEnv(b, pregrasp=pregrasp, obs_layout=obs_layout)  # the constants, index tables and start state
+        r = self.ref
+        self.bundle, self.num_envs, self.model = b, int(num_envs), r.model
+        self.single_observation_space, self.single_action_space = r.observation_space, r.action_space
+        self.observation_space = gym.vector.utils.batch_space(r.observation_space, self.num_envs)
+        self.action_space = gym.vector.utils.batch_space(r.action_space, self.num_envs)
+        self.datas = [mujoco.MjData(self.model) for _ in range(self.num_envs)]
+        # the start state: TaskEnv's reset, taken once (deterministic: no randomisation here)
+        r.reset(seed=0)
+        self._start = np.zeros(mujoco.mj_stateSize(self.model, STATE))
+        mujoco.mj_getState(self.model, r.data, self._start, STATE)
+        self._start_z = r.start_z
+        self._start_obs = r._observation()
+        n, m = self.num_envs, self.model
+        self.nthread = max(1, min(nthread or os.cpu_count() or 1, n))
+        self._chunks = [list(range(i, n, self.nthread)) for i in range(self.nthread)]
+        self._pool = ThreadPoolExecutor(self.nthread) if self.nthread > 1 else None
+        # gathered state (N, ...)
+        self.xipos, self.xquat = np.zeros((n, 3)), np.zeros((n, 4))
+        self.qpos, self.qvel = np.zeros((n, m.nq)), np.zeros((n, m.nv))
+        self.warn = np.zeros((n, len(_WARN_IDX)), dtype=np.int64)
+        tcdm = r.obs_kind == "tcdm"
+        if tcdm:
+            k = len(r._tcdm_geoms)
+            self.gpos, self.bquat = np.zeros((n, k, 3)), np.zeros((n, k, 4))
+            self.cvel, self.scom, self.pts = np.zeros((n, k + 1, 6)), np.zeros((n, k + 1, 3)), np.zeros((n, k + 1, 3))
+        else:
+            self.kp = np.zeros((n, len(r.keypoint_names), 3))
+            self.xmat = np.zeros((n, 9))
+            self.bvel = np.zeros((n, 6))
+        self._ctrl = np.zeros((n, m.nu))
+        self.t = np.zeros(n, dtype=np.int64)
+        self.start_z = np.full(n, self._start_z)
+        targets = r.ref_com[1:]
+        self._targets = targets
+        self._values = np.zeros((n,) + targets.shape)
+        self._ti = np.zeros(n, dtype=np.int64)
+        self._obs = np.zeros((n,) + r.observation_space.shape, dtype=r.observation_space.dtype)
+        self.physics_errors = 0
+        self._warn0 = np.zeros_like(self.warn)
+
+    # ------------------------------------------------------------------ physics, in threads
+
+    def _physics_chunk(self, idx: list[int]) -> None:
+        r, m = self.ref, self.model
+        for i in idx:
+            d = self.datas[i]
+            d.ctrl[:] = self._ctrl[i]
+            if r._bias_dofs:
+                d.qfrc_applied[: r._bias_dofs] = d.qfrc_bias[: r._bias_dofs]
+            if r._dmc_stepping and m.opt.integrator != mujoco.mjtIntegrator.mjINT_RK4:
+                mujoco.mj_step2(m, d)
+                if r.substeps > 1:
+                    mujoco.mj_step(m, d, nstep=r.substeps - 1)
+                mujoco.mj_step1(m, d)
+            else:
+                mujoco.mj_step(m, d, nstep=r.substeps)
+                if r._dmc_stepping:
+                    mujoco.mj_step1(m, d)
+            self._gather(i)
+
+    def _gather(self, i: int) -> None:
+        r, d = self.ref, self.datas[i]
+        self.xipos[i] = d.xipos[r.obj_body]
+        self.xquat[i] = d.xquat[r.obj_body]
+        self.qpos[i] = d.qpos
+        self.qvel[i] = d.qvel
+        self.warn[i] = d.warning.number[_WARN_IDX]
+        if r.obs_kind == "tcdm":
+            self.gpos[i] = d.geom_xpos[r._tcdm_geoms]
+            self.bquat[i] = d.xquat[r._tcdm_bodies]
+            self.cvel[i] = d.cvel[r._vel_bodies]
+            self.scom[i] = d.subtree_com[r._vel_roots]
+        else:
+            kp = self.kp[i]
+            kp[r._kp_body_slot] = d.xpos[r._kp_body]
+            kp[r._kp_site_slot] = d.site_xpos[r._kp_site]
+            if r.obj_qvel_idx is None:
+                self.xmat[i] = d.xmat[r.obj_body]
+                mujoco.mj_objectVelocity(self.model, d, mujoco.mjtObj.mjOBJ_BODY, r.obj_body, self.bvel[i], 1)
+
+    def _run(self, idx: list[int], fn) -> None:
+        if self._pool is None or len(idx) < 2:
+            fn(idx)
+            return
+        parts = [idx[k :: self.nthread] for k in range(self.nthread)]
+        list(self._pool.map(fn, [p for p in parts if p]))
+
+    # ------------------------------------------------------------------ the task, vectorised
+
+    def _reset_envs(self, idx: np.ndarray) -> None:
+        def restore(js: list[int]) -> None:
+            for i in js:
+                d = self.datas[i]
+                mujoco.mj_resetData(self.model, d)
+                mujoco.mj_setState(self.model, d, self._start, STATE)
+                mujoco.mj_forward(self.model, d)
+                self._gather(i)
+
+        self._run([int(i) for i in idx], restore)
+        self.t[idx] = 0
+        self.start_z[idx] = self._start_z
+        self._values[idx] = 0.0
+        self._ti[idx] = 0
+        self._warn0[idx] = self.warn[idx]
+
+    def _observation(self, idx: np.ndarray) -> np.ndarray:
+        r, L = self.ref, self.ref.obs_layout
+        n = len(idx)
+        o = np.zeros((n,) + r.observation_space.shape)
+        if r.obs_kind == "tcdm":
+            o[:, L["qpos"]] = self.qpos[idx]
+            bp = np.concatenate([self.gpos[idx], self.xipos[idx][:, None]], axis=1)
+            o[:, L["body_pos"]] = bp.reshape(n, -1)
+            o[:, L["body_quat"]] = np.concatenate([self.bquat[idx], self.xquat[idx][:, None]], axis=1).reshape(n, -1)
+            o[:, L["qvel"]] = self.qvel[idx]
+            cv, off = self.cvel[idx], bp - self.scom[idx]
+            w = cv[..., :3]
+            v = np.empty_like(cv)
+            v[..., 3:] = w
+            v[..., 0] = cv[..., 3] - (off[..., 1] * w[..., 2] - off[..., 2] * w[..., 1])
+            v[..., 1] = cv[..., 4] - (off[..., 2] * w[..., 0] - off[..., 0] * w[..., 2])
+            v[..., 2] = cv[..., 5] - (off[..., 0] * w[..., 1] - off[..., 1] * w[..., 0])
+            o[:, L["body_vel"]] = v.reshape(n, -1)
+        else:
+            o[:, L["robot_qpos"]] = self.qpos[idx][:, r.robot_qpos_idx]
+            o[:, L["robot_qvel"]] = self.qvel[idx][:, r.robot_qvel_idx]
+            o[:, L["keypoints"]] = self.kp[idx].reshape(n, -1)
+            o[:, L["object_pos"]] = self.xipos[idx]
+            o[:, L["object_quat"]] = self.xquat[idx]
+            if r.obj_qvel_idx is not None:
+                o[:, L["object_vel"]] = self.qvel[idx][:, r.obj_qvel_idx]
+            else:
+                bv = self.bvel[idx]
+                mat = self.xmat[idx].reshape(n, 3, 3)
+                o[:, L["object_vel"].start : L["object_vel"].start + 3] = np.einsum("nij,nj->ni", mat, bv[:, 3:])
+                o[:, L["object_vel"].start + 3 : L["object_vel"].stop] = bv[:, :3]
+        g = L["goal"].start
+        t = self.t[idx]
+        for off_ in GOAL_OFFSETS:
+            k = np.minimum(t + off_, r.length - 1)
+            o[:, g : g + 4] = r.ref_quat[k]
+            o[:, g + 4 : g + 7] = r.ref_com[k]
+            g += 7
+        ph = TIME_FREQS[None] * (t / r.length)[:, None]
+        o[:, L["time"]] = np.concatenate([np.sin(ph), np.cos(ph)], axis=1)
+        if r.obs_kind == "tcdm":  # TCDM's float64 state: all but the time phases rounded through float32
+            k0 = L["time"].start
+            o[:, :k0] = o[:, :k0].astype(np.float32)
+            return o
+        return o.astype(np.float32)
+
+    def _evaluate(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(reward, terminated by the object's error, dx, rot, lifted, tracker update done) for all envs."""
+        r, c = self.ref, self.ref.constants
+        tgt = r.ref_com[self.t]
+        e = self.xipos - tgt
+        dx = np.sqrt(e[:, 0] * e[:, 0] + e[:, 1] * e[:, 1] + e[:, 2] * e[:, 2])
+        rot = rotation_distance(self.xquat, r.ref_quat[self.t])
+        lift_z = self.start_z + c.zeta
+        lifted = (tgt[:, 2] >= lift_z) & (self.xipos[:, 2] >= lift_z)
+        reward = c.lambda1 * np.exp(-c.alpha * dx - c.beta * rot / math.pi) + c.lambda2 * lifted
+        # TCDM's tracker: this step's value into its slot and every later one
+        live = self._ti < len(self._targets)
+        slots = np.arange(len(self._targets))[None, :] >= self._ti[:, None]
+        self._values = np.where((slots & live[:, None])[..., None], self.xipos[:, None, :], self._values)
+        self._ti = np.where(live, self._ti + 1, self._ti)
+        return reward, dx >= c.omega, dx, rot, lifted
+
+    def _stats(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        diff = self._values[idx] - self._targets[None]
+        sq = np.einsum("nij,nij->ni", diff, diff)
+        n = len(self._targets)
+        return np.sqrt(sq.sum(axis=1)) / n, np.count_nonzero(sq <= 0.01**2, axis=1) / n
+
+    # ------------------------------------------------------------------ gymnasium VectorEnv
+
+    def reset(self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        idx = np.arange(self.num_envs)
+        self._reset_envs(idx)
+        self._obs = self._observation(idx)
+        return self._obs.copy(), {"time_frac": np.zeros(self.num_envs)}
+
+    def step(self, actions):
+        r = self.ref
+        a = np.clip(np.asarray(actions, dtype=np.float64).reshape(self.num_envs, -1), -1.0, 1.0)
+        np.multiply(a, r.ctrl_half, out=self._ctrl)
+        self._ctrl += r.ctrl_mid
+        last_obs = self._obs
+        self._run(list(range(self.num_envs)), self._physics_chunk)
+        self.t += 1
+        bad = np.any(self.warn > self._warn0, axis=1)
+        kept = (self._values[bad].copy(), self._ti[bad].copy()) if bad.any() else None
+        reward, terminated, dx, rot, lifted = self._evaluate()
+        if kept is not None:  # as TaskEnv: a step that raised a warning is not tracked
+            self._values[bad], self._ti[bad] = kept
+        end = self.t >= r.length - 1
+        if r.end_terminates:
+            terminated = terminated | end
+        truncated = ~terminated & end
+        all_idx = np.arange(self.num_envs)
+        obs = self._observation(all_idx)
+        err, succ = self._stats(all_idx)
+        info: dict[str, Any] = {"time_frac": self.t / r.length, "obj_err": err, "obj_success": succ, "step_obj_err": dx, "step_rot_err": rot, "lifted": lifted}
+        if bad.any():  # MuJoCo reset those states on its own: end them, reward 0, the last good observation
+            reward = np.where(bad, 0.0, reward)
+            terminated = terminated | bad
+            truncated = truncated & ~bad
+            obs[bad] = last_obs[bad]
+            names = np.array([", ".join(n for n, w in zip(_WARN_NAMES, row) if w) for row in (self.warn > self._warn0)], dtype=object)
+            info["physics_error"] = np.where(bad, names, "")
+            info["_physics_error"] = bad
+            self.physics_errors += int(bad.sum())
+        done = terminated | truncated
+        if done.any():  # same-step autoreset
+            di = np.nonzero(done)[0]
+            final_obs = np.empty(self.num_envs, dtype=object)
+            final_info = np.empty(self.num_envs, dtype=object)
+            for i in di:
+                final_obs[i] = obs[i].copy()
+                final_info[i] = {k: (v[i] if isinstance(v, np.ndarray) else v) for k, v in info.items() if not k.startswith("_")}
+            self._reset_envs(di)
+            obs[di] = self._observation(di)
+            info["final_obs"], info["_final_obs"] = final_obs, done.copy()
+            info["final_info"], info["_final_info"] = final_info, done.copy()
+        self._obs = obs
+        return obs.copy(), reward.astype(np.float64), terminated, truncated, info
+
+    def close_extras(self, **kwargs) -> None:
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
