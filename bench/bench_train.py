@@ -1,0 +1,98 @@
+"""Training throughput side by side on one bundle: env steps/s with PPO updates included.
+
+    python bench/bench_train.py [BUNDLE] [--steps 100000] [--n-envs 32]
+
+(a) the previous trainer: SB3 PPO over a SubprocVecEnv of 2 TaskEnvs;
+(b) the default trainer: SB3 PPO over the batched env (--n-envs simulations in this process);
+(c) the ceiling: the batched env stepped with a fixed action, no learning (physics + the task's
+    vectorised bookkeeping), and the bare physics of the same thread pool alone; and the batched
+    env under the noisy actions PPO's first policy takes (moving hands make contacts, and
+    contacts cost physics: the fair ceiling of (b)).
+Each of (a) and (b) trains ``--steps`` env steps from scratch (PGDM's hyper-parameters); the rate
+is steps / wall time, set-up excluded. Default bundle: the embedded crackerbox-lift on Adroit.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO))
+
+import numpy as np  # noqa: E402
+
+
+def _train_rate(bundle: str, steps: int, n_envs: int, vec_env: str, out: Path) -> float:
+    from task_compiler.runtime.env import TaskEnv
+    from task_compiler.train.ppo import PPOConfig, TrainConfig, _torch_threads, apply_warm_start, build_model, make_vec_env, warm_start_action
+
+    cfg = TrainConfig(bundle=bundle, steps=steps, out=str(out), n_envs=n_envs, vec_env=vec_env, pregrasp="initialized",
+                      eval_every=10**9, checkpoint_every=10**9, progress=False, ppo=PPOConfig())
+    _torch_threads()
+    env = make_vec_env(bundle, n_envs, 0, "pgdm", "initialized", vec_env)
+    model = build_model(cfg, env, None)
+    apply_warm_start(model, warm_start_action(TaskEnv(bundle)))  # as the trainer: the policy's mean starts at the hold action
+    model.learn(total_timesteps=cfg.ppo.steps_per_iteration)  # warm-up: one iteration (imports, allocation)
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=steps, reset_num_timesteps=False)
+    rate = steps / (time.perf_counter() - t0)
+    env.close()
+    return rate
+
+
+def _ceiling(bundle: str, n_envs: int, steps: int) -> tuple[float, float]:
+    from task_compiler.runtime.vector import BatchedTaskEnv
+
+    env = BatchedTaskEnv(bundle, n_envs)
+    env.reset(seed=0)
+    a = np.zeros((n_envs,) + env.single_action_space.shape, dtype=np.float32)
+    a[:] = env.ref.zero_action()
+    k = max(1, steps // n_envs)
+    t0 = time.perf_counter()
+    for _ in range(k):
+        env.step(a)
+    env_rate = k * n_envs / (time.perf_counter() - t0)
+    rng = np.random.default_rng(0)  # the actions PPO's first policy takes: its mean (the hold action) + N(0, exp(-1.6))
+    noisy = [np.clip(a + rng.normal(0, np.exp(-1.6), a.shape), -1, 1).astype(np.float32) for _ in range(16)]
+    env.reset(seed=0)
+    t0 = time.perf_counter()
+    for i in range(k):
+        env.step(noisy[i % 16])
+    noisy_rate = k * n_envs / (time.perf_counter() - t0)
+    env.reset(seed=0)  # the bare physics from the same start, the hold action's servo targets
+    env._ctrl[:] = env.ref.ctrl_mid + a * env.ref.ctrl_half
+    t0 = time.perf_counter()
+    for _ in range(k):
+        env._run(list(range(n_envs)), env._physics_chunk)
+    phys_rate = k * n_envs / (time.perf_counter() - t0)
+    env.close()
+    return env_rate, phys_rate, noisy_rate
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("bundle", nargs="?")
+    ap.add_argument("--steps", type=int, default=100_000)
+    ap.add_argument("--n-envs", type=int, default=32)
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        if args.bundle is None:
+            from task_compiler.pipeline import Cache, compile_task
+
+            args.bundle = str(compile_task(REPO / "raw_data" / "tasks" / "crackerbox-lift.toml", None, Path(tmp) / "out", Cache(Path(tmp) / "cache")).bundle)
+        env_rate, phys_rate, noisy_rate = _ceiling(args.bundle, args.n_envs, min(args.steps, 32_768))
+        b = _train_rate(args.bundle, args.steps, args.n_envs, "batched", Path(tmp) / "b")
+        a = _train_rate(args.bundle, args.steps, 2, "subproc", Path(tmp) / "a")
+    print(f"bundle {args.bundle}, {args.steps} env steps each, PPO updates included")
+    print(f"  (a) previous trainer, SubprocVecEnv x 2 TaskEnvs:    {a:8.0f} env steps/s")
+    print(f"  (b) default trainer, batched env x {args.n_envs}:          {b:8.0f} env steps/s   ({b / a:.2f}x (a), {100 * b / env_rate:.1f} % of (c))")
+    print(f"  (c) ceiling, batched env stepping, fixed action: {env_rate:8.0f} env steps/s   (bare physics of its threads: {phys_rate:.0f})")
+    print(f"      the same with PPO's first policy's noise (N(hold, exp(-1.6))): {noisy_rate:.0f} env steps/s; (b) is {100 * b / noisy_rate:.1f} % of it")
+
+
+if __name__ == "__main__":
+    main()
