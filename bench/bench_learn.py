@@ -1,0 +1,106 @@
+"""Learning benchmark: PGDM with the paper's settings on TCDM tasks, held against Table 4. Hours: run it in the background.
+
+    nohup python bench/bench_learn.py [--tasks banana-pass1,...] [--steps 10000000] [--minutes 90] > learn.txt &
+
+Each task is compiled from ../shared (TCDM_ROOT / TASK_COMPILER_REFERENCE) onto its own robot in
+the TCDM profile (door-open: from the real DAPG door demos, planned), then trained with the
+default trainer (PPO, PGDM's hyper-parameters, 32 batched envs, motion_planned start, seed 0)
+for ``--steps`` or as far as ``--minutes`` allow, whichever comes first (the line says which).
+At 1M, 2M, 5M and 10M steps (and where it stops) it prints the deterministic policy's TCDM success
+and error beside Table 4's; the learning curves go to docs/img/learn-<task>.png.
+Default tasks: banana-pass1, duck-lift, toothpaste-lift, dmanus-crackerbox, door-open, hammer-use1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / "bench"))
+
+TASKS = ("banana-pass1", "duck-lift", "toothpaste-lift", "dmanus-crackerbox", "door-open", "hammer-use1")
+MILESTONES = (1_000_000, 2_000_000, 5_000_000, 10_000_000)
+CHUNK = 500_000
+
+
+def _bundle(task: str, work: Path) -> Path:
+    from task_compiler.pipeline import Cache, compile_task
+
+    import tcdm_reference
+
+    root = tcdm_reference.tcdm_root()
+    if root is None:
+        sys.exit("bench_learn: no TCDM clone (set TCDM_ROOT or TASK_COMPILER_REFERENCE)")
+    cache = Cache(work / "cache")
+    if task == "door-open":
+        from task_compiler.plan.run import plan_bundle
+        from task_compiler.sources import adroit
+
+        demos = root.parent / "dapg" / "door-v0_demos.pickle"
+        b = compile_task(adroit.task_spec("door-open", demos, None, None, None), None, work / "out", cache).bundle
+        res = plan_bundle(b)
+        return res.bundle or b
+    return compile_task(root / "trajectories" / f"{task.replace('-', '_')}.npz", None, work / "out", cache, tcdm_root=root).bundle
+
+
+def run(task: str, steps: int, minutes: float, work: Path, episodes: int) -> None:
+    from task_compiler import catalog
+    from task_compiler.train.evaluate import evaluate
+    from task_compiler.train.ppo import TrainConfig, default_pregrasp, train
+    from task_compiler.bundle.reader import read_bundle
+
+    bundle = _bundle(task, work)
+    pregrasp = default_pregrasp(read_bundle(bundle))
+    paper = catalog.get(task).paper
+    out = work / "runs" / task
+    t0 = time.perf_counter()
+    done, why = 0, "the step budget"
+    marks = [m for m in MILESTONES if m <= steps] or [steps]
+    print(f"{task}: bundle {bundle}, pregrasp {pregrasp}; Table 4: success {paper[0]:g} %, error {paper[1] * 1000:.2f} mm", flush=True)
+    while done < steps:
+        if (time.perf_counter() - t0) / 60 >= minutes:
+            why = f"{minutes:g} minutes"
+            break
+        target = min(steps, done + CHUNK, next(m for m in marks + [steps] if m > done))
+        cfg = TrainConfig(bundle=str(bundle), steps=target, seed=0, out=str(out), resume=done > 0, progress=False, eval_every=10**9, checkpoint_every=CHUNK)
+        policy = train(cfg)
+        done = target
+        if done in marks:
+            res = evaluate(bundle, policy, episodes=episodes, pregrasp=pregrasp)
+            rate = done / (time.perf_counter() - t0)
+            print(f"{task} {done / 1e6:4.1f}M steps ({(time.perf_counter() - t0) / 60:5.1f} min, {rate:.0f} steps/s): success {100 * res.success_mean:5.1f} % "
+                  f"(paper {paper[0]:g} %, {100 * res.success_mean / paper[0]:.0f} % of it), error {res.err_mean * 1000:6.2f} mm (paper {paper[1] * 1000:.2f})", flush=True)
+    if done not in marks and done > 0:
+        res = evaluate(bundle, out / "policy.zip", episodes=episodes, pregrasp=pregrasp)
+        print(f"{task} {done / 1e6:4.1f}M steps (stopped by {why}): success {100 * res.success_mean:5.1f} % (paper {paper[0]:g} %), error {res.err_mean * 1000:6.2f} mm", flush=True)
+    else:
+        print(f"{task}: stopped at {done / 1e6:.1f}M steps by {why}", flush=True)
+    from task_compiler.train.plot import plot_learning_curves
+
+    png = plot_learning_curves(out, REPO / "docs" / "img" / f"learn-{task}.png", title=f"{task} (TCDM profile, PGDM, seed 0)")
+    print(f"{task}: curves {png}", flush=True)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--tasks", default=",".join(TASKS))
+    ap.add_argument("--steps", type=int, default=10_000_000)
+    ap.add_argument("--minutes", type=float, default=90.0, help="wall-clock budget per task")
+    ap.add_argument("--episodes", type=int, default=1, help="evaluation episodes (the env and the deterministic policy are deterministic: 1 is enough)")
+    ap.add_argument("--work", help="folder for bundles and runs (default: a temporary one)")
+    args = ap.parse_args()
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    with tempfile.TemporaryDirectory() as tmp:
+        work = Path(args.work) if args.work else Path(tmp)
+        for task in args.tasks.split(","):
+            run(task, args.steps, args.minutes, work, args.episodes)
+
+
+if __name__ == "__main__":
+    main()
