@@ -53,7 +53,9 @@ bench: setup-test
 	$(BIN)/python bench/bench_mass.py
 	$(BIN)/python bench/bench_env.py
 	$(BIN)/python bench/bench_retarget.py
-	@echo "bench/bench_ppo.py (a 200k-step PPO run, ~10 min) is run by hand"
+	@echo "run by hand: bench/bench_ppo.py (200k-step PPO, ~10 min), bench/bench_train.py (throughput, ~6 min),"
+	@echo "  bench/bench_tcdm_parity.py and bench_env.py --tcdm (need TCDM_ROOT), bench/bench_stress.py (~15 min at 10k steps),"
+	@echo "  bench/bench_learn.py (hours: nohup ... &)"
 
 clean:
 	find compiled_tasks -mindepth 1 -maxdepth 1 ! -name README.md -exec rm -rf {} +
