@@ -621,13 +621,7 @@ def _assemble(spec, robot, keys, hits, src_dir, obj_dir, rt_dir, home, cache, al
 
     version = next_version(home)
     manifest = {
-        "task_id": str(spec.task_id),
-        "version": version,
-        "description": spec.description,
-        "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-        "compiler": {"name": "task-compiler", "version": task_compiler.__version__},
-        "tools": tool_versions("mujoco", "numpy", "scipy", "trimesh", "coacd", "gymnasium-robotics"),
-        "build_key": keys["bundle"].digest,
+        **manifest_identity(spec, version, keys["bundle"].digest, ("mujoco", "numpy", "scipy", "trimesh", "coacd", "gymnasium-robotics")),
         "stages": {name: {"key": k.digest, "version": k.version} for name, k in keys.items()},
         "sources": [s.to_dict() for s in demo.sources]
         + [{"path": p.name, "sha256": sha256_file(p), "licence": robot.source.licence, "role": "robot model"} for p in robot.source.files()],
@@ -698,6 +692,19 @@ def _assemble(spec, robot, keys, hits, src_dir, obj_dir, rt_dir, home, cache, al
     cache.record_run(str(spec.task_id), robot.name, keys)
     rep = report_holder["report"]
     return CompileResult(dest, "written", hits, time.perf_counter() - t0, [w.name for w in rep.warnings], rep.table())
+
+
+def manifest_identity(spec: TaskSpec, version: str, build_key: str, tools: tuple[str, ...]) -> dict[str, Any]:
+    """The manifest's first keys: what the bundle is, when and by what it was made."""
+    return {
+        "task_id": str(spec.task_id),
+        "version": version,
+        "description": spec.description,
+        "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        "compiler": {"name": "task-compiler", "version": task_compiler.__version__},
+        "tools": tool_versions(*tools),
+        "build_key": build_key,
+    }
 
 
 def make_gate(manifest: dict[str, Any], arrays: dict[str, Any], where: Path, allow_warnings: bool, holder: dict[str, Any], fix: str, strict_fix: str):

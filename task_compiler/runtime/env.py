@@ -109,6 +109,24 @@ def _load_models(bundle: Bundle, rnd: Randomization | None) -> tuple[list[mujoco
     return models, [float(s) for s in scales]
 
 
+def control_step(m: mujoco.MjModel, d: mujoco.MjData, substeps: int, bias_dofs: int = 0, dm_control: bool = False) -> None:
+    """One control step of physics: TCDM's gravity compensation (``qfrc_applied = qfrc_bias`` on the
+    first ``bias_dofs`` dofs, once) and dm_control's stepping (``mj_step2``, ``mj_step`` x (n - 1),
+    ``mj_step1``) where the bundle asks for them, else ``mj_step`` x substeps (gravity compensated
+    in the model)."""
+    if bias_dofs:
+        d.qfrc_applied[:bias_dofs] = d.qfrc_bias[:bias_dofs]
+    if dm_control and m.opt.integrator != mujoco.mjtIntegrator.mjINT_RK4:
+        mujoco.mj_step2(m, d)
+        if substeps > 1:
+            mujoco.mj_step(m, d, nstep=substeps - 1)
+        mujoco.mj_step1(m, d)
+    else:
+        mujoco.mj_step(m, d, nstep=substeps)
+        if dm_control:
+            mujoco.mj_step1(m, d)
+
+
 class TaskEnv(gym.Env):
     """Follow the bundle's object trajectory from its pre-grasp. See the module docstring for spaces."""
 
@@ -327,7 +345,7 @@ class TaskEnv(gym.Env):
 
     def _tcdm_observation(self) -> np.ndarray:
         """TCDM's ``state`` (control.py SingleObjectTask / ReferenceMotionTask, suite ObjMimicTask)."""
-        d, o, L, m = self.data, self._obs, self.obs_layout, self.model
+        d, o, L = self.data, self._obs, self.obs_layout
         o[L["qpos"]] = d.qpos
         bp = o[L["body_pos"]].reshape(-1, 3)
         bp[:-1] = d.geom_xpos[self._tcdm_geoms]
@@ -410,20 +428,8 @@ class TaskEnv(gym.Env):
         return self.constants.lambda1 * frac
 
     def _physics(self) -> None:
-        """One control step of physics: TCDM's gravity compensation and dm_control's stepping where
-        the bundle asks for them, else ``mj_step`` x substeps (gravity compensated in the model)."""
-        m, d = self.model, self.data
-        if self._bias_dofs:
-            d.qfrc_applied[: self._bias_dofs] = d.qfrc_bias[: self._bias_dofs]
-        if self._dmc_stepping and m.opt.integrator != mujoco.mjtIntegrator.mjINT_RK4:
-            mujoco.mj_step2(m, d)
-            if self.substeps > 1:
-                mujoco.mj_step(m, d, nstep=self.substeps - 1)
-            mujoco.mj_step1(m, d)
-        else:
-            mujoco.mj_step(m, d, nstep=self.substeps)
-            if self._dmc_stepping:
-                mujoco.mj_step1(m, d)
+        """One control step of physics (``control_step``) with the bundle's settings."""
+        control_step(self.model, self.data, self.substeps, self._bias_dofs, self._dmc_stepping)
 
     def new_physics_warnings(self) -> list[str]:
         """Names of the MuJoCo warnings raised since the last check (and remembers the counts)."""

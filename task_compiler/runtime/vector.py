@@ -40,7 +40,7 @@ import numpy as np
 from task_compiler.bundle.reader import Bundle, read_bundle
 from task_compiler.bundle.validate import PHYSICS_WARNINGS
 from task_compiler.errors import TaskCompilerError
-from task_compiler.runtime.env import GOAL_OFFSETS, TIME_FREQS, TaskEnv
+from task_compiler.runtime.env import GOAL_OFFSETS, TIME_FREQS, TaskEnv, control_step
 
 STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 _WARN_IDX = np.array(list(PHYSICS_WARNINGS.values()), dtype=int)
@@ -118,17 +118,7 @@ class BatchedTaskEnv(gym.vector.VectorEnv):
         for i in idx:
             d = self.datas[i]
             d.ctrl[:] = self._ctrl[i]
-            if r._bias_dofs:
-                d.qfrc_applied[: r._bias_dofs] = d.qfrc_bias[: r._bias_dofs]
-            if r._dmc_stepping and m.opt.integrator != mujoco.mjtIntegrator.mjINT_RK4:
-                mujoco.mj_step2(m, d)
-                if r.substeps > 1:
-                    mujoco.mj_step(m, d, nstep=r.substeps - 1)
-                mujoco.mj_step1(m, d)
-            else:
-                mujoco.mj_step(m, d, nstep=r.substeps)
-                if r._dmc_stepping:
-                    mujoco.mj_step1(m, d)
+            control_step(m, d, r.substeps, r._bias_dofs, r._dmc_stepping)
             self._gather(i)
 
     def _gather(self, i: int) -> None:

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import json
 import time
-from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
@@ -81,12 +80,11 @@ def _write(spec, t, scene, key, home: Path, root: Path, allow_warnings: bool, t0
     """The TCDM-profile bundle, written as a new version (under the store's lock)."""
     import mujoco
 
-    import task_compiler
     from task_compiler.bundle import schema as bundle_schema
     from task_compiler.bundle.store import next_version, set_latest
     from task_compiler.bundle.writer import write_bundle
     from task_compiler.hashing import sha256_file
-    from task_compiler.pipeline import CompileResult, make_gate, tool_versions
+    from task_compiler.pipeline import CompileResult, make_gate, manifest_identity
     from task_compiler.sources import tcdm
 
 
@@ -182,13 +180,7 @@ def _write(spec, t, scene, key, home: Path, root: Path, allow_warnings: bool, t0
     notes = [f"TCDM profile: TCDM's {t.robot} model, table, object and physics options from the TCDM clone at {root}",
              f"s_0 as stored (no IK repair); episode length {length} of {n} frames (the file's length)"] + scene.notes
     manifest = {
-        "task_id": str(spec.task_id),
-        "version": version,
-        "description": spec.description,
-        "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-        "compiler": {"name": "task-compiler", "version": task_compiler.__version__},
-        "tools": tool_versions("mujoco", "numpy", "scipy"),
-        "build_key": key.digest,
+        **manifest_identity(spec, version, key.digest, ("mujoco", "numpy", "scipy")),
         "fidelity": "tcdm",
         "stages": {"bundle": {"key": key.digest, "version": key.version}},
         "sources": [{"path": spec.path.name, "sha256": spec.sha256, "licence": tcdm.TCDM_LICENCE, "role": "TCDM task file (object trajectory, s_0)"}]
