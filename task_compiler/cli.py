@@ -424,6 +424,11 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted: no bundle was written", file=sys.stderr)
         return 130
+    except PermissionError as e:  # a read-only output, cache or run folder: the user's to fix
+        if args.debug:
+            raise
+        print(f"error: {e.filename or ''}: permission denied; make it writable, or pass --out / --cache (TASK_COMPILER_OUTPUT / TASK_COMPILER_CACHE) to a writable folder", file=sys.stderr)
+        return 2
     except Exception as e:  # an unexpected failure: still one line, exit non-zero
         if args.debug:
             raise

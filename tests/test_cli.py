@@ -115,3 +115,25 @@ def test_compile_with_plan(env, tmp_path, capsys):
         assert "already planned" in capsys.readouterr().out
     else:
         assert "not verified" in err and main(["compile", str(task), "--plan", "--strict"]) == 1
+
+
+def test_read_only_output_is_a_one_line_error_and_an_up_to_date_compile_writes_nothing(tmp_path, capsys, monkeypatch):
+    """An up-to-date compile writes nothing (LATEST untouched: it needs no write access); a folder it
+    cannot write is one line naming it and the fix (simulated: the session and CI run as root)."""
+    task = str(RAW_DATA / "tasks" / "sphere-pass.toml")
+    out, cache = tmp_path / "out", tmp_path / "cache"
+    assert main(["compile", task, "--out", str(out), "--cache", str(cache)]) == 0
+    latest = out / "sphere-pass" / "adroit" / "LATEST"
+    before = latest.stat()
+    assert main(["compile", task, "--out", str(out), "--cache", str(cache)]) == 0
+    after = latest.stat()
+    assert (before.st_ino, before.st_mtime_ns) == (after.st_ino, after.st_mtime_ns)
+    capsys.readouterr()
+
+    def denied(self, *a, **k):
+        raise PermissionError(13, "Permission denied", str(self))
+
+    monkeypatch.setattr("pathlib.Path.mkdir", denied)
+    assert main(["compile", task, "--out", str(tmp_path / "ro"), "--cache", str(tmp_path / "c2")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "permission denied" in err and "--out" in err and "internal error" not in err
