@@ -208,7 +208,7 @@ def robot_model_hash(robot: RobotSpec) -> str:
 
 
 def bundle_key(spec: TaskSpec, robot: RobotSpec, src: StageKey, obj: StageKey, rt: StageKey | None = None) -> StageKey:
-    config = {"robot": robot.name, "control": spec.control.to_dict(), "reward": spec.reward.to_dict(), "task_id": str(spec.task_id)}
+    config = {"robot": robot.name, "control": spec.control.to_dict(), "reward": spec.reward.to_dict(), "task_id": str(spec.task_id), "description": spec.description}
     inputs = {"source": src.digest, "objects": obj.digest, "robot_model": robot_model_hash(robot)}
     if rt is not None:
         inputs["retarget"] = rt.digest

@@ -85,6 +85,8 @@ def load_task_file(path: str | Path) -> TaskSpec:
         task_id = TaskId.parse(str(task.get("id", path.stem)))
     except TaskCompilerError as e:
         raise TaskFileError(e.what, where=path, fix=e.fix) from None
+    if "id" in task and str(task["id"]) != str(task_id):  # "Sphere-Pass" would land in sphere-pass's folder
+        raise TaskFileError(f"task id '{task['id']}' is not in canonical form", where=path, fix=f'write id = "{task_id}" (lower case, words joined by hyphens)')
     control_sec = _section(raw, "control", path, required=False)
     reward_sec = _section(raw, "reward", path, required=False)
     obj = _section(raw, "object", path)

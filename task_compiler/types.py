@@ -80,7 +80,15 @@ OBJECT_SHAPES: dict[str, tuple[str, ...]] = {
     "suite": ("env",),  # the DAPG suite's objects with their own joints (door, hammer + nail board, ball)
 }
 
+#: optional parameters per shape (besides OBJECT_SHAPES' required ones)
+OPTIONAL_PARAMS: dict[str, tuple[str, ...]] = {"mesh": ("scale",), "mjcf": ("body", "decompose"), "suite": ("placement",)}
+
 MASS_FROM = ("mesh", "hulls")
+
+
+def _numeric(v: Any) -> bool:
+    vals = v if isinstance(v, (list, tuple)) else [v]
+    return all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in vals)
 
 
 @dataclass(frozen=True)
@@ -116,6 +124,16 @@ class ObjectSpec:
                 f"object shape '{self.shape}' needs {', '.join(missing)}",
                 fix=f"add {missing[0]} = ... to [object]",
             )
+        known = set(OBJECT_SHAPES[self.shape]) | set(OPTIONAL_PARAMS.get(self.shape, ()))
+        unknown = sorted(set(self.params) - known)
+        if unknown:
+            raise TaskCompilerError(f"object key '{unknown[0]}' is not a parameter of shape '{self.shape}'",
+                                    fix=f"known for {self.shape}: {', '.join(sorted(known))} (and name, mass, density, mass_from, friction, rgba, [object.decomposition])")
+        if "scale" in self.params:
+            v = self.params["scale"]
+            sc = [float(x) for x in (v if isinstance(v, (list, tuple)) else [v])] if _numeric(v) else []
+            if len(sc) not in (1, 3) or not all(math.isfinite(x) and x > 0 for x in sc):
+                raise TaskCompilerError(f"mesh scale {self.params['scale']!r} must be one or three positive numbers", fix="e.g. scale = 0.001 for a mesh in millimetres")
         if self.mass_from not in MASS_FROM:
             raise TaskCompilerError(f"mass_from '{self.mass_from}' unknown", fix=f"known: {', '.join(MASS_FROM)}")
         if self.mass is not None and not (math.isfinite(self.mass) and self.mass > 0):

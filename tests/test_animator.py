@@ -163,3 +163,34 @@ def test_non_finite_and_absurd_numbers_are_named(tmp_path, old, new, named):
             assert main(cmd) == 2
         line = err.getvalue().strip()
         assert "\n" not in line and named in line and "internal error" not in line, line
+
+
+@pytest.mark.parametrize("old, new, says", [
+    ('id = "ids-case"', 'id = "Ids-Case"', 'write id = "ids-case"'),
+    ('radius = 0.04', 'radius = 0.04\nradiu = 0.05', "object key 'radiu' is not a parameter of shape 'sphere'"),
+    ('shape = "sphere"\nradius = 0.04', 'shape = "mesh"\nfile = "ball.stl"\nscale = -1', "mesh scale -1 must be one or three positive numbers"),
+])
+def test_task_ids_unknown_keys_and_scales_are_refused(tmp_path, old, new, says):
+    from task_compiler.taskspec import load_task_file
+    from tests.helpers import sphere_task_text
+
+    text = sphere_task_text("ids-case", "")
+    assert old in text
+    f = tmp_path / "t.toml"
+    f.write_text(text.replace(old, new, 1))
+    with pytest.raises(TaskFileError) as e:
+        load_task_file(f)
+    assert says in str(e.value) and "\n" not in str(e.value)
+
+
+def test_a_changed_description_is_a_new_build(tmp_path):
+    from task_compiler.pipeline import Cache, compile_task
+    from tests.helpers import sphere_task_with_pregrasp
+
+    f = sphere_task_with_pregrasp(tmp_path, task_id="desc-case")
+    f.write_text(f.read_text().replace('licence = "MIT (test fixture)"', 'licence = "MIT (test fixture)"\ndescription = "one"'))
+    assert 'description = "one"' in f.read_text()
+    a = compile_task(f, None, tmp_path / "o", Cache(tmp_path / "c"))
+    f.write_text(f.read_text().replace('description = "one"', 'description = "two"'))
+    b = compile_task(f, None, tmp_path / "o", Cache(tmp_path / "c"))
+    assert (a.bundle.name, b.bundle.name, b.status) == ("v1", "v2", "written")
