@@ -51,7 +51,7 @@ def cmd_compile(args) -> int:
 
     from task_compiler.pipeline import load_spec
 
-    task = load_spec(_task_file(args), args.tcdm_root, args.tcdm_decompose)
+    task = load_spec(_task_file(args), args.tcdm_root, args.tcdm_decompose, allow_outside=args.allow_outside)
     if args.grasp:  # a Learned pre-grasp from GrabNet predictions
         from task_compiler.sources import grabnet
 
@@ -318,6 +318,7 @@ def build_parser() -> argparse.ArgumentParser:
     common(sp)
     sp.add_argument("--strict", action="store_true", help="fail on validation warnings too")
     sp.add_argument("--plan", action="store_true", help="also plan and verify the approach to the pre-grasp (a new bundle version with approach_* arrays)")
+    sp.add_argument("--allow-outside", action="store_true", help="let a task file's mesh lie outside its folder")
     sp.add_argument("--fidelity", choices=("tcdm", "compiler"), default=None,
                     help="a TCDM task file: tcdm (default on its own robot: TCDM's models, physics and s_0, step for step) or compiler (our models, repaired pre-grasp)")
     sp.add_argument("--tcdm-decompose", choices=("as-is", "coacd"), default="as-is",

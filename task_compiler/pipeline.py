@@ -756,7 +756,7 @@ class StageStatus:
     reasons: list[str]
 
 
-def load_spec(task_file: Path | TaskSpec, tcdm_root: Path | None = None, tcdm_decompose: str = "as-is") -> TaskSpec:
+def load_spec(task_file: Path | TaskSpec, tcdm_root: Path | None = None, tcdm_decompose: str = "as-is", allow_outside: bool = False) -> TaskSpec:
     """A task file (TOML) or a TCDM task file (.npz; its object's convex pieces "as-is" or "coacd");
     a TaskSpec (an ADROIT or GRAB task built by its source) as it is."""
     if isinstance(task_file, TaskSpec):
@@ -765,7 +765,7 @@ def load_spec(task_file: Path | TaskSpec, tcdm_root: Path | None = None, tcdm_de
         from task_compiler.sources import tcdm
 
         return tcdm.task_spec(task_file, tcdm_root, decompose=tcdm_decompose)
-    return load_task_file(task_file)
+    return load_task_file(task_file, allow_outside=allow_outside)
 
 
 def status(task_file: Path | TaskSpec, robot_name: str | None, out_root: Path, cache: Cache, tcdm_root: Path | None = None) -> list[StageStatus]:

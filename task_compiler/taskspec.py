@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -63,8 +64,11 @@ def _check_finite(node: Any, path: Path, at: str = "") -> None:
         raise TaskFileError(f"{at} = {node} is not a finite number", where=path, fix=f"write a finite value for {at}")
 
 
-def load_task_file(path: str | Path) -> TaskSpec:
-    """Parse and check a task file; every problem is a one-line TaskFileError naming the file."""
+def load_task_file(path: str | Path, allow_outside: bool = False) -> TaskSpec:
+    """Parse and check a task file; every problem is a one-line TaskFileError naming the file.
+
+    allow_outside: a mesh file may lie outside the task file's folder (and the raw-data folder,
+    TASK_COMPILER_RAW_DATA); by default it may not (``../../etc/passwd`` is not opened)."""
     path = Path(path).resolve()
     if not path.is_file():
         raise TaskFileError("task file not found", where=path, fix="check the path or the task id (task-compiler list --embedded)")
@@ -100,6 +104,10 @@ def load_task_file(path: str | Path) -> TaskSpec:
         params = {k: v for k, v in obj.items() if k not in _OBJECT_KEYS}
         if "file" in params:
             mesh_path = (path.parent / str(params["file"])).resolve()
+            roots = [path.parent.resolve()] + ([Path(os.environ["TASK_COMPILER_RAW_DATA"]).resolve()] if os.environ.get("TASK_COMPILER_RAW_DATA") else [])
+            if not allow_outside and not any(mesh_path.is_relative_to(r) for r in roots):
+                raise TaskFileError(f"object file '{params['file']}' lies outside the task file's folder", where=path,
+                                    fix="put the mesh beside the task file (or under TASK_COMPILER_RAW_DATA), or pass --allow-outside")
             params["file"] = str(mesh_path)
         decomp = obj.get("decomposition", {})
         object_spec = ObjectSpec(

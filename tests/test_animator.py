@@ -194,3 +194,18 @@ def test_a_changed_description_is_a_new_build(tmp_path):
     f.write_text(f.read_text().replace('description = "one"', 'description = "two"'))
     b = compile_task(f, None, tmp_path / "o", Cache(tmp_path / "c"))
     assert (a.bundle.name, b.bundle.name, b.status) == ("v1", "v2", "written")
+
+
+@pytest.mark.parametrize("where", ["../outside.stl", "/etc/passwd", "../../../../etc/passwd"])
+def test_mesh_paths_stay_in_the_task_folder(tmp_path, where):
+    """A mesh path may not leave the task file's folder unless asked (--allow-outside)."""
+    from task_compiler.taskspec import load_task_file
+    from tests.helpers import sphere_task_text
+
+    d = tmp_path / "task"
+    d.mkdir()
+    f = d / "m.toml"
+    f.write_text(sphere_task_text("mesh-case", "").replace('shape = "sphere"\nradius = 0.04', f'shape = "mesh"\nfile = "{where}"'))
+    with pytest.raises(TaskFileError, match="outside the task file's folder.*--allow-outside"):
+        load_task_file(f)
+    assert load_task_file(f, allow_outside=True).object.params["file"].endswith(where.rsplit("/", 1)[-1])

@@ -90,3 +90,24 @@ def test_unreachable_trajectory_fails(good):
     far = {**arrays, "object_pos": arrays["object_pos"] + np.linspace([0, 0, 0], [0, 0, 1.5], len(arrays["object_pos"]))}
     rep = _gate(good, arrays=far)
     assert rep.ok and "object inside the hand's reach" in {c.name for c in rep.warnings}  # a warning with the distance
+
+
+def test_a_scene_pointing_outside_the_bundle_fails(good, tmp_path):
+    """scene.xml edited to load a mesh from outside the bundle (hashes updated to match): the gate
+    and `validate` refuse it."""
+    from task_compiler.cli import main
+    from task_compiler.hashing import sha256_file
+
+    dst = tmp_path / "outside"
+    shutil.copytree(good, dst)
+    outside = tmp_path / "elsewhere.stl"
+    tree = ET.parse(dst / "scene.xml")
+    mesh = next(m for m in tree.getroot().iter("mesh") if m.get("file"))
+    shutil.copy(dst / "meshes" / mesh.get("file"), outside)
+    mesh.set("file", "../../" + outside.name)
+    tree.write(dst / "scene.xml")
+    m = json.loads((dst / "manifest.json").read_text())
+    m["files"]["scene.xml"] = sha256_file(dst / "scene.xml")
+    (dst / "manifest.json").write_text(json.dumps(m))
+    assert "scene files inside the bundle" in {c.name for c in _gate(dst).failures}
+    assert main(["validate", str(dst)]) != 0

@@ -155,6 +155,30 @@ def object_bottom_z(model: mujoco.MjModel, data: mujoco.MjData, geoms: list[int]
     return float(min(zs))
 
 
+def scene_files_outside(bundle_dir: Path, scene: str) -> list[str]:
+    """The files scene.xml references (include, mesh, texture, hfield, skin) that resolve outside the bundle."""
+    import xml.etree.ElementTree as ET
+
+    root_dir = Path(bundle_dir).resolve()
+    try:
+        tree = ET.parse(root_dir / scene).getroot()
+    except (ET.ParseError, OSError) as e:
+        return [f"{scene} unreadable ({e})"]
+    comp = tree.find("compiler")
+    dirs = {"mesh": (comp.get("meshdir") if comp is not None else None) or "", "texture": (comp.get("texturedir") if comp is not None else None) or "",
+            "hfield": (comp.get("assetdir") if comp is not None else None) or "", "skin": (comp.get("assetdir") if comp is not None else None) or ""}
+    out = []
+    for el in tree.iter():
+        f = el.get("file")
+        if not f:
+            continue
+        base = root_dir / dirs.get(el.tag, "")
+        p = (base / f).resolve() if not Path(f).is_absolute() else Path(f).resolve()
+        if not p.is_relative_to(root_dir):
+            out.append(f)
+    return out
+
+
 def stress_check(rep: Report, model: mujoco.MjModel, manifest: dict[str, Any], seed: int = 0) -> None:
     """STRESS_STEPS physics steps of low-pass random servo targets over the whole control range
     (with bang-bang stretches) from the pre-grasp, stepped as the runtime steps: a new MuJoCo
@@ -227,7 +251,9 @@ def validate(bundle_dir: Path, manifest: dict[str, Any], arrays: dict[str, np.nd
         rep.add("object acceleration", acc.max() <= MAX_ACCEL, True, float(acc.max()), f"<= {MAX_ACCEL:g} m/s^2", f"at frame {int(np.argmax(acc)) + 1}")
         rep.add("object angular speed", w.max() <= MAX_ANGULAR_SPEED, True, float(w.max()), f"<= {MAX_ANGULAR_SPEED:g} rad/s", f"at frame {int(np.argmax(w))}")
     rep.add("object inertia physical", tri and min(ixx, iyy, izz) > 0, True, f"{ixx:.3g} {iyy:.3g} {izz:.3g}", "positive, triangle inequality")
-    # the scene
+    # the scene: every file it names inside the bundle (a hand-edited scene must not load another's meshes)
+    outside = scene_files_outside(bundle_dir, manifest["scene"])
+    rep.add("scene files inside the bundle", not outside, True, outside[0] if outside else "all", "every mesh / texture / include under the bundle folder")
     from task_compiler.bundle.reader import load_model
 
     try:
