@@ -155,6 +155,22 @@ def cmd_status(args) -> int:
     return 0
 
 
+def cmd_cache(args) -> int:
+    """``cache verify``: damaged entries and stale temporary folders; ``cache clean``: remove them."""
+    cache = _cache(args)
+    damaged, stale = cache.verify()
+    for entry, why in damaged:
+        print(f"damaged  {entry.relative_to(cache.root)}: {why}")
+    for d in stale:
+        print(f"stale    {d.relative_to(cache.root)}: temporary folder of a writer that is gone")
+    if args.action == "clean":
+        n_d, n_s = cache.clean()
+        print(f"removed {n_d} damaged entries and {n_s} stale temporary folders from {cache.root}")
+    elif not damaged and not stale:
+        print(f"{cache.root}: every entry intact, no stale temporary folders")
+    return 0
+
+
 def cmd_validate(args) -> int:
     from task_compiler.bundle.reader import read_bundle
     from task_compiler.bundle.validate import validate
@@ -345,6 +361,10 @@ def build_parser() -> argparse.ArgumentParser:
     sp = sub.add_parser("status", help="say which stages of a task are stale and why")
     common(sp)
     sp.set_defaults(fn=cmd_status)
+    sp = sub.add_parser("cache", help="check the stage cache (verify) or remove damaged and stale entries (clean)")
+    sp.add_argument("action", choices=("verify", "clean"))
+    sp.add_argument("--cache", help="cache folder (default TASK_COMPILER_CACHE or ~/.cache/task-compiler)")
+    sp.set_defaults(fn=cmd_cache)
     sp = sub.add_parser("validate", help="verify a bundle's hashes and run the validation gate")
     sp.add_argument("bundle", help="bundle folder (a version, or task/robot for its LATEST)")
     sp.add_argument("--strict", action="store_true", help="fail on warnings too")

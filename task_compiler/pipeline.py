@@ -1,27 +1,24 @@
-"""Wire the stages and cache each by content hash.
+"""Wire the stages and cache each by content hash (the cache itself: cache.py).
 
 A stage's key is sha256 of (stage name, stage version, config, input hashes, tool
-versions). A cached stage output is a folder ``<cache>/<stage>/<key>/`` written
-atomically; a hit skips the stage function entirely. The last key components of
-each (task, robot) are recorded so ``status`` can say why a stage is stale.
+versions). A hit (an intact cache entry) skips the stage function entirely.
 """
 
 from __future__ import annotations
 
 import json
 import os
-import shutil
 import time
-import uuid
-from dataclasses import asdict, dataclass, field
-from functools import cached_property, lru_cache
+from dataclasses import dataclass, field
+from functools import lru_cache
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import task_compiler
 from task_compiler.bundle import schema as bundle_schema
 from task_compiler import objects, sources
+from task_compiler.cache import Cache, StageKey  # noqa: F401 - Cache: callers import it from here too
 from task_compiler.bundle.store import bundle_home, find_up_to_date, lock, next_version, set_latest
 from task_compiler.errors import TaskFileError, ValidationError
 from task_compiler.hashing import sha256_file, sha256_json
@@ -33,7 +30,6 @@ from task_compiler.types import Demonstration, ObjectTrajectory, SourceFile
 # functions that run them, so a fully cached compile never pays for their import.
 
 BUNDLE_STAGE_VERSION = 3
-KEY_FILE = "key.json"
 
 
 def _norm(name: str) -> str:
@@ -72,89 +68,6 @@ def _version(name: str) -> str:
 
 def tool_versions(*names: str) -> dict[str, str]:
     return {n: _version(n) for n in names}
-
-
-@dataclass(frozen=True)
-class StageKey:
-    """Everything a stage's output depends on."""
-
-    stage: str
-    version: int
-    config: dict[str, Any]
-    inputs: dict[str, str]
-    tools: dict[str, str]
-
-    @cached_property
-    def digest(self) -> str:
-        return sha256_json(asdict(self))
-
-    def diff(self, old: dict[str, Any]) -> list[str]:
-        """Human-readable reasons this key differs from an older one."""
-        reasons = []
-        new = json.loads(json.dumps(asdict(self), sort_keys=True, default=str))
-        if old.get("version") != self.version:
-            reasons.append(f"stage version {old.get('version')} -> {self.version}")
-        for part in ("config", "inputs", "tools"):
-            a, b = old.get(part, {}), new[part]
-            for k in sorted(set(a) | set(b)):
-                if a.get(k) != b.get(k):
-                    av, bv = _short(a.get(k)), _short(b.get(k))
-                    reasons.append(f"{part}.{k}: {av} -> {bv}")
-        return reasons
-
-
-def _short(v: Any) -> str:
-    s = json.dumps(v, sort_keys=True, default=str) if not isinstance(v, str) else v
-    return s if len(s) <= 40 else s[:16] + "..." + s[-8:]
-
-
-class Cache:
-    """Content-addressed stage outputs under ``root``."""
-
-    def __init__(self, root: Path):
-        self.root = Path(root)
-
-    def path(self, key: StageKey) -> Path:
-        return self.root / key.stage / key.digest
-
-    def has(self, key: StageKey) -> bool:
-        return (self.path(key) / KEY_FILE).is_file()
-
-    def run(self, key: StageKey, fn: Callable[[Path], None]) -> tuple[Path, bool]:
-        """Return (output folder, hit). On a miss, ``fn(tmp)`` fills a temporary folder renamed into place."""
-        final = self.path(key)
-        if self.has(key):
-            return final, True
-        final.parent.mkdir(parents=True, exist_ok=True)
-        tmp = final.parent / f".tmp-{final.name}-{os.getpid()}-{uuid.uuid4().hex[:6]}"
-        tmp.mkdir()
-        try:
-            fn(tmp)
-            (tmp / KEY_FILE).write_text(json.dumps(asdict(key), indent=2, sort_keys=True, default=str))
-            try:
-                os.rename(tmp, final)
-            except OSError:
-                if not (final / KEY_FILE).is_file():
-                    raise
-                shutil.rmtree(tmp)  # a concurrent run finished the same stage first: keep its output
-        except BaseException:
-            shutil.rmtree(tmp, ignore_errors=True)
-            raise
-        return final, False
-
-    def _run_record(self, task: str, robot: str) -> Path:
-        return self.root / "runs" / f"{task}__{robot}.json"
-
-    def record_run(self, task: str, robot: str, keys: dict[str, StageKey]) -> None:
-        p = self._run_record(task, robot)
-        p.parent.mkdir(parents=True, exist_ok=True)
-        tmp = p.with_suffix(f".{os.getpid()}.tmp")
-        tmp.write_text(json.dumps({k: asdict(v) for k, v in keys.items()}, indent=2, sort_keys=True, default=str))
-        os.replace(tmp, p)
-
-    def last_run(self, task: str, robot: str) -> dict[str, Any] | None:
-        p = self._run_record(task, robot)
-        return json.loads(p.read_text()) if p.is_file() else None
 
 
 # ---------------------------------------------------------------- stage keys
@@ -781,7 +694,10 @@ def status(task_file: Path | TaskSpec, robot_name: str | None, out_root: Path, c
         else:
             fresh = cache.has(key)
         reasons: list[str] = []
-        if not fresh:
+        damaged = None if name == "bundle" or not cache.path(key).exists() else Cache.check(cache.path(key))
+        if damaged:
+            reasons = [f"cache entry damaged ({damaged}): rebuilt on the next compile"]
+        elif not fresh:
             if name in last:
                 reasons = key.diff(last[name]) or ["output missing from the cache"]
             else:

@@ -34,7 +34,8 @@ SCENE_MJB = "scene.mjb"
 def profile_key(spec, root: Path):
     """The bundle key of a TCDM-profile compile: the task file and every TCDM model file read."""
     from task_compiler.hashing import sha256_file, sha256_json
-    from task_compiler.pipeline import StageKey, tool_versions
+    from task_compiler.cache import StageKey
+    from task_compiler.pipeline import tool_versions
     from task_compiler.sources import tcdm, tcdm_scene
 
     t = tcdm.load_tcdm_task(spec.path)
