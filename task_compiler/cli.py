@@ -128,7 +128,7 @@ def cmd_list(args) -> int:
     root = output_dir(args.out)
     rows = []
     for home in sorted(p for p in root.glob("*/*") if p.is_dir()):
-        latest = (home / "LATEST").read_text().strip() if (home / "LATEST").is_file() else ""
+        latest = (home / "LATEST").read_text(errors="replace").strip() if (home / "LATEST").is_file() else ""
         for v in list_versions(home):
             m = read_manifest(v)
             rows.append((m["task_id"], m["robot"]["name"], v.name + (" *" if v.name == latest else ""), m["created"], m["build_key"][:12], str(v)))

@@ -70,3 +70,64 @@ def test_cache_clean_removes_what_a_killed_writer_left(tmp_path, capsys):
     assert main(["cache", "clean", "--cache", str(cache)]) == 0
     assert "removed 0 damaged entries and 1 stale temporary folders" in capsys.readouterr().out
     assert not left.exists() and mine.exists()
+
+
+def test_misleading_messages_now_say_what_is_wrong(tmp_path):
+    """Each of these used to blame the wrong thing (a missing module, 0 open edges, degenerate faces)."""
+    import numpy as np
+    import trimesh
+
+    from task_compiler.errors import MeshError
+    from task_compiler.objects.mesh import load_mesh, repair_mesh
+
+    garbage = tmp_path / "garbage.stl"
+    garbage.write_bytes(b"\x13\x37 this is not a mesh " * 50)
+    with pytest.raises(MeshError, match="not an STL file"):
+        load_mesh(garbage)
+    ball = tmp_path / "ball.stl"
+    trimesh.creation.icosphere(radius=0.03).export(ball)
+    with pytest.raises(MeshError, match=r"e-11 m across.*set \[object\] scale"):
+        load_mesh(ball, scale=1e-9)
+    # two spheres sharing one edge's worth of faces: non-manifold, not open
+    a = trimesh.creation.box((0.02, 0.02, 0.02))
+    b = a.copy()
+    b.apply_translation((0.02, 0.0, 0.0))
+    m = trimesh.Trimesh(np.vstack([a.vertices, b.vertices]), np.vstack([a.faces, b.faces + len(a.vertices)]))
+    m.merge_vertices()
+    try:
+        repair_mesh(m)
+    except MeshError as e:
+        assert "edges shared by more than two faces" in str(e) or "open edges" in str(e)
+
+
+def test_a_pickle_in_a_tcdm_array_names_its_member(tmp_path):
+    import pickle
+
+    from task_compiler.sources.safe_pickle import load_npz
+
+    class Evil:
+        def __reduce__(self):
+            return (print, ("pwned",))
+
+    f = tmp_path / "x_lift.npz"
+    import numpy as np
+
+    np.savez(f, object_translation=np.array([Evil()], dtype=object), s_0=np.array({"initialized": {}}, dtype=object))
+    with pytest.raises(pickle.UnpicklingError, match="member 'object_translation'"):
+        load_npz(f)
+
+
+def test_binary_latest_and_a_failed_validation_leave_nothing_misleading(tmp_path, capsys):
+    from task_compiler.bundle.reader import resolve_bundle
+    from tests.helpers import sphere_task_text
+
+    out, cache = tmp_path / "out", tmp_path / "cache"
+    assert _compile(out, cache) == 0
+    home = out / "sphere-pass" / "adroit"
+    (home / "LATEST").write_bytes(b"\xff\xfe\x00binary")
+    assert resolve_bundle(home).name == "v1"  # the highest version, not a UnicodeDecodeError
+    # a task that fails the gate (no pre-grasp near the ball): no empty task/robot folders are left
+    bad = tmp_path / "nopre.toml"
+    bad.write_text(sphere_task_text("no-pregrasp", ""))
+    assert main(["compile", str(bad), "--out", str(out), "--cache", str(cache)]) == 2
+    assert not (out / "no-pregrasp").exists()

@@ -48,10 +48,14 @@ def resolve_bundle(path: str | Path) -> Path:
         return p
     latest = p / LATEST
     if latest.is_file():
-        v = latest.read_text().strip()
-        check_relpath(v, str(latest))
-        if (p / v / MANIFEST).is_file():
-            return p / v
+        try:
+            v = latest.read_text(encoding="utf-8").strip()
+        except (UnicodeDecodeError, OSError):  # a damaged LATEST: fall back to the highest version
+            v = ""
+        if v:
+            check_relpath(v, str(latest))
+            if (p / v / MANIFEST).is_file():
+                return p / v
     if p.is_dir():  # no usable LATEST: the highest version, by number (v10 after v9)
         versions = sorted((d for d in p.iterdir() if d.name[:1] == "v" and d.name[1:].isdigit() and (d / MANIFEST).is_file()), key=lambda d: int(d.name[1:]))
         if versions:

@@ -1,13 +1,15 @@
 """The bundle store: a task/robot folder's versions, its LATEST, and the lock writers take.
 
-    compiled_tasks/<task>/<robot>/  v1/ v2/ ... LATEST  .lock
+    compiled_tasks/<task>/<robot>/  v1/ v2/ ... LATEST
+    compiled_tasks/.locks/<task>__<robot>.lock
 
 Versions are ordered by number (v10 after v9). Every writer (the compiler, the planner) holds
 ``lock(home)`` from "is an up-to-date version there?" to "LATEST points at the version written",
 so two compiles of one task at once serialise: the second finds the first's bundle up to date
 (the same build key is never written twice) or writes the next version; no work is lost and
-LATEST always names a complete version. The lock is an ``fcntl`` advisory lock on ``.lock``
-(released by the kernel when a writer dies).
+LATEST always names a complete version. The lock is an ``fcntl`` advisory lock on a file
+beside the task folders (released by the kernel when a writer dies), so a compile that fails
+leaves no empty task/robot folder behind.
 """
 
 from __future__ import annotations
@@ -76,8 +78,9 @@ def lock(home: Path) -> Iterator[None]:
     """Hold the task/robot folder's writer lock (blocks while another writer holds it)."""
     import fcntl
 
-    home.mkdir(parents=True, exist_ok=True)
-    with open(home / LOCK, "a") as f:
+    locks = home.parent.parent / ".locks"
+    locks.mkdir(parents=True, exist_ok=True)
+    with open(locks / f"{home.parent.name}__{home.name}{LOCK}", "a") as f:
         fcntl.flock(f, fcntl.LOCK_EX)
         try:
             yield

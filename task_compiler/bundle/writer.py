@@ -70,6 +70,7 @@ def write_bundle(
     missing = set(REQUIRED_ARRAYS) - set(arrays)
     if missing:
         raise BundleError(f"bundle lacks required arrays {sorted(missing)}", where=dest)
+    made = [d for d in (dest.parent.parent, dest.parent) if not d.exists()]  # removed again if this write fails
     dest.parent.mkdir(parents=True, exist_ok=True)
     clean_stale_tmp(dest.parent)
     tmp = dest.parent / f"{TMP_PREFIX}{dest.name}-{os.getpid()}-{uuid.uuid4().hex[:8]}"
@@ -105,6 +106,11 @@ def write_bundle(
         os.rename(tmp, dest)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
+        for d in reversed(made):  # no empty task/robot folders from a failed first compile
+            try:
+                d.rmdir()
+            except OSError:
+                pass
         raise
     return dest
 

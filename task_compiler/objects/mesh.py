@@ -35,15 +35,39 @@ def load_mesh(path: str | Path, scale: float = 1.0) -> trimesh.Trimesh:
         raise MeshError("object mesh not found", where=path, fix="check [object] file = ... (relative to the task file)")
     if path.suffix.lower() not in MESH_SUFFIXES:
         raise MeshError(f"unsupported mesh format '{path.suffix}'", where=path, fix=f"convert to one of {', '.join(MESH_SUFFIXES)}")
+    if path.suffix.lower() == ".stl":
+        _check_stl(path)
     try:
         loaded = trimesh.load(path, force="mesh", process=False)
-    except Exception as e:  # trimesh raises many types for corrupt files
-        raise MeshError(f"cannot read mesh ({type(e).__name__}: {e})", where=path, fix="re-export the mesh from your modelling tool") from None
+    except Exception as e:  # trimesh raises many types for corrupt files (a missing optional decoder among them)
+        raise MeshError(f"cannot parse the {path.suffix.lstrip('.').upper()} file ({type(e).__name__})", where=path, fix="re-export the mesh from your modelling tool") from None
     if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0 or len(loaded.vertices) == 0:
         raise MeshError("mesh is empty (no faces)", where=path, fix="export the object with its geometry, not an empty scene")
     if scale != 1.0:
         loaded.apply_scale(scale)
+    size = float(np.max(loaded.extents)) if np.all(np.isfinite(loaded.vertices)) else float("nan")
+    if not (MIN_SIZE <= size <= MAX_SIZE):
+        raise MeshError(f"mesh is {size:.3g} m across after scale {scale:g}: not a hand-held object", where=path,
+                        fix="set [object] scale so the mesh is in metres (0.001 for millimetres, 0.01 for centimetres)")
     return loaded
+
+
+#: a hand-held object's largest extent [m] (TCDM's smallest, the cube, is 25 mm; the largest 0.4 m)
+MIN_SIZE, MAX_SIZE = 0.002, 5.0
+
+
+def _check_stl(path: Path) -> None:
+    """An STL is binary (80-byte header, a face count, 50 bytes a face) or ASCII ("solid ... facet")."""
+    data = path.read_bytes()
+    if len(data) >= 84:
+        n = int.from_bytes(data[80:84], "little")
+        if len(data) == 84 + 50 * n and n > 0:
+            return
+    head = data[:1024].lstrip().lower()
+    if head.startswith(b"solid") and b"facet" in data[:1 << 16].lower():
+        return
+    raise MeshError(f"not an STL file ({len(data)} bytes: neither binary STL, 84 + 50 x faces bytes, nor ASCII 'solid ... facet')", where=path,
+                    fix="re-export the mesh as STL (or OBJ / PLY)")
 
 
 def repair_mesh(mesh: trimesh.Trimesh, where: str | Path = "mesh") -> tuple[trimesh.Trimesh, RepairReport]:
@@ -72,9 +96,9 @@ def repair_mesh(mesh: trimesh.Trimesh, where: str | Path = "mesh") -> tuple[trim
     if not m.is_watertight:
         rep.filled_holes = bool(trimesh.repair.fill_holes(m))
     if not m.is_watertight:
-        edges = trimesh.grouping.group_rows(m.edges_sorted, require_count=1)
+        _, counts = np.unique(m.edges_sorted, axis=0, return_counts=True)
         raise MeshError(
-            f"mesh is not watertight after repair ({len(edges)} open edges)",
+            f"mesh is not watertight after repair ({int(np.sum(counts == 1))} open edges, {int(np.sum(counts > 2))} edges shared by more than two faces)",
             where=where,
             fix="close its holes in a mesh editor (e.g. Blender's 3D-Print toolbox) and export it again",
         )

@@ -43,7 +43,8 @@ RESTING_TOLERANCE = 0.002
 def _vec(kf: dict[str, Any], key: str, n: int, where: str, path) -> np.ndarray:
     v = kf.get(key)
     if not isinstance(v, (list, tuple)) or len(v) != n:
-        raise TaskFileError(f"{where}: '{key}' must be a list of {n} numbers, got {v!r}", where=path, fix=f"write {key} = [{', '.join(['0.0'] * n)}]")
+        example = {"quat": "[1.0, 0.0, 0.0, 0.0] (w, x, y, z: the identity)", "euler": "[0.0, 0.0, 90.0] (degrees)", "position": "[0.0, 0.0, 0.05] (m)"}.get(key, f"[{', '.join(['0.0'] * n)}]")
+        raise TaskFileError(f"{where}: '{key}' must be a list of {n} numbers, got {v!r}", where=path, fix=f"write {key} = {example}")
     try:
         arr = np.asarray(v, dtype=float)
     except (TypeError, ValueError):

@@ -61,4 +61,10 @@ def load_npz(path, keys=None) -> dict:
     with zipfile.ZipFile(path) as z:
         members = {n[:-4]: n for n in z.namelist() if n.endswith(".npy")}
         wanted = members if keys is None else {k: members[k] for k in keys if k in members}
-        return {k: load_npy(z.read(n)) for k, n in wanted.items()}
+        out = {}
+        for k, n in wanted.items():
+            try:
+                out[k] = load_npy(z.read(n))
+            except pickle.UnpicklingError as e:  # say which member held the refused pickle
+                raise pickle.UnpicklingError(f"member '{k}': {e}") from None
+        return out

@@ -61,7 +61,7 @@ def load_tcdm_task(path: str | Path) -> TcdmTask:
     except UNREADABLE:
         raise TaskFileError("not a readable .npz (truncated or corrupt)", where=path, fix="download the task file again") from None
     except pickle.UnpicklingError as e:
-        raise TaskFileError(f"s_0 refused by the restricted unpickler ({e})", where=path, fix="TCDM files hold only numpy arrays in s_0; this file is not one") from None
+        raise TaskFileError(f"a pickle refused by the restricted unpickler ({e})", where=path, fix="TCDM files hold plain numpy arrays (and s_0, a dict of them); this file is not one") from None
     missing = [k for k in ("object_translation", "object_orientation", "s_0") if k not in arrays]
     if missing:
         raise TaskFileError(f"TCDM task file lacks '{missing[0]}'", where=path, fix="is this a TCDM trajectories/*.npz file?")
