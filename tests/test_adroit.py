@@ -117,6 +117,16 @@ def test_bad_input_one_line_errors(tmp_path):
         adroit.read_episodes(tmp_path / "task.npz")
     with pytest.raises(DataNotFoundError, match="pass --adroit-data PATH or set ADROIT_DATA"):
         adroit.adroit_data(tmp_path / "nowhere.pickle", "door")
+    # NaN actions (used to be reported as "never touches the object"), a NaN state, strings
+    door_state = {"qpos": np.zeros(30), "qvel": np.zeros(30), "door_body_pos": np.zeros(3)}
+    acts = np.zeros((5, 28))
+    acts[3, 7] = np.nan
+    with pytest.raises(TaskFileError, match=r"episode 0: actions holds a non-finite value at \(3, 7\)"):
+        adroit.read_episodes(write_dapg([{"actions": acts, "init_state_dict": door_state}], tmp_path / "nan.pickle"))
+    with pytest.raises(TaskFileError, match="initial state 'qvel' holds a non-finite value"):
+        adroit.read_episodes(write_dapg([{"actions": np.zeros((5, 28)), "init_state_dict": {**door_state, "qvel": np.full(30, np.inf)}}], tmp_path / "inf.pickle"))
+    with pytest.raises(TaskFileError, match="actions holds <U"):
+        adroit.read_episodes(write_dapg([{"actions": np.array([["a"] * 28] * 5), "init_state_dict": door_state}], tmp_path / "str.pickle"))
 
 
 def _compile(task: str, data: Path, robot: str, out: Path, cache: Path):

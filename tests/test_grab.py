@@ -112,6 +112,18 @@ def test_bad_input(mano_dir, tmp_path):
     np.savez(tmp_path / "nokeys.npz", **z)
     with pytest.raises(TaskFileError, match="lacks 'object'"):
         grab.read_sequence(tmp_path / "nokeys.npz")
+    z = dict(np.load(seq, allow_pickle=True))  # a NaN in the hand's translation, a frame count that disagrees
+    rh = z["rhand"][()]
+    rh["params"]["transl"] = rh["params"]["transl"].copy()
+    rh["params"]["transl"][7, 1] = np.nan
+    np.savez(tmp_path / "nan.npz", **{**z, "rhand": np.array(rh, dtype=object)})
+    with pytest.raises(TaskFileError, match=r"rhand.params.transl holds a non-finite value at frame 7"):
+        grab.read_sequence(tmp_path / "nan.npz")
+    ob = dict(np.load(seq, allow_pickle=True))["object"][()]
+    ob["params"]["transl"] = ob["params"]["transl"][:-3]
+    np.savez(tmp_path / "short.npz", **{**dict(np.load(seq, allow_pickle=True)), "object": np.array(ob, dtype=object)})
+    with pytest.raises(TaskFileError, match="frames, other tracks"):
+        grab.read_sequence(tmp_path / "short.npz")
     (tmp_path / "empty_mano").mkdir()
     with pytest.raises(DataNotFoundError, match="no MANO_RIGHT.pkl.*your own licence"):
         grab.task_spec("flute-pass1", tmp_path / "G", tmp_path / "empty_mano")
@@ -162,6 +174,9 @@ def test_grabnet_bad_input(mano_dir, tmp_path):
     np.savez(tmp_path / "nokey.npz", **{k: v for k, v in z.items() if k != "obj_rotation"})
     with pytest.raises(TaskFileError, match="lacks 'obj_rotation'"):
         grabnet.read_grasps(tmp_path / "nokey.npz")
+    np.savez(tmp_path / "nan.npz", **{**z, "transl": np.full_like(z["transl"], np.nan)})
+    with pytest.raises(TaskFileError, match="'transl' holds a non-finite value"):
+        grabnet.read_grasps(tmp_path / "nan.npz")
     np.savez(tmp_path / "pca.npz", **{**z, "hand_pose": z["hand_pose"][:, :24]})
     with pytest.raises(TaskFileError, match=r"'hand_pose' has shape \(2, 24\).*not PCA"):
         grabnet.read_grasps(tmp_path / "pca.npz")

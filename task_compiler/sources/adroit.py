@@ -151,11 +151,23 @@ class Episode:
         return int(self.actions.shape[0])
 
 
+def _numbers(value, what: str, where: Path) -> np.ndarray:
+    """A finite float array, or a one-line error naming the member."""
+    a = np.asarray(value)
+    if a.dtype.kind not in "fiub":
+        raise TaskFileError(f"{what} holds {a.dtype} values, not numbers", where=where, fix="is this an ADROIT demonstration file?")
+    a = a.astype(np.float64)
+    if not np.all(np.isfinite(a)):
+        bad = tuple(int(i) for i in np.argwhere(~np.isfinite(a))[0])
+        raise TaskFileError(f"{what} holds a non-finite value at {bad}", where=where, fix="the demonstration is damaged: drop this episode (--demo picks another) or re-record it")
+    return a
+
+
 def _episode(env: str | None, index: int, actions, init_state, observations, rewards, where: Path, container: str) -> Episode:
-    actions = np.asarray(actions, dtype=np.float64)
+    actions = _numbers(actions, f"episode {index}: actions", where)
     if actions.ndim != 2 or len(actions) == 0:
         raise TaskFileError(f"episode {index}: actions have shape {actions.shape}, expected (T, nu)", where=where, fix="is this an ADROIT demonstration file?")
-    state = {k: np.asarray(v, dtype=np.float64) for k, v in init_state.items()}
+    state = {k: _numbers(v, f"episode {index}: initial state '{k}'", where) for k, v in init_state.items()}
     for k in ("qpos", "qvel"):
         if k not in state:
             raise TaskFileError(f"episode {index}: initial state lacks '{k}'", where=where, fix="the file must hold each episode's qpos and qvel")
@@ -165,8 +177,8 @@ def _episode(env: str | None, index: int, actions, init_state, observations, rew
     missing = [k for k in SUITES[env].state_keys if k not in state]
     if missing:
         raise TaskFileError(f"episode {index}: {env} initial state lacks '{missing[0]}'", where=where, fix=f"a {env} state holds qpos, qvel, {', '.join(SUITES[env].state_keys)}")
-    obs = None if observations is None else np.asarray(observations, dtype=np.float64)
-    rew = None if rewards is None else np.asarray(rewards, dtype=np.float64).ravel()
+    obs = None if observations is None else _numbers(observations, f"episode {index}: observations", where)
+    rew = None if rewards is None else _numbers(rewards, f"episode {index}: rewards", where).ravel()
     for name, arr in (("observations", obs), ("rewards", rew)):
         if arr is not None and len(arr) != len(actions):
             raise TaskFileError(

@@ -87,6 +87,25 @@ def read_sequence(path: str | Path) -> GrabSequence:
         for part in ("rhand", "object"):
             if k not in data[part]["params"]:
                 raise _fail(f"GRAB sequence {part}.params lacks '{k}'", path, "is this a GRAB sequence?")
+    n = None
+    for part in ("rhand", "object"):  # every pose track: numbers, finite, (T, k), one row per frame
+        for k, v in data[part]["params"].items():
+            a = np.asarray(v)
+            if a.dtype.kind not in "fiu":
+                raise _fail(f"{part}.params.{k} holds {a.dtype} values, not numbers", path, "is this a GRAB sequence?")
+            if a.ndim != 2 or len(a) < 2:
+                raise _fail(f"{part}.params.{k} has shape {a.shape}, expected (frames, values)", path, "is this a GRAB sequence?")
+            if not np.all(np.isfinite(a)):
+                raise _fail(f"{part}.params.{k} holds a non-finite value at frame {int(np.argwhere(~np.isfinite(a))[0][0])}", path, "the sequence is damaged: unpack it again")
+            if n is not None and len(a) != n:
+                raise _fail(f"{part}.params.{k} has {len(a)} frames, other tracks {n}", path, "the sequence is damaged: unpack it again")
+            n = len(a)
+    try:
+        rate = float(data["framerate"])
+    except (TypeError, ValueError):
+        rate = float("nan")
+    if not (np.isfinite(rate) and rate > 0):
+        raise _fail(f"framerate {data['framerate']!r} is not a positive number", path, "GRAB records at 120 fps")
     return GrabSequence(
         path=path, sbj_id=str(data.get("sbj_id", "")), obj_name=str(data["obj_name"]), intent=str(data.get("motion_intent", "")),
         framerate=float(data["framerate"]), n_comps=int(data["n_comps"]), rhand=data["rhand"], object=data["object"],

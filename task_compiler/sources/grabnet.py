@@ -72,6 +72,8 @@ def read_grasps(path: str | Path) -> Grasps:
         a = data[k]
         if len(shape) != a.ndim or any(s is not None and s != d for s, d in zip(shape, a.shape)):
             raise TaskFileError(f"'{k}' has shape {a.shape}, expected {tuple('B' if s is None else s for s in shape)}", where=path, fix="hand_pose is full axis-angle (45), not PCA")
+        if a.dtype.kind not in "fiu" or not np.all(np.isfinite(a.astype(float) if a.dtype.kind in "fiu" else 0.0)):
+            raise TaskFileError(f"'{k}' holds {'non-numbers' if a.dtype.kind not in 'fiu' else 'a non-finite value'}", where=path, fix="save GrabNet's float outputs as they are")
     B = len(data["transl"])
     if len(data["global_orient"]) != B or len(data["hand_pose"]) != B or B == 0:
         raise TaskFileError(f"global_orient, hand_pose and transl disagree on the number of grasps ({len(data['global_orient'])}, {len(data['hand_pose'])}, {B})", where=path, fix="save one row per prediction")
