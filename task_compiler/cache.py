@@ -124,6 +124,9 @@ class Cache:
             print(f"warning: cache entry for {key.stage} damaged ({why}): rebuilt", file=sys.stderr)
             self._discard(final)
         final.parent.mkdir(parents=True, exist_ok=True)
+        for left in final.parent.glob(f".tmp-{final.name}-*"):  # a killed writer's folder for this entry
+            if not _writer_alive(left):
+                shutil.rmtree(left, ignore_errors=True)
         tmp = final.parent / f".tmp-{final.name}-{os.getpid()}-{uuid.uuid4().hex[:6]}"
         tmp.mkdir()
         try:

@@ -88,16 +88,21 @@ def test_misleading_messages_now_say_what_is_wrong(tmp_path):
     trimesh.creation.icosphere(radius=0.03).export(ball)
     with pytest.raises(MeshError, match=r"e-11 m across.*set \[object\] scale"):
         load_mesh(ball, scale=1e-9)
-    # two spheres sharing one edge's worth of faces: non-manifold, not open
+    # a sphere with a cap cut away (too big a hole to fill): the count of open edges is not 0
+    s = trimesh.creation.icosphere(subdivisions=3, radius=0.03)
+    keep = s.triangles_center[:, 2] < 0.02
+    holed = trimesh.Trimesh(s.vertices, s.faces[keep], process=False)
+    with pytest.raises(MeshError, match=r"not watertight after repair \(([1-9][0-9]*) open edges, 0 edges shared"):
+        repair_mesh(holed)
+    # two boxes glued along one edge: non-manifold, no open edge
     a = trimesh.creation.box((0.02, 0.02, 0.02))
     b = a.copy()
-    b.apply_translation((0.02, 0.0, 0.0))
-    m = trimesh.Trimesh(np.vstack([a.vertices, b.vertices]), np.vstack([a.faces, b.faces + len(a.vertices)]))
-    m.merge_vertices()
+    b.apply_translation((0.02, 0.02, 0.0))
+    glued = trimesh.Trimesh(np.vstack([a.vertices, b.vertices]), np.vstack([a.faces, b.faces + len(a.vertices)]))
     try:
-        repair_mesh(m)
+        repair_mesh(glued)
     except MeshError as e:
-        assert "edges shared by more than two faces" in str(e) or "open edges" in str(e)
+        assert "edges shared by more than two faces" in str(e) and "(0 open edges, 0 edges" not in str(e), str(e)
 
 
 def test_a_pickle_in_a_tcdm_array_names_its_member(tmp_path):
