@@ -80,6 +80,8 @@ OBJECT_SHAPES: dict[str, tuple[str, ...]] = {
     "suite": ("env",),  # the DAPG suite's objects with their own joints (door, hammer + nail board, ball)
 }
 
+#: primitive parameters that take several numbers (the others take one)
+PRIMITIVE_COUNTS = {("box", "size"): 3, ("pyramid", "base"): 2}
 #: optional parameters per shape (besides OBJECT_SHAPES' required ones)
 OPTIONAL_PARAMS: dict[str, tuple[str, ...]] = {"mesh": ("scale",), "mjcf": ("body", "decompose"), "suite": ("placement",)}
 
@@ -124,6 +126,14 @@ class ObjectSpec:
                 f"object shape '{self.shape}' needs {', '.join(missing)}",
                 fix=f"add {missing[0]} = ... to [object]",
             )
+        if self.shape not in ("mesh", "mjcf", "suite"):  # a primitive: its sizes are positive numbers [m]
+            for key in OBJECT_SHAPES[self.shape]:
+                n = PRIMITIVE_COUNTS.get((self.shape, key), 1)
+                v = self.params[key]
+                vals = [float(x) for x in (v if isinstance(v, (list, tuple)) else [v])] if _numeric(v) else []
+                if len(vals) != n or not all(math.isfinite(x) and x > 0 for x in vals):
+                    raise TaskCompilerError(f"object '{self.name}': {key} = {v!r} must be {n} positive number{'s' if n > 1 else ''} [m]",
+                                            fix=f"set {key} = {'[' + ', '.join(['0.05'] * n) + ']' if n > 1 else '0.05'} in [object]")
         known = set(OBJECT_SHAPES[self.shape]) | set(OPTIONAL_PARAMS.get(self.shape, ()))
         unknown = sorted(set(self.params) - known)
         if unknown:

@@ -169,6 +169,7 @@ def test_non_finite_and_absurd_numbers_are_named(tmp_path, old, new, named):
     ('id = "ids-case"', 'id = "Ids-Case"', 'write id = "ids-case"'),
     ('radius = 0.04', 'radius = 0.04\nradiu = 0.05', "object key 'radiu' is not a parameter of shape 'sphere'"),
     ('shape = "sphere"\nradius = 0.04', 'shape = "mesh"\nfile = "ball.stl"\nscale = -1', "mesh scale -1 must be one or three positive numbers"),
+    ('radius = 0.04', 'radius = "abc"', "radius = 'abc' must be 1 positive number"),  # was an internal ValueError
 ])
 def test_task_ids_unknown_keys_and_scales_are_refused(tmp_path, old, new, says):
     from task_compiler.taskspec import load_task_file

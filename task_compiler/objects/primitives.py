@@ -10,7 +10,10 @@ from task_compiler.types import ObjectSpec
 
 
 def _positive(spec: ObjectSpec, key: str, n: int = 1) -> np.ndarray:
-    v = np.atleast_1d(np.asarray(spec.params[key], dtype=float))
+    try:
+        v = np.atleast_1d(np.asarray(spec.params[key], dtype=float))
+    except (TypeError, ValueError):
+        v = np.full(n + 1, np.nan)  # not numbers: the message below
     if v.shape != (n,) or not np.all(np.isfinite(v)) or np.any(v <= 0):
         raise MeshError(
             f"object '{spec.name}': {key} = {spec.params[key]!r} must be {n} positive number(s) [m]",
