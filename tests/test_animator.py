@@ -210,3 +210,17 @@ def test_mesh_paths_stay_in_the_task_folder(tmp_path, where):
     with pytest.raises(TaskFileError, match="outside the task file's folder.*--allow-outside"):
         load_task_file(f)
     assert load_task_file(f, allow_outside=True).object.params["file"].endswith(where.rsplit("/", 1)[-1])
+
+
+def test_a_short_quaternion_gets_a_usable_example(tmp_path):
+    """A 3-value quat: the fix shows the identity quaternion (it used to suggest [0, 0, 0, 0])."""
+    from task_compiler.sources.animator import parse_keyframes
+    from task_compiler.taskspec import load_task_file
+    from tests.helpers import sphere_task_text
+
+    f = tmp_path / "q.toml"
+    f.write_text(sphere_task_text("quat-case", "").replace("t = 0.4\nposition = [0.0, 0.0, 0.04]", "t = 0.4\nposition = [0.0, 0.0, 0.04]\nquat = [1.0, 0.0, 0.0]", 1))
+    assert "quat = [1.0, 0.0, 0.0]" in f.read_text()
+    with pytest.raises(TaskFileError) as e:
+        parse_keyframes(load_task_file(f))
+    assert "[1.0, 0.0, 0.0, 0.0]" in str(e.value) and "[0.0, 0.0, 0.0, 0.0]" not in str(e.value)
