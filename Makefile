@@ -12,7 +12,7 @@ ARGS   ?=
 STEPS  ?= 200000
 OUT    ?= runs/$(TASK)-$(or $(ROBOT),default)
 
-.PHONY: setup setup-test compile compile-all compile-embedded train test bench clean
+.PHONY: setup setup-test compile compile-all compile-embedded train test test-fast bench clean
 
 setup: $(STAMP)
 setup-test: $(TSTAMP)
@@ -47,6 +47,10 @@ train: compile setup-test
 
 test: setup-test
 	$(BIN)/python -m pytest -q
+
+# the edit loop: everything but the tests marked slow (CEM plans, ROBEL transfers, decomposition, PPO runs)
+test-fast: setup-test
+	$(BIN)/python -m pytest -q -m "not slow"
 
 bench: setup-test
 	$(BIN)/python bench/bench_cache.py

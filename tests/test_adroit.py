@@ -135,6 +135,7 @@ def _compile(task: str, data: Path, robot: str, out: Path, cache: Path):
     return compile_task(adroit.task_spec(task, data), robot, out, Cache(cache))
 
 
+@pytest.mark.slow
 def test_door_open_compiles_onto_three_robots(door_pickle, tmp_path, shared_cache):
     from gymnasium.utils.env_checker import check_env
 
@@ -175,6 +176,7 @@ def test_adroit_bundle_hand_trajectory_matches_replay(door_pickle, tmp_path, sha
     np.testing.assert_allclose(b.arrays["object_pos"][1], rep.object_pos[win.pregrasp + 4], atol=1e-9)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("task", "env", "robots"), [("spheremedium-relocate", "relocate", ("dhand", "dmanus")), ("hammer-strike", "hammer", ("adroit", "dmanus"))])
 def test_synthetic_episodes_compile(task, env, robots, tmp_path, shared_cache):
     """SYNTHETIC hammer and relocate episodes (the real ones are not in ../shared)."""

@@ -99,6 +99,7 @@ def test_render_png(env, tmp_path, capsys):
     assert len(np.unique(pixels, axis=0)) > 100  # a real picture, not a blank frame
 
 
+@pytest.mark.slow
 def test_compile_with_plan(env, tmp_path, capsys):
     """compile --plan: validation, then the approach; a verified plan is a new version, an
     unverified one a warning (an error with --strict); a second run finds it planned."""

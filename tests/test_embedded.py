@@ -40,6 +40,7 @@ def test_crackerbox_is_the_papers_box():
     assert spec.object.params["size"] == [0.060, 0.158, 0.210] and spec.object.mass == 0.411
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("robot", ["dhand", "dmanus"])
 @pytest.mark.parametrize("task", TASKS, ids=[t.stem for t in TASKS])
 def test_embedded_task_compiles_onto_robel_hands(task, robot, shared_cache, out_dir):

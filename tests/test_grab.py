@@ -84,6 +84,7 @@ def test_pregrasp_is_the_last_clear_frame_before_contact(mano_dir, tmp_path):
     assert 0.15 < np.linalg.norm(kp[0, 12] - kp[0, 0]) < 0.2
 
 
+@pytest.mark.slow
 def test_grab_task_compiles_onto_two_robots(mano_dir, tmp_path, shared_cache):
     from task_compiler.bundle.reader import read_bundle
     from task_compiler.pipeline import Cache, compile_task

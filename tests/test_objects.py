@@ -35,6 +35,7 @@ def test_primitives_watertight_centred_and_close_to_analytic_volume(shape):
     assert m.volume == pytest.approx(volume, rel=0.01)  # tessellation error below 1 %
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("shape", ["sphere", "box", "cylinder", "torus", "cup"])
 def test_decomposed_object_mass_within_3_percent_of_exact(shape, tmp_path):
     """The mass written into the scene equals trimesh's exact mass (default mass_from = mesh),
@@ -61,6 +62,7 @@ def test_decomposed_object_mass_within_3_percent_of_exact(shape, tmp_path):
     assert info["hulls_volume"] >= info["exact_volume"] * 0.99
 
 
+@pytest.mark.slow
 def test_hulls_mode_overestimates_concave_cup(tmp_path):
     spec = ObjectSpec(name="cup", shape="cup", params=PRIMITIVES["cup"][0], mass_from="hulls", threshold=0.1)
     info = build_object(spec, tmp_path / "o")
@@ -129,6 +131,7 @@ def test_missing_and_unsupported_mesh_files(tmp_path):
         load_mesh(tmp_path / "x.fbx")
 
 
+@pytest.mark.slow
 def test_decomposition_deterministic():
     t = build_primitive(ObjectSpec(name="t", shape="torus", params=PRIMITIVES["torus"][0]))
     a = decompose(t, 0.1, seed=0)

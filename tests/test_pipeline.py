@@ -158,6 +158,7 @@ def test_bad_fingertip_pregrasps(tmp_path, shared_cache, out_dir, edit, message)
         compile_task(task, None, out_dir, Cache(shared_cache))
 
 
+@pytest.mark.slow
 def test_four_concurrent_compiles_of_one_task(tmp_path):
     """Four processes compile one task at once into one output and one cache: every one succeeds,
     one version is written (the others find it up to date) and LATEST names it."""

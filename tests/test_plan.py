@@ -18,6 +18,7 @@ def bundle(tmp_path_factory, shared_cache):
     return compiled_sphere(tmp_path_factory.mktemp("plan"), shared_cache)
 
 
+@pytest.mark.slow
 def test_plan_reaches_the_pregrasp_without_disturbing_the_object(bundle, capsys):
     assert main(["plan", str(bundle), "--iterations", "6"]) == 0
     out = capsys.readouterr().out
@@ -68,6 +69,7 @@ def _planner(bundle, **cfg):
     return ApproachPlanner(model, b.manifest["robot"], b.arrays["pregrasp_qpos"], int(b.manifest["control"]["substeps"]), PlanConfig(**cfg), obj=b.manifest["object"])
 
 
+@pytest.mark.slow
 def test_plan_is_deterministic_for_a_seed_and_the_seed_matters(bundle):
     """The same plan whether its CEM starts run in one process or two."""
     small = {"population": 6, "iterations": 2, "corrections": 1}
@@ -77,6 +79,7 @@ def test_plan_is_deterministic_for_a_seed_and_the_seed_matters(bundle):
     assert not np.array_equal(a.actions, c.actions)
 
 
+@pytest.mark.slow
 def test_final_target_correction_removes_the_servos_steady_state_error(bundle):
     """Servos settle short of their targets (gravity, contact): the correction passes aim the
     final targets past the pre-grasp by the measured error, and the reached error drops, on every
@@ -136,6 +139,7 @@ def _children(pid: int) -> list[int]:
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not Path("/proc").is_dir(), reason="needs /proc to find the workers")
 def test_planner_workers_die_with_a_killed_parent(bundle):
     """kill -9 of a planning process: its CEM workers are gone 5 s later (they used to run on)."""

@@ -99,6 +99,7 @@ def test_keypoint_file_and_cli(tmp_path, capsys):
 TCDM_TASKS = ["banana_pass1", "spheremedium_lift", "duck_lift", "flute_pass1", "mug_drink3"]
 
 
+@pytest.mark.slow
 @pytest.mark.reference
 @pytest.mark.parametrize("target", ["dmanus", "dhand"])
 def test_tcdm_pregrasps_transfer_to_robel_hands_into_bundles(reference_data, target, tmp_path, shared_cache):

@@ -36,6 +36,7 @@ def test_bundle_trajectory_is_the_tcdm_trajectory(reference_data, tmp_path, shar
     assert len(m["object"]["parts"]) == 5  # TCDM's convex pieces, as-is
 
 
+@pytest.mark.slow
 @pytest.mark.reference
 def test_penetrating_tcdm_label_is_repaired_on_its_own_robot(reference_data, tmp_path, shared_cache):
     """duck_lift's Adroit label penetrates the duck by ~9 mm; compiled onto Adroit it is repaired

@@ -48,6 +48,7 @@ def test_warm_start_mean_holds_and_closes_the_pregrasp(bundle):
     vec.close()
 
 
+@pytest.mark.slow
 def test_ppo_smoke_train_eval_resume_plot(bundle, tmp_path, capsys):
     out = tmp_path / "run"
     ppo = PPOConfig(steps_per_iteration=1024, batch_size=256)
@@ -93,6 +94,7 @@ def test_eval_hold_policy_cli(bundle, capsys):
     assert "2 episodes: obj_success" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_ppo_4096_steps_on_the_batched_env(bundle, tmp_path, capsys):
     """The default trainer: SB3's PPO on the batched env (8 simulations in this process)."""
     from stable_baselines3.common.vec_env import VecMonitor
