@@ -22,6 +22,13 @@ OBJECT_JOINT = "object_root"
 TABLE_GEOM = "table_top"
 PREGRASP_KEY = "pregrasp"
 
+#: The scene's cameras (name, position, target) [m], looking at the object's start: "front" faces the hand
+CAMERAS = (
+    ("front", [0.0, 0.7, 0.45], [0.0, -0.05, 0.12]),
+    ("side", [0.75, -0.15, 0.35], [0.0, -0.1, 0.12]),
+    ("top", [0.0, -0.05, 0.95], [0.0, 0.0, 0.05]),
+    ("skew", [-0.55, 0.55, 0.55], [0.0, -0.05, 0.12]),
+)
 #: Table top half-extents [m]; top surface at z = 0 (TCDM's table).
 TABLE_HALF = (0.45, 0.45, 0.025)
 
@@ -58,12 +65,7 @@ def _add_environment(spec: mujoco.MjSpec, control: ControlSettings, focus: np.nd
                            contype=0, conaffinity=0, material="tc_leg")
     # cameras look at the object's start (the origin); "front" faces the hand
     shift = np.zeros(3) if focus is None else np.array([focus[0], focus[1], max(0.0, focus[2] - 0.12)])
-    for name, pos, target in (
-        ("front", [0.0, 0.7, 0.45], [0.0, -0.05, 0.12]),
-        ("side", [0.75, -0.15, 0.35], [0.0, -0.1, 0.12]),
-        ("top", [0.0, -0.05, 0.95], [0.0, 0.0, 0.05]),
-        ("skew", [-0.55, 0.55, 0.55], [0.0, -0.05, 0.12]),
-    ):
+    for name, pos, target in CAMERAS:
         pos, target = np.array(pos), np.array(target)
         if focus is not None:  # a fixed object (a door) stands beyond the hand: look from the hand's side
             pos[1], target[1] = -pos[1], -target[1]

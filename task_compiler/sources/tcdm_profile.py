@@ -19,14 +19,12 @@ What the bundle then holds, each as TCDM's env has it (``tcdm/envs``):
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-FIDELITIES = ("tcdm", "compiler")
 PROFILE_STAGE_VERSION = 1
 SCENE_MJB = "scene.mjb"
 
@@ -86,23 +84,22 @@ def _write(spec, t, scene, key, home: Path, root: Path, allow_warnings: bool, t0
     from task_compiler.bundle.writer import write_bundle
     from task_compiler.hashing import sha256_file
     from task_compiler.pipeline import CompileResult, make_gate, manifest_identity
+    from task_compiler.errors import TaskFileError
     from task_compiler.sources import tcdm
-
 
     s0 = tcdm.load_s0(spec.path)
     sp = scene.spec
     model0 = sp.compile()
     nq_robot = len(scene.robot_joints)
     if len(s0["initialized"]["position"]) != model0.nq or len(s0["initialized"]["velocity"]) != model0.nv:
-        raise tcdm.TaskFileError(f"s_0 holds {len(s0['initialized']['position'])} positions and {len(s0['initialized']['velocity'])} velocities; TCDM's {t.robot} scene has nq {model0.nq}, nv {model0.nv}",
+        raise TaskFileError(f"s_0 holds {len(s0['initialized']['position'])} positions and {len(s0['initialized']['velocity'])} velocities; TCDM's {t.robot} scene has nq {model0.nq}, nv {model0.nv}",
                                  where=spec.path, fix="is this file for this robot? (its name's prefix picks the robot)")
     # fingertip sites (no mass, no contact: the physics is unchanged) for the gate, planner and renderer
     for finger, (body, _) in scene.fingertips.items():
         sp.body(body).add_site(name=f"{scene.robot_prefix}tc_{finger}_tip", size=[0.004, 0, 0], rgba=[1, 0.3, 0.3, 0.0], group=4)
-    from task_compiler.bundle.scene import PREGRASP_KEY, look_at
+    from task_compiler.bundle.scene import CAMERAS, PREGRASP_KEY, look_at
 
-    for name, pos, target in (("front", [0.0, 0.7, 0.45], [0.0, -0.05, 0.12]), ("side", [0.75, -0.15, 0.35], [0.0, -0.1, 0.12]),
-                              ("top", [0.0, -0.05, 0.95], [0.0, 0.0, 0.05]), ("skew", [-0.55, 0.55, 0.55], [0.0, -0.05, 0.12])):
+    for name, pos, target in CAMERAS:
         if name in {c.name for c in sp.cameras}:  # TCDM's table has its own "side" view
             continue
         sp.worldbody.add_camera(name=name, pos=pos, quat=look_at(np.array(pos), np.array(target)), fovy=45)
@@ -249,6 +246,3 @@ def _full_inertia(model, b: int) -> tuple[list[float], list[float]]:
     full = r @ np.diag(model.body_inertia[b]) @ r.T
     return [float(full[0, 0]), float(full[1, 1]), float(full[2, 2])], [float(full[0, 1]), float(full[0, 2]), float(full[1, 2])]
 
-
-def describe(manifest: dict[str, Any]) -> str:
-    return json.dumps({k: manifest.get(k) for k in ("fidelity", "control", "episode")})

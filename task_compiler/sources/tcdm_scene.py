@@ -29,9 +29,8 @@ import mujoco
 import numpy as np
 
 from task_compiler.errors import DataNotFoundError, TaskFileError
+from task_compiler.sources.tcdm import OBJECT_BASE_POSE  # TCDM's object root poses, recorded once
 
-#: TCDM's object root pose (mj_models/objects.py ``object_generator``; the DAPG hammer's own).
-OBJECT_BASE_POSE = {"default": ((0.0, 0.0, 0.2), (1.0, 0.0, 0.0, 0.0)), "dapghammer": ((0.0, -0.2, 0.035), (0.707388, 0.706825, 0.0, 0.0))}
 #: The keys TCDM copies from an actuators.xml element (mj_models/robots.py ``BaseRobot``).
 ACTUATOR_KEYS = {"position": ("name", "class", "joint", "ctrllimited", "ctrlrange", "kp", "forcerange"),
                  "general": ("name", "class", "joint", "ctrllimited", "ctrlrange", "biastype", "gainprm", "biasprm", "forcerange")}
