@@ -41,7 +41,7 @@ def _add_environment(spec: mujoco.MjSpec, control: ControlSettings, focus: np.nd
     # diverged through Euler's explicit Coriolis term (bad qacc on hammer-use1, stanfordbunny-inspect1,
     # dhand-elephant within 10k steps of bench/bench_stress.py, and on TCDM's thin flute, 60 g with
     # 2.2e-6 kg m^2 about its axis, in 1 of 24 gate stress runs; none with implicitfast). TCDM's object
-    # armature (0.001) also cured the flute but is 28x a small sphere's own rotational inertia: not used
+    # armature (0.001) also cured the flute but is 4.7x the test sphere's rotational inertia (2.1e-4 kg m^2; it changed the planner's results): not used
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     spec.visual.global_.offwidth = 1280
     spec.visual.global_.offheight = 960
