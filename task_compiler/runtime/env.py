@@ -56,6 +56,34 @@ GOAL_OFFSETS = (1, 5, 10)
 TIME_FREQS = np.array([1.0, 4.0, 6.0, 8.0])
 
 
+def goal_time_table(ref_quat: np.ndarray, ref_com: np.ndarray, length: int) -> np.ndarray:
+    """Row t: the observation's goal block (the reference's quaternion and centre of mass at
+    t + 1, t + 5, t + 10, held at the last frame) followed by its time phases (sin, cos of
+    ``TIME_FREQS * t / length``). Both envs index it by step instead of rebuilding it each step."""
+    t = np.arange(length)
+    cols = []
+    for off in GOAL_OFFSETS:
+        k = np.minimum(t + off, length - 1)
+        cols += [ref_quat[k], ref_com[k]]
+    ph = TIME_FREQS[None] * (t / length)[:, None]
+    return np.concatenate(cols + [np.sin(ph), np.cos(ph)], axis=1)
+
+
+_CROSS_A = np.array([1, 2, 0, 2, 0, 1])
+_CROSS_B = np.array([2, 0, 1, 1, 2, 0])
+
+
+def point_velocity(cvel: np.ndarray, off: np.ndarray, out: np.ndarray) -> None:
+    """dm_control's ``object_velocity`` (linear, angular; world frame) from MuJoCo's ``cvel``
+    (..., 6: angular, linear at the root's subtree COM) moved by ``off`` (..., 3: the point minus
+    that COM), as ``mj_objectVelocity`` computes it: linear = lin - off x w, written into ``out``
+    (..., 6). The cross product term by term as ``mju_cross`` (bit for bit)."""
+    w = cvel[..., :3]
+    p = np.take(off, _CROSS_A, axis=-1) * np.take(w, _CROSS_B, axis=-1)
+    np.subtract(cvel[..., 3:], p[..., :3] - p[..., 3:], out=out[..., :3])
+    out[..., 3:] = w
+
+
 @dataclass(frozen=True)
 class BaselineParams:
     """Paper baselines (PGDM sec. V). DeepMimic: + lambda3 exp(-eta e_h), e_h = mean |q - q_ref| over
@@ -234,10 +262,8 @@ class TaskEnv(gym.Env):
             tb = m["robot"]["tcdm_bodies"]
             self._tcdm_geoms = np.array([model.geom(b).id for b in tb], dtype=int)
             self._tcdm_bodies = np.array([model.body(b).id for b in tb], dtype=int)
-            self._vel_buf = np.zeros((len(tb) + 1, 6))
             self._vel_bodies = np.concatenate([model.geom_bodyid[self._tcdm_geoms], [self.obj_body]]).astype(int)
             self._vel_roots = model.body_rootid[self._vel_bodies]
-            self._vel_points = lambda d: np.concatenate([d.geom_xpos[self._tcdm_geoms], d.xipos[self.obj_body][None]])
             nb = len(tb) + 1
             sizes = [("qpos", model.nq), ("body_pos", 3 * nb), ("body_quat", 4 * nb), ("qvel", model.nv), ("body_vel", 6 * nb), ("goal", 7 * len(GOAL_OFFSETS)), ("time", 8)]
         self.obs_layout: dict[str, slice] = {}
@@ -248,8 +274,17 @@ class TaskEnv(gym.Env):
         self.observation_space = self._observation_space(at)
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(model.nu,), dtype=np.float32)
         self._obs = np.zeros(at, dtype=np.float64)
+        L = self.obs_layout
+        self._goal_time = goal_time_table(self.ref_quat, self.ref_com, self.length)
+        self._goal_time_slice = slice(L["goal"].start, L["time"].stop)
+        if self.obs_kind == "tcdm":  # views into the observation buffer, filled in place each step
+            self._bp = self._obs[L["body_pos"]].reshape(-1, 3)
+            self._bq = self._obs[L["body_quat"]].reshape(-1, 4)
+            self._bv = self._obs[L["body_vel"]].reshape(-1, 6)
+            self._f32_end = L["time"].start
         self._act = np.zeros(model.nu, dtype=np.float64)
         self._renderer = None
+        self._start_data: mujoco.MjData | None = None
         self._total_steps = 0
         self.t = 0
         self.physics_errors = 0  # episodes ended by a MuJoCo warning since construction
@@ -312,15 +347,7 @@ class TaskEnv(gym.Env):
         self.sample = {"width_scale": self._scales[i], "mass_scale": f, "friction": float(fr[0, 0])}
 
     def _goals_and_time(self, o: np.ndarray) -> None:
-        L = self.obs_layout
-        g = L["goal"].start
-        for off in GOAL_OFFSETS:
-            i = min(self.t + off, self.length - 1)
-            o[g : g + 4] = self.ref_quat[i]
-            o[g + 4 : g + 7] = self.ref_com[i]
-            g += 7
-        ph = TIME_FREQS * (self.t / self.length)
-        o[L["time"]] = np.concatenate([np.sin(ph), np.cos(ph)])
+        o[self._goal_time_slice] = self._goal_time[min(self.t, self.length - 1)]
 
     def _observation(self) -> np.ndarray:
         if self.obs_kind == "tcdm":
@@ -344,33 +371,24 @@ class TaskEnv(gym.Env):
         return o.astype(np.float32)
 
     def _tcdm_observation(self) -> np.ndarray:
-        """TCDM's ``state`` (control.py SingleObjectTask / ReferenceMotionTask, suite ObjMimicTask)."""
+        """TCDM's ``state`` (control.py SingleObjectTask / ReferenceMotionTask, suite ObjMimicTask):
+        qpos, keypoint positions (geoms, then the object's COM), their orientations (bodies, then
+        the object), qvel, their velocities (``point_velocity``), goals, time phases."""
         d, o, L = self.data, self._obs, self.obs_layout
         o[L["qpos"]] = d.qpos
-        bp = o[L["body_pos"]].reshape(-1, 3)
-        bp[:-1] = d.geom_xpos[self._tcdm_geoms]
+        bp = self._bp
+        np.take(d.geom_xpos, self._tcdm_geoms, axis=0, out=bp[:-1])
         bp[-1] = d.xipos[self.obj_body]
-        bq = o[L["body_quat"]].reshape(-1, 4)
-        bq[:-1] = d.xquat[self._tcdm_bodies]
-        bq[-1] = d.xquat[self.obj_body]
+        np.take(d.xquat, self._tcdm_bodies, axis=0, out=self._bq[:-1])
+        self._bq[-1] = d.xquat[self.obj_body]
         o[L["qvel"]] = d.qvel
-        # dm_control's object_velocity (linear, angular; world frame) for the keypoint geoms and the
-        # object body, as mj_objectVelocity computes it: cvel moved from the root's subtree COM to the point
-        cv = d.cvel[self._vel_bodies]  # (K+1, 6) angular, linear at subtree_com[root]
-        off = self._vel_points(d) - d.subtree_com[self._vel_roots]
-        v = self._vel_buf
-        v[:, 3:] = cv[:, :3]
-        w = cv[:, :3]  # lin - off x w, component by component as mju_cross (np.cross costs 4x more)
-        v[:, 0] = cv[:, 3] - (off[:, 1] * w[:, 2] - off[:, 2] * w[:, 1])
-        v[:, 1] = cv[:, 4] - (off[:, 2] * w[:, 0] - off[:, 0] * w[:, 2])
-        v[:, 2] = cv[:, 5] - (off[:, 0] * w[:, 1] - off[:, 1] * w[:, 0])
-        o[L["body_vel"]] = v.ravel()
+        point_velocity(d.cvel[self._vel_bodies], bp - d.subtree_com[self._vel_roots], self._bv)
         self._goals_and_time(o)
         # TCDM's state is float64: position, velocity and goals rounded through float32, then the
         # time phases (float64) appended
-        out = o.copy()
-        k = L["time"].start
-        out[:k] = out[:k].astype(np.float32)
+        out = o.astype(np.float32).astype(np.float64)
+        k = self._f32_end
+        out[k:] = o[k:]
         return out
 
     def _set_state(self, qpos_robot: np.ndarray) -> None:
@@ -397,6 +415,29 @@ class TaskEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
         self._randomize()
+        if self._start_data is not None and self.randomization is None:
+            # the start state computed at the first reset, copied whole (the physics is deterministic,
+            # so this is what resetting, setting and forwarding again gives, bit for bit)
+            mujoco.mj_copyData(self.data, self.model, self._start_data)
+        else:
+            self._start_state()
+        self.t = 0
+        self.start_z = float(self.data.xipos[self.obj_body][2])
+        if getattr(self, "tracker", None) is None:
+            self.tracker = ErrorTracker(self.ref_com[1:])
+        else:
+            self.tracker.reset()
+        self._warn0 = self.data.warning.number.copy()
+        info = {"time_frac": 0.0}
+        if self.randomization is not None:
+            info["randomization"] = dict(self.sample)
+        obs = self._observation()
+        self._last_obs = obs
+        return obs, info
+
+    def _start_state(self) -> None:
+        """The episode's start state from the bundle (``pregrasp_mode``); kept for the next reset
+        where no randomisation changes the model."""
         arrays = self.bundle.arrays
         if self.pregrasp_mode == "motion_planned" and "planned_qpos" in arrays:
             self._set_full_state(arrays["planned_qpos"], arrays["planned_qvel"])
@@ -410,16 +451,9 @@ class TaskEnv(gym.Env):
             self._set_full_state(arrays["start_qpos"], arrays["start_qvel"])
         else:
             self._set_state(self.pre_qpos)
-        self.t = 0
-        self.start_z = float(self.data.xipos[self.obj_body][2])
-        self.tracker = ErrorTracker(self.ref_com[1:])
-        self._warn0 = self.data.warning.number.copy()
-        info = {"time_frac": 0.0}
-        if self.randomization is not None:
-            info["randomization"] = dict(self.sample)
-        obs = self._observation()
-        self._last_obs = obs
-        return obs, info
+        if self.randomization is None:
+            self._start_data = mujoco.MjData(self.model)
+            mujoco.mj_copyData(self._start_data, self.model, self.data)
 
     def _lambda1(self) -> float:
         if self.baseline != "curriculum":
@@ -434,9 +468,10 @@ class TaskEnv(gym.Env):
     def new_physics_warnings(self) -> list[str]:
         """Names of the MuJoCo warnings raised since the last check (and remembers the counts)."""
         now = self.data.warning.number
+        if np.array_equal(now, self._warn0):
+            return []
         new = [name for name, i in PHYSICS_WARNINGS.items() if now[i] > self._warn0[i]]
-        if new:
-            self._warn0 = now.copy()
+        self._warn0 = now.copy()
         return new
 
     def step(self, action):

@@ -36,12 +36,18 @@ def is_lifted(target_z: float, object_z: float, start_z: float, c: RewardConstan
     return target_z >= lift_z and object_z >= lift_z
 
 
+def _floats(x) -> list[float]:
+    """Python floats (arithmetic on them is cheaper than on numpy scalars)."""
+    return x.tolist() if isinstance(x, np.ndarray) else [float(v) for v in x]
+
+
 def mimic_reward(obj_pos, obj_quat, tgt_pos, tgt_quat, start_z: float, c: RewardConstants, lambda1: float | None = None):
     """Returns (reward, dx [m], rot_err [rad], lifted, terminated)."""
-    ex, ey, ez = obj_pos[0] - tgt_pos[0], obj_pos[1] - tgt_pos[1], obj_pos[2] - tgt_pos[2]
+    (px, py, pz), (tx, ty, tz) = _floats(obj_pos), _floats(tgt_pos)
+    ex, ey, ez = px - tx, py - ty, pz - tz
     dx = math.sqrt(ex * ex + ey * ey + ez * ez)
-    rot = rotation_distance(obj_quat, tgt_quat)
-    lifted = is_lifted(float(tgt_pos[2]), float(obj_pos[2]), start_z, c)
+    rot = rotation_distance(_floats(obj_quat), _floats(tgt_quat))
+    lifted = is_lifted(tz, pz, start_z, c)
     l1 = c.lambda1 if lambda1 is None else lambda1
     reward = l1 * object_reward(dx, rot, c) + c.lambda2 * float(lifted)
     return reward, dx, rot, lifted, dx >= c.omega
@@ -60,6 +66,11 @@ class ErrorTracker:
         self.targets = np.array(targets, dtype=float)
         self.values = np.zeros_like(self.targets)
         self.thresh = thresh
+        self.i = 0
+
+    def reset(self) -> None:
+        """A new episode on the same targets."""
+        self.values[:] = 0.0
         self.i = 0
 
     def append(self, v: np.ndarray) -> None:

@@ -40,7 +40,7 @@ import numpy as np
 from task_compiler.bundle.reader import Bundle, read_bundle
 from task_compiler.bundle.validate import PHYSICS_WARNINGS
 from task_compiler.errors import TaskCompilerError
-from task_compiler.runtime.env import GOAL_OFFSETS, TIME_FREQS, TaskEnv, control_step
+from task_compiler.runtime.env import TaskEnv, control_step, point_velocity
 
 STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 _WARN_IDX = np.array(list(PHYSICS_WARNINGS.values()), dtype=int)
@@ -176,13 +176,8 @@ class BatchedTaskEnv(gym.vector.VectorEnv):
             o[:, L["body_pos"]] = bp.reshape(n, -1)
             o[:, L["body_quat"]] = np.concatenate([self.bquat[idx], self.xquat[idx][:, None]], axis=1).reshape(n, -1)
             o[:, L["qvel"]] = self.qvel[idx]
-            cv, off = self.cvel[idx], bp - self.scom[idx]
-            w = cv[..., :3]
-            v = np.empty_like(cv)
-            v[..., 3:] = w
-            v[..., 0] = cv[..., 3] - (off[..., 1] * w[..., 2] - off[..., 2] * w[..., 1])
-            v[..., 1] = cv[..., 4] - (off[..., 2] * w[..., 0] - off[..., 0] * w[..., 2])
-            v[..., 2] = cv[..., 5] - (off[..., 0] * w[..., 1] - off[..., 1] * w[..., 0])
+            v = np.empty((n,) + self.cvel.shape[1:])
+            point_velocity(self.cvel[idx], bp - self.scom[idx], v)
             o[:, L["body_vel"]] = v.reshape(n, -1)
         else:
             o[:, L["robot_qpos"]] = self.qpos[idx][:, r.robot_qpos_idx]
@@ -197,15 +192,7 @@ class BatchedTaskEnv(gym.vector.VectorEnv):
                 mat = self.xmat[idx].reshape(n, 3, 3)
                 o[:, L["object_vel"].start : L["object_vel"].start + 3] = np.einsum("nij,nj->ni", mat, bv[:, 3:])
                 o[:, L["object_vel"].start + 3 : L["object_vel"].stop] = bv[:, :3]
-        g = L["goal"].start
-        t = self.t[idx]
-        for off_ in GOAL_OFFSETS:
-            k = np.minimum(t + off_, r.length - 1)
-            o[:, g : g + 4] = r.ref_quat[k]
-            o[:, g + 4 : g + 7] = r.ref_com[k]
-            g += 7
-        ph = TIME_FREQS[None] * (t / r.length)[:, None]
-        o[:, L["time"]] = np.concatenate([np.sin(ph), np.cos(ph)], axis=1)
+        o[:, r._goal_time_slice] = r._goal_time[np.minimum(self.t[idx], r.length - 1)]
         if r.obs_kind == "tcdm":  # TCDM's float64 state: all but the time phases rounded through float32
             k0 = L["time"].start
             o[:, :k0] = o[:, :k0].astype(np.float32)
