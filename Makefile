@@ -12,7 +12,7 @@ ARGS   ?=
 STEPS  ?= 200000
 OUT    ?= runs/$(TASK)-$(or $(ROBOT),default)
 
-.PHONY: setup setup-test compile compile-all compile-embedded train test test-fast bench clean
+.PHONY: setup setup-test compile compile-all compile-embedded train lint test test-fast bench clean
 
 setup: $(STAMP)
 setup-test: $(TSTAMP)
@@ -45,7 +45,14 @@ compile-embedded: setup
 train: compile setup-test
 	$(BIN)/task-compiler train compiled_tasks/$(TASK)/$(or $(ROBOT),adroit) --steps $(STEPS) --out $(OUT) --plot
 
-test: setup-test
+# house rules (pyproject [tool.ruff]): lint, formatting, and type hints on the stage modules' public functions
+STAGES := task_compiler/pipeline.py task_compiler/sources/__init__.py task_compiler/sources/stage.py task_compiler/objects/stage.py task_compiler/retarget/stage.py task_compiler/bundle/assemble.py
+lint: setup-test
+	$(BIN)/ruff check task_compiler bench tests
+	$(BIN)/ruff format --check task_compiler bench tests
+	$(BIN)/ruff check --select ANN001,ANN201 $(STAGES)
+
+test: lint
 	$(BIN)/python -m pytest -q
 
 # the edit loop: everything but the tests marked slow (CEM plans, ROBEL transfers, decomposition, PPO runs)

@@ -56,7 +56,12 @@ def main() -> None:
         two = eps[:2]
         d4 = adroit.read_episodes(to_d4rl(two, tmp / "door.hdf5"))
         mi = adroit.read_episodes(to_minari(two, tmp / "minari"))
-        same = all(np.allclose(a.actions, b.actions, atol=1e-6) and np.array_equal(a.actions, c.actions) and all(np.array_equal(a.init_state[k], b.init_state[k]) and np.array_equal(a.init_state[k], c.init_state[k]) for k in a.init_state) for a, b, c in zip(two, d4, mi))
+        same = all(
+            np.allclose(a.actions, b.actions, atol=1e-6)
+            and np.array_equal(a.actions, c.actions)
+            and all(np.array_equal(a.init_state[k], b.init_state[k]) and np.array_equal(a.init_state[k], c.init_state[k]) for k in a.init_state)
+            for a, b, c in zip(two, d4, mi)
+        )
         print(f"DAPG / D4RL / Minari (2 demos): identical episodes = {same}")
         cache = Cache(tmp / "cache")
         for robot in ("adroit", "dhand", "dmanus"):

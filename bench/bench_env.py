@@ -92,7 +92,7 @@ def tcdm_side_by_side(stems: list[str], steps: int, repeat: int, fidelity: str =
             physics = env._physics
             spent = [0.0]
 
-            def timed():
+            def timed(physics=physics, spent=spent):
                 t = time.perf_counter()
                 physics()
                 spent[0] += time.perf_counter() - t

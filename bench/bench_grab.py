@@ -23,8 +23,8 @@ import numpy as np  # noqa: E402
 import trimesh  # noqa: E402
 
 from task_compiler.objects import mjcf_object  # noqa: E402
-from task_compiler.sources import grab, grabnet, tcdm  # noqa: E402
 from task_compiler.quat import angle as quat_angle  # noqa: E402
+from task_compiler.sources import grab, grabnet, tcdm  # noqa: E402
 from tests.grab_fixtures import synthetic_grab, synthetic_grabnet, synthetic_mano  # noqa: E402
 
 
@@ -44,8 +44,10 @@ def main() -> None:
             demo = grab.load(grab.task_spec("flute-pass1", tmp / conv, mano))
             n = min(len(demo.trajectory), len(pos))
             dp = np.linalg.norm(demo.trajectory.position[:n] - (pos[:n] - [pos[0, 0], pos[0, 1], 0.0]), axis=1).max()
-            print(f"GRAB round trip, file written with {'R(aa).T (GRAB)' if conv == 'grab' else 'R(aa) (wrong)'}: {n} frames, "
-                  f"max position error {dp * 1000:.3f} mm, max rotation error {np.degrees(quat_angle(demo.trajectory.quaternion[:n], quat[:n])).max():.3f} deg")
+            print(
+                f"GRAB round trip, file written with {'R(aa).T (GRAB)' if conv == 'grab' else 'R(aa) (wrong)'}: {n} frames, "
+                f"max position error {dp * 1000:.3f} mm, max rotation error {np.degrees(quat_angle(demo.trajectory.quaternion[:n], quat[:n])).max():.3f} deg"
+            )
         ball = trimesh.creation.icosphere(subdivisions=3, radius=0.04)
         g = grabnet.read_grasps(synthetic_grabnet(tmp / "grasps.npz", ball))
         for i, p in grabnet.pregrasps(g, mano, ball):

@@ -30,9 +30,9 @@ CHUNK = 500_000
 
 
 def _bundle(task: str, work: Path) -> Path:
-    from task_compiler.pipeline import Cache, compile_task
-
     import tcdm_reference
+
+    from task_compiler.pipeline import Cache, compile_task
 
     root = tcdm_reference.tcdm_root()
     if root is None:
@@ -51,9 +51,9 @@ def _bundle(task: str, work: Path) -> Path:
 
 def run(task: str, steps: int, minutes: float, work: Path, episodes: int) -> None:
     from task_compiler import catalog
+    from task_compiler.bundle.reader import read_bundle
     from task_compiler.train.evaluate import evaluate
     from task_compiler.train.ppo import TrainConfig, default_pregrasp, train
-    from task_compiler.bundle.reader import read_bundle
 
     bundle = _bundle(task, work)
     pregrasp = default_pregrasp(read_bundle(bundle))
@@ -74,8 +74,11 @@ def run(task: str, steps: int, minutes: float, work: Path, episodes: int) -> Non
         if done in marks:
             res = evaluate(bundle, policy, episodes=episodes, pregrasp=pregrasp)
             rate = done / (time.perf_counter() - t0)
-            print(f"{task} {done / 1e6:4.1f}M steps ({(time.perf_counter() - t0) / 60:5.1f} min, {rate:.0f} steps/s): success {100 * res.success_mean:5.1f} % "
-                  f"(paper {paper[0]:g} %, {100 * res.success_mean / paper[0]:.0f} % of it), error {res.err_mean * 1000:6.2f} mm (paper {paper[1] * 1000:.2f})", flush=True)
+            print(
+                f"{task} {done / 1e6:4.1f}M steps ({(time.perf_counter() - t0) / 60:5.1f} min, {rate:.0f} steps/s): success {100 * res.success_mean:5.1f} % "
+                f"(paper {paper[0]:g} %, {100 * res.success_mean / paper[0]:.0f} % of it), error {res.err_mean * 1000:6.2f} mm (paper {paper[1] * 1000:.2f})",
+                flush=True,
+            )
     if done not in marks and done > 0:
         res = evaluate(bundle, out / "policy.zip", episodes=episodes, pregrasp=pregrasp)
         print(f"{task} {done / 1e6:4.1f}M steps (stopped by {why}): success {100 * res.success_mean:5.1f} % (paper {paper[0]:g} %), error {res.err_mean * 1000:6.2f} mm", flush=True)

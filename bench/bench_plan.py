@@ -50,8 +50,10 @@ def main() -> None:
     for r in rows:
         print(f"{r[0]:28s} {'yes' if r[1] else 'no':3s} {r[3]:9.3f} {r[4] * 1000:7.1f} {r[5] * 1000:7.1f} {r[6]:7.2f} {r[7]:6.1f}  {r[2]}")
     ok = [r for r in rows if r[1]]
-    print(f"{len(ok)}/{len(rows)} verified; worst object displacement {max(r[5] for r in rows) * 1000:.1f} mm, worst final joint error {max(r[3] for r in rows):.3f}; "
-          f"median {sorted(r[7] for r in rows)[len(rows) // 2]:.1f} s, max {max(r[7] for r in rows):.1f} s per plan (its two CEM starts in two processes)")
+    print(
+        f"{len(ok)}/{len(rows)} verified; worst object displacement {max(r[5] for r in rows) * 1000:.1f} mm, worst final joint error {max(r[3] for r in rows):.3f}; "
+        f"median {sorted(r[7] for r in rows)[len(rows) // 2]:.1f} s, max {max(r[7] for r in rows):.1f} s per plan (its two CEM starts in two processes)"
+    )
 
 
 if __name__ == "__main__":

@@ -29,7 +29,28 @@ from task_compiler.pipeline import Cache, compile_task  # noqa: E402
 from task_compiler.plan.run import plan_bundle  # noqa: E402
 from task_compiler.sources.tcdm import ROBOT_NQ, load_tcdm_task  # noqa: E402
 
-DEFAULT = "banana_pass1,duck_lift,mug_drink3,flute_pass1,spheremedium_lift,toothpaste_lift,mouse_lift,waterbottle_lift,alarmclock_lift,cup_pour1,dhand_alarmclock,dhand_binoculars,dhand_cup,dhand_elephant,dhand_waterbottle,dmanus_coffeecan,dmanus_crackerbox,dmanus_sim2real"
+DEFAULT = ",".join(
+    (
+        "banana_pass1",
+        "duck_lift",
+        "mug_drink3",
+        "flute_pass1",
+        "spheremedium_lift",
+        "toothpaste_lift",
+        "mouse_lift",
+        "waterbottle_lift",
+        "alarmclock_lift",
+        "cup_pour1",
+        "dhand_alarmclock",
+        "dhand_binoculars",
+        "dhand_cup",
+        "dhand_elephant",
+        "dhand_waterbottle",
+        "dmanus_coffeecan",
+        "dmanus_crackerbox",
+        "dmanus_sim2real",
+    )
+)
 
 
 def main() -> None:
@@ -46,7 +67,7 @@ def main() -> None:
             t = load_tcdm_task(f)
             nq = ROBOT_NQ[t.robot]
             tcdm_gap = float(np.max(np.abs(t.motion_planned_qpos[:nq] - t.initialized_qpos[:nq])))
-            for robot in ([t.robot] if args.robots == "own" else args.robots.split(",")):
+            for robot in [t.robot] if args.robots == "own" else args.robots.split(","):
                 try:
                     b = compile_task(f, robot, Path(tmp) / "out", cache).bundle
                 except Exception as e:  # report, keep going
@@ -65,13 +86,18 @@ def main() -> None:
     for r in rows:
         print(f"{r[0]:22s} {r[1]:7s} {'yes' if r[2] else 'no':3s} {r[3]:6.3f} {r[4] * 1000:6.1f} {r[5] * 1000:6.1f} {r[6]:5.1f} {r[8]:8.3f}  {r[7][:160]}")
     ok = [r for r in rows if r[2]]
-    print(f"{len(ok)}/{len(rows)} verified; worst object displacement {np.nanmax([r[5] for r in rows]) * 1000:.1f} mm; median {np.median([r[6] for r in rows if r[6] > 0]):.1f} / max {max(r[6] for r in rows):.1f} s per plan ({sum(np.isnan(r[3]) for r in rows)} did not compile)")
+    print(
+        f"{len(ok)}/{len(rows)} verified; worst object displacement {np.nanmax([r[5] for r in rows]) * 1000:.1f} mm; "
+        f"median {np.median([r[6] for r in rows if r[6] > 0]):.1f} / max {max(r[6] for r in rows):.1f} s per plan ({sum(np.isnan(r[3]) for r in rows)} did not compile)"
+    )
     own = [r for r in rows if not np.isnan(r[8]) and not np.isnan(r[3])]  # compiled, on its own robot
     if own:
         ours = np.array([r[3] for r in own])
         theirs = np.array([r[8] for r in own])
-        print(f"reached-vs-target joint error over {len(own)} tasks on their own robot: ours median {np.median(ours):.3f} / max {np.max(ours):.3f} rad; "
-              f"TCDM's motion_planned vs initialized median {np.median(theirs):.3f} / max {np.max(theirs):.3f} rad")
+        print(
+            f"reached-vs-target joint error over {len(own)} tasks on their own robot: ours median {np.median(ours):.3f} / max {np.max(ours):.3f} rad; "
+            f"TCDM's motion_planned vs initialized median {np.median(theirs):.3f} / max {np.max(theirs):.3f} rad"
+        )
 
 
 if __name__ == "__main__":

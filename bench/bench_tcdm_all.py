@@ -23,10 +23,9 @@ sys.path.insert(0, str(REPO))
 def _one(args):
     f, robot, out, cache = args
     os.environ["TASK_COMPILER_PROGRESS"] = "0"
+    from task_compiler.bundle.reader import read_bundle
     from task_compiler.errors import TaskCompilerError
     from task_compiler.pipeline import Cache, compile_task
-
-    from task_compiler.bundle.reader import read_bundle
     from task_compiler.sources.tcdm import trajectory_error
 
     t0 = time.perf_counter()

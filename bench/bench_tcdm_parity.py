@@ -31,7 +31,6 @@ sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "bench"))
 
 import numpy as np  # noqa: E402
-
 import tcdm_reference  # noqa: E402
 
 LIMITS = {"reward": 1e-9, "hold_pos": 1e-6, "rand_pos": 1e-4, "rand_rot": 1e-3, "obs": 1e-9}
@@ -184,8 +183,13 @@ def main() -> None:
             steps = row["initialized/hold"]["steps"]
             bad = verdict(row)
             ok += not bad
-            print(f"{stem:24s} {str(steps[0]) + '/' + str(steps[1]):>7s} {row['states'][2]:6d} {row['states'][0]:9.1e} {hold:8.1e} {rand:8.1e} {rrot:8.1e} {obs:8.1e} {row['compile_s']:6.1f}s  {'ok' if not bad else '; '.join(bad)[:200]}")
-    print(f"{ok}/{len(stems)} tasks at parity (limits: reward {LIMITS['reward']:g}, hold {LIMITS['hold_pos']:g} m, random {LIMITS['rand_pos']:g} m / {LIMITS['rand_rot']:g} rad, obs {LIMITS['obs']:g})")
+            print(
+                f"{stem:24s} {str(steps[0]) + '/' + str(steps[1]):>7s} {row['states'][2]:6d} {row['states'][0]:9.1e} {hold:8.1e} {rand:8.1e} {rrot:8.1e} {obs:8.1e} "
+                f"{row['compile_s']:6.1f}s  {'ok' if not bad else '; '.join(bad)[:200]}"
+            )
+    print(
+        f"{ok}/{len(stems)} tasks at parity (limits: reward {LIMITS['reward']:g}, hold {LIMITS['hold_pos']:g} m, random {LIMITS['rand_pos']:g} m / {LIMITS['rand_rot']:g} rad, obs {LIMITS['obs']:g})"
+    )
 
 
 if __name__ == "__main__":

@@ -30,8 +30,7 @@ def _train_rate(bundle: str, steps: int, n_envs: int, vec_env: str, out: Path) -
     from task_compiler.runtime.env import TaskEnv
     from task_compiler.train.ppo import PPOConfig, TrainConfig, _torch_threads, apply_warm_start, build_model, make_vec_env, warm_start_action
 
-    cfg = TrainConfig(bundle=bundle, steps=steps, out=str(out), n_envs=n_envs, vec_env=vec_env, pregrasp="initialized",
-                      eval_every=10**9, checkpoint_every=10**9, progress=False, ppo=PPOConfig())
+    cfg = TrainConfig(bundle=bundle, steps=steps, out=str(out), n_envs=n_envs, vec_env=vec_env, pregrasp="initialized", eval_every=10**9, checkpoint_every=10**9, progress=False, ppo=PPOConfig())
     _torch_threads()
     env = make_vec_env(bundle, n_envs, 0, "pgdm", "initialized", vec_env)
     model = build_model(cfg, env, None)

@@ -15,8 +15,11 @@ from pathlib import Path
 
 
 def tcdm_root() -> Path | None:
-    for cand in (os.environ.get("TCDM_ROOT"), (os.environ.get("TASK_COMPILER_REFERENCE") or "") and Path(os.environ["TASK_COMPILER_REFERENCE"]) / "tcdm",
-                 Path(__file__).resolve().parents[2] / "shared" / "data" / "tcdm"):
+    for cand in (
+        os.environ.get("TCDM_ROOT"),
+        (os.environ.get("TASK_COMPILER_REFERENCE") or "") and Path(os.environ["TASK_COMPILER_REFERENCE"]) / "tcdm",
+        Path(__file__).resolve().parents[2] / "shared" / "data" / "tcdm",
+    ):
         if cand and (Path(cand) / "tcdm" / "envs" / "suite").is_dir():
             return Path(cand)
     return None

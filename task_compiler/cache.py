@@ -13,10 +13,11 @@ import os
 import shutil
 import sys
 import uuid
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from functools import cached_property
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from task_compiler.hashing import sha256_file, sha256_json
 

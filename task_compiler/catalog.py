@@ -218,6 +218,9 @@ def resolve(task: str, data: DataPaths = DataPaths(), demo: int | None = None, m
         need = f"ADROIT demonstrations (set ADROIT_DATA or pass --adroit-data: a DAPG {adroit.TASKS[str(t.id)][0]}-v0_demos.pickle, D4RL or Minari file)"
     else:
         need = "its TCDM task file"
-    alt = f" or the TCDM task file (set TCDM_ROOT to a TCDM clone with trajectories/{t.tcdm_file})" if t.tcdm_file and t.trajectory != "animator" else (
-        f" (set TCDM_ROOT to a TCDM clone with trajectories/{t.tcdm_file})" if t.tcdm_file else "")
+    alt = (
+        f" or the TCDM task file (set TCDM_ROOT to a TCDM clone with trajectories/{t.tcdm_file})"
+        if t.tcdm_file and t.trajectory != "animator"
+        else (f" (set TCDM_ROOT to a TCDM clone with trajectories/{t.tcdm_file})" if t.tcdm_file else "")
+    )
     raise DataNotFoundError(f"task {t.id} needs {need}{alt}", where=root or None, fix="point at the data and run again (the licence-gated data is not shipped)")

@@ -21,12 +21,11 @@ def _cache(args):
 
 def _task_file(args):
     """A task file path, or a TaskSpec for tasks compiled from data (ADROIT demonstrations)."""
+    from task_compiler import catalog
     from task_compiler.paths import raw_data_dir
     from task_compiler.sources import adroit
     from task_compiler.taskspec import find_task
     from task_compiler.types import TaskId
-
-    from task_compiler import catalog
 
     p = Path(args.task)
     if p.suffix not in (".toml", ".npz") and not p.is_file():
@@ -47,9 +46,7 @@ def _task_file(args):
 
 def cmd_compile(args) -> int:
     from task_compiler.paths import output_dir
-    from task_compiler.pipeline import compile_task
-
-    from task_compiler.pipeline import load_spec
+    from task_compiler.pipeline import compile_task, load_spec
 
     task = load_spec(_task_file(args), args.tcdm_root, args.tcdm_decompose, allow_outside=args.allow_outside)
     if args.grasp:  # a Learned pre-grasp from GrabNet predictions
@@ -111,8 +108,8 @@ def cmd_compile_all(args) -> int:
 
 def cmd_list(args) -> int:
     from task_compiler.bundle.reader import read_manifest
-    from task_compiler.paths import output_dir, raw_data_dir
     from task_compiler.bundle.store import list_versions
+    from task_compiler.paths import output_dir, raw_data_dir
     from task_compiler.taskspec import embedded_tasks, load_task_file
 
     if args.catalog:
@@ -234,8 +231,17 @@ def cmd_train(args) -> int:
     from task_compiler.train.ppo import PPOConfig, TrainConfig, train
 
     cfg = TrainConfig(
-        bundle=args.bundle, steps=args.steps, seed=args.seed, out=args.out, n_envs=args.n_envs, baseline=args.baseline,
-        pregrasp=args.pregrasp, eval_every=args.eval_every, checkpoint_every=args.checkpoint_every, resume=args.resume, vec_env=args.vec_env,
+        bundle=args.bundle,
+        steps=args.steps,
+        seed=args.seed,
+        out=args.out,
+        n_envs=args.n_envs,
+        baseline=args.baseline,
+        pregrasp=args.pregrasp,
+        eval_every=args.eval_every,
+        checkpoint_every=args.checkpoint_every,
+        resume=args.resume,
+        vec_env=args.vec_env,
         ppo=PPOConfig(warm_start=not args.no_warm_start),
     )
     path = train(cfg)
@@ -282,8 +288,10 @@ def cmd_plan(args) -> int:
     res = plan_bundle(args.bundle, steps=args.steps, seed=args.seed, iterations=args.iterations, population=args.population)
     print(res.verification.line() + f"  ({res.seconds:.1f} s)")
     if res.bundle is None:
-        print(f"error: {args.bundle}: the planner could not reach the pre-grasp: it failed in {res.verification.phase_failed}; "
-              "check the pre-grasp (task-compiler show --png) or raise --iterations", file=sys.stderr)
+        print(
+            f"error: {args.bundle}: the planner could not reach the pre-grasp: it failed in {res.verification.phase_failed}; check the pre-grasp (task-compiler show --png) or raise --iterations",
+            file=sys.stderr,
+        )
         return 1
     print(f"written: {res.bundle}  (approach_start_qpos, approach_actions {list(res.actions_shape)})")
     return 0
@@ -318,8 +326,9 @@ def build_parser() -> argparse.ArgumentParser:
             sp.add_argument("task", help="embedded task id (raw_data/tasks/<id>.toml), a task .toml, a TCDM task .npz, or an ADROIT task id (door-open, ...)")
             sp.add_argument("--robot", help="robot name (default: the task file's)")
             sp.add_argument("--tcdm-root", help="TCDM clone for a TCDM task file's object (default TCDM_ROOT, or the file's ../..)")
-            sp.add_argument("--adroit-data", help="ADROIT demonstrations for door-open, hammer-strike, spheremedium-relocate: a DAPG .pickle, "
-                            "a D4RL .hdf5 or a Minari dataset folder (default ADROIT_DATA)")
+            sp.add_argument(
+                "--adroit-data", help="ADROIT demonstrations for door-open, hammer-strike, spheremedium-relocate: a DAPG .pickle, a D4RL .hdf5 or a Minari dataset folder (default ADROIT_DATA)"
+            )
             sp.add_argument("--adroit-env", choices=("door", "hammer", "relocate", "pen"), help="the ADROIT environment (default: detected from the data)")
             sp.add_argument("--demo", type=int, help="which demonstration (default: the best by the task's success measure)")
             sp.add_argument("--grab-root", help="your GRAB download (holds grab/ and tools/; default GRAB_ROOT)")
@@ -335,10 +344,13 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--strict", action="store_true", help="fail on validation warnings too")
     sp.add_argument("--plan", action="store_true", help="also plan and verify the approach to the pre-grasp (a new bundle version with approach_* arrays)")
     sp.add_argument("--allow-outside", action="store_true", help="let a task file's mesh lie outside its folder")
-    sp.add_argument("--fidelity", choices=("tcdm", "compiler"), default=None,
-                    help="a TCDM task file: tcdm (default on its own robot: TCDM's models, physics and s_0, step for step) or compiler (our models, repaired pre-grasp)")
-    sp.add_argument("--tcdm-decompose", choices=("as-is", "coacd"), default="as-is",
-                    help="a TCDM object's collision: its convex pieces as TCDM simulated them (default), or coacd on its visual mesh")
+    sp.add_argument(
+        "--fidelity",
+        choices=("tcdm", "compiler"),
+        default=None,
+        help="a TCDM task file: tcdm (default on its own robot: TCDM's models, physics and s_0, step for step) or compiler (our models, repaired pre-grasp)",
+    )
+    sp.add_argument("--tcdm-decompose", choices=("as-is", "coacd"), default="as-is", help="a TCDM object's collision: its convex pieces as TCDM simulated them (default), or coacd on its visual mesh")
     sp.add_argument("--grasp", help="GrabNet predictions (.npz, format in sources/grabnet.py): the pre-grasp comes from them (Learned)")
     sp.add_argument("--grasp-index", type=int, help="which prediction (default: each is solved, the best by the pre-grasp score wins)")
     sp.add_argument("--allow-warnings", action="store_false", dest="strict", help="keep bundles with warnings (default)")
@@ -392,8 +404,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--n-envs", type=int, default=32, help="parallel envs (TCDM's 32; batched in this process, physics on all cores)")
     sp.add_argument("--vec-env", choices=("batched", "subproc"), default="batched", help="batched (default; the pgdm baseline) or TaskEnvs in subprocesses (every baseline)")
     sp.add_argument("--baseline", default="pgdm", choices=["pgdm", "deepmimic", "graff", "curriculum"])
-    sp.add_argument("--pregrasp", default="auto", choices=["auto", "initialized", "motion_planned"],
-                    help="auto (PGDM's): motion_planned where the bundle has an approach, else initialized")
+    sp.add_argument("--pregrasp", default="auto", choices=["auto", "initialized", "motion_planned"], help="auto (PGDM's): motion_planned where the bundle has an approach, else initialized")
     sp.add_argument("--eval-every", type=int, default=20_480, help="env steps between deterministic evaluations")
     sp.add_argument("--checkpoint-every", type=int, default=20_480)
     sp.add_argument("--resume", action="store_true", help="continue from the run folder's latest checkpoint")

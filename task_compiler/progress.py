@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import os
 import sys
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from typing import Callable, Iterator
 
 from tqdm import tqdm
 
@@ -35,4 +35,3 @@ def spinner(desc: str) -> Iterator[Callable[[], None]]:
 def bar(iterable, desc: str, total: int | None = None):
     """tqdm over an iterable, on stderr."""
     return tqdm(iterable, desc=desc, total=total, disable=not _enabled(), leave=False, file=sys.stderr)
-

@@ -106,8 +106,11 @@ def load_task_file(path: str | Path, allow_outside: bool = False) -> TaskSpec:
             mesh_path = (path.parent / str(params["file"])).resolve()
             roots = [path.parent.resolve()] + ([Path(os.environ["TASK_COMPILER_RAW_DATA"]).resolve()] if os.environ.get("TASK_COMPILER_RAW_DATA") else [])
             if not allow_outside and not any(mesh_path.is_relative_to(r) for r in roots):
-                raise TaskFileError(f"object file '{params['file']}' lies outside the task file's folder", where=path,
-                                    fix="put the mesh beside the task file (or under TASK_COMPILER_RAW_DATA), or pass --allow-outside")
+                raise TaskFileError(
+                    f"object file '{params['file']}' lies outside the task file's folder",
+                    where=path,
+                    fix="put the mesh beside the task file (or under TASK_COMPILER_RAW_DATA), or pass --allow-outside",
+                )
             params["file"] = str(mesh_path)
         decomp = obj.get("decomposition", {})
         object_spec = ObjectSpec(

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, asdict
+from dataclasses import asdict, dataclass, field
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
@@ -61,7 +61,7 @@ class RewardParams:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "RewardParams":
+    def from_dict(cls, d: dict[str, Any]) -> RewardParams:
         """From a manifest's ``reward`` table (every constant required)."""
         return cls(**{k: float(d[k]) for k in cls.__dataclass_fields__})
 
@@ -117,9 +117,7 @@ class ObjectSpec:
 
     def __post_init__(self) -> None:
         if self.shape not in OBJECT_SHAPES:
-            raise TaskCompilerError(
-                f"object shape '{self.shape}' unknown", fix=f"known: {', '.join(OBJECT_SHAPES)}"
-            )
+            raise TaskCompilerError(f"object shape '{self.shape}' unknown", fix=f"known: {', '.join(OBJECT_SHAPES)}")
         missing = [p for p in OBJECT_SHAPES[self.shape] if p not in self.params]
         if missing:
             raise TaskCompilerError(
@@ -132,13 +130,17 @@ class ObjectSpec:
                 v = self.params[key]
                 vals = [float(x) for x in (v if isinstance(v, (list, tuple)) else [v])] if _numeric(v) else []
                 if len(vals) != n or not all(math.isfinite(x) and x > 0 for x in vals):
-                    raise TaskCompilerError(f"object '{self.name}': {key} = {v!r} must be {n} positive number{'s' if n > 1 else ''} [m]",
-                                            fix=f"set {key} = {'[' + ', '.join(['0.05'] * n) + ']' if n > 1 else '0.05'} in [object]")
+                    raise TaskCompilerError(
+                        f"object '{self.name}': {key} = {v!r} must be {n} positive number{'s' if n > 1 else ''} [m]",
+                        fix=f"set {key} = {'[' + ', '.join(['0.05'] * n) + ']' if n > 1 else '0.05'} in [object]",
+                    )
         known = set(OBJECT_SHAPES[self.shape]) | set(OPTIONAL_PARAMS.get(self.shape, ()))
         unknown = sorted(set(self.params) - known)
         if unknown:
-            raise TaskCompilerError(f"object key '{unknown[0]}' is not a parameter of shape '{self.shape}'",
-                                    fix=f"known for {self.shape}: {', '.join(sorted(known))} (and name, mass, density, mass_from, friction, rgba, [object.decomposition])")
+            raise TaskCompilerError(
+                f"object key '{unknown[0]}' is not a parameter of shape '{self.shape}'",
+                fix=f"known for {self.shape}: {', '.join(sorted(known))} (and name, mass, density, mass_from, friction, rgba, [object.decomposition])",
+            )
         if "scale" in self.params:
             v = self.params["scale"]
             sc = [float(x) for x in (v if isinstance(v, (list, tuple)) else [v])] if _numeric(v) else []
@@ -178,10 +180,7 @@ class ObjectTrajectory:
         if self.time.ndim != 1 or n < 2:
             raise TaskCompilerError(f"trajectory needs >= 2 frames, got shape {self.time.shape}")
         if self.position.shape != (n, 3) or self.quaternion.shape != (n, 4):
-            raise TaskCompilerError(
-                f"trajectory shapes disagree: time {self.time.shape}, position {self.position.shape}, "
-                f"quaternion {self.quaternion.shape}"
-            )
+            raise TaskCompilerError(f"trajectory shapes disagree: time {self.time.shape}, position {self.position.shape}, quaternion {self.quaternion.shape}")
         for name, arr in (("time", self.time), ("position", self.position), ("quaternion", self.quaternion)):
             if not np.all(np.isfinite(arr)):
                 raise TaskCompilerError(f"trajectory {name} has non-finite values")
@@ -257,13 +256,17 @@ class TaskId:
     def __post_init__(self) -> None:
         v = self.value
         if not v or set(v) - _TASK_ID_CHARS or v.startswith("-") or v.endswith("-") or "--" in v:
-            raise TaskCompilerError(
-                f"task id '{v}' is not lowercase words joined by '-'", fix="e.g. crackerbox-lift"
-            )
+            raise TaskCompilerError(f"task id '{v}' is not lowercase words joined by '-'", fix="e.g. crackerbox-lift")
 
     @classmethod
-    def parse(cls, text: str) -> "TaskId":
+    def parse(cls, text: str) -> TaskId:
         return cls(text.strip().lower().replace("_", "-"))
 
     def __str__(self) -> str:
         return self.value
+
+
+#: How far the object's lowest point may be from the table top at t = 0 [m], per source kind:
+#: authored keyframes must rest (2 mm); recorded tracks carry mocap noise (TCDM's frame 0 is up to
+#: ~3 mm off). The source stage checks it, the bundle records it, the gate checks it again.
+RESTING_TOLERANCE = {"animator": 0.002, "tcdm": 0.005, "grab": 0.005}

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from task_compiler.sources.adroit import FRAME_SKIP, Episode, SUITES, replay, suite_model
+from task_compiler.sources.adroit import FRAME_SKIP, SUITES, Episode, replay, suite_model
 
 
 def _states(ep: Episode) -> dict[str, np.ndarray]:

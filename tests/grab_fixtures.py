@@ -61,9 +61,15 @@ def synthetic_mano(folder: Path, seed: int = 0) -> Path:
     faces = np.stack([np.arange(N_VERTS) % N_VERTS, (np.arange(N_VERTS) + 1) % N_VERTS, (np.arange(N_VERTS) + 2) % N_VERTS], axis=1)
     faces = np.concatenate([faces, faces[: 1538 - N_VERTS, ::-1]])
     model = {
-        "v_template": v, "shapedirs": np.zeros((N_VERTS, 3, 10)), "posedirs": np.zeros((N_VERTS, 3, 135)),
-        "J_regressor": jreg, "weights": weights, "kintree_table": np.array([[4294967295] + PARENTS[1:], list(range(16))], dtype=np.int64),
-        "f": faces.astype(np.int64), "hands_components": q, "hands_mean": np.full(45, 0.1),
+        "v_template": v,
+        "shapedirs": np.zeros((N_VERTS, 3, 10)),
+        "posedirs": np.zeros((N_VERTS, 3, 135)),
+        "J_regressor": jreg,
+        "weights": weights,
+        "kintree_table": np.array([[4294967295] + PARENTS[1:], list(range(16))], dtype=np.int64),
+        "f": faces.astype(np.int64),
+        "hands_components": q,
+        "hands_mean": np.full(45, 0.1),
     }
     (folder / "mano").mkdir(parents=True, exist_ok=True)
     (folder / "mano" / "MANO_RIGHT.pkl").write_bytes(pickle.dumps(model, protocol=2))
@@ -155,15 +161,26 @@ def synthetic_grab(
     labels = np.zeros((T, nv), dtype=np.int8)
     if contact:
         labels[lead_frames:, : max(1, nv // 20)] = 41  # some vertices, from the first moving frame on
+
     def obj(d):
         return np.array(d, dtype=object)
 
     seq = {
-        "gender": obj("male"), "sbj_id": obj("s1"), "obj_name": obj(obj_name), "motion_intent": obj(sequence.split("_")[1] if "_" in sequence else "pass"),
-        "framerate": obj(120.0), "n_frames": obj(T), "n_comps": obj(n_comps),
+        "gender": obj("male"),
+        "sbj_id": obj("s1"),
+        "obj_name": obj(obj_name),
+        "motion_intent": obj(sequence.split("_")[1] if "_" in sequence else "pass"),
+        "framerate": obj(120.0),
+        "n_frames": obj(T),
+        "n_comps": obj(n_comps),
         "rhand": obj({"params": {"global_orient": g_orient, "hand_pose": hand_pose, "transl": transl, "fullpose": np.zeros((T, 45))}, "vtemp": vtemp_path}),
         "object": obj({"params": {"global_orient": aa, "transl": world_pos}, "object_mesh": mesh_rel}),
-        "table": obj({"params": {"global_orient": np.repeat(Rotation.from_matrix(Rw).inv().as_rotvec()[None], T, 0), "transl": np.repeat(tw[None], T, 0)}, "table_mesh": "tools/object_meshes/contact_meshes/table.ply"}),
+        "table": obj(
+            {
+                "params": {"global_orient": np.repeat(Rotation.from_matrix(Rw).inv().as_rotvec()[None], T, 0), "transl": np.repeat(tw[None], T, 0)},
+                "table_mesh": "tools/object_meshes/contact_meshes/table.ply",
+            }
+        ),
         "contact": obj({"body": np.zeros((T, 8), dtype=np.int8), "object": labels}),
     }
     out = root / "grab" / "s1" / f"{sequence}.npz"

@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.adroit_fixtures import synthetic_episode, to_d4rl, to_minari, write_dapg
 from task_compiler.bundle import schema
 from task_compiler.errors import DataNotFoundError, TaskFileError
 from task_compiler.sources import adroit
+from tests.adroit_fixtures import synthetic_episode, to_d4rl, to_minari, write_dapg
 
 
 @pytest.fixture(scope="module")
@@ -87,8 +87,15 @@ def _write_d4rl(path: Path, drop: str | None = None, short: str | None = None, w
     import h5py
 
     n = 10
-    data = {"actions": np.zeros((n, width)), "observations": np.zeros((n, 39)), "rewards": np.zeros(n), "timeouts": np.arange(n) == n - 1,
-            "infos/qpos": np.zeros((n, 30)), "infos/qvel": np.zeros((n, 30)), "infos/door_body_pos": np.tile([-0.1, 0.3, 0.3], (n, 1))}
+    data = {
+        "actions": np.zeros((n, width)),
+        "observations": np.zeros((n, 39)),
+        "rewards": np.zeros(n),
+        "timeouts": np.arange(n) == n - 1,
+        "infos/qpos": np.zeros((n, 30)),
+        "infos/qvel": np.zeros((n, 30)),
+        "infos/door_body_pos": np.tile([-0.1, 0.3, 0.3], (n, 1)),
+    }
     with h5py.File(path, "w") as f:
         for k, v in data.items():
             if k == drop:

@@ -135,12 +135,15 @@ def test_bad_toml_and_missing_sections(tmp_path):
         load_task_file(tmp_path / "nope.toml")
 
 
-@pytest.mark.parametrize("old, new, named", [
-    ("position = [0.0, 0.0, 0.14]", "position = [0.0, nan, 0.14]", "trajectory.keyframes[2].position[1]"),
-    ("t = 0.4", "t = inf", "trajectory.keyframes[1].t"),
-    ("radius = 0.04", "radius = -inf", "object.radius"),
-    ("t = 1.0", "t = 1e9", "1e+09 s"),
-])
+@pytest.mark.parametrize(
+    "old, new, named",
+    [
+        ("position = [0.0, 0.0, 0.14]", "position = [0.0, nan, 0.14]", "trajectory.keyframes[2].position[1]"),
+        ("t = 0.4", "t = inf", "trajectory.keyframes[1].t"),
+        ("radius = 0.04", "radius = -inf", "object.radius"),
+        ("t = 1.0", "t = 1e9", "1e+09 s"),
+    ],
+)
 def test_non_finite_and_absurd_numbers_are_named(tmp_path, old, new, named):
     """NaN / Inf anywhere in a task file, or a keyframe at 1e9 s, is a one-line error naming the key
     (not a JSON or memory error deep in a stage); status says the same."""
@@ -165,12 +168,15 @@ def test_non_finite_and_absurd_numbers_are_named(tmp_path, old, new, named):
         assert "\n" not in line and named in line and "internal error" not in line, line
 
 
-@pytest.mark.parametrize("old, new, says", [
-    ('id = "ids-case"', 'id = "Ids-Case"', 'write id = "ids-case"'),
-    ('radius = 0.04', 'radius = 0.04\nradiu = 0.05', "object key 'radiu' is not a parameter of shape 'sphere'"),
-    ('shape = "sphere"\nradius = 0.04', 'shape = "mesh"\nfile = "ball.stl"\nscale = -1', "mesh scale -1 must be one or three positive numbers"),
-    ('radius = 0.04', 'radius = "abc"', "radius = 'abc' must be 1 positive number"),  # was an internal ValueError
-])
+@pytest.mark.parametrize(
+    "old, new, says",
+    [
+        ('id = "ids-case"', 'id = "Ids-Case"', 'write id = "ids-case"'),
+        ("radius = 0.04", "radius = 0.04\nradiu = 0.05", "object key 'radiu' is not a parameter of shape 'sphere'"),
+        ('shape = "sphere"\nradius = 0.04', 'shape = "mesh"\nfile = "ball.stl"\nscale = -1', "mesh scale -1 must be one or three positive numbers"),
+        ("radius = 0.04", 'radius = "abc"', "radius = 'abc' must be 1 positive number"),  # was an internal ValueError
+    ],
+)
 def test_task_ids_unknown_keys_and_scales_are_refused(tmp_path, old, new, says):
     from task_compiler.taskspec import load_task_file
     from tests.helpers import sphere_task_text

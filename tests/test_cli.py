@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 
 from task_compiler.cli import main
-
 from tests.conftest import RAW_DATA
 from tests.helpers import sphere_task_with_pregrasp
 

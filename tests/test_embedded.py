@@ -8,7 +8,6 @@ from task_compiler.bundle.reader import read_bundle
 from task_compiler.bundle.validate import validate
 from task_compiler.pipeline import Cache, compile_task
 from task_compiler.taskspec import embedded_tasks, load_task_file
-
 from tests.conftest import RAW_DATA
 
 TASKS = embedded_tasks(RAW_DATA)

@@ -28,14 +28,17 @@ def _damage(path, how: str) -> None:
         path.unlink()
 
 
-@pytest.mark.parametrize("stage, pattern, how", [
-    ("source", "demo.npz", "truncate"),
-    ("source", "demo.json", "garbage"),
-    ("objects", "*.stl", "truncate"),  # a hull
-    ("objects", "*.json", "garbage"),
-    ("objects", "*.stl", "remove"),
-    ("source", "key.json", "garbage"),
-])
+@pytest.mark.parametrize(
+    "stage, pattern, how",
+    [
+        ("source", "demo.npz", "truncate"),
+        ("source", "demo.json", "garbage"),
+        ("objects", "*.stl", "truncate"),  # a hull
+        ("objects", "*.json", "garbage"),
+        ("objects", "*.stl", "remove"),
+        ("source", "key.json", "garbage"),
+    ],
+)
 def test_a_damaged_cache_entry_is_reported_and_rebuilt(tmp_path, capsys, stage, pattern, how):
     out, cache = tmp_path / "out", tmp_path / "cache"
     assert _compile(out, cache) == 0

@@ -6,11 +6,10 @@ import numpy as np
 import pytest
 
 from task_compiler.bundle.reader import read_bundle
+from task_compiler.bundle.store import list_versions
 from task_compiler.errors import TaskFileError, ValidationError
 from task_compiler.objects import build as objects_stage
-from task_compiler.bundle.store import list_versions
 from task_compiler.pipeline import Cache, compile_task, status
-
 from tests.conftest import RAW_DATA
 from tests.helpers import sphere_task_text, sphere_task_with_pregrasp
 
@@ -118,12 +117,15 @@ def test_unknown_robot(tmp_path, shared_cache, out_dir):
         compile_task(sphere_task_with_pregrasp(tmp_path), "dmanu", out_dir, Cache(shared_cache))
 
 
-FINGERTIP_TASK = sphere_task_text("ball-tips", """[pregrasp.fingertips]
+FINGERTIP_TASK = sphere_task_text(
+    "ball-tips",
+    """[pregrasp.fingertips]
 thumb = [-0.009, -0.051, 0.0]
 index = [-0.026, 0.045, 0.0]
 middle = [-0.0045, 0.052, 0.0]
 ring = [0.018, 0.049, 0.0]
-pinky = [0.037, 0.037, 0.005]""")
+pinky = [0.037, 0.037, 0.005]""",
+)
 
 
 @pytest.mark.parametrize("robot", ["adroit", "dmanus"])
@@ -139,11 +141,14 @@ def test_pregrasp_from_fingertip_targets(tmp_path, shared_cache, out_dir, robot)
     assert validate(b.path, b.manifest, dict(b.arrays)).ok
 
 
-@pytest.mark.parametrize("edit, message", [
-    ("[pregrasp.joints]\nARTx = 0.0\n", "gives both joints and fingertips"),
-    (None, "'wrist' is not a MANO finger"),
-    ("", "need the thumb"),
-])
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        ("[pregrasp.joints]\nARTx = 0.0\n", "gives both joints and fingertips"),
+        (None, "'wrist' is not a MANO finger"),
+        ("", "need the thumb"),
+    ],
+)
 def test_bad_fingertip_pregrasps(tmp_path, shared_cache, out_dir, edit, message):
     text = FINGERTIP_TASK
     if edit is None:

@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import numpy as np
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from task_compiler.bundle.reader import read_bundle
 from task_compiler.cli import main
-
 from tests.helpers import compiled_sphere
 
 

@@ -10,7 +10,6 @@ import pytest
 
 from task_compiler.errors import RobotError
 from task_compiler.robots import BUILTIN, get_robot
-
 from tests.conftest import find_reference_data
 
 
@@ -43,7 +42,7 @@ def test_every_robot_is_complete_and_steps_cleanly(name, make):
         assert lo < hi and m.jnt_range[j][0] - 0.3 <= lo and hi <= m.jnt_range[j][1] + 0.3, m.actuator(i).name
         assert m.actuator_biastype[i] == mujoco.mjtBias.mjBIAS_AFFINE
     assert tuple(m.actuator("A_ARTz").ctrlrange) == (-0.3, 0.5)  # TCDM's, on every hand
-    for kname, kind, element in r.keypoints:
+    for _name, kind, element in r.keypoints:
         getattr(m, kind)(element)
     for site, geom in r.fingertips.values():
         m.site(site), m.geom(geom)
@@ -77,10 +76,13 @@ def _fk_errors(ours, theirs, pairs, n=1000, seed=0):
 
 
 @pytest.mark.reference
-@pytest.mark.parametrize("name, tips", [
-    ("dhand", {"ff_tip": "ffdistal_point", "mf_tip": "mfdistal_point", "pf_tip": "pfdistal_point", "tf_tip": "tfdistal_point"}),
-    ("dmanus", {"ff_tip": "ffdistal_point", "rf_tip": "rfdistal_point", "th_tip": "thdistal_point"}),
-])
+@pytest.mark.parametrize(
+    "name, tips",
+    [
+        ("dhand", {"ff_tip": "ffdistal_point", "mf_tip": "mfdistal_point", "pf_tip": "pfdistal_point", "tf_tip": "tfdistal_point"}),
+        ("dmanus", {"ff_tip": "ffdistal_point", "rf_tip": "rfdistal_point", "th_tip": "thdistal_point"}),
+    ],
+)
 def test_our_robel_hands_match_the_originals(reference_data, name, tips):
     """1000 random configurations, same joint values by name: fingertip positions of our model vs
     TCDM's original (its *distal_point markers). Median <= 1 mm, max <= 3 mm."""

@@ -18,7 +18,6 @@ from task_compiler.runtime import make_env, register_bundle
 from task_compiler.runtime.env import BaselineParams, Randomization, TaskEnv
 from task_compiler.runtime.reward import ErrorTracker, rotation_distance
 from task_compiler.taskspec import embedded_tasks
-
 from tests.conftest import RAW_DATA
 from tests.helpers import compiled_sphere
 

@@ -9,6 +9,7 @@ from task_compiler.bundle.reader import read_bundle
 from task_compiler.errors import TaskFileError
 from task_compiler.pipeline import Cache, compile_task
 
+
 @pytest.mark.reference
 def test_bundle_trajectory_is_the_tcdm_trajectory(reference_data, tmp_path, shared_cache):
     """TCDM tracks the object's COM; the bundle its body origin. Converting back gives TCDM's
@@ -115,16 +116,19 @@ def _variant(src, dest, **change):
 
 
 @pytest.mark.reference
-@pytest.mark.parametrize("what, change, says", [
-    ("wrong shape", lambda a: {"object_translation": a["object_translation"][:, :2]}, "shape"),
-    ("one frame", lambda a: {"object_translation": a["object_translation"][:1], "object_orientation": a["object_orientation"][:1]}, "shape"),
-    ("strings", lambda a: {"object_translation": a["object_translation"].astype(str)}, "not numbers"),
-    ("NaN quaternion", lambda a: {"object_orientation": np.where(np.arange(len(a["object_orientation"]))[:, None] == 3, np.nan, a["object_orientation"])}, "non-finite"),
-    ("zero quaternion", lambda a: {"object_orientation": np.where(np.arange(len(a["object_orientation"]))[:, None] == 3, 0.0, a["object_orientation"])}, "zero quaternion"),
-    ("no initialized", lambda a: {"s_0": {"motion_planned": a["s_0"]["motion_planned"]}}, "'initialized'"),
-    ("5 positions", lambda a: {"s_0": {**a["s_0"], "initialized": {"position": np.zeros(5), "velocity": np.zeros(5)}}}, "at least 36"),
-    ("length past the frames", lambda a: {"length": np.array(10_000)}, "length"),
-])
+@pytest.mark.parametrize(
+    "what, change, says",
+    [
+        ("wrong shape", lambda a: {"object_translation": a["object_translation"][:, :2]}, "shape"),
+        ("one frame", lambda a: {"object_translation": a["object_translation"][:1], "object_orientation": a["object_orientation"][:1]}, "shape"),
+        ("strings", lambda a: {"object_translation": a["object_translation"].astype(str)}, "not numbers"),
+        ("NaN quaternion", lambda a: {"object_orientation": np.where(np.arange(len(a["object_orientation"]))[:, None] == 3, np.nan, a["object_orientation"])}, "non-finite"),
+        ("zero quaternion", lambda a: {"object_orientation": np.where(np.arange(len(a["object_orientation"]))[:, None] == 3, 0.0, a["object_orientation"])}, "zero quaternion"),
+        ("no initialized", lambda a: {"s_0": {"motion_planned": a["s_0"]["motion_planned"]}}, "'initialized'"),
+        ("5 positions", lambda a: {"s_0": {**a["s_0"], "initialized": {"position": np.zeros(5), "velocity": np.zeros(5)}}}, "at least 36"),
+        ("length past the frames", lambda a: {"length": np.array(10_000)}, "length"),
+    ],
+)
 def test_malformed_tcdm_arrays_are_named(reference_data, tmp_path, what, change, says):
     from task_compiler.sources.safe_pickle import load_npz
     from task_compiler.sources.tcdm import load_tcdm_task

@@ -16,7 +16,6 @@ from task_compiler.cli import main  # noqa: E402
 from task_compiler.runtime.env import TaskEnv  # noqa: E402
 from task_compiler.train.evaluate import evaluate  # noqa: E402
 from task_compiler.train.ppo import PPOConfig, TrainConfig, apply_warm_start, build_model, make_vec_env, train, warm_start_action  # noqa: E402
-
 from tests.helpers import compiled_sphere  # noqa: E402
 
 

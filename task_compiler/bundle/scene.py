@@ -45,10 +45,8 @@ def _add_environment(spec: mujoco.MjSpec, control: ControlSettings, focus: np.nd
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     spec.visual.global_.offwidth = 1280
     spec.visual.global_.offheight = 960
-    spec.add_texture(name="tc_grid", type=mujoco.mjtTexture.mjTEXTURE_2D, builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
-                     rgb1=[0.32, 0.34, 0.36], rgb2=[0.26, 0.28, 0.30], width=256, height=256)
-    spec.add_texture(name="tc_sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX, builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
-                     rgb1=[0.55, 0.65, 0.75], rgb2=[0.1, 0.1, 0.12], width=256, height=256)
+    spec.add_texture(name="tc_grid", type=mujoco.mjtTexture.mjTEXTURE_2D, builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER, rgb1=[0.32, 0.34, 0.36], rgb2=[0.26, 0.28, 0.30], width=256, height=256)
+    spec.add_texture(name="tc_sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX, builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT, rgb1=[0.55, 0.65, 0.75], rgb2=[0.1, 0.1, 0.12], width=256, height=256)
     floor_mat = spec.add_material(name="tc_floor", texrepeat=[8, 8], reflectance=0.05)
     floor_mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "tc_grid"
     spec.add_material(name="tc_table", rgba=[0.62, 0.55, 0.47, 1.0], specular=0.2)
@@ -61,8 +59,7 @@ def _add_environment(spec: mujoco.MjSpec, control: ControlSettings, focus: np.nd
     table.add_geom(name=TABLE_GEOM, type=mujoco.mjtGeom.mjGEOM_BOX, size=list(TABLE_HALF), pos=[0, 0, -TABLE_HALF[2]], material="tc_table")
     for sx in (-1, 1):
         for sy in (-1, 1):
-            table.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.03, 0.4875], pos=[0.4 * sx, 0.4 * sy, -0.5375],
-                           contype=0, conaffinity=0, material="tc_leg")
+            table.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.03, 0.4875], pos=[0.4 * sx, 0.4 * sy, -0.5375], contype=0, conaffinity=0, material="tc_leg")
     # cameras look at the object's start (the origin); "front" faces the hand
     shift = np.zeros(3) if focus is None else np.array([focus[0], focus[1], max(0.0, focus[2] - 0.12)])
     for name, pos, target in CAMERAS:
@@ -100,14 +97,12 @@ def _add_object(spec: mujoco.MjSpec, obj: dict[str, Any], folder: Path) -> dict[
     rel = f"object/{obj['visual']}"
     spec.add_mesh(name="object_visual", file=str(folder / obj["visual"]), scale=[1, 1, 1])
     files["object_visual"] = (rel, folder / obj["visual"])
-    body.add_geom(name="object_visual", type=mujoco.mjtGeom.mjGEOM_MESH, meshname="object_visual", contype=0, conaffinity=0,
-                  group=1, rgba=obj["rgba"], mass=0)
+    body.add_geom(name="object_visual", type=mujoco.mjtGeom.mjGEOM_MESH, meshname="object_visual", contype=0, conaffinity=0, group=1, rgba=obj["rgba"], mass=0)
     for i, part in enumerate(obj["parts"]):
         mname = f"object_hull_{i:03d}"
         spec.add_mesh(name=mname, file=str(folder / part["file"]), scale=[1, 1, 1])
         files[mname] = (f"object/{part['file']}", folder / part["file"])
-        body.add_geom(name=mname, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=mname, group=3, condim=4,
-                      friction=obj["friction"], rgba=[0.2, 0.8, 0.2, 0.4], mass=0)
+        body.add_geom(name=mname, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=mname, group=3, condim=4, friction=obj["friction"], rgba=[0.2, 0.8, 0.2, 0.4], mass=0)
     return files
 
 

@@ -16,8 +16,8 @@ from __future__ import annotations
 
 import contextlib
 import os
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Iterator
 
 from task_compiler.bundle.reader import read_manifest, verify_files
 from task_compiler.bundle.schema import LATEST, MANIFEST

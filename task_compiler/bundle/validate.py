@@ -13,9 +13,9 @@ import numpy as np
 from task_compiler.bundle.scene import OBJECT_BODY, PREGRASP_KEY, TABLE_GEOM
 from task_compiler.bundle.schema import object_kind
 from task_compiler.quat import angle as quat_angle
+from task_compiler.types import RESTING_TOLERANCE
 
 #: Limits (documented in docs/bundle.md).
-RESTING_TOL = 0.002  # object bottom vs table top at t = 0 [m]
 FINGERTIP_MAX_GAP = 0.03  # mapped fingertip to object surface at the pre-grasp [m]
 PENETRATION_TOL = 0.0  # any hand-object contact at or below 0 m is a touch
 TABLE_PENETRATION_TOL = 0.001  # hand-table penetration allowed [m]
@@ -39,8 +39,17 @@ HAND_TRAJ_TOL = 0.01  # retargeted hand trajectory: median fingertip residual [m
 TENDON_TOL = 1e-4  # tendon length outside its range at the pre-grasp [m]
 HOLD_JOINT_DRIFT_MAX = 0.05  # robot joint drift while holding the pre-grasp [rad | m]
 #: MuJoCo warnings that mean the state is no longer trustworthy (MuJoCo resets the state on bad qacc)
-PHYSICS_WARNINGS = {w.name: int(w) for w in (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQPOS,
-                                               mujoco.mjtWarning.mjWARN_CONTACTFULL, mujoco.mjtWarning.mjWARN_CNSTRFULL, mujoco.mjtWarning.mjWARN_INERTIA)}
+PHYSICS_WARNINGS = {
+    w.name: int(w)
+    for w in (
+        mujoco.mjtWarning.mjWARN_BADQACC,
+        mujoco.mjtWarning.mjWARN_BADQVEL,
+        mujoco.mjtWarning.mjWARN_BADQPOS,
+        mujoco.mjtWarning.mjWARN_CONTACTFULL,
+        mujoco.mjtWarning.mjWARN_CNSTRFULL,
+        mujoco.mjtWarning.mjWARN_INERTIA,
+    )
+}
 STRESS_STEPS = 2000  # physics steps of smooth random actions from the pre-grasp (an exploring policy)
 
 
@@ -165,8 +174,12 @@ def scene_files_outside(bundle_dir: Path, scene: str) -> list[str]:
     except (ET.ParseError, OSError) as e:
         return [f"{scene} unreadable ({e})"]
     comp = tree.find("compiler")
-    dirs = {"mesh": (comp.get("meshdir") if comp is not None else None) or "", "texture": (comp.get("texturedir") if comp is not None else None) or "",
-            "hfield": (comp.get("assetdir") if comp is not None else None) or "", "skin": (comp.get("assetdir") if comp is not None else None) or ""}
+    dirs = {
+        "mesh": (comp.get("meshdir") if comp is not None else None) or "",
+        "texture": (comp.get("texturedir") if comp is not None else None) or "",
+        "hfield": (comp.get("assetdir") if comp is not None else None) or "",
+        "skin": (comp.get("assetdir") if comp is not None else None) or "",
+    }
     out = []
     for el in tree.iter():
         f = el.get("file")
@@ -281,8 +294,15 @@ def validate(bundle_dir: Path, manifest: dict[str, Any], arrays: dict[str, np.nd
     lo_b, hi_b = reachable_box(model, data, rc, key)
     out = np.maximum(lo_b - pos, 0).max(axis=1) + np.maximum(pos - hi_b, 0).max(axis=1)
     # soft: a task that leaves the hand's reach late (a pass onto a smaller hand) still trains on its first part
-    rep.add("object inside the hand's reach", out.max() <= 0, False, float(out.max()), "every frame inside the fingertips' reachable box",
-            f"box x {lo_b[0]:.2f}..{hi_b[0]:.2f}, y {lo_b[1]:.2f}..{hi_b[1]:.2f}, z {lo_b[2]:.2f}..{hi_b[2]:.2f} m" + (f"; frame {int(np.argmax(out))} is {out.max() * 1000:.0f} mm out" if out.max() > 0 else ""))
+    rep.add(
+        "object inside the hand's reach",
+        out.max() <= 0,
+        False,
+        float(out.max()),
+        "every frame inside the fingertips' reachable box",
+        f"box x {lo_b[0]:.2f}..{hi_b[0]:.2f}, y {lo_b[1]:.2f}..{hi_b[1]:.2f}, z {lo_b[2]:.2f}..{hi_b[2]:.2f} m"
+        + (f"; frame {int(np.argmax(out))} is {out.max() * 1000:.0f} mm out" if out.max() > 0 else ""),
+    )
     res = manifest.get("validation", {}).get("retarget") or {}
     if "pregrasp_tip_residual_max" in res:
         r = float(res["pregrasp_tip_residual_max"])
@@ -299,7 +319,7 @@ def validate(bundle_dir: Path, manifest: dict[str, Any], arrays: dict[str, np.nd
         rep.add("object at the reference's first frame", ok, recorded_hard, dpos, f"<= {START_POS_TOL * 1000:g} mm, <= {START_ROT_TOL:g} deg", f"rotation {drot:.3f} deg")
     else:
         bottom = object_bottom_z(model, data, obj_geoms)
-        rest_tol = float(manifest.get("validation", {}).get("resting_tolerance", RESTING_TOL))
+        rest_tol = float(manifest.get("validation", {}).get("resting_tolerance", RESTING_TOLERANCE["animator"]))
         rep.add("object starts on the table", abs(bottom) <= rest_tol, recorded_hard, bottom, f"|z_bottom| <= {rest_tol * 1000:g} mm")
 
     # contacts at the pre-grasp
@@ -313,10 +333,7 @@ def validate(bundle_dir: Path, manifest: dict[str, Any], arrays: dict[str, np.nd
             worst_table = min(worst_table, float(c.dist))
         if pair <= hand_geoms:
             worst_self = min(worst_self, float(c.dist))
-    touching = any(
-        ({int(c.geom1), int(c.geom2)} & hand_geoms) and ({int(c.geom1), int(c.geom2)} & obj_set) and c.dist <= PENETRATION_TOL
-        for c in data.contact[: data.ncon]
-    )
+    touching = any(({int(c.geom1), int(c.geom2)} & hand_geoms) and ({int(c.geom1), int(c.geom2)} & obj_set) and c.dist <= PENETRATION_TOL for c in data.contact[: data.ncon])
     rep.add("pre-grasp: no hand-object contact", not touching, recorded_hard, max(0.0, -worst_obj), "penetration 0 mm (no touch)")
     rep.add("pre-grasp: hand-table penetration", -worst_table <= TABLE_PENETRATION_TOL, recorded_hard, max(0.0, -worst_table), f"<= {TABLE_PENETRATION_TOL * 1000:g} mm")
     rep.add("pre-grasp: hand self-penetration", -worst_self <= SELF_PENETRATION_TOL, recorded_hard, max(0.0, -worst_self), f"<= {SELF_PENETRATION_TOL * 1000:g} mm")
@@ -328,7 +345,7 @@ def validate(bundle_dir: Path, manifest: dict[str, Any], arrays: dict[str, np.nd
     # fingertip gaps
     fromto = np.zeros(6)
     gaps = {}
-    for finger, (site, geom) in rc["fingertips"].items():
+    for finger, (_site, geom) in rc["fingertips"].items():
         g = model.geom(geom).id
         gaps[finger] = min(mujoco.mj_geomDistance(model, data, g, og, 1.0, fromto) for og in obj_geoms)
     worst_f = max(gaps, key=gaps.get)
@@ -357,6 +374,5 @@ def validate(bundle_dir: Path, manifest: dict[str, Any], arrays: dict[str, np.nd
 
         planner = ApproachPlanner(model, rc, pre, int(control["substeps"]), obj=manifest["object"])
         ver = planner.verify(arrays["approach_start_qpos"], arrays["approach_actions"], [site for site, _ in rc["fingertips"].values()])
-        rep.add("stored approach replays to the pre-grasp", ver.ok, True, ver.phase_failed or "ok",
-                "joints <= 0.05, tips <= 5 mm, object <= 5 mm / 2 deg, no table touch", ver.line())
+        rep.add("stored approach replays to the pre-grasp", ver.ok, True, ver.phase_failed or "ok", "joints <= 0.05, tips <= 5 mm, object <= 5 mm / 2 deg, no table touch", ver.line())
     return rep

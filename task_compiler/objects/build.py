@@ -8,11 +8,10 @@ from typing import Any
 
 import trimesh
 
+from task_compiler.objects import OBJECT_JSON, STAGE_VERSION, inertia, primitives  # noqa: F401  (re-exported)
 from task_compiler.objects import decompose as _decompose
-from task_compiler.objects import inertia, mesh as _mesh, primitives
+from task_compiler.objects import mesh as _mesh
 from task_compiler.types import ObjectSpec
-
-from task_compiler.objects import OBJECT_JSON, STAGE_VERSION  # noqa: F401  (re-exported)
 
 VISUAL_FILE = "visual.stl"
 
@@ -50,13 +49,22 @@ def build_mjcf_object(spec: ObjectSpec, out_dir: Path) -> dict[str, Any]:
     parts = _write_meshes(out_dir, visual, hulls)
     lo, hi = visual.bounds
     info = {
-        "name": spec.name, "shape": spec.shape, "visual": VISUAL_FILE, "parts": parts,
-        "mass_from": "model", "mass_source": f"MuJoCo model {Path(spec.params['xml']).name} (its geoms at their density or mass)",
-        "mass_properties": props, "exact_mesh_mass": None, "hulls_mass": props["mass"],
-        "exact_volume": None, "hulls_volume": props["volume"],
-        "bounds": [[float(x) for x in lo], [float(x) for x in hi]], "threshold": spec.threshold if decompose == "coacd" else None,
+        "name": spec.name,
+        "shape": spec.shape,
+        "visual": VISUAL_FILE,
+        "parts": parts,
+        "mass_from": "model",
+        "mass_source": f"MuJoCo model {Path(spec.params['xml']).name} (its geoms at their density or mass)",
+        "mass_properties": props,
+        "exact_mesh_mass": None,
+        "hulls_mass": props["mass"],
+        "exact_volume": None,
+        "hulls_volume": props["volume"],
+        "bounds": [[float(x) for x in lo], [float(x) for x in hi]],
+        "threshold": spec.threshold if decompose == "coacd" else None,
         "repair": {"notes": ["taken as-is from the model's convex pieces" if decompose == "as-is" else "visual mesh decomposed with coacd"]},
-        "friction": list(spec.friction), "rgba": list(spec.rgba),
+        "friction": list(spec.friction),
+        "rgba": list(spec.rgba),
         "decomposition": {"tool": "coacd", "threshold": spec.threshold} if decompose == "coacd" else {"tool": "as-is", "from": "the model's convex pieces (TCDM's)"},
     }
     (out_dir / OBJECT_JSON).write_text(json.dumps(info, indent=2))

@@ -39,7 +39,7 @@ class MassProperties:
         i = self.inertia
         return [float(i[0, 0]), float(i[1, 1]), float(i[2, 2]), float(i[0, 1]), float(i[0, 2]), float(i[1, 2])]
 
-    def scaled_to(self, mass: float) -> "MassProperties":
+    def scaled_to(self, mass: float) -> MassProperties:
         """Same shape and com, mass set to a measured value (uniform density assumed)."""
         return MassProperties(mass=float(mass), com=self.com, inertia=self.inertia * (mass / self.mass), volume=self.volume)
 

@@ -47,8 +47,9 @@ def load_mesh(path: str | Path, scale: float = 1.0) -> trimesh.Trimesh:
         loaded.apply_scale(scale)
     size = float(np.max(loaded.extents)) if np.all(np.isfinite(loaded.vertices)) else float("nan")
     if not (MIN_SIZE <= size <= MAX_SIZE):
-        raise MeshError(f"mesh is {size:.3g} m across after scale {scale:g}: not a hand-held object", where=path,
-                        fix="set [object] scale so the mesh is in metres (0.001 for millimetres, 0.01 for centimetres)")
+        raise MeshError(
+            f"mesh is {size:.3g} m across after scale {scale:g}: not a hand-held object", where=path, fix="set [object] scale so the mesh is in metres (0.001 for millimetres, 0.01 for centimetres)"
+        )
     return loaded
 
 
@@ -64,10 +65,9 @@ def _check_stl(path: Path) -> None:
         if len(data) == 84 + 50 * n and n > 0:
             return
     head = data[:1024].lstrip().lower()
-    if head.startswith(b"solid") and b"facet" in data[:1 << 16].lower():
+    if head.startswith(b"solid") and b"facet" in data[: 1 << 16].lower():
         return
-    raise MeshError(f"not an STL file ({len(data)} bytes: neither binary STL, 84 + 50 x faces bytes, nor ASCII 'solid ... facet')", where=path,
-                    fix="re-export the mesh as STL (or OBJ / PLY)")
+    raise MeshError(f"not an STL file ({len(data)} bytes: neither binary STL, 84 + 50 x faces bytes, nor ASCII 'solid ... facet')", where=path, fix="re-export the mesh as STL (or OBJ / PLY)")
 
 
 def repair_mesh(mesh: trimesh.Trimesh, where: str | Path = "mesh") -> tuple[trimesh.Trimesh, RepairReport]:

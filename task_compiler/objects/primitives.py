@@ -46,13 +46,9 @@ def build_primitive(spec: ObjectSpec) -> trimesh.Trimesh:
     elif s == "box":
         mesh = trimesh.creation.box(extents=_positive(spec, "size", 3))
     elif s == "cylinder":
-        mesh = trimesh.creation.cylinder(
-            radius=float(_positive(spec, "radius")[0]), height=float(_positive(spec, "height")[0]), sections=64
-        )
+        mesh = trimesh.creation.cylinder(radius=float(_positive(spec, "radius")[0]), height=float(_positive(spec, "height")[0]), sections=64)
     elif s == "capsule":
-        mesh = trimesh.creation.capsule(
-            radius=float(_positive(spec, "radius")[0]), height=float(_positive(spec, "length")[0]), count=[32, 32]
-        )
+        mesh = trimesh.creation.capsule(radius=float(_positive(spec, "radius")[0]), height=float(_positive(spec, "length")[0]), count=[32, 32])
     elif s == "torus":
         major, minor = float(_positive(spec, "major_radius")[0]), float(_positive(spec, "minor_radius")[0])
         if minor >= major:
@@ -64,10 +60,8 @@ def build_primitive(spec: ObjectSpec) -> trimesh.Trimesh:
         pts = np.array([[-bx / 2, -by / 2, 0], [bx / 2, -by / 2, 0], [bx / 2, by / 2, 0], [-bx / 2, by / 2, 0], [0, 0, h]])
         mesh = trimesh.convex.convex_hull(pts)
     elif s == "cup":
-        mesh = _cup(
-            float(_positive(spec, "radius")[0]), float(_positive(spec, "height")[0]), float(_positive(spec, "wall")[0])
-        )
+        mesh = _cup(float(_positive(spec, "radius")[0]), float(_positive(spec, "height")[0]), float(_positive(spec, "wall")[0]))
     else:
-        raise MeshError(f"'{s}' is not a procedural shape", fix="use a primitive or shape = \"mesh\" with file = ...")
+        raise MeshError(f"'{s}' is not a procedural shape", fix='use a primitive or shape = "mesh" with file = ...')
     mesh.fix_normals()
     return _centre(mesh)

@@ -157,17 +157,30 @@ def build_suite_object(spec: ObjectSpec, out_dir: Path) -> dict[str, Any]:
         "density": float(model.body_mass[bid]) / volume if volume > 0 else None,
     }
     info = {
-        "name": spec.name, "shape": "suite", "kind": "articulated", "env": env, "fragment": FRAGMENT,
+        "name": spec.name,
+        "shape": "suite",
+        "kind": "articulated",
+        "env": env,
+        "fragment": FRAGMENT,
         # names as they are in a bundle's scene (PREFIX); the suite's own names without it
-        "body": PREFIX + tracked, "mass_body": PREFIX + model.body(bid).name,
+        "body": PREFIX + tracked,
+        "mass_body": PREFIX + model.body(bid).name,
         "roots": [PREFIX + b.name for b in frag.worldbody.bodies],
         "joints": [PREFIX + model.joint(j).name for j in range(model.njnt)],
-        "visual": None, "parts": [],
-        "mass_from": "model", "mass_source": f"MuJoCo model {Path(spec.params.get('xml', env)).name} (the DAPG suite's inertials)",
-        "mass_properties": props, "exact_mesh_mass": None, "hulls_mass": None, "exact_volume": None, "hulls_volume": volume,
-        "bounds": None, "threshold": None,
+        "visual": None,
+        "parts": [],
+        "mass_from": "model",
+        "mass_source": f"MuJoCo model {Path(spec.params.get('xml', env)).name} (the DAPG suite's inertials)",
+        "mass_properties": props,
+        "exact_mesh_mass": None,
+        "hulls_mass": None,
+        "exact_volume": None,
+        "hulls_volume": volume,
+        "bounds": None,
+        "threshold": None,
         "repair": {"notes": [f"the DAPG {env} scene's objects as they are (primitive geoms, their own joints)"]},
-        "friction": list(spec.friction), "rgba": list(spec.rgba),
+        "friction": list(spec.friction),
+        "rgba": list(spec.rgba),
     }
     (out_dir / OBJECT_JSON).write_text(json.dumps(info, indent=2))
     return info

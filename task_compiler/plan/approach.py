@@ -24,7 +24,6 @@ import numpy as np
 from task_compiler.bundle.scene import OBJECT_BODY, PREGRASP_KEY, TABLE_GEOM
 from task_compiler.quat import angle as quat_angle
 
-
 SLOW_SERVO = 1.0  # [s] servos slower than this do not move during the approach
 MAX_LEAD = 0.5  # [s] the largest servo lead applied
 
@@ -342,7 +341,18 @@ class ApproachPlanner:
         smooth = float(np.sum(np.diff(actions, axis=0) ** 2))
         c = self.cfg
         cost = c.w_joint * jerr + c.w_tip * tip + c.w_contact * pen_obj + c.w_table * pen_table + c.w_touch * touch_steps + c.w_object * shift + c.w_smooth * smooth
-        return cost, {"joint_error": jerr, "tip_error": tip, "pen_obj": pen_obj, "pen_table": pen_table, "table_touch": table_touch, "shift": shift, "rot": rot, "own_shift": own_shift, "own_rot": own_rot, "q": q}
+        return cost, {
+            "joint_error": jerr,
+            "tip_error": tip,
+            "pen_obj": pen_obj,
+            "pen_table": pen_table,
+            "table_touch": table_touch,
+            "shift": shift,
+            "rot": rot,
+            "own_shift": own_shift,
+            "own_rot": own_rot,
+            "q": q,
+        }
 
     def _on_its_own(self, steps: int) -> tuple[np.ndarray, np.ndarray]:
         """The object's pose after ``steps`` with the hand held at the start (far above): what the
@@ -467,7 +477,6 @@ class ApproachPlanner:
                 limit = hi if err < 0 else lo
                 out.append(f"{self.robot['joints'][j]} settles {abs(err):.4f} short of its pre-grasp {self.pre[j]:.4f}, which is at its control limit {limit:.4f}")
         return "; ".join(out) + ("; no target within the control range can make up for it (a pre-grasp further from the joint's limit can)" if out else "")
-
 
 
 def _cem_start(args) -> tuple[np.ndarray, float, list[float]]:

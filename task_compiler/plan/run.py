@@ -48,7 +48,14 @@ def plan_bundle(path, steps: int = PlanConfig.steps, seed: int = 0, iterations: 
     from task_compiler.bundle.store import lock, next_version, set_latest
 
     home = b.path.parent
-    approach = {"planner": "CEM over a three-phase joint-space plan", "config": asdict(cfg), "params": plan.params.tolist(), "correction": plan.correction.tolist(), "cost": plan.cost, "verification": asdict(ver)}
+    approach = {
+        "planner": "CEM over a three-phase joint-space plan",
+        "config": asdict(cfg),
+        "params": plan.params.tolist(),
+        "correction": plan.correction.tolist(),
+        "cost": plan.cost,
+        "verification": asdict(ver),
+    }
     with lock(home):  # the store's writer lock: a concurrent compile or plan takes the next version
         new = derive_bundle(
             b,

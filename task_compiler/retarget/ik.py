@@ -100,7 +100,7 @@ class Retargeter:
         m = self.model
         self.qadr = np.array([m.joint(n).qposadr[0] for n in robot.joints])
         lo, hi = m.jnt_range[[m.joint(n).id for n in robot.joints]].T
-        self.rest = np.array([robot.rest_pose.get(n, float(np.clip(0.0, l, h))) for n, l, h in zip(robot.joints, lo, hi)])
+        self.rest = np.array([robot.rest_pose.get(n, float(np.clip(0.0, a, b))) for n, a, b in zip(robot.joints, lo, hi)])
         self._mink = mink
         self.hand_geoms = [g for g in range(m.ngeom) if m.geom_contype[g] and self._in_robot(m.geom_bodyid[g])]
         self.avoid = [m.geom(n).id for n in ((TABLE_GEOM,) if config.table else ()) + tuple(avoid)]
@@ -111,7 +111,9 @@ class Retargeter:
         self.step_limit = FrameStepLimit(m, self.qadr, dofs, vmax)
         self.limits = [mink.ConfigurationLimit(m), self.step_limit]
         if self.avoid and self.hand_geoms:
-            self.limits.append(mink.CollisionAvoidanceLimit(m, [(self.hand_geoms, self.avoid)], minimum_distance_from_collisions=config.clearance, collision_detection_distance=max(0.02, 2 * config.clearance)))
+            self.limits.append(
+                mink.CollisionAvoidanceLimit(m, [(self.hand_geoms, self.avoid)], minimum_distance_from_collisions=config.clearance, collision_detection_distance=max(0.02, 2 * config.clearance))
+            )
         self.posture_prev = mink.PostureTask(m, cost=config.smooth_weight)
         self.posture_rest = mink.PostureTask(m, cost=config.rest_weight)
         q = self.data.qpos.copy()
@@ -198,7 +200,7 @@ class Retargeter:
         self.posture_prev.set_target(full)
         tasks = [self.points, self.posture_prev, self.posture_rest]
         it, res = 0, None
-        for it in range(1, self.cfg.max_iters + 1):
+        for it in range(1, self.cfg.max_iters + 1):  # noqa: B007 - the count is returned
             try:
                 v = mink.solve_ik(cfg, tasks, 1.0, "daqp", damping=self.cfg.damping, limits=self.limits)
             except mink.NoSolutionFound:  # infeasible limits (e.g. deep in a collision): damped, unconstrained step

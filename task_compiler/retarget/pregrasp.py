@@ -41,7 +41,9 @@ class PregraspResult:
         return f"fingertip gaps to the object [mm]: {gaps}; closest hand-object {self.min_clearance * 1000:.1f} mm; tip residual max {self.tip_residual.max() * 1000:.1f} mm"
 
 
-def solve_pregrasp(rt: Retargeter, keypoints: np.ndarray, names: tuple[str, ...], object_geoms: list[str], q0: np.ndarray | None = None, clearance: float = 0.005, near: float = 0.015, max_nfev: int = 1000) -> PregraspResult:
+def solve_pregrasp(
+    rt: Retargeter, keypoints: np.ndarray, names: tuple[str, ...], object_geoms: list[str], q0: np.ndarray | None = None, clearance: float = 0.005, near: float = 0.015, max_nfev: int = 1000
+) -> PregraspResult:
     """clearance: least hand-object (and hand-table, finger-finger) distance [m]; near: the
     farthest a mapped fingertip should be from the object [m] (a pre-grasp is near, not touching)."""
     first = rt.pregrasp(keypoints, names, q0=q0, restarts=3)
@@ -123,7 +125,17 @@ def transfer_pregrasp(source: RobotSpec, source_qpos: np.ndarray, target: RobotS
     return best_of_starts(rt, kp[0], names, object_geoms, q0, clearance)
 
 
-def transfer_trajectory(source: RobotSpec, source_qpos: np.ndarray, target: RobotSpec, fps: float, q0: np.ndarray | None = None, config: RetargetConfig = RetargetConfig(), offset=None, require_all_tips: bool = True, progress: bool = False):
+def transfer_trajectory(
+    source: RobotSpec,
+    source_qpos: np.ndarray,
+    target: RobotSpec,
+    fps: float,
+    q0: np.ndarray | None = None,
+    config: RetargetConfig = RetargetConfig(),
+    offset=None,
+    require_all_tips: bool = True,
+    progress: bool = False,
+):
     """A source robot's joint trajectory (N, nq) -> its keypoints (FK, moved by ``offset`` [m]) ->
     the target robot's trajectory by keypoint IK, warm-started at ``q0`` (e.g. its pre-grasp)."""
     from task_compiler.retarget.keypoints import KeypointTrajectory

@@ -64,18 +64,29 @@ def retarget_input(path: str | Path, robot: RobotSpec, source: str | None = None
         raise TaskCompilerError("input not found", where=path, fix="give a keypoint .npz, a TCDM task .npz or a bundle folder")
     keys = _npz_keys(path)
     if "s_0" in keys:
-        from task_compiler.sources.tcdm import add_static_object, load_tcdm_task, tcdm_root as find_root
+        from task_compiler.sources.tcdm import add_static_object, load_tcdm_task
+        from task_compiler.sources.tcdm import tcdm_root as find_root
 
         t = load_tcdm_task(path)
         root = find_root(tcdm_root or (os.environ.get("TCDM_ROOT") or path.parent.parent))
         src = get_robot(t.robot)
+
         def add(spec):
             add_static_object(spec, root, t.object_name, t.object_qpos)
 
         probe = robot.build()  # the attached geoms' names, for the avoidance list
         geoms = add_static_object(probe, root, t.object_name, t.object_qpos)
         res = transfer_pregrasp(src, t.robot_qpos, robot, add, geoms, clearance=clearance)
-        report = {"input": str(path), "kind": "TCDM task pre-grasp", "task": t.name, "object": t.object_name, "from_robot": src.name, "tip_gap_m": res.tip_gap, "min_clearance_m": res.min_clearance, "tip_residual_m": res.tip_residual.tolist()}
+        report = {
+            "input": str(path),
+            "kind": "TCDM task pre-grasp",
+            "task": t.name,
+            "object": t.object_name,
+            "from_robot": src.name,
+            "tip_gap_m": res.tip_gap,
+            "min_clearance_m": res.min_clearance,
+            "tip_residual_m": res.tip_residual.tolist(),
+        }
         return RetargetOutput({"pregrasp_qpos": res.qpos}, report, res.line())
     if "keypoints" in keys:
         traj = load_keypoints(path)

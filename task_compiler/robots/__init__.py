@@ -35,3 +35,10 @@ def get_robot(name: str, model: str | Path | None = None) -> RobotSpec:
 
 
 __all__ = ["BUILTIN", "MANO_FINGERS", "ModelSource", "RobotSpec", "get_robot"]
+
+
+def model_hash(robot: RobotSpec) -> str:
+    """The robot model's files, hashed (a stage that builds on the model depends on them)."""
+    from task_compiler.hashing import sha256_file, sha256_json
+
+    return sha256_json({p.name: sha256_file(p) for p in robot.source.files()})

@@ -64,9 +64,7 @@ def _model_xml() -> str:
     assets = assets.replace("meshdir='resources/meshes/'", f"meshdir='{root / 'resources' / 'meshes'}/'")
     assets = assets.replace("texturedir='resources/textures/'", f"texturedir='{root / 'resources' / 'textures'}/'")
     hand = _strip_include((root / "adroit_model.xml").read_text())
-    joints = "\n".join(
-        f'<joint name="{n}" type="{t}" axis="{a}" range="{r}" damping="20"/>' for n, t, a, r in _MOUNT
-    )
+    joints = "\n".join(f'<joint name="{n}" type="{t}" axis="{a}" range="{r}" damping="20"/>' for n, t, a, r in _MOUNT)
     return f"""<mujoco model="adroit">
 {assets}
 <worldbody>
@@ -97,7 +95,7 @@ _CTRLRANGE = {
 }  # fmt: skip
 
 
-def build() -> "mujoco.MjSpec":
+def build() -> mujoco.MjSpec:
     """A fresh MjSpec of the Adroit hand on its wrist mount, position-controlled, gravity-compensated."""
     import mujoco
 
@@ -141,8 +139,7 @@ ADROIT = RobotSpec(
         )
     ),
     source=ModelSource(
-        description="Adroit hand (ShadowHand) from gymnasium-robotics envs/assets/adroit_hand; "
-        "wrist mount and actuator gains from TCDM robots/adroit",
+        description="Adroit hand (ShadowHand) from gymnasium-robotics envs/assets/adroit_hand; wrist mount and actuator gains from TCDM robots/adroit",
         licence="Apache-2.0 (ADROIT model, gymnasium-robotics); MIT (TCDM mount numbers)",
         files=lambda: (assets_dir() / "adroit_assets.xml", assets_dir() / "adroit_model.xml"),
     ),

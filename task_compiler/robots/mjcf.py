@@ -15,7 +15,7 @@ if TYPE_CHECKING:
 ASSETS = Path(__file__).resolve().parent / "assets"
 
 
-def absolutize_assets(spec: "mujoco.MjSpec", base: Path) -> None:
+def absolutize_assets(spec: mujoco.MjSpec, base: Path) -> None:
     """Make every mesh and texture file path absolute (relative to the model file's meshdir)."""
     meshdir = Path(spec.meshdir) if spec.meshdir else Path()
     texdir = Path(spec.texturedir) if spec.texturedir else Path()
@@ -29,7 +29,7 @@ def absolutize_assets(spec: "mujoco.MjSpec", base: Path) -> None:
     spec.texturedir = ""
 
 
-def load_mjcf(path: Path, radians: bool = True, gravcomp_root: str | None = None, actuators: Path | None = None) -> "mujoco.MjSpec":
+def load_mjcf(path: Path, radians: bool = True, gravcomp_root: str | None = None, actuators: Path | None = None) -> mujoco.MjSpec:
     """MjSpec of a robot file; ``radians`` forces angle units to radians (TCDM's D'Hand omits the
     compiler tag, and TCDM loads it into a radian scene); ``actuators`` adds position servos from
     a TCDM-style actuators.xml; ``gravcomp_root`` gravity-compensates that body and its subtree."""
@@ -60,7 +60,7 @@ def load_mjcf(path: Path, radians: bool = True, gravcomp_root: str | None = None
     return spec
 
 
-def add_position_actuators(spec: "mujoco.MjSpec", path: Path) -> None:
+def add_position_actuators(spec: mujoco.MjSpec, path: Path) -> None:
     """Position servos read from a TCDM-style actuators.xml (joint, kp, ctrlrange); classes are
     resolved against the robot's default classes when the element names one."""
     import mujoco

@@ -71,12 +71,18 @@ DMANUS = RobotSpec(
 _ORIGINAL_SITES = {
     "dmanus": {
         "wrist": ("palm", (0, 0, 0)),
-        "th_knuckle": ("thumb_proximal", (0, 0, 0)), "th_middle": ("thumb_middle_extra", (0, 0, 0)),
-        "th_distal": ("thumb_distal", (0, 0, 0)), "th_tip": ("thumb_distal", (0, 0, 0.075)),
-        "ff_knuckle": ("index_proximal", (0, 0, 0.03)), "ff_middle": ("index_middle", (0, 0, 0.075)),
-        "ff_distal": ("index_distal", (0, 0, 0)), "ff_tip": ("index_distal", (0, 0, 0.075)),
-        "rf_knuckle": ("little_proximal", (0, 0, 0.03)), "rf_middle": ("little_middle", (0, 0, 0.075)),
-        "rf_distal": ("little_distal", (0, 0, 0)), "rf_tip": ("little_distal", (0, 0, 0.075)),
+        "th_knuckle": ("thumb_proximal", (0, 0, 0)),
+        "th_middle": ("thumb_middle_extra", (0, 0, 0)),
+        "th_distal": ("thumb_distal", (0, 0, 0)),
+        "th_tip": ("thumb_distal", (0, 0, 0.075)),
+        "ff_knuckle": ("index_proximal", (0, 0, 0.03)),
+        "ff_middle": ("index_middle", (0, 0, 0.075)),
+        "ff_distal": ("index_distal", (0, 0, 0)),
+        "ff_tip": ("index_distal", (0, 0, 0.075)),
+        "rf_knuckle": ("little_proximal", (0, 0, 0.03)),
+        "rf_middle": ("little_middle", (0, 0, 0.075)),
+        "rf_distal": ("little_distal", (0, 0, 0)),
+        "rf_tip": ("little_distal", (0, 0, 0.075)),
     },
     "dhand": {"wrist": ("wrist-adb", (0, 0, 0))}
     | {f"{f.lower()}_knuckle": (f"{f}_metacarpel" if f != "TF" else "TF", (0, 0, 0)) for f in ("FF", "MF", "PF", "TF")}

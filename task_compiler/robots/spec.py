@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Callable
+from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
     import mujoco
@@ -40,7 +41,7 @@ class RobotSpec:
     """
 
     name: str
-    build: Callable[[], "mujoco.MjSpec"]
+    build: Callable[[], mujoco.MjSpec]
     wrist_joints: tuple[str, ...]
     finger_joints: tuple[str, ...]
     fingertips: dict[str, tuple[str, str]]

@@ -1,27 +1,27 @@
 """A robot described by a spec file (TOML) pointing at any MJCF hand: no code change needed.
 
-    name = "myhand"
-    model = "myhand.xml"                   # relative to this file; the hand on its 6 wrist joints
-    root_body = "mount"                    # body carrying the wrist joints (gravity-compensated)
-    wrist_joints = ["ARTx", "ARTy", "ARTz", "ARRx", "ARRy", "ARRz"]
-    finger_joints = ["J1", "J2"]           # optional: default every other joint, in model order
-    hand_scale = 1.2                       # optional: robot / human hand length
-    radians = true                         # optional: angle unit of the file (default true)
+name = "myhand"
+model = "myhand.xml"                   # relative to this file; the hand on its 6 wrist joints
+root_body = "mount"                    # body carrying the wrist joints (gravity-compensated)
+wrist_joints = ["ARTx", "ARTy", "ARTz", "ARRx", "ARRy", "ARRz"]
+finger_joints = ["J1", "J2"]           # optional: default every other joint, in model order
+hand_scale = 1.2                       # optional: robot / human hand length
+radians = true                         # optional: angle unit of the file (default true)
 
-    [fingertips]                           # robot finger = [tip site, distal collision geom]
-    th = ["th_tip", "th_tip_geom"]
-    ff = ["ff_tip", "ff_tip_geom"]
+[fingertips]                           # robot finger = [tip site, distal collision geom]
+th = ["th_tip", "th_tip_geom"]
+ff = ["ff_tip", "ff_tip_geom"]
 
-    [finger_map]                           # MANO finger -> robot finger
-    thumb = "th"
-    index = "ff"
+[finger_map]                           # MANO finger -> robot finger
+thumb = "th"
+index = "ff"
 
-    [[keypoints]]                          # optional: default the wrist body + fingertip sites
-    name = "wrist"
-    site = "wrist"                         # or body = "palm"
+[[keypoints]]                          # optional: default the wrist body + fingertip sites
+name = "wrist"
+site = "wrist"                         # or body = "palm"
 
-    [actuators]                            # optional: add position servos for joints that lack one
-    kp = 5.0
+[actuators]                            # optional: add position servos for joints that lack one
+kp = 5.0
 """
 
 from __future__ import annotations

@@ -43,8 +43,10 @@ import mujoco
 import numpy as np
 
 from task_compiler.bundle.reader import Bundle, load_model, read_bundle
+from task_compiler.bundle.schema import episode as episode_of
+from task_compiler.bundle.schema import fidelity as fidelity_of
+from task_compiler.bundle.schema import object_kind
 from task_compiler.bundle.validate import PHYSICS_WARNINGS
-from task_compiler.bundle.schema import episode as episode_of, fidelity as fidelity_of, object_kind
 from task_compiler.errors import BundleError, TaskCompilerError
 from task_compiler.runtime.reward import ErrorTracker, RewardConstants, mimic_reward
 
@@ -187,8 +189,11 @@ class TaskEnv(gym.Env):
         if self.obs_kind not in OBS_LAYOUTS:
             raise TaskCompilerError(f"obs_layout '{obs_layout}' unknown", fix=f"known: {', '.join(OBS_LAYOUTS)}")
         if self.obs_kind == "tcdm" and "tcdm_bodies" not in m["robot"]:
-            raise BundleError("obs_layout 'tcdm' needs TCDM's keypoint bodies, which this bundle's robot model lacks", where=where,
-                              fix="compile the TCDM task file in the TCDM profile (--fidelity tcdm), or use obs_layout='compiler'")
+            raise BundleError(
+                "obs_layout 'tcdm' needs TCDM's keypoint bodies, which this bundle's robot model lacks",
+                where=where,
+                fix="compile the TCDM task file in the TCDM profile (--fidelity tcdm), or use obs_layout='compiler'",
+            )
         planned = "planned_qpos" in arrays
         need = {"motion_planned": () if planned else ("approach_start_qpos", "approach_actions")}.get(pregrasp, ())
         need += {"deepmimic": ("hand_qpos",), "graff": ("contact_targets",)}.get(baseline, ())

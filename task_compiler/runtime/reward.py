@@ -9,6 +9,7 @@ terminated when |dx| >= omega.
 from __future__ import annotations
 
 import math
+
 import numpy as np
 
 from task_compiler.types import RewardParams as RewardConstants  # the bundle's reward table

@@ -63,8 +63,7 @@ class BatchedTaskEnv(gym.vector.VectorEnv):
 
     metadata = {"autoreset_mode": gym.vector.AutoresetMode.SAME_STEP}
 
-    def __init__(self, bundle: str | Path | Bundle, num_envs: int, pregrasp: str = "initialized", obs_layout: str | None = None,
-                 nthread: int | None = None, baseline: str = "pgdm"):
+    def __init__(self, bundle: str | Path | Bundle, num_envs: int, pregrasp: str = "initialized", obs_layout: str | None = None, nthread: int | None = None, baseline: str = "pgdm"):
         if baseline != "pgdm":
             raise TaskCompilerError(f"the batched env runs the pgdm baseline, not '{baseline}'", fix="use TaskEnv (train --baseline runs it in subprocesses)")
         if num_envs < 1:

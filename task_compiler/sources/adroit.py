@@ -20,13 +20,15 @@ import json
 import os
 import pickle
 import re
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
 from task_compiler.errors import DataNotFoundError, TaskFileError
+from task_compiler.sources import Source
 from task_compiler.sources.safe_pickle import restricted_load
 
 ENV_ADROIT_DATA = "ADROIT_DATA"
@@ -181,9 +183,7 @@ def _episode(env: str | None, index: int, actions, init_state, observations, rew
     rew = None if rewards is None else _numbers(rewards, f"episode {index}: rewards", where).ravel()
     for name, arr in (("observations", obs), ("rewards", rew)):
         if arr is not None and len(arr) != len(actions):
-            raise TaskFileError(
-                f"episode {index}: {len(arr)} {name} rows for {len(actions)} actions", where=where, fix="episodes of inconsistent lengths: rebuild the file"
-            )
+            raise TaskFileError(f"episode {index}: {len(arr)} {name} rows for {len(actions)} actions", where=where, fix="episodes of inconsistent lengths: rebuild the file")
     return Episode(env, index, actions, state, obs, rew, str(where), container)
 
 
@@ -436,7 +436,9 @@ def replay(episode: Episode) -> Replay:
         )
     for k, n in (("qpos", model.nq), ("qvel", model.nv)):
         if episode.init_state[k].shape != (n,):
-            raise TaskFileError(f"episode {episode.index}: initial {k} has shape {episode.init_state[k].shape}, the {episode.env} scene needs ({n},)", where=where, fix="is this the right environment?")
+            raise TaskFileError(
+                f"episode {episode.index}: initial {k} has shape {episode.init_state[k].shape}, the {episode.env} scene needs ({n},)", where=where, fix="is this the right environment?"
+            )
     suite.restore(model, data, episode.init_state)
     lo, hi = model.actuator_ctrlrange.T
     mid, half = (hi + lo) / 2.0, (hi - lo) / 2.0
@@ -505,8 +507,6 @@ class Window:
     end: int
 
 
-
-
 def manipulation_window(rep: Replay, max_seconds: float | None = None) -> Window:
     """Pre-grasp = the last step before hand-object contact begins; the window ends where the
     object last moves (or after ``max_seconds``)."""
@@ -537,7 +537,6 @@ def resample(rep: Replay, win: Window, control_dt: float) -> dict[str, np.ndarra
 
 # ---------------------------------------------------------------- ADROIT data as a task source
 
-STAGE_VERSION = 1
 #: TCDM-50's tasks from ADROIT tele-op: task id -> (environment, physics timestep [s], substeps).
 #: hammer-strike runs at 0.002 s as in TCDM (nail impacts); one control step is 0.04 s for all.
 TASKS = {"door-open": ("door", 0.004, 10), "hammer-strike": ("hammer", 0.002, 20), "spheremedium-relocate": ("relocate", 0.004, 10)}
@@ -619,3 +618,10 @@ def load(spec):
         object_joints=obj_joints,
         scene_placement=rep.suite.placement(rep.episode.init_state),
     )
+
+
+def _key_config(spec, obj) -> dict:
+    return {"data": spec.sha256, **{k: v for k, v in spec.raw["adroit"].items() if k != "file"}}
+
+
+SOURCE = Source("adroit", 1, ("numpy", "scipy", "mujoco", "gymnasium-robotics"), load, _key_config)

@@ -20,15 +20,17 @@ from __future__ import annotations
 
 import logging
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from scipy.interpolate import CubicSpline, PchipInterpolator, interp1d
-from scipy.spatial.transform import Rotation, RotationSpline, Slerp
 
 from task_compiler.errors import TaskFileError
+from task_compiler.sources import Source
 from task_compiler.taskspec import TaskSpec
-from task_compiler.types import Demonstration, ObjectTrajectory, SourceFile
+from task_compiler.types import RESTING_TOLERANCE, Demonstration, ObjectTrajectory, SourceFile
+
+if TYPE_CHECKING:  # scipy is imported where it is used: keys and a cached compile do not load it
+    from scipy.spatial.transform import Rotation
 
 log = logging.getLogger(__name__)
 
@@ -36,8 +38,6 @@ POSITION_MODES = ("pchip", "cubic", "linear")
 ORIENTATION_MODES = ("slerp", "spline")
 #: |q| within this of 1 is normalised with a warning; beyond it, refused.
 QUAT_NORM_TOLERANCE = 0.05
-#: Object bottom must be within this of the table top at t = 0 [m].
-RESTING_TOLERANCE = 0.002
 
 
 def _vec(kf: dict[str, Any], key: str, n: int, where: str, path) -> np.ndarray:
@@ -61,6 +61,8 @@ MAX_DURATION = 600.0
 
 def parse_keyframes(spec: TaskSpec) -> tuple[np.ndarray, np.ndarray, Rotation, str, str]:
     """Check the keyframes; returns times (K,), positions (K, 3), rotations (K), modes."""
+    from scipy.spatial.transform import Rotation
+
     path = spec.path
     traj = spec.raw.get("trajectory")
     if not isinstance(traj, dict):
@@ -117,17 +119,17 @@ def parse_keyframes(spec: TaskSpec) -> tuple[np.ndarray, np.ndarray, Rotation, s
             fix="sort the keyframes by time and remove duplicates",
         )
     if t_arr[-1] > MAX_DURATION:
-        raise TaskFileError(f"the last keyframe is at t = {t_arr[-1]:g} s; a task lasts at most {MAX_DURATION:g} s", where=path,
-                            fix="check the keyframe times (seconds, not frames or milliseconds)")
+        raise TaskFileError(f"the last keyframe is at t = {t_arr[-1]:g} s; a task lasts at most {MAX_DURATION:g} s", where=path, fix="check the keyframe times (seconds, not frames or milliseconds)")
     q = np.asarray(quats)
     rot = Rotation.from_quat(q[:, [1, 2, 3, 0]])
     return t_arr, np.asarray(positions), rot, pos_mode, rot_mode
 
 
-def interpolate(
-    times: np.ndarray, positions: np.ndarray, rotations: Rotation, dt: float, pos_mode: str, rot_mode: str
-) -> ObjectTrajectory:
+def interpolate(times: np.ndarray, positions: np.ndarray, rotations: Rotation, dt: float, pos_mode: str, rot_mode: str) -> ObjectTrajectory:
     """Resample keyframes at the control period dt [s] (frames at 0, dt, 2 dt, ... <= last keyframe)."""
+    from scipy.interpolate import CubicSpline, PchipInterpolator, interp1d
+    from scipy.spatial.transform import RotationSpline, Slerp
+
     n = int(math.floor(times[-1] / dt + 1e-9)) + 1
     t = np.arange(n) * dt
     if pos_mode == "pchip":
@@ -150,6 +152,9 @@ def resample_track(t_src: np.ndarray, positions: np.ndarray, quats: np.ndarray, 
     """A recorded track (times, positions, wxyz quaternions) at the control period dt: positions by
     cubic spline (linear for two samples), orientations by SLERP, sign-continuous; frames at
     0, dt, ... <= t_src[-1]. Returns (t, positions, quaternions)."""
+    from scipy.interpolate import CubicSpline, interp1d
+    from scipy.spatial.transform import Rotation, Slerp
+
     n = int(math.floor(t_src[-1] / dt + 1e-9)) + 1
     t = np.arange(n) * dt
     if len(t_src) > 2:
@@ -246,11 +251,13 @@ def load(spec: TaskSpec) -> Demonstration:
     )
 
 
-def check_resting(traj: ObjectTrajectory, vertices: np.ndarray, path, tol: float = RESTING_TOLERANCE) -> None:
+def check_resting(traj: ObjectTrajectory, vertices: np.ndarray, path, tol: float = RESTING_TOLERANCE["animator"]) -> None:
     """Refuse a trajectory whose object does not start resting on the table (bottom at z = 0).
 
     vertices: (V, 3) object mesh in the object frame [m].
     """
+    from scipy.spatial.transform import Rotation
+
     q = traj.quaternion[0]
     rot = Rotation.from_quat([q[1], q[2], q[3], q[0]])
     z = rot.apply(vertices)[:, 2] + traj.position[0, 2]
@@ -258,8 +265,14 @@ def check_resting(traj: ObjectTrajectory, vertices: np.ndarray, path, tol: float
     if abs(bottom) > tol:
         fixed = traj.position[0, 2] - bottom
         raise TaskFileError(
-            f"object does not start resting on the table: its lowest point is at z = {bottom * 1000:.1f} mm at t = 0 "
-            f"(tolerance {tol * 1000:.0f} mm)",
+            f"object does not start resting on the table: its lowest point is at z = {bottom * 1000:.1f} mm at t = 0 (tolerance {tol * 1000:.0f} mm)",
             where=path,
             fix=f"set keyframe 0 position z to {fixed:.4f}",
         )
+
+
+def _key_config(spec: TaskSpec, obj) -> dict[str, Any]:
+    return {"robot": spec.robot, "trajectory": spec.raw.get("trajectory"), "pregrasp": spec.raw.get("pregrasp"), "licence": spec.licence}
+
+
+SOURCE = Source("animator", 1, ("numpy", "scipy"), load, _key_config)

@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from task_compiler.errors import DataNotFoundError, TaskFileError
+from task_compiler.sources import Source
 from task_compiler.sources.safe_pickle import UNREADABLE, load_npz
 
 ENV_GRAB_ROOT = "GRAB_ROOT"
@@ -107,9 +108,16 @@ def read_sequence(path: str | Path) -> GrabSequence:
     if not (np.isfinite(rate) and rate > 0):
         raise _fail(f"framerate {data['framerate']!r} is not a positive number", path, "GRAB records at 120 fps")
     return GrabSequence(
-        path=path, sbj_id=str(data.get("sbj_id", "")), obj_name=str(data["obj_name"]), intent=str(data.get("motion_intent", "")),
-        framerate=float(data["framerate"]), n_comps=int(data["n_comps"]), rhand=data["rhand"], object=data["object"],
-        table=data.get("table") if isinstance(data.get("table"), dict) else None, contact_object=np.asarray(data["contact"]["object"]),
+        path=path,
+        sbj_id=str(data.get("sbj_id", "")),
+        obj_name=str(data["obj_name"]),
+        intent=str(data.get("motion_intent", "")),
+        framerate=float(data["framerate"]),
+        n_comps=int(data["n_comps"]),
+        rhand=data["rhand"],
+        object=data["object"],
+        table=data.get("table") if isinstance(data.get("table"), dict) else None,
+        contact_object=np.asarray(data["contact"]["object"]),
     )
 
 
@@ -151,7 +159,8 @@ def mano_model_file(mano_dir: str | Path) -> Path:
         if c.is_file():
             return c
     raise DataNotFoundError(
-        "no MANO_RIGHT.pkl in the MANO folder", where=d,
+        "no MANO_RIGHT.pkl in the MANO folder",
+        where=d,
         fix=f"download MANO (mano.is.tue.mpg.de, your own licence) and set {ENV_MANO_DIR} to the folder holding mano/MANO_RIGHT.pkl",
     )
 
@@ -159,8 +168,8 @@ def mano_model_file(mano_dir: str | Path) -> Path:
 def hand_keypoints(mano_dir: str | Path, vtemp: np.ndarray | None, global_orient: np.ndarray, hand_pose: np.ndarray, transl: np.ndarray, n_comps: int | None) -> np.ndarray:
     """(T, 21, 3) keypoints in MANO_KEYPOINTS order, through smplx's MANO (flat_hand_mean=True).
     n_comps: PCA components of hand_pose, or None for full axis-angle (45)."""
-    import torch
     import smplx
+    import torch
 
     from task_compiler.retarget.keypoints import MANO_KEYPOINTS
 
@@ -266,8 +275,6 @@ def tip_clearances(tips: np.ndarray, mesh) -> np.ndarray:
 
 # ---------------------------------------------------------------- a sequence -> a task
 
-STAGE_VERSION = 1
-
 
 def find_sequence(root: Path, name: str) -> Path:
     hits = sorted((root / "grab").glob(f"s*/{name}.npz"))
@@ -319,8 +326,10 @@ def task_spec(task_id: str, root: str | Path | None = None, mano_dir: str | Path
         control=ControlSettings(),
         reward=RewardParams(),
         object=ObjectSpec(name=seq.obj_name, shape="mesh", params={"file": str(mesh)}, mass_from="mesh"),
-        raw={"grab": {"sequence": str(seq_path), "mano": str(mano), "vtemp": str(vtemp) if vtemp else None, "mesh": str(mesh), "table": str(tm) if tm else None,
-                      "max_seconds": max_seconds, "up": up}, "pregrasp": {"keypoints": "mocap"}},
+        raw={
+            "grab": {"sequence": str(seq_path), "mano": str(mano), "vtemp": str(vtemp) if vtemp else None, "mesh": str(mesh), "table": str(tm) if tm else None, "max_seconds": max_seconds, "up": up},
+            "pregrasp": {"keypoints": "mocap"},
+        },
     )
 
 
@@ -429,3 +438,11 @@ def _matrix(pos: np.ndarray, quat: np.ndarray) -> np.ndarray:
     T[:3, :3] = Rotation.from_quat(np.asarray(quat)[[1, 2, 3, 0]]).as_matrix()
     T[:3, 3] = pos
     return T
+
+
+def _key_config(spec, obj) -> dict:
+    g = spec.raw["grab"]
+    return {"data": spec.sha256, "max_seconds": g["max_seconds"], "up": g["up"]}
+
+
+SOURCE = Source("grab", 1, ("numpy", "scipy", "trimesh", "smplx", "torch"), load, _key_config)

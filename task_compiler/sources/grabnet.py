@@ -76,7 +76,9 @@ def read_grasps(path: str | Path) -> Grasps:
             raise TaskFileError(f"'{k}' holds {'non-numbers' if a.dtype.kind not in 'fiu' else 'a non-finite value'}", where=path, fix="save GrabNet's float outputs as they are")
     B = len(data["transl"])
     if len(data["global_orient"]) != B or len(data["hand_pose"]) != B or B == 0:
-        raise TaskFileError(f"global_orient, hand_pose and transl disagree on the number of grasps ({len(data['global_orient'])}, {len(data['hand_pose'])}, {B})", where=path, fix="save one row per prediction")
+        raise TaskFileError(
+            f"global_orient, hand_pose and transl disagree on the number of grasps ({len(data['global_orient'])}, {len(data['hand_pose'])}, {B})", where=path, fix="save one row per prediction"
+        )
     R = np.asarray(data["obj_rotation"], dtype=float)
     if not np.allclose(R @ R.T, np.eye(3), atol=1e-5) or np.linalg.det(R) < 0:
         raise TaskFileError("obj_rotation is not a rotation matrix", where=path, fix="store the rotation GrabNet applied to the object")

@@ -43,7 +43,7 @@ def load_npy(raw: bytes):
     version = np.lib.format.read_magic(buf)
     header = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
     _shape, _fortran, dtype = header(buf)
-    if dtype != object:
+    if dtype != np.dtype(object):
         buf.seek(0)
         return np.load(buf, allow_pickle=False)
     obj = restricted_load(buf.read())

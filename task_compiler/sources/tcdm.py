@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from task_compiler.errors import DataNotFoundError, TaskCompilerError, TaskFileError
+from task_compiler.sources import Source
 from task_compiler.sources.safe_pickle import UNREADABLE, load_npz
 
 ENV_TCDM_ROOT = "TCDM_ROOT"
@@ -67,8 +68,9 @@ def load_tcdm_task(path: str | Path) -> TcdmTask:
         raise TaskFileError(f"TCDM task file lacks '{missing[0]}'", where=path, fix="is this a TCDM trajectories/*.npz file?")
     s0 = arrays["s_0"]
     if not isinstance(s0, dict):
-        raise TaskFileError(f"s_0 refused by the restricted unpickler (s_0 holds {type(s0).__name__}, expected a pickled dict)", where=path,
-                            fix="TCDM files hold only numpy arrays in s_0; this file is not one")
+        raise TaskFileError(
+            f"s_0 refused by the restricted unpickler (s_0 holds {type(s0).__name__}, expected a pickled dict)", where=path, fix="TCDM files hold only numpy arrays in s_0; this file is not one"
+        )
     name = path.stem
     first, _, rest = name.partition("_")
     robot = first if first in ROBOT_PREFIXES else "adroit"
@@ -95,14 +97,26 @@ def load_tcdm_task(path: str | Path) -> TcdmTask:
         q = _array(st["position"], f"s_0['{mode}']['position']", path)
         need = ROBOT_NQ[robot] + 6
         if q.ndim != 1 or len(q) < need:
-            raise TaskFileError(f"s_0['{mode}']['position'] holds {q.size} values; {robot} + the object's 6 joints need at least {need}", where=path,
-                                fix="is the file's name prefix (dhand_, dmanus_, else Adroit) the robot its s_0 was recorded on?")
+            raise TaskFileError(
+                f"s_0['{mode}']['position'] holds {q.size} values; {robot} + the object's 6 joints need at least {need}",
+                where=path,
+                fix="is the file's name prefix (dhand_, dmanus_, else Adroit) the robot its s_0 was recorded on?",
+            )
         states[mode] = q
     mp = s0["motion_planned"]
     actions = _array(mp["actions"], "s_0['motion_planned']['actions']", path) if "actions" in mp else None
     return TcdmTask(
-        path=path, name=name, object_name=obj, robot=robot, object_pos=pos, object_quat=quat, substeps=substeps, length=length,
-        initialized_qpos=states["initialized"], motion_planned_qpos=states["motion_planned"], motion_planned_actions=actions,
+        path=path,
+        name=name,
+        object_name=obj,
+        robot=robot,
+        object_pos=pos,
+        object_quat=quat,
+        substeps=substeps,
+        length=length,
+        initialized_qpos=states["initialized"],
+        motion_planned_qpos=states["motion_planned"],
+        motion_planned_actions=actions,
     )
 
 
@@ -185,8 +199,6 @@ def add_static_object(spec, root: Path, object_name: str, object_qpos: np.ndarra
 
 
 # ---------------------------------------------------------------- a TCDM task file as a source
-
-STAGE_VERSION = 1
 
 
 def task_spec(path: str | Path, root: str | Path | None = None, decompose: str = "as-is"):
@@ -309,3 +321,10 @@ def pregrasp_roundtrip(task_file: str | Path) -> np.ndarray:
         if best is None or np.median(res) < np.median(best):
             best = res
     return best
+
+
+def _key_config(spec, obj) -> dict:
+    return {"file": spec.sha256, "object_model": obj.inputs.get("model")}
+
+
+SOURCE = Source("tcdm", 2, ("numpy", "scipy", "mujoco"), load, _key_config, follows_objects=True)

@@ -31,10 +31,10 @@ SCENE_MJB = "scene.mjb"
 
 def profile_key(spec, root: Path):
     """The bundle key of a TCDM-profile compile: the task file and every TCDM model file read."""
-    from task_compiler.hashing import sha256_file, sha256_json
     from task_compiler.cache import StageKey
-    from task_compiler.pipeline import tool_versions
+    from task_compiler.hashing import sha256_file, sha256_json
     from task_compiler.sources import tcdm, tcdm_scene
+    from task_compiler.tools import tool_versions
 
     t = tcdm.load_tcdm_task(spec.path)
     scene = tcdm_scene.build(root, t.robot, t.object_name, t.name.partition("_")[2])
@@ -59,8 +59,8 @@ def _joint_values(quat_base: np.ndarray, pos_base: np.ndarray, com_local: np.nda
 
 def compile_profile(spec, out_root: Path, root: Path | None = None, allow_warnings: bool = True):
     """Compile a TCDM task file (a TaskSpec from ``tcdm.task_spec``) in the TCDM profile."""
+    from task_compiler.bundle.assemble import CompileResult
     from task_compiler.bundle.store import bundle_home, find_up_to_date, lock, set_latest
-    from task_compiler.pipeline import CompileResult
     from task_compiler.sources import tcdm
 
     t0 = time.perf_counter()
@@ -80,11 +80,11 @@ def _write(spec, t, scene, key, home: Path, root: Path, allow_warnings: bool, t0
     import mujoco
 
     from task_compiler.bundle import schema as bundle_schema
+    from task_compiler.bundle.assemble import CompileResult, make_gate, manifest_identity
     from task_compiler.bundle.store import next_version, set_latest
     from task_compiler.bundle.writer import write_bundle
-    from task_compiler.hashing import sha256_file
-    from task_compiler.pipeline import CompileResult, make_gate, manifest_identity
     from task_compiler.errors import TaskFileError
+    from task_compiler.hashing import sha256_file
     from task_compiler.sources import tcdm
 
     s0 = tcdm.load_s0(spec.path)
@@ -92,8 +92,11 @@ def _write(spec, t, scene, key, home: Path, root: Path, allow_warnings: bool, t0
     model0 = sp.compile()
     nq_robot = len(scene.robot_joints)
     if len(s0["initialized"]["position"]) != model0.nq or len(s0["initialized"]["velocity"]) != model0.nv:
-        raise TaskFileError(f"s_0 holds {len(s0['initialized']['position'])} positions and {len(s0['initialized']['velocity'])} velocities; TCDM's {t.robot} scene has nq {model0.nq}, nv {model0.nv}",
-                                 where=spec.path, fix="is this file for this robot? (its name's prefix picks the robot)")
+        raise TaskFileError(
+            f"s_0 holds {len(s0['initialized']['position'])} positions and {len(s0['initialized']['velocity'])} velocities; TCDM's {t.robot} scene has nq {model0.nq}, nv {model0.nv}",
+            where=spec.path,
+            fix="is this file for this robot? (its name's prefix picks the robot)",
+        )
     # fingertip sites (no mass, no contact: the physics is unchanged) for the gate, planner and renderer
     for finger, (body, _) in scene.fingertips.items():
         sp.body(body).add_site(name=f"{scene.robot_prefix}tc_{finger}_tip", size=[0.004, 0, 0], rgba=[1, 0.3, 0.3, 0.0], group=4)
@@ -175,16 +178,29 @@ def _write(spec, t, scene, key, home: Path, root: Path, allow_warnings: bool, t0
     diag, off = _full_inertia(model, tm)
     nu = int(model.nu)
     version = next_version(home)
-    notes = [f"TCDM profile: TCDM's {t.robot} model, table, object and physics options from the TCDM clone at {root}",
-             f"s_0 as stored (no IK repair); episode length {length} of {n} frames (the file's length)"] + scene.notes
+    notes = [
+        f"TCDM profile: TCDM's {t.robot} model, table, object and physics options from the TCDM clone at {root}",
+        f"s_0 as stored (no IK repair); episode length {length} of {n} frames (the file's length)",
+    ] + scene.notes
     manifest = {
         **manifest_identity(spec, version, key.digest, ("mujoco", "numpy", "scipy")),
         "fidelity": "tcdm",
         "stages": {"bundle": {"key": key.digest, "version": key.version}},
         "sources": [{"path": spec.path.name, "sha256": spec.sha256, "licence": tcdm.TCDM_LICENCE, "role": "TCDM task file (object trajectory, s_0)"}]
-        + [{"path": str(p.relative_to(root)) if p.is_relative_to(root) else p.name, "sha256": sha256_file(p), "licence": "TCDM clone (MIT; meshes Apache-2.0 / MIT)", "role": "TCDM model file"} for p in scene.files if p.suffix == ".xml"],
+        + [
+            {"path": str(p.relative_to(root)) if p.is_relative_to(root) else p.name, "sha256": sha256_file(p), "licence": "TCDM clone (MIT; meshes Apache-2.0 / MIT)", "role": "TCDM model file"}
+            for p in scene.files
+            if p.suffix == ".xml"
+        ],
         "provenance": {"source_kind": "tcdm", "pregrasp_source": "Labeled", "notes": notes, "robot_model": f"TCDM's {t.robot} (base.xml + actuators.xml from the TCDM clone)"},
-        "control": {"timestep": scene.timestep, "substeps": int(t.substeps), "control_dt": control_dt, "gravity_compensation": {"kind": "qfrc_bias", "dofs": nu}, "stepping": "dm_control", "integrator": "euler"},
+        "control": {
+            "timestep": scene.timestep,
+            "substeps": int(t.substeps),
+            "control_dt": control_dt,
+            "gravity_compensation": {"kind": "qfrc_bias", "dofs": nu},
+            "stepping": "dm_control",
+            "integrator": "euler",
+        },
         "episode": {"length": length, "data_substeps": 1, "end": "terminate"},
         "reward": spec.reward.to_dict(),
         "robot": {
@@ -193,7 +209,7 @@ def _write(spec, t, scene, key, home: Path, root: Path, allow_warnings: bool, t0
             "wrist_joints": scene.robot_joints[:6],
             "actuators": [model.actuator(i).name for i in range(nu)],
             "fingertips": {f: [f"{scene.robot_prefix}tc_{f}_tip", g] for f, (_, g) in scene.fingertips.items()},
-            "keypoints": [[b[len(scene.robot_prefix):], "body", b] for b in scene.bodies],
+            "keypoints": [[b[len(scene.robot_prefix) :], "body", b] for b in scene.bodies],
             "tcdm_bodies": scene.bodies,
             "finger_map": {f: f for f in scene.fingertips},
             "root_body": scene.robot_prefix,
@@ -227,8 +243,15 @@ def _write(spec, t, scene, key, home: Path, root: Path, allow_warnings: bool, t0
         "validation": {"profile": "tcdm", "resting_tolerance": 0.005},
     }
     report_holder: dict[str, Any] = {}
-    gate = make_gate(manifest, arrays, spec.path, allow_warnings, report_holder,
-                     fix="the TCDM file or clone is damaged; compare with the TCDM repository", strict_fix="drop --strict (TCDM's labels touch their objects)")
+    gate = make_gate(
+        manifest,
+        arrays,
+        spec.path,
+        allow_warnings,
+        report_holder,
+        fix="the TCDM file or clone is damaged; compare with the TCDM repository",
+        strict_fix="drop --strict (TCDM's labels touch their objects)",
+    )
 
     dest = write_bundle(home / version, manifest, arrays, bundle_files, check=gate)
     set_latest(home, version)
@@ -245,4 +268,3 @@ def _full_inertia(model, b: int) -> tuple[list[float], list[float]]:
     r = r.reshape(3, 3)
     full = r @ np.diag(model.body_inertia[b]) @ r.T
     return [float(full[0, 0]), float(full[1, 1]), float(full[2, 2])], [float(full[0, 1]), float(full[0, 2]), float(full[1, 2])]
-

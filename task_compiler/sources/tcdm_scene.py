@@ -32,8 +32,10 @@ from task_compiler.errors import DataNotFoundError, TaskFileError
 from task_compiler.sources.tcdm import OBJECT_BASE_POSE  # TCDM's object root poses, recorded once
 
 #: The keys TCDM copies from an actuators.xml element (mj_models/robots.py ``BaseRobot``).
-ACTUATOR_KEYS = {"position": ("name", "class", "joint", "ctrllimited", "ctrlrange", "kp", "forcerange"),
-                 "general": ("name", "class", "joint", "ctrllimited", "ctrlrange", "biastype", "gainprm", "biasprm", "forcerange")}
+ACTUATOR_KEYS = {
+    "position": ("name", "class", "joint", "ctrllimited", "ctrlrange", "kp", "forcerange"),
+    "general": ("name", "class", "joint", "ctrllimited", "ctrlrange", "biastype", "gainprm", "biasprm", "forcerange"),
+}
 #: TCDM's BODIES prefixes -> MANO fingers (robot_config.yaml: ff, mf, rf, lf, th on Adroit; pf, tf on D'Hand).
 FINGER_OF = {"th": "thumb", "tf": "thumb", "ff": "index", "mf": "middle", "rf": "ring", "lf": "pinky", "pf": "pinky"}
 
@@ -217,12 +219,23 @@ def build(root: Path, robot: str, object_name: str, task_name: str) -> TcdmScene
         if not cands:
             raise TaskFileError(f"TCDM fingertip body '{body.name}' has no named collision geom in its parent", where=base_xml, fix="restore the robot model from the TCDM repository")
         g = min(cands, key=lambda g: float(np.linalg.norm(d.geom_xpos[g] - d.xpos[body.id])))
-        short = body.name[len(prefix):]
+        short = body.name[len(prefix) :]
         fingertips[FINGER_OF.get(short[:2], short[:2])] = (body.name, model.geom(g).name)
     return TcdmScene(
-        spec=parent, robot=robot, robot_prefix=prefix, robot_joints=robot_joints, object_joints=object_joints, object_roots=roots,
-        tracked=tracked, mass_body=mass_body, bodies=bodies, fingertips=fingertips, table_geom="table_contact",
-        timestep=float(parent.option.timestep), notes=notes, files=model_files(parent, xmls),
+        spec=parent,
+        robot=robot,
+        robot_prefix=prefix,
+        robot_joints=robot_joints,
+        object_joints=object_joints,
+        object_roots=roots,
+        tracked=tracked,
+        mass_body=mass_body,
+        bodies=bodies,
+        fingertips=fingertips,
+        table_geom="table_contact",
+        timestep=float(parent.option.timestep),
+        notes=notes,
+        files=model_files(parent, xmls),
     )
 
 

@@ -20,10 +20,7 @@ class EvalResult:
     length_mean: float
 
     def line(self) -> str:
-        return (
-            f"{self.episodes} episodes: obj_success {self.success_mean:.3f} +- {self.success_std:.3f}, "
-            f"obj_err {self.err_mean:.4f}, return {self.return_mean:.1f}, length {self.length_mean:.1f}"
-        )
+        return f"{self.episodes} episodes: obj_success {self.success_mean:.3f} +- {self.success_std:.3f}, obj_err {self.err_mean:.4f}, return {self.return_mean:.1f}, length {self.length_mean:.1f}"
 
 
 def evaluate(bundle, policy: str | Path | None, episodes: int = 10, seed: int = 0, deterministic: bool = True, video: str | Path | None = None, pregrasp: str = "initialized") -> EvalResult:
@@ -40,7 +37,9 @@ def evaluate(bundle, policy: str | Path | None, episodes: int = 10, seed: int = 
 
         model = PPO.load(p, device="cpu")
         if model.observation_space.shape != env.observation_space.shape:
-            raise TaskCompilerError(f"policy expects observations of shape {model.observation_space.shape}, the bundle gives {env.observation_space.shape}", where=p, fix="evaluate on the bundle it was trained on")
+            raise TaskCompilerError(
+                f"policy expects observations of shape {model.observation_space.shape}, the bundle gives {env.observation_space.shape}", where=p, fix="evaluate on the bundle it was trained on"
+            )
     succ, errs, rets, lens, frames = [], [], [], [], []
     for ep in range(episodes):
         obs, _ = env.reset(seed=seed + ep)

@@ -128,7 +128,7 @@ def default_pregrasp(bundle) -> str:
 
 
 def versions() -> dict[str, str]:
-    from task_compiler.pipeline import tool_versions
+    from task_compiler.tools import tool_versions
 
     v = tool_versions("task-compiler", "stable-baselines3", "torch", "gymnasium", "mujoco", "numpy")
     v["python"] = platform.python_version()
@@ -314,8 +314,15 @@ def train(cfg: TrainConfig) -> Path:
     from task_compiler.bundle.schema import fidelity
 
     # the observation layout the policy reads (TaskEnv's default: TCDM's state for TCDM-profile bundles)
-    bundle_info = {"path": str(bundle_path), "task_id": b.task_id, "robot": b.robot, "version": b.version, "build_key": b.manifest["build_key"],
-                   "fidelity": fidelity(b.manifest), "obs_layout": "tcdm" if fidelity(b.manifest) == "tcdm" else "compiler"}
+    bundle_info = {
+        "path": str(bundle_path),
+        "task_id": b.task_id,
+        "robot": b.robot,
+        "version": b.version,
+        "build_key": b.manifest["build_key"],
+        "fidelity": fidelity(b.manifest),
+        "obs_layout": "tcdm" if fidelity(b.manifest) == "tcdm" else "compiler",
+    }
     if cfg.pregrasp == "auto":
         cfg.pregrasp = default_pregrasp(b)
     TaskEnv(b, pregrasp=cfg.pregrasp, baseline=cfg.baseline)  # fail fast on a missing array

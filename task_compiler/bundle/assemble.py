@@ -1,0 +1,236 @@
+"""The bundle stage: the stages' outputs assembled into a versioned bundle (scene, reference,
+manifest), checked by the validation gate on a temporary folder and renamed into place.
+
+``key`` names what a bundle depends on; ``assemble`` runs under the store's lock and either finds
+an up-to-date version or writes the next one. The TCDM profile (sources/tcdm_profile.py) writes
+its own bundles with ``manifest_identity`` and ``make_gate`` from here.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import task_compiler
+from task_compiler import objects
+from task_compiler.bundle import schema as bundle_schema
+from task_compiler.bundle.store import find_up_to_date, next_version, set_latest
+from task_compiler.cache import Cache, StageKey
+from task_compiler.errors import ValidationError
+from task_compiler.hashing import sha256_file
+from task_compiler.robots import RobotSpec
+from task_compiler.robots import model_hash as robot_model_hash
+from task_compiler.sources import stage as source_stage
+from task_compiler.taskspec import TaskSpec
+from task_compiler.tools import tool_versions
+from task_compiler.types import RESTING_TOLERANCE, ObjectTrajectory
+
+STAGE_VERSION = 3
+
+
+@dataclass
+class CompileResult:
+    bundle: Path
+    status: str  # "written" | "up to date"
+    hits: dict[str, bool]
+    seconds: float
+    warnings: list[str] = field(default_factory=list)
+    report_table: str = ""
+
+
+def key(spec: TaskSpec, robot: RobotSpec, src: StageKey, obj: StageKey, rt: StageKey | None = None) -> StageKey:
+    """The bundle's build key: the task's settings, the stages' keys and the robot model."""
+    config = {"robot": robot.name, "control": spec.control.to_dict(), "reward": spec.reward.to_dict(), "task_id": str(spec.task_id), "description": spec.description}
+    inputs = {"source": src.digest, "objects": obj.digest, "robot_model": robot_model_hash(robot)}
+    if rt is not None:
+        inputs["retarget"] = rt.digest
+    tools = tool_versions("task-compiler", "mujoco", "gymnasium-robotics")
+    return StageKey("bundle", STAGE_VERSION, config, inputs, tools)
+
+
+def pregrasp_source(spec: TaskSpec) -> str:
+    """The paper's pre-grasp categories: MoCap (GRAB), Tele-Op (ADROIT), Labeled (keyframes, TCDM's s_0), Learned (GrabNet)."""
+    if spec.raw.get("grabnet"):
+        return "Learned"
+    return {"grab": "MoCap", "adroit": "Tele-Op"}.get(spec.source, "Labeled")
+
+
+def assemble(
+    spec: TaskSpec, robot: RobotSpec, keys: dict[str, StageKey], hits: dict[str, bool], src_dir: Path, obj_dir: Path, rt_dir: Path | None, home: Path, cache: Cache, allow_warnings: bool, t0: float
+) -> CompileResult:
+    """The bundle stage (under the store's lock): up to date, or a new version written and validated."""
+    existing = find_up_to_date(home, keys["bundle"].digest)
+    if existing is not None:
+        hits["bundle"] = True
+        cache.record_run(str(spec.task_id), robot.name, keys)
+        set_latest(home, existing.name)
+        return CompileResult(existing, "up to date", hits, time.perf_counter() - t0)
+    hits["bundle"] = False
+
+    import numpy as np
+    import trimesh
+
+    from task_compiler.bundle.scene import build_scene, scene_xml
+    from task_compiler.bundle.writer import write_bundle
+    from task_compiler.retarget import stage as retarget_stage
+    from task_compiler.sources import animator
+
+    demo = source_stage.load(src_dir)
+    obj = json.loads((obj_dir / objects.OBJECT_JSON).read_text())
+    articulated = obj.get("kind") == "articulated"
+    resting_tol = RESTING_TOLERANCE.get(demo.source_kind, RESTING_TOLERANCE["animator"])
+    if not articulated:  # an articulated object hangs on its joints: the gate checks its start state instead
+        # resting is judged on the collision parts (what touches the table), as the gate does
+        hull_vertices = np.concatenate([trimesh.load(obj_dir / p["file"], force="mesh", process=False).vertices for p in obj["parts"]])
+        animator.check_resting(demo.trajectory, hull_vertices, spec.path, tol=resting_tol)
+    robot_model = robot.build().compile()
+    ranges = {n: tuple(map(float, robot_model.joint(n).range)) for n in robot.joints}
+    notes = list(demo.notes)
+    if spec.source == "tcdm":
+        notes.append(
+            "compiler profile: our robot model, table and physics; the pre-grasp repaired by IK" + (f" (the TCDM profile needs the file's own robot, {spec.robot})" if robot.name != spec.robot else "")
+        )
+    retarget_figures: dict[str, float] = {}
+    if rt_dir is not None:
+        pre = np.load(rt_dir / "pregrasp_qpos.npy", allow_pickle=False)
+        rt_report = json.loads((rt_dir / "report.json").read_text())
+        retarget_figures["pregrasp_tip_residual_max"] = float(max(rt_report["tip_residual_m"]))
+        if "hand_trajectory" in rt_report:
+            retarget_figures["hand_trajectory_median"] = float(rt_report["hand_trajectory"]["median_m"])
+        notes.append(f"pre-grasp solved by IK from {rt_report['from']}: {rt_report['line']}")
+    else:
+        clipped: list = [] if demo.source_kind != "animator" else None
+        pre = retarget_stage.pregrasp_vector(robot, demo.pregrasp_joints, ranges, spec.path, clip=clipped)
+        if clipped:
+            notes.append("pre-grasp clipped into joint ranges: " + ", ".join(f"{n} {v:.3f} -> {c:.3f}" for n, v, c in clipped))
+    offset = np.asarray(rt_report["offset"]) if rt_dir is not None and "offset" in rt_report else np.zeros(3)
+    if np.any(offset):
+        tr = ObjectTrajectory(time=demo.trajectory.time, position=demo.trajectory.position + offset, quaternion=demo.trajectory.quaternion)
+        notes.append(f"task placed for {robot.name}'s reach: moved by ({offset[0]:+.3f}, {offset[1]:+.3f}, {offset[2]:+.3f}) m (object, trajectory and the source hand together)")
+    else:
+        tr = demo.trajectory
+    if articulated:
+        from task_compiler.objects.suite import PREFIX
+
+        object_start = {PREFIX + n: float(v) for n, v in zip(demo.object_joints, demo.object_joint_qpos[0])}
+    else:
+        object_start = np.concatenate([tr.position[0], tr.quaternion[0]])
+    scene_spec, files = build_scene(robot, obj, obj_dir, spec.control, pre, object_start, focus=tr.position[0] if articulated else None, offset=offset)
+    model = scene_spec.compile()
+    xml = scene_xml(scene_spec, files)
+    bundle_files: dict[str, Any] = {bundle_schema.SCENE: xml}
+    for rel, src in files.values():
+        bundle_files[f"meshes/{rel}"] = Path(src)
+
+    version = next_version(home)
+    manifest = {
+        **manifest_identity(spec, version, keys["bundle"].digest, ("mujoco", "numpy", "scipy", "trimesh", "coacd", "gymnasium-robotics")),
+        "stages": {name: {"key": k.digest, "version": k.version} for name, k in keys.items()},
+        "sources": [s.to_dict() for s in demo.sources] + [{"path": p.name, "sha256": sha256_file(p), "licence": robot.source.licence, "role": "robot model"} for p in robot.source.files()],
+        "provenance": {"source_kind": demo.source_kind, "pregrasp_source": pregrasp_source(spec), "notes": notes, "robot_model": robot.source.description},
+        "control": {**spec.control.to_dict(), "integrator": "implicitfast"},
+        "reward": spec.reward.to_dict(),
+        "robot": {
+            "name": robot.name,
+            "joints": list(robot.joints),
+            "wrist_joints": list(robot.wrist_joints),
+            "actuators": [model.actuator(i).name for i in range(model.nu)],
+            "fingertips": {k: list(v) for k, v in robot.fingertips.items()},
+            "keypoints": [list(k) for k in robot.keypoints],
+            "finger_map": dict(robot.finger_map),
+            "root_body": robot.root_body,
+            "nq": robot.nq,
+            "nu": int(model.nu),
+        },
+        "object": {
+            "name": obj["name"],
+            "shape": obj["shape"],
+            "kind": "articulated" if articulated else "free",
+            "body": obj["body"] if articulated else "object",
+            "joint": None if articulated else "object_root",
+            **({"joints": obj["joints"], "roots": obj["roots"], "mass_body": obj["mass_body"]} if articulated else {}),
+            "mass_properties": obj["mass_properties"],
+            "mass_from": obj["mass_from"],
+            "mass_source": obj["mass_source"],
+            "exact_mesh_mass": obj["exact_mesh_mass"],
+            "hulls_mass": obj["hulls_mass"],
+            "visual": f"meshes/object/{obj['visual']}" if obj["visual"] else None,
+            "parts": [{"file": f"meshes/object/{p['file']}", "volume": p["volume"]} for p in obj["parts"]],
+            "decomposition": None if articulated else obj.get("decomposition") or {"tool": "coacd", "threshold": obj["threshold"]},
+            "repair": obj["repair"],
+        },
+        "scene": bundle_schema.SCENE,
+        "reference": bundle_schema.REFERENCE,
+        "length": len(tr),
+        "validation": {"resting_tolerance": resting_tol, **({"retarget": retarget_figures} if retarget_figures else {})},
+    }
+    arrays = {
+        "time": tr.time,
+        "object_pos": tr.position,
+        "object_quat": tr.quaternion,
+        "pregrasp_qpos": pre,
+    }
+    if articulated:
+        arrays["object_joint_qpos"] = np.asarray(demo.object_joint_qpos, dtype=float)
+    if demo.hand_qpos is not None and demo.robot == robot.name:
+        arrays["hand_qpos"] = demo.hand_qpos_in(robot.joints)
+    elif rt_dir is not None and (rt_dir / "hand_qpos.npy").is_file():
+        arrays["hand_qpos"] = np.load(rt_dir / "hand_qpos.npy", allow_pickle=False)
+        hr = rt_report["hand_trajectory"]
+        notes.append(f"hand trajectory retargeted from {demo.robot} by keypoint IK: fingertip residual median {hr['median_m'] * 1000:.1f} mm")
+    if demo.human_keypoints is not None:
+        arrays["human_keypoints"] = demo.human_keypoints
+    if demo.contact_targets is not None:  # by MANO finger -> the robot's fingertips (manifest order)
+        from task_compiler.robots.spec import MANO_FINGERS
+
+        by_robot = {v: k for k, v in robot.finger_map.items()}
+        arrays["contact_targets"] = np.stack([demo.contact_targets[:, MANO_FINGERS.index(by_robot[f])] for f in robot.fingertips], axis=1)
+    report_holder: dict[str, Any] = {}
+    gate = make_gate(
+        manifest, arrays, spec.path, allow_warnings, report_holder, fix="fix the task file (run task-compiler validate on a bundle for the full table)", strict_fix="fix it or drop --strict"
+    )
+
+    dest = write_bundle(home / version, manifest, arrays, bundle_files, check=gate)
+    set_latest(home, version)
+    cache.record_run(str(spec.task_id), robot.name, keys)
+    rep = report_holder["report"]
+    return CompileResult(dest, "written", hits, time.perf_counter() - t0, [w.name for w in rep.warnings], rep.table())
+
+
+def manifest_identity(spec: TaskSpec, version: str, build_key: str, tools: tuple[str, ...]) -> dict[str, Any]:
+    """The manifest's first keys: what the bundle is, when and by what it was made."""
+    return {
+        "task_id": str(spec.task_id),
+        "version": version,
+        "description": spec.description,
+        "created": datetime.now(UTC).isoformat(timespec="seconds"),
+        "compiler": {"name": "task-compiler", "version": task_compiler.__version__},
+        "tools": tool_versions(*tools),
+        "build_key": build_key,
+    }
+
+
+def make_gate(manifest: dict[str, Any], arrays: dict[str, Any], where: Path, allow_warnings: bool, holder: dict[str, Any], fix: str, strict_fix: str) -> Callable[[Path], dict[str, str]]:
+    """The writer's check: the validation gate on the temporary bundle folder; a hard failure (or a
+    warning with --strict) raises one line naming the check; the report lands in ``holder``."""
+    from task_compiler.bundle.validate import validate
+
+    def gate(tmp: Path) -> dict[str, str]:
+        rep = validate(tmp, {**manifest, "scene": bundle_schema.SCENE}, arrays)
+        holder["report"] = rep
+        if not rep.ok:
+            f = rep.failures[0]
+            raise ValidationError(f"validation failed: {f.name} ({f.value}; limit {f.limit}{'; ' + f.message if f.message else ''})", where=where, fix=fix)
+        if rep.warnings and not allow_warnings:
+            w = rep.warnings[0]
+            raise ValidationError(f"validation warning in strict mode: {w.name} ({w.value}; limit {w.limit})", where=where, fix=strict_fix)
+        if rep.warnings:  # recorded with the bundle (the TCDM profile keeps what TCDM's labels break)
+            manifest.setdefault("validation", {})["warnings"] = [f"{w.name}: {w.value}" for w in rep.warnings]
+        return {bundle_schema.VALIDATION: rep.to_json()}
+
+    return gate

@@ -1,0 +1,44 @@
+"""The objects stage: the task's object built (repaired mesh, convex pieces, mass properties) into
+a cached folder with ``object.json`` (objects/build.py does the work)."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+from task_compiler.cache import StageKey
+from task_compiler.hashing import sha256_file, sha256_json
+from task_compiler.objects import STAGE_VERSION
+from task_compiler.taskspec import TaskSpec
+from task_compiler.tools import tool_versions
+
+
+def key(spec: TaskSpec, src: StageKey | None = None) -> StageKey:
+    """src: the source stage's key when already computed (suite objects are placed by the source)."""
+    inputs = {}
+    if spec.object.shape == "mesh":
+        f = Path(spec.object.params["file"])
+        inputs["mesh"] = sha256_file(f) if f.is_file() else "missing"
+    if spec.object.shape == "mjcf":
+        from task_compiler.objects.mjcf_object import model_files
+
+        inputs["model"] = sha256_json({p.name: sha256_file(p) for p in model_files(Path(spec.object.params["xml"]))})
+    if spec.object.shape == "suite":  # placed as the chosen demonstration places it (source stage)
+        from task_compiler.sources import stage as source_stage
+        from task_compiler.sources.adroit import suite_xml
+
+        inputs["model"] = sha256_file(suite_xml(spec.object.params["env"]))
+        inputs["source"] = (src or source_stage.key(spec)).digest
+    return StageKey("objects", STAGE_VERSION, spec.object.to_config(), inputs, tool_versions("numpy", "trimesh", "coacd"))
+
+
+def run(spec: TaskSpec, src_dir: Path, out: Path) -> None:
+    """Build the object into ``out``; a suite object where the source stage's demonstration placed it."""
+    from task_compiler.objects.build import build_object
+
+    obj_spec = spec.object
+    if obj_spec.shape == "suite":
+        placement = json.loads((src_dir / "demo.json").read_text()).get("scene_placement") or {}
+        obj_spec = replace(obj_spec, params={**obj_spec.params, "placement": placement})
+    build_object(obj_spec, out)

@@ -1,0 +1,271 @@
+"""The retarget stage: the pre-grasp (and, where the source has one, the hand's motion) solved by
+IK for the target robot, cached as pregrasp_qpos.npy + report.json (+ hand_qpos.npy).
+
+One function per way a pre-grasp arrives (``key`` records which):
+
+- ``from_keypoints``: a human hand, MANO keypoints from GRAB's MoCap or GrabNet's predictions;
+- ``from_fingertips``: fingertip targets authored in the object's frame;
+- ``from_label``: a robot's joint label, transferred onto another robot, or repaired on its own
+  (recorded labels touch their object or break the hand's tendon couplings, e.g. most of TCDM's).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from task_compiler import objects
+from task_compiler.cache import StageKey
+from task_compiler.errors import TaskFileError
+from task_compiler.robots import RobotSpec, get_robot
+from task_compiler.robots import model_hash as robot_model_hash
+from task_compiler.sources import stage as source_stage
+from task_compiler.taskspec import TaskSpec
+from task_compiler.tools import tool_versions
+from task_compiler.types import Demonstration
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from task_compiler.retarget.pregrasp import PregraspResult
+    from task_compiler.sources.grabnet import Pregrasp
+
+STAGE_VERSION = 7
+PREGRASP_CLEARANCE = 0.005  # [m] hand-object clearance of a transferred pre-grasp
+#: margin kept inside a robot's reachable box when an articulated task is placed for it [m]
+REACH_MARGIN = 0.03
+#: what each ``from_*`` returns: the solved pre-grasp, where it came from (a line), report extras
+Solved = tuple["PregraspResult", str, dict[str, Any]]
+
+
+def key(spec: TaskSpec, robot: RobotSpec, src: StageKey, obj: StageKey) -> StageKey | None:
+    """The pre-grasp IK stage's key, or None where the pre-grasp needs no IK (a physical label on its own robot)."""
+    pre = spec.raw.get("pregrasp") or {}
+    gn = spec.raw.get("grabnet")
+    by_tips = "fingertips" in pre
+    recorded = spec.source == "tcdm"  # TCDM's labels need repair; tele-op states are physical
+    if "keypoints" in pre or gn:  # a human hand (GRAB, GrabNet): every robot is solved by IK
+        mode = "keypoints"
+    elif not pre or (not by_tips and robot.name == spec.robot and not recorded):
+        return None
+    else:
+        mode = "fingertips" if by_tips else ("repair" if robot.name == spec.robot else "transfer")
+    config = {"mode": mode, "to": robot.name, "clearance": PREGRASP_CLEARANCE}
+    inputs = {"source": src.digest, "objects": obj.digest, "to_model": robot_model_hash(robot)}
+    if gn:
+        config.update(grasps=gn["grasps_sha256"], grasp_index=gn.get("index"), mano=gn["mano_sha256"])
+    if mode in ("repair", "transfer"):
+        config["from"] = spec.robot
+        inputs["from_model"] = robot_model_hash(get_robot(spec.robot))
+    return StageKey("retarget", STAGE_VERSION, config, inputs, tool_versions("mujoco", "mink", "daqp", "scipy"))
+
+
+@dataclass
+class _Obstacles:
+    """The object as the IK sees it: MjSpec geoms to add, their names, and an articulated object's start joints."""
+
+    add: Callable[..., Any]
+    names: tuple[str, ...]
+    start: dict[str, float] | None = None
+
+
+def _obstacles(demo: Demonstration, obj: dict[str, Any], obj_dir: Path) -> _Obstacles:
+    from task_compiler.objects import suite
+    from task_compiler.retarget.pregrasp import static_object
+
+    tr = demo.trajectory
+    if obj.get("kind") == "articulated":
+        start = dict(zip(demo.object_joints, map(float, demo.object_joint_qpos[0])))
+        return _Obstacles(suite.frozen_obstacle(obj_dir / obj["fragment"], start), tuple(suite.geom_names(obj_dir / obj["fragment"])), start)
+    add, names = static_object([obj_dir / p["file"] for p in obj["parts"]], tr.position[0], tr.quaternion[0])
+    return _Obstacles(add, tuple(names))
+
+
+def run(spec: TaskSpec, robot: RobotSpec, src_dir: Path, obj_dir: Path, out: Path) -> None:
+    """Solve the pre-grasp for ``robot`` the way its source gives it, and write it into ``out``."""
+    import numpy as np
+
+    demo = source_stage.load(src_dir)
+    obj = json.loads((obj_dir / objects.OBJECT_JSON).read_text())
+    ob = _obstacles(demo, obj, obj_dir)
+    grabnet = spec.raw.get("grabnet") or {}
+    if grabnet or demo.human_keypoints is not None:
+        res, origin, extra = from_keypoints(spec, robot, demo, obj, obj_dir, ob, grabnet, out)
+    elif demo.pregrasp_fingertips:
+        res, origin, extra = from_fingertips(robot, demo, ob)
+    else:
+        res, origin, extra = from_label(spec, robot, demo, obj, obj_dir, ob)
+    np.save(out / "pregrasp_qpos.npy", res.qpos)
+    report = {"from": origin, "to": robot.name, "tip_gap_m": res.tip_gap, "min_clearance_m": res.min_clearance, "tip_residual_m": res.tip_residual.tolist(), "line": res.line()}
+    report.update(extra)
+    if demo.hand_qpos is not None and demo.robot != robot.name and demo.human_keypoints is None:  # the demonstrated hand motion (DeepMimic's reference)
+        from task_compiler.retarget.ik import RetargetConfig
+        from task_compiler.retarget.pregrasp import transfer_trajectory
+
+        source = get_robot(demo.robot)
+        traj = transfer_trajectory(
+            source,
+            demo.hand_qpos_in(source.joints),
+            robot,
+            1.0 / spec.control.control_dt,
+            q0=res.qpos,
+            config=RetargetConfig(scale=1.0, wrist_weight=0.05, other_weight=0.01),
+            offset=extra.get("offset"),
+            require_all_tips=False,
+        )
+        np.save(out / "hand_qpos.npy", traj.qpos)
+        report["hand_trajectory"] = traj.report()
+    (out / "report.json").write_text(json.dumps(report, indent=2))
+
+
+def from_keypoints(spec: TaskSpec, robot: RobotSpec, demo: Demonstration, obj: dict[str, Any], obj_dir: Path, ob: _Obstacles, grabnet: dict[str, Any], out: Path) -> Solved:
+    """A human hand's keypoints -> the robot's pre-grasp (GrabNet's candidates ranked by the
+    pre-grasp score, else the MoCap hand at the pre-grasp frame); the MoCap hand's whole motion
+    retargeted as well (hand_qpos.npy)."""
+    import numpy as np
+
+    from task_compiler.retarget.ik import RetargetConfig, Retargeter
+    from task_compiler.retarget.keypoints import MANO_KEYPOINTS, KeypointTrajectory
+    from task_compiler.retarget.pregrasp import best_of_starts
+
+    tr, extra = demo.trajectory, {}
+    rt = Retargeter(robot, source=None, config=RetargetConfig(other_weight=0.05, tolerance=1e-3, max_iters=200), obstacles=ob.add, avoid=ob.names, require_all_tips=False)
+    if grabnet:  # Learned: GrabNet's predictions, ranked by the pre-grasp score
+        candidates = grabnet_candidates(grabnet, obj, obj_dir, tr.position[0], tr.quaternion[0])
+        ranked = []
+        for i, cand in candidates:
+            r = best_of_starts(rt, cand.keypoints, MANO_KEYPOINTS, ob.names, rt.rest.copy(), PREGRASP_CLEARANCE)
+            ranked.append((r.score(clearance=PREGRASP_CLEARANCE), i, r, cand))
+        ranked.sort(key=lambda x: x[0])
+        _, best_i, res, cand = ranked[0]
+        origin = f"GrabNet prediction {best_i} of {len(candidates)} (opened {cand.opened:.0%}, backed off {cand.backoff * 1000:.0f} mm)"
+        extra["grabnet_ranking"] = [{"index": i, "score": sc, "line": r.line()} for sc, i, r, _ in ranked]
+    else:
+        res = best_of_starts(rt, demo.human_keypoints[0], MANO_KEYPOINTS, ob.names, rt.rest.copy(), PREGRASP_CLEARANCE)
+        origin = "the MoCap hand (MANO keypoints at the pre-grasp frame)"
+    if demo.human_keypoints is not None:
+        hand = Retargeter(robot, source=None).trajectory(KeypointTrajectory(demo.human_keypoints, MANO_KEYPOINTS, 1.0 / spec.control.control_dt), q0=res.qpos)
+        np.save(out / "hand_qpos.npy", hand.qpos)
+        extra["hand_trajectory"] = hand.report()
+    return res, origin, extra
+
+
+def from_fingertips(robot: RobotSpec, demo: Demonstration, ob: _Obstacles) -> Solved:
+    """Fingertip targets in the object's frame -> the robot's pre-grasp."""
+    import numpy as np
+    from scipy.spatial.transform import Rotation
+
+    from task_compiler.retarget.pregrasp import pregrasp_from_fingertips
+
+    tr = demo.trajectory
+    q0 = tr.quaternion[0]
+    rot = Rotation.from_quat([q0[1], q0[2], q0[3], q0[0]])
+    targets = {f: tr.position[0] + rot.apply(np.asarray(v)) for f, v in demo.pregrasp_fingertips.items()}
+    return pregrasp_from_fingertips(robot, targets, ob.add, ob.names, clearance=PREGRASP_CLEARANCE), "fingertip targets", {}
+
+
+def from_label(spec: TaskSpec, robot: RobotSpec, demo: Demonstration, obj: dict[str, Any], obj_dir: Path, ob: _Obstacles) -> Solved:
+    """A robot's joint label -> ``robot`` (FK -> keypoint IK -> clearance refine); an articulated
+    task out of the target hand's reach is placed for it (``task_offset``) and solved again."""
+    import numpy as np
+
+    from task_compiler.objects import suite
+    from task_compiler.retarget.pregrasp import transfer_pregrasp
+
+    source = get_robot(demo.robot)
+    m = source.build().compile()
+    if demo.source_kind == "animator":
+        q = pregrasp_vector(source, demo.pregrasp_joints, {n: tuple(map(float, m.joint(n).range)) for n in source.joints}, spec.path)
+    else:  # recorded states may exceed soft joint limits: their keypoints are what the hand did
+        q = np.array([float(demo.pregrasp_joints.get(n, 0.0)) for n in source.joints])
+    res = transfer_pregrasp(source, q, robot, ob.add, ob.names, clearance=PREGRASP_CLEARANCE)
+    extra: dict[str, Any] = {}
+    offset = task_offset(robot, demo, obj, res.qpos)
+    if np.any(offset):  # out of this hand's reach where it was recorded: place the task for it and solve again
+        add = suite.frozen_obstacle(obj_dir / obj["fragment"], ob.start, offset)
+        res = transfer_pregrasp(source, q, robot, add, ob.names, clearance=PREGRASP_CLEARANCE, offset=offset)
+        extra["offset"] = [float(x) for x in offset]
+    origin = f"the {source.name} label" + (" (repaired: clearance, tendon limits)" if source.name == robot.name else "")
+    return res, origin, extra
+
+
+def task_offset(robot: RobotSpec, demo: Demonstration, obj: dict[str, Any], qpos: np.ndarray | None = None) -> np.ndarray:
+    """Where an articulated object's task is placed for ``robot`` [m]: (0, 0, 0) on the robot it
+    was recorded with (the DAPG door on Adroit, whose mount is the suite's); for another hand the
+    whole task (object, trajectory, the source hand's keypoints) is translated by the least that
+    brings the trajectory inside that hand's reachable box (the gate's, fingers at ``qpos``),
+    minus REACH_MARGIN."""
+    import mujoco
+    import numpy as np
+
+    from task_compiler.bundle.validate import reachable_box
+
+    if obj.get("kind") != "articulated" or robot.name == demo.robot:
+        return np.zeros(3)
+    model = robot.build().compile()
+    rc = {"wrist_joints": list(robot.wrist_joints), "fingertips": {k: list(v) for k, v in robot.fingertips.items()}}
+    lo, hi = reachable_box(model, mujoco.MjData(model), rc, None, None if qpos is None else dict(zip(robot.joints, map(float, qpos))))
+    lo, hi = lo + REACH_MARGIN, hi - REACH_MARGIN
+    p = demo.trajectory.position
+    pmin, pmax = p.min(axis=0), p.max(axis=0)
+    shift = np.zeros(3)
+    for k in range(3):
+        if pmax[k] - pmin[k] > hi[k] - lo[k]:  # cannot fit: centre it
+            shift[k] = (lo[k] + hi[k]) / 2 - (pmin[k] + pmax[k]) / 2
+        elif pmin[k] < lo[k]:
+            shift[k] = lo[k] - pmin[k]
+        elif pmax[k] > hi[k]:
+            shift[k] = hi[k] - pmax[k]
+    return shift
+
+
+def grabnet_candidates(pre_cfg: dict[str, Any], obj: dict[str, Any], obj_dir: Path, pos: np.ndarray, quat: np.ndarray) -> list[tuple[int, Pregrasp]]:
+    """GrabNet pre-grasps (index, Pregrasp) with keypoints moved to the object's start pose."""
+    import dataclasses
+
+    import numpy as np
+    import trimesh
+    from scipy.spatial.transform import Rotation
+
+    from task_compiler.sources import grabnet
+
+    if obj.get("kind") == "articulated" or not obj.get("visual"):
+        raise TaskFileError("GrabNet pre-grasps need a free object with a mesh", fix="drop --grasp for this task")
+    mesh = trimesh.load(obj_dir / obj["visual"], force="mesh", process=False)
+    grasps = grabnet.read_grasps(pre_cfg["grasps"])
+    rot = Rotation.from_quat([quat[1], quat[2], quat[3], quat[0]])
+    out = []
+    for i, p in grabnet.pregrasps(grasps, pre_cfg["mano"], mesh, PREGRASP_CLEARANCE, pre_cfg.get("index")):
+        out.append((i, dataclasses.replace(p, keypoints=rot.apply(p.keypoints) + np.asarray(pos))))
+    return out
+
+
+def pregrasp_vector(robot: RobotSpec, joints: dict[str, float] | None, model_ranges: dict[str, tuple[float, float]], where: Path, clip: list | None = None) -> np.ndarray:
+    """Joint values by name -> (nq,) array in robot.joints order; unnamed joints take the rest pose.
+
+    clip: None refuses values outside a joint's range; a list clips them and records
+    (joint, value, clipped) in it (recorded data such as TCDM's exceeds soft limits)."""
+    import numpy as np
+
+    joints = dict(joints or {})
+    unknown = sorted(set(joints) - set(robot.joints))
+    if unknown:
+        raise TaskFileError(
+            f"pre-grasp names joint '{unknown[0]}' which robot '{robot.name}' does not have",
+            where=where,
+            fix=f"known joints: {', '.join(robot.joints)}",
+        )
+    q = np.zeros(robot.nq)
+    for i, name in enumerate(robot.joints):
+        lo, hi = model_ranges[name]
+        v = joints.get(name, robot.rest_pose.get(name, float(np.clip(0.0, lo, hi))))
+        if not (lo - 1e-9 <= v <= hi + 1e-9):
+            if clip is None:
+                raise TaskFileError(f"pre-grasp {name} = {v} outside its range [{lo}, {hi}]", where=where, fix=f"set {name} within [{lo}, {hi}]")
+            clip.append((name, v, float(np.clip(v, lo, hi))))
+            v = float(np.clip(v, lo, hi))
+        q[i] = v
+    return q
