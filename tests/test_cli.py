@@ -108,13 +108,29 @@ def test_compile_with_plan(env, tmp_path, capsys):
     rc = main(["compile", str(task), "--plan"])
     out, err = capsys.readouterr()
     b = read_bundle(env / "plan-sphere" / "adroit")
-    assert rc == 0 and "approach " in out
-    if "approach_actions" in b.arrays:
-        assert b.version == "v2" and b.manifest["approach"]["verification"]["phase_failed"] is None
-        assert main(["compile", str(task), "--plan"]) == 0
-        assert "already planned" in capsys.readouterr().out
-    else:
-        assert "not verified" in err and main(["compile", str(task), "--plan", "--strict"]) == 1
+    assert rc == 0 and "approach " in out, err
+    # the planner is deterministic and this task's approach verifies (README: 9/9 embedded bundles)
+    assert "approach_actions" in b.arrays, f"the plan did not verify: {err}"
+    assert b.version == "v2" and b.manifest["approach"]["verification"]["phase_failed"] is None
+    assert main(["compile", str(task), "--plan"]) == 0
+    assert "already planned" in capsys.readouterr().out
+
+
+def test_an_unverified_plan_is_a_warning_and_an_error_with_strict(env, tmp_path, capsys, monkeypatch):
+    """A plan that does not verify leaves the bundle runnable (pregrasp='initialized'): a warning
+    naming the failed phase, rc 0; with --strict rc 1 (the planner's outcome stubbed: failed in "fingers")."""
+    from task_compiler.plan import run as plan_run
+    from task_compiler.plan.approach import Verification
+
+    failed = plan_run.PlanResult(None, Verification(0.2, 0.03, 0.0, 0.0, False, "fingers"), 0.1, (40, 30))
+    monkeypatch.setattr(plan_run, "plan_bundle", lambda *a, **k: failed)
+    task = sphere_task_with_pregrasp(tmp_path, task_id="unverified-sphere")
+    assert main(["compile", str(task), "--plan"]) == 0
+    err = capsys.readouterr().err
+    assert "warning:" in err and "not verified (failed in fingers)" in err
+    assert main(["compile", str(task), "--plan", "--strict"]) == 1
+    err = capsys.readouterr().err
+    assert "error:" in err and "drop --strict" in err
 
 
 def test_read_only_output_is_a_one_line_error_and_an_up_to_date_compile_writes_nothing(tmp_path, capsys, monkeypatch):

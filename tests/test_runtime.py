@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import warnings
 
 import gymnasium as gym
@@ -159,6 +160,7 @@ def test_reset_is_seeded_and_deterministic(sphere_bundle):
 
     a, b = rollout(7), rollout(7)
     assert np.array_equal(a, b)
+    assert not np.array_equal(a, rollout(8)), "another seed samples other models: its rollout must differ"
 
 
 def test_domain_randomization_samples_in_range(sphere_bundle):
@@ -264,7 +266,9 @@ def test_render_rgb_array(sphere_bundle):
     env.reset(seed=0)
     try:
         img = env.render()
-    except Exception as e:  # no offscreen GL on this machine
+    except Exception as e:  # no offscreen GL on this machine: skip only then (CI sets MUJOCO_GL, so it must render)
+        if os.environ.get("MUJOCO_GL") or "gl" not in str(e).lower():
+            raise
         pytest.skip(f"offscreen rendering unavailable: {e}")
     assert img.shape == (120, 160, 3) and img.std() > 5
     env.close()

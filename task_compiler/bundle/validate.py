@@ -12,6 +12,7 @@ import numpy as np
 
 from task_compiler.bundle.scene import OBJECT_BODY, PREGRASP_KEY, TABLE_GEOM
 from task_compiler.bundle.schema import object_kind
+from task_compiler.mjutil import collision_geoms, qpos_adr, subtree_bodies
 from task_compiler.quat import angle as quat_angle
 from task_compiler.types import RESTING_TOLERANCE
 
@@ -107,19 +108,7 @@ def _warnings(data: mujoco.MjData) -> list[str]:
 
 
 def _geoms_of(model: mujoco.MjModel, body_id: int, subtree: bool) -> list[int]:
-    if subtree:
-        bodies = {b for b in range(model.nbody) if _is_descendant(model, b, body_id)}
-    else:
-        bodies = {body_id}
-    return [g for g in range(model.ngeom) if model.geom_bodyid[g] in bodies and (model.geom_contype[g] or model.geom_conaffinity[g])]
-
-
-def _is_descendant(model: mujoco.MjModel, b: int, root: int) -> bool:
-    while b > 0:
-        if b == root:
-            return True
-        b = model.body_parentid[b]
-    return root == 0
+    return collision_geoms(model, subtree_bodies(model, body_id) if subtree else {body_id})
 
 
 def reachable_box(model: mujoco.MjModel, data: mujoco.MjData, rc: dict[str, Any], key: int | None, joints_at: dict[str, float] | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -363,7 +352,7 @@ def validate(bundle_dir: Path, manifest: dict[str, Any], arrays: dict[str, np.nd
         mujoco.mj_step(model, data)
     warns = _warnings(data)
     rep.add(f"steps {HOLD_STEPS}x without MuJoCo warnings", not warns, True, ", ".join(warns) or "none", "no warnings")
-    adr = [model.joint(n).qposadr[0] for n in rc["joints"]]
+    adr = qpos_adr(model, rc["joints"])
     jdrift = float(np.max(np.abs(data.qpos[adr] - pre)))
     rep.add("hand holds its pre-grasp", jdrift <= HOLD_JOINT_DRIFT_MAX, False, jdrift, f"<= {HOLD_JOINT_DRIFT_MAX:g} rad over {HOLD_STEPS} steps")
     drift = float(np.linalg.norm(data.xpos[obj_body] - start))

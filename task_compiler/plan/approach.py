@@ -22,7 +22,9 @@ import mujoco
 import numpy as np
 
 from task_compiler.bundle.scene import OBJECT_BODY, PREGRASP_KEY, TABLE_GEOM
+from task_compiler.mjutil import dof_adr, is_under, qpos_adr
 from task_compiler.quat import angle as quat_angle
+from task_compiler.workers import die_with_parent
 
 SLOW_SERVO = 1.0  # [s] servos slower than this do not move during the approach
 MAX_LEAD = 0.5  # [s] the largest servo lead applied
@@ -93,7 +95,7 @@ class ApproachPlanner:
         self.m, self.cfg, self.substeps = model, config, substeps
         self.d = mujoco.MjData(model)
         self.robot = robot
-        self.qadr = np.array([model.joint(n).qposadr[0] for n in robot["joints"]])
+        self.qadr = qpos_adr(model, robot["joints"])
         self.pre = np.asarray(pregrasp, dtype=float)
         self.act_joint = [model.joint(model.actuator_trnid[i, 0]).name for i in range(model.nu)]
         self.act_index = np.array([robot["joints"].index(n) for n in self.act_joint])
@@ -104,10 +106,10 @@ class ApproachPlanner:
         self.obj = model.body(obj.get("body") or OBJECT_BODY).id
         self.table = model.geom(TABLE_GEOM).id
         root = model.body(robot["root_body"]).id
-        self.hand_geoms = {g for g in range(model.ngeom) if self._under(model.geom_bodyid[g], root) and model.geom_contype[g]}
+        self.hand_geoms = {g for g in range(model.ngeom) if is_under(model, model.geom_bodyid[g], root) and model.geom_contype[g]}
         if obj.get("kind") == "articulated":  # the whole object: a door's frame, leaf and latch
             roots = [model.body(r).id for r in obj["roots"]]
-            self.obj_geoms = {g for g in range(model.ngeom) if any(self._under(model.geom_bodyid[g], r) for r in roots) and model.geom_contype[g]}
+            self.obj_geoms = {g for g in range(model.ngeom) if any(is_under(model, model.geom_bodyid[g], r) for r in roots) and model.geom_contype[g]}
         else:
             self.obj_geoms = {g for g in range(model.ngeom) if model.geom_bodyid[g] == self.obj}
         names = robot["joints"]
@@ -120,7 +122,7 @@ class ApproachPlanner:
         # D'Hand's own wrist: damping 100, kp 5 -> 20 s) hold their pre-grasp value throughout
         kp = np.zeros(len(names))
         kp[self.act_index] = model.actuator_gainprm[:, 0]
-        damping = model.dof_damping[[model.joint(n).dofadr[0] for n in names]]
+        damping = model.dof_damping[dof_adr(model, names)]
         self.tau = np.where(kp > 0, damping / np.maximum(kp, 1e-9), 0.0)
         self.slow = np.nonzero(self.tau > SLOW_SERVO)[0]
         self.thumb = np.setdiff1d(self.thumb, self.slow)
@@ -164,16 +166,9 @@ class ApproachPlanner:
         out = []
         for i, n in enumerate(rc["joints"]):
             b = int(m.jnt_bodyid[m.joint(n).id])
-            if n not in rc["wrist_joints"] and self._under(tip_body[thumb], b) and not any(self._under(t, b) for f, t in tip_body.items() if f != thumb):
+            if n not in rc["wrist_joints"] and is_under(self.m, tip_body[thumb], b) and not any(is_under(self.m, t, b) for f, t in tip_body.items() if f != thumb):
                 out.append(i)
         return np.array(out, dtype=int)
-
-    def _under(self, body: int, root: int) -> bool:
-        while body > 0:
-            if body == root:
-                return True
-            body = int(self.m.body_parentid[body])
-        return False
 
     # ------------------------------------------------------------ plan shape
 
@@ -375,7 +370,7 @@ class ApproachPlanner:
         if workers > 1 and not multiprocessing.current_process().daemon:
             ctx = multiprocessing.get_context("fork")
             args = [(self.m, self.robot, self.pre, self.substeps, self.cfg, self._obj_table, i) for i in range(len(starts))]
-            with ProcessPoolExecutor(min(workers, len(starts)), mp_context=ctx, initializer=_die_with_parent, initargs=(os.getpid(),)) as pool:
+            with ProcessPoolExecutor(min(workers, len(starts)), mp_context=ctx, initializer=die_with_parent, initargs=(os.getpid(),)) as pool:
                 results = list(pool.map(_cem_start, args))
         else:
             results = [self.cem(i) for i in range(len(starts))]
@@ -483,31 +478,3 @@ def _cem_start(args) -> tuple[np.ndarray, float, list[float]]:
     """One CEM start in a worker process (the model arrives pickled)."""
     model, robot, pre, substeps, cfg, obj, start = args
     return ApproachPlanner(model, robot, pre, substeps, cfg, obj=obj).cem(start)
-
-
-def _die_with_parent(parent: int) -> None:
-    """Worker initializer: the worker ends when the planning process dies (kill -9 included). Linux:
-    the kernel sends SIGKILL on the parent's death (prctl PR_SET_PDEATHSIG); elsewhere a thread
-    polls the parent's pid."""
-    import signal
-    import threading
-
-    try:
-        import ctypes
-
-        libc = ctypes.CDLL(None, use_errno=True)
-        if libc.prctl(1, int(signal.SIGKILL), 0, 0, 0) == 0:  # PR_SET_PDEATHSIG = 1
-            if os.getppid() != parent:  # died before the call
-                os._exit(1)
-            return
-    except (OSError, AttributeError):
-        pass
-
-    def watch() -> None:
-        import time
-
-        while os.getppid() == parent:
-            time.sleep(0.5)
-        os._exit(1)
-
-    threading.Thread(target=watch, daemon=True).start()

@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from task_compiler.errors import TaskCompilerError
+from task_compiler.mjutil import dof_adr, is_under, qpos_adr
 from task_compiler.retarget.keypoints import KeypointError, KeypointTrajectory, hand_length, to_mano_names
 from task_compiler.robots.spec import RobotSpec
 
@@ -98,7 +99,7 @@ class Retargeter:
         self.cfg_mj = mink.Configuration(self.model)
         self.data = self.cfg_mj.data
         m = self.model
-        self.qadr = np.array([m.joint(n).qposadr[0] for n in robot.joints])
+        self.qadr = qpos_adr(m, robot.joints)
         lo, hi = m.jnt_range[[m.joint(n).id for n in robot.joints]].T
         self.rest = np.array([robot.rest_pose.get(n, float(np.clip(0.0, a, b))) for n, a, b in zip(robot.joints, lo, hi)])
         self._mink = mink
@@ -106,7 +107,7 @@ class Retargeter:
         self.avoid = [m.geom(n).id for n in ((TABLE_GEOM,) if config.table else ()) + tuple(avoid)]
         from task_compiler.retarget.tasks import FrameStepLimit
 
-        dofs = np.array([m.joint(n).dofadr[0] for n in robot.joints])
+        dofs = dof_adr(m, robot.joints)
         vmax = np.array([config.max_slide_speed if m.jnt_type[m.joint(n).id] == mujoco.mjtJoint.mjJNT_SLIDE else config.max_joint_speed for n in robot.joints])
         self.step_limit = FrameStepLimit(m, self.qadr, dofs, vmax)
         self.limits = [mink.ConfigurationLimit(m), self.step_limit]
@@ -122,12 +123,7 @@ class Retargeter:
         self.scale = config.scale if config.scale is not None else self._scale()
 
     def _in_robot(self, body: int) -> bool:
-        root = self.model.body(self.robot.root_body).id
-        while body > 0:
-            if body == root:
-                return True
-            body = self.model.body_parentid[body]
-        return False
+        return is_under(self.model, body, self.model.body(self.robot.root_body).id)
 
     def _scale(self) -> float:
         """Human (or source robot) -> robot hand scale about the wrist."""
@@ -282,7 +278,7 @@ def fk_keypoints(robot: RobotSpec, qpos: np.ndarray) -> tuple[np.ndarray, tuple[
 
     m = robot.build().compile()
     d = mujoco.MjData(m)
-    adr = np.array([m.joint(n).qposadr[0] for n in robot.joints])
+    adr = qpos_adr(m, robot.joints)
     q = np.atleast_2d(qpos)
     if q.shape[1] != len(adr):
         raise TaskCompilerError(f"joint values have {q.shape[1]} columns, robot '{robot.name}' has {len(adr)} joints", fix="give values in robot.joints order")

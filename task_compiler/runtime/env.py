@@ -42,48 +42,21 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from task_compiler.bundle.reader import Bundle, load_model, read_bundle
+from task_compiler.bundle.reader import Bundle, read_bundle
 from task_compiler.bundle.schema import episode as episode_of
 from task_compiler.bundle.schema import fidelity as fidelity_of
 from task_compiler.bundle.schema import object_kind
 from task_compiler.bundle.validate import PHYSICS_WARNINGS
 from task_compiler.errors import BundleError, TaskCompilerError
+from task_compiler.mjutil import dof_adr, qpos_adr
+from task_compiler.runtime.kernels import GOAL_OFFSETS, TIME_FREQS, control_step, goal_time_table, point_velocity  # noqa: F401 - the env's API
+from task_compiler.runtime.randomize import Randomization, load_models
 from task_compiler.runtime.reward import ErrorTracker, RewardConstants, mimic_reward
 
 PREGRASP_MODES = ("initialized", "motion_planned")
 OBS_LAYOUTS = ("compiler", "tcdm")
 
 BASELINES = ("pgdm", "deepmimic", "graff", "curriculum")
-GOAL_OFFSETS = (1, 5, 10)
-TIME_FREQS = np.array([1.0, 4.0, 6.0, 8.0])
-
-
-def goal_time_table(ref_quat: np.ndarray, ref_com: np.ndarray, length: int) -> np.ndarray:
-    """Row t: the observation's goal block (the reference's quaternion and centre of mass at
-    t + 1, t + 5, t + 10, held at the last frame) followed by its time phases (sin, cos of
-    ``TIME_FREQS * t / length``). Both envs index it by step instead of rebuilding it each step."""
-    t = np.arange(length)
-    cols = []
-    for off in GOAL_OFFSETS:
-        k = np.minimum(t + off, length - 1)
-        cols += [ref_quat[k], ref_com[k]]
-    ph = TIME_FREQS[None] * (t / length)[:, None]
-    return np.concatenate(cols + [np.sin(ph), np.cos(ph)], axis=1)
-
-
-_CROSS_A = np.array([1, 2, 0, 2, 0, 1])
-_CROSS_B = np.array([2, 0, 1, 1, 2, 0])
-
-
-def point_velocity(cvel: np.ndarray, off: np.ndarray, out: np.ndarray) -> None:
-    """dm_control's ``object_velocity`` (linear, angular; world frame) from MuJoCo's ``cvel``
-    (..., 6: angular, linear at the root's subtree COM) moved by ``off`` (..., 3: the point minus
-    that COM), as ``mj_objectVelocity`` computes it: linear = lin - off x w, written into ``out``
-    (..., 6). The cross product term by term as ``mju_cross`` (bit for bit)."""
-    w = cvel[..., :3]
-    p = np.take(off, _CROSS_A, axis=-1) * np.take(w, _CROSS_B, axis=-1)
-    np.subtract(cvel[..., 3:], p[..., :3] - p[..., 3:], out=out[..., :3])
-    out[..., 3:] = w
 
 
 @dataclass(frozen=True)
@@ -97,64 +70,6 @@ class BaselineParams:
     h_term: float = 0.1
     lambda_c: float = 1.0
     ramp_steps: int = 4_000_000
-
-
-@dataclass(frozen=True)
-class Randomization:
-    """Domain randomisation sampled per reset (off unless given).
-
-    width_scale: (lo, hi) scale of the object along its frame's x and y axes (its width,
-      as the paper's cracker box); realised with ``width_bins`` pre-compiled models.
-    mass_scale: (lo, hi) multiplier of the object's mass and inertia.
-    friction: (lo, hi) sliding friction of the object's collision geoms.
-    """
-
-    width_scale: tuple[float, float] | None = None
-    mass_scale: tuple[float, float] | None = None
-    friction: tuple[float, float] | None = None
-    width_bins: int = 5
-
-    def __post_init__(self) -> None:
-        for name in ("width_scale", "mass_scale", "friction"):
-            r = getattr(self, name)
-            if r is not None and not (len(r) == 2 and 0 < r[0] <= r[1]):
-                raise TaskCompilerError(f"randomization {name} = {r} is not a positive (lo, hi) range", fix="e.g. (0.8, 1.2)")
-
-
-def _load_models(bundle: Bundle, rnd: Randomization | None) -> tuple[list[mujoco.MjModel], list[float]]:
-    if rnd is None or rnd.width_scale is None:
-        return [load_model(bundle.path, bundle.manifest)[0]], [1.0]
-    lo, hi = rnd.width_scale
-    scales = list(np.linspace(lo, hi, max(1, rnd.width_bins))) if hi > lo else [lo]
-    models = []
-    for s in scales:
-        spec = mujoco.MjSpec.from_file(str(bundle.scene_path))
-        for mesh in spec.meshes:
-            if mesh.name.startswith("object_"):
-                mesh.scale = [mesh.scale[0] * s, mesh.scale[1] * s, mesh.scale[2]]
-        body = spec.body("object")
-        body.mass = body.mass * s * s
-        body.fullinertia = [v * s**4 for v in body.fullinertia]  # mass x s^2 x length^2
-        models.append(spec.compile())
-    return models, [float(s) for s in scales]
-
-
-def control_step(m: mujoco.MjModel, d: mujoco.MjData, substeps: int, bias_dofs: int = 0, dm_control: bool = False) -> None:
-    """One control step of physics: TCDM's gravity compensation (``qfrc_applied = qfrc_bias`` on the
-    first ``bias_dofs`` dofs, once) and dm_control's stepping (``mj_step2``, ``mj_step`` x (n - 1),
-    ``mj_step1``) where the bundle asks for them, else ``mj_step`` x substeps (gravity compensated
-    in the model)."""
-    if bias_dofs:
-        d.qfrc_applied[:bias_dofs] = d.qfrc_bias[:bias_dofs]
-    if dm_control and m.opt.integrator != mujoco.mjtIntegrator.mjINT_RK4:
-        mujoco.mj_step2(m, d)
-        if substeps > 1:
-            mujoco.mj_step(m, d, nstep=substeps - 1)
-        mujoco.mj_step1(m, d)
-    else:
-        mujoco.mj_step(m, d, nstep=substeps)
-        if dm_control:
-            mujoco.mj_step1(m, d)
 
 
 class TaskEnv(gym.Env):
@@ -223,15 +138,15 @@ class TaskEnv(gym.Env):
         self.object_kind = object_kind(m)
         if self.object_kind == "articulated" and randomization is not None and randomization.width_scale is not None:
             raise TaskCompilerError("width randomisation needs a free object; this bundle's object is articulated", where=where, fix="drop width_scale (mass and friction work)")
-        self._models, self._scales = _load_models(self.bundle, randomization)
+        self._models, self._scales = load_models(self.bundle, randomization)
         self.model = self._models[0]
         self.data = mujoco.MjData(self.model)
         model = self.model
         rc = m["robot"]
-        self.robot_qpos_idx = np.array([model.joint(n).qposadr[0] for n in rc["joints"]])
-        self.robot_qvel_idx = np.array([model.joint(n).dofadr[0] for n in rc["joints"]])
+        self.robot_qpos_idx = qpos_adr(model, rc["joints"])
+        self.robot_qvel_idx = dof_adr(model, rc["joints"])
         if self.object_kind == "articulated":
-            self.obj_joint_adr = np.array([model.joint(n).qposadr[0] for n in m["object"]["joints"]], dtype=int)
+            self.obj_joint_adr = qpos_adr(model, m["object"]["joints"])
             self.obj_joint_start = np.asarray(arrays["object_joint_qpos"][0], dtype=float)
             self.obj_qpos_idx = self.obj_qvel_idx = None
         else:

@@ -12,6 +12,7 @@ import numpy as np
 
 from task_compiler.bundle.reader import Bundle
 from task_compiler.errors import TaskCompilerError
+from task_compiler.mjutil import qpos_adr
 
 PREGRASP_KEY = "pregrasp"
 
@@ -98,7 +99,7 @@ def render_goal(bundle: Bundle, path: Path, camera: str = "front", width: int = 
     pos, quat = bundle.arrays["object_pos"], bundle.arrays["object_quat"]
     obj = bundle.manifest["object"]
     if obj.get("kind") == "articulated":  # the object's own joints along the reference
-        adrs = [model.joint(n).qposadr[0] for n in obj["joints"]]
+        adrs = qpos_adr(model, obj["joints"])
         states = [dict(zip(adrs, row)) for row in bundle.arrays["object_joint_qpos"]]
     else:
         adr = model.joint(obj["joint"]).qposadr[0]

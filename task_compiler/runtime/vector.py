@@ -40,7 +40,8 @@ import numpy as np
 from task_compiler.bundle.reader import Bundle, read_bundle
 from task_compiler.bundle.validate import PHYSICS_WARNINGS
 from task_compiler.errors import TaskCompilerError
-from task_compiler.runtime.env import TaskEnv, control_step, point_velocity
+from task_compiler.runtime.env import TaskEnv
+from task_compiler.runtime.kernels import control_step, point_velocity
 
 STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 _WARN_IDX = np.array(list(PHYSICS_WARNINGS.values()), dtype=int)

@@ -29,6 +29,7 @@ import mujoco
 import numpy as np
 
 from task_compiler.errors import DataNotFoundError, TaskFileError
+from task_compiler.mjutil import is_under
 from task_compiler.sources.tcdm import OBJECT_BASE_POSE  # TCDM's object root poses, recorded once
 
 #: The keys TCDM copies from an actuators.xml element (mj_models/robots.py ``BaseRobot``).
@@ -204,9 +205,9 @@ def build(root: Path, robot: str, object_name: str, task_name: str) -> TcdmScene
     _strip_textures(parent)
     model = parent.compile()
     nr = model.body(prefix).id
-    robot_bodies = {b for b in range(model.nbody) if _under(model, b, nr)}
+    robot_bodies = {b for b in range(model.nbody) if is_under(model, b, nr)}
     robot_joints = [model.joint(j).name for j in range(model.njnt) if model.jnt_bodyid[j] in robot_bodies]
-    object_joints = [model.joint(j).name for j in range(model.njnt) if _under(model, model.jnt_bodyid[j], model.body(roots[0]).id)]
+    object_joints = [model.joint(j).name for j in range(model.njnt) if is_under(model, model.jnt_bodyid[j], model.body(roots[0]).id)]
     bodies, tips = _robot_config(a, robot)
     bodies = [prefix + b for b in bodies]
     fingertips = {}
@@ -237,11 +238,3 @@ def build(root: Path, robot: str, object_name: str, task_name: str) -> TcdmScene
         notes=notes,
         files=model_files(parent, xmls),
     )
-
-
-def _under(model: mujoco.MjModel, b: int, root: int) -> bool:
-    while b > 0:
-        if b == root:
-            return True
-        b = model.body_parentid[b]
-    return False
