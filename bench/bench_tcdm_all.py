@@ -43,7 +43,8 @@ def _one(args):
 def _roundtrip(f):
     import numpy as np
 
-    from task_compiler.sources.tcdm import load_tcdm_task, pregrasp_roundtrip
+    from task_compiler.retarget.run import pregrasp_roundtrip
+    from task_compiler.sources.tcdm import load_tcdm_task
 
     if load_tcdm_task(f).robot != "adroit":
         return None

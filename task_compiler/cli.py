@@ -21,7 +21,7 @@ def _cache(args):
 
 def _task_file(args):
     """A task file path, or a TaskSpec for tasks compiled from data (ADROIT demonstrations)."""
-    from task_compiler import catalog
+    from task_compiler import catalog, resolve
     from task_compiler.paths import raw_data_dir
     from task_compiler.sources import adroit
     from task_compiler.taskspec import find_task
@@ -37,8 +37,8 @@ def _task_file(args):
         except TaskCompilerError:  # no raw_data folder: catalog ids still work
             embedded = False
         if tid in catalog.CATALOG and not embedded:
-            paths = catalog.DataPaths(args.tcdm_root, args.adroit_data, args.grab_root, args.mano_dir, args.grab_sequence)
-            return catalog.resolve(tid, paths, args.demo, args.max_seconds)
+            paths = resolve.DataPaths(args.tcdm_root, args.adroit_data, args.grab_root, args.mano_dir, args.grab_sequence)
+            return resolve.resolve(tid, paths, args.demo, args.max_seconds)
     if p.suffix in (".toml", ".npz") or p.is_file():
         return find_task(args.task, Path("."))
     return find_task(args.task, raw_data_dir(args.raw_data))
@@ -95,11 +95,11 @@ def _plan_after_compile(bundle: Path, strict: bool) -> int:
 def cmd_compile_all(args) -> int:
     import time
 
-    from task_compiler import catalog
+    from task_compiler import resolve
     from task_compiler.compile_all import compile_suite, summary
     from task_compiler.paths import cache_dir, output_dir
 
-    data = catalog.DataPaths(args.tcdm_root, args.adroit_data, args.grab_root, args.mano_dir)
+    data = resolve.DataPaths(args.tcdm_root, args.adroit_data, args.grab_root, args.mano_dir)
     t0 = time.perf_counter()
     rows = compile_suite(args.suite, args.robot, output_dir(args.out), cache_dir(args.cache), args.jobs, data)
     print(summary(rows, time.perf_counter() - t0))
@@ -171,9 +171,10 @@ def cmd_cache(args) -> int:
 def cmd_validate(args) -> int:
     from task_compiler.bundle.reader import read_bundle
     from task_compiler.bundle.validate import validate
+    from task_compiler.plan.run import stored_approach_check
 
     b = read_bundle(args.bundle, verify=True)
-    rep = validate(b.path, b.manifest, dict(b.arrays))
+    rep = validate(b.path, b.manifest, dict(b.arrays), extra_checks=[stored_approach_check])
     print(f"{b.path}: hashes ok ({len(b.manifest['files'])} files)")
     print(rep.table())
     if not rep.ok:

@@ -1,6 +1,6 @@
 """Compile a catalog suite (TCDM-30 or TCDM-50) in parallel and summarise it.
 
-Each task resolves its own data (``catalog.resolve``); a task whose data is not given is a
+Each task resolves its own data (``resolve.resolve``); a task whose data is not given is a
 "no data" row, not a failure of the run. Workers share one pipeline cache, so an object is
 decomposed once for every robot.
 """
@@ -13,7 +13,7 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
-from task_compiler import catalog
+from task_compiler import catalog, resolve
 
 
 @dataclass(frozen=True)
@@ -34,7 +34,7 @@ def _one(job) -> Row:
     t0 = time.perf_counter()
     r = robot or catalog.get(task).robot
     try:
-        target = catalog.resolve(task, data)
+        target = resolve.resolve(task, data)
         res = compile_task(target, r, Path(out), Cache(Path(cache)), tcdm_root=data.tcdm_root)
         return Row(task, r, res.status, time.perf_counter() - t0, ", ".join(res.warnings))
     except DataNotFoundError as e:
@@ -45,7 +45,7 @@ def _one(job) -> Row:
         return Row(task, r, "FAIL", time.perf_counter() - t0, f"internal error {type(e).__name__}: {e}")
 
 
-def compile_suite(suite: str, robot: str | None, out: Path, cache: Path, jobs: int = 2, data: catalog.DataPaths = catalog.DataPaths(), progress: bool = True) -> list[Row]:
+def compile_suite(suite: str, robot: str | None, out: Path, cache: Path, jobs: int = 2, data: resolve.DataPaths = resolve.DataPaths(), progress: bool = True) -> list[Row]:
     from task_compiler.progress import bar
 
     tasks = [str(t.id) for t in catalog.suite(suite)]

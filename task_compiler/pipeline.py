@@ -5,7 +5,7 @@
 
 A stage's key is sha256 of (stage name, stage version, config, input hashes, tool versions);
 a hit (an intact cache entry) skips the stage entirely. A TCDM task file on its own robot takes
-the TCDM profile instead (sources/tcdm_profile.py). ``status`` says which stages would run, and why.
+the TCDM profile instead (bundle/tcdm_profile.py). ``status`` says which stages would run, and why.
 """
 
 from __future__ import annotations
@@ -58,12 +58,12 @@ def compile_task(
     robot; returns where the bundle is and what was cached.
 
     fidelity: for a TCDM task file, "tcdm" (the default on the file's own robot: TCDM's models,
-    physics and s_0, see ``sources/tcdm_profile.py``) or "compiler" (our models, repaired
+    physics and s_0, see ``bundle/tcdm_profile.py``) or "compiler" (our models, repaired
     pre-grasp; the only choice onto another robot)."""
     t0 = time.perf_counter()
     spec = load_spec(task_file, tcdm_root)
     if resolve_fidelity(spec, robot_name, fidelity) == "tcdm":
-        from task_compiler.sources import tcdm_profile
+        from task_compiler.bundle import tcdm_profile
 
         return tcdm_profile.compile_profile(spec, out_root, tcdm_root, allow_warnings=allow_warnings)
     robot = get_robot(robot_name or spec.robot)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from task_compiler import catalog
+from task_compiler import catalog, resolve
 from task_compiler.cli import main
 from task_compiler.types import TaskId
 
@@ -57,7 +57,7 @@ def test_compile_all_summary(reference_data, tmp_path, shared_cache, monkeypatch
 
     monkeypatch.setattr(catalog, "suite", lambda name: [catalog.get("banana-pass1"), catalog.get("door-open")])
     monkeypatch.delenv("ADROIT_DATA", raising=False)
-    rows = compile_all.compile_suite("tcdm30", "dmanus", tmp_path / "out", shared_cache, jobs=1, data=catalog.DataPaths(tcdm_root=str(reference_data / "tcdm")))
+    rows = compile_all.compile_suite("tcdm30", "dmanus", tmp_path / "out", shared_cache, jobs=1, data=resolve.DataPaths(tcdm_root=str(reference_data / "tcdm")))
     assert [(r.task, r.status) for r in rows] == [("banana-pass1", "written"), ("door-open", "no data")]
     table = compile_all.summary(rows, 1.0)
     assert "2 tasks in 1 s: 1 written, 1 no data" in table

@@ -40,13 +40,14 @@ def test_plan_reaches_the_pregrasp_without_disturbing_the_object(bundle, capsys)
     # the gate replays the stored approach: the planned bundle passes; the same actions reversed fail
     from task_compiler.bundle.validate import validate
     from task_compiler.bundle.writer import derive_bundle
+    from task_compiler.plan.run import stored_approach_check
 
     arrays = {k: np.array(v) for k, v in b.arrays.items()}
-    check = next(c for c in validate(b.path, b.manifest, arrays).checks if c.name == "stored approach replays to the pre-grasp")
+    check = next(c for c in validate(b.path, b.manifest, arrays, [stored_approach_check]).checks if c.name == "stored approach replays to the pre-grasp")
     assert check.passed and check.hard
     bad = derive_bundle(b, bundle.parent.parent / "tampered" / "v1", {"approach_actions": arrays["approach_actions"][::-1].copy()})
     b2 = read_bundle(bad)
-    rep = validate(b2.path, b2.manifest, {k: np.array(v) for k, v in b2.arrays.items()})
+    rep = validate(b2.path, b2.manifest, {k: np.array(v) for k, v in b2.arrays.items()}, [stored_approach_check])
     assert [c.name for c in rep.failures] == ["stored approach replays to the pre-grasp"]
 
 

@@ -76,7 +76,8 @@ def test_truncated_tcdm_file(tmp_path):
 def test_tcdm_tasks_onto_three_robots_keep_the_trajectory(task, reference_data, tmp_path, shared_cache):
     """#6's CI check: 3 task files x 3 robots; each bundle's trajectory is the file's (1e-6 m,
     quaternions equal up to sign) and the Adroit label round-trips FK + IK within 1 mm (median)."""
-    from task_compiler.sources.tcdm import pregrasp_roundtrip, trajectory_error
+    from task_compiler.retarget.run import pregrasp_roundtrip
+    from task_compiler.sources.tcdm import trajectory_error
 
     f = reference_data / "tcdm" / "trajectories" / f"{task}.npz"
     for robot in ("adroit", "dhand", "dmanus"):

@@ -2,7 +2,7 @@
 manifest), checked by the validation gate on a temporary folder and renamed into place.
 
 ``key`` names what a bundle depends on; ``assemble`` runs under the store's lock and either finds
-an up-to-date version or writes the next one. The TCDM profile (sources/tcdm_profile.py) writes
+an up-to-date version or writes the next one. The TCDM profile (bundle/tcdm_profile.py) writes
 its own bundles with ``manifest_identity`` and ``make_gate`` from here.
 """
 
@@ -23,7 +23,7 @@ from task_compiler.bundle.store import find_up_to_date, next_version, set_latest
 from task_compiler.cache import Cache, StageKey
 from task_compiler.errors import ValidationError
 from task_compiler.hashing import sha256_file
-from task_compiler.robots import RobotSpec
+from task_compiler.robots import RobotSpec, pregrasp_vector
 from task_compiler.robots import model_hash as robot_model_hash
 from task_compiler.sources import stage as source_stage
 from task_compiler.taskspec import TaskSpec
@@ -77,7 +77,6 @@ def assemble(
 
     from task_compiler.bundle.scene import build_scene, scene_xml
     from task_compiler.bundle.writer import write_bundle
-    from task_compiler.retarget import stage as retarget_stage
     from task_compiler.sources import animator
 
     demo = source_stage.load(src_dir)
@@ -105,7 +104,7 @@ def assemble(
         notes.append(f"pre-grasp solved by IK from {rt_report['from']}: {rt_report['line']}")
     else:
         clipped: list = [] if demo.source_kind != "animator" else None
-        pre = retarget_stage.pregrasp_vector(robot, demo.pregrasp_joints, ranges, spec.path, clip=clipped)
+        pre = pregrasp_vector(robot, demo.pregrasp_joints, ranges, spec.path, clip=clipped)
         if clipped:
             notes.append("pre-grasp clipped into joint ranges: " + ", ".join(f"{n} {v:.3f} -> {c:.3f}" for n, v, c in clipped))
     offset = np.asarray(rt_report["offset"]) if rt_dir is not None and "offset" in rt_report else np.zeros(3)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -217,13 +218,45 @@ def stress_check(rep: Report, model: mujoco.MjModel, manifest: dict[str, Any], s
     rep.add(f"random actions {STRESS_STEPS} steps without MuJoCo warnings", found is None, True, found or "none", "no warnings (smooth random servo targets, bang-bang stretches)")
 
 
-def validate(bundle_dir: Path, manifest: dict[str, Any], arrays: dict[str, np.ndarray]) -> Report:
-    """Run every check on a bundle folder (written or about to be renamed into place)."""
+#: an extra check a caller adds to the gate (the planner's stored-approach replay): (report, model, manifest, arrays)
+ExtraCheck = Callable[[Report, mujoco.MjModel, dict[str, Any], dict[str, np.ndarray]], None]
+
+
+def validate(bundle_dir: Path, manifest: dict[str, Any], arrays: dict[str, np.ndarray], extra_checks: Sequence[ExtraCheck] = ()) -> Report:
+    """Run every check on a bundle folder (written or about to be renamed into place), group by
+    group: the arrays, the object and its track, the scene files and model, then on the model the
+    reach, the start state, the pre-grasp's contacts and fingertips, holding it, random actions,
+    and ``extra_checks``."""
     rep = Report()
-    rc = manifest["robot"]
-    control = manifest["control"]
-    # arrays
-    t, pos, quat, pre = arrays["time"], arrays["object_pos"], arrays["object_quat"], arrays["pregrasp_qpos"]
+    finite, shape_ok = _check_arrays(rep, manifest, arrays)
+    _check_object(rep, manifest, arrays, finite)
+    outside = scene_files_outside(bundle_dir, manifest["scene"])
+    rep.add("scene files inside the bundle", not outside, True, outside[0] if outside else "all", "every mesh / texture / include under the bundle folder")
+    from task_compiler.bundle.reader import load_model
+
+    try:
+        model, loaded = load_model(bundle_dir, manifest)
+    except ValueError as e:
+        rep.add("scene compiles", False, True, str(e).splitlines()[0], "MjModel.from_xml_path")
+        return rep
+    rep.add("scene compiles", True, True, f"nq {model.nq}, nu {model.nu}", f"MjModel from {loaded}")
+    if not (finite and shape_ok):
+        return rep
+    sc = _SceneIndex.of(model, manifest)
+    _check_reach(rep, sc, manifest, arrays["object_pos"])
+    _check_start(rep, sc, manifest, arrays)
+    _check_pregrasp(rep, sc, manifest)
+    _check_hold(rep, sc, manifest, arrays["pregrasp_qpos"])
+    stress_check(rep, model, manifest, seed=0)
+    for check in extra_checks:
+        check(rep, model, manifest, arrays)
+    return rep
+
+
+def _check_arrays(rep: Report, manifest: dict[str, Any], arrays: dict[str, np.ndarray]) -> tuple[bool, bool]:
+    """Finite, unit quaternions, the control rate, the pre-grasp's shape: (finite, shape ok)."""
+    rc, control = manifest["robot"], manifest["control"]
+    t, quat, pre = arrays["time"], arrays["object_quat"], arrays["pregrasp_qpos"]
     finite = all(np.all(np.isfinite(a)) for a in arrays.values())
     rep.add("arrays finite", finite, True, "yes" if finite else "no", "all finite")
     qerr = float(np.max(np.abs(np.linalg.norm(quat, axis=1) - 1.0))) if len(quat) else 0.0
@@ -233,6 +266,12 @@ def validate(bundle_dir: Path, manifest: dict[str, Any], arrays: dict[str, np.nd
     rep.add("time at control rate", tok, True, float(dt.mean()) if len(dt) else "-", f"dt = {control['control_dt']:g} s")
     shape_ok = pre.shape == (len(rc["joints"]),)
     rep.add("pre-grasp shape", shape_ok, True, str(pre.shape), f"({len(rc['joints'])},)")
+    return finite, shape_ok
+
+
+def _check_object(rep: Report, manifest: dict[str, Any], arrays: dict[str, np.ndarray], finite: bool) -> None:
+    """The object's mass properties and its track's speeds."""
+    t, pos, quat = arrays["time"], arrays["object_pos"], arrays["object_quat"]
     mp = manifest["object"]["mass_properties"]
     ixx, iyy, izz = mp["inertia"][:3]
     tri = ixx + iyy >= izz * (1 - 1e-9) and iyy + izz >= ixx * (1 - 1e-9) and ixx + izz >= iyy * (1 - 1e-9)
@@ -244,7 +283,7 @@ def validate(bundle_dir: Path, manifest: dict[str, Any], arrays: dict[str, np.nd
         lo_d, hi_d = DENSITY_RANGE
         rep.add("object density plausible", lo_d <= dens <= hi_d, False, float(dens), f"{lo_d:g}..{hi_d:g} kg/m^3")
     if finite and len(t) > 2:
-        dtc = float(control["control_dt"])
+        dtc = float(manifest["control"]["control_dt"])
         v = np.linalg.norm(np.diff(pos, axis=0), axis=1) / dtc
         acc = np.linalg.norm(np.diff(pos, 2, axis=0), axis=1) / dtc**2
         w = quat_angle(quat[1:], quat[:-1]) / dtc
@@ -253,34 +292,46 @@ def validate(bundle_dir: Path, manifest: dict[str, Any], arrays: dict[str, np.nd
         rep.add("object acceleration", acc.max() <= MAX_ACCEL, True, float(acc.max()), f"<= {MAX_ACCEL:g} m/s^2", f"at frame {int(np.argmax(acc)) + 1}")
         rep.add("object angular speed", w.max() <= MAX_ANGULAR_SPEED, True, float(w.max()), f"<= {MAX_ANGULAR_SPEED:g} rad/s", f"at frame {int(np.argmax(w))}")
     rep.add("object inertia physical", tri and min(ixx, iyy, izz) > 0, True, f"{ixx:.3g} {iyy:.3g} {izz:.3g}", "positive, triangle inequality")
-    # the scene: every file it names inside the bundle (a hand-edited scene must not load another's meshes)
-    outside = scene_files_outside(bundle_dir, manifest["scene"])
-    rep.add("scene files inside the bundle", not outside, True, outside[0] if outside else "all", "every mesh / texture / include under the bundle folder")
-    from task_compiler.bundle.reader import load_model
 
-    try:
-        model, loaded = load_model(bundle_dir, manifest)
-    except ValueError as e:
-        rep.add("scene compiles", False, True, str(e).splitlines()[0], "MjModel.from_xml_path")
-        return rep
-    rep.add("scene compiles", True, True, f"nq {model.nq}, nu {model.nu}", f"MjModel from {loaded}")
-    # TCDM's profile keeps TCDM's labels and start states as stored: what they break is reported, not refused
-    recorded_hard = manifest.get("validation", {}).get("profile") != "tcdm"
-    if not (finite and shape_ok):
-        return rep
-    data = mujoco.MjData(model)
-    key = model.key(PREGRASP_KEY).id
-    articulated = object_kind(manifest) == "articulated"
-    obj_body = model.body(manifest["object"].get("body") or OBJECT_BODY).id
-    robot_root = model.body(rc["root_body"]).id
-    if articulated:  # everything the object is made of: the door's frame, leaf and latch
-        obj_geoms = sorted({g for r in manifest["object"]["roots"] for g in _geoms_of(model, model.body(r).id, subtree=True)})
-    else:
-        obj_geoms = _geoms_of(model, obj_body, subtree=False)
-    hand_geoms = set(_geoms_of(model, robot_root, subtree=True))
-    table_geom = model.geom((manifest.get("scene_names") or {}).get("table_geom", TABLE_GEOM)).id
 
-    lo_b, hi_b = reachable_box(model, data, rc, key)
+@dataclass
+class _SceneIndex:
+    """What the model-level checks look up in a bundle's scene, once."""
+
+    model: mujoco.MjModel
+    data: mujoco.MjData
+    key: int  # the pre-grasp keyframe
+    articulated: bool
+    obj_body: int
+    obj_geoms: list[int]  # everything the object is made of (an articulated object's whole subtree)
+    hand_geoms: set[int]
+    table_geom: int
+    hard: bool  # the pre-grasp/start checks refuse (TCDM's profile keeps TCDM's labels as stored: reported, not refused)
+
+    @staticmethod
+    def of(model: mujoco.MjModel, manifest: dict[str, Any]) -> _SceneIndex:
+        articulated = object_kind(manifest) == "articulated"
+        obj_body = model.body(manifest["object"].get("body") or OBJECT_BODY).id
+        if articulated:  # the door's frame, leaf and latch
+            obj_geoms = sorted({g for r in manifest["object"]["roots"] for g in _geoms_of(model, model.body(r).id, subtree=True)})
+        else:
+            obj_geoms = _geoms_of(model, obj_body, subtree=False)
+        return _SceneIndex(
+            model,
+            mujoco.MjData(model),
+            model.key(PREGRASP_KEY).id,
+            articulated,
+            obj_body,
+            obj_geoms,
+            set(_geoms_of(model, model.body(manifest["robot"]["root_body"]).id, subtree=True)),
+            model.geom((manifest.get("scene_names") or {}).get("table_geom", TABLE_GEOM)).id,
+            manifest.get("validation", {}).get("profile") != "tcdm",
+        )
+
+
+def _check_reach(rep: Report, sc: _SceneIndex, manifest: dict[str, Any], pos: np.ndarray) -> None:
+    """The track inside the hand's reach; the retarget stage's residuals."""
+    lo_b, hi_b = reachable_box(sc.model, sc.data, manifest["robot"], sc.key)
     out = np.maximum(lo_b - pos, 0).max(axis=1) + np.maximum(pos - hi_b, 0).max(axis=1)
     # soft: a task that leaves the hand's reach late (a pass onto a smaller hand) still trains on its first part
     rep.add(
@@ -299,69 +350,72 @@ def validate(bundle_dir: Path, manifest: dict[str, Any], arrays: dict[str, np.nd
     if "hand_trajectory_median" in res:
         r = float(res["hand_trajectory_median"])
         rep.add("hand trajectory retargeting residual", r <= HAND_TRAJ_TOL, False, r, f"median <= {HAND_TRAJ_TOL * 1000:g} mm")
-    mujoco.mj_resetDataKeyframe(model, data, key)
-    mujoco.mj_forward(model, data)
-    if articulated:  # hangs on its joints: its start state must be the reference's first frame
-        dpos = float(np.linalg.norm(data.xpos[obj_body] - pos[0]))
-        drot = float(np.degrees(quat_angle(data.xquat[obj_body], quat[0])))
-        ok = dpos <= START_POS_TOL and drot <= START_ROT_TOL
-        rep.add("object at the reference's first frame", ok, recorded_hard, dpos, f"<= {START_POS_TOL * 1000:g} mm, <= {START_ROT_TOL:g} deg", f"rotation {drot:.3f} deg")
-    else:
-        bottom = object_bottom_z(model, data, obj_geoms)
-        rest_tol = float(manifest.get("validation", {}).get("resting_tolerance", RESTING_TOLERANCE["animator"]))
-        rep.add("object starts on the table", abs(bottom) <= rest_tol, recorded_hard, bottom, f"|z_bottom| <= {rest_tol * 1000:g} mm")
 
-    # contacts at the pre-grasp
-    obj_set, worst_obj, worst_table, worst_self = set(obj_geoms), 0.0, 0.0, 0.0
+
+def _check_start(rep: Report, sc: _SceneIndex, manifest: dict[str, Any], arrays: dict[str, np.ndarray]) -> None:
+    """The object's start (resting on the table, or an articulated one at the track's first frame); leaves the data at the pre-grasp."""
+    model, data = sc.model, sc.data
+    pos, quat = arrays["object_pos"], arrays["object_quat"]
+    mujoco.mj_resetDataKeyframe(model, data, sc.key)
+    mujoco.mj_forward(model, data)
+    if sc.articulated:  # hangs on its joints: its start state must be the reference's first frame
+        dpos = float(np.linalg.norm(data.xpos[sc.obj_body] - pos[0]))
+        drot = float(np.degrees(quat_angle(data.xquat[sc.obj_body], quat[0])))
+        ok = dpos <= START_POS_TOL and drot <= START_ROT_TOL
+        rep.add("object at the reference's first frame", ok, sc.hard, dpos, f"<= {START_POS_TOL * 1000:g} mm, <= {START_ROT_TOL:g} deg", f"rotation {drot:.3f} deg")
+    else:
+        bottom = object_bottom_z(model, data, sc.obj_geoms)
+        rest_tol = float(manifest.get("validation", {}).get("resting_tolerance", RESTING_TOLERANCE["animator"]))
+        rep.add("object starts on the table", abs(bottom) <= rest_tol, sc.hard, bottom, f"|z_bottom| <= {rest_tol * 1000:g} mm")
+
+
+def _check_pregrasp(rep: Report, sc: _SceneIndex, manifest: dict[str, Any]) -> None:
+    """At the pre-grasp: contacts with the object, the table and itself, tendon limits, fingertip gaps."""
+    model, data, hand_geoms = sc.model, sc.data, sc.hand_geoms
+    obj_set, worst_obj, worst_table, worst_self = set(sc.obj_geoms), 0.0, 0.0, 0.0
     for c in data.contact[: data.ncon]:
         g1, g2 = int(c.geom1), int(c.geom2)
         pair = {g1, g2}
         if pair & hand_geoms and pair & obj_set:
             worst_obj = min(worst_obj, float(c.dist))
-        if pair & hand_geoms and table_geom in pair:
+        if pair & hand_geoms and sc.table_geom in pair:
             worst_table = min(worst_table, float(c.dist))
         if pair <= hand_geoms:
             worst_self = min(worst_self, float(c.dist))
     touching = any(({int(c.geom1), int(c.geom2)} & hand_geoms) and ({int(c.geom1), int(c.geom2)} & obj_set) and c.dist <= PENETRATION_TOL for c in data.contact[: data.ncon])
-    rep.add("pre-grasp: no hand-object contact", not touching, recorded_hard, max(0.0, -worst_obj), "penetration 0 mm (no touch)")
-    rep.add("pre-grasp: hand-table penetration", -worst_table <= TABLE_PENETRATION_TOL, recorded_hard, max(0.0, -worst_table), f"<= {TABLE_PENETRATION_TOL * 1000:g} mm")
-    rep.add("pre-grasp: hand self-penetration", -worst_self <= SELF_PENETRATION_TOL, recorded_hard, max(0.0, -worst_self), f"<= {SELF_PENETRATION_TOL * 1000:g} mm")
+    rep.add("pre-grasp: no hand-object contact", not touching, sc.hard, max(0.0, -worst_obj), "penetration 0 mm (no touch)")
+    rep.add("pre-grasp: hand-table penetration", -worst_table <= TABLE_PENETRATION_TOL, sc.hard, max(0.0, -worst_table), f"<= {TABLE_PENETRATION_TOL * 1000:g} mm")
+    rep.add("pre-grasp: hand self-penetration", -worst_self <= SELF_PENETRATION_TOL, sc.hard, max(0.0, -worst_self), f"<= {SELF_PENETRATION_TOL * 1000:g} mm")
     limited = np.nonzero(model.tendon_limited)[0]
     length = data.ten_length[limited]
     lo, hi = model.tendon_range[limited, 0], model.tendon_range[limited, 1]
     viol = float(np.max(np.maximum(lo - length, 0) + np.maximum(length - hi, 0))) if len(limited) else 0.0
-    rep.add("pre-grasp: within tendon limits", viol <= TENDON_TOL, recorded_hard, viol, f"<= {TENDON_TOL * 1000:g} mm (coupled joints)")
-    # fingertip gaps
+    rep.add("pre-grasp: within tendon limits", viol <= TENDON_TOL, sc.hard, viol, f"<= {TENDON_TOL * 1000:g} mm (coupled joints)")
     fromto = np.zeros(6)
     gaps = {}
-    for finger, (_site, geom) in rc["fingertips"].items():
+    for finger, (_site, geom) in manifest["robot"]["fingertips"].items():
         g = model.geom(geom).id
-        gaps[finger] = min(mujoco.mj_geomDistance(model, data, g, og, 1.0, fromto) for og in obj_geoms)
+        gaps[finger] = min(mujoco.mj_geomDistance(model, data, g, og, 1.0, fromto) for og in sc.obj_geoms)
     worst_f = max(gaps, key=gaps.get)
     rep.add(
         "pre-grasp: fingertips near object",
         gaps[worst_f] <= FINGERTIP_MAX_GAP,
-        recorded_hard,
+        sc.hard,
         float(gaps[worst_f]),
         f"every tip <= {FINGERTIP_MAX_GAP * 100:g} cm (worst: {worst_f})",
         ", ".join(f"{k} {v * 1000:.1f} mm" for k, v in gaps.items()),
     )
-    # hold the pre-grasp: steps without warnings, object undisturbed
-    start = data.xpos[obj_body].copy()
+
+
+def _check_hold(rep: Report, sc: _SceneIndex, manifest: dict[str, Any], pre: np.ndarray) -> None:
+    """Hold the pre-grasp: steps without warnings, the hand where it was put, the object undisturbed."""
+    model, data = sc.model, sc.data
+    start = data.xpos[sc.obj_body].copy()
     for _ in range(HOLD_STEPS):
         mujoco.mj_step(model, data)
     warns = _warnings(data)
     rep.add(f"steps {HOLD_STEPS}x without MuJoCo warnings", not warns, True, ", ".join(warns) or "none", "no warnings")
-    adr = qpos_adr(model, rc["joints"])
-    jdrift = float(np.max(np.abs(data.qpos[adr] - pre)))
+    jdrift = float(np.max(np.abs(data.qpos[qpos_adr(model, manifest["robot"]["joints"])] - pre)))
     rep.add("hand holds its pre-grasp", jdrift <= HOLD_JOINT_DRIFT_MAX, False, jdrift, f"<= {HOLD_JOINT_DRIFT_MAX:g} rad over {HOLD_STEPS} steps")
-    drift = float(np.linalg.norm(data.xpos[obj_body] - start))
+    drift = float(np.linalg.norm(data.xpos[sc.obj_body] - start))
     rep.add("object still while hand holds pre-grasp", drift <= HOLD_DRIFT_MAX, False, drift, f"<= {HOLD_DRIFT_MAX * 1000:g} mm over {HOLD_STEPS} steps")
-    stress_check(rep, model, manifest, seed=0)
-    if "approach_actions" in arrays:  # a planned bundle: its stored approach must still replay to the pre-grasp
-        from task_compiler.plan.approach import ApproachPlanner
-
-        planner = ApproachPlanner(model, rc, pre, int(control["substeps"]), obj=manifest["object"])
-        ver = planner.verify(arrays["approach_start_qpos"], arrays["approach_actions"], [site for site, _ in rc["fingertips"].values()])
-        rep.add("stored approach replays to the pre-grasp", ver.ok, True, ver.phase_failed or "ok", "joints <= 0.05, tips <= 5 mm, object <= 5 mm / 2 deg, no table touch", ver.line())
-    return rep

@@ -15,7 +15,7 @@ from task_compiler.tools import tool_versions
 
 
 def key(spec: TaskSpec, src: StageKey | None = None) -> StageKey:
-    """src: the source stage's key when already computed (suite objects are placed by the source)."""
+    """src: the source stage's key (needed for a suite object, which the source places)."""
     inputs = {}
     if spec.object.shape == "mesh":
         f = Path(spec.object.params["file"])
@@ -25,11 +25,12 @@ def key(spec: TaskSpec, src: StageKey | None = None) -> StageKey:
 
         inputs["model"] = sha256_json({p.name: sha256_file(p) for p in model_files(Path(spec.object.params["xml"]))})
     if spec.object.shape == "suite":  # placed as the chosen demonstration places it (source stage)
-        from task_compiler.sources import stage as source_stage
         from task_compiler.sources.adroit import suite_xml
 
+        if src is None:
+            raise ValueError("a suite object's key follows the source stage's: pass its key (pipeline.stage_keys does)")
         inputs["model"] = sha256_file(suite_xml(spec.object.params["env"]))
-        inputs["source"] = (src or source_stage.key(spec)).digest
+        inputs["source"] = src.digest
     return StageKey("objects", STAGE_VERSION, spec.object.to_config(), inputs, tool_versions("numpy", "trimesh", "coacd"))
 
 

@@ -66,3 +66,14 @@ def plan_bundle(path, steps: int = PlanConfig.steps, seed: int = 0, iterations: 
         )
         set_latest(home, new.name)
     return PlanResult(new, ver, seconds, plan.actions.shape)
+
+
+def stored_approach_check(rep, model, manifest: dict, arrays: dict) -> None:
+    """The gate's check of a planned bundle (``validate(..., extra_checks=[...])``): its stored
+    approach must still replay to the pre-grasp."""
+    if "approach_actions" not in arrays:
+        return
+    rc = manifest["robot"]
+    planner = ApproachPlanner(model, rc, np.asarray(arrays["pregrasp_qpos"]), int(manifest["control"]["substeps"]), obj=manifest["object"])
+    ver = planner.verify(arrays["approach_start_qpos"], arrays["approach_actions"], [site for site, _ in rc["fingertips"].values()])
+    rep.add("stored approach replays to the pre-grasp", ver.ok, True, ver.phase_failed or "ok", "joints <= 0.05, tips <= 5 mm, object <= 5 mm / 2 deg, no table touch", ver.line())

@@ -19,10 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from task_compiler.errors import TaskCompilerError
-from task_compiler.robots.spec import MANO_FINGERS, RobotSpec
-
-PARTS = ("knuckle", "middle", "distal", "tip")
-MANO_KEYPOINTS = ("wrist",) + tuple(f"{f}_{p}" for f in MANO_FINGERS for p in PARTS)
+from task_compiler.robots.spec import MANO_FINGERS, MANO_KEYPOINTS, PARTS, RobotSpec  # noqa: F401 - MANO_KEYPOINTS: the module's API
 
 
 class KeypointError(TaskCompilerError):

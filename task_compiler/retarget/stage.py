@@ -22,6 +22,7 @@ from task_compiler.cache import StageKey
 from task_compiler.errors import TaskFileError
 from task_compiler.robots import RobotSpec, get_robot
 from task_compiler.robots import model_hash as robot_model_hash
+from task_compiler.robots import pregrasp_vector as robot_pregrasp_vector
 from task_compiler.sources import stage as source_stage
 from task_compiler.taskspec import TaskSpec
 from task_compiler.tools import tool_versions
@@ -178,7 +179,7 @@ def from_label(spec: TaskSpec, robot: RobotSpec, demo: Demonstration, obj: dict[
     source = get_robot(demo.robot)
     m = source.build().compile()
     if demo.source_kind == "animator":
-        q = pregrasp_vector(source, demo.pregrasp_joints, {n: tuple(map(float, m.joint(n).range)) for n in source.joints}, spec.path)
+        q = robot_pregrasp_vector(source, demo.pregrasp_joints, {n: tuple(map(float, m.joint(n).range)) for n in source.joints}, spec.path)
     else:  # recorded states may exceed soft joint limits: their keypoints are what the hand did
         q = np.array([float(demo.pregrasp_joints.get(n, 0.0)) for n in source.joints])
     res = transfer_pregrasp(source, q, robot, ob.add, ob.names, clearance=PREGRASP_CLEARANCE)
@@ -241,31 +242,3 @@ def grabnet_candidates(pre_cfg: dict[str, Any], obj: dict[str, Any], obj_dir: Pa
     for i, p in grabnet.pregrasps(grasps, pre_cfg["mano"], mesh, PREGRASP_CLEARANCE, pre_cfg.get("index")):
         out.append((i, dataclasses.replace(p, keypoints=rot.apply(p.keypoints) + np.asarray(pos))))
     return out
-
-
-def pregrasp_vector(robot: RobotSpec, joints: dict[str, float] | None, model_ranges: dict[str, tuple[float, float]], where: Path, clip: list | None = None) -> np.ndarray:
-    """Joint values by name -> (nq,) array in robot.joints order; unnamed joints take the rest pose.
-
-    clip: None refuses values outside a joint's range; a list clips them and records
-    (joint, value, clipped) in it (recorded data such as TCDM's exceeds soft limits)."""
-    import numpy as np
-
-    joints = dict(joints or {})
-    unknown = sorted(set(joints) - set(robot.joints))
-    if unknown:
-        raise TaskFileError(
-            f"pre-grasp names joint '{unknown[0]}' which robot '{robot.name}' does not have",
-            where=where,
-            fix=f"known joints: {', '.join(robot.joints)}",
-        )
-    q = np.zeros(robot.nq)
-    for i, name in enumerate(robot.joints):
-        lo, hi = model_ranges[name]
-        v = joints.get(name, robot.rest_pose.get(name, float(np.clip(0.0, lo, hi))))
-        if not (lo - 1e-9 <= v <= hi + 1e-9):
-            if clip is None:
-                raise TaskFileError(f"pre-grasp {name} = {v} outside its range [{lo}, {hi}]", where=where, fix=f"set {name} within [{lo}, {hi}]")
-            clip.append((name, v, float(np.clip(v, lo, hi))))
-            v = float(np.clip(v, lo, hi))
-        q[i] = v
-    return q

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 from task_compiler.errors import RobotError
 from task_compiler.robots.spec import MANO_FINGERS, ModelSource, RobotSpec
 
@@ -42,3 +44,31 @@ def model_hash(robot: RobotSpec) -> str:
     from task_compiler.hashing import sha256_file, sha256_json
 
     return sha256_json({p.name: sha256_file(p) for p in robot.source.files()})
+
+
+def pregrasp_vector(robot: RobotSpec, joints: dict[str, float] | None, model_ranges: dict[str, tuple[float, float]], where: Path, clip: list | None = None) -> np.ndarray:
+    """Joint values by name -> (nq,) array in robot.joints order; unnamed joints take the rest pose.
+
+    clip: None refuses values outside a joint's range; a list clips them and records
+    (joint, value, clipped) in it (recorded data such as TCDM's exceeds soft limits)."""
+    from task_compiler.errors import TaskFileError
+
+    joints = dict(joints or {})
+    unknown = sorted(set(joints) - set(robot.joints))
+    if unknown:
+        raise TaskFileError(
+            f"pre-grasp names joint '{unknown[0]}' which robot '{robot.name}' does not have",
+            where=where,
+            fix=f"known joints: {', '.join(robot.joints)}",
+        )
+    q = np.zeros(robot.nq)
+    for i, name in enumerate(robot.joints):
+        lo, hi = model_ranges[name]
+        v = joints.get(name, robot.rest_pose.get(name, float(np.clip(0.0, lo, hi))))
+        if not (lo - 1e-9 <= v <= hi + 1e-9):
+            if clip is None:
+                raise TaskFileError(f"pre-grasp {name} = {v} outside its range [{lo}, {hi}]", where=where, fix=f"set {name} within [{lo}, {hi}]")
+            clip.append((name, v, float(np.clip(v, lo, hi))))
+            v = float(np.clip(v, lo, hi))
+        q[i] = v
+    return q

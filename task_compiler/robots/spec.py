@@ -14,6 +14,9 @@ from task_compiler.errors import RobotError
 
 #: MANO finger order, used to map human fingers onto robot fingers.
 MANO_FINGERS = ("thumb", "index", "middle", "ring", "pinky")
+#: MANO's 21 keypoints: the wrist, then each finger's knuckle, middle, distal joint and tip
+PARTS = ("knuckle", "middle", "distal", "tip")
+MANO_KEYPOINTS = ("wrist",) + tuple(f"{f}_{p}" for f in MANO_FINGERS for p in PARTS)
 
 
 @dataclass(frozen=True)

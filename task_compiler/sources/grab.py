@@ -171,7 +171,7 @@ def hand_keypoints(mano_dir: str | Path, vtemp: np.ndarray | None, global_orient
     import smplx
     import torch
 
-    from task_compiler.retarget.keypoints import MANO_KEYPOINTS
+    from task_compiler.robots.spec import MANO_KEYPOINTS
 
     model_file = mano_model_file(mano_dir)
     T = len(transl)
@@ -337,7 +337,7 @@ def load(spec, convention: str = "grab"):
     """The Demonstration of a GRAB sequence (see the module doc for the frame and the pre-grasp)."""
     import trimesh
 
-    from task_compiler.retarget.keypoints import MANO_KEYPOINTS
+    from task_compiler.robots.spec import MANO_KEYPOINTS
     from task_compiler.types import Demonstration, ObjectTrajectory, SourceFile
 
     cfg = spec.raw["grab"]

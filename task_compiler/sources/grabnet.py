@@ -99,7 +99,7 @@ class Pregrasp:
 
 def pregrasps(grasps: Grasps, mano: str | Path, mesh, clearance: float = 0.005, index: int | None = None) -> list[tuple[int, Pregrasp]]:
     """The pre-grasp of each prediction (or the one ``index`` names), in the object frame."""
-    from task_compiler.retarget.keypoints import MANO_KEYPOINTS
+    from task_compiler.robots.spec import MANO_KEYPOINTS
     from task_compiler.sources.grab import hand_keypoints, tip_clearances
 
     if index is not None and not 0 <= index < len(grasps):

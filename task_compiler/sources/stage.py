@@ -21,12 +21,10 @@ _EXTRA = ("hand_qpos", "object_joint_qpos", "human_keypoints", "contact_targets"
 
 
 def key(spec: TaskSpec, obj: StageKey | None = None) -> StageKey:
-    """The source stage's key. obj: the objects stage's key, for a source that follows it (computed here when not given)."""
+    """The source stage's key. obj: the objects stage's key (needed by a source that follows it, a TCDM file)."""
     src = get_source(spec.source, spec.path)
     if src.follows_objects and obj is None:
-        from task_compiler.objects import stage as objects_stage
-
-        obj = objects_stage.key(spec)
+        raise ValueError(f"the {spec.source} source's key follows the objects stage's: pass its key (pipeline.stage_keys does)")
     config = {"source": spec.source, "task_id": str(spec.task_id), "control": spec.control.to_dict(), **src.key_config(spec, obj)}
     return StageKey("source", src.stage_version, config, {}, tool_versions(*src.tools))
 

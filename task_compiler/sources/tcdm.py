@@ -296,33 +296,6 @@ def _com_local(ospec) -> np.ndarray:
     return model.body_ipos[model.body("object").id].copy()
 
 
-def pregrasp_roundtrip(task_file: str | Path) -> np.ndarray:
-    """Fingertip errors [m] of the file's Adroit pre-grasp sent through FK -> keypoint IK back onto
-    Adroit (no object, no clearance): how faithfully the retargeting reproduces a hand pose."""
-    from task_compiler.retarget.ik import RetargetConfig, Retargeter, fk_keypoints
-    from task_compiler.robots import get_robot
-
-    t = load_tcdm_task(task_file)
-    if t.robot != "adroit":
-        raise TaskCompilerError(f"{Path(task_file).name} holds a {t.robot} pre-grasp, not an Adroit one", fix="round-trip an Adroit task file")
-    adroit = get_robot("adroit")
-    m = adroit.build().compile()
-    lo, hi = m.jnt_range[[m.joint(n).id for n in adroit.joints]].T
-    q = np.clip(t.robot_qpos, lo, hi)
-    kp, names = fk_keypoints(adroit, q)
-    rt = Retargeter(adroit, source=adroit, config=RetargetConfig(scale=1.0, tolerance=1e-4, max_iters=300, table=False))
-    q0 = rt.rest.copy()  # two starts, the better kept: the rest pose, and the label's wrist with resting fingers
-    for i, n in enumerate(adroit.joints):
-        if n in adroit.wrist_joints:
-            q0[i] = q[i]
-    best = None
-    for start in (None, q0):
-        res = rt.pregrasp(kp[0], names, q0=start, restarts=3).residuals[0]
-        if best is None or np.median(res) < np.median(best):
-            best = res
-    return best
-
-
 def _key_config(spec, obj) -> dict:
     return {"file": spec.sha256, "object_model": obj.inputs.get("model")}
 
