@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 import logging
 import sys
 from pathlib import Path
 
-from task_compiler import __version__
+from task_compiler.cli_args import build_parser
 from task_compiler.errors import TaskCompilerError
 
 
@@ -305,147 +304,27 @@ def cmd_plot(args) -> int:
     return 0
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="task-compiler", description="Compile demonstrations into dexterous manipulation task bundles.")
-    p.add_argument("--version", action="version", version=f"task-compiler {__version__}")
-    p.add_argument("--debug", action="store_true", help="show tracebacks")
-    p.add_argument("-v", "--verbose", action="store_true", help="log progress messages")
-    # the same flags after the command name (task-compiler compile X --debug)
-    flags = argparse.ArgumentParser(add_help=False)
-    flags.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
-    flags.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS, help="log progress messages")
-    _sub = p.add_subparsers(dest="command", required=True)
-
-    class _Sub:
-        def add_parser(self, *a, **k):
-            return _sub.add_parser(*a, parents=[flags], **k)
-
-    sub = _Sub()
-
-    def common(sp, task=True):
-        if task:
-            sp.add_argument("task", help="embedded task id (raw_data/tasks/<id>.toml), a task .toml, a TCDM task .npz, or an ADROIT task id (door-open, ...)")
-            sp.add_argument("--robot", help="robot name (default: the task file's)")
-            sp.add_argument("--tcdm-root", help="TCDM clone for a TCDM task file's object (default TCDM_ROOT, or the file's ../..)")
-            sp.add_argument(
-                "--adroit-data", help="ADROIT demonstrations for door-open, hammer-strike, spheremedium-relocate: a DAPG .pickle, a D4RL .hdf5 or a Minari dataset folder (default ADROIT_DATA)"
-            )
-            sp.add_argument("--adroit-env", choices=("door", "hammer", "relocate", "pen"), help="the ADROIT environment (default: detected from the data)")
-            sp.add_argument("--demo", type=int, help="which demonstration (default: the best by the task's success measure)")
-            sp.add_argument("--grab-root", help="your GRAB download (holds grab/ and tools/; default GRAB_ROOT)")
-            sp.add_argument("--mano-dir", help="folder with mano/MANO_RIGHT.pkl, your licensed copy (default MANO_DIR)")
-            sp.add_argument("--grab-sequence", help="the GRAB sequence file (default: the task's sequence, first subject found under GRAB_ROOT/grab/)")
-            sp.add_argument("--max-seconds", type=float, help="longest manipulation window taken from a demonstration [s]")
-        sp.add_argument("--out", help="bundle root (default: ./compiled_tasks or TASK_COMPILER_OUTPUT)")
-        sp.add_argument("--cache", help="pipeline cache (default: ~/.cache/task-compiler or TASK_COMPILER_CACHE)")
-        sp.add_argument("--raw-data", help="folder of embedded tasks (default: ./raw_data or TASK_COMPILER_RAW_DATA)")
-
-    sp = sub.add_parser("compile", help="compile a task into a bundle")
-    common(sp)
-    sp.add_argument("--strict", action="store_true", help="fail on validation warnings too")
-    sp.add_argument("--plan", action="store_true", help="also plan and verify the approach to the pre-grasp (a new bundle version with approach_* arrays)")
-    sp.add_argument("--allow-outside", action="store_true", help="let a task file's mesh lie outside its folder")
-    sp.add_argument(
-        "--fidelity",
-        choices=("tcdm", "compiler"),
-        default=None,
-        help="a TCDM task file: tcdm (default on its own robot: TCDM's models, physics and s_0, step for step) or compiler (our models, repaired pre-grasp)",
-    )
-    sp.add_argument("--tcdm-decompose", choices=("as-is", "coacd"), default="as-is", help="a TCDM object's collision: its convex pieces as TCDM simulated them (default), or coacd on its visual mesh")
-    sp.add_argument("--grasp", help="GrabNet predictions (.npz, format in sources/grabnet.py): the pre-grasp comes from them (Learned)")
-    sp.add_argument("--grasp-index", type=int, help="which prediction (default: each is solved, the best by the pre-grasp score wins)")
-    sp.add_argument("--allow-warnings", action="store_false", dest="strict", help="keep bundles with warnings (default)")
-    sp.set_defaults(fn=cmd_compile)
-    sp = sub.add_parser("compile-all", help="compile a TCDM suite in parallel and print a summary table")
-    common(sp, task=False)
-    sp.add_argument("--suite", choices=("tcdm30", "tcdm50"), default="tcdm30")
-    sp.add_argument("--robot", help="one robot for every task (default: each task's own)")
-    sp.add_argument("-j", "--jobs", type=int, default=2, help="worker processes (default 2)")
-    sp.add_argument("--tcdm-root", help="TCDM clone (default TCDM_ROOT)")
-    sp.add_argument("--adroit-data", help="ADROIT demonstrations (default ADROIT_DATA)")
-    sp.add_argument("--grab-root", help="GRAB download (default GRAB_ROOT)")
-    sp.add_argument("--mano-dir", help="MANO model folder (default MANO_DIR)")
-    sp.set_defaults(fn=cmd_compile_all)
-    sp = sub.add_parser("list", help="list compiled bundles and their versions")
-    common(sp, task=False)
-    sp.add_argument("--embedded", action="store_true", help="list the embedded task files instead")
-    sp.add_argument("--catalog", action="store_true", help="list the TCDM-50 catalog (ids, objects, sources, TCDM-30)")
-    sp.set_defaults(fn=cmd_list)
-    sp = sub.add_parser("status", help="say which stages of a task are stale and why")
-    common(sp)
-    sp.set_defaults(fn=cmd_status)
-    sp = sub.add_parser("cache", help="check the stage cache (verify) or remove damaged and stale entries (clean)")
-    sp.add_argument("action", choices=("verify", "clean"))
-    sp.add_argument("--cache", help="cache folder (default TASK_COMPILER_CACHE or ~/.cache/task-compiler)")
-    sp.set_defaults(fn=cmd_cache)
-    sp = sub.add_parser("validate", help="verify a bundle's hashes and run the validation gate")
-    sp.add_argument("bundle", help="bundle folder (a version, or task/robot for its LATEST)")
-    sp.add_argument("--strict", action="store_true", help="fail on warnings too")
-    sp.set_defaults(fn=cmd_validate)
-    sp = sub.add_parser("show", help="summarise a bundle; --png renders its pre-grasp")
-    sp.add_argument("bundle")
-    sp.add_argument("--json", action="store_true", help="print the whole manifest")
-    sp.add_argument("--png", help="write a picture of the pre-grasp to this file")
-    sp.add_argument("--camera", default="front", help="scene camera: front, side, top (default front)")
-    sp.set_defaults(fn=cmd_show)
-    sp = sub.add_parser("render", help="PNG of the pre-grasp and MP4 of the goal trajectory")
-    sp.add_argument("bundle")
-    sp.add_argument("-o", "--out", help="output path prefix (default renders/<task>-<robot>-<version>)")
-    sp.add_argument("--camera", default="front")
-    sp.add_argument("--width", type=int, default=640)
-    sp.add_argument("--height", type=int, default=480)
-    sp.add_argument("--format", default="mp4", choices=["mp4", "gif"])
-    sp.add_argument("--no-video", action="store_true", help="only the PNG")
-    sp.set_defaults(fn=cmd_render)
-    sp = sub.add_parser("train", help="train PPO on a bundle (the paper's hyper-parameters)")
-    sp.add_argument("bundle")
-    sp.add_argument("--steps", type=int, required=True, help="environment steps")
-    sp.add_argument("--seed", type=int, default=0)
-    sp.add_argument("--out", default="runs/ppo", help="run folder: checkpoints, TensorBoard logs, policy.zip")
-    sp.add_argument("--n-envs", type=int, default=32, help="parallel envs (TCDM's 32; batched in this process, physics on all cores)")
-    sp.add_argument("--vec-env", choices=("batched", "subproc"), default="batched", help="batched (default; the pgdm baseline) or TaskEnvs in subprocesses (every baseline)")
-    sp.add_argument("--baseline", default="pgdm", choices=["pgdm", "deepmimic", "graff", "curriculum"])
-    sp.add_argument("--pregrasp", default="auto", choices=["auto", "initialized", "motion_planned"], help="auto (PGDM's): motion_planned where the bundle has an approach, else initialized")
-    sp.add_argument("--eval-every", type=int, default=20_480, help="env steps between deterministic evaluations")
-    sp.add_argument("--checkpoint-every", type=int, default=20_480)
-    sp.add_argument("--resume", action="store_true", help="continue from the run folder's latest checkpoint")
-    sp.add_argument("--no-warm-start", action="store_true", help="do not start the policy mean at the pre-grasp")
-    sp.add_argument("--plot", action="store_true", help="write learning_curves.png at the end")
-    sp.set_defaults(fn=cmd_train)
-    sp = sub.add_parser("eval", help="evaluate a policy: TCDM success and error")
-    sp.add_argument("bundle")
-    sp.add_argument("policy", help="policy.zip from train, or 'hold' (keep the pre-grasp)")
-    sp.add_argument("--episodes", type=int, default=10)
-    sp.add_argument("--seed", type=int, default=0)
-    sp.add_argument("--pregrasp", default="initialized", choices=["initialized", "motion_planned"])
-    sp.add_argument("--video", help="record the first episode to this .mp4 or .gif")
-    sp.set_defaults(fn=cmd_eval)
-    sp = sub.add_parser("retarget", help="retarget keypoints, a TCDM task's or a bundle's pre-grasp onto a robot")
-    sp.add_argument("input", help="keypoint .npz (keypoints, names, fps), TCDM task .npz, or a bundle folder")
-    sp.add_argument("--robot", required=True, help="adroit, dhand, dmanus, or a robot spec .toml")
-    sp.add_argument("--robot-model", help="TCDM's original model (robots/<name>/base.xml or its folder) for dhand/dmanus")
-    sp.add_argument("--source", help="for keypoint files: mano (default) or the robot whose keypoint names they use")
-    sp.add_argument("--tcdm-root", help="TCDM clone for a task file's object (default TCDM_ROOT, or the file's ../..)")
-    sp.add_argument("--clearance", type=float, default=0.005, help="pre-grasp hand-object clearance [m]")
-    sp.add_argument("-o", "--out", required=True, help="output .npz (a .json report is written beside it)")
-    sp.set_defaults(fn=cmd_retarget)
-    sp = sub.add_parser("plan", help="plan the approach to a bundle's pre-grasp; writes a new bundle version")
-    sp.add_argument("bundle")
-    sp.add_argument("--steps", type=int, default=40, help="control steps of the approach (TCDM: 40)")
-    sp.add_argument("--seed", type=int, default=0)
-    sp.add_argument("--iterations", type=int, default=8, help="CEM iterations")
-    sp.add_argument("--population", type=int, default=None, help="CEM samples per iteration (default 48)")
-    sp.set_defaults(fn=cmd_plan)
-    sp = sub.add_parser("plot", help="learning curves (PNG) from a training run's TensorBoard logs")
-    sp.add_argument("run", help="the train --out folder")
-    sp.add_argument("--png")
-    sp.add_argument("--title")
-    sp.set_defaults(fn=cmd_plot)
-    return p
+#: command name -> its function
+COMMANDS = {
+    "compile": cmd_compile,
+    "compile-all": cmd_compile_all,
+    "list": cmd_list,
+    "status": cmd_status,
+    "cache": cmd_cache,
+    "validate": cmd_validate,
+    "show": cmd_show,
+    "render": cmd_render,
+    "train": cmd_train,
+    "eval": cmd_eval,
+    "retarget": cmd_retarget,
+    "plan": cmd_plan,
+    "plot": cmd_plot,
+}
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    args.fn = COMMANDS[args.command]
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(levelname)s: %(message)s")
     try:
         return args.fn(args)

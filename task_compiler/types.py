@@ -270,3 +270,6 @@ class TaskId:
 #: authored keyframes must rest (2 mm); recorded tracks carry mocap noise (TCDM's frame 0 is up to
 #: ~3 mm off). The source stage checks it, the bundle records it, the gate checks it again.
 RESTING_TOLERANCE = {"animator": 0.002, "tcdm": 0.005, "grab": 0.005}
+
+#: The hand-object clearance a solved pre-grasp keeps [m] (IK, GrabNet back-off, the CLI's default)
+PREGRASP_CLEARANCE = 0.005

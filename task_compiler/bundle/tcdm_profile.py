@@ -25,6 +25,8 @@ from typing import Any
 
 import numpy as np
 
+from task_compiler.quat import rotation as quat_rotation
+
 PROFILE_STAGE_VERSION = 1
 SCENE_MJB = "scene.mjb"
 
@@ -47,10 +49,9 @@ def profile_key(spec, root: Path):
 def _joint_values(quat_base: np.ndarray, pos_base: np.ndarray, com_local: np.ndarray, com: np.ndarray, quat: np.ndarray) -> np.ndarray:
     """The 6 object joints (slides x, y, z; hinges x, y, z in that chain) that put the body's
     centre of mass at ``com`` with orientation ``quat`` (wxyz): (N, 6)."""
-    from scipy.spatial.transform import Rotation
 
-    rb = Rotation.from_quat(quat_base[[1, 2, 3, 0]])
-    r = Rotation.from_quat(quat[:, [1, 2, 3, 0]])
+    rb = quat_rotation(quat_base)
+    r = quat_rotation(quat)
     origin = com - r.apply(com_local)
     slides = rb.inv().apply(origin - pos_base)
     hinges = (rb.inv() * r).as_euler("XYZ")
@@ -115,12 +116,11 @@ def _write(spec, t, scene, key, home: Path, root: Path, allow_warnings: bool, t0
 
     tracked = model.body(scene.tracked).id
     com_local = model.body_ipos[tracked].copy()
-    from scipy.spatial.transform import Rotation
 
     quat = np.asarray(t.object_quat, dtype=float)
     com = np.asarray(t.object_pos, dtype=float)
     unit = quat / np.linalg.norm(quat, axis=1, keepdims=True)
-    origin = com - Rotation.from_quat(unit[:, [1, 2, 3, 0]]).apply(com_local)
+    origin = com - quat_rotation(unit).apply(com_local)
     n = len(com)
     length = int(t.length)
     control_dt = scene.timestep * t.substeps

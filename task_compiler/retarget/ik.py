@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from task_compiler.bundle.scene import TABLE_GEOM
 from task_compiler.errors import TaskCompilerError
 from task_compiler.mjutil import dof_adr, is_under, qpos_adr
 from task_compiler.retarget.keypoints import KeypointError, KeypointTrajectory, hand_length, to_mano_names
@@ -18,7 +19,6 @@ from task_compiler.robots.spec import RobotSpec
 
 #: Approximate adult hand, flat: wrist to fingertip [m] per MANO finger (anthropometric means).
 HUMAN_FINGER_LENGTH = {"thumb": 0.12, "index": 0.175, "middle": 0.185, "ring": 0.175, "pinky": 0.155}
-TABLE_GEOM = "table_top"
 
 
 @dataclass(frozen=True)

@@ -16,6 +16,7 @@ from scipy.optimize import least_squares
 
 from task_compiler.retarget.ik import RetargetConfig, Retargeter, fk_keypoints
 from task_compiler.robots.spec import RobotSpec
+from task_compiler.types import PREGRASP_CLEARANCE
 
 PENALTY = 30.0  # weight of a clearance violation [1/m] relative to fingertip error [1/m]
 NEAR = 10.0  # weight of a mapped fingertip farther than ``near`` from the object [1/m]
@@ -30,7 +31,7 @@ class PregraspResult:
     table_clearance: float
     fingers: tuple[str, ...]
 
-    def score(self, near: float = 0.015, clearance: float = 0.005) -> float:
+    def score(self, near: float = 0.015, clearance: float = PREGRASP_CLEARANCE) -> float:
         """Lower is better: violations of the pre-grasp conditions first, then tip residual."""
         over = sum(max(0.0, g - near) for g in self.tip_gap.values())
         pen = max(0.0, clearance - self.min_clearance - 0.001) + max(0.0, -self.table_clearance - 0.001)
@@ -42,7 +43,14 @@ class PregraspResult:
 
 
 def solve_pregrasp(
-    rt: Retargeter, keypoints: np.ndarray, names: tuple[str, ...], object_geoms: list[str], q0: np.ndarray | None = None, clearance: float = 0.005, near: float = 0.015, max_nfev: int = 1000
+    rt: Retargeter,
+    keypoints: np.ndarray,
+    names: tuple[str, ...],
+    object_geoms: list[str],
+    q0: np.ndarray | None = None,
+    clearance: float = PREGRASP_CLEARANCE,
+    near: float = 0.015,
+    max_nfev: int = 1000,
 ) -> PregraspResult:
     """clearance: least hand-object (and hand-table, finger-finger) distance [m]; near: the
     farthest a mapped fingertip should be from the object [m] (a pre-grasp is near, not touching)."""
@@ -104,7 +112,7 @@ def static_object(parts: list, pos: np.ndarray, quat: np.ndarray):
     return add, names
 
 
-def transfer_pregrasp(source: RobotSpec, source_qpos: np.ndarray, target: RobotSpec, obstacles, object_geoms: list[str], clearance: float = 0.005, offset=None) -> PregraspResult:
+def transfer_pregrasp(source: RobotSpec, source_qpos: np.ndarray, target: RobotSpec, obstacles, object_geoms: list[str], clearance: float = PREGRASP_CLEARANCE, offset=None) -> PregraspResult:
     """Source robot pre-grasp -> its keypoints (FK) -> the target robot's pre-grasp near the same object.
 
     No hand-size scaling (the object is the same size for both hands); the wrist keypoint is
@@ -181,7 +189,7 @@ def _lifted(rt: Retargeter, q0: np.ndarray, lift: float) -> np.ndarray:
     return q
 
 
-def pregrasp_from_fingertips(robot: RobotSpec, targets: dict[str, np.ndarray], obstacles, object_geoms: list[str], clearance: float = 0.005) -> PregraspResult:
+def pregrasp_from_fingertips(robot: RobotSpec, targets: dict[str, np.ndarray], obstacles, object_geoms: list[str], clearance: float = PREGRASP_CLEARANCE) -> PregraspResult:
     """A pre-grasp from fingertip targets given by MANO finger (world frame); the robot's
     mapped fingers reach for them, the others stay free."""
     names = tuple(f"{f}_tip" for f in targets if f in robot.finger_map)

@@ -13,6 +13,7 @@ import numpy as np
 
 from task_compiler.errors import TaskCompilerError
 from task_compiler.robots import RobotSpec, get_robot
+from task_compiler.types import PREGRASP_CLEARANCE
 
 
 @dataclass
@@ -38,7 +39,7 @@ def bundle_obstacles(bundle):
     return static_object(parts, bundle.arrays["object_pos"][0], bundle.arrays["object_quat"][0])
 
 
-def retarget_input(path: str | Path, robot: RobotSpec, source: str | None = None, tcdm_root: str | Path | None = None, clearance: float = 0.005, progress: bool = True) -> RetargetOutput:
+def retarget_input(path: str | Path, robot: RobotSpec, source: str | None = None, tcdm_root: str | Path | None = None, clearance: float = PREGRASP_CLEARANCE, progress: bool = True) -> RetargetOutput:
     from task_compiler.retarget.ik import Retargeter
     from task_compiler.retarget.keypoints import load_keypoints
     from task_compiler.retarget.pregrasp import transfer_pregrasp

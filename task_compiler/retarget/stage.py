@@ -20,13 +20,14 @@ from typing import TYPE_CHECKING, Any
 from task_compiler import objects
 from task_compiler.cache import StageKey
 from task_compiler.errors import TaskFileError
+from task_compiler.quat import rotation as quat_rotation
 from task_compiler.robots import RobotSpec, get_robot
 from task_compiler.robots import model_hash as robot_model_hash
 from task_compiler.robots import pregrasp_vector as robot_pregrasp_vector
 from task_compiler.sources import stage as source_stage
 from task_compiler.taskspec import TaskSpec
 from task_compiler.tools import tool_versions
-from task_compiler.types import Demonstration
+from task_compiler.types import PREGRASP_CLEARANCE, Demonstration
 
 if TYPE_CHECKING:
     import numpy as np
@@ -35,7 +36,6 @@ if TYPE_CHECKING:
     from task_compiler.sources.grabnet import Pregrasp
 
 STAGE_VERSION = 7
-PREGRASP_CLEARANCE = 0.005  # [m] hand-object clearance of a transferred pre-grasp
 #: margin kept inside a robot's reachable box when an articulated task is placed for it [m]
 REACH_MARGIN = 0.03
 #: what each ``from_*`` returns: the solved pre-grasp, where it came from (a line), report extras
@@ -157,13 +157,12 @@ def from_keypoints(spec: TaskSpec, robot: RobotSpec, demo: Demonstration, obj: d
 def from_fingertips(robot: RobotSpec, demo: Demonstration, ob: _Obstacles) -> Solved:
     """Fingertip targets in the object's frame -> the robot's pre-grasp."""
     import numpy as np
-    from scipy.spatial.transform import Rotation
 
     from task_compiler.retarget.pregrasp import pregrasp_from_fingertips
 
     tr = demo.trajectory
     q0 = tr.quaternion[0]
-    rot = Rotation.from_quat([q0[1], q0[2], q0[3], q0[0]])
+    rot = quat_rotation(q0)
     targets = {f: tr.position[0] + rot.apply(np.asarray(v)) for f, v in demo.pregrasp_fingertips.items()}
     return pregrasp_from_fingertips(robot, targets, ob.add, ob.names, clearance=PREGRASP_CLEARANCE), "fingertip targets", {}
 
@@ -229,7 +228,6 @@ def grabnet_candidates(pre_cfg: dict[str, Any], obj: dict[str, Any], obj_dir: Pa
 
     import numpy as np
     import trimesh
-    from scipy.spatial.transform import Rotation
 
     from task_compiler.sources import grabnet
 
@@ -237,7 +235,7 @@ def grabnet_candidates(pre_cfg: dict[str, Any], obj: dict[str, Any], obj_dir: Pa
         raise TaskFileError("GrabNet pre-grasps need a free object with a mesh", fix="drop --grasp for this task")
     mesh = trimesh.load(obj_dir / obj["visual"], force="mesh", process=False)
     grasps = grabnet.read_grasps(pre_cfg["grasps"])
-    rot = Rotation.from_quat([quat[1], quat[2], quat[3], quat[0]])
+    rot = quat_rotation(quat)
     out = []
     for i, p in grabnet.pregrasps(grasps, pre_cfg["mano"], mesh, PREGRASP_CLEARANCE, pre_cfg.get("index")):
         out.append((i, dataclasses.replace(p, keypoints=rot.apply(p.keypoints) + np.asarray(pos))))

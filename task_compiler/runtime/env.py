@@ -49,6 +49,7 @@ from task_compiler.bundle.schema import object_kind
 from task_compiler.bundle.validate import PHYSICS_WARNINGS
 from task_compiler.errors import BundleError, TaskCompilerError
 from task_compiler.mjutil import dof_adr, qpos_adr
+from task_compiler.quat import rotation as quat_rotation
 from task_compiler.runtime.kernels import GOAL_OFFSETS, TIME_FREQS, control_step, goal_time_table, point_velocity  # noqa: F401 - the env's API
 from task_compiler.runtime.randomize import Randomization, load_models
 from task_compiler.runtime.reward import ErrorTracker, RewardConstants, mimic_reward
@@ -157,10 +158,8 @@ class TaskEnv(gym.Env):
         if "object_com" in arrays:
             self.ref_com = np.asarray(arrays["object_com"], dtype=float)
         else:  # v1/v2 bundles: the body origin's track moved to the centre of mass
-            from scipy.spatial.transform import Rotation
-
             q = self.ref_quat / np.linalg.norm(self.ref_quat, axis=1, keepdims=True)
-            self.ref_com = self.ref_pos + Rotation.from_quat(q[:, [1, 2, 3, 0]]).apply(model.body_ipos[self.obj_body])
+            self.ref_com = self.ref_pos + quat_rotation(q).apply(model.body_ipos[self.obj_body])
         #: the body whose mass and friction are randomised (an articulated object's moving part)
         self.mass_body = model.body(m["object"].get("mass_body") or m["object"]["body"]).id
         self.obj_geoms = np.array([g for g in range(model.ngeom) if model.geom_bodyid[g] == self.mass_body and model.geom_contype[g]], dtype=int)

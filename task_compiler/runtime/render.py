@@ -11,10 +11,9 @@ from pathlib import Path
 import numpy as np
 
 from task_compiler.bundle.reader import Bundle
+from task_compiler.bundle.scene import PREGRASP_KEY
 from task_compiler.errors import TaskCompilerError
 from task_compiler.mjutil import qpos_adr
-
-PREGRASP_KEY = "pregrasp"
 
 
 def _renderer(model, width: int, height: int):

@@ -25,6 +25,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from task_compiler.errors import TaskFileError
+from task_compiler.quat import rotation as quat_rotation
+from task_compiler.quat import wxyz as quat_wxyz
 from task_compiler.sources import Source
 from task_compiler.taskspec import TaskSpec
 from task_compiler.types import RESTING_TOLERANCE, Demonstration, ObjectTrajectory, SourceFile
@@ -121,7 +123,7 @@ def parse_keyframes(spec: TaskSpec) -> tuple[np.ndarray, np.ndarray, Rotation, s
     if t_arr[-1] > MAX_DURATION:
         raise TaskFileError(f"the last keyframe is at t = {t_arr[-1]:g} s; a task lasts at most {MAX_DURATION:g} s", where=path, fix="check the keyframe times (seconds, not frames or milliseconds)")
     q = np.asarray(quats)
-    rot = Rotation.from_quat(q[:, [1, 2, 3, 0]])
+    rot = quat_rotation(q)
     return t_arr, np.asarray(positions), rot, pos_mode, rot_mode
 
 
@@ -142,8 +144,7 @@ def interpolate(times: np.ndarray, positions: np.ndarray, rotations: Rotation, d
         r = RotationSpline(times, rotations)(t)
     else:
         r = Slerp(times, rotations)(t)
-    xyzw = r.as_quat()
-    quat = xyzw[:, [3, 0, 1, 2]]
+    quat = quat_wxyz(r)
     quat = make_sign_continuous(quat)
     return ObjectTrajectory(time=t, position=pos, quaternion=quat)
 
@@ -153,7 +154,7 @@ def resample_track(t_src: np.ndarray, positions: np.ndarray, quats: np.ndarray, 
     cubic spline (linear for two samples), orientations by SLERP, sign-continuous; frames at
     0, dt, ... <= t_src[-1]. Returns (t, positions, quaternions)."""
     from scipy.interpolate import CubicSpline, interp1d
-    from scipy.spatial.transform import Rotation, Slerp
+    from scipy.spatial.transform import Slerp
 
     n = int(math.floor(t_src[-1] / dt + 1e-9)) + 1
     t = np.arange(n) * dt
@@ -161,7 +162,7 @@ def resample_track(t_src: np.ndarray, positions: np.ndarray, quats: np.ndarray, 
         pos = CubicSpline(t_src, positions, axis=0)(t)
     else:
         pos = interp1d(t_src, positions, axis=0)(t)
-    q = Slerp(t_src, Rotation.from_quat(np.asarray(quats)[:, [1, 2, 3, 0]]))(t).as_quat()[:, [3, 0, 1, 2]]
+    q = quat_wxyz(Slerp(t_src, quat_rotation(quats))(t))
     return t, pos, make_sign_continuous(q / np.linalg.norm(q, axis=1, keepdims=True))
 
 
@@ -256,10 +257,9 @@ def check_resting(traj: ObjectTrajectory, vertices: np.ndarray, path, tol: float
 
     vertices: (V, 3) object mesh in the object frame [m].
     """
-    from scipy.spatial.transform import Rotation
 
     q = traj.quaternion[0]
-    rot = Rotation.from_quat([q[1], q[2], q[3], q[0]])
+    rot = quat_rotation(q)
     z = rot.apply(vertices)[:, 2] + traj.position[0, 2]
     bottom = float(z.min())
     if abs(bottom) > tol:

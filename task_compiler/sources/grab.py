@@ -30,8 +30,11 @@ from typing import Any
 import numpy as np
 
 from task_compiler.errors import DataNotFoundError, TaskFileError
+from task_compiler.quat import rotation as quat_rotation
+from task_compiler.quat import wxyz as quat_wxyz
 from task_compiler.sources import Source
 from task_compiler.sources.safe_pickle import UNREADABLE, load_npz
+from task_compiler.types import PREGRASP_CLEARANCE
 
 ENV_GRAB_ROOT = "GRAB_ROOT"
 ENV_MANO_DIR = "MANO_DIR"
@@ -41,8 +44,6 @@ TIP_VERTICES = {"thumb": 744, "index": 320, "middle": 443, "ring": 554, "pinky":
 #: MANO joint ids per finger (knuckle, middle, distal) in MANO's own joint order.
 FINGER_JOINTS = {"index": (1, 2, 3), "middle": (4, 5, 6), "pinky": (7, 8, 9), "ring": (10, 11, 12), "thumb": (13, 14, 15)}
 REQUIRED_KEYS = ("obj_name", "framerate", "n_comps", "rhand", "object", "contact")
-#: a fingertip is "clear" of the object at the pre-grasp when farther than this [m]
-TIP_CLEARANCE = 0.005
 
 
 def _fail(what: str, path: Path, fix: str) -> TaskFileError:
@@ -147,7 +148,7 @@ def object_poses(seq: GrabSequence, convention: str = "grab") -> tuple[np.ndarra
         rot = rot.inv()
     elif convention != "column":
         raise ValueError(convention)
-    q = rot.as_quat()[:, [3, 0, 1, 2]]
+    q = quat_wxyz(rot)
     return np.asarray(seq.object["params"]["transl"], dtype=float), q
 
 
@@ -195,9 +196,8 @@ def hand_keypoints(mano_dir: str | Path, vtemp: np.ndarray | None, global_orient
 
 
 def posed(vertices: np.ndarray, pos: np.ndarray, quat: np.ndarray) -> np.ndarray:
-    from scipy.spatial.transform import Rotation
 
-    return Rotation.from_quat(np.asarray(quat)[[1, 2, 3, 0]]).apply(vertices) + pos
+    return quat_rotation(quat).apply(vertices) + pos
 
 
 @dataclass(frozen=True)
@@ -214,8 +214,8 @@ class Frame:
     def quats(self, q: np.ndarray) -> np.ndarray:
         from scipy.spatial.transform import Rotation
 
-        r = Rotation.from_matrix(self.R) * Rotation.from_quat(np.asarray(q)[:, [1, 2, 3, 0]])
-        return r.as_quat()[:, [3, 0, 1, 2]]
+        r = Rotation.from_matrix(self.R) * quat_rotation(q)
+        return quat_wxyz(r)
 
 
 _AXES = {"x": 0, "y": 1, "z": 2}
@@ -365,7 +365,7 @@ def load(spec, convention: str = "grab"):
     pre = None
     for f in range(c0 - 1, -1, -1):
         m = mesh.copy().apply_transform(_matrix(pos_w[f], quat_w[f]))
-        if tip_clearances(kp_w[f, tips_idx], m).min() > TIP_CLEARANCE:
+        if tip_clearances(kp_w[f, tips_idx], m).min() > PREGRASP_CLEARANCE:
             pre = f
             break
     if pre is None:
@@ -410,7 +410,7 @@ def load(spec, convention: str = "grab"):
     start_frame = (pos[0], quat[0])
     from scipy.spatial.transform import Rotation
 
-    inv = Rotation.from_quat(start_frame[1][[1, 2, 3, 0]]).inv()
+    inv = quat_rotation(start_frame[1]).inv()
     tips_obj = {f: tuple(map(float, inv.apply(kp[0, ti] - start_frame[0]))) for f, ti in zip(TIP_VERTICES, tips_idx)}
     notes = (
         f"GRAB {seq.sbj_id}/{path.stem}: {seq.n_frames} frames at {seq.framerate:g} fps; object pose as R(aa).T (GRAB's row-vector convention)",
@@ -432,10 +432,9 @@ def load(spec, convention: str = "grab"):
 
 
 def _matrix(pos: np.ndarray, quat: np.ndarray) -> np.ndarray:
-    from scipy.spatial.transform import Rotation
 
     T = np.eye(4)
-    T[:3, :3] = Rotation.from_quat(np.asarray(quat)[[1, 2, 3, 0]]).as_matrix()
+    T[:3, :3] = quat_rotation(quat).as_matrix()
     T[:3, 3] = pos
     return T
 

@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from task_compiler.errors import DataNotFoundError, TaskFileError
+from task_compiler.types import PREGRASP_CLEARANCE
 
 KEYS = {"global_orient": (None, 3), "hand_pose": (None, 45), "transl": (None, 3), "obj_centre": (3,), "obj_scale": (), "obj_rotation": (3, 3)}
 #: back-off search: up to OPEN_STEPS steps, each opening the fingers 1/OPEN_STEPS of the way
@@ -97,7 +98,7 @@ class Pregrasp:
     min_tip_clearance: float  # [m]
 
 
-def pregrasps(grasps: Grasps, mano: str | Path, mesh, clearance: float = 0.005, index: int | None = None) -> list[tuple[int, Pregrasp]]:
+def pregrasps(grasps: Grasps, mano: str | Path, mesh, clearance: float = PREGRASP_CLEARANCE, index: int | None = None) -> list[tuple[int, Pregrasp]]:
     """The pre-grasp of each prediction (or the one ``index`` names), in the object frame."""
     from task_compiler.robots.spec import MANO_KEYPOINTS
     from task_compiler.sources.grab import hand_keypoints, tip_clearances

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from task_compiler.errors import DataNotFoundError, TaskCompilerError, TaskFileError
+from task_compiler.quat import rotation as quat_rotation
 from task_compiler.sources import Source
 from task_compiler.sources.safe_pickle import UNREADABLE, load_npz
 
@@ -235,7 +236,6 @@ def load(spec):
     """The Demonstration of a TCDM task file. TCDM stores the object's centre of mass (xipos);
     bundles store its body frame origin: origin = com - R(q) @ com_in_body."""
     import mujoco
-    from scipy.spatial.transform import Rotation
 
     from task_compiler.robots import get_robot
     from task_compiler.types import Demonstration, ObjectTrajectory, SourceFile
@@ -252,7 +252,7 @@ def load(spec):
     # episode is the file's ``length`` frames (TCDM's; duck_lift stores 38 frames for 21)
     n = min(t.length, len(t.object_pos))
     quat = t.object_quat[:n] / np.linalg.norm(t.object_quat[:n], axis=1, keepdims=True)
-    rot = Rotation.from_quat(quat[:, [1, 2, 3, 0]])
+    rot = quat_rotation(quat)
     origin = t.object_pos[:n] - rot.apply(com_local)
     robot = get_robot(t.robot)
     joints = dict(zip(robot.joints, map(float, t.robot_qpos)))
@@ -274,7 +274,6 @@ def trajectory_error(bundle, task_file: str | Path, root: str | Path | None = No
     """(max position error [m], max |1 - |q_bundle . q_file||) of a compiled bundle against its
     TCDM task file (the bundle's body-origin track converted back to TCDM's COM track)."""
     import mujoco
-    from scipy.spatial.transform import Rotation
 
     t = load_tcdm_task(task_file)
     xml = object_xml(tcdm_root(root or Path(task_file).resolve().parent.parent), t.object_name)
@@ -284,7 +283,7 @@ def trajectory_error(bundle, task_file: str | Path, root: str | Path | None = No
     absolutize_assets(ospec, xml.parent)
     com_local = _com_local(ospec)
     q = np.asarray(bundle.arrays["object_quat"])
-    com = bundle.arrays["object_pos"] + Rotation.from_quat(q[:, [1, 2, 3, 0]]).apply(com_local)
+    com = bundle.arrays["object_pos"] + quat_rotation(q).apply(com_local)
     n = len(q)  # the bundle holds the file's ``length`` frames
     fq = t.object_quat[:n]
     dots = np.abs(np.sum(q * fq / np.linalg.norm(fq, axis=1, keepdims=True), axis=1))
