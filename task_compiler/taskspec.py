@@ -11,7 +11,7 @@ from typing import Any
 
 from task_compiler.errors import TaskCompilerError, TaskFileError
 from task_compiler.hashing import sha256_file
-from task_compiler.types import ControlSettings, ObjectSpec, RewardParams, TaskId
+from task_compiler.types import ControlSettings, GrabNetConfig, ObjectSpec, RewardParams, TaskId
 
 TASK_FILE_SCHEMA = 1
 _TOP_LEVEL = {"schema", "task", "control", "object", "trajectory", "pregrasp", "reward"}
@@ -31,7 +31,14 @@ class TaskSpec:
     control: ControlSettings
     reward: RewardParams
     object: ObjectSpec
-    raw: dict[str, Any]
+    #: the source's own settings, typed by the source (``sources/<kind>.py``: ``SOURCE.config``)
+    config: Any
+    #: the pre-grasp label as the task gives it: joint values (``joints``), fingertip targets
+    #: (``fingertips``), a human hand's keypoints (``keypoints``), or where joints come from
+    #: ("from s_0", "tele-op"); None without one
+    pregrasp: dict[str, Any] | None = None
+    #: GrabNet predictions replacing the pre-grasp (``--grasp``)
+    grabnet: GrabNetConfig | None = None
 
 
 def _section(raw: dict[str, Any], name: str, path: Path, required: bool = True) -> dict[str, Any]:
@@ -129,6 +136,11 @@ def load_task_file(path: str | Path, allow_outside: bool = False) -> TaskSpec:
         raise
     except TaskCompilerError as e:
         raise TaskFileError(e.what, where=path, fix=e.fix) from None
+    from task_compiler.sources import get_source
+
+    source = get_source(str(task.get("source", "animator")), path)
+    if source.from_file is None:
+        raise TaskFileError(f"source '{source.kind}' is not written as a task file", where=path, fix=f"compile {source.kind} data by its task id (task-compiler list --catalog)")
     return TaskSpec(
         path=path,
         sha256=sha256_file(path),
@@ -136,11 +148,12 @@ def load_task_file(path: str | Path, allow_outside: bool = False) -> TaskSpec:
         description=str(task.get("description", "")),
         robot=str(task.get("robot", "adroit")),
         licence=str(task.get("licence", "unknown")),
-        source=str(task.get("source", "animator")),
+        source=source.kind,
         control=control,
         reward=reward,
         object=object_spec,
-        raw=raw,
+        config=source.from_file(raw, path),
+        pregrasp=raw.get("pregrasp"),
     )
 
 

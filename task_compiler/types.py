@@ -273,3 +273,14 @@ RESTING_TOLERANCE = {"animator": 0.002, "tcdm": 0.005, "grab": 0.005}
 
 #: The hand-object clearance a solved pre-grasp keeps [m] (IK, GrabNet back-off, the CLI's default)
 PREGRASP_CLEARANCE = 0.005
+
+
+@dataclass(frozen=True)
+class GrabNetConfig:
+    """GrabNet predictions that give a task its pre-grasp (Learned), with the files' hashes."""
+
+    grasps: str
+    grasps_sha256: str
+    mano: str
+    mano_sha256: str
+    index: int | None = None

@@ -40,7 +40,7 @@ position = [0.0, 0.0, 0.14]
 def sphere_task_with_pregrasp(tmp: Path, threshold: float = 0.05, task_id: str = "test-sphere") -> Path:
     """The embedded sphere-pass task's object and pre-grasp with a shorter trajectory."""
     src = load_task_file(REPO / "raw_data" / "tasks" / "sphere-pass.toml")
-    joints = "\n".join(f"{k} = {v}" for k, v in src.raw["pregrasp"]["joints"].items())
+    joints = "\n".join(f"{k} = {v}" for k, v in src.pregrasp["joints"].items())
     p = tmp / f"{task_id}.toml"
     p.write_text(sphere_task_text(task_id, "[pregrasp.joints]\n" + joints, threshold))
     return p

@@ -17,7 +17,7 @@ def test_at_least_three_embedded_tasks():
     assert len(TASKS) >= 3
     for t in TASKS:
         spec = load_task_file(t)
-        assert spec.raw.get("pregrasp"), f"{t.name} has no labelled pre-grasp"
+        assert spec.pregrasp, f"{t.name} has no labelled pre-grasp"
         assert "MIT" in spec.licence
 
 

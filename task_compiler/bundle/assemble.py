@@ -55,7 +55,7 @@ def key(spec: TaskSpec, robot: RobotSpec, src: StageKey, obj: StageKey, rt: Stag
 
 def pregrasp_source(spec: TaskSpec) -> str:
     """The paper's pre-grasp categories: MoCap (GRAB), Tele-Op (ADROIT), Labeled (keyframes, TCDM's s_0), Learned (GrabNet)."""
-    if spec.raw.get("grabnet"):
+    if spec.grabnet is not None:
         return "Learned"
     return {"grab": "MoCap", "adroit": "Tele-Op"}.get(spec.source, "Labeled")
 

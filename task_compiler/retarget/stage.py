@@ -27,7 +27,7 @@ from task_compiler.robots import pregrasp_vector as robot_pregrasp_vector
 from task_compiler.sources import stage as source_stage
 from task_compiler.taskspec import TaskSpec
 from task_compiler.tools import tool_versions
-from task_compiler.types import PREGRASP_CLEARANCE, Demonstration
+from task_compiler.types import PREGRASP_CLEARANCE, Demonstration, GrabNetConfig
 
 if TYPE_CHECKING:
     import numpy as np
@@ -44,8 +44,8 @@ Solved = tuple["PregraspResult", str, dict[str, Any]]
 
 def key(spec: TaskSpec, robot: RobotSpec, src: StageKey, obj: StageKey) -> StageKey | None:
     """The pre-grasp IK stage's key, or None where the pre-grasp needs no IK (a physical label on its own robot)."""
-    pre = spec.raw.get("pregrasp") or {}
-    gn = spec.raw.get("grabnet")
+    pre = spec.pregrasp or {}
+    gn = spec.grabnet
     by_tips = "fingertips" in pre
     recorded = spec.source == "tcdm"  # TCDM's labels need repair; tele-op states are physical
     if "keypoints" in pre or gn:  # a human hand (GRAB, GrabNet): every robot is solved by IK
@@ -57,7 +57,7 @@ def key(spec: TaskSpec, robot: RobotSpec, src: StageKey, obj: StageKey) -> Stage
     config = {"mode": mode, "to": robot.name, "clearance": PREGRASP_CLEARANCE}
     inputs = {"source": src.digest, "objects": obj.digest, "to_model": robot_model_hash(robot)}
     if gn:
-        config.update(grasps=gn["grasps_sha256"], grasp_index=gn.get("index"), mano=gn["mano_sha256"])
+        config.update(grasps=gn.grasps_sha256, grasp_index=gn.index, mano=gn.mano_sha256)
     if mode in ("repair", "transfer"):
         config["from"] = spec.robot
         inputs["from_model"] = robot_model_hash(get_robot(spec.robot))
@@ -92,9 +92,8 @@ def run(spec: TaskSpec, robot: RobotSpec, src_dir: Path, obj_dir: Path, out: Pat
     demo = source_stage.load(src_dir)
     obj = json.loads((obj_dir / objects.OBJECT_JSON).read_text())
     ob = _obstacles(demo, obj, obj_dir)
-    grabnet = spec.raw.get("grabnet") or {}
-    if grabnet or demo.human_keypoints is not None:
-        res, origin, extra = from_keypoints(spec, robot, demo, obj, obj_dir, ob, grabnet, out)
+    if spec.grabnet is not None or demo.human_keypoints is not None:
+        res, origin, extra = from_keypoints(spec, robot, demo, obj, obj_dir, ob, spec.grabnet, out)
     elif demo.pregrasp_fingertips:
         res, origin, extra = from_fingertips(robot, demo, ob)
     else:
@@ -122,7 +121,7 @@ def run(spec: TaskSpec, robot: RobotSpec, src_dir: Path, obj_dir: Path, out: Pat
     (out / "report.json").write_text(json.dumps(report, indent=2))
 
 
-def from_keypoints(spec: TaskSpec, robot: RobotSpec, demo: Demonstration, obj: dict[str, Any], obj_dir: Path, ob: _Obstacles, grabnet: dict[str, Any], out: Path) -> Solved:
+def from_keypoints(spec: TaskSpec, robot: RobotSpec, demo: Demonstration, obj: dict[str, Any], obj_dir: Path, ob: _Obstacles, grabnet: GrabNetConfig | None, out: Path) -> Solved:
     """A human hand's keypoints -> the robot's pre-grasp (GrabNet's candidates ranked by the
     pre-grasp score, else the MoCap hand at the pre-grasp frame); the MoCap hand's whole motion
     retargeted as well (hand_qpos.npy)."""
@@ -134,7 +133,7 @@ def from_keypoints(spec: TaskSpec, robot: RobotSpec, demo: Demonstration, obj: d
 
     tr, extra = demo.trajectory, {}
     rt = Retargeter(robot, source=None, config=RetargetConfig(other_weight=0.05, tolerance=1e-3, max_iters=200), obstacles=ob.add, avoid=ob.names, require_all_tips=False)
-    if grabnet:  # Learned: GrabNet's predictions, ranked by the pre-grasp score
+    if grabnet is not None:  # Learned: GrabNet's predictions, ranked by the pre-grasp score
         candidates = grabnet_candidates(grabnet, obj, obj_dir, tr.position[0], tr.quaternion[0])
         ranked = []
         for i, cand in candidates:
@@ -222,7 +221,7 @@ def task_offset(robot: RobotSpec, demo: Demonstration, obj: dict[str, Any], qpos
     return shift
 
 
-def grabnet_candidates(pre_cfg: dict[str, Any], obj: dict[str, Any], obj_dir: Path, pos: np.ndarray, quat: np.ndarray) -> list[tuple[int, Pregrasp]]:
+def grabnet_candidates(pre_cfg: GrabNetConfig, obj: dict[str, Any], obj_dir: Path, pos: np.ndarray, quat: np.ndarray) -> list[tuple[int, Pregrasp]]:
     """GrabNet pre-grasps (index, Pregrasp) with keypoints moved to the object's start pose."""
     import dataclasses
 
@@ -234,9 +233,9 @@ def grabnet_candidates(pre_cfg: dict[str, Any], obj: dict[str, Any], obj_dir: Pa
     if obj.get("kind") == "articulated" or not obj.get("visual"):
         raise TaskFileError("GrabNet pre-grasps need a free object with a mesh", fix="drop --grasp for this task")
     mesh = trimesh.load(obj_dir / obj["visual"], force="mesh", process=False)
-    grasps = grabnet.read_grasps(pre_cfg["grasps"])
+    grasps = grabnet.read_grasps(pre_cfg.grasps)
     rot = quat_rotation(quat)
     out = []
-    for i, p in grabnet.pregrasps(grasps, pre_cfg["mano"], mesh, PREGRASP_CLEARANCE, pre_cfg.get("index")):
+    for i, p in grabnet.pregrasps(grasps, pre_cfg.mano, mesh, PREGRASP_CLEARANCE, pre_cfg.index):
         out.append((i, dataclasses.replace(p, keypoints=rot.apply(p.keypoints) + np.asarray(pos))))
     return out

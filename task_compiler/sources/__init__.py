@@ -34,6 +34,8 @@ class Source:
     key_config: (task, the objects stage's key) -> what besides the task id and control settings
       identifies the input (file hashes, options).
     follows_objects: the key depends on the objects stage's key (a TCDM file names its object model).
+    from_file: a task file's parsed tables -> the typed config (``TaskSpec.config``); None for a
+      source that builds its TaskSpec from data (``task_spec``) and is not written as a task file.
     """
 
     kind: str
@@ -42,6 +44,7 @@ class Source:
     load: Callable[[TaskSpec], Demonstration]
     key_config: Callable[[TaskSpec, StageKey | None], dict[str, Any]]
     follows_objects: bool = False
+    from_file: Callable[[dict[str, Any], Path], Any] | None = None
 
 
 def get_source(kind: str, where: Path | None = None) -> Source:

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import logging
 import math
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -66,7 +67,7 @@ def parse_keyframes(spec: TaskSpec) -> tuple[np.ndarray, np.ndarray, Rotation, s
     from scipy.spatial.transform import Rotation
 
     path = spec.path
-    traj = spec.raw.get("trajectory")
+    traj = spec.config.trajectory
     if not isinstance(traj, dict):
         raise TaskFileError("missing [trajectory] section", where=path, fix="add [trajectory] with [[trajectory.keyframes]] entries")
     pos_mode = str(traj.get("position_interpolation", "pchip"))
@@ -201,7 +202,7 @@ def parse_fingertips(spec: TaskSpec) -> dict[str, tuple[float, float, float]] | 
     """[pregrasp.fingertips]: MANO finger -> [x, y, z] in the object's start frame [m]."""
     from task_compiler.robots.spec import MANO_FINGERS
 
-    pre = spec.raw.get("pregrasp")
+    pre = spec.pregrasp
     tips = pre.get("fingertips") if isinstance(pre, dict) else None
     if tips is None:
         return None
@@ -218,7 +219,7 @@ def parse_fingertips(spec: TaskSpec) -> dict[str, tuple[float, float, float]] | 
 
 
 def parse_pregrasp(spec: TaskSpec) -> dict[str, float] | None:
-    pre = spec.raw.get("pregrasp")
+    pre = spec.pregrasp
     if pre is None:
         return None
     joints = pre.get("joints") if isinstance(pre, dict) else None
@@ -271,8 +272,19 @@ def check_resting(traj: ObjectTrajectory, vertices: np.ndarray, path, tol: float
         )
 
 
+@dataclass(frozen=True)
+class AnimatorConfig:
+    """An animator task file's [trajectory] table (keyframes and interpolation; module docstring)."""
+
+    trajectory: dict[str, Any] | None
+
+
+def _from_file(raw: dict[str, Any], path) -> AnimatorConfig:
+    return AnimatorConfig(raw.get("trajectory"))
+
+
 def _key_config(spec: TaskSpec, obj) -> dict[str, Any]:
-    return {"robot": spec.robot, "trajectory": spec.raw.get("trajectory"), "pregrasp": spec.raw.get("pregrasp"), "licence": spec.licence}
+    return {"robot": spec.robot, "trajectory": spec.config.trajectory, "pregrasp": spec.pregrasp, "licence": spec.licence}
 
 
-SOURCE = Source("animator", 1, ("numpy", "scipy"), load, _key_config)
+SOURCE = Source("animator", 1, ("numpy", "scipy"), load, _key_config, from_file=_from_file)

@@ -326,10 +326,8 @@ def task_spec(task_id: str, root: str | Path | None = None, mano_dir: str | Path
         control=ControlSettings(),
         reward=RewardParams(),
         object=ObjectSpec(name=seq.obj_name, shape="mesh", params={"file": str(mesh)}, mass_from="mesh"),
-        raw={
-            "grab": {"sequence": str(seq_path), "mano": str(mano), "vtemp": str(vtemp) if vtemp else None, "mesh": str(mesh), "table": str(tm) if tm else None, "max_seconds": max_seconds, "up": up},
-            "pregrasp": {"keypoints": "mocap"},
-        },
+        config=GrabConfig(str(seq_path), str(mano), str(vtemp) if vtemp else None, str(mesh), str(tm) if tm else None, max_seconds, up),
+        pregrasp={"keypoints": "mocap"},
     )
 
 
@@ -340,25 +338,25 @@ def load(spec, convention: str = "grab"):
     from task_compiler.robots.spec import MANO_KEYPOINTS
     from task_compiler.types import Demonstration, ObjectTrajectory, SourceFile
 
-    cfg = spec.raw["grab"]
-    path = Path(cfg["sequence"])
+    cfg = spec.config
+    path = Path(cfg.sequence)
     seq = read_sequence(path)
     where = path
     pos_w, quat_w = object_poses(seq, convention)
-    mesh = trimesh.load(cfg["mesh"], force="mesh", process=False)
+    mesh = trimesh.load(cfg.mesh, force="mesh", process=False)
     contact = np.asarray(seq.contact_object)
     if contact.ndim != 2 or len(contact) != len(pos_w):
         raise _fail(f"contact.object has shape {contact.shape}, expected ({len(pos_w)}, n_object_vertices)", where, "the sequence is inconsistent: unpack it again")
     touching = np.nonzero((contact > 0).any(axis=1))[0]
     if len(touching) == 0:
         raise _fail("the hand never touches the object (contact labels all 0)", where, "choose a sequence with a grasp (GRAB's contact labels find the pre-grasp)")
-    vtemp = np.asarray(trimesh.load(cfg["vtemp"], force="mesh", process=False).vertices) if cfg.get("vtemp") else None
+    vtemp = np.asarray(trimesh.load(cfg.vtemp, force="mesh", process=False).vertices) if cfg.vtemp else None
     rp = seq.rhand["params"]
     n_comps = seq.n_comps
     hand_pose = np.asarray(rp["hand_pose"], dtype=float)
     if hand_pose.shape[1] != n_comps:
         raise _fail(f"rhand hand_pose has {hand_pose.shape[1]} columns, n_comps = {n_comps}", where, "the sequence is inconsistent: unpack it again")
-    kp_w = hand_keypoints(cfg["mano"], vtemp, rp["global_orient"], hand_pose, rp["transl"], n_comps)
+    kp_w = hand_keypoints(cfg.mano, vtemp, rp["global_orient"], hand_pose, rp["transl"], n_comps)
     tips_idx = [MANO_KEYPOINTS.index(f"{f}_tip") for f in TIP_VERTICES]
     # the MoCap pre-grasp: the last frame before contact begins with every fingertip clear
     c0 = int(touching[0])
@@ -373,19 +371,19 @@ def load(spec, convention: str = "grab"):
     # task frame
     obj_v0 = posed(np.asarray(mesh.vertices), pos_w[0], quat_w[0])
     table_v0 = None
-    if cfg.get("table") and seq.table is not None:
-        tmesh = trimesh.load(cfg["table"], force="mesh", process=False)
+    if cfg.table and seq.table is not None:
+        tmesh = trimesh.load(cfg.table, force="mesh", process=False)
         tp = seq.table["params"]
         from scipy.spatial.transform import Rotation
 
         tr = Rotation.from_rotvec(np.asarray(tp["global_orient"], dtype=float)[0]).inv()  # GRAB's convention, as the object
         table_v0 = tr.apply(np.asarray(tmesh.vertices)) + np.asarray(tp["transl"], dtype=float)[0]
-    frame = canonical_frame(obj_v0, pos_w[pre], table_v0, kp_w[pre, 0], cfg.get("up", "auto"), where)
+    frame = canonical_frame(obj_v0, pos_w[pre], table_v0, kp_w[pre, 0], cfg.up, where)
     # window: pre-grasp -> the object's last motion
     dt_src = 1.0 / seq.framerate
     from task_compiler.sources.animator import motion_end
 
-    end = motion_end(pos_w, quat_w, dt_src, c0, pre, cfg.get("max_seconds"))
+    end = motion_end(pos_w, quat_w, dt_src, c0, pre, cfg.max_seconds)
     idx = np.arange(pre, end + 1)
     t_src = (idx - pre) * dt_src
     from scipy.interpolate import CubicSpline
@@ -439,9 +437,22 @@ def _matrix(pos: np.ndarray, quat: np.ndarray) -> np.ndarray:
     return T
 
 
+@dataclass(frozen=True)
+class GrabConfig:
+    """A GRAB sequence as a source: its files (sequence, MANO model, the subject's template mesh,
+    the object and table meshes), the longest window taken [s] and the up-axis convention."""
+
+    sequence: str
+    mano: str
+    vtemp: str | None
+    mesh: str
+    table: str | None
+    max_seconds: float | None
+    up: str
+
+
 def _key_config(spec, obj) -> dict:
-    g = spec.raw["grab"]
-    return {"data": spec.sha256, "max_seconds": g["max_seconds"], "up": g["up"]}
+    return {"data": spec.sha256, "max_seconds": spec.config.max_seconds, "up": spec.config.up}
 
 
 SOURCE = Source("grab", 1, ("numpy", "scipy", "trimesh", "smplx", "torch"), load, _key_config)

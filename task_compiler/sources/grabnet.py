@@ -151,5 +151,7 @@ def with_grasps(spec, grasps: str | Path, mano_dir: str | Path | None = None, in
     if index is not None and not 0 <= index < len(g):
         raise TaskFileError(f"grasp index {index} does not exist ({len(g)} predictions)", where=g.path, fix=f"use --grasp-index 0..{len(g) - 1}")
     mano = mano_model_file(mano_dir or os.environ.get(ENV_MANO_DIR) or "")
-    pre = {"keypoints": "grabnet", "grasps": str(g.path.resolve()), "grasps_sha256": sha256_file(g.path), "index": index, "mano": str(mano), "mano_sha256": sha256_file(mano)}
-    return dataclasses.replace(spec, raw={**spec.raw, "grabnet": pre})
+    from task_compiler.types import GrabNetConfig
+
+    gn = GrabNetConfig(str(g.path.resolve()), sha256_file(g.path), str(mano), sha256_file(mano), index)
+    return dataclasses.replace(spec, grabnet=gn)

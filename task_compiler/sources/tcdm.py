@@ -228,7 +228,8 @@ def task_spec(path: str | Path, root: str | Path | None = None, decompose: str =
         control=ControlSettings(timestep=timestep, substeps=t.substeps),
         reward=RewardParams(),
         object=ObjectSpec(name=t.object_name, shape="mjcf", params={"xml": str(xml), "body": "object", **({"decompose": "coacd"} if decompose == "coacd" else {})}, mass_from="hulls"),
-        raw={"tcdm": {"file": path.name, "object": t.object_name, "robot": t.robot}, "pregrasp": {"joints": "from s_0"}},
+        config=TcdmConfig(path.name, t.object_name, t.robot),
+        pregrasp={"joints": "from s_0"},
     )
 
 
@@ -293,6 +294,15 @@ def trajectory_error(bundle, task_file: str | Path, root: str | Path | None = No
 def _com_local(ospec) -> np.ndarray:
     model = ospec.compile()
     return model.body_ipos[model.body("object").id].copy()
+
+
+@dataclass(frozen=True)
+class TcdmConfig:
+    """A TCDM task file as a source: its name, object and robot (the rest is read from the file)."""
+
+    file: str
+    object: str
+    robot: str
 
 
 def _key_config(spec, obj) -> dict:

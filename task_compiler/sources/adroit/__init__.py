@@ -20,6 +20,7 @@ The package: ``readers`` (the containers), ``suite`` (the DAPG environments and 
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -49,6 +50,17 @@ def adroit_data(explicit: str | Path | None = None, env: str | None = None) -> P
         where=explicit or f"${ENV_ADROIT_DATA}",
         fix=f"pass --adroit-data PATH or set {ENV_ADROIT_DATA}",
     )
+
+
+@dataclass(frozen=True)
+class AdroitConfig:
+    """ADROIT demonstrations as a source: the data file's name, the environment, which demo
+    (None: the best by the task's success measure) and the longest window taken [s]."""
+
+    file: str
+    env: str
+    demo: int | None = None
+    max_seconds: float | None = None
 
 
 #: TCDM-50's tasks from ADROIT tele-op: task id -> (environment, physics timestep [s], substeps).
@@ -84,7 +96,8 @@ def task_spec(task_id: str, data: str | Path | None = None, env: str | None = No
         control=ControlSettings(timestep=timestep, substeps=substeps),
         reward=RewardParams(),
         object=ObjectSpec(name=f"dapg-{env}", shape="suite", params={"env": env}, mass_from="hulls"),
-        raw={"adroit": {"file": path.name, "env": env, "demo": demo, "max_seconds": max_seconds}, "pregrasp": {"joints": "tele-op"}},
+        config=AdroitConfig(path.name, env, demo, max_seconds),
+        pregrasp={"joints": "tele-op"},
     )
 
 
@@ -94,13 +107,13 @@ def load(spec):
     from task_compiler.robots import get_robot
     from task_compiler.types import Demonstration, ObjectTrajectory, SourceFile
 
-    cfg = spec.raw["adroit"]
-    episodes = read_episodes(spec.path, cfg["env"])
-    if episodes[0].env != cfg["env"]:
-        raise TaskFileError(f"the data is {episodes[0].env} data, task {spec.task_id} needs {cfg['env']}", where=spec.path, fix=f"point --adroit-data at {cfg['env']} demonstrations")
-    replays = [replay(e) for e in bar(episodes, desc=f"replaying {len(episodes)} {cfg['env']} demos")]
-    rep = choose(replays, cfg["demo"], spec.path)
-    win = manipulation_window(rep, cfg["max_seconds"])
+    cfg = spec.config
+    episodes = read_episodes(spec.path, cfg.env)
+    if episodes[0].env != cfg.env:
+        raise TaskFileError(f"the data is {episodes[0].env} data, task {spec.task_id} needs {cfg.env}", where=spec.path, fix=f"point --adroit-data at {cfg.env} demonstrations")
+    replays = [replay(e) for e in bar(episodes, desc=f"replaying {len(episodes)} {cfg.env} demos")]
+    rep = choose(replays, cfg.demo, spec.path)
+    win = manipulation_window(rep, cfg.max_seconds)
     arr = resample(rep, win, spec.control.control_dt)
     names = rep.joint_names
     robot = get_robot("adroit")
@@ -135,7 +148,8 @@ def load(spec):
 
 
 def _key_config(spec, obj) -> dict:
-    return {"data": spec.sha256, **{k: v for k, v in spec.raw["adroit"].items() if k != "file"}}
+    c = spec.config
+    return {"data": spec.sha256, "env": c.env, "demo": c.demo, "max_seconds": c.max_seconds}
 
 
 SOURCE = Source("adroit", 1, ("numpy", "scipy", "mujoco", "gymnasium-robotics"), load, _key_config)
