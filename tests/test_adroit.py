@@ -35,6 +35,7 @@ def test_dapg_door_demos_read(door_episodes):
     assert set(e.init_state) == {"qpos", "qvel", "door_body_pos"} and all(223 <= len(x) <= 300 for x in door_episodes)
 
 
+@pytest.mark.slow
 def test_three_containers_yield_identical_episodes(door_episodes, tmp_path):
     two = door_episodes[3:5]
     d4rl = adroit.read_episodes(to_d4rl(two, tmp_path / "door-human-v1.hdf5"))
@@ -167,6 +168,7 @@ def test_door_open_compiles_onto_three_robots(door_pickle, tmp_path, shared_cach
         np.testing.assert_allclose(obs[env.obs_layout["object_pos"]], env.ref_com[0], atol=1e-5)  # the centre of mass
 
 
+@pytest.mark.slow
 def test_adroit_bundle_hand_trajectory_matches_replay(door_pickle, tmp_path, shared_cache):
     """On Adroit no IK: the bundle's pre-grasp and hand trajectory are the replayed tele-op states."""
     from task_compiler.bundle.reader import read_bundle

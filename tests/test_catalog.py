@@ -41,6 +41,7 @@ def test_list_catalog_and_missing_data_errors(monkeypatch, capsys, tmp_path):
 
 
 @pytest.mark.reference
+@pytest.mark.slow
 def test_compile_by_id_from_the_tcdm_file(reference_data, monkeypatch, tmp_path, shared_cache, capsys):
     monkeypatch.setenv("TCDM_ROOT", str(reference_data / "tcdm"))
     monkeypatch.setenv("TASK_COMPILER_CACHE", str(shared_cache))
@@ -51,6 +52,7 @@ def test_compile_by_id_from_the_tcdm_file(reference_data, monkeypatch, tmp_path,
 
 
 @pytest.mark.reference
+@pytest.mark.slow
 def test_compile_all_summary(reference_data, tmp_path, shared_cache, monkeypatch):
     """compile-all over a two-task suite (monkeypatched) prints the table; missing data is a row."""
     from task_compiler import compile_all

@@ -137,6 +137,7 @@ def test_bad_input(mano_dir, tmp_path):
         grab.load(grab.task_spec("flute-pass1", tmp_path / "G3", mano_dir))
 
 
+@pytest.mark.slow
 def test_grabnet_prediction_becomes_a_gate_passing_pregrasp(mano_dir, tmp_path, shared_cache):
     """SYNTHETIC GrabNet predictions (in contact, in a rotated GrabNet frame) -> backed off and
     opened until clear -> IK: the bundle passes the gate's clearance and penetration checks."""

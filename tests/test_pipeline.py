@@ -128,7 +128,7 @@ pinky = [0.037, 0.037, 0.005]""",
 )
 
 
-@pytest.mark.parametrize("robot", ["adroit", "dmanus"])
+@pytest.mark.parametrize("robot", [pytest.param("adroit", marks=pytest.mark.slow), "dmanus"])
 def test_pregrasp_from_fingertip_targets(tmp_path, shared_cache, out_dir, robot):
     """[pregrasp.fingertips] is solved by IK for whichever robot; the gate accepts the result."""
     from task_compiler.bundle.validate import validate

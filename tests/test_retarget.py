@@ -121,6 +121,7 @@ def test_tcdm_pregrasps_transfer_to_robel_hands_into_bundles(reference_data, tar
 
 
 @pytest.mark.reference
+@pytest.mark.slow
 def test_cli_retarget_tcdm_task_file(reference_data, tmp_path, capsys):
     f = reference_data / "tcdm" / "trajectories" / "spheremedium_lift.npz"
     assert main(["retarget", "--robot", "dmanus", str(f), "-o", str(tmp_path / "pg.npz")]) == 0

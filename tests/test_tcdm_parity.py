@@ -35,7 +35,7 @@ def _compile(root: Path, stem: str, tmp: Path, **kw):
     return compile_task(root / "trajectories" / f"{stem}.npz", None, tmp / "out", Cache(tmp / "cache"), tcdm_root=root, **kw)
 
 
-@pytest.mark.parametrize("stem", TASKS)
+@pytest.mark.parametrize("stem", [s if s == "dmanus_crackerbox" else pytest.param(s, marks=pytest.mark.slow) for s in TASKS])  # make test-fast keeps one
 def test_side_by_side_with_the_original_env(tcdm_root, tmp_path, stem):
     import tcdm_reference
 

@@ -72,7 +72,7 @@ def test_truncated_tcdm_file(tmp_path):
 
 
 @pytest.mark.reference
-@pytest.mark.parametrize("task", ["banana_pass1", "spheremedium_lift", "duck_lift"])
+@pytest.mark.parametrize("task", [pytest.param("banana_pass1", marks=pytest.mark.slow), pytest.param("spheremedium_lift", marks=pytest.mark.slow), pytest.param("duck_lift", marks=pytest.mark.slow)])
 def test_tcdm_tasks_onto_three_robots_keep_the_trajectory(task, reference_data, tmp_path, shared_cache):
     """#6's CI check: 3 task files x 3 robots; each bundle's trajectory is the file's (1e-6 m,
     quaternions equal up to sign) and the Adroit label round-trips FK + IK within 1 mm (median)."""

@@ -65,7 +65,7 @@ def test_batched_motion_planned_replays_once(sphere, tmp_path):
 
 
 @pytest.mark.reference
-@pytest.mark.parametrize("stem", ["duck_lift", "dhand_cup", "dmanus_crackerbox"])
+@pytest.mark.parametrize("stem", [pytest.param("duck_lift", marks=pytest.mark.slow), pytest.param("dhand_cup", marks=pytest.mark.slow), "dmanus_crackerbox"])  # make test-fast keeps one
 def test_batched_equals_taskenvs_tcdm_profile(reference_data, tmp_path, stem):
     from task_compiler.pipeline import Cache, compile_task
 

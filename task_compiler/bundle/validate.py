@@ -11,9 +11,9 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from task_compiler.bundle.scene import OBJECT_BODY, PREGRASP_KEY, TABLE_GEOM
-from task_compiler.bundle.schema import object_kind
-from task_compiler.mjutil import collision_geoms, qpos_adr, subtree_bodies
+from task_compiler.bundle.index import SceneIndex
+from task_compiler.bundle.scene import PREGRASP_KEY
+from task_compiler.mjutil import qpos_adr
 from task_compiler.quat import angle as quat_angle
 from task_compiler.types import RESTING_TOLERANCE
 
@@ -106,10 +106,6 @@ def _warnings(data: mujoco.MjData) -> list[str]:
         if data.warning[i].number > 0:
             out.append(by_value.get(i, str(i)))
     return out
-
-
-def _geoms_of(model: mujoco.MjModel, body_id: int, subtree: bool) -> list[int]:
-    return collision_geoms(model, subtree_bodies(model, body_id) if subtree else {body_id})
 
 
 def reachable_box(model: mujoco.MjModel, data: mujoco.MjData, rc: dict[str, Any], key: int | None, joints_at: dict[str, float] | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -242,7 +238,7 @@ def validate(bundle_dir: Path, manifest: dict[str, Any], arrays: dict[str, np.nd
     rep.add("scene compiles", True, True, f"nq {model.nq}, nu {model.nu}", f"MjModel from {loaded}")
     if not (finite and shape_ok):
         return rep
-    sc = _SceneIndex.of(model, manifest)
+    sc = _Scene.of(model, manifest)
     _check_reach(rep, sc, manifest, arrays["object_pos"])
     _check_start(rep, sc, manifest, arrays)
     _check_pregrasp(rep, sc, manifest)
@@ -295,41 +291,39 @@ def _check_object(rep: Report, manifest: dict[str, Any], arrays: dict[str, np.nd
 
 
 @dataclass
-class _SceneIndex:
-    """What the model-level checks look up in a bundle's scene, once."""
+class _Scene:
+    """The model-level checks' view of a bundle's scene: its ``SceneIndex`` and the geom sets."""
 
     model: mujoco.MjModel
     data: mujoco.MjData
-    key: int  # the pre-grasp keyframe
-    articulated: bool
-    obj_body: int
+    idx: SceneIndex
     obj_geoms: list[int]  # everything the object is made of (an articulated object's whole subtree)
     hand_geoms: set[int]
-    table_geom: int
     hard: bool  # the pre-grasp/start checks refuse (TCDM's profile keeps TCDM's labels as stored: reported, not refused)
 
     @staticmethod
-    def of(model: mujoco.MjModel, manifest: dict[str, Any]) -> _SceneIndex:
-        articulated = object_kind(manifest) == "articulated"
-        obj_body = model.body(manifest["object"].get("body") or OBJECT_BODY).id
-        if articulated:  # the door's frame, leaf and latch
-            obj_geoms = sorted({g for r in manifest["object"]["roots"] for g in _geoms_of(model, model.body(r).id, subtree=True)})
-        else:
-            obj_geoms = _geoms_of(model, obj_body, subtree=False)
-        return _SceneIndex(
-            model,
-            mujoco.MjData(model),
-            model.key(PREGRASP_KEY).id,
-            articulated,
-            obj_body,
-            obj_geoms,
-            set(_geoms_of(model, model.body(manifest["robot"]["root_body"]).id, subtree=True)),
-            model.geom((manifest.get("scene_names") or {}).get("table_geom", TABLE_GEOM)).id,
-            manifest.get("validation", {}).get("profile") != "tcdm",
-        )
+    def of(model: mujoco.MjModel, manifest: dict[str, Any]) -> _Scene:
+        idx = SceneIndex.of(model, manifest)
+        return _Scene(model, mujoco.MjData(model), idx, sorted(idx.object_geoms(model)), idx.hand_geoms(model), manifest.get("validation", {}).get("profile") != "tcdm")
+
+    @property
+    def key(self) -> int:
+        return self.idx.pregrasp_key
+
+    @property
+    def obj_body(self) -> int:
+        return self.idx.object_body
+
+    @property
+    def articulated(self) -> bool:
+        return self.idx.articulated
+
+    @property
+    def table_geom(self) -> int:
+        return self.idx.table_geom
 
 
-def _check_reach(rep: Report, sc: _SceneIndex, manifest: dict[str, Any], pos: np.ndarray) -> None:
+def _check_reach(rep: Report, sc: _Scene, manifest: dict[str, Any], pos: np.ndarray) -> None:
     """The track inside the hand's reach; the retarget stage's residuals."""
     lo_b, hi_b = reachable_box(sc.model, sc.data, manifest["robot"], sc.key)
     out = np.maximum(lo_b - pos, 0).max(axis=1) + np.maximum(pos - hi_b, 0).max(axis=1)
@@ -352,7 +346,7 @@ def _check_reach(rep: Report, sc: _SceneIndex, manifest: dict[str, Any], pos: np
         rep.add("hand trajectory retargeting residual", r <= HAND_TRAJ_TOL, False, r, f"median <= {HAND_TRAJ_TOL * 1000:g} mm")
 
 
-def _check_start(rep: Report, sc: _SceneIndex, manifest: dict[str, Any], arrays: dict[str, np.ndarray]) -> None:
+def _check_start(rep: Report, sc: _Scene, manifest: dict[str, Any], arrays: dict[str, np.ndarray]) -> None:
     """The object's start (resting on the table, or an articulated one at the track's first frame); leaves the data at the pre-grasp."""
     model, data = sc.model, sc.data
     pos, quat = arrays["object_pos"], arrays["object_quat"]
@@ -369,7 +363,7 @@ def _check_start(rep: Report, sc: _SceneIndex, manifest: dict[str, Any], arrays:
         rep.add("object starts on the table", abs(bottom) <= rest_tol, sc.hard, bottom, f"|z_bottom| <= {rest_tol * 1000:g} mm")
 
 
-def _check_pregrasp(rep: Report, sc: _SceneIndex, manifest: dict[str, Any]) -> None:
+def _check_pregrasp(rep: Report, sc: _Scene, manifest: dict[str, Any]) -> None:
     """At the pre-grasp: contacts with the object, the table and itself, tendon limits, fingertip gaps."""
     model, data, hand_geoms = sc.model, sc.data, sc.hand_geoms
     obj_set, worst_obj, worst_table, worst_self = set(sc.obj_geoms), 0.0, 0.0, 0.0
@@ -407,7 +401,7 @@ def _check_pregrasp(rep: Report, sc: _SceneIndex, manifest: dict[str, Any]) -> N
     )
 
 
-def _check_hold(rep: Report, sc: _SceneIndex, manifest: dict[str, Any], pre: np.ndarray) -> None:
+def _check_hold(rep: Report, sc: _Scene, manifest: dict[str, Any], pre: np.ndarray) -> None:
     """Hold the pre-grasp: steps without warnings, the hand where it was put, the object undisturbed."""
     model, data = sc.model, sc.data
     start = data.xpos[sc.obj_body].copy()

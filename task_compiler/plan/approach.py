@@ -21,8 +21,9 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from task_compiler.bundle.scene import OBJECT_BODY, PREGRASP_KEY, TABLE_GEOM
-from task_compiler.mjutil import dof_adr, is_under, qpos_adr
+from task_compiler.bundle.index import SceneIndex
+from task_compiler.bundle.scene import OBJECT_BODY, PREGRASP_KEY
+from task_compiler.mjutil import dof_adr, is_under
 from task_compiler.quat import angle as quat_angle
 from task_compiler.workers import die_with_parent
 
@@ -95,7 +96,8 @@ class ApproachPlanner:
         self.m, self.cfg, self.substeps = model, config, substeps
         self.d = mujoco.MjData(model)
         self.robot = robot
-        self.qadr = qpos_adr(model, robot["joints"])
+        idx = SceneIndex.of(model, {"robot": robot, "object": {"kind": "free", "body": OBJECT_BODY, **(obj or {})}})
+        self.qadr = idx.robot_qpos
         self.pre = np.asarray(pregrasp, dtype=float)
         self.act_joint = [model.joint(model.actuator_trnid[i, 0]).name for i in range(model.nu)]
         self.act_index = np.array([robot["joints"].index(n) for n in self.act_joint])
@@ -103,13 +105,11 @@ class ApproachPlanner:
         self.ctrl_lo, self.ctrl_hi = lo, hi
         obj = obj or {}
         self._obj_table = obj
-        self.obj = model.body(obj.get("body") or OBJECT_BODY).id
-        self.table = model.geom(TABLE_GEOM).id
-        root = model.body(robot["root_body"]).id
-        self.hand_geoms = {g for g in range(model.ngeom) if is_under(model, model.geom_bodyid[g], root) and model.geom_contype[g]}
-        if obj.get("kind") == "articulated":  # the whole object: a door's frame, leaf and latch
-            roots = [model.body(r).id for r in obj["roots"]]
-            self.obj_geoms = {g for g in range(model.ngeom) if any(is_under(model, model.geom_bodyid[g], r) for r in roots) and model.geom_contype[g]}
+        self.obj = idx.object_body
+        self.table = idx.table_geom
+        self.hand_geoms = {g for g in range(model.ngeom) if is_under(model, model.geom_bodyid[g], idx.robot_root) and model.geom_contype[g]}
+        if idx.articulated:  # the whole object: a door's frame, leaf and latch
+            self.obj_geoms = {g for g in range(model.ngeom) if any(is_under(model, model.geom_bodyid[g], r) for r in idx.object_roots) and model.geom_contype[g]}
         else:
             self.obj_geoms = {g for g in range(model.ngeom) if model.geom_bodyid[g] == self.obj}
         names = robot["joints"]

@@ -42,13 +42,14 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
+from task_compiler.bundle.index import SceneIndex
 from task_compiler.bundle.reader import Bundle, read_bundle
 from task_compiler.bundle.schema import episode as episode_of
 from task_compiler.bundle.schema import fidelity as fidelity_of
 from task_compiler.bundle.schema import object_kind
 from task_compiler.bundle.validate import PHYSICS_WARNINGS
 from task_compiler.errors import BundleError, TaskCompilerError
-from task_compiler.mjutil import dof_adr, qpos_adr
+from task_compiler.mjutil import qpos_adr
 from task_compiler.quat import rotation as quat_rotation
 from task_compiler.runtime.kernels import GOAL_OFFSETS, TIME_FREQS, control_step, goal_time_table, point_velocity  # noqa: F401 - the env's API
 from task_compiler.runtime.randomize import Randomization, load_models
@@ -144,8 +145,8 @@ class TaskEnv(gym.Env):
         self.data = mujoco.MjData(self.model)
         model = self.model
         rc = m["robot"]
-        self.robot_qpos_idx = qpos_adr(model, rc["joints"])
-        self.robot_qvel_idx = dof_adr(model, rc["joints"])
+        self.index = idx = SceneIndex.of(model, m)
+        self.robot_qpos_idx, self.robot_qvel_idx = idx.robot_qpos, idx.robot_dof
         if self.object_kind == "articulated":
             self.obj_joint_adr = qpos_adr(model, m["object"]["joints"])
             self.obj_joint_start = np.asarray(arrays["object_joint_qpos"][0], dtype=float)
@@ -154,14 +155,14 @@ class TaskEnv(gym.Env):
             obj_joint = model.joint(m["object"]["joint"])
             self.obj_qpos_idx = np.arange(obj_joint.qposadr[0], obj_joint.qposadr[0] + 7)
             self.obj_qvel_idx = np.arange(obj_joint.dofadr[0], obj_joint.dofadr[0] + 6)
-        self.obj_body = model.body(m["object"]["body"]).id
+        self.obj_body = idx.object_body
         if "object_com" in arrays:
             self.ref_com = np.asarray(arrays["object_com"], dtype=float)
         else:  # v1/v2 bundles: the body origin's track moved to the centre of mass
             q = self.ref_quat / np.linalg.norm(self.ref_quat, axis=1, keepdims=True)
             self.ref_com = self.ref_pos + quat_rotation(q).apply(model.body_ipos[self.obj_body])
         #: the body whose mass and friction are randomised (an articulated object's moving part)
-        self.mass_body = model.body(m["object"].get("mass_body") or m["object"]["body"]).id
+        self.mass_body = idx.mass_body
         self.obj_geoms = np.array([g for g in range(model.ngeom) if model.geom_bodyid[g] == self.mass_body and model.geom_contype[g]], dtype=int)
         self._vel6 = np.zeros(6)
         kps = rc.get("keypoints") or [[f"{k}_tip", "site", v[0]] for k, v in rc["fingertips"].items()]
