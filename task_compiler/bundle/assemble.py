@@ -25,6 +25,7 @@ from task_compiler.errors import ValidationError
 from task_compiler.hashing import sha256_file
 from task_compiler.robots import RobotSpec, pregrasp_vector
 from task_compiler.robots import model_hash as robot_model_hash
+from task_compiler.sources import get_source
 from task_compiler.sources import stage as source_stage
 from task_compiler.taskspec import TaskSpec
 from task_compiler.tools import tool_versions
@@ -57,7 +58,7 @@ def pregrasp_source(spec: TaskSpec) -> str:
     """The paper's pre-grasp categories: MoCap (GRAB), Tele-Op (ADROIT), Labeled (keyframes, TCDM's s_0), Learned (GrabNet)."""
     if spec.grabnet is not None:
         return "Learned"
-    return {"grab": "MoCap", "adroit": "Tele-Op"}.get(spec.source, "Labeled")
+    return get_source(spec.source).pregrasp_kind
 
 
 def assemble(

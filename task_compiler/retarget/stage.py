@@ -3,10 +3,14 @@ IK for the target robot, cached as pregrasp_qpos.npy + report.json (+ hand_qpos.
 
 One function per way a pre-grasp arrives (``key`` records which):
 
-- ``from_keypoints``: a human hand, MANO keypoints from GRAB's MoCap or GrabNet's predictions;
+- ``from_grabnet``: GrabNet's predicted MANO hands (Learned), the best by the pre-grasp score;
+- ``from_mocap``: the recorded MANO hand at the pre-grasp frame (GRAB's MoCap);
 - ``from_fingertips``: fingertip targets authored in the object's frame;
 - ``from_label``: a robot's joint label, transferred onto another robot, or repaired on its own
-  (recorded labels touch their object or break the hand's tendon couplings, e.g. most of TCDM's).
+  (the same transfer with the robot as its own source: recorded labels touch their object or
+  break the hand's tendon couplings, e.g. most of TCDM's).
+
+A MoCap hand's whole motion is retargeted too (hand_qpos.npy, DeepMimic's reference).
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ from task_compiler.quat import rotation as quat_rotation
 from task_compiler.robots import RobotSpec, get_robot
 from task_compiler.robots import model_hash as robot_model_hash
 from task_compiler.robots import pregrasp_vector as robot_pregrasp_vector
+from task_compiler.sources import get_source
 from task_compiler.sources import stage as source_stage
 from task_compiler.taskspec import TaskSpec
 from task_compiler.tools import tool_versions
@@ -47,7 +52,7 @@ def key(spec: TaskSpec, robot: RobotSpec, src: StageKey, obj: StageKey) -> Stage
     pre = spec.pregrasp or {}
     gn = spec.grabnet
     by_tips = "fingertips" in pre
-    recorded = spec.source == "tcdm"  # TCDM's labels need repair; tele-op states are physical
+    recorded = get_source(spec.source).label_needs_repair  # TCDM's labels need repair; tele-op states are physical
     if "keypoints" in pre or gn:  # a human hand (GRAB, GrabNet): every robot is solved by IK
         mode = "keypoints"
     elif not pre or (not by_tips and robot.name == spec.robot and not recorded):
@@ -92,12 +97,22 @@ def run(spec: TaskSpec, robot: RobotSpec, src_dir: Path, obj_dir: Path, out: Pat
     demo = source_stage.load(src_dir)
     obj = json.loads((obj_dir / objects.OBJECT_JSON).read_text())
     ob = _obstacles(demo, obj, obj_dir)
-    if spec.grabnet is not None or demo.human_keypoints is not None:
-        res, origin, extra = from_keypoints(spec, robot, demo, obj, obj_dir, ob, spec.grabnet, out)
+    if spec.grabnet is not None:
+        res, origin, extra = from_grabnet(robot, demo, obj, obj_dir, ob, spec.grabnet)
+    elif demo.human_keypoints is not None:
+        res, origin, extra = from_mocap(robot, demo, ob)
     elif demo.pregrasp_fingertips:
         res, origin, extra = from_fingertips(robot, demo, ob)
     else:
         res, origin, extra = from_label(spec, robot, demo, obj, obj_dir, ob)
+    if demo.human_keypoints is not None:  # the MoCap hand's whole motion (DeepMimic's reference)
+        from task_compiler.retarget.ik import Retargeter
+        from task_compiler.retarget.keypoints import KeypointTrajectory
+        from task_compiler.robots.spec import MANO_KEYPOINTS
+
+        hand = Retargeter(robot, source=None).trajectory(KeypointTrajectory(demo.human_keypoints, MANO_KEYPOINTS, 1.0 / spec.control.control_dt), q0=res.qpos)
+        np.save(out / "hand_qpos.npy", hand.qpos)
+        extra["hand_trajectory"] = hand.report()
     np.save(out / "pregrasp_qpos.npy", res.qpos)
     report = {"from": origin, "to": robot.name, "tip_gap_m": res.tip_gap, "min_clearance_m": res.min_clearance, "tip_residual_m": res.tip_residual.tolist(), "line": res.line()}
     report.update(extra)
@@ -121,36 +136,38 @@ def run(spec: TaskSpec, robot: RobotSpec, src_dir: Path, obj_dir: Path, out: Pat
     (out / "report.json").write_text(json.dumps(report, indent=2))
 
 
-def from_keypoints(spec: TaskSpec, robot: RobotSpec, demo: Demonstration, obj: dict[str, Any], obj_dir: Path, ob: _Obstacles, grabnet: GrabNetConfig | None, out: Path) -> Solved:
-    """A human hand's keypoints -> the robot's pre-grasp (GrabNet's candidates ranked by the
-    pre-grasp score, else the MoCap hand at the pre-grasp frame); the MoCap hand's whole motion
-    retargeted as well (hand_qpos.npy)."""
-    import numpy as np
-
+def _keypoint_ik(robot: RobotSpec, ob: _Obstacles):
+    """The IK both human-hand ways solve with (MANO keypoints onto ``robot``, around the object)."""
     from task_compiler.retarget.ik import RetargetConfig, Retargeter
-    from task_compiler.retarget.keypoints import MANO_KEYPOINTS, KeypointTrajectory
-    from task_compiler.retarget.pregrasp import best_of_starts
 
-    tr, extra = demo.trajectory, {}
-    rt = Retargeter(robot, source=None, config=RetargetConfig(other_weight=0.05, tolerance=1e-3, max_iters=200), obstacles=ob.add, avoid=ob.names, require_all_tips=False)
-    if grabnet is not None:  # Learned: GrabNet's predictions, ranked by the pre-grasp score
-        candidates = grabnet_candidates(grabnet, obj, obj_dir, tr.position[0], tr.quaternion[0])
-        ranked = []
-        for i, cand in candidates:
-            r = best_of_starts(rt, cand.keypoints, MANO_KEYPOINTS, ob.names, rt.rest.copy(), PREGRASP_CLEARANCE)
-            ranked.append((r.score(clearance=PREGRASP_CLEARANCE), i, r, cand))
-        ranked.sort(key=lambda x: x[0])
-        _, best_i, res, cand = ranked[0]
-        origin = f"GrabNet prediction {best_i} of {len(candidates)} (opened {cand.opened:.0%}, backed off {cand.backoff * 1000:.0f} mm)"
-        extra["grabnet_ranking"] = [{"index": i, "score": sc, "line": r.line()} for sc, i, r, _ in ranked]
-    else:
-        res = best_of_starts(rt, demo.human_keypoints[0], MANO_KEYPOINTS, ob.names, rt.rest.copy(), PREGRASP_CLEARANCE)
-        origin = "the MoCap hand (MANO keypoints at the pre-grasp frame)"
-    if demo.human_keypoints is not None:
-        hand = Retargeter(robot, source=None).trajectory(KeypointTrajectory(demo.human_keypoints, MANO_KEYPOINTS, 1.0 / spec.control.control_dt), q0=res.qpos)
-        np.save(out / "hand_qpos.npy", hand.qpos)
-        extra["hand_trajectory"] = hand.report()
-    return res, origin, extra
+    return Retargeter(robot, source=None, config=RetargetConfig(other_weight=0.05, tolerance=1e-3, max_iters=200), obstacles=ob.add, avoid=ob.names, require_all_tips=False)
+
+
+def from_grabnet(robot: RobotSpec, demo: Demonstration, obj: dict[str, Any], obj_dir: Path, ob: _Obstacles, grabnet: GrabNetConfig) -> Solved:
+    """Learned: GrabNet's predicted MANO hands, each solved onto the robot, the best by the pre-grasp score."""
+    from task_compiler.retarget.pregrasp import best_of_starts
+    from task_compiler.robots.spec import MANO_KEYPOINTS
+
+    tr, rt = demo.trajectory, _keypoint_ik(robot, ob)
+    candidates = grabnet_candidates(grabnet, obj, obj_dir, tr.position[0], tr.quaternion[0])
+    ranked = []
+    for i, cand in candidates:
+        r = best_of_starts(rt, cand.keypoints, MANO_KEYPOINTS, ob.names, rt.rest.copy(), PREGRASP_CLEARANCE)
+        ranked.append((r.score(clearance=PREGRASP_CLEARANCE), i, r, cand))
+    ranked.sort(key=lambda x: x[0])
+    _, best_i, res, cand = ranked[0]
+    origin = f"GrabNet prediction {best_i} of {len(candidates)} (opened {cand.opened:.0%}, backed off {cand.backoff * 1000:.0f} mm)"
+    return res, origin, {"grabnet_ranking": [{"index": i, "score": sc, "line": r.line()} for sc, i, r, _ in ranked]}
+
+
+def from_mocap(robot: RobotSpec, demo: Demonstration, ob: _Obstacles) -> Solved:
+    """MoCap: the recorded MANO hand at the pre-grasp frame, solved onto the robot."""
+    from task_compiler.retarget.pregrasp import best_of_starts
+    from task_compiler.robots.spec import MANO_KEYPOINTS
+
+    rt = _keypoint_ik(robot, ob)
+    res = best_of_starts(rt, demo.human_keypoints[0], MANO_KEYPOINTS, ob.names, rt.rest.copy(), PREGRASP_CLEARANCE)
+    return res, "the MoCap hand (MANO keypoints at the pre-grasp frame)", {}
 
 
 def from_fingertips(robot: RobotSpec, demo: Demonstration, ob: _Obstacles) -> Solved:

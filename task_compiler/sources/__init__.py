@@ -34,6 +34,10 @@ class Source:
     key_config: (task, the objects stage's key) -> what besides the task id and control settings
       identifies the input (file hashes, options).
     follows_objects: the key depends on the objects stage's key (a TCDM file names its object model).
+    pregrasp_kind: the paper's category of the source's own pre-grasp: "Labeled" (keyframes, TCDM's
+      s_0), "MoCap" (GRAB), "Tele-Op" (ADROIT); GrabNet's predictions are "Learned" whatever the source.
+    label_needs_repair: the source's joint label is a recorded state that touches its object or
+      breaks the hand's couplings (TCDM's), so even on its own robot it goes through the IK repair.
     from_file: a task file's parsed tables -> the typed config (``TaskSpec.config``); None for a
       source that builds its TaskSpec from data (``task_spec``) and is not written as a task file.
     """
@@ -44,6 +48,8 @@ class Source:
     load: Callable[[TaskSpec], Demonstration]
     key_config: Callable[[TaskSpec, StageKey | None], dict[str, Any]]
     follows_objects: bool = False
+    pregrasp_kind: str = "Labeled"
+    label_needs_repair: bool = False
     from_file: Callable[[dict[str, Any], Path], Any] | None = None
 
 

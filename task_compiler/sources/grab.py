@@ -455,4 +455,4 @@ def _key_config(spec, obj) -> dict:
     return {"data": spec.sha256, "max_seconds": spec.config.max_seconds, "up": spec.config.up}
 
 
-SOURCE = Source("grab", 1, ("numpy", "scipy", "trimesh", "smplx", "torch"), load, _key_config)
+SOURCE = Source("grab", 1, ("numpy", "scipy", "trimesh", "smplx", "torch"), load, _key_config, pregrasp_kind="MoCap")

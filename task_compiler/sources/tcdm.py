@@ -309,4 +309,4 @@ def _key_config(spec, obj) -> dict:
     return {"file": spec.sha256, "object_model": obj.inputs.get("model")}
 
 
-SOURCE = Source("tcdm", 2, ("numpy", "scipy", "mujoco"), load, _key_config, follows_objects=True)
+SOURCE = Source("tcdm", 2, ("numpy", "scipy", "mujoco"), load, _key_config, follows_objects=True, label_needs_repair=True)

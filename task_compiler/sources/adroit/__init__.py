@@ -152,4 +152,4 @@ def _key_config(spec, obj) -> dict:
     return {"data": spec.sha256, "env": c.env, "demo": c.demo, "max_seconds": c.max_seconds}
 
 
-SOURCE = Source("adroit", 1, ("numpy", "scipy", "mujoco", "gymnasium-robotics"), load, _key_config)
+SOURCE = Source("adroit", 1, ("numpy", "scipy", "mujoco", "gymnasium-robotics"), load, _key_config, pregrasp_kind="Tele-Op")
