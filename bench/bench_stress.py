@@ -1,6 +1,7 @@
 """Stress: bundles under an exploring policy. Counts MuJoCo warnings, energy blow-ups and deep penetration.
 
     python bench/bench_stress.py [--steps 200000] [--embedded] [--tcdm banana_pass1,...|all] [--fidelity tcdm,compiler] [-j 2]
+                                 [--results bench/results/stress.jsonl] [--minutes 50]
 
 For every bundle (the embedded tasks on Adroit, D'Hand and D'Manus; TCDM task files on their own
 robot, in each profile asked for) it drives the runtime's own physics (``TaskEnv._physics``:
@@ -11,11 +12,17 @@ termination (an exploring policy is what PPO runs for millions of steps). Per bu
 the count of new MuJoCo warnings (bad qacc / qvel / qpos, buffer overflows) with the first one's
 step, kind, body and dof, the steps where the object moved faster than 10 m/s, the deepest
 contact penetration past 5 mm, and the steps/s.
+
+200k steps on all 105 bundles is hours on two cores: ``--results FILE`` keeps each finished row
+(JSON lines, keyed by bundle name, steps, segment and the compiler's commit) so a later run
+prints them and runs only the rest; ``--minutes`` stops starting new bundles after that long.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import subprocess
 import sys
 import tempfile
 import time
@@ -106,6 +113,17 @@ def _compile_all(args, tmp: Path) -> list[tuple[str, str]]:
     return found
 
 
+def _commit() -> str:
+    try:
+        return subprocess.run(["git", "-C", str(REPO), "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def _row(name: str, r: dict) -> str:
+    return f"{name:36s} {r['steps']:7d} {r['warnings']:5d} {r['blowups']:6d} {r['penetration'] * 1000:6.1f} {r['rate']:7.0f}  {r['pair']}; {r['first'] or '-'}"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--steps", type=int, default=200_000, help="control steps per bundle")
@@ -114,21 +132,51 @@ def main() -> None:
     ap.add_argument("--tcdm", help="TCDM task file stems, comma-separated, or 'all'")
     ap.add_argument("--fidelity", default="tcdm,compiler")
     ap.add_argument("-j", type=int, default=2)
+    ap.add_argument("--results", help="JSON-lines file of finished rows: printed, not rerun; new rows appended")
+    ap.add_argument("--minutes", type=float, help="start no new bundle after this many minutes")
     args = ap.parse_args()
     if not args.embedded and not args.tcdm:
         args.embedded = True
+    done: dict[str, dict] = {}
+    if args.results and Path(args.results).is_file():
+        for line in Path(args.results).read_text().splitlines():
+            r = json.loads(line)
+            if r["steps"] == args.steps and r.get("segment") == args.segment:
+                done[r["name"]] = r
     with tempfile.TemporaryDirectory() as tmp:
         bundles = _compile_all(args, Path(tmp))
+        t_start = time.perf_counter()  # --minutes counts the stepping, not the compiles
         print(f"{'bundle':36s} {'steps':>7s} {'warn':>5s} {'>10m/s':>6s} {'pen mm':>6s} {'steps/s':>7s}  deepest pair; first warning", flush=True)
-        clean = 0
+        rows: dict[str, dict] = {}
+        for name, _ in bundles:
+            if name in done:
+                rows[name] = done[name]
+                print(_row(name, done[name]) + f"  (from {args.results}, {done[name].get('commit', '?')})", flush=True)
+        todo = [(name, b) for name, b in bundles if name not in done]
         with ProcessPoolExecutor(args.j) as pool:
-            futs = [(name, pool.submit(stress, b, args.steps, args.segment)) for name, b in bundles]
-            for name, f in futs:
+            pending = list(todo)
+            running = []
+            while pending or running:
+                while pending and len(running) < args.j and (args.minutes is None or (time.perf_counter() - t_start) / 60 < args.minutes):
+                    name, b = pending.pop(0)
+                    running.append((name, pool.submit(stress, b, args.steps, args.segment)))
+                if not running:
+                    break
+                name, f = running.pop(0)
                 r = f.result()
-                bad = r["warnings"] or r["blowups"] or r["penetration"] > PENETRATION_MAX
-                clean += not bad
-                print(f"{name:36s} {r['steps']:7d} {r['warnings']:5d} {r['blowups']:6d} {r['penetration'] * 1000:6.1f} {r['rate']:7.0f}  {r['pair']}; {r['first'] or '-'}", flush=True)
-        print(f"{clean}/{len(bundles)} bundles clean: no MuJoCo warning, no object above {SPEED_MAX:g} m/s, no penetration past {PENETRATION_MAX * 1000:g} mm")
+                r.update(name=name, segment=args.segment, commit=_commit())
+                rows[name] = r
+                print(_row(name, r), flush=True)
+                if args.results:
+                    Path(args.results).parent.mkdir(parents=True, exist_ok=True)
+                    with open(args.results, "a") as fh:
+                        fh.write(json.dumps({k: v for k, v in r.items() if k != "bundle"}) + "\n")
+        clean = sum(not (r["warnings"] or r["blowups"] or r["penetration"] > PENETRATION_MAX) for r in rows.values())
+        warned = [n for n, r in rows.items() if r["warnings"]]
+        left = len(bundles) - len(rows)
+        print(f"{len(rows)}/{len(bundles)} bundles run ({left} left: --minutes)" if left else f"{len(rows)}/{len(bundles)} bundles run")
+        print(f"{len(warned)}/{len(rows)} with MuJoCo warnings{': ' + ', '.join(warned) if warned else ''}")
+        print(f"{clean}/{len(rows)} bundles clean: no MuJoCo warning, no object above {SPEED_MAX:g} m/s, no penetration past {PENETRATION_MAX * 1000:g} mm")
 
 
 if __name__ == "__main__":
