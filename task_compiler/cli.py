@@ -52,7 +52,7 @@ def cmd_compile(args) -> int:
         from task_compiler.sources import grabnet
 
         task = grabnet.with_grasps(task, args.grasp, args.mano_dir, args.grasp_index)
-    res = compile_task(task, args.robot, output_dir(args.out), _cache(args), allow_warnings=not args.strict, tcdm_root=args.tcdm_root, fidelity=args.fidelity)
+    res = compile_task(task, args.robot, output_dir(args.out), _cache(args), allow_warnings=not args.strict, tcdm_root=args.tcdm_root, fidelity=args.fidelity, hand_spec=args.hand_spec)
     hits = ", ".join(f"{k} {'cached' if v else 'ran'}" for k, v in res.hits.items())
     if res.report_table:
         print(res.report_table)
@@ -143,7 +143,7 @@ def cmd_status(args) -> int:
     from task_compiler.paths import output_dir
     from task_compiler.pipeline import status
 
-    for st in status(_task_file(args), args.robot, output_dir(args.out), _cache(args), tcdm_root=args.tcdm_root):
+    for st in status(_task_file(args), args.robot, output_dir(args.out), _cache(args), tcdm_root=args.tcdm_root, hand_spec=args.hand_spec):
         if st.fresh:
             print(f"{st.stage:8s} fresh")
         else:
@@ -274,7 +274,7 @@ def cmd_retarget(args) -> int:
     from task_compiler.retarget.run import retarget_input, write_output
     from task_compiler.robots import get_robot
 
-    robot = get_robot(args.robot, args.robot_model)
+    robot = get_robot(args.robot, args.robot_model, args.hand_spec)
     res = retarget_input(args.input, robot, source=args.source, tcdm_root=args.tcdm_root, clearance=args.clearance)
     npz, rep = write_output(Path(args.out), robot, res)
     print(f"{robot.name}: {res.line}")

@@ -32,7 +32,8 @@ def build_parser() -> argparse.ArgumentParser:
 def _add_task_flags(sp) -> None:
     """The task argument and how to take it from a demonstration."""
     sp.add_argument("task", help="embedded task id (raw_data/tasks/<id>.toml), a task .toml, a TCDM task .npz, or an ADROIT task id (door-open, ...)")
-    sp.add_argument("--robot", help="robot name (default: the task file's)")
+    sp.add_argument("--robot", help="robot name (default: the task file's): adroit, dhand, dmanus, allegro, leap, inspire (URDFs: HANDS_ROOT), urdf:PATH, or a spec .toml")
+    sp.add_argument("--hand-spec", help="with --robot urdf:PATH: the hand's spec (fingertip links, finger map; robots/urdf.py)")
     sp.add_argument("--adroit-env", choices=("door", "hammer", "relocate", "pen"), help="the ADROIT environment (default: detected from the data)")
     sp.add_argument("--demo", type=int, help="which demonstration (default: the best by the task's success measure)")
     sp.add_argument("--grab-sequence", help="the GRAB sequence file (default: the task's sequence, first subject found under GRAB_ROOT/grab/)")
@@ -158,7 +159,8 @@ def _add_eval(sub) -> None:
 def _add_retarget(sub) -> None:
     sp = sub.add_parser("retarget", help="retarget keypoints, a TCDM task's or a bundle's pre-grasp onto a robot")
     sp.add_argument("input", help="keypoint .npz (keypoints, names, fps), TCDM task .npz, or a bundle folder")
-    sp.add_argument("--robot", required=True, help="adroit, dhand, dmanus, or a robot spec .toml")
+    sp.add_argument("--robot", required=True, help="adroit, dhand, dmanus, allegro, leap, inspire (URDFs: HANDS_ROOT), urdf:PATH (with --hand-spec), or a robot spec .toml")
+    sp.add_argument("--hand-spec", help="with --robot urdf:PATH: the hand's spec (robots/urdf.py)")
     sp.add_argument("--robot-model", help="TCDM's original model (robots/<name>/base.xml or its folder) for dhand/dmanus")
     sp.add_argument("--source", help="for keypoint files: mano (default) or the robot whose keypoint names they use")
     sp.add_argument("--tcdm-root", help="TCDM clone for a task file's object (default TCDM_ROOT, or the file's ../..)")

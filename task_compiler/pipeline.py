@@ -53,20 +53,22 @@ def compile_task(
     allow_warnings: bool = True,
     tcdm_root: Path | None = None,
     fidelity: str | None = None,
+    hand_spec: Path | None = None,
 ) -> CompileResult:
     """Compile one task (a TOML file, a TCDM task .npz, or a TaskSpec, e.g. ADROIT's) onto one
     robot; returns where the bundle is and what was cached.
 
     fidelity: for a TCDM task file, "tcdm" (the default on the file's own robot: TCDM's models,
     physics and s_0, see ``bundle/tcdm_profile.py``) or "compiler" (our models, repaired
-    pre-grasp; the only choice onto another robot)."""
+    pre-grasp; the only choice onto another robot). hand_spec: with robot ``urdf:PATH``, the
+    hand's spec (robots/urdf.py)."""
     t0 = time.perf_counter()
     spec = load_spec(task_file, tcdm_root)
     if resolve_fidelity(spec, robot_name, fidelity) == "tcdm":
         from task_compiler.bundle import tcdm_profile
 
         return tcdm_profile.compile_profile(spec, out_root, tcdm_root, allow_warnings=allow_warnings)
-    robot = get_robot(robot_name or spec.robot)
+    robot = get_robot(robot_name or spec.robot, hand_spec=hand_spec)
     keys = stage_keys(spec, robot)
     hits: dict[str, bool] = {}
     src_dir, hits["source"] = cache.run(keys["source"], lambda out: source_stage.run(spec, out))
@@ -122,10 +124,10 @@ def load_spec(task_file: Path | TaskSpec, tcdm_root: Path | None = None, tcdm_de
     return load_task_file(task_file, allow_outside=allow_outside)
 
 
-def status(task_file: Path | TaskSpec, robot_name: str | None, out_root: Path, cache: Cache, tcdm_root: Path | None = None) -> list[StageStatus]:
+def status(task_file: Path | TaskSpec, robot_name: str | None, out_root: Path, cache: Cache, tcdm_root: Path | None = None, hand_spec: Path | None = None) -> list[StageStatus]:
     """Which stages would run on the next compile, and why."""
     spec = load_spec(task_file, tcdm_root)
-    robot = get_robot(robot_name or spec.robot)
+    robot = get_robot(robot_name or spec.robot, hand_spec=hand_spec)
     keys = stage_keys(spec, robot)
     last = cache.last_run(str(spec.task_id), robot.name) or {}
     out = []

@@ -10,17 +10,37 @@ from task_compiler.errors import RobotError
 from task_compiler.robots.spec import MANO_FINGERS, ModelSource, RobotSpec
 
 BUILTIN = ("adroit", "dhand", "dmanus")
+#: built-in hands from the user's URDFs (robots/urdf.py, HANDS_ROOT)
+URDF_HANDS = ("allegro", "leap", "inspire")
 
 
-def get_robot(name: str, model: str | Path | None = None) -> RobotSpec:
+def get_robot(name: str, model: str | Path | None = None, hand_spec: str | Path | None = None) -> RobotSpec:
     """A built-in robot by name, TCDM's original model (``model`` = its base.xml or folder) for
-    dhand/dmanus, or a robot spec file (a path ending in .toml)."""
-    if str(name).endswith(".toml") or Path(str(name)).is_file():
+    dhand/dmanus, a URDF hand (``allegro``, ``leap``, ``inspire`` on HANDS_ROOT; ``urdf:PATH`` with
+    ``hand_spec``), or a spec file (a .toml: an MJCF robot, or a URDF hand where it names ``urdf``)."""
+    from task_compiler.robots import urdf
+
+    name = str(name)
+    if name.startswith("urdf:"):
+        if hand_spec is None:
+            raise RobotError(f"robot '{name}' needs a hand spec", fix="pass --hand-spec SPEC.toml (fingertip links, finger map; robots/urdf.py)")
+        return urdf.urdf_robot(urdf.read_hand_spec(hand_spec, urdf=name[len("urdf:") :]))
+    if name in URDF_HANDS:
+        return urdf.builtin(name)
+    if name.endswith(".toml") or Path(name).is_file():
+        import tomllib
+
+        try:
+            is_urdf = "urdf" in tomllib.loads(Path(name).read_text())
+        except (OSError, tomllib.TOMLDecodeError):
+            is_urdf = False
+        if is_urdf:
+            return urdf.urdf_robot(urdf.read_hand_spec(name))
         from task_compiler.robots.userspec import load_robot_spec
 
         return load_robot_spec(name)
     if name not in BUILTIN:
-        raise RobotError(f"robot '{name}' unknown", fix=f"known: {', '.join(BUILTIN)}, or a robot spec .toml")
+        raise RobotError(f"robot '{name}' unknown", fix=f"known: {', '.join(BUILTIN + URDF_HANDS)}, urdf:PATH with --hand-spec, or a robot spec .toml")
     if model is not None:
         if name == "adroit":
             raise RobotError("--robot-model is for dhand and dmanus (TCDM's originals)", fix="drop --robot-model for adroit: it is built from gymnasium-robotics")
@@ -36,7 +56,7 @@ def get_robot(name: str, model: str | Path | None = None) -> RobotSpec:
     return {"dhand": robel.DHAND, "dmanus": robel.DMANUS}[name]
 
 
-__all__ = ["BUILTIN", "MANO_FINGERS", "ModelSource", "RobotSpec", "get_robot"]
+__all__ = ["BUILTIN", "MANO_FINGERS", "URDF_HANDS", "ModelSource", "RobotSpec", "get_robot"]
 
 
 def model_hash(robot: RobotSpec) -> str:

@@ -1,0 +1,114 @@
+"""URDF hands (robots/urdf.py): the three real URDFs from ../shared/data/urdf_hands load as hands
+on our wrist with what the import fixed recorded; bad URDFs and specs get one-line errors; a task
+compiles onto LEAP and passes the gate."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+from task_compiler.errors import RobotError
+from task_compiler.robots import get_robot
+from task_compiler.robots.urdf import SPEC_DIR, read_hand_spec, urdf_robot
+
+
+@pytest.fixture()
+def hands(reference_data, monkeypatch) -> Path:
+    root = reference_data / "urdf_hands"
+    if not root.is_dir():
+        pytest.skip("reference data lacks urdf_hands/")
+    monkeypatch.setenv("HANDS_ROOT", str(root))
+    return root
+
+
+@pytest.mark.parametrize(
+    "name, nu, neq, fixed",
+    [("leap", 22, 0, None), ("allegro", 22, 0, "inertias balanced"), ("inspire", 12, 6, "6 mimic joints made equality constraints")],
+)
+def test_builtin_hands_load_on_our_wrist(hands, name, nu, neq, fixed):
+    r = get_robot(name)
+    m = r.build().compile()
+    assert (m.nu, m.neq) == (nu, neq) and r.wrist_joints == ("ARTx", "ARTy", "ARTz", "ARRx", "ARRy", "ARRz")
+    assert len(r.finger_joints) == nu - 6 and r.nq == nu
+    if fixed:
+        assert fixed in r.source.description
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    # mounted as our other hands: fingers along +y ending near Adroit's (y -0.08), palm down, thumb on -x
+    tips = {f: d.site_xpos[m.site(s).id] for f, (s, _) in r.fingertips.items()}
+    others = np.array([p for f, p in tips.items() if f != "th"])
+    assert np.allclose(others[:, 1].mean(), -0.08, atol=0.01) and abs(others[:, 2].mean() - 0.2) < 0.03
+    assert tips["th"][0] < others[:, 0].min()
+    for _ in range(500):  # holds still at rest on its servos (no instability from gram-light links)
+        mujoco.mj_step(m, d)
+    assert not d.warning.number.any() and np.max(np.abs(d.qvel)) < 1e-2
+
+
+def _leap_copy(hands: Path, tmp_path: Path) -> Path:
+    dst = tmp_path / "leap_hand"
+    shutil.copytree(hands / "leap_hand", dst)
+    return dst / "leap_hand_right.urdf"
+
+
+def test_bad_urdfs_and_specs_are_one_line_errors(hands, tmp_path):
+    spec = SPEC_DIR / "leap.toml"
+    urdf = _leap_copy(hands, tmp_path)
+    text = urdf.read_text()
+    cases = []
+    missing = urdf.parent / "missing.urdf"
+    missing.write_text(text.replace("meshes/visual/dip.obj", "meshes/visual/nowhere.obj"))
+    cases.append((missing, spec, "mesh 'meshes/visual/nowhere.obj' not found", "meshes/ folder beside it"))
+    nolimit = urdf.parent / "nolimit.urdf"
+    i = text.index('<limit effort="0.95" velocity="8.48" lower="-0.314"')
+    nolimit.write_text(text[:i] + text[text.index("/>", i) + 2 :])
+    cases.append((nolimit, spec, "has no limits", "add <limit"))
+    bad_tip = tmp_path / "bad_tip.toml"
+    bad_tip.write_text(spec.read_text().replace('th = "thumb_tip_head"', 'th = "thumb_nail"'))
+    cases.append((urdf, bad_tip, "fingertip th: link 'thumb_nail' not in the URDF", "name a link"))
+    bad_kp = tmp_path / "bad_kp.toml"
+    bad_kp.write_text(spec.read_text().replace('index_knuckle = "pip"', 'index_knuckle = "knuckle_of_nothing"'))
+    cases.append((urdf, bad_kp, "keypoint index_knuckle: link 'knuckle_of_nothing' not in the URDF", "name a link"))
+    for u, s, says, fix in cases:
+        with pytest.raises(RobotError) as e:
+            get_robot(f"urdf:{u}", hand_spec=s)
+        line = str(e.value)
+        assert "\n" not in line and says in line and fix in line, line
+        assert str(u.name) in line or str(s.name) in line, line
+    with pytest.raises(RobotError, match="needs a hand spec"):
+        get_robot(f"urdf:{urdf}")
+
+
+def test_spec_keypoints_must_be_manos(tmp_path):
+    bad = tmp_path / "hand.toml"
+    bad.write_text((SPEC_DIR / "leap.toml").read_text().replace("index_knuckle", "index_elbow"))
+    with pytest.raises(RobotError, match="keypoint 'index_elbow' is not one of MANO's"):
+        read_hand_spec(bad, urdf=tmp_path / "x.urdf")
+
+
+def test_builtin_hand_without_hands_root_says_what_to_set(monkeypatch):
+    monkeypatch.delenv("HANDS_ROOT", raising=False)
+    monkeypatch.delenv("TASK_COMPILER_REFERENCE", raising=False)
+    with pytest.raises(RobotError, match="set HANDS_ROOT"):
+        get_robot("leap")
+
+
+@pytest.mark.slow
+def test_crackerbox_lift_compiles_onto_leap(hands, tmp_path, shared_cache):
+    from task_compiler.bundle.reader import read_bundle
+    from task_compiler.pipeline import Cache, compile_task
+    from task_compiler.runtime.env import TaskEnv
+    from tests.conftest import RAW_DATA
+
+    res = compile_task(RAW_DATA / "tasks" / "crackerbox-lift.toml", "leap", tmp_path / "out", Cache(shared_cache))
+    b = read_bundle(res.bundle)
+    assert b.robot == "leap" and "URDF hand leap_hand_right.urdf" in b.manifest["provenance"]["robot_model"]
+    env = TaskEnv(res.bundle)
+    obs, _ = env.reset(seed=0)
+    for _ in range(20):
+        obs, r, term, trunc, info = env.step(env.zero_action())
+    assert np.all(np.isfinite(obs)) and "physics_error" not in info
+    assert urdf_robot(read_hand_spec(SPEC_DIR / "leap.toml")).nq == len(b.arrays["pregrasp_qpos"])
