@@ -13,7 +13,7 @@ import pytest
 
 from task_compiler.errors import RobotError
 from task_compiler.robots import get_robot
-from task_compiler.robots.urdf import SPEC_DIR, read_hand_spec, urdf_robot
+from task_compiler.robots.urdf import SPEC_DIR, read_hand_spec
 
 
 @pytest.fixture()
@@ -97,18 +97,27 @@ def test_builtin_hand_without_hands_root_says_what_to_set(monkeypatch):
 
 
 @pytest.mark.slow
-def test_crackerbox_lift_compiles_onto_leap(hands, tmp_path, shared_cache):
+def test_banana_pass1_onto_leap_plans_checks_and_trains(hands, reference_data, tmp_path, shared_cache):
+    """#14's end to end on LEAP: the TCDM file's Adroit label transferred, the gate passes, the
+    approach plans and verifies, the env passes check_env, 4096 PPO steps run."""
+    import warnings
+
+    from gymnasium.utils.env_checker import check_env
+
     from task_compiler.bundle.reader import read_bundle
     from task_compiler.pipeline import Cache, compile_task
+    from task_compiler.plan.run import plan_bundle
     from task_compiler.runtime.env import TaskEnv
-    from tests.conftest import RAW_DATA
+    from task_compiler.train.ppo import PPOConfig, TrainConfig, train
 
-    res = compile_task(RAW_DATA / "tasks" / "crackerbox-lift.toml", "leap", tmp_path / "out", Cache(shared_cache))
+    res = compile_task(reference_data / "tcdm" / "trajectories" / "banana_pass1.npz", "leap", tmp_path / "out", Cache(shared_cache), tcdm_root=reference_data / "tcdm")
     b = read_bundle(res.bundle)
     assert b.robot == "leap" and "URDF hand leap_hand_right.urdf" in b.manifest["provenance"]["robot_model"]
-    env = TaskEnv(res.bundle)
-    obs, _ = env.reset(seed=0)
-    for _ in range(20):
-        obs, r, term, trunc, info = env.step(env.zero_action())
-    assert np.all(np.isfinite(obs)) and "physics_error" not in info
-    assert urdf_robot(read_hand_spec(SPEC_DIR / "leap.toml")).nq == len(b.arrays["pregrasp_qpos"])
+    plan = plan_bundle(res.bundle)
+    assert plan.verification.ok, plan.verification.line()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(TaskEnv(plan.bundle, pregrasp="motion_planned"), skip_render_check=True)
+    ppo = PPOConfig(steps_per_iteration=2048)
+    policy = train(TrainConfig(bundle=str(plan.bundle), steps=4096, seed=0, out=str(tmp_path / "run"), n_envs=2, eval_every=10**9, checkpoint_every=4096, progress=False, ppo=ppo))
+    assert Path(policy).is_file()

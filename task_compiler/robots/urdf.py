@@ -50,11 +50,14 @@ ENV_HANDS_ROOT = "HANDS_ROOT"
 SPEC_DIR = Path(__file__).resolve().parent / "hand_specs"
 BUILTIN = ("allegro", "leap", "inspire")
 WRIST_JOINTS = ("ARTx", "ARTy", "ARTz", "ARRx", "ARRy", "ARRz")
-#: our wrist: slide ranges [m] and hinge ranges [rad], world-aligned at the mount
-WRIST_RANGES = ((-0.25, 0.25), (-0.2, 0.3), (-0.3, 0.3), (-1.75, 1.75), (-1.75, 1.75), (-2.5, 2.5))
-#: wrist servo gains: slides, hinges (D'Manus's, TCDM's actuators.xml)
+#: our wrist as on D'Manus (TCDM's ranges and gains: robots/assets/dmanus): slide ranges [m] and
+#: hinge ranges [rad] along the mount's own axes; gains of the slides, the hinges
+WRIST_RANGES = ((-0.25, 0.25), (-0.2, 0.1), (-0.3, 0.5), (-1.75, 1.75), (-1.75, 1.75), (-2.5, 2.5))
 WRIST_KP = (50.0, 25.0)
-MOUNT_POS = (0.0, -0.7, 0.2)  # the mount, as Adroit's and the ROBEL hands'
+#: the mount where Adroit's and the ROBEL hands' is, turned as theirs (euler -1.57 0 3.14): the
+#: same wrist values put every hand's wrist in the same place, so labels transfer joint for joint
+MOUNT_POS = (0.0, -0.7, 0.2)
+MOUNT_EULER = (-1.57, 0.0, 3.14)
 #: a URDF hand's collision meshes overlap at its joints (LEAP's by 20 mm at rest): its geoms get
 #: contype 2 / conaffinity 1, so they touch the table and the object (contype 1) but not each other
 SELF_COLLISION = False
@@ -277,7 +280,12 @@ def build(hs: HandSpec) -> object:
     spec = mujoco.MjSpec()
     spec.compiler.degree = False
     spec.option.gravity = [0, 0, -9.81]
-    mount = spec.worldbody.add_body(name="mount", pos=list(MOUNT_POS))
+    mq = np.zeros(4)
+    mujoco.mju_euler2Quat(mq, np.array(MOUNT_EULER), "xyz")
+    rm = np.zeros(9)
+    mujoco.mju_quat2Mat(rm, mq)
+    rm = rm.reshape(3, 3)
+    mount = spec.worldbody.add_body(name="mount", pos=list(MOUNT_POS), quat=mq.tolist())
     mount.mass, mount.inertia = 1.0, [0.005, 0.005, 0.005]
     for k, (name, rng) in enumerate(zip(WRIST_JOINTS, WRIST_RANGES)):
         axis = [0.0, 0.0, 0.0]
@@ -285,8 +293,9 @@ def build(hs: HandSpec) -> object:
         jt = mujoco.mjtJoint.mjJNT_SLIDE if k < 3 else mujoco.mjtJoint.mjJNT_HINGE
         mount.add_joint(name=name, type=jt, axis=axis, range=list(rng), damping=20.0)
     quat = np.zeros(4)
-    mujoco.mju_mat2Quat(quat, rot.ravel())
-    frame = mount.add_frame(pos=[0.0, -MOUNT_POS[1] + TIP_REST_Y - reach, 0.0], quat=quat.tolist())
+    mujoco.mju_mat2Quat(quat, (rm.T @ rot).ravel())  # the hand's rotation in the mount's frame
+    offset = rm.T @ np.array([0.0, TIP_REST_Y - MOUNT_POS[1] - reach, 0.0])  # fingertips at rest at y = TIP_REST_Y
+    frame = mount.add_frame(pos=offset.tolist(), quat=quat.tolist())
     root = frame.attach_body(hand.worldbody.first_body(), prefix(hs), "")
     for b in [mount] + list(mount.find_all(mujoco.mjtObj.mjOBJ_BODY)):
         b.gravcomp = 1.0
@@ -338,7 +347,8 @@ def urdf_robot(hs: HandSpec) -> RobotSpec:
             if finger in hs.finger_map and part != "tip":
                 kps.append((f"{hs.finger_map[finger]}_{part}", "body", prefix(hs) + v))
     kps += [(f"{f}_tip", "site", s) for f, (s, _) in tips.items()]
-    files = (*(p for p in (hs.path,) if p is not None), hs.urdf, *sorted(set(meshes)))
+    # the builder is part of the model: a change to this file is a new model (stage keys hash these files)
+    files = (Path(__file__).resolve(), *(p for p in (hs.path,) if p is not None), hs.urdf, *sorted(set(meshes)))
     return RobotSpec(
         name=hs.name,
         build=partial(build, hs),
