@@ -76,7 +76,7 @@ def run(task: str, steps: int, minutes: float, work: Path, episodes: int) -> Non
             rate = done / (time.perf_counter() - t0)
             print(
                 f"{task} {done / 1e6:4.1f}M steps ({(time.perf_counter() - t0) / 60:5.1f} min, {rate:.0f} steps/s): success {100 * res.success_mean:5.1f} % "
-                f"(paper {paper[0]:g} %, {100 * res.success_mean / paper[0]:.0f} % of it), error {res.err_mean * 1000:6.2f} mm (paper {paper[1] * 1000:.2f})",
+                f"(paper {paper[0]:g} %, {100 * 100 * res.success_mean / paper[0]:.0f} % of it), error {res.err_mean * 1000:6.2f} mm (paper {paper[1] * 1000:.2f})",
                 flush=True,
             )
     if done not in marks and done > 0:
