@@ -5,40 +5,15 @@ from __future__ import annotations
 import math
 import os
 import tomllib
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from task_compiler.errors import TaskCompilerError, TaskFileError
 from task_compiler.hashing import sha256_file
-from task_compiler.types import ControlSettings, GrabNetConfig, ObjectSpec, RewardParams, TaskId
+from task_compiler.types import ControlSettings, ObjectSpec, RewardParams, TaskId, TaskSpec  # noqa: F401 - TaskSpec: its home is types.py
 
 TASK_FILE_SCHEMA = 1
 _TOP_LEVEL = {"schema", "task", "control", "object", "trajectory", "pregrasp", "reward"}
-
-
-@dataclass(frozen=True)
-class TaskSpec:
-    """A parsed task file. Sections other than [object] and [control] are read by the source."""
-
-    path: Path
-    sha256: str
-    task_id: TaskId
-    description: str
-    robot: str
-    licence: str
-    source: str
-    control: ControlSettings
-    reward: RewardParams
-    object: ObjectSpec
-    #: the source's own settings, typed by the source (``sources/<kind>.py``: ``SOURCE.config``)
-    config: Any
-    #: the pre-grasp label as the task gives it: joint values (``joints``), fingertip targets
-    #: (``fingertips``), a human hand's keypoints (``keypoints``), or where joints come from
-    #: ("from s_0", "tele-op"); None without one
-    pregrasp: dict[str, Any] | None = None
-    #: GrabNet predictions replacing the pre-grasp (``--grasp``)
-    grabnet: GrabNetConfig | None = None
 
 
 def _section(raw: dict[str, Any], name: str, path: Path, required: bool = True) -> dict[str, Any]:

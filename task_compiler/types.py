@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
@@ -284,3 +285,27 @@ class GrabNetConfig:
     mano: str
     mano_sha256: str
     index: int | None = None
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """What to compile: a task file read by taskspec.py, or a task a source builds from its data (ADROIT, GRAB, a TCDM file)."""
+
+    path: Path
+    sha256: str
+    task_id: TaskId
+    description: str
+    robot: str
+    licence: str
+    source: str
+    control: ControlSettings
+    reward: RewardParams
+    object: ObjectSpec
+    #: the source's own settings, typed by the source (``sources/<kind>.py``: ``SOURCE.config``)
+    config: Any
+    #: the pre-grasp label as the task gives it: joint values (``joints``), fingertip targets
+    #: (``fingertips``), a human hand's keypoints (``keypoints``), or where joints come from
+    #: ("from s_0", "tele-op"); None without one
+    pregrasp: dict[str, Any] | None = None
+    #: GrabNet predictions replacing the pre-grasp (``--grasp``)
+    grabnet: GrabNetConfig | None = None

@@ -27,9 +27,8 @@ from task_compiler.robots import RobotSpec, pregrasp_vector
 from task_compiler.robots import model_hash as robot_model_hash
 from task_compiler.sources import get_source
 from task_compiler.sources import stage as source_stage
-from task_compiler.taskspec import TaskSpec
 from task_compiler.tools import tool_versions
-from task_compiler.types import RESTING_TOLERANCE, ObjectTrajectory
+from task_compiler.types import RESTING_TOLERANCE, ObjectTrajectory, TaskSpec
 
 STAGE_VERSION = 3
 

@@ -10,8 +10,8 @@ from pathlib import Path
 from task_compiler.cache import StageKey
 from task_compiler.hashing import sha256_file, sha256_json
 from task_compiler.objects import STAGE_VERSION
-from task_compiler.taskspec import TaskSpec
 from task_compiler.tools import tool_versions
+from task_compiler.types import TaskSpec
 
 
 def key(spec: TaskSpec, src: StageKey | None = None) -> StageKey:

@@ -30,9 +30,8 @@ from task_compiler.robots import model_hash as robot_model_hash
 from task_compiler.robots import pregrasp_vector as robot_pregrasp_vector
 from task_compiler.sources import get_source
 from task_compiler.sources import stage as source_stage
-from task_compiler.taskspec import TaskSpec
 from task_compiler.tools import tool_versions
-from task_compiler.types import PREGRASP_CLEARANCE, Demonstration, GrabNetConfig
+from task_compiler.types import PREGRASP_CLEARANCE, Demonstration, GrabNetConfig, TaskSpec
 
 if TYPE_CHECKING:
     import numpy as np

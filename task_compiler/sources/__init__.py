@@ -19,8 +19,7 @@ from task_compiler.errors import TaskFileError
 
 if TYPE_CHECKING:
     from task_compiler.cache import StageKey
-    from task_compiler.taskspec import TaskSpec
-    from task_compiler.types import Demonstration
+    from task_compiler.types import Demonstration, TaskSpec
 
 
 @dataclass(frozen=True)

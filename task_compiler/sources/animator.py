@@ -29,8 +29,7 @@ from task_compiler.errors import TaskFileError
 from task_compiler.quat import rotation as quat_rotation
 from task_compiler.quat import wxyz as quat_wxyz
 from task_compiler.sources import Source
-from task_compiler.taskspec import TaskSpec
-from task_compiler.types import RESTING_TOLERANCE, Demonstration, ObjectTrajectory, SourceFile
+from task_compiler.types import RESTING_TOLERANCE, Demonstration, ObjectTrajectory, SourceFile, TaskSpec
 
 if TYPE_CHECKING:  # scipy is imported where it is used: keys and a cached compile do not load it
     from scipy.spatial.transform import Rotation

@@ -294,8 +294,7 @@ def task_spec(task_id: str, root: str | Path | None = None, mano_dir: str | Path
     """A TaskSpec for a GRAB sequence (by catalog id, or the sequence file)."""
     from task_compiler import catalog
     from task_compiler.hashing import sha256_file, sha256_json
-    from task_compiler.taskspec import TaskSpec
-    from task_compiler.types import ControlSettings, ObjectSpec, RewardParams, TaskId
+    from task_compiler.types import ControlSettings, ObjectSpec, RewardParams, TaskId, TaskSpec
 
     tid = TaskId.parse(task_id)
     root = grab_root(root)

@@ -12,9 +12,8 @@ from pathlib import Path
 
 from task_compiler.cache import StageKey
 from task_compiler.sources import get_source
-from task_compiler.taskspec import TaskSpec
 from task_compiler.tools import tool_versions
-from task_compiler.types import Demonstration, ObjectTrajectory, SourceFile
+from task_compiler.types import Demonstration, ObjectTrajectory, SourceFile, TaskSpec
 
 #: the optional per-frame arrays a Demonstration may carry, as stored in demo.npz
 _EXTRA = ("hand_qpos", "object_joint_qpos", "human_keypoints", "contact_targets")

@@ -209,8 +209,7 @@ def task_spec(path: str | Path, root: str | Path | None = None, decompose: str =
     if decompose not in ("as-is", "coacd"):
         raise TaskCompilerError(f"decomposition '{decompose}' unknown", fix="use as-is or coacd")
     from task_compiler.hashing import sha256_file
-    from task_compiler.taskspec import TaskSpec
-    from task_compiler.types import ControlSettings, ObjectSpec, RewardParams, TaskId
+    from task_compiler.types import ControlSettings, ObjectSpec, RewardParams, TaskId, TaskSpec
 
     path = Path(path).resolve()
     t = load_tcdm_task(path)

@@ -76,8 +76,7 @@ def data_hash(path: Path) -> str:
 
 def task_spec(task_id: str, data: str | Path | None = None, env: str | None = None, demo: int | None = None, max_seconds: float | None = None):
     """A TaskSpec for an ADROIT task (``TASKS``) from the user's demonstrations."""
-    from task_compiler.taskspec import TaskSpec
-    from task_compiler.types import ControlSettings, ObjectSpec, RewardParams, TaskId
+    from task_compiler.types import ControlSettings, ObjectSpec, RewardParams, TaskId, TaskSpec
 
     tid = TaskId.parse(task_id)
     if str(tid) not in TASKS and env is None:
