@@ -83,3 +83,20 @@ class RobotSpec:
 
     def tip_geoms(self) -> list[str]:
         return [self.fingertips[f][1] for f in self.fingertips]
+
+
+def read_spec_toml(path: Path, what: str, required: tuple[str, ...], format_doc: str) -> dict:
+    """A robot or hand spec file's tables; a missing file, bad TOML or a missing key is one line
+    naming the file and the fix (``format_doc``: where the format is written down)."""
+    import tomllib
+
+    try:
+        raw = tomllib.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise RobotError(f"{what} not found", where=path, fix="check the --robot / --hand-spec path") from None
+    except tomllib.TOMLDecodeError as e:
+        raise RobotError(f"{what} is not valid TOML ({e})", where=path, fix="fix the syntax") from None
+    for key in required:
+        if key not in raw:
+            raise RobotError(f"{what} lacks '{key}'", where=path, fix=f"see {format_doc} for the format")
+    return raw

@@ -35,7 +35,6 @@ hand like the others.
 from __future__ import annotations
 
 import os
-import tomllib
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from functools import partial
@@ -44,7 +43,7 @@ from pathlib import Path
 import numpy as np
 
 from task_compiler.errors import RobotError
-from task_compiler.robots.spec import MANO_KEYPOINTS, ModelSource, RobotSpec
+from task_compiler.robots.spec import MANO_KEYPOINTS, ModelSource, RobotSpec, read_spec_toml
 
 ENV_HANDS_ROOT = "HANDS_ROOT"
 SPEC_DIR = Path(__file__).resolve().parent / "hand_specs"
@@ -58,9 +57,6 @@ WRIST_KP = (50.0, 25.0)
 #: same wrist values put every hand's wrist in the same place, so labels transfer joint for joint
 MOUNT_POS = (0.0, -0.7, 0.2)
 MOUNT_EULER = (-1.57, 0.0, 3.14)
-#: a URDF hand's collision meshes overlap at its joints (LEAP's by 20 mm at rest): its geoms get
-#: contype 2 / conaffinity 1, so they touch the table and the object (contype 1) but not each other
-SELF_COLLISION = False
 TIP_REST_Y = -0.08  # where the fingertips are at rest [m]: Adroit's, so a task's reach is the same
 
 
@@ -94,15 +90,7 @@ def hands_root() -> Path | None:
 def read_hand_spec(path: str | Path, urdf: str | Path | None = None) -> HandSpec:
     """A spec file; ``urdf`` overrides its ``urdf`` (``--robot urdf:PATH``)."""
     path = Path(path).resolve()
-    try:
-        raw = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise RobotError("hand spec not found", where=path, fix="check --hand-spec") from None
-    except tomllib.TOMLDecodeError as e:
-        raise RobotError(f"hand spec is not valid TOML ({e})", where=path, fix="fix the syntax") from None
-    for key in ("name", "fingertips", "finger_map") + (() if urdf else ("urdf",)):
-        if key not in raw:
-            raise RobotError(f"hand spec lacks '{key}'", where=path, fix="see task_compiler/robots/urdf.py for the format")
+    raw = read_spec_toml(path, "hand spec", ("name", "fingertips", "finger_map") + (() if urdf else ("urdf",)), "task_compiler/robots/urdf.py")
     if urdf is not None:
         u = Path(urdf).resolve()
     elif path.parent == SPEC_DIR:  # a built-in spec: the URDF is the user's
@@ -274,8 +262,8 @@ def build(hs: HandSpec) -> object:
         for i, g in enumerate(_collision_geoms(body)):
             if not g.name:  # named: the fingertips' distal geoms are referred to by name
                 g.name = f"{body.name}_collision_{i}"
-            # no self-collision (URDF collision meshes overlap at the joints; SELF_COLLISION):
-            # the hand's geoms collide with the table and the object (contype 1) only
+            # no self-collision (a URDF's collision meshes overlap at its joints, LEAP's by 20 mm at
+            # rest): contype 2 / conaffinity 1 touch the table and the object (contype 1), not each other
             g.contype, g.conaffinity = 2, 1
     spec = mujoco.MjSpec()
     spec.compiler.degree = False

@@ -26,13 +26,12 @@ kp = 5.0
 
 from __future__ import annotations
 
-import tomllib
 from functools import partial
 from pathlib import Path
 
 from task_compiler.errors import RobotError
 from task_compiler.robots.mjcf import load_mjcf
-from task_compiler.robots.spec import ModelSource, RobotSpec
+from task_compiler.robots.spec import ModelSource, RobotSpec, read_spec_toml
 
 
 def _build(model: Path, root: str, radians: bool, kp: float | None):
@@ -52,15 +51,7 @@ def _build(model: Path, root: str, radians: bool, kp: float | None):
 
 def load_robot_spec(path: str | Path) -> RobotSpec:
     path = Path(path).resolve()
-    try:
-        raw = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise RobotError("robot spec file not found", where=path, fix="check the --robot path") from None
-    except tomllib.TOMLDecodeError as e:
-        raise RobotError(f"robot spec is not valid TOML ({e})", where=path, fix="fix the syntax") from None
-    for key in ("name", "model", "wrist_joints", "fingertips", "finger_map"):
-        if key not in raw:
-            raise RobotError(f"robot spec lacks '{key}'", where=path, fix="see task_compiler/robots/userspec.py for the format")
+    raw = read_spec_toml(path, "robot spec", ("name", "model", "wrist_joints", "fingertips", "finger_map"), "task_compiler/robots/userspec.py")
     model = (path.parent / raw["model"]).resolve()
     root = raw.get("root_body", "mount")
     kp = raw.get("actuators", {}).get("kp")
