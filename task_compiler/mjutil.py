@@ -44,3 +44,25 @@ def collision_geoms(model: mujoco.MjModel, bodies: Iterable[int]) -> list[int]:
     """The geoms of ``bodies`` that collide (contype or conaffinity set), in id order."""
     s = set(bodies)
     return [g for g in range(model.ngeom) if model.geom_bodyid[g] in s and (model.geom_contype[g] or model.geom_conaffinity[g])]
+
+
+def joint_couplings(model: mujoco.MjModel) -> tuple[tuple[int, int, float, float], ...]:
+    """The model's active joint equalities as (joint, source joint, multiplier, offset):
+    q_joint = multiplier * q_source + offset (URDF mimic joints, as MuJoCo's import makes them).
+    A joint equality that is not linear in one source (a polynomial, or a joint held fixed) is
+    refused: ValueError naming it."""
+    out = []
+    for e in range(model.neq):
+        if model.eq_type[e] != mujoco.mjtEq.mjEQ_JOINT or not model.eq_active0[e]:
+            continue
+        a, b, c = int(model.eq_obj1id[e]), int(model.eq_obj2id[e]), model.eq_data[e]
+        if b < 0 or np.any(c[2:5] != 0):
+            raise ValueError(f"joint equality {e} ({model.joint(a).name}) is not a linear coupling to one joint")
+        out.append((a, b, float(c[1]), float(c[0])))
+    return tuple(out)
+
+
+def apply_couplings(model: mujoco.MjModel, couplings, qpos: np.ndarray) -> None:
+    """Set each coupled joint of a full ``qpos`` from its source (``joint_couplings``' rows)."""
+    for a, b, mult, off in couplings:
+        qpos[model.jnt_qposadr[a]] = mult * qpos[model.jnt_qposadr[b]] + off

@@ -1,4 +1,4 @@
-"""Keypoint IK with mink: per frame, position tasks on the wrist and mapped keypoints (fingertips
+"""Keypoint IK (mink by default; pink or placo: retarget/backends.py): per frame, position tasks on the wrist and mapped keypoints (fingertips
 weighted most), posture regularisation towards the previous frame and the rest pose, joint
 limits, and collision avoidance between the hand and the table (and the object, for pre-grasps).
 """
@@ -13,7 +13,7 @@ import numpy as np
 
 from task_compiler.bundle.scene import TABLE_GEOM
 from task_compiler.errors import TaskCompilerError
-from task_compiler.mjutil import dof_adr, is_under, qpos_adr
+from task_compiler.mjutil import apply_couplings, is_under, joint_couplings, qpos_adr
 from task_compiler.retarget.keypoints import KeypointError, KeypointTrajectory, hand_length, to_mano_names
 from task_compiler.robots.spec import RobotSpec
 
@@ -36,6 +36,7 @@ class RetargetConfig:
     scale: float | None = None  # override the human->robot scale
     max_joint_speed: float = 20.0  # hinge speed limit between frames [rad/s] (fast human fingers)
     max_slide_speed: float = 3.0  # slide speed limit between frames [m/s] (fast human wrist)
+    ik: str = "mink"  # IK backend: mink, pink or placo (retarget/backends.py)
 
 
 @dataclass
@@ -85,8 +86,9 @@ class Retargeter:
     geoms (an object for pre-grasps) named in ``avoid``."""
 
     def __init__(self, robot: RobotSpec, source: RobotSpec | None = None, config: RetargetConfig = RetargetConfig(), obstacles=None, avoid: tuple[str, ...] = (), require_all_tips: bool = True):
-        import mink
         import mujoco
+
+        from task_compiler.retarget.backends import make_backend
 
         self.robot, self.source, self.cfg = robot, source, config
         self.require_all_tips = require_all_tips
@@ -96,31 +98,31 @@ class Retargeter:
         if obstacles is not None:
             obstacles(spec)
         self.model = spec.compile()
-        self.cfg_mj = mink.Configuration(self.model)
-        self.data = self.cfg_mj.data
         m = self.model
         self.qadr = qpos_adr(m, robot.joints)
         lo, hi = m.jnt_range[[m.joint(n).id for n in robot.joints]].T
         self.rest = np.array([robot.rest_pose.get(n, float(np.clip(0.0, a, b))) for n, a, b in zip(robot.joints, lo, hi)])
-        self._mink = mink
         self.hand_geoms = [g for g in range(m.ngeom) if m.geom_contype[g] and self._in_robot(m.geom_bodyid[g])]
         self.avoid = [m.geom(n).id for n in ((TABLE_GEOM,) if config.table else ()) + tuple(avoid)]
-        from task_compiler.retarget.tasks import FrameStepLimit
-
-        dofs = dof_adr(m, robot.joints)
-        vmax = np.array([config.max_slide_speed if m.jnt_type[m.joint(n).id] == mujoco.mjtJoint.mjJNT_SLIDE else config.max_joint_speed for n in robot.joints])
-        self.step_limit = FrameStepLimit(m, self.qadr, dofs, vmax)
-        self.limits = [mink.ConfigurationLimit(m), self.step_limit]
-        if self.avoid and self.hand_geoms:
-            self.limits.append(
-                mink.CollisionAvoidanceLimit(m, [(self.hand_geoms, self.avoid)], minimum_distance_from_collisions=config.clearance, collision_detection_distance=max(0.02, 2 * config.clearance))
-            )
-        self.posture_prev = mink.PostureTask(m, cost=config.smooth_weight)
-        self.posture_rest = mink.PostureTask(m, cost=config.rest_weight)
-        q = self.data.qpos.copy()
-        q[self.qadr] = self.rest
-        self.posture_rest.set_target(q)
+        self.couplings = joint_couplings(m)
+        if config.ik != "mink" and avoid:
+            raise TaskCompilerError(f"--ik {config.ik} cannot keep the hand clear of the object ({avoid[0]}, ...)", fix="retarget pre-grasps with --ik mink (only mink avoids collisions)")
+        self.ik = make_backend(config.ik, self)
+        self.data = self.ik.data if config.ik == "mink" else mujoco.MjData(m)  # MuJoCo's view of the result (distances, FK)
         self.scale = config.scale if config.scale is not None else self._scale()
+
+    def apply_couplings(self, qpos: np.ndarray) -> None:
+        """Set every coupled (mimic) joint of a full qpos from its source joint."""
+        apply_couplings(self.model, self.couplings, qpos)
+
+    def _sync(self) -> None:
+        """Copy the backend's solution into the MuJoCo data (mink's is the data itself)."""
+        import mujoco
+
+        if self.cfg.ik != "mink":
+            self.data.qpos[self.qadr] = self.ik.q()
+            self.apply_couplings(self.data.qpos)
+            mujoco.mj_kinematics(self.model, self.data)
 
     def _in_robot(self, body: int) -> bool:
         return is_under(self.model, body, self.model.body(self.robot.root_body).id)
@@ -143,14 +145,14 @@ class Retargeter:
     # -------------------------------------------------------------- targets
 
     def _plan_targets(self, names: tuple[str, ...]):
-        """(input index, robot frame name, frame type, weight, is_tip) for every usable keypoint."""
+        """(input index, robot element, element type, weight, tip finger or None, keypoint name) for every usable keypoint."""
         mano = to_mano_names(names, self.source)
         by_mano = {mano[n]: i for i, n in enumerate(names) if n in mano}
         robot_kp = {k[0]: (k[2], k[1]) for k in self.robot.keypoints}
         plan = []
         if "wrist" in by_mano and "wrist" in robot_kp:
             el, kind = robot_kp["wrist"]
-            plan.append((by_mano["wrist"], el, kind, self.cfg.wrist_weight, None))
+            plan.append((by_mano["wrist"], el, kind, self.cfg.wrist_weight, None, "wrist"))
         missing = []
         for mano_f, robot_f in self.robot.finger_map.items():
             for part in ("knuckle", "middle", "distal", "tip"):
@@ -161,7 +163,7 @@ class Retargeter:
                 if src is None or key not in robot_kp:
                     continue
                 el, kind = robot_kp[key]
-                plan.append((src, el, kind, self.cfg.tip_weight if part == "tip" else self.cfg.other_weight, robot_f if part == "tip" else None))
+                plan.append((src, el, kind, self.cfg.tip_weight if part == "tip" else self.cfg.other_weight, robot_f if part == "tip" else None, key))
         if missing and (self.require_all_tips or len(missing) == len(self.robot.finger_map)):
             raise KeypointError(
                 f"keypoints lack {', '.join(missing)} needed by {self.robot.name}'s finger map",
@@ -174,9 +176,7 @@ class Retargeter:
         return plan, by_mano["wrist"]
 
     def _setup_tasks(self, plan):
-        from task_compiler.retarget.tasks import KeypointsTask
-
-        self.points = KeypointsTask(self.model, [(el, kind) for _, el, kind, _, _ in plan], np.array([w for *_, w, _ in plan]))
+        self.ik.setup([(name, el, kind) for _, el, kind, _, _, name in plan], np.array([p[3] for p in plan]))
         self.src_index = np.array([src for src, *_ in plan])
         self.tip_rows = np.array([i for i, p in enumerate(plan) if p[4] is not None])
         self.tip_fingers = [p[4] for p in plan if p[4] is not None]
@@ -186,30 +186,15 @@ class Retargeter:
     # -------------------------------------------------------------- solving
 
     def _solve(self, targets: np.ndarray, q_prev: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
-        mink = self._mink
-        cfg = self.cfg_mj
         pts = targets[self.src_index]
-        self.points.set_targets(pts)
         tip_targets = pts[self.tip_rows]
-        full = cfg.data.qpos.copy()
-        full[self.qadr] = q_prev
-        self.posture_prev.set_target(full)
-        tasks = [self.points, self.posture_prev, self.posture_rest]
         it, res = 0, None
         for it in range(1, self.cfg.max_iters + 1):  # noqa: B007 - the count is returned
-            try:
-                v = mink.solve_ik(cfg, tasks, 1.0, "daqp", damping=self.cfg.damping, limits=self.limits)
-            except mink.NoSolutionFound:  # infeasible limits (e.g. deep in a collision): damped, unconstrained step
-                v = mink.solve_ik(cfg, tasks, 1.0, "daqp", damping=1e-3, limits=self.limits[:1])
-            cfg.integrate_inplace(v, 1.0)
-            res = self._tip_residuals(tip_targets)
-            if res.max() <= self.cfg.tolerance or np.linalg.norm(v) < 1e-7:
+            moved = self.ik.step(pts, q_prev)
+            res = np.linalg.norm(self.ik.positions()[self.tip_rows] - tip_targets, axis=1)
+            if res.max() <= self.cfg.tolerance or moved < 1e-7:
                 break
-        return cfg.data.qpos[self.qadr].copy(), res, it
-
-    def _tip_residuals(self, tip_targets: np.ndarray) -> np.ndarray:
-        pos = self.points.positions(self.data)[self.tip_rows]
-        return np.linalg.norm(pos - tip_targets, axis=1)
+        return self.ik.q(), res, it
 
     def _scaled(self, kp: np.ndarray, wrist: int | None) -> np.ndarray:
         if wrist is None or self.scale == 1.0:
@@ -225,19 +210,36 @@ class Retargeter:
         self._setup_tasks(plan)
         kp = self._scaled(traj.keypoints, wrist)
         q = self.rest.copy() if q0 is None else np.asarray(q0, dtype=float).copy()
-        self.cfg_mj.data.qpos[self.qadr] = q
-        self.cfg_mj.update()
+        self.ik.set_q(q)
         n = len(traj)
         first_free = q0 is None  # without a start pose, frame 0 may move as far as it needs
         out, res, iters = np.zeros((n, len(self.qadr))), np.zeros((n, len(self.tip_sites))), np.zeros(n, dtype=int)
         t0 = time.perf_counter()
         frames = bar(range(n), desc=f"retarget -> {self.robot.name}", total=n) if progress else range(n)
         for i in frames:
-            self.step_limit.start_frame(q, np.inf if (i == 0 and first_free) else 1.0 / traj.fps)
+            self.ik.start_frame(q, np.inf if (i == 0 and first_free) else 1.0 / traj.fps)
             q, res[i], iters[i] = self._solve(kp[i], q)
             out[i] = q
-        self.step_limit.start_frame(q, np.inf)
-        return RetargetResult(out, res, tuple(self.tip_fingers), self.cfg.tolerance, time.perf_counter() - t0, iters, self.scale)
+        self.ik.start_frame(q, np.inf)
+        secs = time.perf_counter() - t0
+        self._sync()
+        extras = {"ik": self.cfg.ik}
+        if self.cfg.table and not self.ik.avoids_collisions:
+            extras["table_clearance_min_m"] = self._table_clearance(out)
+        return RetargetResult(out, res, tuple(self.tip_fingers), self.cfg.tolerance, secs, iters, self.scale, extras)
+
+    def _table_clearance(self, qs: np.ndarray) -> float:
+        """The smallest hand-table distance over the frames [m] (for a backend that does not avoid the table)."""
+        import mujoco
+
+        table = self.model.geom(TABLE_GEOM).id
+        ft, best = np.zeros(6), np.inf
+        for q in qs:
+            self.data.qpos[self.qadr] = q
+            self.apply_couplings(self.data.qpos)
+            mujoco.mj_kinematics(self.model, self.data)
+            best = min(best, min(mujoco.mj_geomDistance(self.model, self.data, h, table, 0.1, ft) for h in self.hand_geoms))
+        return float(best)
 
     def pregrasp(self, keypoints: np.ndarray, names: tuple[str, ...], q0: np.ndarray | None = None, restarts: int = 1) -> RetargetResult:
         """One configuration from target keypoints (K, 3), keeping ``config.clearance`` from the
@@ -249,13 +251,13 @@ class Retargeter:
         self._setup_tasks(plan)
         kp = self._scaled(traj.keypoints, wrist)[0]
         q = self.rest.copy() if q0 is None else np.asarray(q0, dtype=float).copy()
-        self.cfg_mj.data.qpos[self.qadr] = q
-        self.cfg_mj.update()
+        self.ik.set_q(q)
         t0 = time.perf_counter()
         total = 0
         for _ in range(max(1, restarts)):
             q, res, it = self._solve(kp, q)
             total += it
+        self._sync()
         mujoco.mj_forward(self.model, self.data)
         clear = self.min_distance()
         return RetargetResult(q[None], res[None], tuple(self.tip_fingers), self.cfg.tolerance, time.perf_counter() - t0, np.array([total]), self.scale, {"min_clearance_m": clear})
@@ -279,12 +281,14 @@ def fk_keypoints(robot: RobotSpec, qpos: np.ndarray) -> tuple[np.ndarray, tuple[
     m = robot.build().compile()
     d = mujoco.MjData(m)
     adr = qpos_adr(m, robot.joints)
+    couplings = joint_couplings(m)  # mimic joints follow their source
     q = np.atleast_2d(qpos)
     if q.shape[1] != len(adr):
         raise TaskCompilerError(f"joint values have {q.shape[1]} columns, robot '{robot.name}' has {len(adr)} joints", fix="give values in robot.joints order")
     out = np.zeros((len(q), len(robot.keypoints), 3))
     for i, qi in enumerate(q):
         d.qpos[adr] = qi
+        apply_couplings(m, couplings, d.qpos)
         mujoco.mj_kinematics(m, d)
         out[i] = robot_keypoint_positions(robot, m, d)
     return out, tuple(k[0] for k in robot.keypoints)

@@ -74,6 +74,7 @@ def solve_pregrasp(
 
     def residual(q):
         d.qpos[qadr] = q
+        rt.apply_couplings(d.qpos)  # mimic joints follow their source
         mujoco.mj_kinematics(m, d)
         mujoco.mj_comPos(m, d)
         mujoco.mj_tendon(m, d)

@@ -70,3 +70,29 @@ class FrameStepLimit(mink.Limit):
         moved = configuration.q[self.qadr] - self.q_prev
         h = np.concatenate([step - moved, step + moved])
         return mink.Constraint(G=self._G, h=np.maximum(h, 0.0))
+
+
+class JointCouplingTask(mink.Task):
+    """Joint couplings q_a = multiplier * q_b + offset (URDF mimic joints), as a task: error (C,),
+    Jacobian (C, nv). Given to ``mink.solve_ik`` as a constraint, they hold exactly.
+
+    couplings: (joint id, source joint id, multiplier, offset), as ``mjutil.joint_couplings``.
+    """
+
+    def __init__(self, model: mujoco.MjModel, couplings):
+        super().__init__(cost=np.ones(len(couplings)), gain=1.0, lm_damping=0.0)
+        self.qa = np.array([model.jnt_qposadr[a] for a, *_ in couplings])
+        self.qb = np.array([model.jnt_qposadr[b] for _, b, *_ in couplings])
+        self.mult = np.array([c[2] for c in couplings])
+        self.off = np.array([c[3] for c in couplings])
+        self._jac = np.zeros((len(couplings), model.nv))
+        rows = np.arange(len(couplings))
+        self._jac[rows, [model.jnt_dofadr[a] for a, *_ in couplings]] = 1.0
+        self._jac[rows, [model.jnt_dofadr[b] for _, b, *_ in couplings]] = -self.mult
+
+    def compute_error(self, configuration: mink.Configuration) -> np.ndarray:
+        q = configuration.q
+        return q[self.qa] - self.mult * q[self.qb] - self.off
+
+    def compute_jacobian(self, configuration: mink.Configuration) -> np.ndarray:
+        return self._jac
