@@ -275,7 +275,7 @@ def cmd_retarget(args) -> int:
     from task_compiler.robots import get_robot
 
     robot = get_robot(args.robot, args.robot_model, args.hand_spec)
-    res = retarget_input(args.input, robot, source=args.source, tcdm_root=args.tcdm_root, clearance=args.clearance)
+    res = retarget_input(args.input, robot, source=args.source, tcdm_root=args.tcdm_root, clearance=args.clearance, ik=args.ik)
     npz, rep = write_output(Path(args.out), robot, res)
     print(f"{robot.name}: {res.line}")
     print(f"wrote {npz} ({', '.join(res.arrays)}) and {rep}")

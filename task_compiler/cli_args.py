@@ -165,6 +165,7 @@ def _add_retarget(sub) -> None:
     sp.add_argument("--source", help="for keypoint files: mano (default) or the robot whose keypoint names they use")
     sp.add_argument("--tcdm-root", help="TCDM clone for a task file's object (default TCDM_ROOT, or the file's ../..)")
     sp.add_argument("--clearance", type=float, default=PREGRASP_CLEARANCE, help="pre-grasp hand-object clearance [m]")
+    sp.add_argument("--ik", default="mink", choices=["mink", "pink", "placo"], help="IK backend for keypoint files (pink, placo: the 'ik' extra; no collision avoidance, so pre-grasps take mink)")
     sp.add_argument("-o", "--out", required=True, help="output .npz (a .json report is written beside it)")
 
 

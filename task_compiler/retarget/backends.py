@@ -334,6 +334,8 @@ class PlacoIk:
 
     def setup(self, points, weights) -> None:
         self.frames = [self.urdf.frames[name] for name, _, _ in points]
+        for t in getattr(self, "tasks", ()):  # a new input: the last one's point tasks go
+            self.solver.remove_task(t)
         self.tasks = []
         for i, (f, w) in enumerate(zip(self.frames, weights)):
             t = self.solver.add_position_task(f, np.zeros(3))

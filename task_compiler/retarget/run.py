@@ -39,13 +39,23 @@ def bundle_obstacles(bundle):
     return static_object(parts, bundle.arrays["object_pos"][0], bundle.arrays["object_quat"][0])
 
 
-def retarget_input(path: str | Path, robot: RobotSpec, source: str | None = None, tcdm_root: str | Path | None = None, clearance: float = PREGRASP_CLEARANCE, progress: bool = True) -> RetargetOutput:
-    from task_compiler.retarget.ik import Retargeter
+def retarget_input(
+    path: str | Path, robot: RobotSpec, source: str | None = None, tcdm_root: str | Path | None = None, clearance: float = PREGRASP_CLEARANCE, progress: bool = True, ik: str = "mink"
+) -> RetargetOutput:
+    """``ik``: the backend for keypoint files; pre-grasps (bundles, TCDM files) keep clear of the
+    object, which only mink does, so they refuse another."""
+    from task_compiler.retarget.ik import RetargetConfig, Retargeter
     from task_compiler.retarget.keypoints import load_keypoints
     from task_compiler.retarget.pregrasp import transfer_pregrasp
 
     path = Path(path)
+
+    def mink_only(kind: str) -> None:
+        if ik != "mink":
+            raise TaskCompilerError(f"--ik {ik} cannot retarget a {kind}: a pre-grasp keeps clear of the object, and only mink avoids collisions", where=path, fix="drop --ik (mink)")
+
     if path.is_dir() or path.name == "manifest.json":
+        mink_only("bundle pre-grasp")
         from task_compiler.bundle.reader import read_bundle
 
         b = read_bundle(path.parent if path.name == "manifest.json" else path)
@@ -65,6 +75,7 @@ def retarget_input(path: str | Path, robot: RobotSpec, source: str | None = None
         raise TaskCompilerError("input not found", where=path, fix="give a keypoint .npz, a TCDM task .npz or a bundle folder")
     keys = _npz_keys(path)
     if "s_0" in keys:
+        mink_only("TCDM task pre-grasp")
         from task_compiler.sources.tcdm import add_static_object, load_tcdm_task
         from task_compiler.sources.tcdm import tcdm_root as find_root
 
@@ -92,7 +103,7 @@ def retarget_input(path: str | Path, robot: RobotSpec, source: str | None = None
     if "keypoints" in keys:
         traj = load_keypoints(path)
         src = None if source in (None, "mano") else get_robot(source)
-        tr = Retargeter(robot, source=src).trajectory(traj, progress=progress)
+        tr = Retargeter(robot, source=src, config=RetargetConfig(ik=ik)).trajectory(traj, progress=progress)
         report = {"input": str(path), "kind": "keypoint trajectory", "source": source or "mano", **tr.report()}
         return RetargetOutput({"hand_qpos": tr.qpos, "residuals": tr.residuals}, report, tr.report_line())
     raise TaskCompilerError(f"unrecognised .npz (keys: {', '.join(sorted(keys)) or 'none'})", where=path, fix="give keypoints/names/fps, a TCDM task file, or a bundle folder")
