@@ -81,9 +81,9 @@ def main() -> None:
                 gap = np.linalg.norm(tips - first, axis=-1)
                 vs = f"{np.median(gap) * 1e3:.4f} / {np.percentile(gap, 95) * 1e3:.4f}"
             res = np.concatenate(res)
+            fps = args.clips * args.frames / secs
             print(
-                f"{name:8s} {ik:6s} {np.median(res) * 1e3:10.3f} {np.percentile(res, 95) * 1e3:8.3f} {res.max() * 1e3:8.3f} {over:9d} {np.mean(iters):6.2f} {args.clips * args.frames / secs:9.0f} {viol:10d} {vs:>20s}",
-                flush=True,
+                f"{name:8s} {ik:6s} {np.median(res) * 1e3:10.3f} {np.percentile(res, 95) * 1e3:8.3f} {res.max() * 1e3:8.3f} {over:9d} {np.mean(iters):6.2f} {fps:9.0f} {viol:10d} {vs:>20s}", flush=True
             )
 
 

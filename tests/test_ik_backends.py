@@ -143,7 +143,7 @@ def test_a_backend_retargets_one_input_after_another(ik):
     robot = get_robot("dmanus")
     rt = Retargeter(robot, source=robot, config=RetargetConfig(table=False, ik=ik))
     for seed in (0, 1):
-        q = _clip(robot, 12, seed)
+        q = _clip(robot, 24, seed)
         kp, names = fk_keypoints(robot, q)
         res = rt.trajectory(KeypointTrajectory(kp, names, 30.0), q0=q[0])
         assert np.median(res.residuals) < 1e-3 and not len(res.frames_over), (seed, res.report_line())
