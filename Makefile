@@ -48,8 +48,8 @@ train: compile setup-test
 # house rules (pyproject [tool.ruff]): lint, formatting, and type hints on the stage modules' public functions
 STAGES := task_compiler/pipeline.py task_compiler/sources/__init__.py task_compiler/sources/stage.py task_compiler/objects/stage.py task_compiler/retarget/stage.py task_compiler/bundle/assemble.py
 lint: setup-test
-	$(BIN)/ruff check task_compiler bench tests
-	$(BIN)/ruff format --check task_compiler bench tests
+	$(BIN)/ruff check task_compiler bench tests tools
+	$(BIN)/ruff format --check task_compiler bench tests tools
 	$(BIN)/ruff check --select ANN001,ANN201 $(STAGES)
 
 test: lint

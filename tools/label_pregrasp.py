@@ -20,10 +20,12 @@ import mujoco
 import numpy as np
 
 from task_compiler.bundle.scene import OBJECT_BODY, OBJECT_JOINT, TABLE_GEOM, build_scene
-from task_compiler.objects.build import build_object, load_object
-from task_compiler.pipeline import Cache, load_source, objects_key, run_source, source_key
+from task_compiler.objects import stage as objects_stage
+from task_compiler.objects.build import load_object
 from task_compiler.paths import cache_dir
+from task_compiler.pipeline import Cache, stage_keys
 from task_compiler.robots import get_robot
+from task_compiler.sources import stage as source_stage
 from task_compiler.taskspec import load_task_file
 
 
@@ -41,9 +43,10 @@ def main() -> None:
     spec = load_task_file(args.task)
     robot = get_robot(spec.robot)
     cache = Cache(cache_dir())
-    src, _ = cache.run(source_key(spec), lambda o: run_source(spec, o))
-    objd, _ = cache.run(objects_key(spec), lambda o: build_object(spec.object, o))
-    demo, obj = load_source(src), load_object(objd)
+    keys = stage_keys(spec, robot)
+    src, _ = cache.run(keys["source"], lambda o: source_stage.run(spec, o))
+    objd, _ = cache.run(keys["objects"], lambda o: objects_stage.run(spec, src, o))
+    demo, obj = source_stage.load(src), load_object(objd)
     p0, q0 = demo.trajectory.position[0], demo.trajectory.quaternion[0]
     sspec, _ = build_scene(robot, obj, objd, spec.control, np.zeros(robot.nq), np.concatenate([p0, q0]))
     # weld the object at its start pose for IK
@@ -65,15 +68,13 @@ def main() -> None:
     posture = mink.PostureTask(model, cost=1e-3)
     posture.set_target_from_configuration(cfg)
     tasks.append(posture)
-    hand_geoms = [model.geom(g).name for g in range(model.ngeom)
-                  if model.geom_contype[g] and model.body(model.geom_bodyid[g]).name not in (OBJECT_BODY, "table", "world")]
+    hand_geoms = [model.geom(g).name for g in range(model.ngeom) if model.geom_contype[g] and model.body(model.geom_bodyid[g]).name not in (OBJECT_BODY, "table", "world")]
     obj_geoms = [model.geom(g).name for g in range(model.ngeom) if model.body(model.geom_bodyid[g]).name == OBJECT_BODY and model.geom_contype[g]]
     limits = [
         mink.ConfigurationLimit(model),
         # bounded steps, so no step jumps past the collision detection distance
         mink.VelocityLimit(model, {n: (0.5 if n.startswith("ART") else 2.0) for n in robot.joints}),
-        mink.CollisionAvoidanceLimit(model, [(hand_geoms, obj_geoms + [TABLE_GEOM])], minimum_distance_from_collisions=args.clearance,
-                                     collision_detection_distance=0.05),
+        mink.CollisionAvoidanceLimit(model, [(hand_geoms, obj_geoms + [TABLE_GEOM])], minimum_distance_from_collisions=args.clearance, collision_detection_distance=0.05),
     ]
     dt = 0.02
     # phase 1: targets offset away from the object, no collision limit (gets the hand over the object)
