@@ -24,8 +24,12 @@ HUMAN_FINGER_LENGTH = {"thumb": 0.12, "index": 0.175, "middle": 0.185, "ring": 0
 @dataclass(frozen=True)
 class RetargetConfig:
     tip_weight: float = 1.0
-    wrist_weight: float = 1.0
-    other_weight: float = 0.05  # knuckle / middle / distal keypoints
+    #: the wrist and the other keypoints weigh little: a robot hand is not a human's (or another
+    #: robot's) scaled, and a wrist held where the human's is keeps its fingertips from the targets
+    #: (bench_vs_dex_retargeting.py: synthetic MANO onto Adroit, wrist 1.0 -> 6.1 mm median
+    #: fingertip error, 0.05 -> 0.12 mm)
+    wrist_weight: float = 0.05
+    other_weight: float = 0.01  # knuckle / middle / distal keypoints
     smooth_weight: float = 1e-3  # posture task towards the previous frame
     rest_weight: float = 1e-5  # posture task towards the rest pose
     tolerance: float = 1e-3  # per-fingertip residual that ends a frame's iterations [m]
@@ -37,6 +41,9 @@ class RetargetConfig:
     max_joint_speed: float = 20.0  # hinge speed limit between frames [rad/s] (fast human fingers)
     max_slide_speed: float = 3.0  # slide speed limit between frames [m/s] (fast human wrist)
     ik: str = "mink"  # IK backend: mink, pink or placo (retarget/backends.py)
+    #: a trajectory frame also ends when an iteration improves the summed fingertip residual by
+    #: less than this [m] (targets the hand cannot reach); None: only tolerance and max_iters
+    stall: float | None = 1e-5
 
 
 @dataclass
@@ -185,15 +192,16 @@ class Retargeter:
 
     # -------------------------------------------------------------- solving
 
-    def _solve(self, targets: np.ndarray, q_prev: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+    def _solve(self, targets: np.ndarray, q_prev: np.ndarray, stall: float | None = None) -> tuple[np.ndarray, np.ndarray, int]:
         pts = targets[self.src_index]
         tip_targets = pts[self.tip_rows]
-        it, res = 0, None
+        it, res, last = 0, None, np.inf
         for it in range(1, self.cfg.max_iters + 1):  # noqa: B007 - the count is returned
             moved = self.ik.step(pts, q_prev)
             res = np.linalg.norm(self.ik.positions()[self.tip_rows] - tip_targets, axis=1)
-            if res.max() <= self.cfg.tolerance or moved < 1e-7:
+            if res.max() <= self.cfg.tolerance or moved < 1e-7 or (stall is not None and last - res.sum() < stall):
                 break
+            last = res.sum()
         return self.ik.q(), res, it
 
     def _scaled(self, kp: np.ndarray, wrist: int | None) -> np.ndarray:
@@ -218,7 +226,7 @@ class Retargeter:
         frames = bar(range(n), desc=f"retarget -> {self.robot.name}", total=n) if progress else range(n)
         for i in frames:
             self.ik.start_frame(q, np.inf if (i == 0 and first_free) else 1.0 / traj.fps)
-            q, res[i], iters[i] = self._solve(kp[i], q)
+            q, res[i], iters[i] = self._solve(kp[i], q, self.cfg.stall)
             out[i] = q
         self.ik.start_frame(q, np.inf)
         secs = time.perf_counter() - t0

@@ -122,7 +122,7 @@ def transfer_pregrasp(source: RobotSpec, source_qpos: np.ndarray, target: RobotS
     kp, names = fk_keypoints(source, source_qpos)
     if offset is not None:
         kp = kp + np.asarray(offset, dtype=float)
-    cfg = RetargetConfig(scale=1.0, wrist_weight=0.05, other_weight=0.01, tolerance=1e-3, max_iters=200, clearance=0.0)
+    cfg = RetargetConfig(scale=1.0, tolerance=1e-3, max_iters=200, clearance=0.0)
     # fingers the source hand lacks (D'Manus has no middle finger) are left free
     rt = Retargeter(target, source=source, config=cfg, obstacles=obstacles, avoid=tuple(object_geoms), require_all_tips=False)
     q0 = rt.rest.copy()
@@ -199,6 +199,6 @@ def pregrasp_from_fingertips(robot: RobotSpec, targets: dict[str, np.ndarray], o
 
         raise TaskCompilerError(f"no fingertip target is for a finger {robot.name} has", fix=f"give targets for {', '.join(robot.finger_map)}")
     kp = np.array([targets[n[:-4]] for n in names])
-    cfg = RetargetConfig(scale=1.0, other_weight=0.0, tolerance=1e-3, max_iters=200)
+    cfg = RetargetConfig(scale=1.0, wrist_weight=1.0, other_weight=0.0, tolerance=1e-3, max_iters=200)  # fingertip targets and the wrist: nothing else
     rt = Retargeter(robot, source=None, config=cfg, obstacles=obstacles, avoid=tuple(object_geoms))
     return best_of_starts(rt, kp, names, object_geoms, rt.rest.copy(), clearance)

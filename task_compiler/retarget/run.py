@@ -140,7 +140,7 @@ def pregrasp_roundtrip(task_file: str | Path) -> np.ndarray:
     lo, hi = m.jnt_range[[m.joint(n).id for n in adroit.joints]].T
     q = np.clip(t.robot_qpos, lo, hi)
     kp, names = fk_keypoints(adroit, q)
-    rt = Retargeter(adroit, source=adroit, config=RetargetConfig(scale=1.0, tolerance=1e-4, max_iters=300, table=False))
+    rt = Retargeter(adroit, source=adroit, config=RetargetConfig(scale=1.0, wrist_weight=1.0, other_weight=0.05, tolerance=1e-4, max_iters=300, table=False))  # every keypoint reachable
     q0 = rt.rest.copy()  # two starts, the better kept: the rest pose, and the label's wrist with resting fingers
     for i, n in enumerate(adroit.joints):
         if n in adroit.wrist_joints:

@@ -39,7 +39,7 @@ if TYPE_CHECKING:
     from task_compiler.retarget.pregrasp import PregraspResult
     from task_compiler.sources.grabnet import Pregrasp
 
-STAGE_VERSION = 8  # 8: mimic joints (joint equalities) coupled in the IK and the refine
+STAGE_VERSION = 8  # 8: mimic joints coupled in the IK and the refine; human keypoints: wrist and joints weighted low, frames end on a stall
 #: margin kept inside a robot's reachable box when an articulated task is placed for it [m]
 REACH_MARGIN = 0.03
 #: what each ``from_*`` returns: the solved pre-grasp, where it came from (a line), report extras
@@ -126,7 +126,7 @@ def run(spec: TaskSpec, robot: RobotSpec, src_dir: Path, obj_dir: Path, out: Pat
             robot,
             1.0 / spec.control.control_dt,
             q0=res.qpos,
-            config=RetargetConfig(scale=1.0, wrist_weight=0.05, other_weight=0.01),
+            config=RetargetConfig(scale=1.0),
             offset=extra.get("offset"),
             require_all_tips=False,
         )
@@ -139,7 +139,7 @@ def _keypoint_ik(robot: RobotSpec, ob: _Obstacles):
     """The IK both human-hand ways solve with (MANO keypoints onto ``robot``, around the object)."""
     from task_compiler.retarget.ik import RetargetConfig, Retargeter
 
-    return Retargeter(robot, source=None, config=RetargetConfig(other_weight=0.05, tolerance=1e-3, max_iters=200), obstacles=ob.add, avoid=ob.names, require_all_tips=False)
+    return Retargeter(robot, source=None, config=RetargetConfig(wrist_weight=1.0, other_weight=0.05, tolerance=1e-3, max_iters=200), obstacles=ob.add, avoid=ob.names, require_all_tips=False)
 
 
 def from_grabnet(robot: RobotSpec, demo: Demonstration, obj: dict[str, Any], obj_dir: Path, ob: _Obstacles, grabnet: GrabNetConfig) -> Solved:
