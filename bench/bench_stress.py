@@ -13,6 +13,11 @@ the count of new MuJoCo warnings (bad qacc / qvel / qpos, buffer overflows) with
 step, kind, body and dof, the steps where the object moved faster than 10 m/s, the deepest
 contact penetration past 5 mm, and the steps/s.
 
+``--confirm --results FILE`` replays the first warning of every TCDM-profile row in TCDM's
+original env (dm_control, whose physics raises PhysicsError on a MuJoCo warning), from the same
+start state with the same actions, and prints the step where it raised: whether TCDM's own model
+blows up there too.
+
 200k steps on all 105 bundles is hours on two cores: ``--results FILE`` keeps each finished row
 (JSON lines, keyed by bundle name, steps, segment and the compiler's commit) so a later run
 prints them and runs only the rest; ``--minutes`` stops starting new bundles after that long.
@@ -86,6 +91,46 @@ def stress(bundle: str, steps: int, segment: int = 100, seed: int = 0) -> dict:
     return out
 
 
+def segment_actions(nu: int, first: int, segment: int = 100, seed: int = 0) -> tuple[int, np.ndarray]:
+    """``stress``' actions from the start of the segment holding step ``first`` (the first
+    warning: before it no warning reset drew from the generator) to ``first`` itself."""
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(-1, 1, nu)
+    start, acts = (first // segment) * segment, []
+    for k in range(first + 1):
+        if k % segment == 0:
+            rng.integers(1 << 30)
+        x = 0.85 * x + 0.15 * rng.normal(0, 1.5, nu)
+        if k >= start:
+            acts.append(np.sign(x) if (k // 10) % 4 == 3 else np.clip(x, -1, 1))
+    return start, np.array(acts)
+
+
+def confirm_in_tcdm(stem: str, first: int, segment: int = 100, seed: int = 0) -> tuple[int | None, int | None]:
+    """Replay the segment of a TCDM-profile bundle's first warning in TCDM's original env
+    (dm_control: its physics raises PhysicsError on a MuJoCo warning) and in ours. Returns the
+    step where TCDM's raised (None: it did not) and where ours warned. Both step the physics
+    only, as ``stress`` does (no termination)."""
+    import tcdm_reference
+    from dm_control.rl.control import PhysicsError
+
+    env = tcdm_reference.load(stem)
+    env.reset()
+    physics, task = env.physics, env.task
+    # TCDM's own action -> control mapping (its task's before_step also advances the reference, which ends)
+    control = sys.modules[next(c for c in type(task).__mro__ if c.__name__ == "SingleObjectTask").__module__]
+    start, acts = segment_actions(physics.model.nu, first, segment, seed)
+    theirs = None
+    for i, a in enumerate(acts):
+        try:
+            physics.set_control(control._denormalize_action(physics, a))
+            physics.step(env._n_sub_steps)
+        except PhysicsError:
+            theirs = start + i
+            break
+    return theirs, start
+
+
 def _compile_all(args, tmp: Path) -> list[tuple[str, str]]:
     from task_compiler.pipeline import Cache, compile_task
 
@@ -134,7 +179,10 @@ def main() -> None:
     ap.add_argument("-j", type=int, default=2)
     ap.add_argument("--results", help="JSON-lines file of finished rows: printed, not rerun; new rows appended")
     ap.add_argument("--minutes", type=float, help="start no new bundle after this many minutes")
+    ap.add_argument("--confirm", action="store_true", help="with --results: replay each TCDM-profile bundle's first warning in TCDM's original env")
     args = ap.parse_args()
+    if args.confirm:
+        return confirm(args)
     if not args.embedded and not args.tcdm:
         args.embedded = True
     done: dict[str, dict] = {}
@@ -177,6 +225,23 @@ def main() -> None:
         print(f"{len(rows)}/{len(bundles)} bundles run ({left} left: --minutes)" if left else f"{len(rows)}/{len(bundles)} bundles run")
         print(f"{len(warned)}/{len(rows)} with MuJoCo warnings{': ' + ', '.join(warned) if warned else ''}")
         print(f"{clean}/{len(rows)} bundles clean: no MuJoCo warning, no object above {SPEED_MAX:g} m/s, no penetration past {PENETRATION_MAX * 1000:g} mm")
+
+
+def confirm(args) -> None:
+    """The TCDM-profile rows of --results with a warning, replayed in TCDM's own env."""
+    import re
+
+    sys.path.insert(0, str(REPO / "bench"))
+    rows = [json.loads(line) for line in Path(args.results).read_text().splitlines()]
+    print(f"{'bundle':28s} {'ours: first warning':52s} {'TCDM env: PhysicsError at':>26s}")
+    same = 0
+    warned = [r for r in rows if r["name"].endswith("[tcdm]") and r["warnings"] and r["steps"] == args.steps]
+    for r in warned:
+        first = int(re.match(r"step (\d+)", r["first"]).group(1))
+        theirs, start = confirm_in_tcdm(r["name"].split(" ")[0], first, r.get("segment", args.segment))
+        same += theirs == first
+        print(f"{r['name']:28s} {r['first']:52s} {('step ' + str(theirs)) if theirs is not None else 'none':>26s}  (segment from step {start})", flush=True)
+    print(f"{same}/{len(warned)} first warnings raise dm_control's PhysicsError in TCDM's own env at the same step")
 
 
 if __name__ == "__main__":
