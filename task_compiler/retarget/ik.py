@@ -42,7 +42,8 @@ class RetargetConfig:
     max_slide_speed: float = 3.0  # slide speed limit between frames [m/s] (fast human wrist)
     ik: str = "mink"  # IK backend: mink, pink or placo (retarget/backends.py)
     #: a trajectory frame also ends when an iteration improves the summed fingertip residual by
-    #: less than this [m] (targets the hand cannot reach); None: only tolerance and max_iters
+    #: less than this [m] (targets the hand cannot reach; a step that made it worse goes on);
+    #: None: only tolerance and max_iters
     stall: float | None = 1e-5
 
 
@@ -199,7 +200,7 @@ class Retargeter:
         for it in range(1, self.cfg.max_iters + 1):  # noqa: B007 - the count is returned
             moved = self.ik.step(pts, q_prev)
             res = np.linalg.norm(self.ik.positions()[self.tip_rows] - tip_targets, axis=1)
-            if res.max() <= self.cfg.tolerance or moved < 1e-7 or (stall is not None and last - res.sum() < stall):
+            if res.max() <= self.cfg.tolerance or moved < 1e-7 or (stall is not None and 0.0 <= last - res.sum() < stall):
                 break
             last = res.sum()
         return self.ik.q(), res, it
