@@ -17,6 +17,8 @@ from task_compiler.mjutil import apply_couplings, is_under, joint_couplings, qpo
 from task_compiler.retarget.keypoints import KeypointError, KeypointTrajectory, hand_length, to_mano_names
 from task_compiler.robots.spec import RobotSpec
 
+#: iterations in a row without ``RetargetConfig.stall``'s improvement that end a trajectory frame
+STALL_PATIENCE = 3
 #: Approximate adult hand, flat: wrist to fingertip [m] per MANO finger (anthropometric means).
 HUMAN_FINGER_LENGTH = {"thumb": 0.12, "index": 0.175, "middle": 0.185, "ring": 0.175, "pinky": 0.155}
 
@@ -41,9 +43,9 @@ class RetargetConfig:
     max_joint_speed: float = 20.0  # hinge speed limit between frames [rad/s] (fast human fingers)
     max_slide_speed: float = 3.0  # slide speed limit between frames [m/s] (fast human wrist)
     ik: str = "mink"  # IK backend: mink, pink or placo (retarget/backends.py)
-    #: a trajectory frame also ends when an iteration improves the summed fingertip residual by
-    #: less than this [m] (targets the hand cannot reach; a step that made it worse goes on);
-    #: None: only tolerance and max_iters
+    #: a trajectory frame also ends when STALL_PATIENCE iterations in a row improve the summed
+    #: fingertip residual by less than this [m] (targets the hand cannot reach), on its best
+    #: iterate; None: only tolerance and max_iters
     stall: float | None = 1e-5
 
 
@@ -194,15 +196,26 @@ class Retargeter:
     # -------------------------------------------------------------- solving
 
     def _solve(self, targets: np.ndarray, q_prev: np.ndarray, stall: float | None = None) -> tuple[np.ndarray, np.ndarray, int]:
+        """Iterate towards the targets. ``stall``: also end once ``STALL_PATIENCE`` iterations in a
+        row improved the summed fingertip residual by less than it [m], keeping the best iterate."""
         pts = targets[self.src_index]
         tip_targets = pts[self.tip_rows]
-        it, res, last = 0, None, np.inf
+        it, res, best, since = 0, None, (np.inf, None, None), 0
         for it in range(1, self.cfg.max_iters + 1):  # noqa: B007 - the count is returned
             moved = self.ik.step(pts, q_prev)
             res = np.linalg.norm(self.ik.positions()[self.tip_rows] - tip_targets, axis=1)
-            if res.max() <= self.cfg.tolerance or moved < 1e-7 or (stall is not None and 0.0 <= last - res.sum() < stall):
+            if res.max() <= self.cfg.tolerance or moved < 1e-7:
                 break
-            last = res.sum()
+            if stall is not None:
+                if res.sum() < best[0] - stall:
+                    best, since = (res.sum(), self.ik.q(), res), 0
+                else:
+                    since += 1
+                if since >= STALL_PATIENCE:
+                    if best[1] is not None and best[0] < res.sum():
+                        self.ik.set_q(best[1])
+                        res = best[2]
+                    break
         return self.ik.q(), res, it
 
     def _scaled(self, kp: np.ndarray, wrist: int | None) -> np.ndarray:

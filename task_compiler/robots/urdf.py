@@ -37,7 +37,7 @@ from __future__ import annotations
 import os
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
-from functools import partial
+from functools import lru_cache, partial
 from pathlib import Path
 
 import numpy as np
@@ -157,12 +157,28 @@ def _mesh_files(root: ET.Element, urdf: Path) -> list[Path]:
 
 def load_urdf(urdf: str | Path) -> tuple[object, list[str], list[Path]]:
     """(MjSpec of the hand, what the import had to fix, the mesh files). Refuses a missing mesh and
-    a moving joint without limits, with the fix."""
+    a moving joint without limits, with the fix. The file is read and trial-compiled once per
+    process (and again when it changes); each call gets a fresh MjSpec."""
     import mujoco
 
     urdf = Path(urdf).resolve()
     if not urdf.is_file():
         raise RobotError("URDF not found", where=urdf, fix=f"check the path (built-in hands: set {ENV_HANDS_ROOT})")
+    text, fixes, meshes = _imported(urdf, urdf.stat().st_mtime_ns)
+    spec = mujoco.MjSpec.from_string(text)
+    from task_compiler.robots.mjcf import absolutize_assets
+
+    absolutize_assets(spec, urdf.parent)  # the scene is written elsewhere: every mesh by its absolute path
+    spec.meshdir = ""
+    return spec, list(fixes), list(meshes)
+
+
+@lru_cache(maxsize=32)
+def _imported(urdf: Path, mtime_ns: int) -> tuple[str, tuple[str, ...], tuple[Path, ...]]:
+    """The URDF with our ``<mujoco><compiler>`` extension (balanceinertia only where it must be),
+    what was fixed, and its meshes."""
+    import mujoco
+
     try:
         root = ET.parse(urdf).getroot()
     except ET.ParseError as e:
@@ -184,21 +200,17 @@ def load_urdf(urdf: str | Path) -> tuple[object, list[str], list[Path]]:
     for balance in ("false", "true"):
         ext.clear()
         ET.SubElement(ext, "compiler", {**opts, "balanceinertia": balance})
-        spec = mujoco.MjSpec.from_string(ET.tostring(root, encoding="unicode"))
+        text = ET.tostring(root, encoding="unicode")
         try:
-            spec.compile()
+            mujoco.MjSpec.from_string(text).compile()
             break
         except ValueError as e:
             if balance == "true" or "balanceinertia" not in str(e):
                 raise RobotError(f"URDF does not compile in MuJoCo: {str(e).splitlines()[0]}", where=urdf, fix="check its inertias and joints") from None
             fixes.append(f"inertias balanced (MuJoCo balanceinertia: {str(e).splitlines()[1] if len(str(e).splitlines()) > 1 else 'a link'} broke the triangle inequality)")
-    from task_compiler.robots.mjcf import absolutize_assets
-
-    absolutize_assets(spec, urdf.parent)  # the scene is written elsewhere: every mesh by its absolute path
-    spec.meshdir = ""
     if mimic:
         fixes.append(f"{len(mimic)} mimic joints made equality constraints: " + "; ".join(mimic))
-    return spec, fixes, meshes
+    return text, tuple(fixes), tuple(meshes)
 
 
 def _frame(hand, tips: dict[str, str], thumb: str) -> tuple[np.ndarray, float]:
@@ -358,5 +370,11 @@ def urdf_robot(hs: HandSpec) -> RobotSpec:
 
 
 def builtin(name: str) -> RobotSpec:
-    """A built-in URDF hand (its spec in hand_specs/, its URDF the user's)."""
+    """A built-in URDF hand (its spec in hand_specs/, its URDF the user's); built once per
+    process for each HANDS_ROOT."""
+    return _builtin(name, str(hands_root()))
+
+
+@lru_cache(maxsize=16)
+def _builtin(name: str, root: str) -> RobotSpec:
     return urdf_robot(read_hand_spec(SPEC_DIR / f"{name}.toml"))
