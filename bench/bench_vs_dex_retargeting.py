@@ -21,7 +21,10 @@ sequences (21 points, MANO = MediaPipe order, which their ``target_link_human_in
 Per hand and sequence, side by side: fingertip error (median, p95) over the fingers both track,
 frames/s (their ``retarget`` calls; our ``trajectory``), joint-limit violations (frame x joint
 values outside the URDF's limits), mean joint jerk (finger joints, |third difference| * fps^3,
-rad/s^3), and for ``tcdm:`` sequences the hand-object penetration at the pre-grasp, measured in
+rad/s^3), the deepest hand-table penetration over the sequence (``table mm``; TCDM's Adroit labels
+put fingertips up to 19 mm under the table top, mug_drink3's, and ours keeps the hand above it,
+which costs fingertip error there), and for ``tcdm:`` sequences the hand-object penetration at
+the pre-grasp (``pen mm``), measured in
 MuJoCo on the same hand model with TCDM's object at its start pose: theirs is the last frame of
 their sequence (they do not see the object); ours is the compiler's pre-grasp (the object-aware
 transfer that ``task-compiler retarget TASK.npz --robot HAND`` runs). Each tool's first frame is
@@ -163,12 +166,26 @@ class Theirs:
 
 
 def penetration_scene(robot, root: Path, t):
+    """Our hand model with the table top (as the retargeter sees it) and, for a TCDM task, its object
+    at the start pose; returns (model, data, object geoms, table geoms)."""
+    from task_compiler.bundle.scene import TABLE_GEOM
     from task_compiler.sources.tcdm import add_static_object
 
     spec = robot.build()
-    geoms = add_static_object(spec, root, t.object_name, t.object_qpos)
+    spec.worldbody.add_geom(name=TABLE_GEOM, type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.6, 0.6, 0.025], pos=[0, 0, -0.025])
+    geoms = add_static_object(spec, root, t.object_name, t.object_qpos) if t is not None else []
     m = spec.compile()
-    return m, mujoco.MjData(m), [m.geom(g).id for g in geoms]
+    return m, mujoco.MjData(m), [m.geom(g).id for g in geoms], [m.geom(TABLE_GEOM).id]
+
+
+def our_depth(m, d, robot, geoms, q: np.ndarray) -> float:
+    from task_compiler.mjutil import apply_couplings, joint_couplings
+
+    d.qpos[:] = 0
+    d.qpos[[m.joint(n).qposadr[0] for n in robot.joints]] = q
+    apply_couplings(m, joint_couplings(m), d.qpos)
+    mujoco.mj_kinematics(m, d)
+    return depth(m, d, robot, geoms)
 
 
 def depth(m, d, robot, obj: list[int]) -> float:
@@ -228,7 +245,7 @@ def main() -> None:
         for stem in [s for s in args.tcdm.split(",") if s]:
             kp, t = tcdm_sequence(troot / "trajectories" / f"{stem}.npz")
             seqs.append((f"tcdm:{stem}", kp, 30.0, t))
-        print(f"{'hand':8s} {'sequence':24s} {'tool':5s} {'tip med mm':>10s} {'p95 mm':>8s} {'frames/s':>9s} {'lim viol':>8s} {'jerk rad/s3':>11s} {'pen mm':>7s}")
+        print(f"{'hand':8s} {'sequence':24s} {'tool':5s} {'tip med mm':>10s} {'p95 mm':>8s} {'frames/s':>9s} {'lim viol':>8s} {'jerk rad/s3':>11s} {'table mm':>9s} {'pen mm':>7s}")
         for hand in args.hands.split(","):
             robot = get_robot(hand)
             theirs = Theirs(hand, hroot)
@@ -241,25 +258,20 @@ def main() -> None:
                     x = kp[:, :1] + scale * (kp - kp[:, :1])
                 e_o, f_o, v_o, j_o, q_o = ours(robot, x, fps, fingers)
                 e_t, f_t, v_t, j_t, q_t = theirs.run(np.nan_to_num(x), fps, fingers)
+                m, d, obj, table = penetration_scene(robot, troot, t)
+                tab_o = max(our_depth(m, d, robot, table, q) for q in q_o)
+                tab_t = max(their_depth(m, d, robot, table, theirs, q) for q in q_t)
                 pen_o = pen_t = float("nan")
                 if t is not None:
                     from task_compiler.retarget.pregrasp import transfer_pregrasp
                     from task_compiler.sources.tcdm import add_static_object
 
-                    m, d, obj = penetration_scene(robot, troot, t)
                     pen_t = their_depth(m, d, robot, obj, theirs, q_t[-1])
-                    probe = robot.build()
-                    geoms = add_static_object(probe, troot, t.object_name, t.object_qpos)
+                    geoms = add_static_object(robot.build(), troot, t.object_name, t.object_qpos)
                     res = transfer_pregrasp(get_robot("adroit"), t.robot_qpos, robot, lambda s, t=t: add_static_object(s, troot, t.object_name, t.object_qpos), geoms)
-                    d.qpos[:] = 0
-                    d.qpos[[m.joint(n).qposadr[0] for n in robot.joints]] = res.qpos
-                    from task_compiler.mjutil import apply_couplings, joint_couplings
-
-                    apply_couplings(m, joint_couplings(m), d.qpos)
-                    mujoco.mj_kinematics(m, d)
-                    pen_o = depth(m, d, robot, obj)
-                for tool, e, f, v, j, p in (("ours", e_o, f_o, v_o, j_o, pen_o), ("dex", e_t, f_t, v_t, j_t, pen_t)):
-                    print(f"{hand:8s} {name:24s} {tool:5s} {np.median(e) * 1e3:10.2f} {np.percentile(e, 95) * 1e3:8.2f} {f:9.0f} {v:8d} {j:11.1f} {p * 1e3:7.2f}", flush=True)
+                    pen_o = our_depth(m, d, robot, obj, res.qpos)
+                for tool, e, f, v, j, tab, p in (("ours", e_o, f_o, v_o, j_o, tab_o, pen_o), ("dex", e_t, f_t, v_t, j_t, tab_t, pen_t)):
+                    print(f"{hand:8s} {name:24s} {tool:5s} {np.median(e) * 1e3:10.2f} {np.percentile(e, 95) * 1e3:8.2f} {f:9.0f} {v:8d} {j:11.1f} {tab * 1e3:9.2f} {p * 1e3:7.2f}", flush=True)
 
 
 if __name__ == "__main__":
