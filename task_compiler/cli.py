@@ -100,9 +100,32 @@ def cmd_compile_all(args) -> int:
 
     data = resolve.DataPaths(args.tcdm_root, args.adroit_data, args.grab_root, args.mano_dir)
     t0 = time.perf_counter()
-    rows = compile_suite(args.suite, args.robot, output_dir(args.out), cache_dir(args.cache), args.jobs, data)
+    launcher = None if args.launcher == "local" else _launcher(args, output_dir(args.out))
+    tasks = args.tasks.split(",") if args.tasks else None
+    rows = compile_suite(args.suite, args.robot, output_dir(args.out), cache_dir(args.cache), args.jobs, data, launcher=launcher, tasks=tasks)
     print(summary(rows, time.perf_counter() - t0))
     return 1 if any(r.status == "FAIL" for r in rows) else 0
+
+
+def _launcher(args, folder: Path):
+    from task_compiler.launch import make_launcher
+
+    return make_launcher(args.launcher, workers=args.jobs, address=args.address, num_cpus=getattr(args, "cpus_per_run", 1.0), folder=folder, partition=args.partition, time_min=args.time_min)
+
+
+def cmd_sweep(args) -> int:
+    from task_compiler import resolve
+    from task_compiler.paths import cache_dir
+    from task_compiler.train.sweep import expand_tasks, summarise, sweep
+
+    data = resolve.DataPaths(args.tcdm_root, args.adroit_data, args.grab_root, args.mano_dir)
+    out = Path(args.out)
+    results = sweep(expand_tasks(args.tasks), args.robot, args.seeds, args.steps, _launcher(args, out), out, cache_dir(args.cache), data, args.n_envs, args.checkpoint_every, args.eval_episodes)
+    for r in summarise(results):
+        paper = "" if r["paper_success"] is None else f"  (paper: {100 * r['paper_success']:.0f} %, {1000 * r['paper_error_m']:.2f} mm)"
+        print(f"{r['task']:24s} {r['seeds']} seeds x {r['steps']} steps: success {100 * r['success_mean']:.1f} ± {100 * r['success_std']:.1f} %, error {1000 * r['error_mean_m']:.2f} mm{paper}")
+    print(f"summary: {out / 'summary.md'}, {out / 'summary.csv'}, {out / 'summary.png'}")
+    return 0
 
 
 def cmd_list(args) -> int:
@@ -319,6 +342,7 @@ COMMANDS = {
     "retarget": cmd_retarget,
     "plan": cmd_plan,
     "plot": cmd_plot,
+    "sweep": cmd_sweep,
 }
 
 

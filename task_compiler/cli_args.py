@@ -24,7 +24,7 @@ def build_parser() -> argparse.ArgumentParser:
             return _sub.add_parser(*a, parents=[flags], **k)
 
     sub = _Sub()
-    for add in (_add_compile, _add_compile_all, _add_list, _add_status, _add_cache, _add_validate, _add_show, _add_render, _add_train, _add_eval, _add_retarget, _add_plan, _add_plot):
+    for add in (_add_compile, _add_compile_all, _add_list, _add_status, _add_cache, _add_validate, _add_show, _add_render, _add_train, _add_eval, _add_retarget, _add_plan, _add_plot, _add_sweep):
         add(sub)
     return p
 
@@ -81,7 +81,33 @@ def _add_compile_all(sub) -> None:
     _add_data_flags(sp)
     sp.add_argument("--suite", choices=("tcdm30", "tcdm50"), default="tcdm30")
     sp.add_argument("--robot", help="one robot for every task (default: each task's own)")
-    sp.add_argument("-j", "--jobs", type=int, default=2, help="worker processes (default 2)")
+    sp.add_argument("-j", "--jobs", type=int, default=2, help="worker processes (default 2; with --launcher ray: a local Ray's CPUs)")
+    sp.add_argument("--tasks", help="comma-separated catalog ids: these instead of the whole suite")
+    _add_launcher_flags(sp)
+
+
+def _add_launcher_flags(sp) -> None:
+    sp.add_argument("--launcher", default="local", choices=["local", "ray", "slurm", "slurm-local"], help="where the jobs run (ray, slurm: the 'scale' extra; slurm-local: submitit's LocalExecutor)")
+    sp.add_argument("--address", help="--launcher ray: a running cluster ('auto', or HEAD:6379); default a local Ray")
+    sp.add_argument("--partition", help="--launcher slurm: the SLURM partition")
+    sp.add_argument("--time-min", type=int, default=24 * 60, help="--launcher slurm: each job's time limit [min]")
+
+
+def _add_sweep(sub) -> None:
+    sp = sub.add_parser("sweep", help="train tasks x seeds (resumable run folders) and summarise them beside Table 4")
+    _add_data_flags(sp)
+    sp.add_argument("--tasks", required=True, help="a suite (tcdm30, tcdm50) or comma-separated task ids / files")
+    sp.add_argument("--robot", help="one robot for every task (default: each task's own)")
+    sp.add_argument("--seeds", type=int, default=3)
+    sp.add_argument("--steps", type=int, required=True)
+    sp.add_argument("--out", required=True, help="the sweep folder (bundles/, runs/<task>/seed<k>/, summary.*); on a filesystem every worker sees")
+    sp.add_argument("--cache", help="pipeline cache (default TASK_COMPILER_CACHE or ~/.cache/task-compiler)")
+    sp.add_argument("--n-envs", type=int, default=32, help="envs per run (TCDM's 32)")
+    sp.add_argument("--cpus-per-run", type=float, default=1.0, help="CPUs each run asks of Ray or SLURM")
+    sp.add_argument("-j", "--jobs", type=int, help="--launcher local: runs at once (default: the CPU count); ray: a local Ray's CPUs")
+    sp.add_argument("--checkpoint-every", type=int, default=20_480, help="env steps between checkpoints (what a killed run loses at most)")
+    sp.add_argument("--eval-episodes", type=int, default=5)
+    _add_launcher_flags(sp)
 
 
 def _add_list(sub) -> None:

@@ -45,11 +45,22 @@ def _one(job) -> Row:
         return Row(task, r, "FAIL", time.perf_counter() - t0, f"internal error {type(e).__name__}: {e}")
 
 
-def compile_suite(suite: str, robot: str | None, out: Path, cache: Path, jobs: int = 2, data: resolve.DataPaths = resolve.DataPaths(), progress: bool = True) -> list[Row]:
+def compile_suite(
+    suite: str, robot: str | None, out: Path, cache: Path, jobs: int = 2, data: resolve.DataPaths = resolve.DataPaths(), progress: bool = True, launcher=None, tasks: list[str] | None = None
+) -> list[Row]:
+    """Every task of ``suite`` (or ``tasks``) onto ``robot`` (None: each task's own). ``launcher``
+    (launch.py): where the compiles run, each result counted in the progress bar as it arrives;
+    None: ``jobs`` local processes. A compile is safe to run twice (bundles are written to a
+    temporary folder and renamed, under a lock; an up-to-date bundle is found, not rewritten)."""
     from task_compiler.progress import bar
 
-    tasks = [str(t.id) for t in catalog.suite(suite)]
+    tasks = tasks or [str(t.id) for t in catalog.suite(suite)]
     work = [(t, robot, str(out), str(cache), data) for t in tasks]
+    if launcher is not None:
+        done = {}
+        for job, row in bar(launcher.run(_one, work), desc=f"compiling {suite} ({launcher.name})", total=len(work)):
+            done[job[0]] = row
+        return [done[t] for t in tasks]
     if jobs <= 1:
         return [_one(w) for w in bar(work, desc=f"compiling {suite}")]
     with ProcessPoolExecutor(jobs) as pool:

@@ -14,6 +14,7 @@ import mujoco
 import numpy as np
 
 from task_compiler.errors import BundleError
+from task_compiler.mjutil import apply_couplings, joint_couplings
 from task_compiler.robots.spec import RobotSpec
 from task_compiler.types import ControlSettings
 
@@ -163,6 +164,7 @@ def build_scene(
     qpos = model.qpos0.copy()
     for name, v in zip(robot.joints, pregrasp_qpos):
         qpos[model.joint(name).qposadr[0]] = v
+    apply_couplings(model, joint_couplings(model), qpos)  # mimic joints where their source puts them
     if isinstance(object_start, dict):
         for name, v in object_start.items():
             qpos[model.joint(name).qposadr[0]] = v

@@ -23,7 +23,7 @@ import numpy as np
 
 from task_compiler.bundle.index import SceneIndex
 from task_compiler.bundle.scene import OBJECT_BODY, PREGRASP_KEY
-from task_compiler.mjutil import dof_adr, is_under
+from task_compiler.mjutil import apply_couplings, dof_adr, is_under, joint_couplings
 from task_compiler.quat import angle as quat_angle
 from task_compiler.workers import die_with_parent
 
@@ -98,6 +98,7 @@ class ApproachPlanner:
         self.robot = robot
         idx = SceneIndex.of(model, {"robot": robot, "object": {"kind": "free", "body": OBJECT_BODY, **(obj or {})}})
         self.qadr = idx.robot_qpos
+        self.couplings = joint_couplings(model)  # URDF mimic joints follow their source
         self.pre = np.asarray(pregrasp, dtype=float)
         self.act_joint = [model.joint(model.actuator_trnid[i, 0]).name for i in range(model.nu)]
         self.act_index = np.array([robot["joints"].index(n) for n in self.act_joint])
@@ -210,6 +211,7 @@ class ApproachPlanner:
         m, d = self.m, self.d
         mujoco.mj_resetDataKeyframe(m, d, m.key(PREGRASP_KEY).id)
         d.qpos[self.qadr] = q
+        apply_couplings(m, self.couplings, d.qpos)
         mujoco.mj_forward(m, d)
         for c in d.contact[: d.ncon]:
             g1, g2 = int(c.geom1), int(c.geom2)
@@ -291,6 +293,7 @@ class ApproachPlanner:
         m, d = self.m, self.d
         mujoco.mj_resetDataKeyframe(m, d, m.key(PREGRASP_KEY).id)
         d.qpos[self.qadr] = self.start
+        apply_couplings(m, self.couplings, d.qpos)
         d.qvel[:] = 0
         d.ctrl[:] = np.clip(self.start[self.act_index], self.ctrl_lo, self.ctrl_hi)
         mujoco.mj_forward(m, d)

@@ -49,7 +49,7 @@ from task_compiler.bundle.schema import fidelity as fidelity_of
 from task_compiler.bundle.schema import object_kind
 from task_compiler.bundle.validate import PHYSICS_WARNINGS
 from task_compiler.errors import BundleError, TaskCompilerError
-from task_compiler.mjutil import qpos_adr
+from task_compiler.mjutil import apply_couplings, joint_couplings, qpos_adr
 from task_compiler.quat import rotation as quat_rotation
 from task_compiler.runtime.kernels import GOAL_OFFSETS, TIME_FREQS, control_step, goal_time_table, point_velocity  # noqa: F401 - the env's API
 from task_compiler.runtime.randomize import Randomization, load_models
@@ -142,6 +142,7 @@ class TaskEnv(gym.Env):
             raise TaskCompilerError("width randomisation needs a free object; this bundle's object is articulated", where=where, fix="drop width_scale (mass and friction work)")
         self._models, self._scales = load_models(self.bundle, randomization)
         self.model = self._models[0]
+        self._couplings = joint_couplings(self.model)  # URDF mimic joints (equalities), set with their source
         self.data = mujoco.MjData(self.model)
         model = self.model
         rc = m["robot"]
@@ -315,6 +316,8 @@ class TaskEnv(gym.Env):
         d = self.data
         mujoco.mj_resetData(self.model, d)
         d.qpos[self.robot_qpos_idx] = qpos_robot
+        if self._couplings:
+            apply_couplings(self.model, self._couplings, d.qpos)  # mimic joints follow their source
         if self.obj_qpos_idx is not None:
             d.qpos[self.obj_qpos_idx] = np.concatenate([self.ref_pos[0], self.ref_quat[0]])
         else:

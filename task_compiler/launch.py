@@ -1,0 +1,114 @@
+"""Launchers: run a list of jobs (one picklable function over picklable arguments) on this
+machine's processes, on a Ray cluster, or on SLURM through submitit, yielding each result as it
+arrives.
+
+    local            a process pool of ``workers`` (default: the CPU count)
+    ray              one Ray task per job (``num_cpus`` each, ``max_retries``): ``address`` a
+                     running cluster (``ray start --head``; "auto"), or None for a local Ray
+    slurm            one submitit job per job (``partition``, ``time_min``, ``cpus``); ``local``
+                     runs them through submitit's LocalExecutor (tests, a workstation)
+
+Ray and submitit are the ``scale`` extra (``pip install 'task-compiler[scale]'``); without them
+the launcher says so. Whatever a job writes must go to a filesystem every worker sees (the
+cache, the bundles, the runs), and each job must be safe to run twice: a job that dies is run
+again (Ray's retries, a relaunched sweep).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable, Iterator
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from task_compiler.errors import TaskCompilerError
+
+LAUNCHERS = ("local", "ray", "slurm")
+
+
+def _need(module: str, launcher: str) -> None:
+    try:
+        __import__(module)
+    except ImportError:
+        raise TaskCompilerError(f"--launcher {launcher} needs {module}", fix="pip install 'task-compiler[scale]' (ray and submitit)") from None
+
+
+@dataclass
+class Local:
+    workers: int | None = None
+    name: str = "local"
+
+    def run(self, fn: Callable[[Any], Any], jobs: list) -> Iterator[tuple[Any, Any]]:
+        with ProcessPoolExecutor(self.workers or os.cpu_count() or 1) as pool:
+            futs = {pool.submit(fn, j): j for j in jobs}
+            for f in as_completed(futs):
+                yield futs[f], f.result()
+
+
+@dataclass
+class Ray:
+    address: str | None = None
+    num_cpus: float = 1.0
+    max_retries: int = 3
+    local_cpus: int | None = None  # a local Ray's CPUs (None: all)
+    name: str = "ray"
+
+    def run(self, fn: Callable[[Any], Any], jobs: list) -> Iterator[tuple[Any, Any]]:
+        _need("ray", "ray")
+        import ray
+
+        if not ray.is_initialized():
+            kw = {"address": self.address} if self.address else {"num_cpus": self.local_cpus}
+            ray.init(**kw, log_to_driver=False, include_dashboard=False)
+        remote = ray.remote(num_cpus=self.num_cpus, max_retries=self.max_retries, retry_exceptions=False)(fn)
+        refs = {remote.remote(j): j for j in jobs}
+        pending = list(refs)
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            for r in done:
+                yield refs[r], ray.get(r)
+
+
+@dataclass
+class Slurm:
+    folder: Path
+    partition: str | None = None
+    time_min: int = 24 * 60
+    cpus: int = 1
+    local: bool = False
+    name: str = "slurm"
+
+    def run(self, fn: Callable[[Any], Any], jobs: list) -> Iterator[tuple[Any, Any]]:
+        _need("submitit", "slurm")
+        import submitit
+
+        folder = Path(self.folder) / "submitit" / "%j"
+        if self.local:
+            ex = submitit.LocalExecutor(folder=folder)
+            ex.update_parameters(timeout_min=self.time_min, cpus_per_task=self.cpus)
+        else:
+            ex = submitit.AutoExecutor(folder=folder, cluster="slurm")
+            ex.update_parameters(timeout_min=self.time_min, cpus_per_task=self.cpus, **({"slurm_partition": self.partition} if self.partition else {}))
+        submitted = [(ex.submit(fn, j), j) for j in jobs]
+        while submitted:
+            for job, j in list(submitted):
+                if job.done():
+                    submitted.remove((job, j))
+                    yield j, job.result()
+            time.sleep(0.5)
+
+
+def make_launcher(name: str, *, workers: int | None = None, address: str | None = None, num_cpus: float = 1.0, folder: Path | None = None, partition: str | None = None, time_min: int = 24 * 60):
+    """The launcher ``name`` (see the module docstring)."""
+    if name == "local":
+        return Local(workers)
+    if name == "ray":
+        _need("ray", "ray")
+        return Ray(address, num_cpus, local_cpus=workers)
+    if name in ("slurm", "slurm-local"):
+        _need("submitit", "slurm")
+        return Slurm(folder or Path("."), partition, time_min, max(1, int(num_cpus)), local=name == "slurm-local")
+    raise TaskCompilerError(f"launcher '{name}' unknown", fix=f"--launcher {' | '.join(LAUNCHERS)}")
