@@ -32,17 +32,18 @@ def _one(job) -> Row:
     from task_compiler.pipeline import Cache, compile_task
 
     t0 = time.perf_counter()
-    r = robot or catalog.get(task).robot
+    r = robot or (catalog.get(task).robot if task in catalog.CATALOG else None)
     try:
-        target = resolve.resolve(task, data)
+        target = resolve.task_target(task, data)
         res = compile_task(target, r, Path(out), Cache(Path(cache)), tcdm_root=data.tcdm_root)
+        r = r or Path(res.bundle).parent.name  # an embedded task's own robot
         return Row(task, r, res.status, time.perf_counter() - t0, ", ".join(res.warnings))
     except DataNotFoundError as e:
-        return Row(task, r, "no data", time.perf_counter() - t0, e.what)
+        return Row(task, r or "-", "no data", time.perf_counter() - t0, e.what)
     except TaskCompilerError as e:
-        return Row(task, r, "FAIL", time.perf_counter() - t0, e.what)
+        return Row(task, r or "-", "FAIL", time.perf_counter() - t0, e.what)
     except Exception as e:  # one broken task must not stop the suite: report it
-        return Row(task, r, "FAIL", time.perf_counter() - t0, f"internal error {type(e).__name__}: {e}")
+        return Row(task, r or "-", "FAIL", time.perf_counter() - t0, f"internal error {type(e).__name__}: {e}")
 
 
 def compile_suite(

@@ -61,6 +61,8 @@ class Ray:
         import ray
 
         if not ray.is_initialized():
+            if not self.address:  # a local Ray's workers at the driver's priority, as the local pool's (Ray nices them to 15)
+                os.environ.setdefault("RAY_worker_niceness", "0")
             kw = {"address": self.address} if self.address else {"num_cpus": self.local_cpus}
             ray.init(**kw, log_to_driver=False, include_dashboard=False)
         remote = ray.remote(num_cpus=self.num_cpus, max_retries=self.max_retries, retry_exceptions=False)(fn)

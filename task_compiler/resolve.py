@@ -53,3 +53,26 @@ def resolve(task: str, data: DataPaths = DataPaths(), demo: int | None = None, m
         else (f" (set TCDM_ROOT to a TCDM clone with trajectories/{t.tcdm_file})" if t.tcdm_file else "")
     )
     raise DataNotFoundError(f"task {t.id} needs {need}{alt}", where=root or None, fix="point at the data and run again (the licence-gated data is not shipped)")
+
+
+def task_target(task: str, data: DataPaths = DataPaths()):
+    """A task argument -> what compile_task takes: a task file (.toml, .npz), an embedded task id
+    (raw_data/tasks/<id>.toml), or a catalog id resolved from the user's data (``resolve``)."""
+    from pathlib import Path
+
+    from task_compiler.catalog import CATALOG
+    from task_compiler.errors import TaskCompilerError
+    from task_compiler.paths import raw_data_dir
+
+    p = Path(task)
+    if p.suffix in (".toml", ".npz") or p.is_file():
+        return p.resolve()
+    try:
+        embedded = raw_data_dir(None) / "tasks" / f"{task}.toml"
+    except TaskCompilerError:  # no raw_data folder: catalog ids still work
+        embedded = None
+    if embedded is not None and embedded.is_file():
+        return embedded
+    if task in CATALOG:
+        return resolve(task, data)
+    raise TaskCompilerError(f"task '{task}' is not a file, an embedded task or a catalog id", fix="task-compiler list --embedded / --catalog names them")

@@ -85,31 +85,14 @@ def _checkpoint_steps(folder: Path) -> int:
 
 def compile_tasks(tasks: list[str], robot: str | None, out: Path, cache: Path, data) -> dict[str, str]:
     """Each task's bundle (compiled or found up to date), by task."""
+    from task_compiler import resolve
     from task_compiler.pipeline import Cache, compile_task
 
     found = {}
     for t in tasks:
-        res = compile_task(task_target(t, data), robot, out / "bundles", Cache(cache), tcdm_root=data.tcdm_root)
+        res = compile_task(resolve.task_target(t, data), robot, out / "bundles", Cache(cache), tcdm_root=data.tcdm_root)
         found[t] = str(res.bundle)
     return found
-
-
-def task_target(task: str, data):
-    """A task argument -> what compile_task takes: a task file, an embedded task id, or a catalog id
-    resolved from the user's data."""
-    from task_compiler import catalog, resolve
-    from task_compiler.paths import raw_data_dir
-    from task_compiler.taskspec import find_task
-
-    p = Path(task)
-    if p.suffix in (".toml", ".npz") or p.is_file():
-        return p.resolve()
-    try:
-        return find_task(task, raw_data_dir(None))
-    except Exception:  # noqa: BLE001 - not embedded: a catalog id
-        if task in catalog.CATALOG:
-            return resolve.resolve(task, data)
-        raise
 
 
 def expand_tasks(tasks: str) -> list[str]:
