@@ -51,10 +51,15 @@ def solve_pregrasp(
     clearance: float = PREGRASP_CLEARANCE,
     near: float = 0.015,
     max_nfev: int = 1000,
+    refine_only: bool = False,
 ) -> PregraspResult:
     """clearance: least hand-object (and hand-table, finger-finger) distance [m]; near: the
-    farthest a mapped fingertip should be from the object [m] (a pre-grasp is near, not touching)."""
-    first = rt.pregrasp(keypoints, names, q0=q0, restarts=3)
+    farthest a mapped fingertip should be from the object [m] (a pre-grasp is near, not touching).
+    refine_only: start the refine at ``q0`` itself, without the collision-avoiding IK first (for
+    a start inside the object, from which that IK's limits cannot be met)."""
+    first = rt.pregrasp(keypoints, names, q0=q0, restarts=3) if not refine_only else None
+    if first is None:  # the targets for these keypoints, no iterations
+        rt._setup_tasks(rt._plan_targets(tuple(names))[0])
     m, d = rt.model, rt.data
     qadr = rt.qadr
     lo, hi = m.jnt_range[[m.joint(n).id for n in rt.robot.joints]].T
@@ -67,7 +72,7 @@ def solve_pregrasp(
     limited = np.nonzero(m.tendon_limited)[0]
     t_lo, t_hi = m.tendon_range[limited].T if len(limited) else (np.zeros(0), np.zeros(0))
     ft = np.zeros(6)
-    q_start = first.qpos[0]
+    q_start = first.qpos[0] if first is not None else np.asarray(q0, dtype=float)
     # every fingertip the gate will check should end near the object, targeted or not
     near_fingers = list(dict.fromkeys(list(rt.tip_fingers) + list(rt.robot.finger_map.values())))
     tip_geoms = [m.geom(rt.robot.fingertips[f][1]).id for f in near_fingers]
@@ -131,7 +136,7 @@ def transfer_pregrasp(source: RobotSpec, source_qpos: np.ndarray, target: RobotS
         if n in wrist:
             lo, hi = rt.model.joint(n).range
             q0[i] = np.clip(wrist[n], lo, hi)
-    return best_of_starts(rt, kp[0], names, object_geoms, q0, clearance)
+    return best_of_starts(rt, kp[0], names, object_geoms, q0, clearance, free=lambda: Retargeter(target, source=source, config=cfg, require_all_tips=False))
 
 
 def transfer_trajectory(
@@ -156,9 +161,12 @@ def transfer_trajectory(
     return rt.trajectory(KeypointTrajectory(kp, names, fps), q0=q0, progress=progress)
 
 
-def best_of_starts(rt: Retargeter, kp: np.ndarray, names: tuple[str, ...], object_geoms: list[str], q0: np.ndarray, clearance: float) -> PregraspResult:
+def best_of_starts(rt: Retargeter, kp: np.ndarray, names: tuple[str, ...], object_geoms: list[str], q0: np.ndarray, clearance: float, free=None) -> PregraspResult:
     """A few starts: as given, the fingertip targets pushed outwards from their centre (room for
-    thicker fingertips), the hand lifted 3 cm; the best by the pre-grasp conditions wins."""
+    thicker fingertips), the hand lifted 3 cm; the best by the pre-grasp conditions wins. If none
+    meets them and ``free`` (a callable building the same IK without the object) is given, one more: the pose that
+    reaches the targets ignoring the object, refined out of it (a hand that starts inside the
+    object, where the collision-avoiding IK backs away from the targets)."""
     best = None
     centre = kp.mean(axis=0)
     starts = [(0.0, 0.0), (0.01, 0.0), (0.02, 0.0), (0.0, 0.03), (0.02, 0.03)]  # (push [m], lift [m])
@@ -169,7 +177,12 @@ def best_of_starts(rt: Retargeter, kp: np.ndarray, names: tuple[str, ...], objec
         if best is None or res.score(clearance=clearance) < best.score(clearance=clearance):
             best = res
         if best.score(clearance=clearance) < 0.05:
-            break
+            return best
+    if free is not None:
+        q_free = free().pregrasp(kp, names, q0=q0, restarts=3).qpos[0]
+        res = solve_pregrasp(rt, kp, names, object_geoms, q0=q_free, clearance=clearance, refine_only=True)
+        if res.score(clearance=clearance) < best.score(clearance=clearance):
+            best = res
     return best
 
 
