@@ -4,6 +4,9 @@ Inspire from the same URDFs, one thread each, in one run.
     HANDS_ROOT=../shared/data/urdf_hands TCDM_ROOT=../shared/data/tcdm \\
         python bench/bench_vs_dex_retargeting.py [--hands leap,allegro,inspire] [--tcdm banana_pass1,...]
 
+Needs ``pip install dex-retargeting==0.5.0 six`` beside the test extra (it also uses torch, the CPU
+pin, and trimesh, both already there); it is not a dependency of ours.
+
 dex-retargeting runs its own offline POSITION configs (``<hand>_hand_right.yml``: fingertip and
 middle-joint links, a dummy 6-dof free joint for the wrist), with
 ``RetargetingConfig.set_default_urdf_dir(HANDS_ROOT)``. Both tools take the same MANO keypoint
