@@ -102,7 +102,11 @@ def cmd_compile_all(args) -> int:
     t0 = time.perf_counter()
     launcher = None if args.launcher == "local" else _launcher(args, output_dir(args.out))
     tasks = args.tasks.split(",") if args.tasks else None
-    rows = compile_suite(args.suite, args.robot, output_dir(args.out), cache_dir(args.cache), args.jobs, data, launcher=launcher, tasks=tasks)
+    from tqdm import tqdm
+
+    from task_compiler.compile_all import row_line
+
+    rows = compile_suite(args.suite, args.robot, output_dir(args.out), cache_dir(args.cache), args.jobs, data, launcher=launcher, tasks=tasks, on_row=lambda r: tqdm.write(row_line(r)))
     print(summary(rows, time.perf_counter() - t0))
     return 1 if any(r.status == "FAIL" for r in rows) else 0
 

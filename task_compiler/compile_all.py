@@ -47,25 +47,46 @@ def _one(job) -> Row:
 
 
 def compile_suite(
-    suite: str, robot: str | None, out: Path, cache: Path, jobs: int = 2, data: resolve.DataPaths = resolve.DataPaths(), progress: bool = True, launcher=None, tasks: list[str] | None = None
+    suite: str,
+    robot: str | None,
+    out: Path,
+    cache: Path,
+    jobs: int = 2,
+    data: resolve.DataPaths = resolve.DataPaths(),
+    progress: bool = True,
+    launcher=None,
+    tasks: list[str] | None = None,
+    on_row=None,
 ) -> list[Row]:
     """Every task of ``suite`` (or ``tasks``) onto ``robot`` (None: each task's own). ``launcher``
     (launch.py): where the compiles run, each result counted in the progress bar as it arrives;
-    None: ``jobs`` local processes. A compile is safe to run twice (bundles are written to a
+    None: ``jobs`` local processes. ``on_row(row)`` is called with each row as it arrives (the CLI's
+    table filling in above the progress bar). A compile is safe to run twice (bundles are written to a
     temporary folder and renamed, under a lock; an up-to-date bundle is found, not rewritten)."""
     from task_compiler.progress import bar
 
     tasks = tasks or [str(t.id) for t in catalog.suite(suite)]
     work = [(t, robot, str(out), str(cache), data) for t in tasks]
+
+    def seen(row: Row) -> Row:
+        if on_row is not None:
+            on_row(row)
+        return row
+
     if launcher is not None:
         done = {}
         for job, row in bar(launcher.run(_one, work), desc=f"compiling {suite} ({launcher.name})", total=len(work)):
-            done[job[0]] = row
+            done[job[0]] = seen(row)
         return [done[t] for t in tasks]
     if jobs <= 1:
-        return [_one(w) for w in bar(work, desc=f"compiling {suite}")]
+        return [seen(_one(w)) for w in bar(work, desc=f"compiling {suite}")]
     with ProcessPoolExecutor(jobs) as pool:
-        return list(bar(pool.map(_one, work), desc=f"compiling {suite}", total=len(work)))
+        return [seen(r) for r in bar(pool.map(_one, work), desc=f"compiling {suite}", total=len(work))]
+
+
+def row_line(r: Row) -> str:
+    """One row as it arrives."""
+    return f"{r.task:24s} {r.robot:8s} {r.status:10s} {r.seconds:7.1f} s  {r.note[:110]}".rstrip()
 
 
 def summary(rows: list[Row], wall: float) -> str:

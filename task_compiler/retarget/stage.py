@@ -39,7 +39,9 @@ if TYPE_CHECKING:
     from task_compiler.retarget.pregrasp import PregraspResult
     from task_compiler.sources.grabnet import Pregrasp
 
-STAGE_VERSION = 9  # 8: mimic joints coupled in the IK and the refine; human keypoints: wrist and joints weighted low, frames end on a stall; 9: a transfer that fails from the label refines out of the object-free solution
+# 8: mimic joints coupled in the IK and the refine; human keypoints: wrist and joints weighted low,
+# trajectory frames end on a stall; 9: a transfer failing from every start refines out of the object-free solution
+STAGE_VERSION = 9
 #: margin kept inside a robot's reachable box when an articulated task is placed for it [m]
 REACH_MARGIN = 0.03
 #: what each ``from_*`` returns: the solved pre-grasp, where it came from (a line), report extras
