@@ -41,6 +41,7 @@ def main() -> None:
     ap.add_argument("--tasks", type=int, default=10)
     ap.add_argument("--robots", default="adroit,dhand,dmanus")
     ap.add_argument("-j", "--jobs", type=int, default=2)
+    ap.add_argument("--ray-first", action="store_true", help="run Ray before the local pool (the second run finds the files in the OS page cache)")
     args = ap.parse_args()
     from task_compiler import catalog
     from task_compiler.launch import Ray
@@ -60,7 +61,8 @@ def main() -> None:
     ray.init(num_cpus=args.jobs, log_to_driver=False, include_dashboard=False)
     start = time.perf_counter() - t0
     with tempfile.TemporaryDirectory() as tmp:
-        for name, launcher in (("local pool", None), ("ray (local)", Ray(num_cpus=1, local_cpus=args.jobs))):
+        order = [("local pool", None), ("ray (local)", Ray(num_cpus=1, local_cpus=args.jobs))]
+        for name, launcher in order[::-1] if args.ray_first else order:
             wall, rows = run(launcher, tasks, robots, Path(tmp) / name.split()[0], args.jobs, data)
             res[name] = (wall, rows)
             fails = [f"{r.task}/{r.robot}" for r in rows if r.status == "FAIL"]
