@@ -127,7 +127,7 @@ def ours(robot, kp: np.ndarray, fps: float, fingers: list[str]):
 
 
 class Theirs:
-    def __init__(self, hand: str, hands_root: Path):
+    def __init__(self, hand: str, hands_root: Path, robot):
         from dex_retargeting.retargeting_config import RetargetingConfig
 
         RetargetingConfig.set_default_urdf_dir(str(hands_root))
@@ -139,6 +139,9 @@ class Theirs:
         names = self.robot.dof_joint_names
         self.hand_joints = [i for i, n in enumerate(names) if not n.startswith("dummy")]
         self.names = names
+        # the finger joints both tools drive (ours lists no mimic joint), for the jerk
+        ours = {j.split("/", 1)[-1] for j in robot.finger_joints}
+        self.active = [i for i in self.hand_joints if names[i] in ours]
         self.root_link = self.robot.model.frames[self.robot.get_joint_parent_child_frames("dummy_z_rotation_joint")[1]].name
         link_names = self.rt.optimizer.body_names
         self.tip_links = {f: link_names[list(self.idx).index(TIP_INDEX[f])] for f in TIP_INDEX if TIP_INDEX[f] in self.idx}
@@ -161,7 +164,7 @@ class Theirs:
         lim = self.robot.joint_limits
         hj = self.hand_joints
         viol = int(np.sum((qs[:, hj] < lim[hj, 0] - 1e-6) | (qs[:, hj] > lim[hj, 1] + 1e-6)))
-        return err, len(kp) / secs, viol, jerk(qs[:, [j for j in hj if self.names[j] in self._active]], fps), qs
+        return err, len(kp) / secs, viol, jerk(qs[:, self.active], fps), qs
 
     def base_pose(self, q: np.ndarray) -> np.ndarray:
         self.robot.compute_forward_kinematics(q)
@@ -251,8 +254,7 @@ def main() -> None:
         print(f"{'hand':8s} {'sequence':24s} {'tool':5s} {'tip med mm':>10s} {'p95 mm':>8s} {'frames/s':>9s} {'lim viol':>8s} {'jerk rad/s3':>11s} {'table mm':>9s} {'pen mm':>7s}")
         for hand in args.hands.split(","):
             robot = get_robot(hand)
-            theirs = Theirs(hand, hroot)
-            theirs._active = [n for n in theirs.names if not n.startswith("dummy") and any(j.split("/", 1)[-1] == n for j in robot.finger_joints)]
+            theirs = Theirs(hand, hroot, robot)
             fingers = [f for f in robot.finger_map if f in theirs.tip_links]
             scale = Retargeter(robot, source=None, config=RetargetConfig(table=False))._scale()
             for name, kp, fps, t in seqs:

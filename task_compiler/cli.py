@@ -19,11 +19,9 @@ def _cache(args):
 
 
 def _task_file(args):
-    """A task file path, or a TaskSpec for tasks compiled from data (ADROIT demonstrations)."""
-    from task_compiler import catalog, resolve
-    from task_compiler.paths import raw_data_dir
+    """A task file path, or a TaskSpec for tasks compiled from data (ADROIT demonstrations, GRAB)."""
+    from task_compiler import resolve
     from task_compiler.sources import adroit
-    from task_compiler.taskspec import find_task
     from task_compiler.types import TaskId
 
     p = Path(args.task)
@@ -31,16 +29,8 @@ def _task_file(args):
         tid = str(TaskId.parse(args.task))
         if getattr(args, "adroit_env", None) or (tid in adroit.TASKS and args.adroit_data):
             return adroit.task_spec(tid, args.adroit_data, args.adroit_env, args.demo, args.max_seconds)
-        try:
-            embedded = (raw_data_dir(args.raw_data) / "tasks" / f"{tid}.toml").is_file()
-        except TaskCompilerError:  # no raw_data folder: catalog ids still work
-            embedded = False
-        if tid in catalog.CATALOG and not embedded:
-            paths = resolve.DataPaths(args.tcdm_root, args.adroit_data, args.grab_root, args.mano_dir, args.grab_sequence)
-            return resolve.resolve(tid, paths, args.demo, args.max_seconds)
-    if p.suffix in (".toml", ".npz") or p.is_file():
-        return find_task(args.task, Path("."))
-    return find_task(args.task, raw_data_dir(args.raw_data))
+    paths = resolve.DataPaths(args.tcdm_root, args.adroit_data, args.grab_root, args.mano_dir, args.grab_sequence)
+    return resolve.task_target(args.task, paths, args.raw_data, args.demo, args.max_seconds)
 
 
 def cmd_compile(args) -> int:

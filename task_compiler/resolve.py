@@ -55,24 +55,26 @@ def resolve(task: str, data: DataPaths = DataPaths(), demo: int | None = None, m
     raise DataNotFoundError(f"task {t.id} needs {need}{alt}", where=root or None, fix="point at the data and run again (the licence-gated data is not shipped)")
 
 
-def task_target(task: str, data: DataPaths = DataPaths()):
+def task_target(task: str, data: DataPaths = DataPaths(), raw_data: str | None = None, demo: int | None = None, max_seconds: float | None = None):
     """A task argument -> what compile_task takes: a task file (.toml, .npz), an embedded task id
-    (raw_data/tasks/<id>.toml), or a catalog id resolved from the user's data (``resolve``)."""
+    (``raw_data``/tasks/<id>.toml, which wins over a catalog id of the same name), or a catalog id
+    resolved from the user's data (``resolve``); an unknown id is find_task's one-line error."""
     from pathlib import Path
 
     from task_compiler.catalog import CATALOG
     from task_compiler.errors import TaskCompilerError
     from task_compiler.paths import raw_data_dir
+    from task_compiler.taskspec import find_task
+    from task_compiler.types import TaskId
 
     p = Path(task)
     if p.suffix in (".toml", ".npz") or p.is_file():
-        return p.resolve()
+        return find_task(task, Path("."))
+    tid = str(TaskId.parse(task))
     try:
-        embedded = raw_data_dir(None) / "tasks" / f"{task}.toml"
+        embedded = (raw_data_dir(raw_data) / "tasks" / f"{tid}.toml").is_file()
     except TaskCompilerError:  # no raw_data folder: catalog ids still work
-        embedded = None
-    if embedded is not None and embedded.is_file():
-        return embedded
-    if task in CATALOG:
-        return resolve(task, data)
-    raise TaskCompilerError(f"task '{task}' is not a file, an embedded task or a catalog id", fix="task-compiler list --embedded / --catalog names them")
+        embedded = False
+    if tid in CATALOG and not embedded:
+        return resolve(tid, data, demo, max_seconds)
+    return find_task(task, raw_data_dir(raw_data))

@@ -234,6 +234,12 @@ def save_checkpoint(model, folder: Path, cfg: TrainConfig, bundle_info: dict[str
     return folder / name
 
 
+def checkpoint_steps(path: Path) -> int:
+    """The env steps in a checkpoint's name (``ppo_<steps>_steps.zip``); -1 for another name."""
+    n = path.name.split("_")[1] if path.name.count("_") >= 2 else ""
+    return int(n) if n.isdigit() else -1
+
+
 def load_checkpoint(folder: Path, env, bundle_info: dict[str, Any]):
     """The newest loadable checkpoint: ``latest.json``'s, else (damaged) the previous ones by step
     count, each failure said in one line. None when the folder holds no checkpoint."""
@@ -245,8 +251,7 @@ def load_checkpoint(folder: Path, env, bundle_info: dict[str, Any]):
     except (OSError, ValueError, KeyError, TypeError):
         if (folder / "latest.json").exists():
             print(f"warning: {folder / 'latest.json'} is damaged; looking for the newest checkpoint that loads", file=sys.stderr)
-    steps = lambda p: int(p.name.split("_")[1]) if p.name.split("_")[1].isdigit() else -1  # noqa: E731
-    cands += sorted((p for p in folder.glob("ppo_*_steps.zip") if p not in cands), key=steps, reverse=True)
+    cands += sorted((p for p in folder.glob("ppo_*_steps.zip") if p not in cands), key=checkpoint_steps, reverse=True)
     for ck in cands:
         meta = ck.with_suffix(".json")
         try:

@@ -76,11 +76,9 @@ def _pregrasp(bundle: str) -> str:
 
 def _checkpoint_steps(folder: Path) -> int:
     """The step count of the newest checkpoint (0: none)."""
-    best = 0
-    for p in folder.glob("ppo_*_steps.zip"):
-        n = p.name.split("_")[1]
-        best = max(best, int(n)) if n.isdigit() else best
-    return best
+    from task_compiler.train.ppo import checkpoint_steps
+
+    return max([0, *(checkpoint_steps(p) for p in folder.glob("ppo_*_steps.zip"))])
 
 
 def compile_tasks(tasks: list[str], robot: str | None, out: Path, cache: Path, data) -> dict[str, str]:
