@@ -36,6 +36,7 @@ class IkBackend(Protocol):
 
     name: str
     avoids_collisions: bool
+    data: object | None  # its MjData where it solves on the MuJoCo model, else None
 
     def setup(self, points: list[tuple[str, str, str]], weights: np.ndarray) -> None:
         """The tracked points: (keypoint name, element, "site" | "body" | "geom"), and their costs."""
@@ -155,6 +156,7 @@ class PinkIk:
 
     name = "pink"
     avoids_collisions = False
+    data = None
 
     def __init__(self, rt):
         import pink
@@ -288,6 +290,7 @@ class PlacoIk:
 
     name = "placo"
     avoids_collisions = False
+    data = None
 
     def __init__(self, rt):
         import placo
@@ -307,7 +310,7 @@ class PlacoIk:
         self.solver.enable_velocity_limits(False)
         self.solver.dt = 1.0
         self.solver.add_regularization_task(self.cfg.damping)
-        moving = [n for n in self.limits]
+        moving = list(self.limits)
         self.posture_prev = self.solver.add_joints_task()
         self.posture_prev.configure("posture_prev", "soft", self.cfg.smooth_weight**2)
         self.posture_rest = self.solver.add_joints_task()

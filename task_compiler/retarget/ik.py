@@ -115,10 +115,11 @@ class Retargeter:
         self.hand_geoms = [g for g in range(m.ngeom) if m.geom_contype[g] and self._in_robot(m.geom_bodyid[g])]
         self.avoid = [m.geom(n).id for n in ((TABLE_GEOM,) if config.table else ()) + tuple(avoid)]
         self.couplings = joint_couplings(m)
-        if config.ik != "mink" and avoid:
-            raise TaskCompilerError(f"--ik {config.ik} cannot keep the hand clear of the object ({avoid[0]}, ...)", fix="retarget pre-grasps with --ik mink (only mink avoids collisions)")
         self.ik = make_backend(config.ik, self)
-        self.data = self.ik.data if config.ik == "mink" else mujoco.MjData(m)  # MuJoCo's view of the result (distances, FK)
+        if avoid and not self.ik.avoids_collisions:
+            raise TaskCompilerError(f"--ik {config.ik} cannot keep the hand clear of the object ({avoid[0]}, ...)", fix="retarget pre-grasps with --ik mink (only mink avoids collisions)")
+        # MuJoCo's view of the result (distances, FK): the backend's own data where it works on MuJoCo's
+        self.data = self.ik.data if self.ik.data is not None else mujoco.MjData(m)
         self.scale = config.scale if config.scale is not None else self._scale()
 
     def apply_couplings(self, qpos: np.ndarray) -> None:
@@ -126,10 +127,10 @@ class Retargeter:
         apply_couplings(self.model, self.couplings, qpos)
 
     def _sync(self) -> None:
-        """Copy the backend's solution into the MuJoCo data (mink's is the data itself)."""
+        """Copy the backend's solution into the MuJoCo data (a MuJoCo backend's is the data itself)."""
         import mujoco
 
-        if self.cfg.ik != "mink":
+        if self.ik.data is None:
             self.data.qpos[self.qadr] = self.ik.q()
             self.apply_couplings(self.data.qpos)
             mujoco.mj_kinematics(self.model, self.data)
@@ -245,7 +246,7 @@ class Retargeter:
         self.ik.start_frame(q, np.inf)
         secs = time.perf_counter() - t0
         self._sync()
-        extras = {"ik": self.cfg.ik}
+        extras = {"ik": self.ik.name}
         if self.cfg.table and not self.ik.avoids_collisions:
             extras["table_clearance_min_m"] = self._table_clearance(out)
         return RetargetResult(out, res, tuple(self.tip_fingers), self.cfg.tolerance, secs, iters, self.scale, extras)
