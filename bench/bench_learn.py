@@ -8,6 +8,7 @@ default trainer (PPO, PGDM's hyper-parameters, 32 batched envs, motion_planned s
 for ``--steps`` or as far as ``--minutes`` allow, whichever comes first (the line says which).
 At 1M, 2M, 5M and 10M steps (and where it stops) it prints the deterministic policy's TCDM success
 and error beside Table 4's; the learning curves go to docs/img/learn-<task>.png.
+With --work, a task whose run folder already holds checkpoints continues from the newest.
 Default tasks: banana-pass1, duck-lift, toothpaste-lift, dmanus-crackerbox, door-open, hammer-use1.
 """
 
@@ -53,16 +54,20 @@ def run(task: str, steps: int, minutes: float, work: Path, episodes: int) -> Non
     from task_compiler import catalog
     from task_compiler.bundle.reader import read_bundle
     from task_compiler.train.evaluate import evaluate
-    from task_compiler.train.ppo import TrainConfig, default_pregrasp, train
+    from task_compiler.train.ppo import CHECKPOINTS, TrainConfig, checkpoint_steps, default_pregrasp, train
 
     bundle = _bundle(task, work)
     pregrasp = default_pregrasp(read_bundle(bundle))
     paper = catalog.get(task).paper
     out = work / "runs" / task
     t0 = time.perf_counter()
-    done, why = 0, "the step budget"
+    # a run left in --work (stopped by its budget or the session) continues from its newest checkpoint
+    start = max((checkpoint_steps(p) for p in (out / CHECKPOINTS).glob("ppo_*_steps.zip")), default=0)
+    done, why = start, "the step budget"
     marks = [m for m in MILESTONES if m <= steps] or [steps]
     print(f"{task}: bundle {bundle}, pregrasp {pregrasp}; Table 4: success {paper[0]:g} %, error {paper[1] * 1000:.2f} mm", flush=True)
+    if start:
+        print(f"{task}: continuing {out} from its checkpoint at {start} steps (minutes and steps/s below count this run)", flush=True)
     while done < steps:
         if (time.perf_counter() - t0) / 60 >= minutes:
             why = f"{minutes:g} minutes"
@@ -73,7 +78,7 @@ def run(task: str, steps: int, minutes: float, work: Path, episodes: int) -> Non
         done = target
         if done in marks:
             res = evaluate(bundle, policy, episodes=episodes, pregrasp=pregrasp)
-            rate = done / (time.perf_counter() - t0)
+            rate = (done - start) / (time.perf_counter() - t0)
             print(
                 f"{task} {done / 1e6:4.1f}M steps ({(time.perf_counter() - t0) / 60:5.1f} min, {rate:.0f} steps/s): success {100 * res.success_mean:5.1f} % "
                 f"(paper {paper[0]:g} %, {100 * 100 * res.success_mean / paper[0]:.0f} % of it), error {res.err_mean * 1000:6.2f} mm (paper {paper[1] * 1000:.2f})",

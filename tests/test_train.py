@@ -47,6 +47,18 @@ def test_warm_start_mean_holds_and_closes_the_pregrasp(bundle):
     vec.close()
 
 
+def test_model_without_tensorboard_leaves_no_temporary_folder(bundle, tmp_path, monkeypatch):
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))  # SB3's default logger folder goes under gettempdir()
+    monkeypatch.delenv("SB3_LOGDIR", raising=False)
+    cfg = TrainConfig(bundle=str(bundle), steps=64, n_envs=1, ppo=PPOConfig(steps_per_iteration=64, batch_size=64, n_epochs=1))
+    vec = make_vec_env(str(bundle), 1, 0)
+    build_model(cfg, vec, None).learn(64)
+    vec.close()
+    assert not list(tmp_path.glob("SB3-*"))
+
+
 @pytest.mark.slow
 def test_ppo_smoke_train_eval_resume_plot(bundle, tmp_path, capsys):
     out = tmp_path / "run"

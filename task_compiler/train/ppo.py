@@ -272,7 +272,7 @@ def build_model(cfg: TrainConfig, env, tb_dir: Path | None):
 
     p = cfg.ppo
     if p.steps_per_iteration % cfg.n_envs:
-        raise TaskCompilerError(f"steps per iteration {p.steps_per_iteration} not divisible by n_envs {cfg.n_envs}", fix="use n_envs 1, 2, 4, 8 or 16")
+        raise TaskCompilerError(f"steps per iteration {p.steps_per_iteration} not divisible by n_envs {cfg.n_envs}", fix=f"use an n_envs that divides {p.steps_per_iteration} (32, 16, 8, ...)")
     model = PPO(
         "MlpPolicy",
         env,
@@ -296,6 +296,10 @@ def build_model(cfg: TrainConfig, env, tb_dir: Path | None):
         device="cpu",
         verbose=0,
     )
+    if tb_dir is None:  # SB3 would otherwise make an empty /tmp/SB3-<date> folder at each learn()
+        from stable_baselines3.common.logger import Logger
+
+        model.set_logger(Logger(folder=None, output_formats=[]))
     return model
 
 
