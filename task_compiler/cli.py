@@ -273,6 +273,8 @@ def cmd_train(args) -> int:
 def cmd_eval(args) -> int:
     from task_compiler.train.evaluate import evaluate
 
+    if args.png and not args.diagnose:
+        raise TaskCompilerError("--png draws the traced episode", fix="add --diagnose")
     policy = None if args.policy == "hold" else args.policy
     res = evaluate(args.bundle, policy, episodes=args.episodes, seed=args.seed, video=args.video, pregrasp=args.pregrasp)
     print(res.line())
@@ -284,6 +286,13 @@ def cmd_eval(args) -> int:
         print(f"paper (PGDM Table 4, 3 seeds, 50M steps): success {t.paper[0]:g} %, error {t.paper[1] * 1000:.2f} mm")
     if args.video:
         print(f"video: {args.video}")
+    if args.diagnose:
+        from task_compiler.train.diagnose import render_strip, trace_episode
+
+        tr = trace_episode(args.bundle, policy, pregrasp=args.pregrasp, seed=args.seed)
+        print("\n".join(tr.summary()))
+        if args.png:
+            print(f"frames: {render_strip(args.bundle, tr, Path(args.png))}")
     return 0
 
 

@@ -178,8 +178,10 @@ def _add_eval(sub) -> None:
     sp.add_argument("policy", help="policy.zip from train, or 'hold' (keep the pre-grasp)")
     sp.add_argument("--episodes", type=int, default=10)
     sp.add_argument("--seed", type=int, default=0)
-    sp.add_argument("--pregrasp", default="initialized", choices=["initialized", "motion_planned"])
+    sp.add_argument("--pregrasp", default="auto", choices=["auto", "initialized", "motion_planned"], help="the episode start; auto: the one the policy was trained from")
     sp.add_argument("--video", help="record the first episode to this .mp4 or .gif")
+    sp.add_argument("--diagnose", action="store_true", help="trace one episode: where the object leaves the track and how, the start state, the reward terms")
+    sp.add_argument("--png", help="with --diagnose: frames of the traced episode, the reference as a green ball")
 
 
 def _add_retarget(sub) -> None:

@@ -72,6 +72,9 @@ def test_ppo_smoke_train_eval_resume_plot(bundle, tmp_path, capsys):
     assert list((out / "tb").rglob("events.out.tfevents.*"))
     res = evaluate(bundle, policy, episodes=2)
     assert 0.0 <= res.success_mean <= 1.0 and res.length_mean > 0
+    from task_compiler.train.evaluate import start_mode
+
+    assert start_mode(bundle, policy) == info["config"]["pregrasp"] and start_mode(bundle, policy, "initialized") == "initialized"
     ck = out / "checkpoints"
     assert (ck / "ppo_2048_steps.zip").is_file() and json.loads((ck / "latest.json").read_text())["checkpoint"] == "ppo_2048_steps.zip"  # at exit
     assert not list(ck.glob(".*.tmp*"))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -23,11 +24,31 @@ class EvalResult:
         return f"{self.episodes} episodes: obj_success {self.success_mean:.3f} +- {self.success_std:.3f}, obj_err {self.err_mean:.4f}, return {self.return_mean:.1f}, length {self.length_mean:.1f}"
 
 
-def evaluate(bundle, policy: str | Path | None, episodes: int = 10, seed: int = 0, deterministic: bool = True, video: str | Path | None = None, pregrasp: str = "initialized") -> EvalResult:
-    """policy: a stable-baselines3 PPO zip, or None for the hold-the-pre-grasp policy (zero action)."""
+def start_mode(bundle, policy: str | Path | None, pregrasp: str = "auto") -> str:
+    """The episode start to evaluate from. ``auto``: the one the policy was trained from (its
+    ``.json`` beside the zip: policy.json or a checkpoint's), else PGDM's default for the bundle
+    (motion_planned where it has an approach)."""
+    if pregrasp != "auto":
+        return pregrasp
+    if policy is not None:
+        try:
+            mode = json.loads(Path(policy).with_suffix(".json").read_text())["config"]["pregrasp"]
+            if mode in ("initialized", "motion_planned"):
+                return mode
+        except (OSError, ValueError, KeyError, TypeError):
+            pass
+    from task_compiler.bundle.reader import read_bundle
+    from task_compiler.train.ppo import default_pregrasp
+
+    return default_pregrasp(read_bundle(bundle))
+
+
+def evaluate(bundle, policy: str | Path | None, episodes: int = 10, seed: int = 0, deterministic: bool = True, video: str | Path | None = None, pregrasp: str = "auto") -> EvalResult:
+    """policy: a stable-baselines3 PPO zip, or None for the hold-the-pre-grasp policy (zero action).
+    pregrasp: the episode start (``start_mode``; auto: the policy's own)."""
     from task_compiler.runtime.env import TaskEnv
 
-    env = TaskEnv(bundle, pregrasp=pregrasp, render_mode="rgb_array" if video else None)
+    env = TaskEnv(bundle, pregrasp=start_mode(bundle, policy, pregrasp), render_mode="rgb_array" if video else None)
     model = None
     if policy is not None:
         p = Path(policy)

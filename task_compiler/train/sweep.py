@@ -52,7 +52,7 @@ def run_one(job: RunJob) -> dict[str, Any]:
             bundle=job.bundle, steps=job.steps, seed=job.seed, out=str(folder), n_envs=job.n_envs, eval_every=10**12, checkpoint_every=job.checkpoint_every, resume=resumed > 0, progress=False
         )
         policy = train(cfg)
-    ev = evaluate(job.bundle, policy, episodes=job.eval_episodes, seed=job.seed, pregrasp=_pregrasp(job.bundle))
+    ev = evaluate(job.bundle, policy, episodes=job.eval_episodes, seed=job.seed)
     out = {
         **asdict(job),
         "success": ev.success_mean,
@@ -65,13 +65,6 @@ def run_one(job: RunJob) -> dict[str, Any]:
     tmp.write_text(json.dumps(out, indent=2))
     os.replace(tmp, done)
     return out
-
-
-def _pregrasp(bundle: str) -> str:
-    from task_compiler.bundle.reader import read_bundle
-    from task_compiler.train.ppo import default_pregrasp
-
-    return default_pregrasp(read_bundle(bundle))
 
 
 def _checkpoint_steps(folder: Path) -> int:

@@ -1,0 +1,221 @@
+"""Why a policy falls short of its task: one deterministic episode traced step by step.
+
+For each control step: the object's position error and rotation error against the reference,
+the object-reward term and the lift bonus, the object's height above its start and the target's,
+hand-object and object-table contacts and the fingertips' nearest distance to the object. The
+summary says where the object leaves the track (the first step past TCDM's 1 cm success
+threshold) and how: never lifted (on the table while the target is up), dropped (lifted, then
+back on the table), or carried off the track (held, but elsewhere); whether the start state
+holds the object (the pre-grasp reached: contacts and fingertip distances at step 0); and the
+reward terms' means before and after that step. ``render_strip`` draws frames of the episode
+with the reference position as a green ball.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from task_compiler.errors import TaskCompilerError
+
+#: TCDM's success threshold: a step counts as tracked when the object is within 1 cm
+TRACK_THRESH = 0.01
+#: an object this close to its start height [m] rests on the table
+ON_TABLE = 0.005
+
+
+@dataclass
+class Trace:
+    """One episode: arrays of length ``steps``."""
+
+    dx: np.ndarray  # position error [m]
+    rot: np.ndarray  # rotation error [rad]
+    reward: np.ndarray
+    object_term: np.ndarray  # lambda1 * exp(...)
+    lifted: np.ndarray  # lift bonus paid (bool)
+    height: np.ndarray  # object's centre of mass above its start [m]
+    target_height: np.ndarray  # the reference's, above the same start [m]
+    hand_contacts: np.ndarray  # hand-object contact pairs
+    table_contacts: np.ndarray  # object-table contact pairs
+    tip_distance: np.ndarray  # nearest fingertip to the object's surface [m]
+    length: int  # the reference's episode length
+    success: float
+    error: float
+    end: str  # why the episode ended
+    start_contacts: int  # hand-object contacts in the start state (the pre-grasp reached)
+    start_tip_distance: float  # nearest fingertip to the object there [m]
+    start_error: float  # the object's distance there from the reference's first frame [m]
+    qpos: list[np.ndarray] = field(default_factory=list)  # each step's full qpos (for pictures)
+
+    @property
+    def steps(self) -> int:
+        return len(self.dx)
+
+    def leaves_track(self) -> int | None:
+        """Index (0: the first step) of the first step with the object more than 1 cm from the
+        reference, None if it never does."""
+        off = np.flatnonzero(self.dx > TRACK_THRESH)
+        return int(off[0]) if len(off) else None
+
+    def how(self) -> str:
+        """How the object left the track (see the module docstring)."""
+        k = self.leaves_track()
+        if k is None:
+            return "stays on the track"
+        held = self.hand_contacts[k] > 0
+        if self.height[k] < ON_TABLE and self.target_height[k] >= ON_TABLE:
+            was_up = bool(np.any(self.height[:k] >= ON_TABLE))
+            return "dropped (lifted, then back at its start height)" if was_up else "never lifted: on the table while the target rises"
+        return "carried off the track (held by the hand)" if held else "pushed or knocked off the track (not held)"
+
+    def summary(self) -> list[str]:
+        k = self.leaves_track()
+        lines = [
+            f"episode: {self.steps} of {self.length} steps ({self.end}); success {100 * self.success:.1f} %, error {self.error * 1000:.2f} mm",
+            f"start state: {self.start_contacts} hand-object contacts, nearest fingertip {self.start_tip_distance * 1000:.1f} mm from the object, object {self.start_error * 1000:.1f} mm from the reference's first frame",
+        ]
+        if k is None:
+            lines.append("the object stays within 1 cm of the reference throughout")
+        else:
+            lines.append(
+                f"leaves the track at step {k + 1} ({100 * (k + 1) / self.length:.0f} % of the reference): {self.how()}; there: error {self.dx[k] * 1000:.1f} mm, "
+                f"object {self.height[k] * 1000:.1f} mm up, target {self.target_height[k] * 1000:.1f} mm up, {int(self.hand_contacts[k])} hand contacts"
+            )
+        for name, sl in (("before", slice(0, k if k is not None else self.steps)), ("after", slice(k, self.steps) if k is not None else slice(0, 0))):
+            if sl.stop - sl.start <= 0:
+                continue
+            lines.append(
+                f"{name} it ({sl.stop - sl.start} steps): object term {self.object_term[sl].mean():.3f}, lift bonus paid on {100 * self.lifted[sl].mean():.0f} % of steps, "
+                f"error {self.dx[sl].mean() * 1000:.1f} mm, rotation {np.degrees(self.rot[sl].mean()):.1f} deg, hand contacts {self.hand_contacts[sl].mean():.1f}"
+            )
+        lines.append(f"lift: object highest {self.height.max() * 1000:.1f} mm, target highest {self.target_height.max() * 1000:.1f} mm")
+        return lines
+
+
+def _load_policy(policy, env):
+    if policy is None:
+        return None
+    p = Path(policy)
+    if not p.is_file():
+        raise TaskCompilerError("policy file not found", where=p, fix="pass the policy.zip (or a checkpoint zip) written by task-compiler train")
+    from stable_baselines3 import PPO
+
+    model = PPO.load(p, device="cpu")
+    if model.observation_space.shape != env.observation_space.shape:
+        raise TaskCompilerError(f"policy expects observations of shape {model.observation_space.shape}, the bundle gives {env.observation_space.shape}", where=p, fix="diagnose on the bundle it was trained on")
+    return model
+
+
+def trace_episode(bundle, policy: str | Path | None, pregrasp: str = "auto", seed: int = 0) -> Trace:
+    """One deterministic episode of ``policy`` (None: hold the pre-grasp) on ``bundle``, traced;
+    pregrasp as ``evaluate``'s (auto: the start the policy was trained from)."""
+    from task_compiler.runtime.env import TaskEnv
+    from task_compiler.train.evaluate import start_mode
+
+    env = TaskEnv(bundle, pregrasp=start_mode(bundle, policy, pregrasp))
+    model = _load_policy(policy, env)
+    m, d = env.model, env.data
+    hand = np.zeros(m.ngeom, dtype=bool)
+    hand[list(env.index.hand_geoms(m))] = True
+    obj = np.zeros(m.ngeom, dtype=bool)
+    obj[[g for g in range(m.ngeom) if m.body_rootid[m.geom_bodyid[g]] in {m.body_rootid[r] for r in env.index.object_roots} and (m.geom_contype[g] or m.geom_conaffinity[g])]] = True
+    table = env.index.table_geom
+    fromto = np.zeros(6)
+    rows: dict[str, list] = {k: [] for k in ("dx", "rot", "reward", "object_term", "lifted", "height", "target_height", "hand_contacts", "table_contacts", "tip_distance")}
+    tip_geoms = _tip_geoms(m, env.tip_sites)
+    obj_geoms = np.flatnonzero(obj)
+
+    def contacts_and_tip() -> tuple[int, int, float]:
+        g1, g2 = d.contact.geom1[: d.ncon], d.contact.geom2[: d.ncon]
+        n_hand = int(np.count_nonzero((obj[g1] & hand[g2]) | (obj[g2] & hand[g1])))
+        n_table = int(np.count_nonzero((obj[g1] & (g2 == table)) | (obj[g2] & (g1 == table))))
+        tip = min((mujoco.mj_geomDistance(m, d, int(g), int(t), 0.2, fromto) for g in obj_geoms for t in tip_geoms), default=0.2)
+        return n_hand, n_table, max(0.0, tip)
+
+    obs, _ = env.reset(seed=seed)
+    z0 = env.start_z
+    c = env.constants
+    start = contacts_and_tip()
+    start_dx = float(np.linalg.norm(d.xipos[env.obj_body] - env.ref_com[0]))
+    done, info, end, qpos = False, {}, "the reference's end", []
+    while not done:
+        action = env.zero_action() if model is None else model.predict(obs, deterministic=True)[0]
+        obs, r, term, trunc, info = env.step(action)
+        done = term or trunc
+        if "physics_error" in info:
+            end = f"physics error: {info['physics_error']}"
+            break
+        n_hand, n_table, tip = contacts_and_tip()
+        rows["dx"].append(info["step_obj_err"])
+        rows["rot"].append(info["step_rot_err"])
+        rows["reward"].append(r)
+        rows["object_term"].append(r - c.lambda2 * float(info["lifted"]))
+        rows["lifted"].append(bool(info["lifted"]))
+        rows["height"].append(d.xipos[env.obj_body][2] - z0)
+        rows["target_height"].append(env.ref_com[env.t][2] - z0)
+        rows["hand_contacts"].append(n_hand)
+        rows["table_contacts"].append(n_table)
+        rows["tip_distance"].append(tip)
+        qpos.append(d.qpos.copy())
+        if term and not trunc and env.t < env.length - 1:
+            end = f"terminated at step {env.t}: object {info['step_obj_err'] * 1000:.0f} mm from the reference"
+    env.close()
+    arr = {k: np.asarray(v) for k, v in rows.items()}
+    return Trace(**arr, length=env.length - 1, success=float(info.get("obj_success", 0.0)), error=float(info.get("obj_err", 0.0)), end=end, start_contacts=start[0], start_tip_distance=start[2], start_error=start_dx, qpos=qpos)
+
+
+def _tip_geoms(m: mujoco.MjModel, sites: np.ndarray) -> list[int]:
+    """One colliding geom per fingertip: the nearest colliding geom of each tip site's body."""
+    out = []
+    for s in sites:
+        b = m.site_bodyid[s]
+        cands = [g for g in range(m.ngeom) if m.geom_bodyid[g] == b and (m.geom_contype[g] or m.geom_conaffinity[g])]
+        if not cands:  # a site on a geom-less body: its parent's
+            cands = [g for g in range(m.ngeom) if m.geom_bodyid[g] == m.body_parentid[b] and (m.geom_contype[g] or m.geom_conaffinity[g])]
+        out += cands[:1]
+    return out
+
+
+def render_strip(bundle, trace: Trace, path: Path, frames: int = 5, camera: str = "front", size: tuple[int, int] = (320, 240)) -> Path:
+    """``frames`` pictures across the episode side by side (the step where the object leaves the
+    track among them), each with the reference's position as a green ball, seen along ``camera``'s
+    direction from 0.7 m, centred between the object and its target."""
+    from task_compiler.runtime.env import TaskEnv
+    from task_compiler.runtime.render import _camera, _renderer, save_png
+
+    env = TaskEnv(bundle)
+    model, data, ref = env.model, env.data, env.ref_com
+    steps = sorted({int(s) for s in np.linspace(0, trace.steps - 1, frames)} | ({trace.leaves_track()} if trace.leaves_track() is not None else set()))
+    r = _renderer(model, *size)
+    # a free camera along the named one's direction, following the object and its target
+    fwd = -model.cam_mat0[_camera(model, camera)].reshape(3, 3)[:, 2]
+    cam = mujoco.MjvCamera()
+    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+    cam.azimuth, cam.elevation, cam.distance = np.degrees(np.arctan2(fwd[1], fwd[0])), np.degrees(np.arcsin(np.clip(fwd[2], -1, 1))), 0.7
+    pics = []
+    for s in steps:
+        data.qpos[:] = trace.qpos[s]
+        mujoco.mj_forward(model, data)
+        cam.lookat[:] = (data.xipos[env.obj_body] + ref[s + 1]) / 2
+        r.update_scene(data, camera=cam)
+        sc = r.scene
+        if sc.ngeom < sc.maxgeom:
+            mujoco.mjv_initGeom(sc.geoms[sc.ngeom], mujoco.mjtGeom.mjGEOM_SPHERE, np.array([0.012, 0, 0]), ref[s + 1], np.eye(3).ravel(), np.array([0.1, 0.9, 0.2, 0.6], dtype=np.float32))
+            sc.ngeom += 1
+        pics.append(_label(r.render().copy(), f"step {s + 1}" + (" (leaves the track)" if s == trace.leaves_track() else "")))
+    r.close()
+    env.close()
+    return save_png(np.concatenate(pics, axis=1), Path(path))
+
+
+def _label(rgb: np.ndarray, text: str) -> np.ndarray:
+    try:
+        from PIL import Image, ImageDraw
+    except ImportError:
+        return rgb
+    im = Image.fromarray(rgb)
+    ImageDraw.Draw(im).text((6, 4), text, fill=(0, 0, 0))
+    return np.asarray(im)

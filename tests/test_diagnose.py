@@ -1,0 +1,79 @@
+"""eval --diagnose: one episode traced, where the object leaves the track and how, the picture strip."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from task_compiler.cli import main
+from task_compiler.train.diagnose import Trace, render_strip, trace_episode
+from tests.helpers import compiled_sphere
+
+
+@pytest.fixture(scope="module")
+def bundle(tmp_path_factory, shared_cache):
+    return compiled_sphere(tmp_path_factory.mktemp("dg"), shared_cache)
+
+
+def _trace(height, target, contacts, dx) -> Trace:
+    n = len(dx)
+    z = np.zeros(n)
+    return Trace(
+        dx=np.asarray(dx, float),
+        rot=z,
+        reward=z,
+        object_term=z,
+        lifted=np.zeros(n, bool),
+        height=np.asarray(height, float),
+        target_height=np.asarray(target, float),
+        hand_contacts=np.asarray(contacts),
+        table_contacts=np.zeros(n, int),
+        tip_distance=z,
+        length=n,
+        success=0.0,
+        error=0.0,
+        end="the reference's end",
+        start_contacts=0,
+        start_tip_distance=0.0,
+        start_error=0.0,
+    )
+
+
+def test_how_the_object_leaves_the_track():
+    on_track = _trace([0, 0.01, 0.02], [0, 0.01, 0.02], [2, 2, 2], [0.001, 0.002, 0.003])
+    assert on_track.leaves_track() is None and on_track.how() == "stays on the track"
+    never = _trace([0, 0, 0], [0, 0.02, 0.05], [0, 0, 0], [0.001, 0.02, 0.05])
+    assert never.leaves_track() == 1 and never.how().startswith("never lifted")
+    dropped = _trace([0, 0.03, 0.0], [0, 0.03, 0.06], [3, 3, 0], [0.001, 0.002, 0.06])
+    assert dropped.leaves_track() == 2 and dropped.how().startswith("dropped")
+    carried = _trace([0, 0.03, 0.05], [0, 0.03, 0.03], [3, 3, 3], [0.001, 0.002, 0.03])
+    assert carried.how().startswith("carried off")
+    pushed = _trace([0, 0.0, 0.0], [0, 0.0, 0.0], [1, 1, 0], [0.001, 0.002, 0.03])
+    assert pushed.how().startswith("pushed")
+    assert any("leaves the track at step 3" in line for line in carried.summary())
+
+
+def test_trace_of_the_hold_policy_matches_evaluate(bundle, tmp_path):
+    from task_compiler.train.evaluate import evaluate
+
+    tr = trace_episode(bundle, None)
+    ev = evaluate(bundle, None, episodes=1)
+    assert tr.success == pytest.approx(ev.success_mean) and tr.error == pytest.approx(ev.err_mean)
+    assert tr.steps == ev.length_mean and len(tr.qpos) == tr.steps
+    assert np.all(tr.dx >= 0) and np.all(tr.hand_contacts >= 0) and tr.start_tip_distance >= 0
+    # the ball lifts 10 cm; holding the pre-grasp leaves it on the table while the target rises
+    assert tr.target_height.max() > 0.09 and tr.height.max() < 0.02
+    assert tr.how().startswith("never lifted")
+    png = render_strip(bundle, tr, tmp_path / "strip.png", frames=3, size=(160, 120))
+    from PIL import Image
+
+    w, h = Image.open(png).size
+    assert h == 120 and w in (3 * 160, 4 * 160)  # 3 frames, plus the step where it leaves the track
+
+
+def test_cli_diagnose(bundle, tmp_path, capsys):
+    assert main(["eval", str(bundle), "hold", "--episodes", "1", "--diagnose", "--png", str(tmp_path / "d.png")]) == 0
+    out = capsys.readouterr().out
+    assert "leaves the track at step" in out and "start state:" in out and (tmp_path / "d.png").is_file()
+    assert main(["eval", str(bundle), "hold", "--png", str(tmp_path / "e.png")]) == 2
+    assert "add --diagnose" in capsys.readouterr().err and not (tmp_path / "e.png").exists()
