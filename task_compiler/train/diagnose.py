@@ -19,8 +19,6 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from task_compiler.errors import TaskCompilerError
-
 #: TCDM's success threshold: a step counts as tracked when the object is within 1 cm
 TRACK_THRESH = 0.01
 #: an object this close to its start height [m] rests on the table
@@ -75,7 +73,8 @@ class Trace:
         k = self.leaves_track()
         lines = [
             f"episode: {self.steps} of {self.length} steps ({self.end}); success {100 * self.success:.1f} %, error {self.error * 1000:.2f} mm",
-            f"start state: {self.start_contacts} hand-object contacts, nearest fingertip {self.start_tip_distance * 1000:.1f} mm from the object, object {self.start_error * 1000:.1f} mm from the reference's first frame",
+            f"start state: {self.start_contacts} hand-object contacts, nearest fingertip {self.start_tip_distance * 1000:.1f} mm from the object, "
+            f"object {self.start_error * 1000:.1f} mm from the reference's first frame",
         ]
         if k is None:
             lines.append("the object stays within 1 cm of the reference throughout")
@@ -95,28 +94,14 @@ class Trace:
         return lines
 
 
-def _load_policy(policy, env):
-    if policy is None:
-        return None
-    p = Path(policy)
-    if not p.is_file():
-        raise TaskCompilerError("policy file not found", where=p, fix="pass the policy.zip (or a checkpoint zip) written by task-compiler train")
-    from stable_baselines3 import PPO
-
-    model = PPO.load(p, device="cpu")
-    if model.observation_space.shape != env.observation_space.shape:
-        raise TaskCompilerError(f"policy expects observations of shape {model.observation_space.shape}, the bundle gives {env.observation_space.shape}", where=p, fix="diagnose on the bundle it was trained on")
-    return model
-
-
 def trace_episode(bundle, policy: str | Path | None, pregrasp: str = "auto", seed: int = 0) -> Trace:
     """One deterministic episode of ``policy`` (None: hold the pre-grasp) on ``bundle``, traced;
     pregrasp as ``evaluate``'s (auto: the start the policy was trained from)."""
     from task_compiler.runtime.env import TaskEnv
-    from task_compiler.train.evaluate import start_mode
+    from task_compiler.train.evaluate import load_policy, start_mode
 
     env = TaskEnv(bundle, pregrasp=start_mode(bundle, policy, pregrasp))
-    model = _load_policy(policy, env)
+    model = load_policy(policy, env)
     m, d = env.model, env.data
     hand = np.zeros(m.ngeom, dtype=bool)
     hand[list(env.index.hand_geoms(m))] = True
@@ -164,7 +149,8 @@ def trace_episode(bundle, policy: str | Path | None, pregrasp: str = "auto", see
             end = f"terminated at step {env.t}: object {info['step_obj_err'] * 1000:.0f} mm from the reference"
     env.close()
     arr = {k: np.asarray(v) for k, v in rows.items()}
-    return Trace(**arr, length=env.length - 1, success=float(info.get("obj_success", 0.0)), error=float(info.get("obj_err", 0.0)), end=end, start_contacts=start[0], start_tip_distance=start[2], start_error=start_dx, qpos=qpos)
+    success, error = float(info.get("obj_success", 0.0)), float(info.get("obj_err", 0.0))
+    return Trace(**arr, length=env.length - 1, success=success, error=error, end=end, start_contacts=start[0], start_tip_distance=start[2], start_error=start_dx, qpos=qpos)
 
 
 def _tip_geoms(m: mujoco.MjModel, sites: np.ndarray) -> list[int]:

@@ -43,24 +43,29 @@ def start_mode(bundle, policy: str | Path | None, pregrasp: str = "auto") -> str
     return default_pregrasp(read_bundle(bundle))
 
 
+def load_policy(policy: str | Path | None, env):
+    """A PPO zip checked against the env's observations; None stays None (hold the pre-grasp)."""
+    if policy is None:
+        return None
+    p = Path(policy)
+    if not p.is_file():
+        raise TaskCompilerError("policy file not found", where=p, fix="pass the policy.zip (or a checkpoint zip) written by task-compiler train")
+    from stable_baselines3 import PPO
+
+    model = PPO.load(p, device="cpu")
+    if model.observation_space.shape != env.observation_space.shape:
+        shapes = f"policy expects observations of shape {model.observation_space.shape}, the bundle gives {env.observation_space.shape}"
+        raise TaskCompilerError(shapes, where=p, fix="evaluate on the bundle it was trained on")
+    return model
+
+
 def evaluate(bundle, policy: str | Path | None, episodes: int = 10, seed: int = 0, deterministic: bool = True, video: str | Path | None = None, pregrasp: str = "auto") -> EvalResult:
     """policy: a stable-baselines3 PPO zip, or None for the hold-the-pre-grasp policy (zero action).
     pregrasp: the episode start (``start_mode``; auto: the policy's own)."""
     from task_compiler.runtime.env import TaskEnv
 
     env = TaskEnv(bundle, pregrasp=start_mode(bundle, policy, pregrasp), render_mode="rgb_array" if video else None)
-    model = None
-    if policy is not None:
-        p = Path(policy)
-        if not p.is_file():
-            raise TaskCompilerError("policy file not found", where=p, fix="pass the policy.zip written by task-compiler train")
-        from stable_baselines3 import PPO
-
-        model = PPO.load(p, device="cpu")
-        if model.observation_space.shape != env.observation_space.shape:
-            raise TaskCompilerError(
-                f"policy expects observations of shape {model.observation_space.shape}, the bundle gives {env.observation_space.shape}", where=p, fix="evaluate on the bundle it was trained on"
-            )
+    model = load_policy(policy, env)
     succ, errs, rets, lens, frames = [], [], [], [], []
     for ep in range(episodes):
         obs, _ = env.reset(seed=seed + ep)
