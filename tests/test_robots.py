@@ -168,3 +168,29 @@ def test_bad_robot_inputs(tmp_path):
     (tmp_path / "bad.toml").write_text('name = "x"\n')
     with pytest.raises(RobotError, match="robot spec lacks 'model'"):
         get_robot(str(tmp_path / "bad.toml"))
+
+
+def test_actuators_file_reader(tmp_path):
+    """add_actuators: position and general elements with their keys, a class's defaults, and
+    one-line errors naming the file for a missing joint or an undefined class."""
+    from task_compiler.robots.mjcf import add_actuators
+
+    xml = """<mujoco><default><default class="big"><position kp="30" ctrlrange="-2 2"/></default></default>
+      <worldbody><body><joint name="a" axis="1 0 0"/><joint name="b" axis="0 1 0"/><joint name="c" axis="0 0 1"/>
+      <geom size="0.1" mass="1"/></body></worldbody></mujoco>"""
+    acts = tmp_path / "actuators.xml"
+    acts.write_text(
+        '<mujoco><actuator><position joint="a" kp="5" ctrlrange="-1 1" forcerange="-3 3"/><position name="pb" class="big" joint="b"/>'
+        '<general name="gc" joint="c" gainprm="7" biastype="affine" biasprm="0 -7 0" ctrlrange="-0.5 0.5"/></actuator></mujoco>'
+    )
+    spec = mujoco.MjSpec.from_string(xml)
+    add_actuators(spec, acts)
+    m = spec.compile()
+    assert [m.actuator(i).name for i in range(m.nu)] == ["A_a", "pb", "gc"]
+    assert m.actuator_gainprm[:, 0].tolist() == [5.0, 30.0, 7.0] and m.actuator_biasprm[2, 1] == -7.0
+    assert m.actuator_ctrlrange.tolist() == [[-1, 1], [-2, 2], [-0.5, 0.5]] and m.actuator_forcerange[0].tolist() == [-3, 3]
+    for bad, says in (('<position kp="5"/>', "has no joint"), ('<position joint="a" class="nope"/>', "class 'nope'")):
+        acts.write_text(f"<mujoco><actuator>{bad}</actuator></mujoco>")
+        with pytest.raises(RobotError) as e:
+            add_actuators(mujoco.MjSpec.from_string(xml), acts)
+        assert says in str(e.value) and "actuators.xml" in str(e.value)

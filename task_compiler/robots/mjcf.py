@@ -31,8 +31,8 @@ def absolutize_assets(spec: mujoco.MjSpec, base: Path) -> None:
 
 def load_mjcf(path: Path, radians: bool = True, gravcomp_root: str | None = None, actuators: Path | None = None) -> mujoco.MjSpec:
     """MjSpec of a robot file; ``radians`` forces angle units to radians (TCDM's D'Hand omits the
-    compiler tag, and TCDM loads it into a radian scene); ``actuators`` adds position servos from
-    a TCDM-style actuators.xml; ``gravcomp_root`` gravity-compensates that body and its subtree."""
+    compiler tag, and TCDM loads it into a radian scene); ``actuators`` adds the actuators of
+    a TCDM-style actuators.xml (``add_actuators``); ``gravcomp_root`` gravity-compensates that body and its subtree."""
     import mujoco
 
     path = Path(path)
@@ -46,7 +46,7 @@ def load_mjcf(path: Path, radians: bool = True, gravcomp_root: str | None = None
         spec.compiler.degree = False
     absolutize_assets(spec, path.parent)
     if actuators is not None:
-        add_position_actuators(spec, actuators)
+        add_actuators(spec, actuators)
     if gravcomp_root:
         try:
             root = spec.body(gravcomp_root)
@@ -60,26 +60,45 @@ def load_mjcf(path: Path, radians: bool = True, gravcomp_root: str | None = None
     return spec
 
 
-def add_position_actuators(spec: mujoco.MjSpec, path: Path) -> None:
-    """Position servos read from a TCDM-style actuators.xml (joint, kp, ctrlrange); classes are
-    resolved against the robot's default classes when the element names one."""
+#: the keys of an actuators.xml element copied onto the robot's actuator, as TCDM's BaseRobot copies them
+ACTUATOR_KEYS = {
+    "position": ("name", "class", "joint", "ctrllimited", "ctrlrange", "kp", "forcerange"),
+    "general": ("name", "class", "joint", "ctrllimited", "ctrlrange", "biastype", "gainprm", "biasprm", "forcerange"),
+}
+
+
+def add_actuators(spec: mujoco.MjSpec, path: Path) -> None:
+    """The actuators of a TCDM-style actuators.xml added to the robot as TCDM's BaseRobot adds them:
+    each ``position`` or ``general`` element with the keys it copies (``ACTUATOR_KEYS``), a named
+    class taken from the robot's defaults; an unnamed one is called ``A_<joint>``."""
     import mujoco
 
     root = ET.parse(path).getroot()
-    for el in root.iter("position"):
-        joint = el.get("joint")
-        cls = el.get("class")
-        kp = float(el.get("kp")) if el.get("kp") else None
-        rng = el.get("ctrlrange")
-        if cls and (kp is None or rng is None):
-            d = spec.find_default(cls)
-            if d is not None:
-                if kp is None:
-                    kp = float(d.actuator.gainprm[0])
-                if rng is None and d.actuator.ctrlrange[1] > d.actuator.ctrlrange[0]:
-                    rng = f"{d.actuator.ctrlrange[0]} {d.actuator.ctrlrange[1]}"
-        act = spec.add_actuator(name=el.get("name") or f"A_{joint}", target=joint, trntype=mujoco.mjtTrn.mjTRN_JOINT)
-        act.set_to_position(kp=kp or 1.0)
-        if rng:
-            act.ctrlrange = [float(x) for x in re.split(r"\s+", rng.strip())]
+    for el in root.iter():
+        if el.tag not in ACTUATOR_KEYS:
+            continue
+        a = {k: el.get(k) for k in ACTUATOR_KEYS[el.tag] if el.get(k) is not None}
+        if "joint" not in a:
+            raise RobotError(f"actuator '{a.get('name', '?')}' has no joint", where=path, fix='give each <position>/<general> a joint="..."')
+        cls = spec.find_default(a["class"]) if "class" in a else None
+        if "class" in a and cls is None:
+            raise RobotError(f"actuator '{a.get('name')}' names class '{a['class']}' that the robot does not define", where=path, fix="define the class in the robot file or restore actuators.xml")
+        kw = {"name": a.get("name", f"A_{a['joint']}"), "target": a["joint"], "trntype": mujoco.mjtTrn.mjTRN_JOINT}
+        act = spec.add_actuator(cls, **kw) if cls is not None else spec.add_actuator(**kw)
+        if el.tag == "position":
+            if "kp" in a or cls is None:
+                act.set_to_position(kp=float(a.get("kp", 1.0)))
+        else:
+            for key in ("gainprm", "biasprm"):
+                if key in a:
+                    vals = [float(x) for x in re.split(r"\s+", a[key].strip())]
+                    getattr(act, key)[: len(vals)] = vals
+            if "biastype" in a:
+                act.biastype = getattr(mujoco.mjtBias, f"mjBIAS_{a['biastype'].upper()}")
+        for key in ("ctrlrange", "forcerange"):
+            if key in a:
+                setattr(act, key, [float(x) for x in re.split(r"\s+", a[key].strip())])
+        if "ctrllimited" in a:
+            act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE if a["ctrllimited"] == "true" else mujoco.mjtLimited.mjLIMITED_FALSE
+        elif "ctrlrange" in a:
             act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE

@@ -20,8 +20,6 @@ Textured materials lose their texture files (visual only; a bundle carries meshe
 
 from __future__ import annotations
 
-import re
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -30,13 +28,10 @@ import numpy as np
 
 from task_compiler.errors import DataNotFoundError, TaskFileError
 from task_compiler.mjutil import is_under
+from task_compiler.robots.mjcf import add_actuators
 from task_compiler.sources.tcdm import OBJECT_BASE_POSE  # TCDM's object root poses, recorded once
 
 #: The keys TCDM copies from an actuators.xml element (mj_models/robots.py ``BaseRobot``).
-ACTUATOR_KEYS = {
-    "position": ("name", "class", "joint", "ctrllimited", "ctrlrange", "kp", "forcerange"),
-    "general": ("name", "class", "joint", "ctrllimited", "ctrlrange", "biastype", "gainprm", "biasprm", "forcerange"),
-}
 #: TCDM's BODIES prefixes -> MANO fingers (robot_config.yaml: ff, mf, rf, lf, th on Adroit; pf, tf on D'Hand).
 FINGER_OF = {"th": "thumb", "tf": "thumb", "ff": "index", "mf": "middle", "rf": "ring", "lf": "pinky", "pf": "pinky"}
 
@@ -89,37 +84,6 @@ def _absolutize(spec: mujoco.MjSpec, xml: Path) -> None:
     from task_compiler.robots.mjcf import absolutize_assets
 
     absolutize_assets(spec, xml.parent)
-
-
-def _add_actuators(spec: mujoco.MjSpec, path: Path) -> None:
-    """TCDM's BaseRobot: each actuator of actuators.xml added to the robot with the keys it copies."""
-    root = ET.parse(path).getroot()
-    for el in root.iter():
-        if el.tag not in ACTUATOR_KEYS:
-            continue
-        a = {k: el.get(k) for k in ACTUATOR_KEYS[el.tag] if el.get(k) is not None}
-        cls = spec.find_default(a["class"]) if "class" in a else None
-        if "class" in a and cls is None:
-            raise TaskFileError(f"actuator '{a.get('name')}' names class '{a['class']}' that the robot does not define", where=path, fix="restore actuators.xml from the TCDM repository")
-        kw = {"name": a.get("name", ""), "target": a["joint"], "trntype": mujoco.mjtTrn.mjTRN_JOINT}
-        act = spec.add_actuator(cls, **kw) if cls is not None else spec.add_actuator(**kw)
-        if el.tag == "position":
-            if "kp" in a or cls is None:
-                act.set_to_position(kp=float(a.get("kp", 1.0)))
-        else:
-            for key, attr in (("gainprm", "gainprm"), ("biasprm", "biasprm")):
-                if key in a:
-                    vals = [float(x) for x in re.split(r"\s+", a[key].strip())]
-                    getattr(act, attr)[: len(vals)] = vals
-            if "biastype" in a:
-                act.biastype = getattr(mujoco.mjtBias, f"mjBIAS_{a['biastype'].upper()}")
-        for key in ("ctrlrange", "forcerange"):
-            if key in a:
-                setattr(act, key, [float(x) for x in re.split(r"\s+", a[key].strip())])
-        if "ctrllimited" in a:
-            act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE if a["ctrllimited"] == "true" else mujoco.mjtLimited.mjLIMITED_FALSE
-        elif "ctrlrange" in a:
-            act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
 
 
 def _attach(parent: mujoco.MjSpec, child: mujoco.MjSpec, prefix: str) -> None:
@@ -180,7 +144,7 @@ def build(root: Path, robot: str, object_name: str, task_name: str) -> TcdmScene
     _absolutize(rspec, base_xml)
     if not act_xml.is_file():
         raise DataNotFoundError("TCDM robot actuators not found", where=act_xml, fix="check the TCDM clone")
-    _add_actuators(rspec, act_xml)
+    add_actuators(rspec, act_xml)
     prefix = f"{robot}/"
     _attach(parent, rspec, prefix)
     xmls = [env_xml, a / "common.xml", base_xml, act_xml]
