@@ -1,4 +1,7 @@
-"""TCDM's object-mimic reward, termination and success metric, as pure functions.
+"""TCDM's object-mimic reward, termination and success metric, as pure functions: each in one
+form for one env (Python floats: ``TaskEnv``, the readable reference) and one for N envs at once
+((N, ...) arrays: ``BatchedTaskEnv``), the same expressions term by term (tests/test_vector.py
+holds the two equal to 1e-9).
 
 reward = lambda1 * exp(-alpha * |dx| - beta * rot_err / pi) + lambda2 * lifted
   (TCDM writes exp(-50 * (|dx| + 0.1 * rot_err / pi)): alpha 50, beta = 0.1 * alpha = 5)
@@ -13,6 +16,9 @@ import math
 import numpy as np
 
 from task_compiler.types import RewardParams as RewardConstants  # the bundle's reward table
+
+#: TCDM's success threshold (rewards.py ``_ErrorTracker``): a step counts when the object is within 1 cm
+SUCCESS_THRESH = 0.01
 
 
 def rotation_distance(q1: np.ndarray, q2: np.ndarray) -> float:
@@ -63,7 +69,7 @@ class ErrorTracker:
     obj_err = ||values - targets||_F / (N-1); obj_success = mean(|v_i - t_i| <= thresh).
     """
 
-    def __init__(self, targets: np.ndarray, thresh: float = 0.01):
+    def __init__(self, targets: np.ndarray, thresh: float = SUCCESS_THRESH):
         self.targets = np.array(targets, dtype=float)
         self.values = np.zeros_like(self.targets)
         self.thresh = thresh
@@ -93,3 +99,64 @@ class ErrorTracker:
     @property
     def success(self) -> float:
         return self.stats()[1]
+
+
+# ---------------------------------------------------------------------- N envs at once
+
+
+def rotation_distance_batch(q1: np.ndarray, q2: np.ndarray) -> np.ndarray:
+    """``rotation_distance`` for (N, 4) arrays."""
+    w1, x1, y1, z1 = q1.T
+    w2, x2, y2, z2 = q2.T
+    w = w2 * w1 + x2 * x1 + y2 * y1 + z2 * z1
+    x = -w2 * x1 + x2 * w1 - y2 * z1 + z2 * y1
+    y = -w2 * y1 + x2 * z1 + y2 * w1 - z2 * x1
+    z = -w2 * z1 - x2 * y1 + y2 * x1 + z2 * w1
+    return 2.0 * np.arctan2(np.sqrt(x * x + y * y + z * z), np.abs(w))
+
+
+def mimic_reward_batch(obj_pos: np.ndarray, obj_quat: np.ndarray, tgt_pos: np.ndarray, tgt_quat: np.ndarray, start_z: np.ndarray, c: RewardConstants):
+    """``mimic_reward`` for (N, 3) / (N, 4) arrays: (reward, dx, rot_err, lifted, terminated), each (N,)."""
+    e = obj_pos - tgt_pos
+    dx = np.sqrt(e[:, 0] * e[:, 0] + e[:, 1] * e[:, 1] + e[:, 2] * e[:, 2])
+    rot = rotation_distance_batch(obj_quat, tgt_quat)
+    lift_z = start_z + c.zeta
+    lifted = (tgt_pos[:, 2] >= lift_z) & (obj_pos[:, 2] >= lift_z)
+    reward = c.lambda1 * np.exp(-c.alpha * dx - c.beta * rot / math.pi) + c.lambda2 * lifted
+    return reward, dx, rot, lifted, dx >= c.omega
+
+
+class BatchedErrorTracker:
+    """``ErrorTracker`` for N episodes on the same targets."""
+
+    def __init__(self, targets: np.ndarray, n: int, thresh: float = SUCCESS_THRESH):
+        self.targets = np.array(targets, dtype=float)
+        self.values = np.zeros((n,) + self.targets.shape)
+        self.i = np.zeros(n, dtype=np.int64)
+        self.thresh = thresh
+        self._slot = np.arange(len(self.targets))[None, :]
+
+    def reset(self, idx: np.ndarray) -> None:
+        self.values[idx] = 0.0
+        self.i[idx] = 0
+
+    def append(self, v: np.ndarray) -> None:
+        """Each episode's (N, 3) value into its slot and every later one (a full episode keeps its)."""
+        live = self.i < len(self.targets)
+        later = (self._slot >= self.i[:, None]) & live[:, None]
+        self.values = np.where(later[..., None], v[:, None, :], self.values)
+        self.i = np.where(live, self.i + 1, self.i)
+
+    def keep(self, mask: np.ndarray):
+        """The state of the masked episodes, for ``restore`` (a step not to be tracked)."""
+        return self.values[mask].copy(), self.i[mask].copy()
+
+    def restore(self, mask: np.ndarray, kept) -> None:
+        self.values[mask], self.i[mask] = kept
+
+    def stats(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(obj_err, obj_success) of the episodes ``idx``."""
+        diff = self.values[idx] - self.targets[None]
+        sq = np.einsum("nij,nij->ni", diff, diff)
+        n = len(self.targets)
+        return np.sqrt(sq.sum(axis=1)) / n, np.count_nonzero(sq <= self.thresh**2, axis=1) / n

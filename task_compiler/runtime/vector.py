@@ -27,7 +27,6 @@ randomisation and the DeepMimic / GRAFF* / curriculum baselines run on ``TaskEnv
 
 from __future__ import annotations
 
-import math
 import os
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -42,21 +41,11 @@ from task_compiler.bundle.validate import PHYSICS_WARNINGS
 from task_compiler.errors import TaskCompilerError
 from task_compiler.runtime.env import TaskEnv
 from task_compiler.runtime.kernels import control_step, point_velocity
+from task_compiler.runtime.reward import BatchedErrorTracker, mimic_reward_batch
 
 STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 _WARN_IDX = np.array(list(PHYSICS_WARNINGS.values()), dtype=int)
 _WARN_NAMES = list(PHYSICS_WARNINGS)
-
-
-def rotation_distance(q1: np.ndarray, q2: np.ndarray) -> np.ndarray:
-    """``reward.rotation_distance`` for (N, 4) arrays (the same expression, term by term)."""
-    w1, x1, y1, z1 = q1.T
-    w2, x2, y2, z2 = q2.T
-    w = w2 * w1 + x2 * x1 + y2 * y1 + z2 * z1
-    x = -w2 * x1 + x2 * w1 - y2 * z1 + z2 * y1
-    y = -w2 * y1 + x2 * z1 + y2 * w1 - z2 * x1
-    z = -w2 * z1 - x2 * y1 + y2 * x1 + z2 * w1
-    return 2.0 * np.arctan2(np.sqrt(x * x + y * y + z * z), np.abs(w))
 
 
 class BatchedTaskEnv(gym.vector.VectorEnv):
@@ -103,10 +92,7 @@ class BatchedTaskEnv(gym.vector.VectorEnv):
         self._ctrl = np.zeros((n, m.nu))
         self.t = np.zeros(n, dtype=np.int64)
         self.start_z = np.full(n, self._start_z)
-        targets = r.ref_com[1:]
-        self._targets = targets
-        self._values = np.zeros((n,) + targets.shape)
-        self._ti = np.zeros(n, dtype=np.int64)
+        self.tracker = BatchedErrorTracker(r.ref_com[1:], n)
         self._obs = np.zeros((n,) + r.observation_space.shape, dtype=r.observation_space.dtype)
         self.physics_errors = 0
         self._warn0 = np.zeros_like(self.warn)
@@ -162,8 +148,7 @@ class BatchedTaskEnv(gym.vector.VectorEnv):
         self._run([int(i) for i in idx], restore)
         self.t[idx] = 0
         self.start_z[idx] = self._start_z
-        self._values[idx] = 0.0
-        self._ti[idx] = 0
+        self.tracker.reset(idx)
         self._warn0[idx] = self.warn[idx]
 
     def _observation(self, idx: np.ndarray) -> np.ndarray:
@@ -199,28 +184,12 @@ class BatchedTaskEnv(gym.vector.VectorEnv):
             return o
         return o.astype(np.float32)
 
-    def _evaluate(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(reward, terminated by the object's error, dx, rot, lifted, tracker update done) for all envs."""
-        r, c = self.ref, self.ref.constants
-        tgt = r.ref_com[self.t]
-        e = self.xipos - tgt
-        dx = np.sqrt(e[:, 0] * e[:, 0] + e[:, 1] * e[:, 1] + e[:, 2] * e[:, 2])
-        rot = rotation_distance(self.xquat, r.ref_quat[self.t])
-        lift_z = self.start_z + c.zeta
-        lifted = (tgt[:, 2] >= lift_z) & (self.xipos[:, 2] >= lift_z)
-        reward = c.lambda1 * np.exp(-c.alpha * dx - c.beta * rot / math.pi) + c.lambda2 * lifted
-        # TCDM's tracker: this step's value into its slot and every later one
-        live = self._ti < len(self._targets)
-        slots = np.arange(len(self._targets))[None, :] >= self._ti[:, None]
-        self._values = np.where((slots & live[:, None])[..., None], self.xipos[:, None, :], self._values)
-        self._ti = np.where(live, self._ti + 1, self._ti)
-        return reward, dx >= c.omega, dx, rot, lifted
-
-    def _stats(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        diff = self._values[idx] - self._targets[None]
-        sq = np.einsum("nij,nij->ni", diff, diff)
-        n = len(self._targets)
-        return np.sqrt(sq.sum(axis=1)) / n, np.count_nonzero(sq <= 0.01**2, axis=1) / n
+    def _evaluate(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(reward, terminated by the object's error, dx, rot, lifted) for all envs; the tracker updated."""
+        r = self.ref
+        out = mimic_reward_batch(self.xipos, self.xquat, r.ref_com[self.t], r.ref_quat[self.t], self.start_z, r.constants)
+        self.tracker.append(self.xipos)
+        return out
 
     # ------------------------------------------------------------------ gymnasium VectorEnv
 
@@ -240,17 +209,17 @@ class BatchedTaskEnv(gym.vector.VectorEnv):
         self._run(list(range(self.num_envs)), self._physics_chunk)
         self.t += 1
         bad = np.any(self.warn > self._warn0, axis=1)
-        kept = (self._values[bad].copy(), self._ti[bad].copy()) if bad.any() else None
-        reward, terminated, dx, rot, lifted = self._evaluate()
+        kept = self.tracker.keep(bad) if bad.any() else None
+        reward, dx, rot, lifted, terminated = self._evaluate()
         if kept is not None:  # as TaskEnv: a step that raised a warning is not tracked
-            self._values[bad], self._ti[bad] = kept
+            self.tracker.restore(bad, kept)
         end = self.t >= r.length - 1
         if r.end_terminates:
             terminated = terminated | end
         truncated = ~terminated & end
         all_idx = np.arange(self.num_envs)
         obs = self._observation(all_idx)
-        err, succ = self._stats(all_idx)
+        err, succ = self.tracker.stats(all_idx)
         info: dict[str, Any] = {"time_frac": self.t / r.length, "obj_err": err, "obj_success": succ, "step_obj_err": dx, "step_rot_err": rot, "lifted": lifted}
         if bad.any():  # MuJoCo reset those states on its own: end them, reward 0, the last good observation
             reward = np.where(bad, 0.0, reward)

@@ -19,8 +19,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-#: TCDM's success threshold: a step counts as tracked when the object is within 1 cm
-TRACK_THRESH = 0.01
+from task_compiler.runtime.reward import SUCCESS_THRESH
+
 #: an object this close to its start height [m] rests on the table
 ON_TABLE = 0.005
 
@@ -55,7 +55,7 @@ class Trace:
     def leaves_track(self) -> int | None:
         """Index (0: the first step) of the first step with the object more than 1 cm from the
         reference, None if it never does."""
-        off = np.flatnonzero(self.dx > TRACK_THRESH)
+        off = np.flatnonzero(self.dx > SUCCESS_THRESH)
         return int(off[0]) if len(off) else None
 
     def how(self) -> str:
