@@ -53,7 +53,7 @@ def test_profile_bundle_holds_tcdms_physics(tcdm_root, tmp_path):
     """Our side alone: the bundle's model against TCDM's XML numbers, the file's s_0 and length."""
     from task_compiler.bundle.reader import read_bundle
     from task_compiler.runtime.env import TaskEnv
-    from task_compiler.sources.tcdm import load_s0, load_tcdm_task
+    from task_compiler.sources.tcdm import load_tcdm_task
 
     res = _compile(tcdm_root, "dhand_cup", tmp_path)
     b = read_bundle(res.bundle)
@@ -70,10 +70,9 @@ def test_profile_bundle_holds_tcdms_physics(tcdm_root, tmp_path):
     j = model.joint("cup/OBJRx")
     assert (j.armature[0], j.frictionloss[0], j.margin[0]) == (0.001, 0.001, 0.01)
     assert model.geom("table_contact").margin[0] == 0.0005 and tuple(model.geom("table_contact").friction) == (1, 0.5, 0.01)
-    s0 = load_s0(tcdm_root / "trajectories" / "dhand_cup.npz")
-    env.reset(seed=0)
-    assert np.array_equal(env.data.qpos, s0["initialized"]["position"]) and np.array_equal(env.data.qvel, s0["initialized"]["velocity"])
     t = load_tcdm_task(tcdm_root / "trajectories" / "dhand_cup.npz")
+    env.reset(seed=0)
+    assert np.array_equal(env.data.qpos, t.initialized_qpos) and np.array_equal(env.data.qvel, t.initialized_qvel)
     assert np.array_equal(b.arrays["object_com"], t.object_pos) and np.array_equal(b.arrays["object_quat"], t.object_quat)
     steps, done = 0, False
     while not done:

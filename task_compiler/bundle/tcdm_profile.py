@@ -88,13 +88,14 @@ def _write(spec, t, scene, key, home: Path, root: Path, allow_warnings: bool, t0
     from task_compiler.hashing import sha256_file
     from task_compiler.sources import tcdm
 
-    s0 = tcdm.load_s0(spec.path)
     sp = scene.spec
     model0 = sp.compile()
     nq_robot = len(scene.robot_joints)
-    if len(s0["initialized"]["position"]) != model0.nq or len(s0["initialized"]["velocity"]) != model0.nv:
+    qpos0 = t.initialized_qpos
+    qvel0 = t.initialized_qvel if t.initialized_qvel is not None else np.zeros(model0.nv)
+    if len(qpos0) != model0.nq or len(qvel0) != model0.nv:
         raise TaskFileError(
-            f"s_0 holds {len(s0['initialized']['position'])} positions and {len(s0['initialized']['velocity'])} velocities; TCDM's {t.robot} scene has nq {model0.nq}, nv {model0.nv}",
+            f"s_0 holds {len(qpos0)} positions and {len(qvel0)} velocities; TCDM's {t.robot} scene has nq {model0.nq}, nv {model0.nv}",
             where=spec.path,
             fix="is this file for this robot? (its name's prefix picks the robot)",
         )
@@ -107,11 +108,10 @@ def _write(spec, t, scene, key, home: Path, root: Path, allow_warnings: bool, t0
         if name in {c.name for c in sp.cameras}:  # TCDM's table has its own "side" view
             continue
         sp.worldbody.add_camera(name=name, pos=pos, quat=look_at(np.array(pos), np.array(target)), fovy=45)
-    qpos0 = np.asarray(s0["initialized"]["position"], dtype=float)
     model = sp.compile()
     lo, hi = model.actuator_ctrlrange.T
     act_q = np.array([qpos0[model.jnt_qposadr[j]] for j in model.actuator_trnid[:, 0]])
-    sp.add_key(name=PREGRASP_KEY, qpos=qpos0.tolist(), qvel=np.asarray(s0["initialized"]["velocity"], dtype=float).tolist(), ctrl=np.clip(act_q, lo, hi).tolist())
+    sp.add_key(name=PREGRASP_KEY, qpos=qpos0.tolist(), qvel=qvel0.tolist(), ctrl=np.clip(act_q, lo, hi).tolist())
     model = sp.compile()
 
     tracked = model.body(scene.tracked).id
@@ -141,14 +141,12 @@ def _write(spec, t, scene, key, home: Path, root: Path, allow_warnings: bool, t0
         "pregrasp_qpos": qpos0[:nq_robot].copy(),
         "object_joint_qpos": joint_q,
         "start_qpos": qpos0,
-        "start_qvel": np.asarray(s0["initialized"]["velocity"], dtype=float),
+        "start_qvel": qvel0,
+        "planned_qpos": t.motion_planned_qpos,
+        "planned_qvel": t.motion_planned_qvel if t.motion_planned_qvel is not None else np.zeros(model.nv),
     }
-    mp_state = s0.get("motion_planned") or {}
-    if "position" in mp_state:
-        arrays["planned_qpos"] = np.asarray(mp_state["position"], dtype=float)
-        arrays["planned_qvel"] = np.asarray(mp_state.get("velocity", np.zeros(model.nv)), dtype=float)
-        if "actions" in mp_state:
-            arrays["tcdm_approach_actions"] = np.asarray(mp_state["actions"], dtype=float)
+    if t.motion_planned_actions is not None:
+        arrays["tcdm_approach_actions"] = t.motion_planned_actions
 
     # the bundle's files: the exact compiled model, and the readable scene with its meshes
     import tempfile

@@ -41,9 +41,11 @@ class TcdmTask:
     object_quat: np.ndarray  # (N, 4) wxyz
     substeps: int
     length: int  # the episode's reference length (TCDM's ``length``; <= frames)
-    initialized_qpos: np.ndarray  # robot + 6 object joints
+    initialized_qpos: np.ndarray  # s_0's states, as stored: robot + the object's joints
     motion_planned_qpos: np.ndarray
     motion_planned_actions: np.ndarray | None
+    initialized_qvel: np.ndarray | None = None  # None where s_0 holds no velocity
+    motion_planned_qvel: np.ndarray | None = None
 
     @property
     def robot_qpos(self) -> np.ndarray:
@@ -90,7 +92,7 @@ def load_tcdm_task(path: str | Path) -> TcdmTask:
     substeps = _scalar(arrays.get("SIM_SUBSTEPS", 10), "SIM_SUBSTEPS", path)
     if substeps < 1:
         raise TaskFileError(f"SIM_SUBSTEPS = {substeps}", where=path, fix="physics steps per control step: a positive integer (TCDM: 10)")
-    states = {}
+    states, vels = {}, {}
     for mode in ("initialized", "motion_planned"):
         st = s0.get(mode)
         if not isinstance(st, dict) or "position" not in st:
@@ -104,6 +106,7 @@ def load_tcdm_task(path: str | Path) -> TcdmTask:
                 fix="is the file's name prefix (dhand_, dmanus_, else Adroit) the robot its s_0 was recorded on?",
             )
         states[mode] = q
+        vels[mode] = _array(st["velocity"], f"s_0['{mode}']['velocity']", path) if "velocity" in st else None
     mp = s0["motion_planned"]
     actions = _array(mp["actions"], "s_0['motion_planned']['actions']", path) if "actions" in mp else None
     return TcdmTask(
@@ -118,6 +121,8 @@ def load_tcdm_task(path: str | Path) -> TcdmTask:
         initialized_qpos=states["initialized"],
         motion_planned_qpos=states["motion_planned"],
         motion_planned_actions=actions,
+        initialized_qvel=vels["initialized"],
+        motion_planned_qvel=vels["motion_planned"],
     )
 
 
@@ -140,11 +145,6 @@ def _scalar(value, key: str, path: Path) -> int:
     if a.size != 1 or a.dtype.kind not in "iuf" or not np.isfinite(a).all() or float(a) != int(float(a)):
         raise TaskFileError(f"'{key}' = {value!r} is not an integer", where=path, fix="TCDM stores it as one integer")
     return int(float(a))
-
-
-def load_s0(path: str | Path) -> dict:
-    """The file's ``s_0`` (restricted unpickler): {'initialized': {position, velocity}, 'motion_planned': {position, velocity, actions}}."""
-    return load_npz(Path(path), keys=("s_0",))["s_0"]
 
 
 def tcdm_root(explicit: str | Path | None = None) -> Path:
