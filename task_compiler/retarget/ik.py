@@ -219,6 +219,18 @@ class Retargeter:
                     break
         return self.ik.q(), res, it
 
+    def prepare(self, keypoints: np.ndarray, names: tuple[str, ...]) -> np.ndarray:
+        """Set the IK's tasks up for keypoints with these ``names`` (the robot elements they map to,
+        their weights, the fingertip rows) and return the keypoints (..., K, 3) scaled to the
+        robot's hand about the wrist: what ``trajectory`` and ``pregrasp`` then track."""
+        plan, wrist = self._plan_targets(tuple(names))
+        self._setup_tasks(plan)
+        return self._scaled(np.asarray(keypoints, dtype=float), wrist)
+
+    def tip_targets(self, scaled: np.ndarray) -> np.ndarray:
+        """The fingertip targets (T, 3) among ``prepare``'s scaled keypoints (K, 3)."""
+        return scaled[self.src_index][self.tip_rows]
+
     def _scaled(self, kp: np.ndarray, wrist: int | None) -> np.ndarray:
         if wrist is None or self.scale == 1.0:
             return kp
@@ -229,9 +241,7 @@ class Retargeter:
         """Retarget every frame, warm-starting each from the last."""
         from task_compiler.progress import bar
 
-        plan, wrist = self._plan_targets(traj.names)
-        self._setup_tasks(plan)
-        kp = self._scaled(traj.keypoints, wrist)
+        kp = self.prepare(traj.keypoints, traj.names)
         q = self.rest.copy() if q0 is None else np.asarray(q0, dtype=float).copy()
         self.ik.set_q(q)
         n = len(traj)
@@ -270,9 +280,7 @@ class Retargeter:
         import mujoco
 
         traj = KeypointTrajectory(np.asarray(keypoints, dtype=float)[None], tuple(names), 1.0)
-        plan, wrist = self._plan_targets(traj.names)
-        self._setup_tasks(plan)
-        kp = self._scaled(traj.keypoints, wrist)[0]
+        kp = self.prepare(traj.keypoints, traj.names)[0]
         q = self.rest.copy() if q0 is None else np.asarray(q0, dtype=float).copy()
         self.ik.set_q(q)
         t0 = time.perf_counter()

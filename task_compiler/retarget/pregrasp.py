@@ -58,12 +58,11 @@ def solve_pregrasp(
     refine_only: start the refine at ``q0`` itself, without the collision-avoiding IK first (for
     a start inside the object, from which that IK's limits cannot be met)."""
     first = rt.pregrasp(keypoints, names, q0=q0, restarts=3) if not refine_only else None
-    if first is None:  # the targets for these keypoints, no iterations
-        rt._setup_tasks(rt._plan_targets(tuple(names))[0])
+    scaled = rt.prepare(np.asarray(keypoints, dtype=float), names)  # (again after pregrasp: no iterations)
     m, d = rt.model, rt.data
     qadr = rt.qadr
     lo, hi = m.jnt_range[[m.joint(n).id for n in rt.robot.joints]].T
-    targets = rt._scaled(np.asarray(keypoints, dtype=float)[None], names.index("wrist") if "wrist" in names else None)[0][rt.src_index][rt.tip_rows]
+    targets = rt.tip_targets(scaled)
     sites = rt.tip_sites
     obj = [m.geom(g).id for g in object_geoms]
     table = [m.geom("table_top").id] if rt.cfg.table else []
