@@ -44,7 +44,7 @@ def main() -> None:
     ap.add_argument("--ray-first", action="store_true", help="run Ray before the local pool (the second run finds the files in the OS page cache)")
     args = ap.parse_args()
     from task_compiler import catalog
-    from task_compiler.launch import Ray
+    from task_compiler.launch import Local, Ray
     from task_compiler.resolve import DataPaths
     from task_compiler.sources.tcdm import tcdm_root
 
@@ -61,10 +61,13 @@ def main() -> None:
     ray.init(num_cpus=args.jobs, log_to_driver=False, include_dashboard=False)
     start = time.perf_counter() - t0
     with tempfile.TemporaryDirectory() as tmp:
-        order = [("local pool", None), ("ray (local)", Ray(num_cpus=1, local_cpus=args.jobs))]
+        # the local pool is one Local launcher for every robot, as Ray's workers live through all
+        order = [("local pool", Local(args.jobs)), ("ray (local)", Ray(num_cpus=1, local_cpus=args.jobs))]
         for name, launcher in order[::-1] if args.ray_first else order:
             wall, rows = run(launcher, tasks, robots, Path(tmp) / name.split()[0], args.jobs, data)
             res[name] = (wall, rows)
+            if isinstance(launcher, Local):
+                launcher.close()
             fails = [f"{r.task}/{r.robot}" for r in rows if r.status == "FAIL"]
             print(f"{name:12s} {wall:8.1f} s wall, {len(rows)} compiles, {sum(r.seconds for r in rows):8.1f} s of compiling; FAIL: {', '.join(fails) or 'none'}", flush=True)
     (lw, lrows), (rw, rrows) = res["local pool"], res["ray (local)"]

@@ -9,11 +9,11 @@ from __future__ import annotations
 
 import os
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
 from task_compiler import catalog, resolve
+from task_compiler.launch import Local
 
 
 @dataclass(frozen=True)
@@ -59,8 +59,8 @@ def compile_suite(
     on_row=None,
 ) -> list[Row]:
     """Every task of ``suite`` (or ``tasks``) onto ``robot`` (None: each task's own). ``launcher``
-    (launch.py): where the compiles run, each result counted in the progress bar as it arrives;
-    None: ``jobs`` local processes. ``on_row(row)`` is called with each row as it arrives (the CLI's
+    (launch.py): where the compiles run, each result counted in the progress bar as it arrives
+    (a ``Local`` launcher passed in keeps its pool for the next call); None: ``jobs`` local processes. ``on_row(row)`` is called with each row as it arrives (the CLI's
     table filling in above the progress bar). A compile is safe to run twice (bundles are written to a
     temporary folder and renamed, under a lock; an up-to-date bundle is found, not rewritten)."""
     from task_compiler.progress import bar
@@ -73,15 +73,18 @@ def compile_suite(
             on_row(row)
         return row
 
-    if launcher is not None:
+    if launcher is None and jobs <= 1:
+        return [seen(_one(w)) for w in bar(work, desc=f"compiling {suite}")]
+    own = launcher is None
+    launcher = Local(jobs) if own else launcher
+    try:
         done = {}
         for job, row in bar(launcher.run(_one, work), desc=f"compiling {suite} ({launcher.name})", total=len(work)):
             done[job[0]] = seen(row)
         return [done[t] for t in tasks]
-    if jobs <= 1:
-        return [seen(_one(w)) for w in bar(work, desc=f"compiling {suite}")]
-    with ProcessPoolExecutor(jobs) as pool:
-        return [seen(r) for r in bar(pool.map(_one, work), desc=f"compiling {suite}", total=len(work))]
+    finally:
+        if own:
+            launcher.close()
 
 
 def row_line(r: Row) -> str:

@@ -2,7 +2,8 @@
 machine's processes, on a Ray cluster, or on SLURM through submitit, yielding each result as it
 arrives.
 
-    local            a process pool of ``workers`` (default: the CPU count)
+    local            a process pool of ``workers`` (default: the CPU count), kept for the
+                     launcher's later runs (``close`` ends it)
     ray              one Ray task per job (``num_cpus`` each, ``max_retries``): ``address`` a
                      running cluster (``ray start --head``; "auto"), or None for a local Ray
     slurm            one submitit job per job (``partition``, ``time_min``, ``cpus``); ``local``
@@ -20,7 +21,8 @@ import os
 import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -40,12 +42,29 @@ def _need(module: str, launcher: str) -> None:
 class Local:
     workers: int | None = None
     name: str = "local"
+    _pool: ProcessPoolExecutor | None = field(default=None, init=False, repr=False, compare=False)
 
     def run(self, fn: Callable[[Any], Any], jobs: list) -> Iterator[tuple[Any, Any]]:
-        with ProcessPoolExecutor(self.workers or os.cpu_count() or 1) as pool:
-            futs = {pool.submit(fn, j): j for j in jobs}
+        if self._pool is None:  # one pool for every run (workers keep their imports and caches)
+            self._pool = ProcessPoolExecutor(self.workers or os.cpu_count() or 1)
+        try:
+            futs = {self._pool.submit(fn, j): j for j in jobs}
             for f in as_completed(futs):
                 yield futs[f], f.result()
+        except BrokenProcessPool:  # a worker died: the next run starts a new pool
+            self.close()
+            raise
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(cancel_futures=True)
+            self._pool = None
+
+    def __enter__(self) -> Local:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
 
 @dataclass

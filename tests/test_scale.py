@@ -140,3 +140,28 @@ def test_launcher_without_its_extra_says_which_to_install(monkeypatch):
         make_launcher("slurm")
     with pytest.raises(TaskCompilerError, match="local | ray | slurm"):
         make_launcher("kubernetes")
+
+
+def _pid(_job) -> int:
+    time.sleep(0.05)
+    return os.getpid()
+
+
+def _die(job) -> int:
+    if job == "die":
+        os._exit(3)
+    return os.getpid()
+
+
+def test_local_launcher_keeps_one_pool_and_recovers_from_a_dead_worker():
+    from concurrent.futures.process import BrokenProcessPool
+
+    with Local(2) as launcher:
+        first = {pid for _, pid in launcher.run(_pid, list(range(6)))}
+        second = {pid for _, pid in launcher.run(_pid, list(range(6)))}
+        assert os.getpid() not in first and second <= first  # the same workers serve the next run
+        with pytest.raises(BrokenProcessPool):
+            list(launcher.run(_die, ["die", "ok"]))
+        after = {pid for _, pid in launcher.run(_pid, list(range(4)))}
+        assert after and not (after & first)  # a new pool
+    assert launcher._pool is None
