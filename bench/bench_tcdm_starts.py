@@ -1,0 +1,78 @@
+"""Where TCDM's released start states put the object, measured in TCDM's own env.
+
+    python bench/bench_tcdm_starts.py [--tasks banana_pass1,...]
+
+For every task file of the TCDM clone (TCDM_ROOT / TASK_COMPILER_REFERENCE) and both start modes
+(``initialized``, PGDM's ``motion_planned``): the object's centre of mass after TCDM's reset, its
+distance from the reference's first tracked frame (TCDM's success metric compares step k with
+frame k, from frame 1 on, and counts a step within 1 cm), and the nearest hand-object distance there.
+A start more than 1 cm away counts its first step as a success only if the hand moves the resting
+object by the excess within that first control step.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO / "bench"))
+
+THRESH = 0.01  # TCDM's success threshold [m]
+
+
+def start_of(stem: str, mode: str) -> tuple[float, int, float]:
+    """(distance from frame 1 [m], tracked steps, nearest hand-object distance [m]) after TCDM's reset."""
+    import mujoco
+    import tcdm_reference
+
+    env = tcdm_reference.load(stem, mode)
+    env.reset()
+    ref = env.task.reference_motion
+    ph = env.physics
+    com = ph.named.data.xipos[ref.object_name]
+    d = float(np.linalg.norm(com - np.asarray(ref["object_translation"][1])))
+    m, data = ph.model.ptr, ph.data.ptr
+    obj_root = m.body(ref.object_name).rootid[0]
+    geoms = range(m.ngeom)
+    obj = [g for g in geoms if m.body_rootid[m.geom_bodyid[g]] == obj_root and (m.geom_contype[g] or m.geom_conaffinity[g])]
+    robot = stem.split("_")[0] if stem.split("_")[0] in ("dhand", "dmanus") else "adroit"
+    hand = [g for g in geoms if m.body(m.geom_bodyid[g]).name.startswith(f"{robot}/") and (m.geom_contype[g] or m.geom_conaffinity[g])]
+    ft = np.zeros(6)
+    near = min((mujoco.mj_geomDistance(m, data, h, o, 0.1, ft) for h in hand for o in obj), default=0.1)
+    return d, len(ref["object_translation"]) - 1, float(near)
+
+
+def main() -> None:
+    import tcdm_reference
+
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--tasks", help="task file stems, comma-separated (default: all)")
+    args = ap.parse_args()
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    why = tcdm_reference.why_unavailable()
+    if why:
+        sys.exit(f"bench_tcdm_starts: {why}")
+    root = tcdm_reference.tcdm_root()
+    stems = args.tasks.split(",") if args.tasks else sorted(p.stem for p in (root / "trajectories").glob("*.npz") if p.stem != "dmanus_sim2real")
+    print(f"{'task':24s} {'steps':>5s} {'initialized: mm from frame 1':>29s} {'motion_planned: mm':>19s} {'hand-object mm':>14s}")
+    far = {"initialized": [], "motion_planned": []}
+    for stem in stems:
+        row = {}
+        for mode in far:
+            row[mode] = start_of(stem, mode)
+            if row[mode][0] > THRESH:
+                far[mode].append(stem)
+        n = row["initialized"][1]
+        mp = row["motion_planned"]
+        print(f"{stem:24s} {n:5d} {row['initialized'][0] * 1000:29.1f} {mp[0] * 1000:19.1f} {mp[2] * 1000:14.1f}", flush=True)
+    for mode, names in far.items():
+        print(f"{mode}: {len(names)}/{len(stems)} tasks start the object more than {THRESH * 1000:g} mm from the first tracked frame" + (f": {', '.join(names)}" if names else ""))
+
+
+if __name__ == "__main__":
+    main()
