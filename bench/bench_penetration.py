@@ -1,0 +1,109 @@
+"""Why hands sink into the table under exploring actions, and what would stop it (#18).
+
+    python bench/bench_penetration.py [BUNDLE] [--steps 20000]
+
+The stress benchmark's smooth random actions (bang-bang stretches, a restart from the pre-grasp
+every 100 steps) on one bundle (default: sphere-pass onto Adroit, compiled into a temporary
+folder), with variants of the model changed in memory: as compiled; the wrist's hinge servos
+limited to a torque; that and a stiffer table contact (solref time constant). For each: the
+deepest hand-table and object-table/floor penetration, and at the deepest hand-table contact the
+contact's normal force, the wrist actuators' forces and torques and the geom.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO))
+
+VARIANTS = (("as compiled", None, None), ("wrist hinges <= 28 N m", 28.0, None), ("and table solref 0.008 s", 28.0, 0.008))
+#: 28 N m: the rated torque of a UR5e's wrist joints (Universal Robots, UR5e technical specifications)
+
+
+def probe(bundle: str, steps: int, torque: float | None, timeconst: float | None, seed: int = 0) -> dict:
+    import mujoco
+
+    from task_compiler.runtime.env import TaskEnv
+
+    env = TaskEnv(bundle)
+    m = env.model
+    mount = wrist_joints(m, env)
+    wrist = [i for i in range(m.nu) if m.actuator_trnid[i, 0] in mount]
+    wrist_hinges = [i for i in wrist if m.jnt_type[m.actuator_trnid[i, 0]] == mujoco.mjtJoint.mjJNT_HINGE]
+    if torque is not None:
+        m.actuator_forcelimited[wrist_hinges] = 1
+        m.actuator_forcerange[wrist_hinges] = [-torque, torque]
+    table = env.index.table_geom
+    floors = [g for g in range(m.ngeom) if m.geom(g).name == "floor"]
+    if timeconst is not None:
+        m.geom_solref[[table, *floors]] = [timeconst, 1.0]
+    hand = env.index.hand_geoms(m)
+    obj = set(env.obj_geoms.tolist())
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(-1, 1, m.nu)
+    f6 = np.zeros(6)
+    out = {"hand_table": 0.0, "object_support": 0.0, "at": None}
+    for k in range(steps):
+        if k % 100 == 0:
+            env.reset(seed=int(rng.integers(1 << 30)))
+        x = 0.85 * x + 0.15 * rng.normal(0, 1.5, m.nu)
+        a = np.sign(x) if (k // 10) % 4 == 3 else np.clip(x, -1, 1)
+        d = env.data
+        d.ctrl[:] = env.ctrl_mid + a * env.ctrl_half
+        env._physics()
+        for i in range(d.ncon):
+            c = d.contact[i]
+            g1, g2 = int(c.geom1), int(c.geom2)
+            if (g1 == table and g2 in hand) or (g2 == table and g1 in hand):
+                if -c.dist > out["hand_table"]:
+                    mujoco.mj_contactForce(m, d, i, f6)
+                    out["hand_table"] = -c.dist
+                    out["at"] = (m.geom(g2 if g1 == table else g1).name, float(f6[0]), d.actuator_force[wrist].round(1).tolist())
+            if ((g1 == table or g1 in floors) and g2 in obj) or ((g2 == table or g2 in floors) and g1 in obj):
+                out["object_support"] = max(out["object_support"], -c.dist)
+    out["wrist"] = [m.actuator(i).name for i in wrist]
+    return out
+
+
+def wrist_joints(m, env) -> set[int]:
+    """The joints of the hand's 6-dof mount: those between the robot's root body and the world."""
+    joints = set()
+    b = env.index.robot_root
+    while b > 0:
+        joints |= {j for j in range(m.njnt) if m.jnt_bodyid[j] == b}
+        b = m.body_parentid[b]
+    return joints
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("bundle", nargs="?")
+    ap.add_argument("--steps", type=int, default=20000)
+    args = ap.parse_args()
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    with tempfile.TemporaryDirectory() as tmp:
+        bundle = args.bundle
+        if bundle is None:
+            from task_compiler.pipeline import Cache, compile_task
+
+            bundle = str(compile_task(REPO / "raw_data" / "tasks" / "sphere-pass.toml", "adroit", Path(tmp) / "out", Cache(Path(tmp) / "cache")).bundle)
+        print(f"{bundle}: {args.steps} smooth random control steps per variant")
+        for name, torque, tc in VARIANTS:
+            r = probe(bundle, args.steps, torque, tc)
+            geom, force, acts = r["at"] or ("-", 0.0, [])
+            print(
+                f"{name:26s} hand-table {r['hand_table'] * 1000:6.1f} mm, object-table/floor {r['object_support'] * 1000:6.1f} mm; "
+                f"deepest: {geom}, normal force {force:7.0f} N, wrist actuators {dict(zip(r['wrist'], acts))}",
+                flush=True,
+            )
+
+
+if __name__ == "__main__":
+    main()
