@@ -157,12 +157,12 @@ def test_grabnet_prediction_becomes_a_gate_passing_pregrasp(mano_dir, tmp_path, 
     spec = grabnet.with_grasps(load_spec(sphere_task_with_pregrasp(tmp_path)), g, mano_dir)
     res = compile_task(spec, "adroit", tmp_path / "out", Cache(shared_cache))
     m = json.loads((res.bundle / "manifest.json").read_text())
-    assert m["provenance"]["pregrasp_source"] == "Learned" and "GrabNet prediction" in m["provenance"]["notes"][-1]
+    assert m["provenance"]["pregrasp_source"] == "Learned" and any("GrabNet prediction" in n for n in m["provenance"]["notes"])
     checks = {c["name"]: c for c in json.loads((res.bundle / "validation.json").read_text())["checks"]}
     for name in ("pre-grasp: no hand-object contact", "pre-grasp: hand-table penetration", "pre-grasp: fingertips near object"):
         assert checks[name]["passed"], checks[name]
     one = compile_task(grabnet.with_grasps(load_spec(sphere_task_with_pregrasp(tmp_path)), g, mano_dir, index=1), "adroit", tmp_path / "out1", Cache(shared_cache))
-    assert "prediction 1 of 1" in json.loads((one.bundle / "manifest.json").read_text())["provenance"]["notes"][-1]
+    assert any("prediction 1 of 1" in n for n in json.loads((one.bundle / "manifest.json").read_text())["provenance"]["notes"])
 
 
 def test_grabnet_bad_input(mano_dir, tmp_path):

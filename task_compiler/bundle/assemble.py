@@ -75,7 +75,7 @@ def assemble(
     import numpy as np
     import trimesh
 
-    from task_compiler.bundle.scene import build_scene, scene_xml
+    from task_compiler.bundle.scene import INTEGRATOR_NOTE, build_scene, scene_xml
     from task_compiler.bundle.writer import write_bundle
     from task_compiler.sources import animator
 
@@ -131,7 +131,7 @@ def assemble(
         **manifest_identity(spec, version, keys["bundle"].digest, ("mujoco", "numpy", "scipy", "trimesh", "coacd", "gymnasium-robotics")),
         "stages": {name: {"key": k.digest, "version": k.version} for name, k in keys.items()},
         "sources": [s.to_dict() for s in demo.sources] + [{"path": p.name, "sha256": sha256_file(p), "licence": robot.source.licence, "role": "robot model"} for p in robot.source.files()],
-        "provenance": {"source_kind": demo.source_kind, "pregrasp_source": pregrasp_source(spec), "notes": notes, "robot_model": robot.source.description},
+        "provenance": {"source_kind": demo.source_kind, "pregrasp_source": pregrasp_source(spec), "notes": [*notes, INTEGRATOR_NOTE], "robot_model": robot.source.description},
         "control": {**spec.control.to_dict(), "integrator": "implicitfast"},
         "reward": spec.reward.to_dict(),
         "robot": {

@@ -34,15 +34,21 @@ CAMERAS = (
 TABLE_HALF = (0.45, 0.45, 0.025)
 
 
+#: why the compiler profile integrates with implicitfast (each compiled manifest says it)
+INTEGRATOR_NOTE = (
+    "integrator implicitfast, not Euler: under smooth random actions (bench/bench_stress.py) a free object knocked into a fast spin "
+    "(1000 rad/s) diverged through Euler's explicit Coriolis term (bad qacc on hammer-use1, stanfordbunny-inspect1, dhand-elephant "
+    "within 10k steps, and on TCDM's thin flute, 60 g with 2.2e-6 kg m^2 about its axis, in 1 of 24 gate stress runs); none with "
+    "implicitfast in 200k steps on any compiled bundle. TCDM's object armature (0.001) also cured the flute but is 4.7x the test "
+    "sphere's rotational inertia and changed the planner's results: not used"
+)
+
+
 def _add_environment(spec: mujoco.MjSpec, control: ControlSettings, focus: np.ndarray | None = None) -> None:
     """Table, floor, lights and cameras; the cameras look at the origin, or at ``focus``
     (an articulated object's start, e.g. a door handle 0.4 m up)."""
     spec.option.timestep = control.timestep
-    # implicitfast, not Euler: under random actions a free object knocked into a fast spin (1000 rad/s)
-    # diverged through Euler's explicit Coriolis term (bad qacc on hammer-use1, stanfordbunny-inspect1,
-    # dhand-elephant within 10k steps of bench/bench_stress.py, and on TCDM's thin flute, 60 g with
-    # 2.2e-6 kg m^2 about its axis, in 1 of 24 gate stress runs; none with implicitfast). TCDM's object
-    # armature (0.001) also cured the flute but is 4.7x the test sphere's rotational inertia (2.1e-4 kg m^2; it changed the planner's results): not used
+    # implicitfast, not Euler: see INTEGRATOR_NOTE (recorded in each manifest's provenance notes)
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     spec.visual.global_.offwidth = 1280
     spec.visual.global_.offheight = 960
