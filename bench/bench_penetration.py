@@ -6,7 +6,7 @@ The stress benchmark's smooth random actions (bang-bang stretches, a restart fro
 every 100 steps) on one bundle (default: sphere-pass onto Adroit, compiled into a temporary
 folder), with variants of the model changed in memory: as compiled; the wrist's hinge servos
 limited to a torque; that and a stiffer table contact (solref time constant). For each: the
-deepest hand-table and object-table/floor penetration, and at the deepest hand-table contact the
+deepest hand-table and object-table/floor penetration, the steps with the object above 10 m/s, and at the deepest hand-table contact the
 contact's normal force, the wrist actuators' forces and torques and the geom.
 """
 
@@ -22,6 +22,8 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / "bench"))
+from bench_stress import SPEED_MAX  # noqa: E402 - the stress benchmark's blow-up speed
 
 VARIANTS = (("as compiled", None, None), ("wrist hinges <= 28 N m", 28.0, None), ("and table solref 0.008 s", 28.0, 0.008))
 #: 28 N m: the rated torque of a UR5e's wrist joints (Universal Robots, UR5e technical specifications)
@@ -49,7 +51,8 @@ def probe(bundle: str, steps: int, torque: float | None, timeconst: float | None
     rng = np.random.default_rng(seed)
     x = rng.uniform(-1, 1, m.nu)
     f6 = np.zeros(6)
-    out = {"hand_table": 0.0, "object_support": 0.0, "at": None}
+    out = {"hand_table": 0.0, "object_support": 0.0, "at": None, "fast": 0}
+    vel = np.zeros(6)
     for k in range(steps):
         if k % 100 == 0:
             env.reset(seed=int(rng.integers(1 << 30)))
@@ -58,6 +61,8 @@ def probe(bundle: str, steps: int, torque: float | None, timeconst: float | None
         d = env.data
         d.ctrl[:] = env.ctrl_mid + a * env.ctrl_half
         env._physics()
+        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, env.obj_body, vel, 0)
+        out["fast"] += bool(np.linalg.norm(vel[3:]) > SPEED_MAX)
         for i in range(d.ncon):
             c = d.contact[i]
             g1, g2 = int(c.geom1), int(c.geom2)
@@ -99,7 +104,7 @@ def main() -> None:
             r = probe(bundle, args.steps, torque, tc)
             geom, force, acts = r["at"] or ("-", 0.0, [])
             print(
-                f"{name:26s} hand-table {r['hand_table'] * 1000:6.1f} mm, object-table/floor {r['object_support'] * 1000:6.1f} mm; "
+                f"{name:26s} hand-table {r['hand_table'] * 1000:6.1f} mm, object-table/floor {r['object_support'] * 1000:6.1f} mm, object above {SPEED_MAX:g} m/s on {r['fast']} steps; "
                 f"deepest: {geom}, normal force {force:7.0f} N, wrist actuators {dict(zip(r['wrist'], acts))}",
                 flush=True,
             )
