@@ -70,6 +70,11 @@ def test_ppo_smoke_train_eval_resume_plot(bundle, tmp_path, capsys):
     assert info["steps"] == 2048 and info["bundle"]["build_key"] and info["versions"]["stable-baselines3"]
     assert (out / "checkpoints" / "ppo_1024_steps.zip").is_file() and (out / "checkpoints" / "ppo_1024_steps.json").is_file()
     assert list((out / "tb").rglob("events.out.tfevents.*"))
+    from task_compiler.train.plot import read_scalars
+
+    tb = read_scalars(out)
+    assert {"env/step_obj_err", "env/lift_frac", "env/step_reward", "env/obj_success"} <= set(tb)  # the reward's terms over training
+    assert all(0.0 <= v <= 1.0 for v in tb["env/lift_frac"][1]) and all(v >= 0 for v in tb["env/step_obj_err"][1])
     res = evaluate(bundle, policy, episodes=2)
     assert 0.0 <= res.success_mean <= 1.0 and res.length_mean > 0
     from task_compiler.train.evaluate import start_mode

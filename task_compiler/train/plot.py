@@ -6,7 +6,7 @@ from pathlib import Path
 
 from task_compiler.errors import TaskCompilerError
 
-TAGS = ("rollout/ep_rew_mean", "env/obj_success", "env/obj_err", "rollout/ep_len_mean", "eval/mean_reward")
+TAGS = ("rollout/ep_rew_mean", "env/obj_success", "env/obj_err", "env/step_obj_err", "env/lift_frac", "rollout/ep_len_mean", "eval/mean_reward")
 
 
 def read_scalars(run_dir: Path) -> dict[str, tuple[list[int], list[float]]]:

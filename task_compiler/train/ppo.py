@@ -140,10 +140,16 @@ def _callbacks(cfg: TrainConfig, out: Path, bundle_info: dict[str, Any]):
     from tqdm import tqdm
 
     class InfoCallback(BaseCallback):
-        """Episode means of obj_err / obj_success to TensorBoard (as TCDM's InfoCallback), and the
-        episodes ended by a MuJoCo warning (``env/physics_errors``, cumulative; total printed at the end)."""
+        """Episode means of obj_err / obj_success to TensorBoard (as TCDM's InfoCallback); the
+        reward's terms over each rollout's steps (``env/step_obj_err``: the object's distance from
+        the reference, ``env/step_rot_err``, ``env/lift_frac``: the steps paid the lift bonus,
+        ``env/step_reward``); and the episodes ended by a MuJoCo warning (``env/physics_errors``,
+        cumulative; total printed at the end)."""
 
         physics_errors = 0
+
+        def _on_rollout_start(self) -> None:
+            self._terms = {"step_obj_err": [], "step_rot_err": [], "lift_frac": [], "step_reward": []}
 
         def _on_rollout_end(self) -> None:
             buf = list(self.model.ep_info_buffer)
@@ -151,12 +157,23 @@ def _callbacks(cfg: TrainConfig, out: Path, bundle_info: dict[str, Any]):
                 vals = [e[key] for e in buf if key in e]
                 if vals:
                     self.model.logger.record(f"env/{key}", float(np.mean(vals)))
+            for key, vals in getattr(self, "_terms", {}).items():
+                if vals:
+                    self.model.logger.record(f"env/{key}", float(np.mean(vals)))
             self.model.logger.record("env/physics_errors", InfoCallback.physics_errors)
 
         def _on_step(self) -> bool:
-            for info in self.locals.get("infos", ()):
+            infos = self.locals.get("infos", ())
+            terms = getattr(self, "_terms", None)
+            for info in infos:
                 if "physics_error" in info:
                     InfoCallback.physics_errors += 1
+                elif terms is not None and "step_obj_err" in info:
+                    terms["step_obj_err"].append(info["step_obj_err"])
+                    terms["step_rot_err"].append(info.get("step_rot_err", 0.0))
+                    terms["lift_frac"].append(float(info.get("lifted", False)))
+            if terms is not None and "rewards" in self.locals:
+                terms["step_reward"].append(float(np.mean(self.locals["rewards"])))
             return True
 
         def _on_training_end(self) -> None:

@@ -16,7 +16,7 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 from task_compiler.runtime.vector import BatchedTaskEnv
 
-INFO_KEYS = ("obj_err", "obj_success", "step_obj_err", "time_frac")
+INFO_KEYS = ("obj_err", "obj_success", "step_obj_err", "step_rot_err", "lifted", "time_frac")
 
 
 class BatchedVecEnv(VecEnv):
