@@ -7,7 +7,9 @@ the TCDM profile (door-open: from the real DAPG door demos, planned), then train
 default trainer (PPO, PGDM's hyper-parameters, 32 batched envs, motion_planned start, seed 0)
 for ``--steps`` or as far as ``--minutes`` allow, whichever comes first (the line says which).
 At 1M, 2M, 5M and 10M steps (and where it stops) it prints the deterministic policy's TCDM success
-and error beside Table 4's; the learning curves go to docs/img/learn-<task>.png.
+and error beside Table 4's; the learning curves go to docs/img/learn-<task>.png. A task that ends below 90 % of the paper's
+success is diagnosed (``eval --diagnose``: where and how the object leaves the track, the start
+state, the reward terms), its traced episode drawn to docs/img/diagnose-<task>.png.
 With --work, a task whose run folder already holds checkpoints continues from the newest.
 Default tasks: banana-pass1, duck-lift, toothpaste-lift, dmanus-crackerbox, door-open, hammer-use1.
 """
@@ -63,7 +65,7 @@ def run(task: str, steps: int, minutes: float, work: Path, episodes: int) -> Non
     t0 = time.perf_counter()
     # a run left in --work (stopped by its budget or the session) continues from its newest checkpoint
     start = max((checkpoint_steps(p) for p in (out / CHECKPOINTS).glob("ppo_*_steps.zip")), default=0)
-    done, why = start, "the step budget"
+    done, why, res = start, "the step budget", None
     marks = [m for m in MILESTONES if m <= steps] or [steps]
     print(f"{task}: bundle {bundle}, pregrasp {pregrasp}; Table 4: success {paper[0]:g} %, error {paper[1] * 1000:.2f} mm", flush=True)
     if start:
@@ -93,6 +95,14 @@ def run(task: str, steps: int, minutes: float, work: Path, episodes: int) -> Non
 
     png = plot_learning_curves(out, REPO / "docs" / "img" / f"learn-{task}.png", title=f"{task} (TCDM profile, PGDM, seed 0)")
     print(f"{task}: curves {png}", flush=True)
+    if res is not None and 100 * res.success_mean < 0.9 * paper[0]:  # far below the paper: why (eval --diagnose)
+        from task_compiler.train.diagnose import render_strip, trace_episode
+
+        tr = trace_episode(bundle, out / "policy.zip", pregrasp=pregrasp)
+        for line in tr.summary():
+            print(f"{task} diagnosis: {line}", flush=True)
+        strip = render_strip(bundle, tr, REPO / "docs" / "img" / f"diagnose-{task}.png")
+        print(f"{task}: traced episode {strip}", flush=True)
 
 
 def main() -> None:

@@ -26,7 +26,7 @@ THRESH = 0.01  # TCDM's success threshold [m]
 
 
 def start_of(stem: str, mode: str) -> tuple[float, int, float]:
-    """(distance from frame 1 [m], tracked steps, nearest hand-object distance [m]) after TCDM's reset."""
+    """(distance from frame 1 [m], tracked frames, nearest hand-object distance [m]) after TCDM's reset."""
     import mujoco
     import tcdm_reference
 
@@ -59,7 +59,7 @@ def main() -> None:
         sys.exit(f"bench_tcdm_starts: {why}")
     root = tcdm_reference.tcdm_root()
     stems = args.tasks.split(",") if args.tasks else sorted(p.stem for p in (root / "trajectories").glob("*.npz") if p.stem != "dmanus_sim2real")
-    print(f"{'task':24s} {'steps':>5s} {'initialized: mm from frame 1':>29s} {'motion_planned: mm':>19s} {'hand-object mm':>14s}")
+    print(f"{'task':24s} {'frames':>6s} {'initialized: mm from frame 1':>29s} {'motion_planned: mm':>19s} {'hand-object mm':>14s}")
     far = {"initialized": [], "motion_planned": []}
     for stem in stems:
         row = {}
@@ -69,7 +69,7 @@ def main() -> None:
                 far[mode].append(stem)
         n = row["initialized"][1]
         mp = row["motion_planned"]
-        print(f"{stem:24s} {n:5d} {row['initialized'][0] * 1000:29.1f} {mp[0] * 1000:19.1f} {mp[2] * 1000:14.1f}", flush=True)
+        print(f"{stem:24s} {n:6d} {row['initialized'][0] * 1000:29.1f} {mp[0] * 1000:19.1f} {mp[2] * 1000:14.1f}", flush=True)
     for mode, names in far.items():
         print(f"{mode}: {len(names)}/{len(stems)} tasks start the object more than {THRESH * 1000:g} mm from the first tracked frame" + (f": {', '.join(names)}" if names else ""))
 

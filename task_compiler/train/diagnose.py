@@ -45,7 +45,7 @@ class Trace:
     end: str  # why the episode ended
     start_contacts: int  # hand-object contacts in the start state (the pre-grasp reached)
     start_tip_distance: float  # nearest fingertip to the object there [m]
-    start_error: float  # the object's distance there from the reference's first frame [m]
+    start_error: float  # the object's distance there from the first tracked frame (frame 1) [m]
     qpos: list[np.ndarray] = field(default_factory=list)  # each step's full qpos (for pictures)
 
     @property
@@ -74,7 +74,7 @@ class Trace:
         lines = [
             f"episode: {self.steps} of {self.length} steps ({self.end}); success {100 * self.success:.1f} %, error {self.error * 1000:.2f} mm",
             f"start state: {self.start_contacts} hand-object contacts, nearest fingertip {self.start_tip_distance * 1000:.1f} mm from the object, "
-            f"object {self.start_error * 1000:.1f} mm from the reference's first frame",
+            f"object {self.start_error * 1000:.1f} mm from the first tracked frame",
         ]
         if k is None:
             lines.append("the object stays within 1 cm of the reference throughout")
@@ -124,7 +124,7 @@ def trace_episode(bundle, policy: str | Path | None, pregrasp: str = "auto", see
     z0 = env.start_z
     c = env.constants
     start = contacts_and_tip()
-    start_dx = float(np.linalg.norm(d.xipos[env.obj_body] - env.ref_com[0]))
+    start_dx = float(np.linalg.norm(d.xipos[env.obj_body] - env.ref_com[1]))  # what step 1 is held against
     done, info, end, qpos = False, {}, "the reference's end", []
     while not done:
         action = env.zero_action() if model is None else model.predict(obs, deterministic=True)[0]
