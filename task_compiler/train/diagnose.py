@@ -81,7 +81,7 @@ class Trace:
         else:
             lines.append(
                 f"leaves the track at step {k + 1} ({100 * (k + 1) / self.length:.0f} % of the reference): {self.how()}; there: error {self.dx[k] * 1000:.1f} mm, "
-                f"object {self.height[k] * 1000:.1f} mm up, target {self.target_height[k] * 1000:.1f} mm up, {int(self.hand_contacts[k])} hand contacts"
+                f"object {self.height[k] * 1000:.1f} mm up, target {self.target_height[k] * 1000:.1f} mm up, {int(self.hand_contacts[k])} hand and {int(self.table_contacts[k])} table contacts"
             )
         for name, sl in (("before", slice(0, k if k is not None else self.steps)), ("after", slice(k, self.steps) if k is not None else slice(0, 0))):
             if sl.stop - sl.start <= 0:
@@ -110,7 +110,7 @@ def trace_episode(bundle, policy: str | Path | None, pregrasp: str = "auto", see
     table = env.index.table_geom
     fromto = np.zeros(6)
     rows: dict[str, list] = {k: [] for k in ("dx", "rot", "reward", "object_term", "lifted", "height", "target_height", "hand_contacts", "table_contacts", "tip_distance")}
-    tip_geoms = _tip_geoms(m, env.tip_sites)
+    tip_geoms = [m.geom(v[1]).id for v in env.bundle.manifest["robot"]["fingertips"].values()]  # (site, geom) per finger
     obj_geoms = np.flatnonzero(obj)
 
     def contacts_and_tip() -> tuple[int, int, float]:
@@ -151,18 +151,6 @@ def trace_episode(bundle, policy: str | Path | None, pregrasp: str = "auto", see
     arr = {k: np.asarray(v) for k, v in rows.items()}
     success, error = float(info.get("obj_success", 0.0)), float(info.get("obj_err", 0.0))
     return Trace(**arr, length=env.length - 1, success=success, error=error, end=end, start_contacts=start[0], start_tip_distance=start[2], start_error=start_dx, qpos=qpos)
-
-
-def _tip_geoms(m: mujoco.MjModel, sites: np.ndarray) -> list[int]:
-    """One colliding geom per fingertip: the nearest colliding geom of each tip site's body."""
-    out = []
-    for s in sites:
-        b = m.site_bodyid[s]
-        cands = [g for g in range(m.ngeom) if m.geom_bodyid[g] == b and (m.geom_contype[g] or m.geom_conaffinity[g])]
-        if not cands:  # a site on a geom-less body: its parent's
-            cands = [g for g in range(m.ngeom) if m.geom_bodyid[g] == m.body_parentid[b] and (m.geom_contype[g] or m.geom_conaffinity[g])]
-        out += cands[:1]
-    return out
 
 
 def render_strip(bundle, trace: Trace, path: Path, frames: int = 5, camera: str = "front", size: tuple[int, int] = (320, 240)) -> Path:
