@@ -272,21 +272,24 @@ def load(spec):
 
 def trajectory_error(bundle, task_file: str | Path, root: str | Path | None = None) -> tuple[float, float]:
     """(max position error [m], max |1 - |q_bundle . q_file||) of a compiled bundle against its
-    TCDM task file (the bundle's body-origin track converted back to TCDM's COM track)."""
+    TCDM task file (the bundle's body-origin track converted back to TCDM's COM track; for an
+    articulated object, hammer-strike's nail-board scene, the tracked point's own track)."""
     import mujoco
 
     t = load_tcdm_task(task_file)
+    q = np.asarray(bundle.arrays["object_quat"])
+    n = len(q)  # the bundle holds the file's ``length`` frames
+    fq = t.object_quat[:n]
+    dots = np.abs(np.sum(q * fq / np.linalg.norm(fq, axis=1, keepdims=True), axis=1))
+    if bundle.manifest["object"].get("kind") == "articulated":
+        return float(np.max(np.abs(np.asarray(bundle.arrays["object_com"]) - t.object_pos[:n]))), float(np.max(np.abs(1.0 - dots)))
     xml = object_xml(tcdm_root(root or Path(task_file).resolve().parent.parent), t.object_name)
     from task_compiler.robots.mjcf import absolutize_assets
 
     ospec = mujoco.MjSpec.from_file(str(xml))
     absolutize_assets(ospec, xml.parent)
     com_local = _com_local(ospec)
-    q = np.asarray(bundle.arrays["object_quat"])
     com = bundle.arrays["object_pos"] + quat_rotation(q).apply(com_local)
-    n = len(q)  # the bundle holds the file's ``length`` frames
-    fq = t.object_quat[:n]
-    dots = np.abs(np.sum(q * fq / np.linalg.norm(fq, axis=1, keepdims=True), axis=1))
     return float(np.max(np.abs(com - t.object_pos[:n]))), float(np.max(np.abs(1.0 - dots)))
 
 
