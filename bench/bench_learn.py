@@ -55,6 +55,7 @@ def _bundle(task: str, work: Path) -> Path:
 def run(task: str, steps: int, minutes: float, work: Path, episodes: int) -> None:
     from task_compiler import catalog
     from task_compiler.bundle.reader import read_bundle
+    from task_compiler.bundle.schema import fidelity
     from task_compiler.train.evaluate import evaluate
     from task_compiler.train.ppo import CHECKPOINTS, TrainConfig, checkpoint_steps, default_pregrasp, train
 
@@ -93,7 +94,7 @@ def run(task: str, steps: int, minutes: float, work: Path, episodes: int) -> Non
         print(f"{task}: stopped at {done / 1e6:.1f}M steps by {why}", flush=True)
     from task_compiler.train.plot import plot_learning_curves
 
-    png = plot_learning_curves(out, REPO / "docs" / "img" / f"learn-{task}.png", title=f"{task} (TCDM profile, PGDM, seed 0)")
+    png = plot_learning_curves(out, REPO / "docs" / "img" / f"learn-{task}.png", title=f"{task} ({fidelity(read_bundle(bundle).manifest)} profile, PGDM, seed 0)")
     print(f"{task}: curves {png}", flush=True)
     if res is not None and 100 * res.success_mean < 0.9 * paper[0]:  # far below the paper: why (eval --diagnose)
         from task_compiler.train.diagnose import render_strip, trace_episode

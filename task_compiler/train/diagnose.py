@@ -156,7 +156,7 @@ def trace_episode(bundle, policy: str | Path | None, pregrasp: str = "auto", see
 def render_strip(bundle, trace: Trace, path: Path, frames: int = 5, camera: str = "front", size: tuple[int, int] = (320, 240)) -> Path:
     """``frames`` pictures across the episode side by side (the step where the object leaves the
     track among them), each with the reference's position as a green ball, seen along ``camera``'s
-    direction from 0.7 m, centred between the object and its target."""
+    direction, from one viewpoint that keeps the object and its target in view over these frames."""
     from task_compiler.runtime.env import TaskEnv
     from task_compiler.runtime.render import _camera, _renderer, save_png
 
@@ -168,12 +168,19 @@ def render_strip(bundle, trace: Trace, path: Path, frames: int = 5, camera: str 
     fwd = -model.cam_mat0[_camera(model, camera)].reshape(3, 3)[:, 2]
     cam = mujoco.MjvCamera()
     cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-    cam.azimuth, cam.elevation, cam.distance = np.degrees(np.arctan2(fwd[1], fwd[0])), np.degrees(np.arcsin(np.clip(fwd[2], -1, 1))), 0.7
+    cam.azimuth, cam.elevation = np.degrees(np.arctan2(fwd[1], fwd[0])), np.degrees(np.arcsin(np.clip(fwd[2], -1, 1)))
+    pts = []
+    for s in steps:
+        data.qpos[:] = trace.qpos[s]
+        mujoco.mj_kinematics(model, data)
+        pts += [data.xipos[env.obj_body].copy(), ref[s + 1]]
+    pts = np.array(pts)
+    cam.lookat[:] = (pts.min(axis=0) + pts.max(axis=0)) / 2
+    cam.distance = max(0.6, 1.6 * float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0))) + 0.3)
     pics = []
     for s in steps:
         data.qpos[:] = trace.qpos[s]
         mujoco.mj_forward(model, data)
-        cam.lookat[:] = (data.xipos[env.obj_body] + ref[s + 1]) / 2
         r.update_scene(data, camera=cam)
         sc = r.scene
         if sc.ngeom < sc.maxgeom:
