@@ -106,7 +106,7 @@ def trace_episode(bundle, policy: str | Path | None, pregrasp: str = "auto", see
     hand = np.zeros(m.ngeom, dtype=bool)
     hand[list(env.index.hand_geoms(m))] = True
     obj = np.zeros(m.ngeom, dtype=bool)
-    obj[[g for g in range(m.ngeom) if m.body_rootid[m.geom_bodyid[g]] in {m.body_rootid[r] for r in env.index.object_roots} and (m.geom_contype[g] or m.geom_conaffinity[g])]] = True
+    obj[env.index.object_geoms(m)] = True
     table = env.index.table_geom
     fromto = np.zeros(6)
     rows: dict[str, list] = {k: [] for k in ("dx", "rot", "reward", "object_term", "lifted", "height", "target_height", "hand_contacts", "table_contacts", "tip_distance")}
