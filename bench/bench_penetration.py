@@ -36,7 +36,7 @@ def probe(bundle: str, steps: int, torque: float | None, timeconst: float | None
 
     env = TaskEnv(bundle)
     m = env.model
-    mount = wrist_joints(m, env)
+    mount = {m.joint(n).id for n in env.bundle.manifest["robot"]["wrist_joints"]}  # the robot table's 6 mount joints
     wrist = [i for i in range(m.nu) if m.actuator_trnid[i, 0] in mount]
     wrist_hinges = [i for i in wrist if m.jnt_type[m.actuator_trnid[i, 0]] == mujoco.mjtJoint.mjJNT_HINGE]
     if torque is not None:
@@ -75,16 +75,6 @@ def probe(bundle: str, steps: int, torque: float | None, timeconst: float | None
                 out["object_support"] = max(out["object_support"], -c.dist)
     out["wrist"] = [m.actuator(i).name for i in wrist]
     return out
-
-
-def wrist_joints(m, env) -> set[int]:
-    """The joints of the hand's 6-dof mount: those between the robot's root body and the world."""
-    joints = set()
-    b = env.index.robot_root
-    while b > 0:
-        joints |= {j for j in range(m.njnt) if m.jnt_bodyid[j] == b}
-        b = m.body_parentid[b]
-    return joints
 
 
 def main() -> None:
