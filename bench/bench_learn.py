@@ -11,6 +11,10 @@ and error beside Table 4's; the learning curves go to docs/img/learn-<task>.png.
 success is diagnosed (``eval --diagnose``: where and how the object leaves the track, the start
 state, the reward terms), its traced episode drawn to docs/img/diagnose-<task>.png.
 With --work, a task whose run folder already holds checkpoints continues from the newest.
+With --keep DIR (the README's commands: bench/results/learn, committed), the run's newest checkpoint
+and its TensorBoard logs are copied to DIR/<task> after every chunk, and a run folder without
+checkpoints starts from that copy: a 10M-step run outlives the session's machine (a session is
+shorter than 10M steps on 2 cores), and the next session continues it where the last one stopped.
 Default tasks: banana-pass1, duck-lift, toothpaste-lift, dmanus-crackerbox, door-open, hammer-use1.
 """
 
@@ -18,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import sys
 import tempfile
 import time
@@ -52,7 +57,40 @@ def _bundle(task: str, work: Path) -> Path:
     return compile_task(root / "trajectories" / f"{task.replace('-', '_')}.npz", None, work / "out", cache, tcdm_root=root).bundle
 
 
-def run(task: str, steps: int, minutes: float, work: Path, episodes: int) -> None:
+def keep_run(out: Path, kept: Path) -> None:
+    """Copy the run's newest checkpoint (its zip, JSON and ``latest.json``) and its logs (``tb/``)
+    to ``kept``: written to a temporary folder beside it, then renamed into place."""
+    from task_compiler.train.ppo import CHECKPOINTS, checkpoint_steps
+
+    zips = sorted((out / CHECKPOINTS).glob("ppo_*_steps.zip"), key=checkpoint_steps)
+    if not zips:
+        return
+    tmp = kept.with_name(f".{kept.name}.{os.getpid()}.tmp")
+    shutil.rmtree(tmp, ignore_errors=True)
+    (tmp / CHECKPOINTS).mkdir(parents=True)
+    for f in (zips[-1], zips[-1].with_suffix(".json"), out / CHECKPOINTS / "latest.json"):
+        shutil.copy2(f, tmp / CHECKPOINTS / f.name)
+    if (out / "tb").is_dir():
+        shutil.copytree(out / "tb", tmp / "tb")
+    old = kept.with_name(f".{kept.name}.{os.getpid()}.old")
+    if kept.exists():
+        os.replace(kept, old)
+    os.replace(tmp, kept)
+    shutil.rmtree(old, ignore_errors=True)
+
+
+def restore_run(kept: Path, out: Path) -> bool:
+    """Seed a run folder that holds no checkpoint from a kept copy; True when it did."""
+    from task_compiler.train.ppo import CHECKPOINTS
+
+    if any((out / CHECKPOINTS).glob("ppo_*_steps.zip")) or not any((kept / CHECKPOINTS).glob("ppo_*_steps.zip")):
+        return False
+    shutil.rmtree(out, ignore_errors=True)
+    shutil.copytree(kept, out)
+    return True
+
+
+def run(task: str, steps: int, minutes: float, work: Path, episodes: int, keep: Path | None = None) -> None:
     from task_compiler import catalog
     from task_compiler.bundle.reader import read_bundle
     from task_compiler.bundle.schema import fidelity
@@ -63,6 +101,8 @@ def run(task: str, steps: int, minutes: float, work: Path, episodes: int) -> Non
     pregrasp = default_pregrasp(read_bundle(bundle))
     paper = catalog.get(task).paper
     out = work / "runs" / task
+    if keep is not None and restore_run(keep / task, out):
+        print(f"{task}: run folder {out} seeded from the kept copy {keep / task}", flush=True)
     t0 = time.perf_counter()
     # a run left in --work (stopped by its budget or the session) continues from its newest checkpoint
     start = max((checkpoint_steps(p) for p in (out / CHECKPOINTS).glob("ppo_*_steps.zip")), default=0)
@@ -79,6 +119,8 @@ def run(task: str, steps: int, minutes: float, work: Path, episodes: int) -> Non
         cfg = TrainConfig(bundle=str(bundle), steps=target, seed=0, out=str(out), resume=done > 0, progress=False, eval_every=10**9, checkpoint_every=CHUNK)
         policy = train(cfg)
         done = target
+        if keep is not None:
+            keep_run(out, keep / task)
         if done in marks:
             res = evaluate(bundle, policy, episodes=episodes, pregrasp=pregrasp)
             rate = (done - start) / (time.perf_counter() - t0)
@@ -113,12 +155,13 @@ def main() -> None:
     ap.add_argument("--minutes", type=float, default=90.0, help="wall-clock budget per task")
     ap.add_argument("--episodes", type=int, default=1, help="evaluation episodes (the env and the deterministic policy are deterministic: 1 is enough)")
     ap.add_argument("--work", help="folder for bundles and runs (default: a temporary one)")
+    ap.add_argument("--keep", help="copy each run's newest checkpoint and logs to KEEP/<task>, and start a run without checkpoints from there")
     args = ap.parse_args()
     os.environ.setdefault("MUJOCO_GL", "egl")
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(args.work) if args.work else Path(tmp)
         for task in args.tasks.split(","):
-            run(task, args.steps, args.minutes, work, args.episodes)
+            run(task, args.steps, args.minutes, work, args.episodes, Path(args.keep) if args.keep else None)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,47 @@
+"""bench_learn's kept copy: a learning run outlives the session's machine (synthetic run folders)."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO / "bench"))
+
+
+def _fake_run(out: Path, steps: list[int]) -> None:
+    ck = out / "checkpoints"
+    ck.mkdir(parents=True)
+    for n in steps:
+        (ck / f"ppo_{n}_steps.zip").write_bytes(b"zip %d" % n)
+        (ck / f"ppo_{n}_steps.json").write_text(json.dumps({"steps": n}))
+    (ck / "latest.json").write_text(json.dumps({"steps": steps[-1], "checkpoint": f"ppo_{steps[-1]}_steps.zip"}))
+    (out / "tb" / "ppo_1").mkdir(parents=True)
+    (out / "tb" / "ppo_1" / "events.out.tfevents.1").write_bytes(b"events")
+
+
+def test_keep_copies_the_newest_checkpoint_and_logs_and_restores_them(tmp_path):
+    import bench_learn as bl
+
+    out, kept = tmp_path / "work" / "runs" / "t", tmp_path / "kept" / "t"
+    _fake_run(out, [500_000, 1_000_000])
+    kept.parent.mkdir()
+    bl.keep_run(out, kept)
+    assert sorted(p.name for p in (kept / "checkpoints").iterdir()) == ["latest.json", "ppo_1000000_steps.json", "ppo_1000000_steps.zip"]
+    assert (kept / "tb" / "ppo_1" / "events.out.tfevents.1").read_bytes() == b"events"
+    assert not [p for p in kept.parent.iterdir() if p.name.startswith(".")]  # no temporary folder left
+
+    # a second keep replaces the copy (the newest only)
+    (out / "checkpoints" / "ppo_1500000_steps.zip").write_bytes(b"zip 1500000")
+    (out / "checkpoints" / "ppo_1500000_steps.json").write_text("{}")
+    bl.keep_run(out, kept)
+    assert sorted(p.name for p in (kept / "checkpoints").glob("*.zip")) == ["ppo_1500000_steps.zip"]
+
+    # a fresh machine: the run folder is seeded from the copy; one with checkpoints is left alone
+    fresh = tmp_path / "fresh" / "runs" / "t"
+    assert bl.restore_run(kept, fresh)
+    assert (fresh / "checkpoints" / "ppo_1500000_steps.zip").read_bytes() == b"zip 1500000"
+    assert not bl.restore_run(kept, out)
+    assert (out / "checkpoints" / "ppo_500000_steps.zip").exists()
+    assert not bl.restore_run(tmp_path / "nothing", tmp_path / "other")
