@@ -162,3 +162,34 @@ def test_joint_speed_is_limited_between_frames():
     step = np.abs(res.qpos[1] - res.qpos[0])
     assert step.max() <= 6.0 / 30.0 + 1e-6
     assert 1 in res.frames_over  # the jump could not be followed in one frame, and that is reported
+
+
+def test_pregrasp_continuation_when_no_start_meets_the_conditions(monkeypatch):
+    """Where every start's refine leaves the hand in the table (targets the hand cannot reach, as
+    mug_drink3's Adroit label onto D'Hand under daqp 0.11), best_of_starts continues them with the
+    conditions' terms stiffer and keeps the first result that meets them; where a start meets them,
+    no continuation runs."""
+    import numpy as np
+
+    from task_compiler.retarget import pregrasp as pg
+
+    def result(table_mm, resid_mm):
+        return pg.PregraspResult(np.zeros(3), np.full(2, resid_mm / 1000), {"th": 0.01, "ff": 0.01}, 0.006, table_mm / 1000, ("th", "ff"))
+
+    calls = []
+
+    def fake(rt, kp, names, geoms, q0=None, clearance=0.005, refine_only=False, stiff=1.0, **kw):
+        calls.append(stiff)
+        return result(4.0, 120.0) if stiff == pg.STIFFER[-1] else result(-30.0, 50.0)
+
+    monkeypatch.setattr(pg, "solve_pregrasp", fake)
+    monkeypatch.setattr(pg, "_lifted", lambda rt, q0, lift: q0)
+    kp = np.zeros((2, 3))
+    best = pg.best_of_starts(None, kp, ("a", "b"), ["o"], np.zeros(3), 0.005)
+    assert best.violation() == 0.0 and best.table_clearance == 0.004  # the stiffer refine's, despite its larger residual
+    assert calls == [1.0] * 5 + list(pg.STIFFER)  # five starts, then the best one's continuation
+
+    calls.clear()
+    monkeypatch.setattr(pg, "solve_pregrasp", lambda *a, stiff=1.0, **k: calls.append(stiff) or result(2.0, 80.0))
+    assert pg.best_of_starts(None, kp, ("a", "b"), ["o"], np.zeros(3), 0.005).violation() == 0.0
+    assert calls == [1.0] * 5  # the five starts as before (none scores < 0.05), no continuation: the best meets the conditions

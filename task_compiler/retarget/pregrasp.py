@@ -19,6 +19,7 @@ from task_compiler.robots.spec import RobotSpec
 from task_compiler.types import PREGRASP_CLEARANCE
 
 PENALTY = 30.0  # weight of a clearance violation [1/m] relative to fingertip error [1/m]
+STIFFER = (10.0, 100.0)  # the penalty continuation: PENALTY and NEAR times these, where no start meets the conditions
 NEAR = 10.0  # weight of a mapped fingertip farther than ``near`` from the object [1/m]
 
 
@@ -31,11 +32,16 @@ class PregraspResult:
     table_clearance: float
     fingers: tuple[str, ...]
 
-    def score(self, near: float = 0.015, clearance: float = PREGRASP_CLEARANCE) -> float:
-        """Lower is better: violations of the pre-grasp conditions first, then tip residual."""
+    def violation(self, near: float = 0.015, clearance: float = PREGRASP_CLEARANCE) -> float:
+        """How far the pre-grasp conditions are unmet (0: met): fingertips farther than ``near`` from
+        the object, closer than ``clearance`` to it or into the table (1 mm slack) [weighted m]."""
         over = sum(max(0.0, g - near) for g in self.tip_gap.values())
         pen = max(0.0, clearance - self.min_clearance - 0.001) + max(0.0, -self.table_clearance - 0.001)
-        return 10.0 * over + 30.0 * pen + float(self.tip_residual.mean())
+        return 10.0 * over + 30.0 * pen
+
+    def score(self, near: float = 0.015, clearance: float = PREGRASP_CLEARANCE) -> float:
+        """Lower is better: violations of the pre-grasp conditions first, then tip residual."""
+        return self.violation(near, clearance) + float(self.tip_residual.mean())
 
     def line(self) -> str:
         gaps = ", ".join(f"{k} {v * 1000:.1f}" for k, v in self.tip_gap.items())
@@ -52,11 +58,13 @@ def solve_pregrasp(
     near: float = 0.015,
     max_nfev: int = 1000,
     refine_only: bool = False,
+    stiff: float = 1.0,
 ) -> PregraspResult:
     """clearance: least hand-object (and hand-table, finger-finger) distance [m]; near: the
     farthest a mapped fingertip should be from the object [m] (a pre-grasp is near, not touching).
     refine_only: start the refine at ``q0`` itself, without the collision-avoiding IK first (for
-    a start inside the object, from which that IK's limits cannot be met)."""
+    a start inside the object, from which that IK's limits cannot be met). stiff: PENALTY and NEAR
+    (the pre-grasp conditions) times this, against the fingertip error (the continuation raises it)."""
     first = rt.pregrasp(keypoints, names, q0=q0, restarts=3) if not refine_only else None
     scaled = rt.prepare(np.asarray(keypoints, dtype=float), names)  # (again after pregrasp: no iterations)
     m, d = rt.model, rt.data
@@ -84,8 +92,8 @@ def solve_pregrasp(
         mujoco.mj_tendon(m, d)
         tips = np.array([getattr(d, kind)(el).xpos for el, kind in sites])
         r = (tips - targets).ravel()
-        pen = [PENALTY * max(0.0, clearance - mujoco.mj_geomDistance(m, d, a, b, 0.05, ft)) for a, b in pairs]
-        gap = [NEAR * max(0.0, min(mujoco.mj_geomDistance(m, d, g, o, 0.2, ft) for o in obj) - near) for g in tip_geoms]
+        pen = [stiff * PENALTY * max(0.0, clearance - mujoco.mj_geomDistance(m, d, a, b, 0.05, ft)) for a, b in pairs]
+        gap = [stiff * NEAR * max(0.0, min(mujoco.mj_geomDistance(m, d, g, o, 0.2, ft) for o in obj) - near) for g in tip_geoms]
         length = d.ten_length[limited]
         ten = 100.0 * (np.maximum(0, t_lo - length) + np.maximum(0, length - t_hi))
         return np.concatenate([r, pen, gap, ten, 1e-3 * (q - q_start)])
@@ -166,22 +174,32 @@ def best_of_starts(rt: Retargeter, kp: np.ndarray, names: tuple[str, ...], objec
     meets them and ``free`` (a callable building the same IK without the object) is given, one more: the pose that
     reaches the targets ignoring the object, refined out of it (a hand that starts inside the
     object, where the collision-avoiding IK backs away from the targets)."""
-    best = None
+    score = lambda r: r.score(clearance=clearance)  # noqa: E731
     centre = kp.mean(axis=0)
     starts = [(0.0, 0.0), (0.01, 0.0), (0.02, 0.0), (0.0, 0.03), (0.02, 0.03)]  # (push [m], lift [m])
+    tried: list[tuple[np.ndarray, PregraspResult]] = []  # (the keypoints it aimed at, result)
     for push, lift in starts:
         k = kp + push * (kp - centre) / (np.linalg.norm(kp - centre, axis=1, keepdims=True) + 1e-9)
         qs = _lifted(rt, q0, lift) if lift else q0
-        res = solve_pregrasp(rt, k, names, object_geoms, q0=qs, clearance=clearance)
-        if best is None or res.score(clearance=clearance) < best.score(clearance=clearance):
-            best = res
-        if best.score(clearance=clearance) < 0.05:
-            return best
+        tried.append((k, solve_pregrasp(rt, k, names, object_geoms, q0=qs, clearance=clearance)))
+        if score(tried[-1][1]) < 0.05:
+            return tried[-1][1]
     if free is not None:
         q_free = free().pregrasp(kp, names, q0=q0, restarts=3).qpos[0]
-        res = solve_pregrasp(rt, kp, names, object_geoms, q0=q_free, clearance=clearance, refine_only=True)
-        if res.score(clearance=clearance) < best.score(clearance=clearance):
-            best = res
+        tried.append((kp, solve_pregrasp(rt, kp, names, object_geoms, q0=q_free, clearance=clearance, refine_only=True)))
+    best = min((r for _, r in tried), key=score)
+    if best.violation(clearance=clearance) == 0.0:
+        return best
+    # no start meets the conditions: fingertip targets the hand cannot reach (another hand's
+    # pre-grasp) outweigh the clearance and nearness terms. Continue each start's result with
+    # those terms stiffer (a penalty method's continuation), until one meets them; the best by
+    # the same score wins.
+    for k, r in sorted(tried, key=lambda kr: score(kr[1])):
+        for w in STIFFER:
+            r = solve_pregrasp(rt, k, names, object_geoms, q0=r.qpos, clearance=clearance, refine_only=True, stiff=w)
+            best = min(best, r, key=score)
+            if best.violation(clearance=clearance) == 0.0:
+                return best
     return best
 
 

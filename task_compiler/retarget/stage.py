@@ -41,7 +41,7 @@ if TYPE_CHECKING:
 
 # 8: mimic joints coupled in the IK and the refine; human keypoints: wrist and joints weighted low,
 # trajectory frames end on a stall; 9: a transfer failing from every start refines out of the object-free solution
-STAGE_VERSION = 9
+STAGE_VERSION = 10
 #: margin kept inside a robot's reachable box when an articulated task is placed for it [m]
 REACH_MARGIN = 0.03
 #: what each ``from_*`` returns: the solved pre-grasp, where it came from (a line), report extras
