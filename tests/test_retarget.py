@@ -193,3 +193,49 @@ def test_pregrasp_continuation_when_no_start_meets_the_conditions(monkeypatch):
     monkeypatch.setattr(pg, "solve_pregrasp", lambda *a, stiff=1.0, **k: calls.append(stiff) or result(2.0, 80.0))
     assert pg.best_of_starts(None, kp, ("a", "b"), ["o"], np.zeros(3), 0.005).violation() == 0.0
     assert calls == [1.0] * 5  # the five starts as before (none scores < 0.05), no continuation: the best meets the conditions
+
+
+def test_table_gap_is_mujocos_distance_above_the_table_and_continuous_below():
+    """table_gap (the refine's hand-table measure) equals mj_geomDistance for every primitive and
+    a mesh held above the table at random orientations, and stays continuous in penetration,
+    where MuJoCo's capsule-box distance jumps with the contact feature."""
+    import mujoco
+    import numpy as np
+
+    from task_compiler.retarget.ik import table_gap
+
+    spec = mujoco.MjSpec()
+    spec.worldbody.add_geom(name="table_top", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.6, 0.6, 0.025], pos=[0, 0, -0.025])
+    spec.add_mesh(name="tet", uservert=[0, 0, 0, 0.03, 0, 0, 0, 0.02, 0, 0, 0, 0.04])
+    g = mujoco.mjtGeom
+    kinds = [(g.mjGEOM_SPHERE, [0.02, 0, 0]), (g.mjGEOM_CAPSULE, [0.01, 0.03, 0]), (g.mjGEOM_CYLINDER, [0.015, 0.02, 0])]
+    kinds += [(g.mjGEOM_BOX, [0.01, 0.02, 0.03]), (g.mjGEOM_ELLIPSOID, [0.01, 0.02, 0.03]), (g.mjGEOM_MESH, None)]
+    for i, (kind, size) in enumerate(kinds):
+        body = spec.worldbody.add_body(name=f"b{i}", mocap=True)
+        geom = body.add_geom(name=f"g{i}", type=kind)
+        if size is None:
+            geom.meshname = "tet"
+        else:
+            geom.size = size
+    m = spec.compile()
+    d = mujoco.MjData(m)
+    rng = np.random.default_rng(0)
+    table, ft = m.geom("table_top").id, np.zeros(6)
+    for _ in range(20):
+        q = rng.normal(size=(m.nmocap, 4))
+        d.mocap_quat[:] = q / np.linalg.norm(q, axis=1, keepdims=True)
+        d.mocap_pos[:] = np.c_[rng.uniform(-0.3, 0.3, (m.nmocap, 2)), rng.uniform(0.06, 0.2, m.nmocap)]
+        mujoco.mj_kinematics(m, d)
+        for i in range(len(kinds)):
+            gid = m.geom(f"g{i}").id
+            assert abs(table_gap(m, d, gid, table) - mujoco.mj_geomDistance(m, d, gid, table, 1.0, ft)) < 1e-6, m.geom(gid).name
+
+    # into the table: a capsule lowered 1 mm at a time loses 1 mm of gap per step, no jump
+    d.mocap_quat[1] = [np.cos(0.3), np.sin(0.3), 0, 0]
+    cap = m.geom("g1").id
+    gaps = []
+    for z in np.arange(0.01, -0.03, -0.001):
+        d.mocap_pos[1] = [0, 0, z]
+        mujoco.mj_kinematics(m, d)
+        gaps.append(table_gap(m, d, cap, table))
+    assert np.allclose(np.diff(gaps), -0.001, atol=1e-9)

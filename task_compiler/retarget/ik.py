@@ -266,12 +266,12 @@ class Retargeter:
         import mujoco
 
         table = self.model.geom(TABLE_GEOM).id
-        ft, best = np.zeros(6), np.inf
+        best = np.inf
         for q in qs:
             self.data.qpos[self.qadr] = q
             self.apply_couplings(self.data.qpos)
             mujoco.mj_kinematics(self.model, self.data)
-            best = min(best, min(mujoco.mj_geomDistance(self.model, self.data, h, table, 0.1, ft) for h in self.hand_geoms))
+            best = min(best, min(table_gap(self.model, self.data, h, table) for h in self.hand_geoms))
         return float(best)
 
     def pregrasp(self, keypoints: np.ndarray, names: tuple[str, ...], q0: np.ndarray | None = None, restarts: int = 1) -> RetargetResult:
@@ -323,3 +323,34 @@ def fk_keypoints(robot: RobotSpec, qpos: np.ndarray) -> tuple[np.ndarray, tuple[
         mujoco.mj_kinematics(m, d)
         out[i] = robot_keypoint_positions(robot, m, d)
     return out, tuple(k[0] for k in robot.keypoints)
+
+
+def table_gap(m, d, geom: int, table: int) -> float:
+    """Signed height of a geom's lowest point above the table's top face [m] (negative: below it),
+    from the geom's pose (``mj_kinematics``). MuJoCo's capsule-box distance jumps where a deep
+    penetration changes contact feature (measured: -10.0 -> -21.1 mm under a 5e-5 rad move of
+    Adroit's ARTy), which stalls a finite-difference refine; this is continuous (the table top is
+    a half-space over the hand's reach). Planes, height fields and SDFs: mj_geomDistance."""
+    import mujoco
+
+    t = mujoco.mjtGeom
+    kind, size, r = int(m.geom_type[geom]), m.geom_size[geom], d.geom_xmat[geom].reshape(3, 3)[2]  # r: world z of the geom's axes
+    top = d.geom_xpos[table][2] + m.geom_size[table][2]
+    z = d.geom_xpos[geom][2]
+    if kind == t.mjGEOM_SPHERE:
+        low = z - size[0]
+    elif kind == t.mjGEOM_CAPSULE:
+        low = z - abs(r[2]) * size[1] - size[0]
+    elif kind == t.mjGEOM_CYLINDER:
+        low = z - abs(r[2]) * size[1] - size[0] * np.sqrt(max(0.0, 1.0 - r[2] ** 2))
+    elif kind == t.mjGEOM_BOX:
+        low = z - float(np.abs(r) @ size)
+    elif kind == t.mjGEOM_ELLIPSOID:
+        low = z - float(np.linalg.norm(r * size))
+    elif kind == t.mjGEOM_MESH:
+        mid = m.geom_dataid[geom]
+        verts = m.mesh_vert[m.mesh_vertadr[mid] : m.mesh_vertadr[mid] + m.mesh_vertnum[mid]]
+        low = z + float((verts @ r).min())
+    else:
+        return float(mujoco.mj_geomDistance(m, d, geom, table, 0.1, np.zeros(6)))
+    return float(low - top)

@@ -14,7 +14,7 @@ import mujoco
 import numpy as np
 from scipy.optimize import least_squares
 
-from task_compiler.retarget.ik import RetargetConfig, Retargeter, fk_keypoints
+from task_compiler.retarget.ik import RetargetConfig, Retargeter, fk_keypoints, table_gap
 from task_compiler.robots.spec import RobotSpec
 from task_compiler.types import PREGRASP_CLEARANCE
 
@@ -75,7 +75,8 @@ def solve_pregrasp(
     obj = [m.geom(g).id for g in object_geoms]
     table = [m.geom("table_top").id] if rt.cfg.table else []
     hand = rt.hand_geoms
-    pairs = [(h, o) for h in hand for o in obj + table] + [(int(a), int(b)) for a, b in zip(m.pair_geom1, m.pair_geom2)]
+    pairs = [(h, o) for h in hand for o in obj] + [(int(a), int(b)) for a, b in zip(m.pair_geom1, m.pair_geom2)]
+    on_table = [(h, t) for h in hand for t in table]  # the table by its top face (table_gap: continuous)
     limited = np.nonzero(m.tendon_limited)[0]
     t_lo, t_hi = m.tendon_range[limited].T if len(limited) else (np.zeros(0), np.zeros(0))
     ft = np.zeros(6)
@@ -93,6 +94,7 @@ def solve_pregrasp(
         tips = np.array([getattr(d, kind)(el).xpos for el, kind in sites])
         r = (tips - targets).ravel()
         pen = [stiff * PENALTY * max(0.0, clearance - mujoco.mj_geomDistance(m, d, a, b, 0.05, ft)) for a, b in pairs]
+        pen += [stiff * PENALTY * max(0.0, clearance - table_gap(m, d, h, t)) for h, t in on_table]
         gap = [stiff * NEAR * max(0.0, min(mujoco.mj_geomDistance(m, d, g, o, 0.2, ft) for o in obj) - near) for g in tip_geoms]
         length = d.ten_length[limited]
         ten = 100.0 * (np.maximum(0, t_lo - length) + np.maximum(0, length - t_hi))
@@ -107,7 +109,7 @@ def solve_pregrasp(
         g = m.geom(rt.robot.fingertips[finger][1]).id
         gaps[finger] = float(min(mujoco.mj_geomDistance(m, d, g, o, 0.1, ft) for o in obj))
     min_obj = float(min(mujoco.mj_geomDistance(m, d, h, o, 0.1, ft) for h in hand for o in obj))
-    min_tab = float(min((mujoco.mj_geomDistance(m, d, h, t, 0.1, ft) for h in hand for t in table), default=np.inf))
+    min_tab = float(min((table_gap(m, d, h, t) for h, t in on_table), default=np.inf))
     return PregraspResult(sol.x.copy(), np.linalg.norm(tips - targets, axis=1), gaps, min_obj, min_tab, tuple(rt.tip_fingers))
 
 
