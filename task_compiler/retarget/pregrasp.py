@@ -14,6 +14,7 @@ import mujoco
 import numpy as np
 from scipy.optimize import least_squares
 
+from task_compiler.bundle.scene import TABLE_GEOM
 from task_compiler.retarget.ik import RetargetConfig, Retargeter, fk_keypoints, table_gap
 from task_compiler.robots.spec import RobotSpec
 from task_compiler.types import PREGRASP_CLEARANCE
@@ -73,7 +74,7 @@ def solve_pregrasp(
     targets = rt.tip_targets(scaled)
     sites = rt.tip_sites
     obj = [m.geom(g).id for g in object_geoms]
-    table = [m.geom("table_top").id] if rt.cfg.table else []
+    table = [m.geom(TABLE_GEOM).id] if rt.cfg.table else []
     hand = rt.hand_geoms
     pairs = [(h, o) for h in hand for o in obj] + [(int(a), int(b)) for a, b in zip(m.pair_geom1, m.pair_geom2)]
     on_table = [(h, t) for h in hand for t in table]  # the table by its top face (table_gap: continuous)
@@ -175,7 +176,9 @@ def best_of_starts(rt: Retargeter, kp: np.ndarray, names: tuple[str, ...], objec
     thicker fingertips), the hand lifted 3 cm; the best by the pre-grasp conditions wins. If none
     meets them and ``free`` (a callable building the same IK without the object) is given, one more: the pose that
     reaches the targets ignoring the object, refined out of it (a hand that starts inside the
-    object, where the collision-avoiding IK backs away from the targets)."""
+    object, where the collision-avoiding IK backs away from the targets). If still none meets
+    them, each result is refined again with the conditions' terms STIFFER (the first to meet them
+    ends it)."""
     score = lambda r: r.score(clearance=clearance)  # noqa: E731
     centre = kp.mean(axis=0)
     starts = [(0.0, 0.0), (0.01, 0.0), (0.02, 0.0), (0.0, 0.03), (0.02, 0.03)]  # (push [m], lift [m])
