@@ -239,3 +239,38 @@ def test_table_gap_is_mujocos_distance_above_the_table_and_continuous_below():
         mujoco.mj_kinematics(m, d)
         gaps.append(table_gap(m, d, cap, table))
     assert np.allclose(np.diff(gaps), -0.001, atol=1e-9)
+
+
+def test_retargeters_reported_clearance_measures_the_table_by_its_top_face():
+    """Retargeter.min_distance (a pre-grasp's min_clearance_m) measures the table with table_gap:
+    lowering the hand on its vertical wrist slide into the table drops the clearance by exactly the slide's
+    step, with no jump where a finger capsule goes deep."""
+    import mujoco
+    import numpy as np
+
+    from task_compiler.bundle.scene import TABLE_GEOM
+    from task_compiler.retarget.ik import table_gap
+
+    rt = Retargeter(get_robot("adroit"))
+    m, d = rt.model, rt.data
+    table = m.geom(TABLE_GEOM).id
+    d.qpos[rt.qadr] = rt.rest
+    mujoco.mj_kinematics(m, d)
+    slides = [m.joint(n).id for n in rt.robot.joints if m.joint(n).type == mujoco.mjtJoint.mjJNT_SLIDE]
+    lift = max(slides, key=lambda j: abs(d.xaxis[j][2]))  # the wrist's vertical slide (Adroit: ARTy)
+    assert abs(d.xaxis[lift][2]) > 0.999
+    z = m.jnt_qposadr[lift]
+    top = rt.min_distance()
+    assert top == pytest.approx(min(table_gap(m, d, h, table) for h in rt.hand_geoms))
+    ft = np.zeros(6)
+    if top > 0:
+        assert top == pytest.approx(min(mujoco.mj_geomDistance(m, d, h, table, 1.0, ft) for h in rt.hand_geoms), abs=1e-6)
+    down = -np.sign(d.xaxis[lift][2])
+    d.qpos[z] += down * (top - 0.01)  # start 1 cm over the table
+    step, gaps = 0.002, []
+    for _ in range(30):  # 6 cm down
+        d.qpos[z] += down * step
+        mujoco.mj_kinematics(m, d)
+        gaps.append(rt.min_distance())
+    assert gaps[-1] < -0.04
+    assert np.allclose(np.diff(gaps), -step * abs(d.xaxis[lift][2]), atol=1e-9)

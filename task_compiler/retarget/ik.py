@@ -294,13 +294,15 @@ class Retargeter:
         return RetargetResult(q[None], res[None], tuple(self.tip_fingers), self.cfg.tolerance, time.perf_counter() - t0, np.array([total]), self.scale, {"min_clearance_m": clear})
 
     def min_distance(self) -> float:
-        """Smallest hand-to-avoided-geom signed distance at the current configuration [m]."""
+        """Smallest hand-to-avoided-geom signed distance at the current configuration [m]; the table
+        by its top face (``table_gap``: continuous where mj_geomDistance jumps in deep penetration)."""
         import mujoco
 
         if not self.avoid:
             return float("inf")
-        ft = np.zeros(6)
-        return float(min(mujoco.mj_geomDistance(self.model, self.data, h, a, 0.1, ft) for h in self.hand_geoms for a in self.avoid))
+        ft, m, d = np.zeros(6), self.model, self.data
+        table = m.geom(TABLE_GEOM).id if self.cfg.table else -1
+        return float(min(table_gap(m, d, h, a) if a == table else mujoco.mj_geomDistance(m, d, h, a, 0.1, ft) for h in self.hand_geoms for a in self.avoid))
 
 
 def fk_keypoints(robot: RobotSpec, qpos: np.ndarray) -> tuple[np.ndarray, tuple[str, ...]]:
