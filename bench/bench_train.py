@@ -9,7 +9,10 @@
     env under the noisy actions PPO's first policy takes (moving hands make contacts, and
     contacts cost physics: the fair ceiling of (b)).
 Each of (a) and (b) trains ``--steps`` env steps from scratch (PGDM's hyper-parameters); the rate
-is steps / wall time, set-up excluded. Default bundle: the embedded crackerbox-lift on Adroit.
+is steps / wall time, set-up excluded. (b)'s wall time is split into collecting rollouts and PPO's
+updates, and one update (5 epochs over a 4096-step rollout) is timed again at 1 and 2 torch threads
+(the trainer uses 1: ``train.ppo._torch_threads``). Default bundle: the embedded crackerbox-lift on
+Adroit.
 """
 
 from __future__ import annotations
@@ -26,7 +29,48 @@ sys.path.insert(0, str(REPO))
 import numpy as np  # noqa: E402
 
 
-def _train_rate(bundle: str, steps: int, n_envs: int, vec_env: str, out: Path) -> float:
+class _Split:
+    """Wall time of a ``learn`` call split into collecting rollouts and the updates between them."""
+
+    def __init__(self):
+        from stable_baselines3.common.callbacks import BaseCallback
+
+        split = self
+
+        class Timer(BaseCallback):
+            def _on_rollout_start(self) -> None:
+                split.mark("update")
+
+            def _on_rollout_end(self) -> None:
+                split.mark("rollout")
+
+            def _on_step(self) -> bool:
+                return True
+
+        self.callback, self.seconds, self._t = Timer(), {"rollout": 0.0, "update": 0.0}, None
+
+    def mark(self, finished: str) -> None:
+        now = time.perf_counter()
+        if self._t is not None:
+            self.seconds[finished] += now - self._t
+        self._t = now
+
+
+def _update_seconds(model, threads: int, repeats: int = 3) -> float:
+    """Median wall time of one PPO update on the rollout buffer ``model`` holds, at ``threads``."""
+    import torch
+
+    torch.set_num_threads(threads)
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        model.train()
+        times.append(time.perf_counter() - t0)
+    torch.set_num_threads(1)
+    return float(np.median(times))
+
+
+def _train_rate(bundle: str, steps: int, n_envs: int, vec_env: str, out: Path, split: _Split | None = None, threads: dict | None = None) -> float:
     from task_compiler.runtime.env import TaskEnv
     from task_compiler.train.ppo import PPOConfig, TrainConfig, _torch_threads, apply_warm_start, build_model, make_vec_env, warm_start_action
 
@@ -37,8 +81,12 @@ def _train_rate(bundle: str, steps: int, n_envs: int, vec_env: str, out: Path) -
     apply_warm_start(model, warm_start_action(TaskEnv(bundle)))  # as the trainer: the policy's mean starts at the hold action
     model.learn(total_timesteps=cfg.ppo.steps_per_iteration)  # warm-up: one iteration (imports, allocation)
     t0 = time.perf_counter()
-    model.learn(total_timesteps=steps, reset_num_timesteps=False)
+    model.learn(total_timesteps=steps, reset_num_timesteps=False, callback=split.callback if split else None)
     rate = steps / (time.perf_counter() - t0)
+    if split is not None:
+        split.mark("update")  # the last update, after the last rollout
+    if threads is not None:  # the buffer still holds the last rollout
+        threads.update({t: _update_seconds(model, t) for t in (1, 2)})
     env.close()
     return rate
 
@@ -84,13 +132,17 @@ def main() -> None:
 
             args.bundle = str(compile_task(REPO / "raw_data" / "tasks" / "crackerbox-lift.toml", None, Path(tmp) / "out", Cache(Path(tmp) / "cache")).bundle)
         env_rate, phys_rate, noisy_rate = _ceiling(args.bundle, args.n_envs, min(args.steps, 32_768))
-        b = _train_rate(args.bundle, args.steps, args.n_envs, "batched", Path(tmp) / "b")
+        split, threads = _Split(), {}
+        b = _train_rate(args.bundle, args.steps, args.n_envs, "batched", Path(tmp) / "b", split, threads)
         a = _train_rate(args.bundle, args.steps, 2, "subproc", Path(tmp) / "a")
     print(f"bundle {args.bundle}, {args.steps} env steps each, PPO updates included")
     print(f"  (a) previous trainer, SubprocVecEnv x 2 TaskEnvs:    {a:8.0f} env steps/s")
     print(f"  (b) default trainer, batched env x {args.n_envs}:          {b:8.0f} env steps/s   ({b / a:.2f}x (a), {100 * b / env_rate:.1f} % of (c))")
     print(f"  (c) ceiling, batched env stepping, fixed action: {env_rate:8.0f} env steps/s   (bare physics of its threads: {phys_rate:.0f})")
     print(f"      the same with PPO's first policy's noise (N(hold, exp(-1.6))): {noisy_rate:.0f} env steps/s; (b) is {100 * b / noisy_rate:.1f} % of it")
+    r, u = split.seconds["rollout"], split.seconds["update"]
+    print(f"  (b)'s wall time: rollouts {r:.1f} s ({args.steps / r:.0f} env steps/s while collecting), PPO updates {u:.1f} s ({100 * u / (r + u):.1f} %)")
+    print(f"  one PPO update (4096 steps, 5 epochs): {threads[1]:.3f} s at 1 torch thread, {threads[2]:.3f} s at 2")
 
 
 if __name__ == "__main__":
