@@ -113,9 +113,9 @@ def make_vec_env(bundle: str, n_envs: int, seed: int, baseline: str = "pgdm", pr
 
 
 def _torch_threads() -> None:
-    """One torch thread: PGDM's 256-128 MLP updates faster on one (SB3 alone on this machine: 11.1k
-    env steps/s at 1 thread, 7.9k at 2, docs/perf-notes); the physics threads have the cores while
-    rollouts are collected."""
+    """One torch thread: the physics threads have the cores while rollouts are collected, and PGDM's
+    256-128 MLP gains little from a second one in the update (one update of a 4096-step rollout:
+    0.463 s at 1 thread, 0.408 s at 2, 19.5 % of the wall time; ``bench/bench_train.py``)."""
     import torch
 
     torch.set_num_threads(1)
