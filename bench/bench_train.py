@@ -60,13 +60,14 @@ def _update_seconds(model, threads: int, repeats: int = 3) -> float:
     """Median wall time of one PPO update on the rollout buffer ``model`` holds, at ``threads``."""
     import torch
 
+    before = torch.get_num_threads()  # the trainer's (train.ppo._torch_threads), restored after
     torch.set_num_threads(threads)
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
         model.train()
         times.append(time.perf_counter() - t0)
-    torch.set_num_threads(1)
+    torch.set_num_threads(before)
     return float(np.median(times))
 
 
