@@ -7,7 +7,9 @@ the TCDM profile (door-open: from the real DAPG door demos, planned), then train
 default trainer (PPO, PGDM's hyper-parameters, 32 batched envs, motion_planned start, seed 0)
 for ``--steps`` or as far as ``--minutes`` allow, whichever comes first (the line says which).
 At 1M, 2M, 5M and 10M steps (and where it stops) it prints the deterministic policy's TCDM success
-and error beside Table 4's; the learning curves go to docs/img/learn-<task>.png. A task that ends below 90 % of the paper's
+and error beside Table 4's, and the same figures averaged over a window of the run's last ``--window``
+checkpoints (0.5M apart; the one deterministic episode swings between neighbouring checkpoints, and
+Table 4 averages 3 seeds); the learning curves go to docs/img/learn-<task>.png. A task that ends below 90 % of the paper's
 success is diagnosed (``eval --diagnose``: where and how the object leaves the track, the start
 state, the reward terms), its traced episode drawn to docs/img/diagnose-<task>.png.
 With --work, a task whose run folder already holds checkpoints continues from the newest.
@@ -90,7 +92,25 @@ def restore_run(kept: Path, out: Path) -> bool:
     return True
 
 
-def run(task: str, steps: int, minutes: float, work: Path, episodes: int, keep: Path | None = None) -> None:
+def window(out: Path, k: int) -> list[Path]:
+    """The run's newest ``k`` checkpoints, oldest first (fewer where the run folder holds fewer)."""
+    from task_compiler.train.ppo import CHECKPOINTS, checkpoint_steps
+
+    return sorted((out / CHECKPOINTS).glob("ppo_*_steps.zip"), key=checkpoint_steps)[-k:] if k > 0 else []
+
+
+def window_line(task: str, done: int, rows: list[tuple[int, float, float]]) -> str:
+    """One line for a window of evaluated checkpoints: ``rows`` are (steps, success %, error m)."""
+    s = [r[1] for r in rows]
+    e = [r[2] * 1000 for r in rows]
+    each = ", ".join(f"{r[1]:.1f}" for r in rows)
+    return (
+        f"{task} {done / 1e6:4.1f}M window of {len(rows)} checkpoints ({rows[0][0] / 1e6:.1f}M-{rows[-1][0] / 1e6:.1f}M): "
+        f"success mean {sum(s) / len(s):5.1f} % (each: {each}), error mean {sum(e) / len(e):6.2f} mm"
+    )
+
+
+def run(task: str, steps: int, minutes: float, work: Path, episodes: int, keep: Path | None = None, k: int = 5) -> None:
     from task_compiler import catalog
     from task_compiler.bundle.reader import read_bundle
     from task_compiler.bundle.schema import fidelity
@@ -129,6 +149,12 @@ def run(task: str, steps: int, minutes: float, work: Path, episodes: int, keep: 
                 f"(paper {paper[0]:g} %, {100 * 100 * res.success_mean / paper[0]:.0f} % of it), error {res.err_mean * 1000:6.2f} mm (paper {paper[1] * 1000:.2f})",
                 flush=True,
             )
+            if k > 1 and len(zips := window(out, k)) > 1:
+                rows = []
+                for z in zips:
+                    r = evaluate(bundle, z, episodes=episodes, pregrasp=pregrasp)
+                    rows.append((checkpoint_steps(z), 100 * r.success_mean, r.err_mean))
+                print(window_line(task, done, rows), flush=True)
     if done not in marks and done > 0:
         res = evaluate(bundle, out / "policy.zip", episodes=episodes, pregrasp=pregrasp)
         print(f"{task} {done / 1e6:4.1f}M steps (stopped by {why}): success {100 * res.success_mean:5.1f} % (paper {paper[0]:g} %), error {res.err_mean * 1000:6.2f} mm", flush=True)
@@ -154,6 +180,7 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=10_000_000)
     ap.add_argument("--minutes", type=float, default=90.0, help="wall-clock budget per task")
     ap.add_argument("--episodes", type=int, default=1, help="evaluation episodes (the env and the deterministic policy are deterministic: 1 is enough)")
+    ap.add_argument("--window", type=int, default=5, help="at each milestone also average the run's last N checkpoints (0.5M apart); 1: the final one only")
     ap.add_argument("--work", help="folder for bundles and runs (default: a temporary one)")
     ap.add_argument("--keep", help="copy each run's newest checkpoint and logs to KEEP/<task>, and start a run without checkpoints from there")
     args = ap.parse_args()
@@ -161,7 +188,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(args.work) if args.work else Path(tmp)
         for task in args.tasks.split(","):
-            run(task, args.steps, args.minutes, work, args.episodes, Path(args.keep) if args.keep else None)
+            run(task, args.steps, args.minutes, work, args.episodes, Path(args.keep) if args.keep else None, args.window)
 
 
 if __name__ == "__main__":

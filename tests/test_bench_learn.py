@@ -45,3 +45,17 @@ def test_keep_copies_the_newest_checkpoint_and_logs_and_restores_them(tmp_path):
     assert not bl.restore_run(kept, out)
     assert (out / "checkpoints" / "ppo_500000_steps.zip").exists()
     assert not bl.restore_run(tmp_path / "nothing", tmp_path / "other")
+
+
+def test_window_takes_the_newest_checkpoints_and_its_line_averages_them(tmp_path):
+    import bench_learn as bl
+
+    out = tmp_path / "runs" / "t"
+    _fake_run(out, [500_000, 1_000_000, 9_500_000, 10_000_000, 1_500_000])  # 10M sorts before 1.5M by name
+    assert [p.name for p in bl.window(out, 3)] == ["ppo_1500000_steps.zip", "ppo_9500000_steps.zip", "ppo_10000000_steps.zip"]
+    assert len(bl.window(out, 9)) == 5
+    assert bl.window(out, 0) == []
+    line = bl.window_line("t", 10_000_000, [(9_000_000, 79.1, 0.0013), (9_500_000, 41.9, 0.0020), (10_000_000, 48.8, 0.0017)])
+    assert "window of 3 checkpoints (9.0M-10.0M)" in line
+    assert "success mean  56.6 %" in line and "(each: 79.1, 41.9, 48.8)" in line
+    assert "error mean   1.67 mm" in line
