@@ -7,7 +7,7 @@ the TCDM profile (door-open: from the real DAPG door demos, planned), then train
 default trainer (PPO, PGDM's hyper-parameters, 32 batched envs, motion_planned start, seed 0)
 for ``--steps`` or as far as ``--minutes`` allow, whichever comes first (the line says which).
 At 1M, 2M, 5M and 10M steps (and where it stops) it prints the deterministic policy's TCDM success
-and error beside Table 4's, and the same figures averaged over a window of the run's last ``--window``
+and error beside Table 4's, and at the milestones the same figures averaged over the run's last ``--window``
 checkpoints (0.5M apart; the one deterministic episode swings between neighbouring checkpoints, and
 Table 4 averages 3 seeds); the learning curves go to docs/img/learn-<task>.png. A task that ends below 90 % of the paper's
 success is diagnosed (``eval --diagnose``: where and how the object leaves the track, the start
