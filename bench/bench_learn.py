@@ -62,9 +62,9 @@ def _bundle(task: str, work: Path) -> Path:
 def keep_run(out: Path, kept: Path) -> None:
     """Copy the run's newest checkpoint (its zip, JSON and ``latest.json``) and its logs (``tb/``)
     to ``kept``: written to a temporary folder beside it, then renamed into place."""
-    from task_compiler.train.ppo import CHECKPOINTS, checkpoint_steps
+    from task_compiler.train.ppo import CHECKPOINTS
 
-    zips = sorted((out / CHECKPOINTS).glob("ppo_*_steps.zip"), key=checkpoint_steps)
+    zips = window(out, 1)
     if not zips:
         return
     tmp = kept.with_name(f".{kept.name}.{os.getpid()}.tmp")
