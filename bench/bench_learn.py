@@ -115,7 +115,7 @@ def run(task: str, steps: int, minutes: float, work: Path, episodes: int, keep: 
     from task_compiler.bundle.reader import read_bundle
     from task_compiler.bundle.schema import fidelity
     from task_compiler.train.evaluate import evaluate
-    from task_compiler.train.ppo import CHECKPOINTS, TrainConfig, checkpoint_steps, default_pregrasp, train
+    from task_compiler.train.ppo import TrainConfig, checkpoint_steps, default_pregrasp, train
 
     bundle = _bundle(task, work)
     pregrasp = default_pregrasp(read_bundle(bundle))
@@ -125,7 +125,7 @@ def run(task: str, steps: int, minutes: float, work: Path, episodes: int, keep: 
         print(f"{task}: run folder {out} seeded from the kept copy {keep / task}", flush=True)
     t0 = time.perf_counter()
     # a run left in --work (stopped by its budget or the session) continues from its newest checkpoint
-    start = max((checkpoint_steps(p) for p in (out / CHECKPOINTS).glob("ppo_*_steps.zip")), default=0)
+    start = checkpoint_steps(newest[0]) if (newest := window(out, 1)) else 0
     done, why, res = start, "the step budget", None
     marks = [m for m in MILESTONES if m <= steps] or [steps]
     print(f"{task}: bundle {bundle}, pregrasp {pregrasp}; Table 4: success {paper[0]:g} %, error {paper[1] * 1000:.2f} mm", flush=True)
