@@ -83,9 +83,7 @@ def keep_run(out: Path, kept: Path) -> None:
 
 def restore_run(kept: Path, out: Path) -> bool:
     """Seed a run folder that holds no checkpoint from a kept copy; True when it did."""
-    from task_compiler.train.ppo import CHECKPOINTS
-
-    if any((out / CHECKPOINTS).glob("ppo_*_steps.zip")) or not any((kept / CHECKPOINTS).glob("ppo_*_steps.zip")):
+    if window(out, 1) or not window(kept, 1):
         return False
     shutil.rmtree(out, ignore_errors=True)
     shutil.copytree(kept, out)
