@@ -177,6 +177,9 @@ def render_strip(bundle, trace: Trace, path: Path, frames: int = 5, camera: str 
     pts = np.array(pts)
     cam.lookat[:] = (pts.min(axis=0) + pts.max(axis=0)) / 2
     cam.distance = max(0.6, 1.6 * float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0))) + 0.3)
+    # MuJoCo's near plane is znear x the model's extent: 0.58 m in TCDM's scenes (extent 58 m), which
+    # cut the object in half at this distance; bring it inside the camera's distance (this env's own model)
+    model.vis.map.znear = min(float(model.vis.map.znear), 0.1 * cam.distance / model.stat.extent)
     pics = []
     for s in steps:
         data.qpos[:] = trace.qpos[s]
