@@ -77,3 +77,25 @@ def test_cli_diagnose(bundle, tmp_path, capsys):
     assert "leaves the track at step" in out and "start state:" in out and (tmp_path / "d.png").is_file()
     assert main(["eval", str(bundle), "hold", "--png", str(tmp_path / "e.png")]) == 2
     assert "add --diagnose" in capsys.readouterr().err and not (tmp_path / "e.png").exists()
+
+
+def test_strip_near_plane_keeps_the_object_in_a_large_scene(bundle, tmp_path, monkeypatch):
+    """TCDM's scenes have a 58 m extent, and MuJoCo's near plane is znear x extent: the strip must
+    draw such a scene as it draws a small one, not with everything nearer than ~0.6 m cut away."""
+    from PIL import Image
+
+    import task_compiler.runtime.env as env_mod
+
+    tr = trace_episode(bundle, None)
+    small = np.asarray(Image.open(render_strip(bundle, tr, tmp_path / "small.png", frames=2, size=(160, 120))), float)
+
+    class LargeScene(env_mod.TaskEnv):
+        def __init__(self, *a, **kw):
+            super().__init__(*a, **kw)
+            self.model.stat.extent = 60.0
+
+    monkeypatch.setattr(env_mod, "TaskEnv", LargeScene)
+    large = np.asarray(Image.open(render_strip(bundle, tr, tmp_path / "large.png", frames=2, size=(160, 120))), float)
+    assert small.shape == large.shape
+    # the same picture (0 pixels differ here); without the near-plane mend 34 % of them differ
+    assert np.mean(np.abs(small - large).max(axis=-1) > 30) < 0.02
