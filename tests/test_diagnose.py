@@ -53,6 +53,35 @@ def test_how_the_object_leaves_the_track():
     assert any("leaves the track at step 3" in line for line in carried.summary())
 
 
+def test_steps_on_the_track_and_the_frames_the_last_step_holds():
+    tr = _trace([0] * 5, [0] * 5, [1] * 5, [0.02, 0.001, 0.002, 0.03, 0.001])
+    assert tr.on_track() == [(1, 2), (4, 4)]
+    assert "on the track (within 1 cm) on 3 of 5 steps: steps 2-3, 5" in tr.summary()
+    assert not any("TCDM's metric counts" in line for line in tr.summary())
+    tr.held_frames, tr.held_hits, tr.held_error = 3, 1, 0.012
+    held = [line for line in tr.summary() if "TCDM's metric counts" in line]
+    assert held and "counts 8 reference frames" in held[0] and "within 1 cm of 1 of them (12.0 mm off" in held[0] and held[0].endswith("success 4 of 8")
+
+
+def test_trace_of_an_episode_shorter_than_its_reference(bundle, tmp_path):
+    """A task file whose length is shorter than its frames (TCDM's duck_lift: 21 of 38): the
+    frames past the last step count in the metric, held against the last step's position."""
+    import json
+    import shutil
+
+    short = tmp_path / "short"
+    shutil.copytree(bundle, short)
+    m = json.loads((short / "manifest.json").read_text())
+    frames = len(np.load(short / "reference.npz")["object_pos"])
+    m["episode"] = {**m.get("episode", {}), "length": 8}
+    (short / "manifest.json").write_text(json.dumps(m))
+    tr = trace_episode(short, None)
+    assert frames > 8 and tr.steps == 7 and tr.steps + tr.held_frames == frames - 1
+    hits = int(np.count_nonzero(tr.dx <= 0.01)) + tr.held_hits
+    assert tr.success == pytest.approx(hits / (tr.steps + tr.held_frames))
+    assert any(line.endswith(f"success {hits} of {tr.steps + tr.held_frames}") for line in tr.summary())
+
+
 def test_trace_of_the_hold_policy_matches_evaluate(bundle, tmp_path):
     from task_compiler.train.evaluate import evaluate
 
@@ -64,6 +93,7 @@ def test_trace_of_the_hold_policy_matches_evaluate(bundle, tmp_path):
     # the ball lifts 10 cm; holding the pre-grasp leaves it on the table while the target rises
     assert tr.target_height.max() > 0.09 and tr.height.max() < 0.02
     assert tr.how().startswith("never lifted")
+    assert tr.held_frames == 0  # the episode runs the whole reference
     png = render_strip(bundle, tr, tmp_path / "strip.png", frames=3, size=(160, 120))
     from PIL import Image
 

@@ -7,7 +7,10 @@ summary says where the object leaves the track (the first step past TCDM's 1 cm 
 threshold) and how: never lifted (on the table while the target is up), dropped (lifted, then
 back on the table), or carried off the track (held, but elsewhere); whether the start state
 holds the object (the pre-grasp reached: contacts and fingertip distances at step 0); and the
-reward terms' means before and after that step. ``render_strip`` draws frames of the episode
+reward terms' means before and after that step; the steps on the track; and, where TCDM's metric
+counts more reference frames than the episode ran (a task file whose ``length`` is shorter than
+its frames, as duck_lift's 21 of 38, or an episode ended early), how the last step's position,
+which stands for all of those frames, scores against them. ``render_strip`` draws frames of the episode
 with the reference position as a green ball.
 """
 
@@ -47,6 +50,12 @@ class Trace:
     start_tip_distance: float  # nearest fingertip to the object there [m]
     start_error: float  # the object's distance there from the first tracked frame (frame 1) [m]
     qpos: list[np.ndarray] = field(default_factory=list)  # each step's full qpos (for pictures)
+    # TCDM's metric counts every reference frame after the first; frames past the episode's last
+    # step (a task file whose length is shorter than its frames, or an episode ended early) are
+    # held against the last step's object position (``ErrorTracker``)
+    held_frames: int = 0  # how many
+    held_hits: int = 0  # of those, within 1 cm of their frame
+    held_error: float = 0.0  # their mean distance from the last position [m]
 
     @property
     def steps(self) -> int:
@@ -57,6 +66,12 @@ class Trace:
         reference, None if it never does."""
         off = np.flatnonzero(self.dx > SUCCESS_THRESH)
         return int(off[0]) if len(off) else None
+
+    def on_track(self) -> list[tuple[int, int]]:
+        """The runs of steps within 1 cm of the reference, as (first, last) indices."""
+        on = np.concatenate([[False], self.dx <= SUCCESS_THRESH, [False]])
+        edges = np.flatnonzero(on[1:] != on[:-1])
+        return [(int(a), int(b) - 1) for a, b in zip(edges[::2], edges[1::2])]
 
     def how(self) -> str:
         """How the object left the track (see the module docstring)."""
@@ -82,6 +97,16 @@ class Trace:
             lines.append(
                 f"leaves the track at step {k + 1} ({100 * (k + 1) / self.length:.0f} % of the reference): {self.how()}; there: error {self.dx[k] * 1000:.1f} mm, "
                 f"object {self.height[k] * 1000:.1f} mm up, target {self.target_height[k] * 1000:.1f} mm up, {int(self.hand_contacts[k])} hand and {int(self.table_contacts[k])} table contacts"
+            )
+            runs = self.on_track()
+            where = ", ".join(f"{a + 1}" if a == b else f"{a + 1}-{b + 1}" for a, b in runs[:4]) + (", ..." if len(runs) > 4 else "")
+            lines.append(f"on the track (within 1 cm) on {sum(b - a + 1 for a, b in runs)} of {self.steps} steps" + (f": steps {where}" if runs else ""))
+        if self.held_frames:
+            frames = self.steps + self.held_frames
+            hits = int(np.count_nonzero(self.dx <= SUCCESS_THRESH)) + self.held_hits
+            lines.append(
+                f"TCDM's metric counts {frames} reference frames and the episode ran {self.steps} steps: the last step's object position stands for the "
+                f"{self.held_frames} frames after it too, within 1 cm of {self.held_hits} of them ({self.held_error * 1000:.1f} mm off on average); success {hits} of {frames}"
             )
         for name, sl in (("before", slice(0, k if k is not None else self.steps)), ("after", slice(k, self.steps) if k is not None else slice(0, 0))):
             if sl.stop - sl.start <= 0:
@@ -147,10 +172,24 @@ def trace_episode(bundle, policy: str | Path | None, pregrasp: str = "auto", see
         qpos.append(d.qpos.copy())
         if term and not trunc and env.t < env.length - 1:
             end = f"terminated at step {env.t}: object {info['step_obj_err'] * 1000:.0f} mm from the reference"
+    held = np.linalg.norm(env.tracker.values - env.tracker.targets, axis=1)[len(rows["dx"]) :]  # the frames no step reached
     env.close()
     arr = {k: np.asarray(v) for k, v in rows.items()}
     success, error = float(info.get("obj_success", 0.0)), float(info.get("obj_err", 0.0))
-    return Trace(**arr, length=env.length - 1, success=success, error=error, end=end, start_contacts=start[0], start_tip_distance=start[2], start_error=start_dx, qpos=qpos)
+    return Trace(
+        **arr,
+        length=env.length - 1,
+        success=success,
+        error=error,
+        end=end,
+        start_contacts=start[0],
+        start_tip_distance=start[2],
+        start_error=start_dx,
+        qpos=qpos,
+        held_frames=len(held),
+        held_hits=int(np.count_nonzero(held <= SUCCESS_THRESH)),
+        held_error=float(held.mean()) if len(held) else 0.0,
+    )
 
 
 def render_strip(bundle, trace: Trace, path: Path, frames: int = 5, camera: str = "front", size: tuple[int, int] = (320, 240)) -> Path:
