@@ -130,6 +130,7 @@ def test_tcdm_success_metric_by_hand():
     err, succ = tr.stats()
     assert succ == pytest.approx(2 / 4)
     assert err == pytest.approx(math.sqrt(0.005**2 + 0 + 0.1**2 + 0.2**2) / 4)
+    assert tr.distances() == pytest.approx([0.005, 0.0, 0.1, 0.2])
 
 
 def test_episode_truncates_at_the_end_of_the_reference(sphere_bundle):

@@ -86,10 +86,17 @@ class ErrorTracker:
         self.values[self.i :] = v
         self.i += 1
 
+    def _squared(self) -> np.ndarray:
+        diff = self.values - self.targets
+        return np.einsum("ij,ij->i", diff, diff)
+
+    def distances(self) -> np.ndarray:
+        """Each frame's distance [m] from the value held against it."""
+        return np.sqrt(self._squared())
+
     def stats(self) -> tuple[float, float]:
         """(obj_err, obj_success) in one pass."""
-        diff = self.values - self.targets
-        sq = np.einsum("ij,ij->i", diff, diff)
+        sq = self._squared()
         return math.sqrt(float(sq.sum())) / len(self.targets), float(np.count_nonzero(sq <= self.thresh**2)) / len(sq)
 
     @property

@@ -103,7 +103,7 @@ class Trace:
             lines.append(f"on the track (within 1 cm) on {sum(b - a + 1 for a, b in runs)} of {self.steps} steps" + (f": steps {where}" if runs else ""))
         if self.held_frames:
             frames = self.steps + self.held_frames
-            hits = int(np.count_nonzero(self.dx <= SUCCESS_THRESH)) + self.held_hits
+            hits = sum(b - a + 1 for a, b in self.on_track()) + self.held_hits
             lines.append(
                 f"TCDM's metric counts {frames} reference frames and the episode ran {self.steps} steps: the last step's object position stands for the "
                 f"{self.held_frames} frames after it too, within 1 cm of {self.held_hits} of them ({self.held_error * 1000:.1f} mm off on average); success {hits} of {frames}"
@@ -172,7 +172,7 @@ def trace_episode(bundle, policy: str | Path | None, pregrasp: str = "auto", see
         qpos.append(d.qpos.copy())
         if term and not trunc and env.t < env.length - 1:
             end = f"terminated at step {env.t}: object {info['step_obj_err'] * 1000:.0f} mm from the reference"
-    held = np.linalg.norm(env.tracker.values - env.tracker.targets, axis=1)[len(rows["dx"]) :]  # the frames no step reached
+    held = env.tracker.distances()[len(rows["dx"]) :]  # the frames no step reached
     env.close()
     arr = {k: np.asarray(v) for k, v in rows.items()}
     success, error = float(info.get("obj_success", 0.0)), float(info.get("obj_err", 0.0))
