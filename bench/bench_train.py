@@ -11,13 +11,16 @@
 Each of (a) and (b) trains ``--steps`` env steps from scratch (PGDM's hyper-parameters); the rate
 is steps / wall time, set-up excluded. (b)'s wall time is split into collecting rollouts and PPO's
 updates, and one update (5 epochs over a 4096-step rollout) is timed again at 1 and 2 torch threads
-(the trainer uses 1: ``train.ppo._torch_threads``). Default bundle: the embedded crackerbox-lift on
+(the trainer uses 1: ``train.ppo._torch_threads``). Each part also prints the cores it kept busy
+(the process's CPU time over wall time, all threads): what an overlap could still fill; and the
+share of the machine's CPU the hypervisor stole meanwhile, which makes a rate low. Default bundle: the embedded crackerbox-lift on
 Adroit.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import tempfile
 import time
@@ -27,6 +30,28 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
 import numpy as np  # noqa: E402
+
+
+def _snap() -> np.ndarray:
+    """(wall s, this process's CPU s over all its threads, the machine's CPU ticks stolen by the
+    hypervisor, all its CPU ticks) now; the ticks from /proc/stat, 0 where there is none."""
+    ticks = [0, 0]
+    try:
+        v = [int(x) for x in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:9]]
+        ticks = [v[7], sum(v)]
+    except (OSError, ValueError, IndexError):
+        pass
+    return np.array([time.perf_counter(), time.process_time(), *ticks], dtype=float)
+
+
+def _usage(d: np.ndarray, cores: bool = True) -> str:
+    """The cores a part kept busy (its CPU seconds over wall seconds; ``cores`` False where the work
+    ran in subprocesses, which this process's CPU time does not count) and the share of the
+    machine's CPU the hypervisor stole meanwhile (a noisy neighbour: the part's rate is then low)."""
+    parts = [f"{d[1] / d[0]:.2f} of {os.cpu_count()} cores busy"] if cores else []
+    if d[3] > 0:
+        parts.append(f"{100 * d[2] / d[3]:.0f} % of the CPU stolen")
+    return ", ".join(parts)
 
 
 class _Split:
@@ -47,12 +72,13 @@ class _Split:
             def _on_step(self) -> bool:
                 return True
 
-        self.callback, self.seconds, self._t = Timer(), {"rollout": 0.0, "update": 0.0}, None
+        self.callback, self._t = Timer(), None
+        self.sums = {"rollout": np.zeros(4), "update": np.zeros(4)}  # _snap()'s differences
 
     def mark(self, finished: str) -> None:
-        now = time.perf_counter()
+        now = _snap()
         if self._t is not None:
-            self.seconds[finished] += now - self._t
+            self.sums[finished] += now - self._t
         self._t = now
 
 
@@ -71,7 +97,7 @@ def _update_seconds(model, threads: int, repeats: int = 3) -> float:
     return float(np.median(times))
 
 
-def _train_rate(bundle: str, steps: int, n_envs: int, vec_env: str, out: Path, split: _Split | None = None, threads: dict | None = None) -> float:
+def _train_rate(bundle: str, steps: int, n_envs: int, vec_env: str, out: Path, split: _Split | None = None, threads: dict | None = None) -> tuple[float, str]:
     from task_compiler.runtime.env import TaskEnv
     from task_compiler.train.ppo import PPOConfig, TrainConfig, _torch_threads, apply_warm_start, build_model, make_vec_env, warm_start_action
 
@@ -81,18 +107,27 @@ def _train_rate(bundle: str, steps: int, n_envs: int, vec_env: str, out: Path, s
     model = build_model(cfg, env, None)
     apply_warm_start(model, warm_start_action(TaskEnv(bundle)))  # as the trainer: the policy's mean starts at the hold action
     model.learn(total_timesteps=cfg.ppo.steps_per_iteration)  # warm-up: one iteration (imports, allocation)
-    t0 = time.perf_counter()
+    t0 = _snap()
     model.learn(total_timesteps=steps, reset_num_timesteps=False, callback=split.callback if split else None)
-    rate = steps / (time.perf_counter() - t0)
+    d = _snap() - t0
+    rate = steps / d[0]
     if split is not None:
         split.mark("update")  # the last update, after the last rollout
     if threads is not None:  # the buffer still holds the last rollout
         threads.update({t: _update_seconds(model, t) for t in (1, 2)})
     env.close()
-    return rate
+    return rate, _usage(d, cores=vec_env == "batched")
 
 
-def _ceiling(bundle: str, n_envs: int, steps: int) -> tuple[float, float]:
+def _timed(steps, k: int, n_envs: int) -> tuple[float, str]:
+    """(env steps/s, ``_usage``) of ``steps(k)``."""
+    t0 = _snap()
+    steps(k)
+    d = _snap() - t0
+    return k * n_envs / d[0], _usage(d)
+
+
+def _ceiling(bundle: str, n_envs: int, steps: int) -> tuple[tuple[float, str], float, tuple[float, str]]:
     from task_compiler.runtime.vector import BatchedTaskEnv
 
     env = BatchedTaskEnv(bundle, n_envs)
@@ -100,25 +135,16 @@ def _ceiling(bundle: str, n_envs: int, steps: int) -> tuple[float, float]:
     a = np.zeros((n_envs,) + env.single_action_space.shape, dtype=np.float32)
     a[:] = env.ref.zero_action()
     k = max(1, steps // n_envs)
-    t0 = time.perf_counter()
-    for _ in range(k):
-        env.step(a)
-    env_rate = k * n_envs / (time.perf_counter() - t0)
+    fixed = _timed(lambda k: [env.step(a) for _ in range(k)], k, n_envs)
     rng = np.random.default_rng(0)  # the actions PPO's first policy takes: its mean (the hold action) + N(0, exp(-1.6))
     noisy = [np.clip(a + rng.normal(0, np.exp(-1.6), a.shape), -1, 1).astype(np.float32) for _ in range(16)]
     env.reset(seed=0)
-    t0 = time.perf_counter()
-    for i in range(k):
-        env.step(noisy[i % 16])
-    noisy_rate = k * n_envs / (time.perf_counter() - t0)
+    noisy_run = _timed(lambda k: [env.step(noisy[i % 16]) for i in range(k)], k, n_envs)
     env.reset(seed=0)  # the bare physics from the same start, the hold action's servo targets
     env._ctrl[:] = env.ref.ctrl_mid + a * env.ref.ctrl_half
-    t0 = time.perf_counter()
-    for _ in range(k):
-        env._run(list(range(n_envs)), env._physics_chunk)
-    phys_rate = k * n_envs / (time.perf_counter() - t0)
+    phys_rate, _ = _timed(lambda k: [env._run(list(range(n_envs)), env._physics_chunk) for _ in range(k)], k, n_envs)
     env.close()
-    return env_rate, phys_rate, noisy_rate
+    return fixed, phys_rate, noisy_run
 
 
 def main() -> None:
@@ -132,17 +158,18 @@ def main() -> None:
             from task_compiler.pipeline import Cache, compile_task
 
             args.bundle = str(compile_task(REPO / "raw_data" / "tasks" / "crackerbox-lift.toml", None, Path(tmp) / "out", Cache(Path(tmp) / "cache")).bundle)
-        env_rate, phys_rate, noisy_rate = _ceiling(args.bundle, args.n_envs, min(args.steps, 32_768))
+        (env_rate, env_cores), phys_rate, (noisy_rate, noisy_cores) = _ceiling(args.bundle, args.n_envs, min(args.steps, 32_768))
         split, threads = _Split(), {}
-        b = _train_rate(args.bundle, args.steps, args.n_envs, "batched", Path(tmp) / "b", split, threads)
-        a = _train_rate(args.bundle, args.steps, 2, "subproc", Path(tmp) / "a")
+        b, b_use = _train_rate(args.bundle, args.steps, args.n_envs, "batched", Path(tmp) / "b", split, threads)
+        a, a_use = _train_rate(args.bundle, args.steps, 2, "subproc", Path(tmp) / "a")
     print(f"bundle {args.bundle}, {args.steps} env steps each, PPO updates included")
-    print(f"  (a) previous trainer, SubprocVecEnv x 2 TaskEnvs:    {a:8.0f} env steps/s")
-    print(f"  (b) default trainer, batched env x {args.n_envs}:          {b:8.0f} env steps/s   ({b / a:.2f}x (a), {100 * b / env_rate:.1f} % of (c))")
-    print(f"  (c) ceiling, batched env stepping, fixed action: {env_rate:8.0f} env steps/s   (bare physics of its threads: {phys_rate:.0f})")
-    print(f"      the same with PPO's first policy's noise (N(hold, exp(-1.6))): {noisy_rate:.0f} env steps/s; (b) is {100 * b / noisy_rate:.1f} % of it")
-    r, u = split.seconds["rollout"], split.seconds["update"]
-    print(f"  (b)'s wall time: rollouts {r:.1f} s ({args.steps / r:.0f} env steps/s while collecting), PPO updates {u:.1f} s ({100 * u / (r + u):.1f} %)")
+    print(f"  (a) previous trainer, SubprocVecEnv x 2 TaskEnvs:    {a:8.0f} env steps/s   ({a_use})")
+    print(f"  (b) default trainer, batched env x {args.n_envs}:          {b:8.0f} env steps/s   ({b / a:.2f}x (a), {100 * b / env_rate:.1f} % of (c); {b_use})")
+    print(f"  (c) ceiling, batched env stepping, fixed action: {env_rate:8.0f} env steps/s   (bare physics of its threads: {phys_rate:.0f}; {env_cores})")
+    print(f"      the same with PPO's first policy's noise (N(hold, exp(-1.6))): {noisy_rate:.0f} env steps/s ({noisy_cores}); (b) is {100 * b / noisy_rate:.1f} % of it")
+    r, u = split.sums["rollout"][0], split.sums["update"][0]
+    print(f"  (b)'s wall time: rollouts {r:.1f} s ({args.steps / r:.0f} env steps/s while collecting, {_usage(split.sums['rollout'])}),", end="")
+    print(f" PPO updates {u:.1f} s ({100 * u / (r + u):.1f} %, {_usage(split.sums['update'])})")
     print(f"  one PPO update (4096 steps, 5 epochs): {threads[1]:.3f} s at 1 torch thread, {threads[2]:.3f} s at 2")
 
 

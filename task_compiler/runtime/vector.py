@@ -28,6 +28,7 @@ randomisation and the DeepMimic / GRAFF* / curriculum baselines run on ``TaskEnv
 from __future__ import annotations
 
 import os
+from collections.abc import Callable, Iterable
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
@@ -74,7 +75,6 @@ class BatchedTaskEnv(gym.vector.VectorEnv):
         self._start_obs = r._observation()
         n, m = self.num_envs, self.model
         self.nthread = max(1, min(nthread or os.cpu_count() or 1, n))
-        self._chunks = [list(range(i, n, self.nthread)) for i in range(self.nthread)]
         self._pool = ThreadPoolExecutor(self.nthread) if self.nthread > 1 else None
         # gathered state (N, ...)
         self.xipos, self.xquat = np.zeros((n, 3)), np.zeros((n, 4))
@@ -99,7 +99,7 @@ class BatchedTaskEnv(gym.vector.VectorEnv):
 
     # ------------------------------------------------------------------ physics, in threads
 
-    def _physics_chunk(self, idx: list[int]) -> None:
+    def _physics_chunk(self, idx: Iterable[int]) -> None:
         r, m = self.ref, self.model
         for i in idx:
             d = self.datas[i]
@@ -127,17 +127,22 @@ class BatchedTaskEnv(gym.vector.VectorEnv):
                 self.xmat[i] = d.xmat[r.obj_body]
                 mujoco.mj_objectVelocity(self.model, d, mujoco.mjtObj.mjOBJ_BODY, r.obj_body, self.bvel[i], 1)
 
-    def _run(self, idx: list[int], fn) -> None:
+    def _run(self, idx: list[int], fn: Callable[[Iterable[int]], None]) -> None:
+        """``fn`` over the envs ``idx`` on the pool's threads, each taking the next env as it finishes
+        the last (one shared iterator, whose ``next`` holds the GIL): an env whose hand makes more
+        contacts costs more physics, and a fixed half each left one core waiting for the other
+        (README, training throughput). The result does not depend on which thread steps an env:
+        each has its own ``MjData``."""
         if self._pool is None or len(idx) < 2:
             fn(idx)
             return
-        parts = [idx[k :: self.nthread] for k in range(self.nthread)]
-        list(self._pool.map(fn, [p for p in parts if p]))
+        shared = iter(idx)
+        list(self._pool.map(fn, [shared] * min(self.nthread, len(idx))))
 
     # ------------------------------------------------------------------ the task, vectorised
 
     def _reset_envs(self, idx: np.ndarray) -> None:
-        def restore(js: list[int]) -> None:
+        def restore(js: Iterable[int]) -> None:
             for i in js:
                 d = self.datas[i]
                 mujoco.mj_resetData(self.model, d)
