@@ -113,12 +113,35 @@ def make_vec_env(bundle: str, n_envs: int, seed: int, baseline: str = "pgdm", pr
 
 
 def _torch_threads() -> None:
-    """One torch thread: the physics threads have the cores while rollouts are collected, and PGDM's
-    256-128 MLP gains little from a second one in the update (one update of a 4096-step rollout:
-    0.463 s at 1 thread, 0.408 s at 2, 19.5 % of the wall time; ``bench/bench_train.py``)."""
+    """One torch thread: the physics threads have the cores while rollouts are collected (the
+    policy's forward pass on 32 observations gains nothing from a second); ``update_on_all_cores``
+    gives the update, which runs alone, all of them."""
     import torch
 
     torch.set_num_threads(1)
+
+
+def update_on_all_cores():
+    """A callback giving PPO's update all cores and the rollout one torch thread (``_torch_threads``):
+    nothing else runs during the update (PPO's next rollout needs its result), and it is 13-18 % of
+    the trainer's wall time (README, training throughput: ``bench/bench_train.py``)."""
+    import torch
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class UpdateOnAllCores(BaseCallback):
+        def _on_rollout_start(self) -> None:
+            torch.set_num_threads(1)
+
+        def _on_rollout_end(self) -> None:
+            torch.set_num_threads(os.cpu_count() or 1)
+
+        def _on_step(self) -> bool:
+            return True
+
+        def _on_training_end(self) -> None:
+            torch.set_num_threads(1)
+
+    return UpdateOnAllCores()
 
 
 def default_pregrasp(bundle) -> str:
@@ -225,6 +248,7 @@ def _callbacks(cfg: TrainConfig, out: Path, bundle_info: dict[str, Any]):
     # evaluation batched too: one env per evaluation episode (at most 8)
     eval_env = make_vec_env(cfg.bundle, max(1, min(cfg.eval_episodes, 8)), cfg.seed + 10_000, cfg.baseline, cfg.pregrasp, cfg.vec_env)
     cbs = [
+        update_on_all_cores(),
         InfoCallback(),
         Progress(),
         VersionedCheckpoint(),
@@ -309,6 +333,9 @@ def build_model(cfg: TrainConfig, env, tb_dir: Path | None):
             activation_fn=torch.nn.Tanh,
             ortho_init=True,
             log_std_init=p.log_std_init,
+            # SB3's Adam (its eps), with torch's fused kernel: the same update in one pass over
+            # the parameters instead of one per tensor (README, training throughput)
+            optimizer_kwargs=dict(eps=1e-5, fused=True),
         ),
         tensorboard_log=str(tb_dir) if tb_dir else None,
         seed=cfg.seed,
