@@ -5,7 +5,8 @@
 (a) the previous trainer: SB3 PPO over a SubprocVecEnv of 2 TaskEnvs;
 (b) the default trainer: SB3 PPO over the batched env (--n-envs simulations in this process);
 (c) the ceiling: the batched env stepped with a fixed action, no learning (physics + the task's
-    vectorised bookkeeping), and the bare physics of the same thread pool alone; and the batched
+    vectorised bookkeeping), and the bare physics of the same thread pool alone (and through
+    ``mujoco.rollout``'s persistent pool, the other path that releases the GIL); and the batched
     env under the noisy actions PPO's first policy takes (moving hands make contacts, and
     contacts cost physics: the fair ceiling of (b)).
 Each of (a) and (b) trains ``--steps`` env steps from scratch (PGDM's hyper-parameters); the rate
@@ -29,6 +30,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
+import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 
@@ -130,7 +132,7 @@ def _timed(steps, k: int, n_envs: int) -> tuple[float, str]:
     return k * n_envs / d[0], _usage(d)
 
 
-def _ceiling(bundle: str, n_envs: int, steps: int) -> tuple[tuple[float, str], float, tuple[float, str]]:
+def _ceiling(bundle: str, n_envs: int, steps: int) -> tuple[tuple[float, str], float, tuple[float, str], float | None]:
     from task_compiler.runtime.vector import BatchedTaskEnv
 
     env = BatchedTaskEnv(bundle, n_envs)
@@ -146,8 +148,37 @@ def _ceiling(bundle: str, n_envs: int, steps: int) -> tuple[tuple[float, str], f
     env.reset(seed=0)  # the bare physics from the same start, the hold action's servo targets
     env._ctrl[:] = env.ref.ctrl_mid + a * env.ref.ctrl_half
     phys_rate, _ = _timed(lambda k: [env._run(list(range(n_envs)), env._physics_chunk) for _ in range(k)], k, n_envs)
+    ro_rate = _rollout_rate(env, k) if not (env.ref._bias_dofs or env.ref._dmc_stepping) else None
     env.close()
-    return fixed, phys_rate, noisy_run
+    return fixed, phys_rate, noisy_run, ro_rate
+
+
+def _rollout_rate(env, k: int) -> float:
+    """The same bare physics through ``mujoco.rollout`` (its persistent thread pool, as many threads
+    as the batched env's): each control step hands it the N full-physics states and the held
+    controls and takes the states back; it keeps no ``MjData`` per env, so the task's arrays (body
+    positions, velocities) would still have to be recomputed from the states. Only for a bundle
+    stepped with ``mj_step`` x substeps (the compiler profile): TCDM's profile applies its gravity
+    compensation and dm_control's split step between substeps, which a rollout cannot."""
+    from mujoco import rollout
+
+    m, n, spec = env.model, env.num_envs, mujoco.mjtState.mjSTATE_FULLPHYSICS
+    states = np.zeros((n, mujoco.mj_stateSize(m, spec)))
+    for i, d in enumerate(env.datas):
+        mujoco.mj_getState(m, d, states[i], spec)
+    control = np.repeat(env._ctrl[:, None], env.ref.substeps, axis=1)
+    out = np.empty((n, env.ref.substeps, states.shape[1]))
+    with rollout.Rollout(nthread=env.nthread) as pool:
+        datas = [mujoco.MjData(m) for _ in range(env.nthread)]
+
+        def steps(k: int) -> None:
+            s = states
+            for _ in range(k):
+                pool.rollout(m, datas, s, control, nstep=env.ref.substeps, state=out)
+                s = out[:, -1].copy()
+
+        steps(1)  # the pool's start
+        return _timed(steps, k, n)[0]
 
 
 def main() -> None:
@@ -161,7 +192,7 @@ def main() -> None:
             from task_compiler.pipeline import Cache, compile_task
 
             args.bundle = str(compile_task(REPO / "raw_data" / "tasks" / "crackerbox-lift.toml", None, Path(tmp) / "out", Cache(Path(tmp) / "cache")).bundle)
-        (env_rate, env_cores), phys_rate, (noisy_rate, noisy_cores) = _ceiling(args.bundle, args.n_envs, min(args.steps, 32_768))
+        (env_rate, env_cores), phys_rate, (noisy_rate, noisy_cores), ro_rate = _ceiling(args.bundle, args.n_envs, min(args.steps, 32_768))
         split, threads = _Split(), {}
         b, b_use = _train_rate(args.bundle, args.steps, args.n_envs, "batched", Path(tmp) / "b", split, threads)
         a, a_use = _train_rate(args.bundle, args.steps, 2, "subproc", Path(tmp) / "a")
@@ -169,6 +200,8 @@ def main() -> None:
     print(f"  (a) previous trainer, SubprocVecEnv x 2 TaskEnvs:    {a:8.0f} env steps/s   ({a_use})")
     print(f"  (b) default trainer, batched env x {args.n_envs}:          {b:8.0f} env steps/s   ({b / a:.2f}x (a), {100 * b / env_rate:.1f} % of (c); {b_use})")
     print(f"  (c) ceiling, batched env stepping, fixed action: {env_rate:8.0f} env steps/s   (bare physics of its threads: {phys_rate:.0f}; {env_cores})")
+    ro = f"{ro_rate:.0f} env steps/s" if ro_rate else "not run: the bundle's stepping (TCDM's split step) is not a rollout's"
+    print(f"      bare physics through mujoco.rollout's persistent pool ({min(os.cpu_count() or 1, args.n_envs)} threads, states in and out): {ro}")
     print(f"      the same with PPO's first policy's noise (N(hold, exp(-1.6))): {noisy_rate:.0f} env steps/s ({noisy_cores}); (b) is {100 * b / noisy_rate:.1f} % of it")
     r, u = split.sums["rollout"][0], split.sums["update"][0]
     print(f"  (b)'s wall time: rollouts {r:.1f} s ({args.steps / r:.0f} env steps/s while collecting, {_usage(split.sums['rollout'])}),", end="")
