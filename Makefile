@@ -64,7 +64,7 @@ bench: setup-test
 	$(BIN)/python bench/bench_mass.py
 	$(BIN)/python bench/bench_env.py
 	$(BIN)/python bench/bench_retarget.py
-	@echo "run by hand: bench/bench_ppo.py (200k-step PPO, ~10 min), bench/bench_train.py (throughput, ~6 min),"
+	@echo "run by hand: bench/bench_ppo.py (200k-step PPO, ~10 min), bench/bench_train.py (throughput, 6-18 min by machine),"
 	@echo "  bench/bench_tcdm_parity.py and bench_env.py --tcdm (need TCDM_ROOT), bench/bench_stress.py (~15 min at 10k steps),"
 	@echo "  bench/bench_learn.py (hours: nohup ... &)"
 
