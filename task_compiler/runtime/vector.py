@@ -7,9 +7,10 @@ to 1e-9 (tests/test_vector.py):
 - one ``MjModel`` shared by N ``MjData``;
 - the physics of each control step (the bundle's gravity compensation and stepping, as
   ``TaskEnv._physics``) runs in a thread pool: MuJoCo's stepping releases the GIL, so the
-  threads step the envs in parallel, each taking the next as it finishes one (measured against ``mujoco.rollout``:
-  ``bench/bench_train.py``); each thread also copies the few state arrays the task reads
-  (object centre of mass and orientation, qpos, qvel, keypoints, warnings);
+  threads step the envs in parallel, each taking the next as it finishes one (measured against
+  ``mujoco.rollout``, which cannot run TCDM's split step: ``bench/bench_train.py``); each thread
+  also copies the few state arrays the task reads (object centre of mass and orientation, qpos,
+  qvel, keypoints, warnings);
 - reward, lift bonus, termination, truncation, TCDM's success metric and the observation
   are computed for all envs at once in numpy from those arrays (no Python loop over envs);
 - a reset restores a stored start state (``mj_setState``, the integration state), so

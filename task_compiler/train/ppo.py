@@ -123,7 +123,7 @@ def _torch_threads() -> None:
 
 def update_on_all_cores():
     """A callback giving PPO's update all cores and the rollout one torch thread (``_torch_threads``):
-    nothing else runs during the update (PPO's next rollout needs its result), and it is 13-18 % of
+    nothing else runs during the update (PPO's next rollout needs its result), and it is 12-20 % of
     the trainer's wall time (README, training throughput: ``bench/bench_train.py``)."""
     import torch
     from stable_baselines3.common.callbacks import BaseCallback
