@@ -12,7 +12,7 @@
 Each of (a) and (b) trains ``--steps`` env steps from scratch (PGDM's hyper-parameters); the rate
 is steps / wall time, set-up excluded. (b)'s wall time is split into collecting rollouts and PPO's
 updates, and one update (5 epochs over a 4096-step rollout) is timed again at 1 and 2 torch threads
-(the trainer's update uses all cores: ``train.ppo.update_on_all_cores``). Each part also prints the cores it kept busy
+(the trainer uses 1: ``train.ppo._torch_threads``). Each part also prints the cores it kept busy
 (the process's CPU time over wall time, all threads): what an overlap could still fill; and the
 share of the machine's CPU the hypervisor stole meanwhile, which makes a rate low. Default bundle: the embedded crackerbox-lift on
 Adroit.
@@ -100,10 +100,8 @@ def _update_seconds(model, threads: int, repeats: int = 3) -> float:
 
 
 def _train_rate(bundle: str, steps: int, n_envs: int, vec_env: str, out: Path, split: _Split | None = None, threads: dict | None = None) -> tuple[float, str]:
-    from stable_baselines3.common.callbacks import CallbackList
-
     from task_compiler.runtime.env import TaskEnv
-    from task_compiler.train.ppo import PPOConfig, TrainConfig, _torch_threads, apply_warm_start, build_model, make_vec_env, update_on_all_cores, warm_start_action
+    from task_compiler.train.ppo import PPOConfig, TrainConfig, _torch_threads, apply_warm_start, build_model, make_vec_env, warm_start_action
 
     cfg = TrainConfig(bundle=bundle, steps=steps, out=str(out), n_envs=n_envs, vec_env=vec_env, pregrasp="initialized", eval_every=10**9, checkpoint_every=10**9, progress=False, ppo=PPOConfig())
     _torch_threads()
@@ -112,8 +110,7 @@ def _train_rate(bundle: str, steps: int, n_envs: int, vec_env: str, out: Path, s
     apply_warm_start(model, warm_start_action(TaskEnv(bundle)))  # as the trainer: the policy's mean starts at the hold action
     model.learn(total_timesteps=cfg.ppo.steps_per_iteration)  # warm-up: one iteration (imports, allocation)
     t0 = _snap()
-    callbacks = CallbackList([update_on_all_cores()] + ([split.callback] if split else []))  # as the trainer
-    model.learn(total_timesteps=steps, reset_num_timesteps=False, callback=callbacks)
+    model.learn(total_timesteps=steps, reset_num_timesteps=False, callback=split.callback if split else None)
     d = _snap() - t0
     rate = steps / d[0]
     if split is not None:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 
 import numpy as np
 import pytest
@@ -16,7 +15,7 @@ pytest.importorskip("torch")
 from task_compiler.cli import main  # noqa: E402
 from task_compiler.runtime.env import TaskEnv  # noqa: E402
 from task_compiler.train.evaluate import evaluate  # noqa: E402
-from task_compiler.train.ppo import PPOConfig, TrainConfig, apply_warm_start, build_model, make_vec_env, train, update_on_all_cores, warm_start_action  # noqa: E402
+from task_compiler.train.ppo import PPOConfig, TrainConfig, apply_warm_start, build_model, make_vec_env, train, warm_start_action  # noqa: E402
 from tests.helpers import compiled_sphere  # noqa: E402
 
 
@@ -25,14 +24,7 @@ def bundle(tmp_path_factory, shared_cache):
     return compiled_sphere(tmp_path_factory.mktemp("tr"), shared_cache)
 
 
-def test_update_on_all_cores_and_fused_adam(bundle, tmp_path):
-    import torch
-
-    cb = update_on_all_cores()
-    cb.on_rollout_end()  # PPO's update next: alone, on all cores
-    assert torch.get_num_threads() == (os.cpu_count() or 1)
-    cb.on_rollout_start()  # the rollout: the physics threads have the cores
-    assert torch.get_num_threads() == 1
+def test_fused_adam(bundle, tmp_path):
     cfg = TrainConfig(bundle=str(bundle), steps=128, out=str(tmp_path), n_envs=2, vec_env="batched", progress=False)
     opt = build_model(cfg, make_vec_env(str(bundle), 2, 0), None).policy.optimizer
     assert opt.defaults["fused"] and opt.defaults["eps"] == 1e-5  # SB3's eps kept

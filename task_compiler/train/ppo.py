@@ -113,35 +113,13 @@ def make_vec_env(bundle: str, n_envs: int, seed: int, baseline: str = "pgdm", pr
 
 
 def _torch_threads() -> None:
-    """One torch thread: the physics threads have the cores while rollouts are collected (the
-    policy's forward pass on 32 observations gains nothing from a second); ``update_on_all_cores``
-    gives the update, which runs alone, all of them."""
+    """One torch thread: the physics threads have the cores while rollouts are collected. The update
+    would gain from all cores (one update 0.79-0.94 s fused at 2 threads, 1.04-1.14 at 1; README,
+    training throughput), but once torch's OpenMP pool has more than one thread, a process forked
+    after it (the local launcher's sweep workers) hangs in libgomp on its first parallel kernel."""
     import torch
 
     torch.set_num_threads(1)
-
-
-def update_on_all_cores():
-    """A callback giving PPO's update all cores and the rollout one torch thread (``_torch_threads``):
-    nothing else runs during the update (PPO's next rollout needs its result), and it is 12-20 % of
-    the trainer's wall time (README, training throughput: ``bench/bench_train.py``)."""
-    import torch
-    from stable_baselines3.common.callbacks import BaseCallback
-
-    class UpdateOnAllCores(BaseCallback):
-        def _on_rollout_start(self) -> None:
-            torch.set_num_threads(1)
-
-        def _on_rollout_end(self) -> None:
-            torch.set_num_threads(os.cpu_count() or 1)
-
-        def _on_step(self) -> bool:
-            return True
-
-        def _on_training_end(self) -> None:
-            torch.set_num_threads(1)
-
-    return UpdateOnAllCores()
 
 
 def default_pregrasp(bundle) -> str:
@@ -248,7 +226,6 @@ def _callbacks(cfg: TrainConfig, out: Path, bundle_info: dict[str, Any]):
     # evaluation batched too: one env per evaluation episode (at most 8)
     eval_env = make_vec_env(cfg.bundle, max(1, min(cfg.eval_episodes, 8)), cfg.seed + 10_000, cfg.baseline, cfg.pregrasp, cfg.vec_env)
     cbs = [
-        update_on_all_cores(),
         InfoCallback(),
         Progress(),
         VersionedCheckpoint(),
