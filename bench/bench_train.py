@@ -121,10 +121,11 @@ def _train_rate(bundle: str, steps: int, n_envs: int, vec_env: str, out: Path, s
     return rate, _usage(d, cores=vec_env == "batched")
 
 
-def _timed(steps, k: int, n_envs: int) -> tuple[float, str]:
-    """(env steps/s, ``_usage``) of ``steps(k)``."""
+def _timed(step, k: int, n_envs: int) -> tuple[float, str]:
+    """(env steps/s, ``_usage``) of ``step(i)`` for i in range(k), each a step of ``n_envs``."""
     t0 = _snap()
-    steps(k)
+    for i in range(k):
+        step(i)
     d = _snap() - t0
     return k * n_envs / d[0], _usage(d)
 
@@ -137,14 +138,14 @@ def _ceiling(bundle: str, n_envs: int, steps: int) -> tuple[tuple[float, str], f
     a = np.zeros((n_envs,) + env.single_action_space.shape, dtype=np.float32)
     a[:] = env.ref.zero_action()
     k = max(1, steps // n_envs)
-    fixed = _timed(lambda k: [env.step(a) for _ in range(k)], k, n_envs)
+    fixed = _timed(lambda i: env.step(a), k, n_envs)
     rng = np.random.default_rng(0)  # the actions PPO's first policy takes: its mean (the hold action) + N(0, exp(-1.6))
     noisy = [np.clip(a + rng.normal(0, np.exp(-1.6), a.shape), -1, 1).astype(np.float32) for _ in range(16)]
     env.reset(seed=0)
-    noisy_run = _timed(lambda k: [env.step(noisy[i % 16]) for i in range(k)], k, n_envs)
+    noisy_run = _timed(lambda i: env.step(noisy[i % 16]), k, n_envs)
     env.reset(seed=0)  # the bare physics from the same start, the hold action's servo targets
     env._ctrl[:] = env.ref.ctrl_mid + a * env.ref.ctrl_half
-    phys_rate, _ = _timed(lambda k: [env._run(list(range(n_envs)), env._physics_chunk) for _ in range(k)], k, n_envs)
+    phys_rate, _ = _timed(lambda i: env._run(list(range(n_envs)), env._physics_chunk), k, n_envs)
     ro_rate = _rollout_rate(env, k) if not (env.ref._bias_dofs or env.ref._dmc_stepping) else None
     env.close()
     return fixed, phys_rate, noisy_run, ro_rate
@@ -168,14 +169,12 @@ def _rollout_rate(env, k: int) -> float:
     with rollout.Rollout(nthread=env.nthread) as pool:
         datas = [mujoco.MjData(m) for _ in range(env.nthread)]
 
-        def steps(k: int) -> None:
-            s = states
-            for _ in range(k):
-                pool.rollout(m, datas, s, control, nstep=env.ref.substeps, state=out)
-                s = out[:, -1].copy()
+        def step(i: int) -> None:  # from the last control step's states
+            pool.rollout(m, datas, states, control, nstep=env.ref.substeps, state=out)
+            states[:] = out[:, -1]
 
-        steps(1)  # the pool's start
-        return _timed(steps, k, n)[0]
+        step(0)  # the pool's start
+        return _timed(step, k, n)[0]
 
 
 def main() -> None:
