@@ -66,7 +66,7 @@ bench: setup-test
 	$(BIN)/python bench/bench_retarget.py
 	@echo "run by hand: bench/bench_ppo.py (200k-step PPO, ~10 min), bench/bench_train.py (throughput, 6-18 min by machine),"
 	@echo "  bench/bench_tcdm_parity.py and bench_env.py --tcdm (need TCDM_ROOT), bench/bench_stress.py (~15 min at 10k steps),"
-	@echo "  bench/bench_learn.py (hours: nohup ... &)"
+	@echo "  bench/bench_learn.py (hours: nohup ... &), bench/bench_tcdm_learning.py (policies and PPO in TCDM's env; need TCDM_ROOT)"
 
 clean:
 	find compiled_tasks -mindepth 1 -maxdepth 1 ! -name README.md -exec rm -rf {} +

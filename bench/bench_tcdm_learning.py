@@ -1,7 +1,7 @@
 """Trained policies and learning, side by side with the original TCDM env, in one run.
 
     python bench/bench_tcdm_learning.py eval [--tasks duck-lift,...]
-    nohup python bench/bench_tcdm_learning.py train [--task hammer-use1] [--steps 1000000] > out.txt &
+    nohup python bench/bench_tcdm_learning.py train [--task hammer-use1] [--steps 300000] > out.txt &
 
 ``eval``: each kept checkpoint of ``bench_learn`` (``bench/results/learn/<task>``) runs one
 deterministic episode from TCDM's motion_planned start in TaskEnv (the bundle compiled here that it
@@ -11,11 +11,12 @@ episodes' observations. A policy trained here scores the same in the original en
 task compiled here is the original's, to the precision that the closed loop keeps.
 
 ``train``: the default trainer's PPO (PGDM's settings, the warm-started mean, seed 0, 32 envs) from
-scratch for ``--steps`` on the batched env of the bundle compiled here, then on 32 copies of TCDM's
-env in subprocesses (TCDM's own set-up; its warm start from its own ``zero_ac``). Printed side by
-side every ``--every`` steps: the training policy's mean episode return and success over its last
-100 episodes, and each side's env steps/s. The two runs start from the same weights and draw the
-same noise, so they agree until the physics' last-digit differences compound.
+scratch for ``--steps`` on 32 copies of TCDM's env in subprocesses (TCDM's own set-up; its warm
+start from its own ``zero_ac``), then on the batched env of the bundle compiled here. Every
+``--every`` steps, as each run goes and side by side at the end: the training policy's mean
+episode return and success over its last 100 episodes, and the minutes each run took. The two runs
+start from the same weights and draw the same noise, so they agree until the last-digit
+differences of the observations (float32) compound.
 
 Both need TCDM's code and dm_control (``pip install -e '.[parity]'``; TCDM_ROOT or
 TASK_COMPILER_REFERENCE). Tasks: the TCDM task files of ``bench_learn``'s six (door-open is compiled
@@ -119,17 +120,19 @@ def eval_kept(tasks: list[str], work: Path) -> None:
 class _Curve:
     """The training policy's mean return and success over its last 100 episodes, per rollout."""
 
-    def __init__(self):
+    def __init__(self, label: str, every: int):
         from stable_baselines3.common.callbacks import BaseCallback
 
         self.rows: list[tuple[int, float, float, float]] = []
-        outer = self
+        outer, t0 = self, time.perf_counter()
 
         class _CB(BaseCallback):
             def _on_rollout_end(self) -> None:
-                eps = self.model.ep_info_buffer
+                eps, n = self.model.ep_info_buffer, self.model.num_timesteps
                 if eps:
-                    outer.rows.append((self.model.num_timesteps, time.perf_counter(), float(np.mean([e["r"] for e in eps])), float(np.mean([e["obj_success"] for e in eps]))))
+                    outer.rows.append((n, time.perf_counter() - t0, float(np.mean([e["r"] for e in eps])), float(np.mean([e["obj_success"] for e in eps]))))
+                    if n // every > (n - self.model.n_steps * self.model.n_envs) // every:  # as it goes: a stopped run keeps what it printed
+                        print(f"    {label} {n:>8}: return {outer.rows[-1][2]:7.2f}, training success {100 * outer.rows[-1][3]:5.1f} %, {outer.rows[-1][1] / 60:5.1f} min", flush=True)
 
             def _on_step(self) -> bool:
                 return True
@@ -137,16 +140,16 @@ class _Curve:
         self.callback = _CB()
 
 
-def _learn(env, model, warm: np.ndarray, steps: int, label: str) -> list[tuple[int, float, float, float]]:
+def _learn(env, model, warm: np.ndarray, steps: int, every: int, label: str) -> list[tuple[int, float, float, float]]:
     from task_compiler.train.ppo import apply_warm_start
 
     apply_warm_start(model, warm)
-    curve = _Curve()
+    curve = _Curve(label, every)
     t0 = time.perf_counter()
     model.learn(total_timesteps=steps, callback=curve.callback)
     env.close()
     print(f"  {label}: {steps} steps in {(time.perf_counter() - t0) / 60:.1f} min ({steps / (time.perf_counter() - t0):.0f} env steps/s)", flush=True)
-    return [(s, t - t0, r, ok) for s, t, r, ok in curve.rows]
+    return curve.rows
 
 
 def train_side_by_side(task: str, steps: int, every: int, work: Path) -> None:
@@ -168,11 +171,11 @@ def train_side_by_side(task: str, steps: int, every: int, work: Path) -> None:
     theirs_warm[6:] += 0.2
     theirs_warm = np.clip(theirs_warm, -1, 1)
     print(f"{task}: {steps} steps each, {n} envs, seed 0; warm starts differ by {np.abs(ours_warm - theirs_warm).max():.1e}", flush=True)
-    env = make_vec_env(bundle, n, 0, "pgdm", "motion_planned", "batched")
-    ours = _learn(env, build_model(cfg, env, None), ours_warm, steps, "compiled here, batched env")
-    stem = _stem(task)
+    stem = _stem(task)  # the original env first: the slower of the two
     env = VecMonitor(SubprocVecEnv([lambda: OriginalEnv(stem) for _ in range(n)], start_method="spawn"), info_keywords=INFO_KEYS)
-    theirs = _learn(env, build_model(cfg, env, None), theirs_warm, steps, "TCDM's env, 32 subprocesses")
+    theirs = _learn(env, build_model(cfg, env, None), theirs_warm, steps, every, "TCDM's env, 32 subprocesses")
+    env = make_vec_env(bundle, n, 0, "pgdm", "motion_planned", "batched")
+    ours = _learn(env, build_model(cfg, env, None), ours_warm, steps, every, "compiled here, batched env")
     print("steps | return: here, TCDM | training success: here, TCDM | minutes: here, TCDM")
     for mark in range(every, steps + 1, every):
         a = next((r for r in ours if r[0] >= mark), ours[-1])
@@ -185,8 +188,8 @@ def main() -> None:
     ap.add_argument("part", choices=("eval", "train"))
     ap.add_argument("--tasks", default=",".join(TASKS), help="eval: comma-separated")
     ap.add_argument("--task", default="hammer-use1", help="train")
-    ap.add_argument("--steps", type=int, default=1_000_000)
-    ap.add_argument("--every", type=int, default=100_000)
+    ap.add_argument("--steps", type=int, default=300_000)
+    ap.add_argument("--every", type=int, default=30_000)
     ap.add_argument("--work", type=Path, default=None, help="where the bundles are compiled (default: a temporary folder)")
     args = ap.parse_args()
     why = tcdm_reference.why_unavailable()
