@@ -129,3 +129,36 @@ def test_gate_stress_check_names_the_warning(tcdm_root, tmp_path):
     rep = Report()
     stress_check(rep, model, b.manifest)
     assert not rep.ok and "mjWARN_" in rep.checks[0].value and ("body '" in rep.checks[0].value or "info" in rep.checks[0].value)
+
+
+def test_a_policy_scores_the_same_in_the_original_env(tcdm_root, tmp_path):
+    """bench_tcdm_learning's adapter: one deterministic episode of a policy (here a fixed
+    open-loop sway about the hold action) in TaskEnv and in TCDM's env, from the motion_planned start."""
+    import tcdm_reference
+
+    why = tcdm_reference.why_unavailable()
+    if why:
+        pytest.skip(why)
+    import bench_tcdm_learning as bl
+
+    from task_compiler.runtime.env import TaskEnv
+
+    ours_env = TaskEnv(_compile(tcdm_root, "duck_lift", tmp_path).bundle, pregrasp="motion_planned")
+    theirs_env = bl.OriginalEnv("duck_lift")
+    ours_env.reset(seed=0)
+    hold = ours_env.zero_action().astype(np.float32)
+
+    class Sway:  # the predict() of a policy: the same actions in both envs, step by step
+        def __init__(self):
+            self.t = 0
+
+        def predict(self, obs, deterministic=True):
+            self.t += 1
+            return np.clip(hold + 0.3 * np.sin(0.4 * self.t + np.arange(hold.size)), -1, 1).astype(np.float32), None
+
+    ours, o_obs = bl._episode(ours_env, Sway())
+    theirs, t_obs = bl._episode(theirs_env, Sway())
+    assert ours["length"] == theirs["length"] > 1
+    for k in ("success", "err", "return"):
+        assert abs(ours[k] - theirs[k]) <= 1e-6, (k, ours[k], theirs[k])
+    assert np.abs(o_obs - t_obs).max() <= 1e-6
