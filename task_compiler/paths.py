@@ -18,18 +18,34 @@ ENV_OUTPUT = "TASK_COMPILER_OUTPUT"
 ENV_REFERENCE = "TASK_COMPILER_REFERENCE"
 
 
-def raw_data_dir(explicit: str | Path | None = None) -> Path:
-    """Folder holding the embedded tasks (``raw_data/`` of a checkout).
+def shipped_raw_data() -> Path | None:
+    """The data the package ships: a checkout's ``raw_data/`` beside the package, or the wheel's
+    ``task_compiler/_raw_data`` (pyproject's force-include); None when neither is there."""
+    pkg = Path(__file__).resolve().parent
+    for cand in (pkg.parent / "raw_data", pkg / "_raw_data"):
+        if (cand / "tasks").is_dir():
+            return cand
+    return None
 
-    Flag, then ``TASK_COMPILER_RAW_DATA``, then ``./raw_data``.
+
+def raw_data_dir(explicit: str | Path | None = None) -> Path:
+    """Folder holding the embedded tasks and the bundled TCDM data (``raw_data/``).
+
+    Flag, then ``TASK_COMPILER_RAW_DATA``, then ``./raw_data``, then the package's own copy
+    (``shipped_raw_data``), so an installed wheel works from any folder.
     """
-    for cand in (explicit, os.environ.get(ENV_RAW_DATA), Path.cwd() / "raw_data"):
-        if cand and Path(cand).is_dir():
-            return Path(cand).resolve()
+    given = explicit or os.environ.get(ENV_RAW_DATA)
+    if given:  # a folder the user named is used or refused, never passed over
+        if not Path(given).is_dir():
+            raise DataNotFoundError("raw_data folder not found", where=given, fix=f"pass --raw-data DIR or set {ENV_RAW_DATA} to an existing folder")
+        return Path(given).resolve()
+    for cand in (Path.cwd() / "raw_data", shipped_raw_data()):
+        if cand and (cand / "tasks").is_dir():
+            return cand.resolve()
     raise DataNotFoundError(
         "no raw_data folder found",
-        where=explicit or Path.cwd() / "raw_data",
-        fix=f"run from the repository root, pass --raw-data DIR or set {ENV_RAW_DATA}",
+        where=Path.cwd() / "raw_data",
+        fix=f"reinstall task-compiler (its wheel ships raw_data), pass --raw-data DIR or set {ENV_RAW_DATA}",
     )
 
 

@@ -21,13 +21,12 @@ class DataPaths:
 
 def resolve(task: str, data: DataPaths = DataPaths(), demo: int | None = None, max_seconds: float | None = None):
     """A catalog id -> what compile_task takes: a TaskSpec built from raw data (GRAB, ADROIT) when
-    it is given, else the TCDM task file from a TCDM clone; a one-line error saying which data
-    the task needs and how to point at it otherwise."""
+    it is given, else the TCDM task file (``--tcdm-root``, ``TCDM_ROOT``, then the copy shipped in
+    raw_data/tcdm); a one-line error saying which data the task needs and how to point at it otherwise."""
     import os
-    from pathlib import Path
 
     from task_compiler.errors import DataNotFoundError
-    from task_compiler.sources import adroit, tcdm
+    from task_compiler.sources import adroit, tcdm_data
 
     t = get(task)
     grab_root = data.grab_root or os.environ.get("GRAB_ROOT")
@@ -38,21 +37,19 @@ def resolve(task: str, data: DataPaths = DataPaths(), demo: int | None = None, m
         return grab.task_spec(str(t.id), grab_root, mano_dir, data.grab_sequence, max_seconds)
     if t.trajectory == "adroit" and (data.adroit_data or os.environ.get(adroit.ENV_ADROIT_DATA)):
         return adroit.task_spec(str(t.id), data.adroit_data, demo=demo, max_seconds=max_seconds)
-    root = data.tcdm_root or os.environ.get(tcdm.ENV_TCDM_ROOT)
-    if root and t.tcdm_file and (Path(root) / "trajectories" / t.tcdm_file).is_file():
-        return Path(root) / "trajectories" / t.tcdm_file
+    if t.tcdm_file:
+        found = tcdm_data.task_file(t.tcdm_file, data.tcdm_root)
+        if found is not None:
+            return found
+    root = data.tcdm_root or os.environ.get(tcdm_data.ENV_TCDM_ROOT)
     if t.trajectory == "grab":
         need = "GRAB (set GRAB_ROOT to your GRAB download and MANO_DIR to the folder holding mano/MANO_RIGHT.pkl)"
     elif t.trajectory == "adroit":
         need = f"ADROIT demonstrations (set ADROIT_DATA or pass --adroit-data: a DAPG {adroit.TASKS[str(t.id)][0]}-v0_demos.pickle, D4RL or Minari file)"
     else:
         need = "its TCDM task file"
-    alt = (
-        f" or the TCDM task file (set TCDM_ROOT to a TCDM clone with trajectories/{t.tcdm_file})"
-        if t.tcdm_file and t.trajectory != "animator"
-        else (f" (set TCDM_ROOT to a TCDM clone with trajectories/{t.tcdm_file})" if t.tcdm_file else "")
-    )
-    raise DataNotFoundError(f"task {t.id} needs {need}{alt}", where=root or None, fix="point at the data and run again (the licence-gated data is not shipped)")
+    alt = f" or the TCDM task file trajectories/{t.tcdm_file} (shipped in raw_data/tcdm; or set TCDM_ROOT to a TCDM clone)" if t.tcdm_file else ""
+    raise DataNotFoundError(f"task {t.id} needs {need}{alt}", where=root or None, fix="point at the data and run again (GRAB, MANO and GrabNet are licence-gated and not shipped)")
 
 
 def task_target(task: str, data: DataPaths = DataPaths(), raw_data: str | None = None, demo: int | None = None, max_seconds: float | None = None):

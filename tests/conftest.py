@@ -34,6 +34,18 @@ def reference_data() -> Path:
     return found
 
 
+@pytest.fixture(scope="session")
+def tcdm_tree() -> Path:
+    """TCDM's data as the project ships it (raw_data/tcdm: task files, object and robot models),
+    there on every checkout; tests that need TCDM's code use ``reference_data``."""
+    from task_compiler.sources.tcdm_data import shipped_root
+
+    root = shipped_root()
+    if root is None:
+        pytest.fail("raw_data/tcdm is missing from the checkout (git checkout raw_data/tcdm)")
+    return root
+
+
 def find_reference_data() -> Path | None:
     """TASK_COMPILER_REFERENCE (the package's resolver), else ../shared/data beside the checkout."""
     from task_compiler.paths import reference_data_dir

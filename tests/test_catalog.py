@@ -24,26 +24,36 @@ def test_catalog_holds_the_benchmark():
     assert str(TaskId.parse("Flute_Pass1")) == "flute-pass1"
 
 
-def test_list_catalog_and_missing_data_errors(monkeypatch, capsys, tmp_path):
+def test_list_catalog_and_missing_data_errors(monkeypatch, capsys, tmp_path, shared_cache):
+    """With no data variable set, a TCDM task compiles from the shipped copy (raw_data/tcdm), from
+    any folder; an ADROIT task without its demos, or a TCDM_ROOT that is no TCDM tree, is a
+    one-line error naming the fix."""
+    import json
+
     assert main(["list", "--catalog"]) == 0
     out = capsys.readouterr().out
     assert out.count("\n") == 51 and "flute-pass1" in out and "not entered" not in out and "99.7 %" in out
     for var in ("TCDM_ROOT", "GRAB_ROOT", "MANO_DIR", "ADROIT_DATA"):
         monkeypatch.delenv(var, raising=False)
+    monkeypatch.setenv("TASK_COMPILER_CACHE", str(shared_cache))
     monkeypatch.chdir(tmp_path)
-    assert main(["compile", "flute-pass1"]) == 2
-    err = capsys.readouterr().err.strip()
-    assert "\n" not in err and "GRAB_ROOT" in err and "MANO_DIR" in err and "TCDM_ROOT" in err
+    assert main(["compile", "flute-pass1", "--out", str(tmp_path / "out")]) == 0
+    m = json.loads(next((tmp_path / "out" / "flute-pass1" / "adroit").glob("v*/manifest.json")).read_text())
+    assert m["fidelity"] == "tcdm" and m["provenance"]["tcdm_data"]["origin"] == "shipped" and m["provenance"]["tcdm_data"]["matches_shipped"]
+    capsys.readouterr()
     assert main(["compile", "door-open"]) == 2
     assert "ADROIT_DATA" in capsys.readouterr().err
+    monkeypatch.setenv("TCDM_ROOT", str(tmp_path / "nowhere"))
+    assert main(["compile", "flute-pass1", "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "nowhere" in err and "not a TCDM tree" in err and "unset it" in err
     with pytest.raises(Exception, match="not a TCDM task"):
         catalog.get("nonsense-task")
 
 
-@pytest.mark.reference
 @pytest.mark.slow
-def test_compile_by_id_from_the_tcdm_file(reference_data, monkeypatch, tmp_path, shared_cache, capsys):
-    monkeypatch.setenv("TCDM_ROOT", str(reference_data / "tcdm"))
+def test_compile_by_id_from_the_tcdm_file(tcdm_tree, monkeypatch, tmp_path, shared_cache, capsys):
+    monkeypatch.setenv("TCDM_ROOT", str(tcdm_tree))
     monkeypatch.setenv("TASK_COMPILER_CACHE", str(shared_cache))
     monkeypatch.chdir(tmp_path)
     assert main(["compile", "banana-pass1", "--robot", "dmanus", "--out", str(tmp_path / "out")]) == 0
@@ -51,15 +61,14 @@ def test_compile_by_id_from_the_tcdm_file(reference_data, monkeypatch, tmp_path,
     capsys.readouterr()
 
 
-@pytest.mark.reference
 @pytest.mark.slow
-def test_compile_all_summary(reference_data, tmp_path, shared_cache, monkeypatch):
+def test_compile_all_summary(tcdm_tree, tmp_path, shared_cache, monkeypatch):
     """compile-all over a two-task suite (monkeypatched) prints the table; missing data is a row."""
     from task_compiler import compile_all
 
     monkeypatch.setattr(catalog, "suite", lambda name: [catalog.get("banana-pass1"), catalog.get("door-open")])
     monkeypatch.delenv("ADROIT_DATA", raising=False)
-    rows = compile_all.compile_suite("tcdm30", "dmanus", tmp_path / "out", shared_cache, jobs=1, data=resolve.DataPaths(tcdm_root=str(reference_data / "tcdm")))
+    rows = compile_all.compile_suite("tcdm30", "dmanus", tmp_path / "out", shared_cache, jobs=1, data=resolve.DataPaths(tcdm_root=str(tcdm_tree)))
     assert [(r.task, r.status) for r in rows] == [("banana-pass1", "written"), ("door-open", "no data")]
     table = compile_all.summary(rows, 1.0)
     assert "2 tasks in 1 s: 1 written, 1 no data" in table

@@ -50,8 +50,7 @@ def test_round_trip_and_the_rotation_trap(source, mano_dir, tmp_path, request):
         from task_compiler.objects import mjcf_object
         from task_compiler.sources import tcdm
 
-        ref = request.getfixturevalue("reference_data")
-        spec = tcdm.task_spec(ref / "tcdm" / "trajectories" / "flute_pass1.npz")
+        spec = tcdm.task_spec(request.getfixturevalue("tcdm_tree") / "trajectories" / "flute_pass1.npz")
         d = tcdm.load(spec)
         vis, hulls, _ = mjcf_object.extract(Path(spec.object.params["xml"]))
         mesh, pos, quat = vis, d.trajectory.position, d.trajectory.quaternion

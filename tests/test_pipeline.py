@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from task_compiler.bundle.reader import read_bundle
+from task_compiler.bundle.schema import SCHEMA_VERSION
 from task_compiler.bundle.store import list_versions
 from task_compiler.errors import TaskFileError, ValidationError
 from task_compiler.objects import build as objects_stage
@@ -61,7 +62,7 @@ def test_bundle_contents(tmp_path, shared_cache, out_dir):
     res = compile_task(sphere_task_with_pregrasp(tmp_path), None, out_dir, Cache(shared_cache))
     b = read_bundle(res.bundle)
     m = b.manifest
-    assert m["schema_version"] == 3 and m["object"]["kind"] == "free" and m["control"] == {"timestep": 0.004, "substeps": 10, "control_dt": 0.04, "integrator": "implicitfast"}
+    assert m["schema_version"] == SCHEMA_VERSION and m["object"]["kind"] == "free" and m["control"] == {"timestep": 0.004, "substeps": 10, "control_dt": 0.04, "integrator": "implicitfast"}
     assert m["reward"] == {"lambda1": 10.0, "lambda2": 2.5, "alpha": 50.0, "beta": 5.0, "zeta": 0.02, "omega": 0.25}
     assert set(m["stages"]) == {"source", "objects", "bundle"}
     assert m["robot"]["nq"] == 30 and len(m["robot"]["actuators"]) == 30

@@ -100,9 +100,8 @@ TCDM_TASKS = ["banana_pass1", "spheremedium_lift", "duck_lift", "flute_pass1", "
 
 
 @pytest.mark.slow
-@pytest.mark.reference
 @pytest.mark.parametrize("target", ["dmanus", "dhand"])
-def test_tcdm_pregrasps_transfer_to_robel_hands_into_bundles(reference_data, target, tmp_path, shared_cache):
+def test_tcdm_pregrasps_transfer_to_robel_hands_into_bundles(tcdm_tree, target, tmp_path, shared_cache):
     """5 TCDM task files compiled onto D'Hand / D'Manus: the Adroit pre-grasp is transferred
     (FK -> IK -> clearance refine) into a bundle; every mapped fingertip is within 2 cm of the
     object surface, no penetration deeper than 1 mm (hand-object: none at all)."""
@@ -111,7 +110,7 @@ def test_tcdm_pregrasps_transfer_to_robel_hands_into_bundles(reference_data, tar
     from task_compiler.pipeline import Cache, compile_task
 
     for task in TCDM_TASKS:
-        res = compile_task(reference_data / "tcdm" / "trajectories" / f"{task}.npz", target, tmp_path / "out", Cache(shared_cache))
+        res = compile_task(tcdm_tree / "trajectories" / f"{task}.npz", target, tmp_path / "out", Cache(shared_cache))
         b = read_bundle(res.bundle)
         checks = {c.name: c for c in validate(b.path, b.manifest, dict(b.arrays)).checks}
         assert checks["pre-grasp: fingertips near object"].value <= 0.02, (task, checks["pre-grasp: fingertips near object"].message)
@@ -120,10 +119,9 @@ def test_tcdm_pregrasps_transfer_to_robel_hands_into_bundles(reference_data, tar
         assert checks["pre-grasp: hand self-penetration"].value <= 0.001, task
 
 
-@pytest.mark.reference
 @pytest.mark.slow
-def test_cli_retarget_tcdm_task_file(reference_data, tmp_path, capsys):
-    f = reference_data / "tcdm" / "trajectories" / "spheremedium_lift.npz"
+def test_cli_retarget_tcdm_task_file(tcdm_tree, tmp_path, capsys):
+    f = tcdm_tree / "trajectories" / "spheremedium_lift.npz"
     assert main(["retarget", "--robot", "dmanus", str(f), "-o", str(tmp_path / "pg.npz")]) == 0
     z = np.load(tmp_path / "pg.npz", allow_pickle=False)
     assert z["pregrasp_qpos"].shape == (16,) and str(z["robot"]) == "dmanus"

@@ -10,7 +10,7 @@ import pytest
 
 from task_compiler.errors import RobotError
 from task_compiler.robots import BUILTIN, get_robot
-from tests.conftest import find_reference_data
+from task_compiler.sources.tcdm_data import shipped_root
 
 
 def _originals(reference_dir: Path | None):
@@ -18,13 +18,13 @@ def _originals(reference_dir: Path | None):
     if reference_dir is None:
         return out
     for name in ("dhand", "dmanus"):
-        base = reference_dir / "tcdm" / "tcdm" / "envs" / "assets" / "robots" / name / "base.xml"
+        base = reference_dir / "tcdm" / "envs" / "assets" / "robots" / name / "base.xml"
         if base.is_file():
             out.append((f"{name}-original", lambda n=name, b=base: get_robot(n, b)))
     return out
 
 
-ROBOTS = [(n, lambda n=n: get_robot(n)) for n in BUILTIN] + _originals(find_reference_data())
+ROBOTS = [(n, lambda n=n: get_robot(n)) for n in BUILTIN] + _originals(shipped_root())
 
 
 @pytest.mark.parametrize("name, make", ROBOTS, ids=[r[0] for r in ROBOTS])
@@ -75,7 +75,6 @@ def _fk_errors(ours, theirs, pairs, n=1000, seed=0):
     return {k: np.array(v) for k, v in errs.items()}
 
 
-@pytest.mark.reference
 @pytest.mark.parametrize(
     "name, tips",
     [
@@ -83,10 +82,10 @@ def _fk_errors(ours, theirs, pairs, n=1000, seed=0):
         ("dmanus", {"ff_tip": "ffdistal_point", "rf_tip": "rfdistal_point", "th_tip": "thdistal_point"}),
     ],
 )
-def test_our_robel_hands_match_the_originals(reference_data, name, tips):
+def test_our_robel_hands_match_the_originals(tcdm_tree, name, tips):
     """1000 random configurations, same joint values by name: fingertip positions of our model vs
     TCDM's original (its *distal_point markers). Median <= 1 mm, max <= 3 mm."""
-    base = reference_data / "tcdm" / "tcdm" / "envs" / "assets" / "robots" / name / "base.xml"
+    base = tcdm_tree / "tcdm" / "envs" / "assets" / "robots" / name / "base.xml"
     if not base.is_file():
         pytest.skip(f"TCDM {name} model absent at {base}")
     spec = mujoco.MjSpec.from_file(str(base))
@@ -101,10 +100,9 @@ def test_our_robel_hands_match_the_originals(reference_data, name, tips):
         assert np.median(e) <= 0.001 and e.max() <= 0.003, (k, np.median(e), e.max())
 
 
-@pytest.mark.reference
-def test_adroit_matches_tcdm_original(reference_data):
+def test_adroit_matches_tcdm_original(tcdm_tree):
     """Same joint values by name -> the same fingertip positions as TCDM's adroit base.xml."""
-    base = reference_data / "tcdm" / "tcdm" / "envs" / "assets" / "robots" / "adroit" / "base.xml"
+    base = tcdm_tree / "tcdm" / "envs" / "assets" / "robots" / "adroit" / "base.xml"
     if not base.is_file():
         pytest.skip(f"TCDM adroit model absent at {base}")
     theirs = mujoco.MjModel.from_xml_path(str(base))

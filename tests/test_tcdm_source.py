@@ -10,8 +10,7 @@ from task_compiler.errors import TaskFileError
 from task_compiler.pipeline import Cache, compile_task
 
 
-@pytest.mark.reference
-def test_bundle_trajectory_is_the_tcdm_trajectory(reference_data, tmp_path, shared_cache):
+def test_bundle_trajectory_is_the_tcdm_trajectory(tcdm_tree, tmp_path, shared_cache):
     """TCDM tracks the object's COM; the bundle its body origin. Converting back gives TCDM's
     file to 1e-6 m; quaternions equal up to sign."""
     import mujoco
@@ -19,11 +18,11 @@ def test_bundle_trajectory_is_the_tcdm_trajectory(reference_data, tmp_path, shar
 
     from task_compiler.sources.tcdm import load_tcdm_task, object_xml
 
-    f = reference_data / "tcdm" / "trajectories" / "banana_pass1.npz"
+    f = tcdm_tree / "trajectories" / "banana_pass1.npz"
     res = compile_task(f, "dmanus", tmp_path / "out", Cache(shared_cache))
     b = read_bundle(res.bundle)
     t = load_tcdm_task(f)
-    model = mujoco.MjModel.from_xml_path(str(object_xml(reference_data / "tcdm", "banana")))
+    model = mujoco.MjModel.from_xml_path(str(object_xml(tcdm_tree, "banana")))
     com_local = model.body_ipos[model.body("object").id]
     q = np.asarray(b.arrays["object_quat"])
     com = b.arrays["object_pos"] + Rotation.from_quat(q[:, [1, 2, 3, 0]]).apply(com_local)
@@ -38,8 +37,7 @@ def test_bundle_trajectory_is_the_tcdm_trajectory(reference_data, tmp_path, shar
 
 
 @pytest.mark.slow
-@pytest.mark.reference
-def test_penetrating_tcdm_label_is_repaired_on_its_own_robot(reference_data, tmp_path, shared_cache):
+def test_penetrating_tcdm_label_is_repaired_on_its_own_robot(tcdm_tree, tmp_path, shared_cache):
     """duck_lift's Adroit label penetrates the duck by ~9 mm; compiled onto Adroit it is repaired
     (5 mm clearance, tendon limits) near the label, and the bundle passes the gate."""
     from task_compiler.bundle.validate import validate
@@ -47,7 +45,7 @@ def test_penetrating_tcdm_label_is_repaired_on_its_own_robot(reference_data, tmp
     from task_compiler.robots import get_robot
     from task_compiler.sources.tcdm import load_tcdm_task
 
-    f = reference_data / "tcdm" / "trajectories" / "duck_lift.npz"
+    f = tcdm_tree / "trajectories" / "duck_lift.npz"
     b = read_bundle(compile_task(f, None, tmp_path / "out", Cache(shared_cache), fidelity="compiler").bundle)
     assert validate(b.path, b.manifest, dict(b.arrays)).ok
     assert any("repaired" in n for n in b.manifest["provenance"]["notes"])
@@ -71,15 +69,14 @@ def test_truncated_tcdm_file(tmp_path):
         load_tcdm_task(tmp_path / "x_y.npz")
 
 
-@pytest.mark.reference
 @pytest.mark.parametrize("task", [pytest.param("banana_pass1", marks=pytest.mark.slow), pytest.param("spheremedium_lift", marks=pytest.mark.slow), pytest.param("duck_lift", marks=pytest.mark.slow)])
-def test_tcdm_tasks_onto_three_robots_keep_the_trajectory(task, reference_data, tmp_path, shared_cache):
+def test_tcdm_tasks_onto_three_robots_keep_the_trajectory(task, tcdm_tree, tmp_path, shared_cache):
     """#6's CI check: 3 task files x 3 robots; each bundle's trajectory is the file's (1e-6 m,
     quaternions equal up to sign) and the Adroit label round-trips FK + IK within 1 mm (median)."""
     from task_compiler.retarget.run import pregrasp_roundtrip
     from task_compiler.sources.tcdm import trajectory_error
 
-    f = reference_data / "tcdm" / "trajectories" / f"{task}.npz"
+    f = tcdm_tree / "trajectories" / f"{task}.npz"
     for robot in ("adroit", "dhand", "dmanus"):
         b = read_bundle(compile_task(f, robot, tmp_path / "out", Cache(shared_cache)).bundle)
         dpos, dq = trajectory_error(b, f)
@@ -87,12 +84,11 @@ def test_tcdm_tasks_onto_three_robots_keep_the_trajectory(task, reference_data, 
     assert np.median(pregrasp_roundtrip(f)) <= 0.001
 
 
-@pytest.mark.reference
-def test_compiler_profile_keeps_the_files_length(reference_data, tmp_path, shared_cache):
+def test_compiler_profile_keeps_the_files_length(tcdm_tree, tmp_path, shared_cache):
     """duck_lift stores 38 frames for a 21-frame episode: the bundle holds 21 (20 steps, as TCDM)."""
     from task_compiler.runtime.env import TaskEnv
 
-    f = reference_data / "tcdm" / "trajectories" / "duck_lift.npz"
+    f = tcdm_tree / "trajectories" / "duck_lift.npz"
     b = read_bundle(compile_task(f, "dmanus", tmp_path / "out", Cache(shared_cache)).bundle)
     assert b.manifest["length"] == 21 and len(b.arrays["object_pos"]) == 21
     env = TaskEnv(b)
@@ -116,7 +112,6 @@ def _variant(src, dest, **change):
     return dest
 
 
-@pytest.mark.reference
 @pytest.mark.parametrize(
     "what, change, says",
     [
@@ -130,11 +125,11 @@ def _variant(src, dest, **change):
         ("length past the frames", lambda a: {"length": np.array(10_000)}, "length"),
     ],
 )
-def test_malformed_tcdm_arrays_are_named(reference_data, tmp_path, what, change, says):
+def test_malformed_tcdm_arrays_are_named(tcdm_tree, tmp_path, what, change, says):
     from task_compiler.sources.safe_pickle import load_npz
     from task_compiler.sources.tcdm import load_tcdm_task
 
-    src = reference_data / "tcdm" / "trajectories" / "duck_lift.npz"
+    src = tcdm_tree / "trajectories" / "duck_lift.npz"
     a = load_npz(src, keys=("object_translation", "object_orientation", "s_0"))
     bad = _variant(src, tmp_path / "duck_lift.npz", **change(a))
     with pytest.raises(TaskFileError) as e:

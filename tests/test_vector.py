@@ -64,12 +64,11 @@ def test_batched_motion_planned_replays_once(sphere, tmp_path):
     assert _compare(planned, 3, 120, pregrasp="motion_planned") >= 1
 
 
-@pytest.mark.reference
 @pytest.mark.parametrize("stem", [pytest.param("duck_lift", marks=pytest.mark.slow), pytest.param("dhand_cup", marks=pytest.mark.slow), "dmanus_crackerbox"])  # make test-fast keeps one
-def test_batched_equals_taskenvs_tcdm_profile(reference_data, tmp_path, stem):
+def test_batched_equals_taskenvs_tcdm_profile(tcdm_tree, tmp_path, stem):
     from task_compiler.pipeline import Cache, compile_task
 
-    root = reference_data / "tcdm"
+    root = tcdm_tree
     b = compile_task(root / "trajectories" / f"{stem}.npz", None, tmp_path / "out", Cache(tmp_path / "cache"), tcdm_root=root).bundle
     assert _compare(b, 3, 300) >= 3
     assert _compare(b, 2, 100, pregrasp="motion_planned") >= 2

@@ -9,6 +9,9 @@ v3: adds ``fidelity`` ("tcdm" | "compiler"; absent = "compiler"), the TCDM profi
     gravity_compensation / stepping, ``scene_names``, ``robot.tcdm_bodies``, and the arrays
     ``object_com``, ``start_qpos``/``start_qvel``, ``planned_qpos``/``planned_qvel`` and
     ``tcdm_approach_actions``. v1 and v2 bundles read as the compiler profile.
+v4: adds ``provenance.tcdm_data`` to TCDM-profile bundles: which TCDM tree was read ("--tcdm-root",
+    "TCDM_ROOT", "task file" or "shipped", the raw_data/tcdm copy), and which of the files read
+    differ from the shipped copy's sha256 or are not in it. v1-v3 bundles read unchanged (absent).
 """
 
 from __future__ import annotations
@@ -18,8 +21,8 @@ from pathlib import PurePosixPath
 from task_compiler.errors import BundleError
 
 #: The one schema version constant. Readers accept SUPPORTED_SCHEMAS.
-SCHEMA_VERSION = 3
-SUPPORTED_SCHEMAS = (1, 2, 3)
+SCHEMA_VERSION = 4
+SUPPORTED_SCHEMAS = (1, 2, 3, 4)
 FIDELITIES = ("compiler", "tcdm")
 OBJECT_KINDS = ("free", "articulated")
 

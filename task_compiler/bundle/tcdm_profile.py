@@ -43,7 +43,9 @@ def profile_key(spec, root: Path):
     files = {str(p.relative_to(root)) if p.is_relative_to(root) else str(p): sha256_file(p) for p in scene.files}
     config = {"fidelity": "tcdm", "task_id": str(spec.task_id), "robot": t.robot, "file": spec.sha256, "reward": spec.reward.to_dict()}
     key = StageKey("bundle", PROFILE_STAGE_VERSION, config, {"tcdm_models": sha256_json(files)}, tool_versions("task-compiler", "mujoco"))
-    return key, t, scene
+    task_rel = spec.path.resolve().relative_to(root) if spec.path.resolve().is_relative_to(root) else None
+    read = {**files, **({task_rel.as_posix(): spec.sha256} if task_rel else {})}
+    return key, t, scene, read
 
 
 def _joint_values(quat_base: np.ndarray, pos_base: np.ndarray, com_local: np.ndarray, com: np.ndarray, quat: np.ndarray) -> np.ndarray:
@@ -62,21 +64,23 @@ def compile_profile(spec, out_root: Path, root: Path | None = None, allow_warnin
     """Compile a TCDM task file (a TaskSpec from ``tcdm.task_spec``) in the TCDM profile."""
     from task_compiler.bundle.assemble import CompileResult
     from task_compiler.bundle.store import bundle_home, find_up_to_date, lock, set_latest
-    from task_compiler.sources import tcdm
+    from task_compiler.sources import tcdm_data
 
     t0 = time.perf_counter()
-    root = tcdm.tcdm_root(root or spec.path.parent.parent)
-    key, t, scene = profile_key(spec, root)
+    tree = tcdm_data.find(root, spec.path)
+    root = tree.path
+    key, t, scene, read = profile_key(spec, root)
+    tcdm_data.check_shipped(read, tree)
     home = bundle_home(out_root, str(spec.task_id), t.robot)
     with lock(home):  # one writer per task/robot at a time
         existing = find_up_to_date(home, key.digest)
         if existing is not None:
             set_latest(home, existing.name)
             return CompileResult(existing, "up to date", {"bundle": True}, time.perf_counter() - t0)
-        return _write(spec, t, scene, key, home, root, allow_warnings, t0)
+        return _write(spec, t, scene, key, home, root, allow_warnings, t0, tcdm_data.provenance(read, tree))
 
 
-def _write(spec, t, scene, key, home: Path, root: Path, allow_warnings: bool, t0: float):
+def _write(spec, t, scene, key, home: Path, root: Path, allow_warnings: bool, t0: float, data_provenance: dict):
     """The TCDM-profile bundle, written as a new version (under the store's lock)."""
     import mujoco
 
@@ -190,7 +194,13 @@ def _write(spec, t, scene, key, home: Path, root: Path, allow_warnings: bool, t0
             for p in scene.files
             if p.suffix == ".xml"
         ],
-        "provenance": {"source_kind": "tcdm", "pregrasp_source": "Labeled", "notes": notes, "robot_model": f"TCDM's {t.robot} (base.xml + actuators.xml from the TCDM clone)"},
+        "provenance": {
+            "source_kind": "tcdm",
+            "pregrasp_source": "Labeled",
+            "notes": notes,
+            "robot_model": f"TCDM's {t.robot} (base.xml + actuators.xml from the TCDM tree)",
+            "tcdm_data": data_provenance,
+        },
         "control": {
             "timestep": scene.timestep,
             "substeps": int(t.substeps),

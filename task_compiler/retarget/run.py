@@ -80,7 +80,7 @@ def retarget_input(
         from task_compiler.sources.tcdm import tcdm_root as find_root
 
         t = load_tcdm_task(path)
-        root = find_root(tcdm_root or (os.environ.get("TCDM_ROOT") or path.parent.parent))
+        root = find_root(tcdm_root, path)
         src = get_robot(t.robot)
 
         def add(spec):

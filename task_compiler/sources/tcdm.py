@@ -9,7 +9,6 @@ plain containers only.
 
 from __future__ import annotations
 
-import os
 import pickle
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,8 +19,8 @@ from task_compiler.errors import DataNotFoundError, TaskCompilerError, TaskFileE
 from task_compiler.quat import rotation as quat_rotation
 from task_compiler.sources import Source
 from task_compiler.sources.safe_pickle import UNREADABLE, load_npz
+from task_compiler.sources.tcdm_data import ENV_TCDM_ROOT  # the one definition
 
-ENV_TCDM_ROOT = "TCDM_ROOT"
 #: TCDM moves every object's root body to this pose when it builds a task (mj_models/objects.py,
 #: ``object_generator``), whatever the object XML says (0.035): the object joints in ``s_0`` are
 #: relative to it. The DAPG hammer has its own.
@@ -147,11 +146,12 @@ def _scalar(value, key: str, path: Path) -> int:
     return int(float(a))
 
 
-def tcdm_root(explicit: str | Path | None = None) -> Path:
-    for cand in (explicit, os.environ.get(ENV_TCDM_ROOT)):
-        if cand and (Path(cand) / "tcdm" / "envs" / "assets").is_dir():
-            return Path(cand)
-    raise DataNotFoundError("no TCDM asset tree", where=explicit or f"${ENV_TCDM_ROOT}", fix=f"pass --tcdm-root or set {ENV_TCDM_ROOT} to a TCDM clone (with its submodules)")
+def tcdm_root(explicit: str | Path | None = None, task_file: str | Path | None = None) -> Path:
+    """The TCDM tree to read (``tcdm_data.find``: the flag, ``TCDM_ROOT``, the task file's clone,
+    the shipped copy)."""
+    from task_compiler.sources import tcdm_data
+
+    return tcdm_data.find(explicit, task_file).path
 
 
 def object_xml(root: Path, object_name: str) -> Path:
@@ -213,7 +213,7 @@ def task_spec(path: str | Path, root: str | Path | None = None, decompose: str =
 
     path = Path(path).resolve()
     t = load_tcdm_task(path)
-    tree = tcdm_root(root or path.parent.parent)
+    tree = tcdm_root(root, path)
     xml = object_xml(tree, t.object_name)
     timestep = 0.002 if t.object_name == "hammer" and "strike" in t.name else 0.004
     return TaskSpec(
@@ -283,7 +283,7 @@ def trajectory_error(bundle, task_file: str | Path, root: str | Path | None = No
     dots = np.abs(np.sum(q * fq / np.linalg.norm(fq, axis=1, keepdims=True), axis=1))
     if bundle.manifest["object"].get("kind") == "articulated":
         return float(np.max(np.abs(np.asarray(bundle.arrays["object_com"]) - t.object_pos[:n]))), float(np.max(np.abs(1.0 - dots)))
-    xml = object_xml(tcdm_root(root or Path(task_file).resolve().parent.parent), t.object_name)
+    xml = object_xml(tcdm_root(root, task_file), t.object_name)
     from task_compiler.robots.mjcf import absolutize_assets
 
     ospec = mujoco.MjSpec.from_file(str(xml))
