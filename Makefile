@@ -11,6 +11,8 @@ ARGS   ?=
 
 STEPS  ?= 200000
 OUT    ?= runs/$(TASK)-$(or $(ROBOT),default)
+# the task's own robot, as TCDM names its tasks (dhand-*, dmanus-*; every other task is Adroit's)
+OWN_ROBOT = $(if $(filter dmanus-%,$(TASK)),dmanus,$(if $(filter dhand-%,$(TASK)),dhand,adroit))
 
 .PHONY: setup setup-test compile compile-all compile-embedded train lint test test-fast bench clean
 
@@ -34,7 +36,8 @@ $(TSTAMP): $(STAMP)
 compile: setup
 	$(BIN)/task-compiler compile $(TASK) $(if $(ROBOT),--robot $(ROBOT)) --plan $(ARGS)
 
-# a whole suite, two processes: make compile-all SUITE=tcdm30|tcdm50 [ROBOT=dmanus] (needs TCDM_ROOT, GRAB_ROOT+MANO_DIR or ADROIT_DATA)
+# a whole suite, two processes: make compile-all SUITE=tcdm30|tcdm50 [ROBOT=dmanus] (TCDM's task files ship in
+# raw_data/tcdm; door-open needs ADROIT_DATA, the GRAB-sourced compiles GRAB_ROOT + MANO_DIR)
 compile-all: setup
 	$(BIN)/task-compiler compile-all --suite $(or $(SUITE),tcdm30) $(if $(ROBOT),--robot $(ROBOT)) -j $(or $(JOBS),2) $(ARGS)
 
@@ -43,7 +46,7 @@ compile-embedded: setup
 
 # compile the task (cached), then train PPO on its latest bundle
 train: compile setup-test
-	$(BIN)/task-compiler train compiled_tasks/$(TASK)/$(or $(ROBOT),adroit) --steps $(STEPS) --out $(OUT) --plot
+	$(BIN)/task-compiler train compiled_tasks/$(TASK)/$(or $(ROBOT),$(OWN_ROBOT)) --steps $(STEPS) --out $(OUT) --plot
 
 # house rules (pyproject [tool.ruff]): lint, formatting, and type hints on the stage modules' public functions
 STAGES := task_compiler/pipeline.py task_compiler/sources/__init__.py task_compiler/sources/stage.py task_compiler/objects/stage.py task_compiler/retarget/stage.py task_compiler/bundle/assemble.py
@@ -65,7 +68,7 @@ bench: setup-test
 	$(BIN)/python bench/bench_env.py
 	$(BIN)/python bench/bench_retarget.py
 	@echo "run by hand: bench/bench_ppo.py (200k-step PPO, ~10 min), bench/bench_train.py (throughput, 6-18 min by machine),"
-	@echo "  bench/bench_tcdm_parity.py and bench_env.py --tcdm (need TCDM_ROOT), bench/bench_stress.py (~15 min at 10k steps),"
+	@echo "  bench/bench_tcdm_parity.py and bench_env.py --tcdm (need TCDM's code: TCDM_ROOT), bench/bench_stress.py (~15 min at 10k steps),"
 	@echo "  bench/bench_learn.py (hours: nohup ... &), bench/bench_tcdm_learning.py (policies and PPO in TCDM's env; need TCDM_ROOT)"
 
 clean:

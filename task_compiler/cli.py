@@ -245,7 +245,18 @@ def cmd_render(args) -> int:
 
 
 def cmd_train(args) -> int:
-    from task_compiler.train.ppo import PPOConfig, TrainConfig, train
+    from dataclasses import replace
+
+    from task_compiler.errors import TaskCompilerError
+    from task_compiler.train.ppo import TrainConfig, ppo_config, train
+
+    overrides = {}
+    for item in args.ppo_set:
+        key, eq, value = item.partition("=")
+        if not eq or not key:
+            raise TaskCompilerError(f"--set {item!r} is not KEY=VALUE", fix="e.g. --set learning_rate=3e-4")
+        overrides[key.strip()] = value.strip()
+    ppo = replace(ppo_config(args.preset, overrides), **({"warm_start": False} if args.no_warm_start else {}))
 
     cfg = TrainConfig(
         bundle=args.bundle,
@@ -259,7 +270,7 @@ def cmd_train(args) -> int:
         checkpoint_every=args.checkpoint_every,
         resume=args.resume,
         vec_env=args.vec_env,
-        ppo=PPOConfig(warm_start=not args.no_warm_start),
+        ppo=ppo,
     )
     path = train(cfg)
     print(f"policy: {path}  (TensorBoard: tensorboard --logdir {Path(args.out) / 'tb'})")

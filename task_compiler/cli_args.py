@@ -169,6 +169,15 @@ def _add_train(sub) -> None:
     sp.add_argument("--checkpoint-every", type=int, default=20_480)
     sp.add_argument("--resume", action="store_true", help="continue from the run folder's latest checkpoint")
     sp.add_argument("--no-warm-start", action="store_true", help="do not start the policy mean at the pre-grasp")
+    sp.add_argument("--preset", default="pgdm", help="PPO settings by name (pgdm: the paper's Table 3)")
+    sp.add_argument(
+        "--set",
+        dest="ppo_set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override one PPO setting (repeatable): learning_rate=3e-4, normalize_obs=true, state_dependent_std=true, net_arch=400,300",
+    )
     sp.add_argument("--plot", action="store_true", help="write learning_curves.png at the end")
 
 

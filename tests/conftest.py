@@ -52,3 +52,12 @@ def find_reference_data() -> Path | None:
 
     beside = REPO.parent / "shared" / "data"
     return reference_data_dir() or (beside if beside.is_dir() else None)
+
+
+def pytest_collection_modifyitems(config, items):
+    """Every test that needs ../shared (the ``reference_data`` fixture, directly or through another
+    fixture) carries the ``reference`` marker, so ``-m "not reference"`` is the suite a machine
+    without ../shared runs."""
+    for item in items:
+        if "reference_data" in getattr(item, "fixturenames", ()):
+            item.add_marker(pytest.mark.reference)

@@ -136,3 +136,80 @@ def test_ppo_4096_steps_on_the_batched_env(bundle, tmp_path, capsys):
     info = json.loads((out / "policy.json").read_text())
     assert policy.is_file() and info["steps"] == 4096 and info["config"]["pregrasp"] == "initialized"  # the fixture has no approach
     assert "physics errors" in capsys.readouterr().err
+
+
+def test_preset_and_overrides_parse_or_name_the_fix():
+    from task_compiler.train.ppo import PRESETS, ppo_config
+
+    assert ppo_config() == PRESETS["pgdm"] == PPOConfig()
+    c = ppo_config("pgdm", {"learning_rate": "3e-4", "normalize_obs": "true", "net_arch": "400,300", "steps_per_iteration": "4080"})
+    assert (c.learning_rate, c.normalize_obs, c.net_arch, c.steps_per_iteration, c.gamma) == (3e-4, True, (400, 300), 4080, 0.95)
+    for bad, says in (({"learning_rat": "1"}, "unknown"), ({"normalize_obs": "maybe"}, "not a bool"), ({"batch_size": "1.5"}, "not a int")):
+        with pytest.raises(TaskCompilerError, match=says):
+            ppo_config("pgdm", bad)
+    with pytest.raises(TaskCompilerError, match="preset 'fastest' unknown"):
+        ppo_config("fastest")
+
+
+def test_observation_normalisation_lives_in_the_policy(bundle, tmp_path):
+    """normalize_obs: the statistics are the policy's buffers: constant within a rollout, updated
+    from the rollout just trained on (their mean is that rollout's observation mean), saved and
+    loaded with the weights, and applied by predict."""
+    from stable_baselines3 import PPO
+
+    from task_compiler.train.policies import ObsNormUpdate, RunningObsNorm
+
+    ppo = PPOConfig(steps_per_iteration=64, batch_size=64, n_epochs=1, normalize_obs=True)
+    cfg = TrainConfig(bundle=str(bundle), steps=128, n_envs=2, ppo=ppo)
+    vec = make_vec_env(str(bundle), 2, 0)
+    model = build_model(cfg, vec, None)
+    norm = model.policy.features_extractor
+    assert isinstance(norm, RunningObsNorm) and float(norm.mean.abs().max()) == 0.0
+    seen = {}
+
+    class Grab(ObsNormUpdate):
+        def _on_rollout_end(self) -> None:
+            seen.setdefault("first", self.model.rollout_buffer.observations.reshape(-1, norm.mean.numel()).copy())
+            seen.setdefault("mean_while_first", norm.mean.clone())
+            super()._on_rollout_end()
+
+    model.learn(128, callback=Grab())  # two rollouts: the second starts with the first's statistics
+    first = seen["first"]
+    assert float(seen["mean_while_first"].abs().max()) == 0.0  # unchanged until the rollout was trained on
+    assert np.allclose(norm.mean.numpy(), first.mean(0), atol=1e-5 * (1 + np.abs(first.mean(0))).max())
+    n, m0 = len(first), 1e-4  # the prior: mean 0, variance 1, weight 1e-4 (as SB3's RunningMeanStd)
+    expect = (m0 * 1.0 + n * first.var(0) + first.mean(0) ** 2 * m0 * n / (n + m0)) / (n + m0)
+    assert np.allclose(norm.var.numpy(), expect, rtol=1e-4, atol=1e-9)
+    model.save(tmp_path / "p.zip")
+    loaded = PPO.load(tmp_path / "p.zip", device="cpu")
+    assert np.array_equal(loaded.policy.features_extractor.mean.numpy(), norm.mean.numpy())
+    obs = first[:3]
+    a, _ = model.predict(obs, deterministic=True)
+    b, _ = loaded.predict(obs, deterministic=True)
+    assert np.array_equal(a, b)
+    loaded.policy.features_extractor.mean.zero_()  # the statistics change what the policy does
+    c, _ = loaded.predict(obs, deterministic=True)
+    assert not np.allclose(a, c)
+    vec.close()
+
+
+def test_state_dependent_std_starts_at_pgdms_noise_and_the_warm_start(bundle):
+    """state_dependent_std: the action layer outputs mean and log std; at initialisation the std is
+    exp(log_std_init) (the layer's 0.01 gain keeps its output near 0) and the mean is the warm start."""
+    import torch
+
+    env = TaskEnv(bundle)
+    warm = warm_start_action(env)
+    cfg = TrainConfig(bundle=str(bundle), steps=0, n_envs=1, ppo=PPOConfig(state_dependent_std=True))
+    vec = make_vec_env(str(bundle), 1, 0)
+    model = build_model(cfg, vec, None)
+    apply_warm_start(model, warm)
+    n = len(warm)
+    assert model.policy.action_net.out_features == 2 * n
+    obs, _ = env.reset(seed=0)
+    mean, _ = model.predict(obs, deterministic=True)
+    assert np.max(np.abs(mean - warm)) < 0.05
+    dist = model.policy.get_distribution(torch.as_tensor(obs[None], dtype=torch.float32)).distribution
+    std = dist.stddev.detach().numpy()[0]
+    assert std.shape == (n,) and np.allclose(std, np.exp(-1.6), rtol=0.1) and np.ptp(std) > 0  # state-dependent, near PGDM's start
+    vec.close()

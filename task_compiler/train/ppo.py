@@ -25,7 +25,8 @@ INFO = "policy.json"
 
 @dataclass(frozen=True)
 class PPOConfig:
-    """PGDM Table 3 (and TCDM's experiments/agent/ppo.yaml)."""
+    """PPO's settings; the defaults are PGDM's Table 3 (and TCDM's experiments/agent/ppo.yaml).
+    ``normalize_obs`` and ``state_dependent_std`` are off in PGDM (train/policies.py)."""
 
     gamma: float = 0.95
     gae_lambda: float = 0.95
@@ -39,6 +40,40 @@ class PPOConfig:
     net_arch: tuple[int, ...] = (256, 128)
     log_std_init: float = -1.6
     warm_start: bool = True
+    normalize_obs: bool = False  # running mean / variance inside the policy (policies.RunningObsNorm)
+    state_dependent_std: bool = False  # the action layer outputs the log std too (policies.StateStdPolicy)
+
+
+#: Named settings. ``pgdm`` is the paper's, the reference every other preset is held against.
+PRESETS = {"pgdm": PPOConfig()}
+
+
+def ppo_config(preset: str = "pgdm", overrides: dict[str, str] | None = None) -> PPOConfig:
+    """A preset with ``KEY=VALUE`` overrides (each value parsed as its field's type), or a
+    one-line error naming the unknown preset, key or value."""
+    from dataclasses import fields, replace
+
+    if preset not in PRESETS:
+        raise TaskCompilerError(f"preset '{preset}' unknown", fix=f"known: {', '.join(PRESETS)}")
+    base = PRESETS[preset]
+    types = {f.name: type(getattr(base, f.name)) for f in fields(base)}
+    changes: dict[str, Any] = {}
+    for key, value in (overrides or {}).items():
+        if key not in types:
+            raise TaskCompilerError(f"PPO setting '{key}' unknown", fix=f"known: {', '.join(types)}")
+        t = types[key]
+        try:
+            if t is bool:
+                if value.lower() not in ("true", "false", "1", "0"):
+                    raise ValueError(value)
+                changes[key] = value.lower() in ("true", "1")
+            elif t is tuple:
+                changes[key] = tuple(int(x) for x in value.split(","))
+            else:
+                changes[key] = t(value)
+        except ValueError:
+            raise TaskCompilerError(f"PPO setting {key}={value!r} is not a {t.__name__}", fix=f"give {key} as a {t.__name__} (net_arch: 256,128)") from None
+    return replace(base, **changes)
 
 
 @dataclass
@@ -225,7 +260,10 @@ def _callbacks(cfg: TrainConfig, out: Path, bundle_info: dict[str, Any]):
     per_env = lambda n: max(1, n // cfg.n_envs)  # noqa: E731
     # evaluation batched too: one env per evaluation episode (at most 8)
     eval_env = make_vec_env(cfg.bundle, max(1, min(cfg.eval_episodes, 8)), cfg.seed + 10_000, cfg.baseline, cfg.pregrasp, cfg.vec_env)
+    from task_compiler.train.policies import ObsNormUpdate
+
     cbs = [
+        ObsNormUpdate(),
         InfoCallback(),
         Progress(),
         VersionedCheckpoint(),
@@ -290,11 +328,14 @@ def build_model(cfg: TrainConfig, env, tb_dir: Path | None):
     import torch
     from stable_baselines3 import PPO
 
+    from task_compiler.train.policies import RunningObsNorm, StateStdPolicy
+
     p = cfg.ppo
     if p.steps_per_iteration % cfg.n_envs:
         raise TaskCompilerError(f"steps per iteration {p.steps_per_iteration} not divisible by n_envs {cfg.n_envs}", fix=f"use an n_envs that divides {p.steps_per_iteration} (32, 16, 8, ...)")
+    extra = dict(features_extractor_class=RunningObsNorm) if p.normalize_obs else {}
     model = PPO(
-        "MlpPolicy",
+        StateStdPolicy if p.state_dependent_std else "MlpPolicy",
         env,
         n_steps=p.steps_per_iteration // cfg.n_envs,
         batch_size=p.batch_size,
@@ -313,6 +354,7 @@ def build_model(cfg: TrainConfig, env, tb_dir: Path | None):
             # SB3's Adam (its eps), with torch's fused kernel: the same update in one pass over
             # the parameters instead of one per tensor (README, training throughput)
             optimizer_kwargs=dict(eps=1e-5, fused=True),
+            **extra,
         ),
         tensorboard_log=str(tb_dir) if tb_dir else None,
         seed=cfg.seed,
@@ -330,8 +372,10 @@ def apply_warm_start(model, action: np.ndarray) -> None:
     """Policy mean at the pre-grasp: the action layer's bias = the warm-start action."""
     import torch
 
+    from task_compiler.train.policies import action_mean_bias
+
     with torch.no_grad():
-        model.policy.action_net.bias.copy_(torch.as_tensor(action, dtype=torch.float32))
+        action_mean_bias(model.policy).copy_(torch.as_tensor(action, dtype=torch.float32))
 
 
 def train(cfg: TrainConfig) -> Path:
