@@ -25,7 +25,7 @@ import numpy as np  # noqa: E402
 
 from task_compiler.pipeline import Cache, compile_task  # noqa: E402
 from task_compiler.sources import adroit  # noqa: E402
-from tests.adroit_fixtures import to_d4rl, to_minari  # noqa: E402
+from task_compiler.synthetic.adroit import to_d4rl, to_minari  # noqa: E402
 
 
 def main() -> None:

@@ -25,7 +25,7 @@ import trimesh  # noqa: E402
 from task_compiler.objects import mjcf_object  # noqa: E402
 from task_compiler.quat import angle as quat_angle  # noqa: E402
 from task_compiler.sources import grab, grabnet, tcdm  # noqa: E402
-from tests.grab_fixtures import synthetic_grab, synthetic_grabnet, synthetic_mano  # noqa: E402
+from task_compiler.synthetic.grab import synthetic_grab, synthetic_grabnet, synthetic_mano  # noqa: E402
 
 
 def main() -> None:

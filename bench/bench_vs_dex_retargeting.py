@@ -67,7 +67,7 @@ def grab_sequence(tcdm_root: Path, stem: str, tmp: Path) -> tuple[np.ndarray, fl
     """A synthetic MANO hand carrying TCDM's ``stem`` object along its track, as a GRAB file, read back."""
     from task_compiler.objects import mjcf_object
     from task_compiler.sources import grab, tcdm
-    from tests.grab_fixtures import synthetic_grab, synthetic_mano
+    from task_compiler.synthetic.grab import synthetic_grab, synthetic_mano
 
     mano = synthetic_mano(tmp / "mano")
     spec = tcdm.task_spec(tcdm_root / "trajectories" / f"{stem}.npz")

@@ -20,6 +20,15 @@ def shared_cache(tmp_path_factory) -> Path:
     return tmp_path_factory.mktemp("cache")
 
 
+@pytest.fixture(scope="session")
+def sphere_bundle(tmp_path_factory, shared_cache) -> Path:
+    """The short sphere task compiled once per test session (read-only: a test that changes a
+    bundle copies it or derives a new version in its own tmp folder)."""
+    from tests.helpers import compiled_sphere
+
+    return compiled_sphere(tmp_path_factory.mktemp("sphere"), shared_cache)
+
+
 @pytest.fixture
 def out_dir(tmp_path) -> Path:
     return tmp_path / "compiled_tasks"

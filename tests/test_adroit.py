@@ -12,7 +12,7 @@ import pytest
 from task_compiler.bundle import schema
 from task_compiler.errors import DataNotFoundError, TaskFileError
 from task_compiler.sources import adroit
-from tests.adroit_fixtures import synthetic_episode, to_d4rl, to_minari, write_dapg
+from task_compiler.synthetic.adroit import synthetic_episode, to_d4rl, to_minari, write_dapg
 
 
 @pytest.fixture(scope="module")
@@ -201,15 +201,16 @@ def test_synthetic_episodes_compile(task, env, robots, tmp_path, shared_cache):
         assert b.manifest["object"]["body"] == "dapg_Object"
 
 
-def test_v1_bundles_stay_readable(tmp_path, shared_cache):
+def test_v1_bundles_stay_readable(tmp_path, sphere_bundle):
     """A schema-1 manifest (no object kind) reads as a free object, and the env runs on it."""
     import json
+    import shutil
 
     from task_compiler.bundle.reader import read_bundle
     from task_compiler.runtime.env import TaskEnv
-    from tests.helpers import compiled_sphere
 
-    b = compiled_sphere(tmp_path, shared_cache)
+    b = tmp_path / "v1"
+    shutil.copytree(sphere_bundle, b)
     m = json.loads((b / "manifest.json").read_text())
     m["schema_version"] = 1
     del m["object"]["kind"]

@@ -7,12 +7,11 @@ import pytest
 
 from task_compiler.cli import main
 from task_compiler.train.diagnose import Trace, render_strip, trace_episode
-from tests.helpers import compiled_sphere
 
 
-@pytest.fixture(scope="module")
-def bundle(tmp_path_factory, shared_cache):
-    return compiled_sphere(tmp_path_factory.mktemp("dg"), shared_cache)
+@pytest.fixture
+def bundle(sphere_bundle):
+    return sphere_bundle
 
 
 def _trace(height, target, contacts, dx) -> Trace:

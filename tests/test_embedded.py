@@ -34,9 +34,21 @@ def test_embedded_task_compiles_and_validates(task, shared_cache, out_dir):
     assert lift >= 0.1  # every embedded task lifts its object
 
 
-def test_crackerbox_is_the_papers_box():
-    spec = load_task_file(RAW_DATA / "tasks" / "crackerbox-lift.toml")
-    assert spec.object.params["size"] == [0.060, 0.158, 0.210] and spec.object.mass == 0.411
+def test_crackerbox_is_the_papers_box(shared_cache, out_dir):
+    """The compiled crackerbox-lift simulates the YCB cracker box of the paper's real-robot task
+    (YCB object 003: 0.060 x 0.158 x 0.210 m, 411 g): the bundle's object geometry and mass."""
+    import mujoco
+    import numpy as np
+
+    b = read_bundle(compile_task(RAW_DATA / "tasks" / "crackerbox-lift.toml", None, out_dir, Cache(shared_cache)).bundle)
+    m = b.manifest["object"]
+    assert m["mass_properties"]["mass"] == pytest.approx(0.411)
+    model = mujoco.MjModel.from_xml_path(str(b.path / "scene.xml"))
+    body = model.body(m["body"]).id
+    hulls = [g for g in range(model.ngeom) if model.geom_bodyid[g] == body and model.geom_contype[g]]  # what collides
+    assert len(hulls) == 1 and np.allclose(sorted(2 * model.geom_size[hulls[0]]), [0.060, 0.158, 0.210], atol=1e-6)  # its bounding box
+    assert sum(p["volume"] for p in m["parts"]) == pytest.approx(0.060 * 0.158 * 0.210)
+    assert model.body_mass[body] == pytest.approx(0.411)
 
 
 @pytest.mark.slow

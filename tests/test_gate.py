@@ -11,12 +11,11 @@ import pytest
 
 from task_compiler.bundle.reader import read_bundle
 from task_compiler.bundle.validate import validate
-from tests.helpers import compiled_sphere
 
 
-@pytest.fixture(scope="module")
-def good(tmp_path_factory, shared_cache):
-    return compiled_sphere(tmp_path_factory.mktemp("gate"), shared_cache)
+@pytest.fixture
+def good(sphere_bundle):
+    return sphere_bundle
 
 
 def _gate(folder, manifest=None, arrays=None):

@@ -13,7 +13,7 @@ pytest.importorskip("smplx")
 
 from task_compiler.errors import DataNotFoundError, TaskFileError  # noqa: E402
 from task_compiler.sources import grab  # noqa: E402
-from tests.grab_fixtures import synthetic_grab, synthetic_mano  # noqa: E402
+from task_compiler.synthetic.grab import synthetic_grab, synthetic_mano  # noqa: E402
 
 
 def _box_trajectory(n: int = 50):
@@ -146,7 +146,7 @@ def test_grabnet_prediction_becomes_a_gate_passing_pregrasp(mano_dir, tmp_path, 
 
     from task_compiler.pipeline import Cache, compile_task, load_spec
     from task_compiler.sources import grabnet
-    from tests.grab_fixtures import synthetic_grabnet
+    from task_compiler.synthetic.grab import synthetic_grabnet
     from tests.helpers import sphere_task_with_pregrasp
 
     ball = trimesh.creation.icosphere(subdivisions=3, radius=0.04)
@@ -168,7 +168,7 @@ def test_grabnet_bad_input(mano_dir, tmp_path):
     import trimesh
 
     from task_compiler.sources import grabnet
-    from tests.grab_fixtures import synthetic_grabnet
+    from task_compiler.synthetic.grab import synthetic_grabnet
 
     g = synthetic_grabnet(tmp_path / "g.npz", trimesh.creation.icosphere(radius=0.04))
     z = dict(np.load(g))

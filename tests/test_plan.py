@@ -9,12 +9,16 @@ import pytest
 
 from task_compiler.bundle.reader import read_bundle
 from task_compiler.cli import main
-from tests.helpers import compiled_sphere
 
 
 @pytest.fixture(scope="module")
-def bundle(tmp_path_factory, shared_cache):
-    return compiled_sphere(tmp_path_factory.mktemp("plan"), shared_cache)
+def bundle(tmp_path_factory, sphere_bundle):
+    """A copy of the session's sphere bundle in a home of its own (planning adds versions to it)."""
+    import shutil
+
+    home = tmp_path_factory.mktemp("plan") / "sphere-pass" / "adroit"
+    shutil.copytree(sphere_bundle.parent, home)
+    return home / sphere_bundle.name
 
 
 @pytest.mark.slow

@@ -20,12 +20,6 @@ from task_compiler.runtime.env import BaselineParams, Randomization, TaskEnv
 from task_compiler.runtime.reward import ErrorTracker, rotation_distance
 from task_compiler.taskspec import embedded_tasks
 from tests.conftest import RAW_DATA
-from tests.helpers import compiled_sphere
-
-
-@pytest.fixture(scope="module")
-def sphere_bundle(tmp_path_factory, shared_cache):
-    return compiled_sphere(tmp_path_factory.mktemp("rt"), shared_cache)
 
 
 @pytest.fixture(scope="module")
@@ -136,13 +130,16 @@ def test_tcdm_success_metric_by_hand():
 def test_episode_truncates_at_the_end_of_the_reference(sphere_bundle):
     env = TaskEnv(sphere_bundle)
     env.reset(seed=0)
-    n, done = 0, False
+    n, done, dxs = 0, False, []
     while not done:
         _, _, term, trunc, info = env.step(env.zero_action())
         n += 1
         done = term or trunc
+        dxs.append(info["step_obj_err"])
     assert trunc and not term and n == env.length - 1
-    assert 0.0 <= info["obj_success"] <= 1.0 and info["time_frac"] == pytest.approx((env.length - 1) / env.length)
+    # an episode run to its end: TCDM's success is the share of its steps within 1 cm of the reference
+    assert info["obj_success"] == pytest.approx(np.mean(np.array(dxs) <= 0.01)) and 0 < info["obj_success"] < 1
+    assert info["time_frac"] == pytest.approx((env.length - 1) / env.length)
 
 
 def test_reset_is_seeded_and_deterministic(sphere_bundle):

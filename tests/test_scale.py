@@ -33,15 +33,21 @@ def test_sweep_local_summary_and_relaunch(tmp_path, shared_cache):
     out = tmp_path / "sweep"
     res = sweep(["sphere-pass", "coffeecan-tilt"], None, 2, 4096, Local(2), out, shared_cache, DataPaths(), **SMALL)
     assert sorted((r["task"], r["seed"]) for r in res) == [("coffeecan-tilt", 0), ("coffeecan-tilt", 1), ("sphere-pass", 0), ("sphere-pass", 1)]
-    assert all(r["steps"] == 4096 and 0.0 <= r["success"] <= 1.0 for r in res)
+    assert all(r["steps"] == 4096 for r in res)
+    from task_compiler.train.evaluate import evaluate
+
+    for r in res:  # each row's figures are its own policy's evaluation
+        ev = evaluate(r["bundle"], Path(r["folder"]) / "policy.zip", episodes=r["eval_episodes"], seed=r["seed"])
+        assert (ev.success_mean, ev.err_mean) == (r["success"], r["error_m"])
     for f in ("summary.csv", "summary.md", "summary.png"):
         assert (out / f).stat().st_size > 0
     md = (out / "summary.md").read_text()
     assert "| sphere-pass | 2 | 4096 |" in md and "Table 4" in md
     before = {k: r["seconds"] for k, r in _results(out).items()}
-    t0 = time.perf_counter()
+    written = {p: p.stat().st_mtime_ns for p in out.glob("runs/*/seed*/**/*") if p.is_file()}
     again = sweep(["sphere-pass", "coffeecan-tilt"], None, 2, 4096, Local(2), out, shared_cache, DataPaths(), **SMALL)
-    assert time.perf_counter() - t0 < 60 and {(r["task"], r["seed"]): r["seconds"] for r in again} == before  # finished runs are skipped
+    assert {(r["task"], r["seed"]): r["seconds"] for r in again} == before  # finished runs are skipped:
+    assert {p: p.stat().st_mtime_ns for p in written} == written  # no policy, checkpoint or result rewritten
 
 
 @pytest.mark.slow

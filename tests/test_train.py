@@ -16,12 +16,11 @@ from task_compiler.cli import main  # noqa: E402
 from task_compiler.runtime.env import TaskEnv  # noqa: E402
 from task_compiler.train.evaluate import evaluate  # noqa: E402
 from task_compiler.train.ppo import PPOConfig, TrainConfig, apply_warm_start, build_model, make_vec_env, train, warm_start_action  # noqa: E402
-from tests.helpers import compiled_sphere  # noqa: E402
 
 
-@pytest.fixture(scope="module")
-def bundle(tmp_path_factory, shared_cache):
-    return compiled_sphere(tmp_path_factory.mktemp("tr"), shared_cache)
+@pytest.fixture
+def bundle(sphere_bundle):
+    return sphere_bundle
 
 
 def test_fused_adam(bundle, tmp_path):
@@ -80,7 +79,11 @@ def test_ppo_smoke_train_eval_resume_plot(bundle, tmp_path, capsys):
 
     tb = read_scalars(out)
     assert {"env/step_obj_err", "env/lift_frac", "env/step_reward", "env/obj_success"} <= set(tb)  # the reward's terms over training
-    assert all(0.0 <= v <= 1.0 for v in tb["env/lift_frac"][1]) and all(v >= 0 for v in tb["env/step_obj_err"][1])
+    # one point per rollout (2 of 1024 steps); lift_frac is the share of that rollout's 1024 env
+    # steps paid the lift bonus, so a multiple of 1/1024; the object is never exactly on its track
+    steps_logged, lift = tb["env/lift_frac"]
+    assert list(steps_logged) == [1024, 2048] and all(abs(v * 1024 - round(v * 1024)) < 1e-6 for v in lift)
+    assert all(v > 0 for v in tb["env/step_obj_err"][1])
     res = evaluate(bundle, policy, episodes=2)
     assert 0.0 <= res.success_mean <= 1.0 and res.length_mean > 0
     from task_compiler.train.evaluate import start_mode

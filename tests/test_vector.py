@@ -7,12 +7,11 @@ import pytest
 
 from task_compiler.runtime.env import TaskEnv
 from task_compiler.runtime.vector import BatchedTaskEnv
-from tests.helpers import compiled_sphere
 
 
-@pytest.fixture(scope="module")
-def sphere(tmp_path_factory, shared_cache):
-    return compiled_sphere(tmp_path_factory.mktemp("vec"), shared_cache)
+@pytest.fixture
+def sphere(sphere_bundle):
+    return sphere_bundle
 
 
 def _compare(bundle, n: int, steps: int, pregrasp: str = "initialized", seed: int = 0, **kw) -> int:
