@@ -55,8 +55,9 @@ lint: setup-test
 	$(BIN)/ruff format --check task_compiler bench tests tools
 	$(BIN)/ruff check --select ANN001,ANN201 $(STAGES)
 
+# the whole suite on all cores (pytest-xdist), the 15 slowest tests listed at the end
 test: lint
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n auto --durations=15
 
 # the edit loop: everything but the tests marked slow, on all cores (35 s on the 2-core machine)
 test-fast: setup-test

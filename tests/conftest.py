@@ -12,6 +12,9 @@ RAW_DATA = REPO / "raw_data"
 
 os.environ.setdefault("TASK_COMPILER_PROGRESS", "0")
 os.environ.setdefault("MUJOCO_GL", "egl")
+# one OpenMP thread per test process (xdist runs one per core): a process forked after torch's
+# OpenMP pool has two threads hangs in libgomp (the sweep's local workers are forked)
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 
 @pytest.fixture(scope="session")
