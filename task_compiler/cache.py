@@ -22,6 +22,14 @@ from typing import Any
 from task_compiler.hashing import sha256_file, sha256_json
 
 KEY_FILE = "key.json"
+#: The cache root's marker (the Cache Directory Tagging Specification's file: backup tools skip the
+#: folder). ``verify`` and ``clean`` touch only a folder that holds it.
+MARKER = "CACHEDIR.TAG"
+MARKER_TEXT = "Signature: 8a477f597d28d172789f06886806bc55\n# task-compiler stage cache (task_compiler/cache.py)\n"
+
+
+def _is_digest(name: str) -> bool:
+    return len(name) == 64 and all(c in "0123456789abcdef" for c in name)
 
 
 def _writer_alive(tmp: Path) -> bool:
@@ -125,6 +133,7 @@ class Cache:
             print(f"warning: cache entry for {key.stage} damaged ({why}): rebuilt", file=sys.stderr)
             self._discard(final)
         final.parent.mkdir(parents=True, exist_ok=True)
+        self._mark()
         for left in final.parent.glob(f".tmp-{final.name}-*"):  # a killed writer's folder for this entry
             if not _writer_alive(left):
                 shutil.rmtree(left, ignore_errors=True)
@@ -155,24 +164,53 @@ class Cache:
             return
         shutil.rmtree(aside, ignore_errors=True)
 
+    def _mark(self) -> None:
+        marker = self.root / MARKER
+        if not marker.is_file():
+            tmp = self.root / f".{MARKER}.{os.getpid()}.tmp"
+            tmp.write_text(MARKER_TEXT)
+            os.replace(tmp, marker)
+
+    def is_cache(self) -> bool:
+        """The folder holds this tool's marker (written with its first entry)."""
+        try:
+            return (self.root / MARKER).read_text().startswith(MARKER_TEXT.splitlines()[0])
+        except (OSError, UnicodeDecodeError):
+            return False
+
+    def _require_cache(self) -> None:
+        if not self.is_cache():
+            from task_compiler.errors import TaskCompilerError
+
+            raise TaskCompilerError(
+                f"not a task-compiler cache (no {MARKER} at its root): nothing was touched",
+                where=self.root,
+                fix="pass the cache folder (default ~/.cache/task-compiler, or TASK_COMPILER_CACHE); a cache gets its marker with its first entry",
+            )
+
     def verify(self) -> tuple[list[tuple[Path, str]], list[Path]]:
-        """(damaged entries with what is wrong, temporary folders whose writer is gone)."""
+        """(damaged entries with what is wrong, temporary folders whose writer is gone). Only what
+        is provably the cache's: under a marked root, ``<stage>/<sha256 digest>`` folders holding a
+        key.json, and ``<stage>/.tmp-<digest>-<pid>-<random>`` folders. Anything else is left alone."""
         damaged, stale = [], []
         if not self.root.is_dir():
             return damaged, stale
-        for stage in sorted(p for p in self.root.iterdir() if p.is_dir() and p.name != "runs"):
+        self._require_cache()
+        for stage in sorted(p for p in self.root.iterdir() if p.is_dir() and not p.name.startswith(".") and p.name != "runs"):
             for entry in sorted(stage.iterdir()):
-                if entry.name.startswith(".tmp-"):
-                    if not _writer_alive(entry):
+                parts = entry.name.split("-")
+                if entry.name.startswith(".tmp-") and entry.is_dir():
+                    digest = parts[2] if parts[1:2] == ["damaged"] and len(parts) > 2 else (parts[1] if len(parts) > 1 else "")
+                    if _is_digest(digest) and not _writer_alive(entry):
                         stale.append(entry)
-                elif entry.is_dir():
+                elif entry.is_dir() and _is_digest(entry.name) and (entry / KEY_FILE).is_file():
                     why = self.check(entry)
                     if why is not None:
                         damaged.append((entry, why))
         return damaged, stale
 
     def clean(self) -> tuple[int, int]:
-        """Remove damaged entries and stale temporary folders; returns their counts."""
+        """Remove damaged entries and stale temporary folders (``verify``'s); returns their counts."""
         damaged, stale = self.verify()
         for entry, _ in damaged:
             self._discard(entry)

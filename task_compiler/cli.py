@@ -269,6 +269,7 @@ def cmd_train(args) -> int:
         eval_every=args.eval_every,
         checkpoint_every=args.checkpoint_every,
         resume=args.resume,
+        overwrite=args.overwrite,
         vec_env=args.vec_env,
         ppo=ppo,
     )
@@ -372,7 +373,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("interrupted: no bundle was written", file=sys.stderr)
+        said = {
+            "train": "interrupted: the run folder keeps its last checkpoint (train ... --resume continues from it)",
+            "sweep": "interrupted: finished runs are kept; the same command resumes the others from their checkpoints",
+        }
+        print(said.get(args.command, "interrupted: nothing half-written was left (outputs are renamed into place when complete)"), file=sys.stderr)
         return 130
     except PermissionError as e:  # a read-only output, cache or run folder: the user's to fix
         if args.debug:

@@ -8,13 +8,39 @@ from task_compiler import __version__
 from task_compiler.types import PREGRASP_CLEARANCE
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with its errors in one line (the usage is one ``-h`` away), exit code 2."""
+
+    def error(self, message: str):
+        self.exit(2, f"error: {self.prog}: {message}; see {self.prog} -h\n")
+
+
+def count(text: str) -> int:
+    """A whole number >= 1 (steps, episodes, seeds, envs, samples, pixels)."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"{v} must be at least 1")
+    return v
+
+
+def pixels(text: str) -> int:
+    """An image side: 1 to 8192 pixels (MuJoCo's offscreen buffer is sized to it)."""
+    v = count(text)
+    if v > 8192:
+        raise argparse.ArgumentTypeError(f"{v} pixels is more than the 8192 an offscreen buffer takes; give at most 8192")
+    return v
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="task-compiler", description="Compile demonstrations into dexterous manipulation task bundles.")
+    p = _Parser(prog="task-compiler", description="Compile demonstrations into dexterous manipulation task bundles.")
     p.add_argument("--version", action="version", version=f"task-compiler {__version__}")
     p.add_argument("--debug", action="store_true", help="show tracebacks")
     p.add_argument("-v", "--verbose", action="store_true", help="log progress messages")
     # the same flags after the command name (task-compiler compile X --debug)
-    flags = argparse.ArgumentParser(add_help=False)
+    flags = _Parser(add_help=False)
     flags.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
     flags.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS, help="log progress messages")
     _sub = p.add_subparsers(dest="command", required=True)
@@ -31,7 +57,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _add_task_flags(sp) -> None:
     """The task argument and how to take it from a demonstration."""
-    sp.add_argument("task", help="embedded task id (raw_data/tasks/<id>.toml), a task .toml, a TCDM task .npz, or an ADROIT task id (door-open, ...)")
+    sp.add_argument("task", help="embedded task id (raw_data/tasks/<id>.toml), a TCDM-50 id (task-compiler list --catalog), a task .toml or a TCDM task .npz")
     sp.add_argument("--robot", help="robot name (default: the task file's): adroit, dhand, dmanus, allegro, leap, inspire (URDFs: HANDS_ROOT), urdf:PATH, or a spec .toml")
     sp.add_argument("--hand-spec", help="with --robot urdf:PATH: the hand's spec (fingertip links, finger map; robots/urdf.py)")
     sp.add_argument("--adroit-env", choices=("door", "hammer", "relocate", "pen"), help="the ADROIT environment (default: detected from the data)")
@@ -42,7 +68,7 @@ def _add_task_flags(sp) -> None:
 
 def _add_data_flags(sp) -> None:
     """Where the user's raw data is (each falls back to its environment variable)."""
-    sp.add_argument("--tcdm-root", help="TCDM clone for a TCDM task file's object (default TCDM_ROOT, or the file's ../..)")
+    sp.add_argument("--tcdm-root", help="a TCDM clone to read TCDM's task files and models from (default TCDM_ROOT, else the copy in raw_data/tcdm)")
     sp.add_argument("--adroit-data", help="ADROIT demonstrations for door-open, hammer-strike, spheremedium-relocate: a DAPG .pickle, a D4RL .hdf5 or a Minari dataset folder (default ADROIT_DATA)")
     sp.add_argument("--grab-root", help="your GRAB download (holds grab/ and tools/; default GRAB_ROOT)")
     sp.add_argument("--mano-dir", help="folder with mano/MANO_RIGHT.pkl, your licensed copy (default MANO_DIR)")
@@ -52,7 +78,7 @@ def _add_store_flags(sp) -> None:
     """Where bundles, the cache and the embedded tasks are."""
     sp.add_argument("--out", help="bundle root (default: ./compiled_tasks or TASK_COMPILER_OUTPUT)")
     sp.add_argument("--cache", help="pipeline cache (default: ~/.cache/task-compiler or TASK_COMPILER_CACHE)")
-    sp.add_argument("--raw-data", help="folder of embedded tasks (default: ./raw_data or TASK_COMPILER_RAW_DATA)")
+    sp.add_argument("--raw-data", help="folder of embedded tasks (default: TASK_COMPILER_RAW_DATA, ./raw_data, else the package's own)")
 
 
 def _add_compile(sub) -> None:
@@ -81,7 +107,7 @@ def _add_compile_all(sub) -> None:
     _add_data_flags(sp)
     sp.add_argument("--suite", choices=("tcdm30", "tcdm50"), default="tcdm30")
     sp.add_argument("--robot", help="one robot for every task (default: each task's own)")
-    sp.add_argument("-j", "--jobs", type=int, default=2, help="worker processes (default 2; with --launcher ray: a local Ray's CPUs)")
+    sp.add_argument("-j", "--jobs", type=count, default=2, help="worker processes (default 2; with --launcher ray: a local Ray's CPUs)")
     sp.add_argument("--tasks", help="comma-separated catalog ids: these instead of the whole suite")
     _add_launcher_flags(sp)
 
@@ -90,7 +116,7 @@ def _add_launcher_flags(sp) -> None:
     sp.add_argument("--launcher", default="local", choices=["local", "ray", "slurm", "slurm-local"], help="where the jobs run (ray, slurm: the 'scale' extra; slurm-local: submitit's LocalExecutor)")
     sp.add_argument("--address", help="--launcher ray: a running cluster ('auto', or HEAD:6379); default a local Ray")
     sp.add_argument("--partition", help="--launcher slurm: the SLURM partition")
-    sp.add_argument("--time-min", type=int, default=24 * 60, help="--launcher slurm: each job's time limit [min]")
+    sp.add_argument("--time-min", type=count, default=24 * 60, help="--launcher slurm: each job's time limit [min]")
 
 
 def _add_sweep(sub) -> None:
@@ -98,15 +124,15 @@ def _add_sweep(sub) -> None:
     _add_data_flags(sp)
     sp.add_argument("--tasks", required=True, help="a suite (tcdm30, tcdm50) or comma-separated task ids / files")
     sp.add_argument("--robot", help="one robot for every task (default: each task's own)")
-    sp.add_argument("--seeds", type=int, default=3)
-    sp.add_argument("--steps", type=int, required=True)
+    sp.add_argument("--seeds", type=count, default=3)
+    sp.add_argument("--steps", type=count, required=True)
     sp.add_argument("--out", required=True, help="the sweep folder (bundles/, runs/<task>/seed<k>/, summary.*); on a filesystem every worker sees")
     sp.add_argument("--cache", help="pipeline cache (default TASK_COMPILER_CACHE or ~/.cache/task-compiler)")
-    sp.add_argument("--n-envs", type=int, default=32, help="envs per run (TCDM's 32)")
+    sp.add_argument("--n-envs", type=count, default=32, help="envs per run (TCDM's 32)")
     sp.add_argument("--cpus-per-run", type=float, default=1.0, help="CPUs each run asks of Ray or SLURM")
-    sp.add_argument("-j", "--jobs", type=int, help="--launcher local: runs at once (default: the CPU count); ray: a local Ray's CPUs")
-    sp.add_argument("--checkpoint-every", type=int, default=20_480, help="env steps between checkpoints (what a killed run loses at most)")
-    sp.add_argument("--eval-episodes", type=int, default=5)
+    sp.add_argument("-j", "--jobs", type=count, help="--launcher local: runs at once (default: the CPU count); ray: a local Ray's CPUs")
+    sp.add_argument("--checkpoint-every", type=count, default=20_480, help="env steps between checkpoints (what a killed run loses at most)")
+    sp.add_argument("--eval-episodes", type=count, default=5)
     _add_launcher_flags(sp)
 
 
@@ -149,8 +175,8 @@ def _add_render(sub) -> None:
     sp.add_argument("bundle")
     sp.add_argument("-o", "--out", help="output path prefix (default renders/<task>-<robot>-<version>)")
     sp.add_argument("--camera", default="front")
-    sp.add_argument("--width", type=int, default=640)
-    sp.add_argument("--height", type=int, default=480)
+    sp.add_argument("--width", type=pixels, default=640)
+    sp.add_argument("--height", type=pixels, default=480)
     sp.add_argument("--format", default="mp4", choices=["mp4", "gif"])
     sp.add_argument("--no-video", action="store_true", help="only the PNG")
 
@@ -158,16 +184,17 @@ def _add_render(sub) -> None:
 def _add_train(sub) -> None:
     sp = sub.add_parser("train", help="train PPO on a bundle (the paper's hyper-parameters)")
     sp.add_argument("bundle")
-    sp.add_argument("--steps", type=int, required=True, help="environment steps")
+    sp.add_argument("--steps", type=count, required=True, help="environment steps")
     sp.add_argument("--seed", type=int, default=0)
     sp.add_argument("--out", default="runs/ppo", help="run folder: checkpoints, TensorBoard logs, policy.zip")
-    sp.add_argument("--n-envs", type=int, default=32, help="parallel envs (TCDM's 32; batched in this process, physics on all cores)")
+    sp.add_argument("--n-envs", type=count, default=32, help="parallel envs (TCDM's 32; batched in this process, physics on all cores)")
     sp.add_argument("--vec-env", choices=("batched", "subproc"), default="batched", help="batched (default; the pgdm baseline) or TaskEnvs in subprocesses (every baseline)")
     sp.add_argument("--baseline", default="pgdm", choices=["pgdm", "deepmimic", "graff", "curriculum"])
     sp.add_argument("--pregrasp", default="auto", choices=["auto", "initialized", "motion_planned"], help="auto (PGDM's): motion_planned where the bundle has an approach, else initialized")
-    sp.add_argument("--eval-every", type=int, default=20_480, help="env steps between deterministic evaluations")
-    sp.add_argument("--checkpoint-every", type=int, default=20_480)
+    sp.add_argument("--eval-every", type=count, default=20_480, help="env steps between deterministic evaluations")
+    sp.add_argument("--checkpoint-every", type=count, default=20_480)
     sp.add_argument("--resume", action="store_true", help="continue from the run folder's latest checkpoint")
+    sp.add_argument("--overwrite", action="store_true", help="start anew in a run folder that holds a run (its policy, checkpoints and logs are removed)")
     sp.add_argument("--no-warm-start", action="store_true", help="do not start the policy mean at the pre-grasp")
     sp.add_argument("--preset", default="pgdm", help="PPO settings by name (pgdm: the paper's Table 3)")
     sp.add_argument(
@@ -185,7 +212,7 @@ def _add_eval(sub) -> None:
     sp = sub.add_parser("eval", help="evaluate a policy: TCDM success and error")
     sp.add_argument("bundle")
     sp.add_argument("policy", help="policy.zip from train, or 'hold' (keep the pre-grasp)")
-    sp.add_argument("--episodes", type=int, default=10)
+    sp.add_argument("--episodes", type=count, default=10)
     sp.add_argument("--seed", type=int, default=0)
     sp.add_argument("--pregrasp", default="auto", choices=["auto", "initialized", "motion_planned"], help="the episode start; auto: the one the policy was trained from")
     sp.add_argument("--video", help="record the first episode to this .mp4 or .gif")
@@ -200,7 +227,7 @@ def _add_retarget(sub) -> None:
     sp.add_argument("--hand-spec", help="with --robot urdf:PATH: the hand's spec (robots/urdf.py)")
     sp.add_argument("--robot-model", help="TCDM's original model (robots/<name>/base.xml or its folder) for dhand/dmanus")
     sp.add_argument("--source", help="for keypoint files: mano (default) or the robot whose keypoint names they use")
-    sp.add_argument("--tcdm-root", help="TCDM clone for a task file's object (default TCDM_ROOT, or the file's ../..)")
+    sp.add_argument("--tcdm-root", help="a TCDM clone for a task file's object (default TCDM_ROOT, else the copy in raw_data/tcdm)")
     sp.add_argument("--clearance", type=float, default=PREGRASP_CLEARANCE, help="pre-grasp hand-object clearance [m]")
     sp.add_argument("--ik", default="mink", choices=["mink", "pink", "placo"], help="IK backend for keypoint files (pink, placo: the 'ik' extra; no collision avoidance, so pre-grasps take mink)")
     sp.add_argument("-o", "--out", required=True, help="output .npz (a .json report is written beside it)")
@@ -209,10 +236,10 @@ def _add_retarget(sub) -> None:
 def _add_plan(sub) -> None:
     sp = sub.add_parser("plan", help="plan the approach to a bundle's pre-grasp; writes a new bundle version")
     sp.add_argument("bundle")
-    sp.add_argument("--steps", type=int, default=40, help="control steps of the approach (TCDM: 40)")
+    sp.add_argument("--steps", type=count, default=40, help="control steps of the approach (TCDM: 40)")
     sp.add_argument("--seed", type=int, default=0)
-    sp.add_argument("--iterations", type=int, default=8, help="CEM iterations")
-    sp.add_argument("--population", type=int, default=None, help="CEM samples per iteration (default 48)")
+    sp.add_argument("--iterations", type=count, default=8, help="CEM iterations")
+    sp.add_argument("--population", type=count, default=None, help="CEM samples per iteration (default 48)")
 
 
 def _add_plot(sub) -> None:

@@ -54,3 +54,7 @@ class ValidationError(TaskCompilerError):
 
 class DataNotFoundError(TaskCompilerError):
     """External data (task files, reference data) could not be located."""
+
+
+class EnvStateError(TaskCompilerError):
+    """The env was stepped out of turn (before reset, after the episode ended) or with a bad action."""

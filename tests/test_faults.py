@@ -62,10 +62,10 @@ def test_cache_clean_removes_what_a_killed_writer_left(tmp_path, capsys):
     out, cache = tmp_path / "out", tmp_path / "cache"
     assert _compile(out, cache) == 0
     dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True).stdout.strip()
-    left = cache / "objects" / f".tmp-abc123-{dead}-ffffff"
+    left = cache / "objects" / f".tmp-{'a' * 64}-{dead}-ffffff"
     left.mkdir()
     (left / "half.stl").write_bytes(b"solid")
-    mine = cache / "objects" / f".tmp-abc124-{os.getpid()}-eeeeee"  # a live writer's: kept
+    mine = cache / "objects" / f".tmp-{'b' * 64}-{os.getpid()}-eeeeee"  # a live writer's: kept
     mine.mkdir()
     capsys.readouterr()
     assert main(["cache", "verify", "--cache", str(cache)]) == 0
@@ -73,6 +73,29 @@ def test_cache_clean_removes_what_a_killed_writer_left(tmp_path, capsys):
     assert main(["cache", "clean", "--cache", str(cache)]) == 0
     assert "removed 0 damaged entries and 1 stale temporary folders" in capsys.readouterr().out
     assert not left.exists() and mine.exists()
+
+
+def test_cache_clean_touches_only_what_is_provably_the_caches(tmp_path, capsys):
+    """A folder without the cache's marker is refused whole (one line, nothing removed); inside a
+    marked cache, folders that are not entries (no key.json, not named by a digest) are left alone."""
+    home = tmp_path / "home"
+    for rel in ("projects/thesis/paper.tex", "projects/robot-code/main.py", "Documents/taxes/2026.pdf"):
+        (home / rel).parent.mkdir(parents=True, exist_ok=True)
+        (home / rel).write_text("mine")
+    capsys.readouterr()
+    for action in ("verify", "clean"):
+        assert main(["cache", action, "--cache", str(home)]) == 2
+        err = capsys.readouterr().err.strip()
+        assert "not a task-compiler cache" in err and "CACHEDIR.TAG" in err and "\n" not in err
+    assert sorted(p.relative_to(home).as_posix() for p in home.rglob("*") if p.is_file()) == ["Documents/taxes/2026.pdf", "projects/robot-code/main.py", "projects/thesis/paper.tex"]
+    out, cache = tmp_path / "out", tmp_path / "cache"
+    assert _compile(out, cache) == 0
+    assert (cache / "CACHEDIR.TAG").read_text().startswith("Signature: 8a477f597d28d172789f06886806bc55")
+    stray = cache / "objects" / "notes"
+    stray.mkdir()
+    (stray / "todo.txt").write_text("mine")
+    assert main(["cache", "clean", "--cache", str(cache)]) == 0
+    assert "removed 0 damaged entries and 0 stale" in capsys.readouterr().out and (stray / "todo.txt").is_file()
 
 
 def test_misleading_messages_now_say_what_is_wrong(tmp_path):

@@ -280,3 +280,38 @@ def test_rotation_distance_matches_scipy_geodesic():
         a, b = Rotation.random(random_state=rng), Rotation.random(random_state=rng)
         qa, qb = a.as_quat()[[3, 0, 1, 2]], b.as_quat()[[3, 0, 1, 2]]
         assert rotation_distance(qa, qb) == pytest.approx((b * a.inv()).magnitude(), abs=1e-9)
+
+
+def test_out_of_turn_steps_and_non_finite_actions_say_what_to_do(sphere_bundle):
+    """step() before reset() or after the episode ended, a NaN action or one of the wrong shape:
+    an error naming the fix (MuJoCo would otherwise zero every control on a NaN and carry on)."""
+    from task_compiler.errors import EnvStateError
+    from task_compiler.runtime.vector import BatchedTaskEnv
+
+    env = TaskEnv(sphere_bundle)
+    with pytest.raises(EnvStateError, match=r"before reset\(\).*call env.reset\(\) first"):
+        env.step(np.zeros(env.action_space.shape))
+    env.reset(seed=0)
+    bad = env.zero_action()
+    bad[3] = np.nan
+    with pytest.raises(EnvStateError, match=r"action\[3\] is nan.*NaN or Inf"):
+        env.step(bad)
+    with pytest.raises(EnvStateError, match="shape"):
+        env.step(np.zeros(3))
+    done = False
+    while not done:
+        _, _, term, trunc, _ = env.step(env.zero_action())
+        done = term or trunc
+    with pytest.raises(EnvStateError, match=r"after the episode ended.*reset\(\)"):
+        env.step(env.zero_action())
+    env.reset(seed=1)
+    env.step(env.zero_action())  # a new episode steps again
+    venv = BatchedTaskEnv(sphere_bundle, 2)
+    with pytest.raises(EnvStateError, match="before reset"):
+        venv.step(np.zeros((2, venv.single_action_space.shape[0])))
+    venv.reset(seed=0)
+    a = np.zeros((2, venv.single_action_space.shape[0]))
+    a[1, 5] = np.inf
+    with pytest.raises(EnvStateError, match=r"actions\[1, 5\] is inf"):
+        venv.step(a)
+    venv.close()

@@ -216,3 +216,28 @@ def test_state_dependent_std_starts_at_pgdms_noise_and_the_warm_start(bundle):
     std = dist.stddev.detach().numpy()[0]
     assert std.shape == (n,) and np.allclose(std, np.exp(-1.6), rtol=0.1) and np.ptp(std) > 0  # state-dependent, near PGDM's start
     vec.close()
+
+
+def test_a_finished_run_is_never_trained_over_silently(bundle, tmp_path, capsys):
+    """train into a folder holding a run: refused without --resume or --overwrite (nothing touched);
+    --overwrite starts anew; counts that are not positive are one-line errors (exit 2)."""
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "policy.zip").write_bytes(b"trained")
+    (out / "checkpoints").mkdir()
+    args = ["train", str(bundle), "--out", str(out), "--n-envs", "2", "--steps", "64", "--eval-every", "64", "--checkpoint-every", "64"]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert "holds a run" in err and "--resume" in err and "--overwrite" in err and "\n" not in err
+    assert (out / "policy.zip").read_bytes() == b"trained"
+    for bad in (["--steps", "0"], ["--steps", "-5"], ["--eval-every", "0"], ["--episodes", "0"]):
+        cmd = ["eval", str(bundle), "hold", *bad] if bad[0] == "--episodes" else args + bad
+        with pytest.raises(SystemExit) as e:
+            main(cmd)
+        assert e.value.code == 2
+        err = capsys.readouterr().err.strip()
+        assert "must be at least 1" in err and "\n" not in err
+    with pytest.raises(TaskCompilerError, match="at least 1 environment step"):
+        train(TrainConfig(bundle=str(bundle), steps=0, out=str(tmp_path / "x"), n_envs=2))
+    assert main(args + ["--overwrite", "--set", "steps_per_iteration=64", "--set", "batch_size=64"]) == 0
+    assert (out / "policy.zip").read_bytes() != b"trained" and json.loads((out / "policy.json").read_text())["steps"] == 64

@@ -48,7 +48,7 @@ from task_compiler.bundle.schema import episode as episode_of
 from task_compiler.bundle.schema import fidelity as fidelity_of
 from task_compiler.bundle.schema import object_kind
 from task_compiler.bundle.validate import PHYSICS_WARNINGS
-from task_compiler.errors import BundleError, TaskCompilerError
+from task_compiler.errors import BundleError, EnvStateError, TaskCompilerError
 from task_compiler.mjutil import apply_couplings, joint_couplings, qpos_adr
 from task_compiler.quat import rotation as quat_rotation
 from task_compiler.runtime.kernels import GOAL_OFFSETS, TIME_FREQS, control_step, goal_time_table, point_velocity  # noqa: F401 - the env's API
@@ -356,6 +356,7 @@ class TaskEnv(gym.Env):
             info["randomization"] = dict(self.sample)
         obs = self._observation()
         self._last_obs = obs
+        self._live = True
         return obs, info
 
     def _start_state(self) -> None:
@@ -398,7 +399,17 @@ class TaskEnv(gym.Env):
         return new
 
     def step(self, action):
-        np.clip(action, -1.0, 1.0, out=self._act)
+        if not getattr(self, "_live", False):
+            if getattr(self, "tracker", None) is None:
+                raise EnvStateError("step() before reset()", fix="call env.reset() first (the Gymnasium API)")
+            raise EnvStateError(f"step() after the episode ended (step {self.t} of {self.length - 1})", fix="call env.reset() to start the next episode")
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != self._act.shape:
+            raise EnvStateError(f"action of shape {a.shape}; this env takes ({len(self._act)},)", fix="pass one value per actuator (env.action_space)")
+        if not np.isfinite(a).all():
+            i = int(np.flatnonzero(~np.isfinite(a))[0])
+            raise EnvStateError(f"action[{i}] is {a[i]}: not a finite number", fix="the policy produced NaN or Inf (check its weights and inputs); MuJoCo would zero every control")
+        np.clip(a, -1.0, 1.0, out=self._act)
         np.multiply(self._act, self.ctrl_half, out=self.data.ctrl)
         self.data.ctrl += self.ctrl_mid
         self._physics()
@@ -407,6 +418,7 @@ class TaskEnv(gym.Env):
         bad = self.new_physics_warnings()
         if bad:  # MuJoCo reset the state on its own: end here, never show that state
             self.physics_errors += 1
+            self._live = False
             info = {"time_frac": self.t / self.length, "physics_error": ", ".join(bad), "obj_err": self.tracker.error, "obj_success": self.tracker.success}
             return self._last_obs, 0.0, True, False, info
         reward, terminated, info = self.evaluate_state()
@@ -414,6 +426,7 @@ class TaskEnv(gym.Env):
         if end and self.end_terminates:
             terminated = True
         truncated = (not terminated) and end
+        self._live = not (terminated or truncated)
         obs = self._observation()
         self._last_obs = obs
         return obs, reward, terminated, bool(truncated), info

@@ -40,7 +40,7 @@ import numpy as np
 
 from task_compiler.bundle.reader import Bundle, read_bundle
 from task_compiler.bundle.validate import PHYSICS_WARNINGS
-from task_compiler.errors import TaskCompilerError
+from task_compiler.errors import EnvStateError, TaskCompilerError
 from task_compiler.runtime.env import TaskEnv
 from task_compiler.runtime.kernels import control_step, point_velocity
 from task_compiler.runtime.reward import BatchedErrorTracker, mimic_reward_batch
@@ -92,6 +92,7 @@ class BatchedTaskEnv(gym.vector.VectorEnv):
             self.bvel = np.zeros((n, 6))
         self._ctrl = np.zeros((n, m.nu))
         self.t = np.zeros(n, dtype=np.int64)
+        self._was_reset = False
         self.start_z = np.full(n, self._start_z)
         self.tracker = BatchedErrorTracker(r.ref_com[1:], n)
         self._obs = np.zeros((n,) + r.observation_space.shape, dtype=r.observation_space.dtype)
@@ -204,11 +205,18 @@ class BatchedTaskEnv(gym.vector.VectorEnv):
         idx = np.arange(self.num_envs)
         self._reset_envs(idx)
         self._obs = self._observation(idx)
+        self._was_reset = True
         return self._obs.copy(), {"time_frac": np.zeros(self.num_envs)}
 
     def step(self, actions):
         r = self.ref
-        a = np.clip(np.asarray(actions, dtype=np.float64).reshape(self.num_envs, -1), -1.0, 1.0)
+        if not self._was_reset:
+            raise EnvStateError("step() before reset()", fix="call reset() first (the Gymnasium API)")
+        a = np.asarray(actions, dtype=np.float64).reshape(self.num_envs, -1)
+        if not np.isfinite(a).all():
+            e, i = (int(x[0]) for x in np.nonzero(~np.isfinite(a)))
+            raise EnvStateError(f"actions[{e}, {i}] is {a[e, i]}: not a finite number", fix="the policy produced NaN or Inf (check its weights and inputs); MuJoCo would zero every control")
+        a = np.clip(a, -1.0, 1.0)
         np.multiply(a, r.ctrl_half, out=self._ctrl)
         self._ctrl += r.ctrl_mid
         last_obs = self._obs

@@ -90,6 +90,7 @@ class TrainConfig:
     eval_episodes: int = 5
     checkpoint_every: int = 20_480
     resume: bool = False
+    overwrite: bool = False  # start anew in a folder that holds a run (its policy, checkpoints and logs go)
     progress: bool = True
     ppo: PPOConfig = field(default_factory=PPOConfig)
 
@@ -378,6 +379,31 @@ def apply_warm_start(model, action: np.ndarray) -> None:
         action_mean_bias(model.policy).copy_(torch.as_tensor(action, dtype=torch.float32))
 
 
+def _check_folder(out: Path, cfg: TrainConfig) -> None:
+    """A folder that holds a run is continued (``resume``) or replaced (``overwrite``), never
+    trained over silently; ``steps`` must be positive."""
+    import shutil
+
+    if cfg.steps < 1:
+        raise TaskCompilerError(f"--steps {cfg.steps}: a run needs at least 1 environment step", fix="give --steps a positive count")
+    for name, v in (("eval_every", cfg.eval_every), ("checkpoint_every", cfg.checkpoint_every), ("n_envs", cfg.n_envs), ("eval_episodes", cfg.eval_episodes)):
+        if v < 1:
+            raise TaskCompilerError(f"{name} = {v} must be at least 1", fix=f"give --{name.replace('_', '-')} a positive count")
+    held = [p for p in (out / FINAL, out / INFO, out / CHECKPOINTS) if p.exists()]
+    if not held or cfg.resume:
+        return
+    if not cfg.overwrite:
+        raise TaskCompilerError(
+            f"the run folder holds a run ({held[0].name})",
+            where=out,
+            fix="pass --resume to continue it, --overwrite to start anew there, or another --out",
+        )
+    for p in (out / FINAL, out / INFO):
+        p.unlink(missing_ok=True)
+    for d in (CHECKPOINTS, "tb", "eval"):
+        shutil.rmtree(out / d, ignore_errors=True)
+
+
 def train(cfg: TrainConfig) -> Path:
     """Train and return the final policy path (out/policy.zip, with policy.json beside it)."""
     _require()
@@ -404,6 +430,9 @@ def train(cfg: TrainConfig) -> Path:
     TaskEnv(b, pregrasp=cfg.pregrasp, baseline=cfg.baseline)  # fail fast on a missing array
     _torch_threads()
     out = Path(cfg.out)
+    if out.exists() and not out.is_dir():
+        raise TaskCompilerError("the run folder is a file", where=out, fix="pass --out a folder (it is created)")
+    _check_folder(out, cfg)
     out.mkdir(parents=True, exist_ok=True)
     env = make_vec_env(cfg.bundle, cfg.n_envs, cfg.seed, cfg.baseline, cfg.pregrasp, cfg.vec_env)
     try:

@@ -49,7 +49,16 @@ def run_one(job: RunJob) -> dict[str, Any]:
     policy = folder / FINAL
     if not (policy.is_file() and (folder / "policy.json").is_file() and json.loads((folder / "policy.json").read_text()).get("steps", 0) >= job.steps):
         cfg = TrainConfig(
-            bundle=job.bundle, steps=job.steps, seed=job.seed, out=str(folder), n_envs=job.n_envs, eval_every=10**12, checkpoint_every=job.checkpoint_every, resume=resumed > 0, progress=False
+            bundle=job.bundle,
+            steps=job.steps,
+            seed=job.seed,
+            out=str(folder),
+            n_envs=job.n_envs,
+            eval_every=10**12,
+            checkpoint_every=job.checkpoint_every,
+            resume=resumed > 0,
+            overwrite=resumed == 0,
+            progress=False,
         )
         policy = train(cfg)
     ev = evaluate(job.bundle, policy, episodes=job.eval_episodes, seed=job.seed)
