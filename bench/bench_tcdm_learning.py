@@ -89,9 +89,9 @@ def _episode(env, model) -> tuple[dict, np.ndarray]:
 
 def eval_kept(tasks: list[str], work: Path) -> None:
     from bench_learn import _bundle
-    from stable_baselines3 import PPO
 
     from task_compiler.runtime.env import TaskEnv
+    from task_compiler.train import policy_file
     from task_compiler.train.ppo import checkpoint_steps
 
     print("kept checkpoint, one deterministic episode from TCDM's motion_planned start: TaskEnv (compiled here) | TCDM's env")
@@ -100,8 +100,9 @@ def eval_kept(tasks: list[str], work: Path) -> None:
         if not zips:
             print(f"  {task}: no kept checkpoint in {KEPT / task}")
             continue
-        model = PPO.load(zips[-1], device="cpu")
-        ours, o_obs = _episode(TaskEnv(_bundle(task, work), pregrasp="motion_planned"), model)
+        env = TaskEnv(_bundle(task, work), pregrasp="motion_planned")
+        model = policy_file.load(zips[-1], env)
+        ours, o_obs = _episode(env, model)
         theirs, t_obs = _episode(OriginalEnv(_stem(task)), model)
         n = min(len(o_obs), len(t_obs))
         d = np.abs(o_obs[:n] - t_obs[:n]).max(axis=1)

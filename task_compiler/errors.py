@@ -58,3 +58,7 @@ class DataNotFoundError(TaskCompilerError):
 
 class EnvStateError(TaskCompilerError):
     """The env was stepped out of turn (before reset, after the episode ended) or with a bad action."""
+
+
+class PolicyFileError(TaskCompilerError):
+    """A policy zip that is missing, truncated, damaged, or not one this package can rebuild."""

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 
 import numpy as np
 import pytest
@@ -241,3 +242,61 @@ def test_a_finished_run_is_never_trained_over_silently(bundle, tmp_path, capsys)
         train(TrainConfig(bundle=str(bundle), steps=0, out=str(tmp_path / "x"), n_envs=2))
     assert main(args + ["--overwrite", "--set", "steps_per_iteration=64", "--set", "batch_size=64"]) == 0
     assert (out / "policy.zip").read_bytes() != b"trained" and json.loads((out / "policy.json").read_text())["steps"] == 64
+
+
+def test_loading_a_policy_runs_no_code_from_it(bundle, tmp_path, capsys):
+    """A policy zip whose pickled fields would run a command (as SB3's own loader shows) is loaded
+    for eval and for --resume with them never unpickled: the command does not run, the odd field
+    is named, and the weights are the zip's."""
+    import base64
+    import zipfile
+
+    import cloudpickle
+    import torch
+    from stable_baselines3 import PPO
+
+    from task_compiler.train import policy_file
+
+    marker = tmp_path / "ran"
+
+    class Payload:
+        def __reduce__(self):
+            return (os.system, (f"touch {marker}",))
+
+    out = tmp_path / "run"
+    ppo = PPOConfig(steps_per_iteration=64, batch_size=64, n_epochs=1)
+    cfg = TrainConfig(bundle=str(bundle), steps=64, out=str(out), n_envs=2, eval_every=64, eval_episodes=1, checkpoint_every=64, progress=False, ppo=ppo)
+    train(cfg)
+    good = out / "policy.zip"
+    evil = tmp_path / "evil" / "policy.zip"
+    evil.parent.mkdir()
+    blob = {"policy_class": None, "evil": None}
+    with zipfile.ZipFile(good) as src, zipfile.ZipFile(evil, "w") as dst:
+        for item in src.infolist():
+            data = src.read(item.filename)
+            if item.filename == "data":
+                d = json.loads(data)
+                for k in blob:
+                    d[k] = {":type:": "<class 'Payload'>", ":serialized:": base64.b64encode(cloudpickle.dumps(Payload())).decode()}
+                data = json.dumps(d).encode()
+            dst.writestr(item, data)
+    (evil.parent / "policy.json").write_text((out / "policy.json").read_text())
+    try:  # SB3's own loader unpickles the payload, which runs it (then fails on what it returned)
+        PPO.load(evil, device="cpu")
+    except Exception:  # noqa: BLE001 - how it fails afterwards does not matter here
+        pass
+    assert marker.exists()
+    marker.unlink()
+    res = evaluate(bundle, evil, episodes=1)
+    assert not marker.exists() and res.length_mean > 0
+    assert "pickled fields evil ignored" in capsys.readouterr().err
+    model = policy_file.load(evil, TaskEnv(bundle))
+    ref = policy_file.load(good, TaskEnv(bundle))
+    for (k, a), (_, b) in zip(model.policy.state_dict().items(), ref.policy.state_dict().items(), strict=True):
+        assert torch.equal(a, b), k
+    assert not marker.exists()
+    # --resume reads the checkpoint the same way
+    ck = out / "checkpoints" / "ppo_64_steps.zip"
+    ck.write_bytes(evil.read_bytes())
+    train(TrainConfig(**{**cfg.__dict__, "steps": 128, "resume": True}))
+    assert not marker.exists() and json.loads((out / "policy.json").read_text())["steps"] == 128

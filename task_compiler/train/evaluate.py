@@ -50,13 +50,26 @@ def load_policy(policy: str | Path | None, env):
     p = Path(policy)
     if not p.is_file():
         raise TaskCompilerError("policy file not found", where=p, fix="pass the policy.zip (or a checkpoint zip) written by task-compiler train")
-    from stable_baselines3 import PPO
+    from task_compiler.train import policy_file
 
-    model = PPO.load(p, device="cpu")
-    if model.observation_space.shape != env.observation_space.shape:
-        shapes = f"policy expects observations of shape {model.observation_space.shape}, the bundle gives {env.observation_space.shape}"
-        raise TaskCompilerError(shapes, where=p, fix="evaluate on the bundle it was trained on")
-    return model
+    _check_task(p, env)
+    return policy_file.load(p, env)
+
+
+def _check_task(policy: Path, env) -> None:
+    """A policy evaluated on another task than it was trained on (its JSON says which) is said."""
+    import sys
+
+    try:
+        trained = json.loads(policy.with_suffix(".json").read_text())["bundle"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return
+    here = env.bundle.manifest
+    if trained.get("task_id") != here.get("task_id") or trained.get("robot") != here["robot"]["name"]:
+        print(
+            f"warning: {policy} was trained on {trained.get('task_id')} / {trained.get('robot')}, evaluated here on {here.get('task_id')} / {here['robot']['name']}",
+            file=sys.stderr,
+        )
 
 
 def evaluate(bundle, policy: str | Path | None, episodes: int = 10, seed: int = 0, deterministic: bool = True, video: str | Path | None = None, pregrasp: str = "auto") -> EvalResult:

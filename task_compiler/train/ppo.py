@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from task_compiler.errors import TaskCompilerError
+from task_compiler.errors import PolicyFileError, TaskCompilerError
 
 CHECKPOINTS = "checkpoints"
 FINAL = "policy.zip"
@@ -299,10 +299,12 @@ def checkpoint_steps(path: Path) -> int:
     return int(n) if n.isdigit() else -1
 
 
-def load_checkpoint(folder: Path, env, bundle_info: dict[str, Any]):
+def load_checkpoint(folder: Path, env, bundle_info: dict[str, Any], cfg: TrainConfig | None = None):
     """The newest loadable checkpoint: ``latest.json``'s, else (damaged) the previous ones by step
-    count, each failure said in one line. None when the folder holds no checkpoint."""
-    from stable_baselines3 import PPO
+    count, each failure said in one line. None when the folder holds no checkpoint. Read without
+    running code from the zip (``policy_file``); the run's settings come from ``cfg``, its
+    TensorBoard logs go to the run folder's ``tb``."""
+    from task_compiler.train import policy_file
 
     cands: list[Path] = []
     try:
@@ -317,10 +319,12 @@ def load_checkpoint(folder: Path, env, bundle_info: dict[str, Any]):
             info = json.loads(meta.read_text())
             if info["bundle"]["build_key"] != bundle_info["build_key"]:
                 raise TaskCompilerError("checkpoint was trained on another bundle", where=meta, fix="use a new --out folder or the same bundle")
-            return PPO.load(ck, env=env, device="cpu")
+            return policy_file.load(ck, env, ppo=cfg.ppo if cfg else None, n_envs=cfg.n_envs if cfg else None, tb_dir=folder.parent / "tb")
+        except PolicyFileError as e:  # a truncated or damaged zip: try the previous checkpoint
+            print(f"warning: checkpoint {ck.name} does not load ({str(e).split(': ', 1)[-1].split(';')[0]}); trying the previous one", file=sys.stderr)
         except TaskCompilerError:
             raise
-        except Exception as e:  # noqa: BLE001 - a truncated zip or JSON: try the previous checkpoint
+        except (OSError, ValueError, KeyError, TypeError) as e:  # its JSON truncated or damaged
             print(f"warning: checkpoint {ck.name} does not load ({type(e).__name__}); trying the previous one", file=sys.stderr)
     return None
 
@@ -436,7 +440,7 @@ def train(cfg: TrainConfig) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     env = make_vec_env(cfg.bundle, cfg.n_envs, cfg.seed, cfg.baseline, cfg.pregrasp, cfg.vec_env)
     try:
-        model = load_checkpoint(out / CHECKPOINTS, env, bundle_info) if cfg.resume else None
+        model = load_checkpoint(out / CHECKPOINTS, env, bundle_info, cfg) if cfg.resume else None
         if cfg.resume and model is None:
             raise TaskCompilerError("--resume: no checkpoint to continue from", where=out / CHECKPOINTS, fix="drop --resume to start a new run in this folder")
         if model is not None:
