@@ -1,4 +1,4 @@
-"""GRAB source on SYNTHETIC GRAB and MANO files (tests/grab_fixtures.py): round trip through
+"""GRAB source on SYNTHETIC GRAB and MANO files (task_compiler/synthetic/grab.py): round trip through
 GRAB's object convention and the canonical frame, MoCap pre-grasp, compile, bad input."""
 
 from __future__ import annotations
@@ -184,3 +184,61 @@ def test_grabnet_bad_input(mano_dir, tmp_path):
     spec_like = type("S", (), {})
     with pytest.raises(TaskFileError, match="grasp index 5 does not exist"):
         grabnet.with_grasps(spec_like, g, mano_dir, index=5)
+
+
+def _as_written_by_mano(plain: Path, dst: Path, protocol: int) -> Path:
+    """The synthetic MANO dict pickled with the types MANO's own file uses: chumpy arrays (a
+    stand-in class registered as chumpy.ch.Ch while pickling; chumpy is not installed) and a
+    scipy sparse J_regressor."""
+    import pickle
+    import sys
+    import types
+
+    import scipy.sparse
+
+    data = pickle.loads(plain.read_bytes())
+    mod = types.ModuleType("chumpy.ch")
+
+    class Ch:
+        def __init__(self, x):
+            self.x = x
+
+    Ch.__module__, Ch.__qualname__ = "chumpy.ch", "Ch"
+    mod.Ch = Ch
+    pkg = types.ModuleType("chumpy")
+    pkg.ch = mod
+    sys.modules["chumpy"], sys.modules["chumpy.ch"] = pkg, mod
+    try:
+        data = {**data, "shapedirs": Ch(data["shapedirs"]), "v_template": Ch(data["v_template"]), "J_regressor": scipy.sparse.csc_matrix(data["J_regressor"])}
+        dst.mkdir(parents=True, exist_ok=True)
+        (dst / "MANO_RIGHT.pkl").write_bytes(pickle.dumps(data, protocol=protocol))
+    finally:
+        del sys.modules["chumpy.ch"], sys.modules["chumpy"]
+    return dst
+
+
+def test_mano_files_go_through_the_restricted_unpickler(mano_dir, tmp_path):
+    """MANO's pickle types (chumpy arrays, scipy sparse) read as their numbers, at protocols 0 and
+    2, to the same keypoints as the plain file; a pickle that would run a command is refused in one
+    line naming the file, and the command does not run."""
+    import os
+    import pickle
+
+    plain = grab.mano_model_file(mano_dir)
+    args = (None, np.zeros((2, 3)), np.zeros((2, 45)), np.zeros((2, 3)), None)
+    ref = grab.hand_keypoints(mano_dir, *args)
+    for protocol in (0, 2):
+        d = _as_written_by_mano(plain, tmp_path / f"p{protocol}", protocol)
+        assert np.allclose(grab.hand_keypoints(d, *args), ref, atol=1e-9)
+    marker = tmp_path / "ran"
+
+    class Payload:
+        def __reduce__(self):
+            return (os.system, (f"touch {marker}",))
+
+    evil = tmp_path / "evil"
+    evil.mkdir()
+    (evil / "MANO_RIGHT.pkl").write_bytes(pickle.dumps({**pickle.loads(plain.read_bytes()), "f": Payload()}))
+    with pytest.raises(TaskFileError, match="refused by the restricted unpickler") as e:
+        grab.hand_keypoints(evil, *args)
+    assert "MANO_RIGHT.pkl" in str(e.value) and "\n" not in str(e.value) and not marker.exists()

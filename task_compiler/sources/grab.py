@@ -166,6 +166,23 @@ def mano_model_file(mano_dir: str | Path) -> Path:
     )
 
 
+def mano_data(model_file: Path) -> dict:
+    """MANO_RIGHT.pkl read with the restricted unpickler (numpy; chumpy arrays and scipy sparse
+    matrices taken as their numbers): smplx is handed the data, never the file to unpickle."""
+    from task_compiler.sources.safe_pickle import load_mano
+
+    try:
+        data = load_mano(Path(model_file).read_bytes())
+    except pickle.UnpicklingError as e:
+        raise _fail(f"refused by the restricted unpickler ({e})", Path(model_file), "MANO's model holds arrays (numpy, chumpy, scipy.sparse); this file is not one: download it again") from None
+    except (EOFError, ValueError, OSError) as e:
+        raise _fail(f"not a readable MANO pickle ({type(e).__name__})", Path(model_file), "download MANO_RIGHT.pkl again") from None
+    missing = [k for k in ("v_template", "shapedirs", "posedirs", "J_regressor", "weights", "kintree_table", "f", "hands_components", "hands_mean") if k not in data]
+    if missing:
+        raise _fail(f"lacks {missing[0]!r}: not MANO's model", Path(model_file), "point MANO_DIR at the folder holding mano/MANO_RIGHT.pkl")
+    return data
+
+
 def hand_keypoints(mano_dir: str | Path, vtemp: np.ndarray | None, global_orient: np.ndarray, hand_pose: np.ndarray, transl: np.ndarray, n_comps: int | None) -> np.ndarray:
     """(T, 21, 3) keypoints in MANO_KEYPOINTS order, through smplx's MANO (flat_hand_mean=True).
     n_comps: PCA components of hand_pose, or None for full axis-angle (45)."""
@@ -179,8 +196,10 @@ def hand_keypoints(mano_dir: str | Path, vtemp: np.ndarray | None, global_orient
     kw = dict(is_rhand=True, flat_hand_mean=True, batch_size=T, use_pca=n_comps is not None, num_pca_comps=n_comps or 45)
     if vtemp is not None:
         kw["v_template"] = torch.as_tensor(np.asarray(vtemp), dtype=torch.float32)
+    from smplx.utils import Struct
+
     with contextlib.redirect_stdout(io.StringIO()):  # smplx prints a notice about MANO's 10 shape coefficients
-        layer = smplx.MANO(model_path=str(model_file), **kw)
+        layer = smplx.MANO(model_path=str(model_file), data_struct=Struct(**mano_data(model_file)), **kw)
     f = lambda a: torch.as_tensor(np.asarray(a, dtype=np.float32))  # noqa: E731
     with torch.no_grad():
         out = layer(global_orient=f(global_orient), hand_pose=f(hand_pose), transl=f(transl), return_verts=True)

@@ -68,3 +68,83 @@ def load_npz(path, keys=None) -> dict:
             except pickle.UnpicklingError as e:  # say which member held the refused pickle
                 raise pickle.UnpicklingError(f"member '{k}': {e}") from None
         return out
+
+
+# ---------------------------------------------------------------- MANO model files
+
+
+class _Stub:
+    """What a chumpy array or a scipy sparse matrix in a MANO pickle becomes: its state, held."""
+
+    def __setstate__(self, state):
+        self.state = state if isinstance(state, dict) else {"x": state}
+
+
+class _Chumpy(_Stub):
+    pass
+
+
+class _Sparse(_Stub):
+    fmt = "csc"
+
+
+class _SparseCSR(_Sparse):
+    fmt = "csr"
+
+
+def _reconstructor(cls, base, state):
+    """copyreg's ``_reconstructor``, for the stubs alone (no other class is ever instantiated)."""
+    if cls not in (_Chumpy, _Sparse, _SparseCSR) or base is not object or state is not None:
+        raise pickle.UnpicklingError(f"refused reconstruction of {getattr(cls, '__name__', cls)!r}")
+    return cls.__new__(cls)
+
+
+_MANO_MAP = {
+    **{("chumpy.ch", "Ch"): _Chumpy},
+    **{(m, "csc_matrix"): _Sparse for m in ("scipy.sparse.csc", "scipy.sparse._csc")},
+    **{(m, "csr_matrix"): _SparseCSR for m in ("scipy.sparse.csr", "scipy.sparse._csr")},
+    ("copy_reg", "_reconstructor"): _reconstructor,
+    ("copyreg", "_reconstructor"): _reconstructor,
+    ("__builtin__", "object"): object,
+    ("builtins", "object"): object,
+}
+
+
+class ManoUnpickler(NumpyOnlyUnpickler):
+    """numpy arrays, plus what MANO's pickle holds: chumpy arrays and scipy sparse matrices,
+    mapped to stubs (neither package's code runs); every other global is refused."""
+
+    def find_class(self, module: str, name: str):
+        if (module, name) in _MANO_MAP:
+            return _MANO_MAP[(module, name)]
+        return super().find_class(module, name)
+
+
+def _plain(value):
+    """A stub as numpy: a chumpy array's ``x``, a sparse matrix made dense from its arrays."""
+    import numpy as np
+
+    if isinstance(value, _Chumpy):
+        x = value.state.get("x")
+        if x is None:
+            raise pickle.UnpicklingError("a chumpy array without its values ('x')")
+        return np.asarray(x)
+    if isinstance(value, _Sparse):
+        import scipy.sparse
+
+        s = value.state
+        shape = tuple(int(n) for n in (s.get("_shape") or s.get("shape") or ()))
+        if len(shape) != 2 or not all(k in s for k in ("data", "indices", "indptr")):
+            raise pickle.UnpicklingError("a sparse matrix without its data, indices, indptr and shape")
+        make = scipy.sparse.csc_matrix if value.fmt == "csc" else scipy.sparse.csr_matrix
+        return make((np.asarray(s["data"]), np.asarray(s["indices"]), np.asarray(s["indptr"])), shape=shape).toarray()
+    return value
+
+
+def load_mano(data: bytes) -> dict:
+    """A MANO model pickle (MANO_RIGHT.pkl) as a dict of numpy arrays and plain values, without
+    running code from it; raises ``pickle.UnpicklingError`` naming a refused global."""
+    obj = ManoUnpickler(io.BytesIO(data), encoding="latin1").load()
+    if not isinstance(obj, dict):
+        raise pickle.UnpicklingError(f"the file holds a {type(obj).__name__}, not MANO's dict")
+    return {k: _plain(v) for k, v in obj.items()}
