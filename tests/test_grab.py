@@ -89,7 +89,9 @@ def test_grab_task_compiles_onto_two_robots(mano_dir, tmp_path, shared_cache):
     from task_compiler.pipeline import Cache, compile_task
 
     mesh, pos, quat = _box_trajectory()
-    synthetic_grab(tmp_path / "GRAB", mano_dir, "flute", mesh, pos, quat, sequence="flute_pass_1")
+    # the hand 2 cm above the box at the pre-grasp frame (GRAB's last frame before contact), where
+    # every fingertip is near the object: the pre-grasp conditions hold at the first IK start
+    synthetic_grab(tmp_path / "GRAB", mano_dir, "flute", mesh, pos, quat, sequence="flute_pass_1", hover=0.02)
     for robot in ("dmanus", "adroit"):
         res = compile_task(grab.task_spec("flute-pass1", tmp_path / "GRAB", mano_dir), robot, tmp_path / "out", Cache(shared_cache))
         b = read_bundle(res.bundle)

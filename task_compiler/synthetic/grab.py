@@ -186,7 +186,7 @@ def synthetic_grab(
     out = root / "grab" / "s1" / f"{sequence}.npz"
     out.parent.mkdir(parents=True, exist_ok=True)
     np.savez(out, **seq)
-    (root / "SYNTHETIC_README.txt").write_text("SYNTHETIC GRAB-format tree made by tests/grab_fixtures.py. Not GRAB data.\n")
+    (root / "SYNTHETIC_README.txt").write_text("SYNTHETIC GRAB-format tree made by task_compiler/synthetic/grab.py. Not GRAB data.\n")
     return out
 
 
