@@ -101,7 +101,8 @@ TCDM_TASKS = ["banana_pass1", "spheremedium_lift", "duck_lift", "flute_pass1", "
 
 @pytest.mark.slow
 @pytest.mark.parametrize("target", ["dmanus", "dhand"])
-def test_tcdm_pregrasps_transfer_to_robel_hands_into_bundles(tcdm_tree, target, tmp_path, shared_cache):
+@pytest.mark.parametrize("task", TCDM_TASKS)  # one test each: xdist spreads them over the cores
+def test_tcdm_pregrasps_transfer_to_robel_hands_into_bundles(tcdm_tree, task, target, tmp_path, shared_cache):
     """5 TCDM task files compiled onto D'Hand / D'Manus: the Adroit pre-grasp is transferred
     (FK -> IK -> clearance refine) into a bundle; every mapped fingertip is within 2 cm of the
     object surface, no penetration deeper than 1 mm (hand-object: none at all)."""
@@ -109,14 +110,13 @@ def test_tcdm_pregrasps_transfer_to_robel_hands_into_bundles(tcdm_tree, target, 
     from task_compiler.bundle.validate import validate
     from task_compiler.pipeline import Cache, compile_task
 
-    for task in TCDM_TASKS:
-        res = compile_task(tcdm_tree / "trajectories" / f"{task}.npz", target, tmp_path / "out", Cache(shared_cache))
-        b = read_bundle(res.bundle)
-        checks = {c.name: c for c in validate(b.path, b.manifest, dict(b.arrays)).checks}
-        assert checks["pre-grasp: fingertips near object"].value <= 0.02, (task, checks["pre-grasp: fingertips near object"].message)
-        assert checks["pre-grasp: no hand-object contact"].passed, task
-        assert checks["pre-grasp: hand-table penetration"].value <= 0.001, task
-        assert checks["pre-grasp: hand self-penetration"].value <= 0.001, task
+    res = compile_task(tcdm_tree / "trajectories" / f"{task}.npz", target, tmp_path / "out", Cache(shared_cache))
+    b = read_bundle(res.bundle)
+    checks = {c.name: c for c in validate(b.path, b.manifest, dict(b.arrays)).checks}
+    assert checks["pre-grasp: fingertips near object"].value <= 0.02, (task, checks["pre-grasp: fingertips near object"].message)
+    assert checks["pre-grasp: no hand-object contact"].passed, task
+    assert checks["pre-grasp: hand-table penetration"].value <= 0.001, task
+    assert checks["pre-grasp: hand self-penetration"].value <= 0.001, task
 
 
 @pytest.mark.slow

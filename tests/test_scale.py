@@ -96,16 +96,16 @@ def test_compile_all_on_ray_writes_the_local_bundles_once_with_a_worker_killed(t
 
     tasks = ["sphere-pass", "coffeecan-tilt", "crackerbox-lift"]
     keys = {}
-    for robot in ("adroit", "dmanus"):
-        rows = compile_suite("tcdm30", robot, tmp_path / "local", shared_cache, jobs=2, tasks=tasks, progress=False)
-        assert all(r.status in ("written", "up to date") for r in rows), rows
+    # one robot: a transfer onto another hand is one more stage in the same worker, nothing Ray-specific
+    rows = compile_suite("tcdm30", "adroit", tmp_path / "local", shared_cache, jobs=2, tasks=tasks, progress=False)
+    assert all(r.status in ("written", "up to date") for r in rows), rows
     for b in (tmp_path / "local").glob("*/*/v1"):
         keys[(b.parent.parent.name, b.parent.name)] = read_manifest(b)["build_key"]
-    assert len(keys) == 6
+    assert len(keys) == 3
     # Ray, in its own driver process: its first compile's worker is killed mid-task; Ray retries it
     code = (
         "import sys; from pathlib import Path; from task_compiler.compile_all import compile_suite; from task_compiler.launch import Ray\n"
-        f"for robot in ('adroit', 'dmanus'):\n"
+        f"for robot in ('adroit',):\n"
         f"    rows = compile_suite('tcdm30', robot, Path({str(tmp_path / 'ray')!r}), Path({str(tmp_path / 'cold')!r}), tasks={tasks!r}, launcher=Ray(local_cpus=2), progress=False)\n"
         "    print([r.status for r in rows])\n"
     )
