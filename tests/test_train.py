@@ -300,3 +300,37 @@ def test_loading_a_policy_runs_no_code_from_it(bundle, tmp_path, capsys):
     ck.write_bytes(evil.read_bytes())
     train(TrainConfig(**{**cfg.__dict__, "steps": 128, "resume": True}))
     assert not marker.exists() and json.loads((out / "policy.json").read_text())["steps"] == 128
+
+
+def test_checkpoints_hold_their_last_update_and_resume_keeps_the_start(bundle, tmp_path, monkeypatch):
+    """A mid-run checkpoint is taken once the rollouts it counts have been trained on; a resume
+    keeps the run's start mode (and refuses another one asked for); a full disk while saving
+    leaves the previous policy and no temporary file."""
+    import errno
+
+    from task_compiler.train import policy_file
+
+    out = tmp_path / "run"
+    ppo = PPOConfig(steps_per_iteration=64, batch_size=64, n_epochs=2)
+    cfg = TrainConfig(bundle=str(bundle), steps=192, out=str(out), n_envs=2, pregrasp="initialized", eval_every=10**6, eval_episodes=1, checkpoint_every=64, progress=False, ppo=ppo)
+    train(cfg)
+    for steps in (64, 128):
+        plain, *_ = policy_file.read(out / "checkpoints" / f"ppo_{steps}_steps.zip")
+        assert plain["num_timesteps"] == steps and plain["_n_updates"] == 2 * steps // 64  # n_epochs per rollout, all of them
+    with pytest.raises(TaskCompilerError, match="trained from initialized starts, --pregrasp says motion_planned"):
+        train(TrainConfig(**{**cfg.__dict__, "steps": 256, "resume": True, "pregrasp": "motion_planned"}))
+    resumed = TrainConfig(**{**cfg.__dict__, "steps": 256, "resume": True, "pregrasp": "auto"})
+    train(resumed)
+    assert resumed.pregrasp == "initialized" and json.loads((out / "policy.json").read_text())["config"]["pregrasp"] == "initialized"
+    before = (out / "policy.zip").read_bytes()
+    from stable_baselines3 import PPO
+
+    def full(self, path, *a, **k):
+        with open(path, "wb") as f:
+            f.write(b"half")
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(PPO, "save", full)
+    with pytest.raises(TaskCompilerError, match="disk is full"):
+        train(TrainConfig(**{**cfg.__dict__, "steps": 320, "resume": True, "pregrasp": "auto"}))
+    assert (out / "policy.zip").read_bytes() == before and not list(out.rglob(".*.tmp*"))

@@ -236,14 +236,15 @@ def _callbacks(cfg: TrainConfig, out: Path, bundle_info: dict[str, Any]):
             self.bar.close()
 
     class VersionedCheckpoint(BaseCallback):
-        """A checkpoint at the end of the first PPO iteration after every ``checkpoint_every`` steps,
-        and at the end of training: the policy zip and its versions JSON each written to a temporary
-        file and renamed into place, then ``latest.json`` (also atomically)."""
+        """A checkpoint once the first PPO update after every ``checkpoint_every`` steps is done
+        (at the next rollout's start, so the checkpoint holds every rollout it counts), and at the
+        end of training: the policy zip and its versions JSON each written to a temporary file and
+        renamed into place, then ``latest.json`` (also atomically)."""
 
         def _on_training_start(self) -> None:
             self.last = self.model.num_timesteps
 
-        def _on_rollout_end(self) -> None:
+        def _on_rollout_start(self) -> None:
             if self.model.num_timesteps - self.last >= cfg.checkpoint_every:
                 self.save()
 
@@ -281,13 +282,27 @@ def _write_info(path: Path, cfg: TrainConfig, bundle_info: dict[str, Any], steps
     os.replace(tmp, path)
 
 
+def _save_atomically(model, path: Path) -> None:
+    """The policy zip written to a temporary file and renamed over ``path``: a failed write (a full
+    disk) leaves the previous file in place and no temporary file behind."""
+    import errno
+
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp.zip")
+    try:
+        model.save(tmp)
+        os.replace(tmp, path)
+    except OSError as e:
+        tmp.unlink(missing_ok=True)
+        if e.errno in (errno.ENOSPC, errno.EDQUOT):
+            raise TaskCompilerError("the disk is full: the policy was not written (the previous one is kept)", where=path, fix="free some space, then train ... --resume") from None
+        raise
+
+
 def save_checkpoint(model, folder: Path, cfg: TrainConfig, bundle_info: dict[str, Any], steps: int) -> Path:
     """``ppo_<steps>_steps.zip`` + its JSON, each atomically, then ``latest.json`` pointing at it."""
     folder.mkdir(parents=True, exist_ok=True)
     name = f"ppo_{steps}_steps.zip"
-    tmp = folder / f".{name}.{os.getpid()}.tmp.zip"
-    model.save(tmp)
-    os.replace(tmp, folder / name)
+    _save_atomically(model, folder / name)
     _write_info((folder / name).with_suffix(".json"), cfg, bundle_info, steps)
     _write_info(folder / "latest.json", cfg, bundle_info, steps, checkpoint=name)
     return folder / name
@@ -297,6 +312,19 @@ def checkpoint_steps(path: Path) -> int:
     """The env steps in a checkpoint's name (``ppo_<steps>_steps.zip``); -1 for another name."""
     n = path.name.split("_")[1] if path.name.count("_") >= 2 else ""
     return int(n) if n.isdigit() else -1
+
+
+def _checkpoint_start_mode(folder: Path) -> str | None:
+    """The start mode the run's newest checkpoint was trained from (its JSON), None if unknown."""
+    cands = [folder / "latest.json"] + sorted(folder.glob("ppo_*_steps.json"), key=lambda p: checkpoint_steps(p.with_suffix(".zip")), reverse=True)
+    for p in cands:
+        try:
+            mode = json.loads(p.read_text())["config"]["pregrasp"]
+        except (OSError, ValueError, KeyError, TypeError):
+            continue
+        if mode in ("initialized", "motion_planned"):
+            return mode
+    return None
 
 
 def load_checkpoint(folder: Path, env, bundle_info: dict[str, Any], cfg: TrainConfig | None = None):
@@ -429,8 +457,15 @@ def train(cfg: TrainConfig) -> Path:
         "fidelity": fidelity(b.manifest),
         "obs_layout": "tcdm" if fidelity(b.manifest) == "tcdm" else "compiler",
     }
+    trained_from = _checkpoint_start_mode(Path(cfg.out) / CHECKPOINTS) if cfg.resume else None
+    if trained_from is not None and cfg.pregrasp not in ("auto", trained_from):
+        raise TaskCompilerError(
+            f"--resume: the run was trained from {trained_from} starts, --pregrasp says {cfg.pregrasp}",
+            where=Path(cfg.out) / CHECKPOINTS,
+            fix=f"drop --pregrasp (a resume keeps {trained_from}), or start a new run in another --out",
+        )
     if cfg.pregrasp == "auto":
-        cfg.pregrasp = default_pregrasp(b)
+        cfg.pregrasp = trained_from or default_pregrasp(b)
     TaskEnv(b, pregrasp=cfg.pregrasp, baseline=cfg.baseline)  # fail fast on a missing array
     _torch_threads()
     out = Path(cfg.out)
@@ -457,7 +492,7 @@ def train(cfg: TrainConfig) -> Path:
                 warnings.filterwarnings("ignore", message="Training and eval env are not of the same type")
                 model.learn(total_timesteps=remaining, callback=callbacks, reset_num_timesteps=reset, tb_log_name="ppo")
         eval_env.close()
-        model.save(out / FINAL)
+        _save_atomically(model, out / FINAL)
         _write_info(out / INFO, cfg, bundle_info, model.num_timesteps)
     finally:
         env.close()
