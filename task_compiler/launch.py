@@ -38,10 +38,14 @@ def _need(module: str, launcher: str) -> None:
         raise TaskCompilerError(f"--launcher {launcher} needs {module}", fix="pip install 'task-compiler[scale]' (ray and submitit)") from None
 
 
-def _one_native_thread() -> None:
-    """A pool worker's BLAS / OpenMP thread pools at one thread, as Ray's workers (num_cpus=1):
-    a forked worker keeps the parent's (one per core), and N workers x N threads on N cores made
-    each compile 55 % slower (bench/bench_scale.py: local pool 102.7 s, 65.7 s at one thread)."""
+def _worker_init(parent: int) -> None:
+    """A pool worker that dies with the driver (kill -9 included: ``workers.die_with_parent``),
+    with its BLAS / OpenMP thread pools at one thread, as Ray's workers (num_cpus=1): a forked
+    worker keeps the parent's (one per core), and N workers x N threads on N cores made each
+    compile 55 % slower (bench/bench_scale.py: local pool 102.7 s, 65.7 s at one thread)."""
+    from task_compiler.workers import die_with_parent
+
+    die_with_parent(parent)
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[var] = "1"  # for libraries loaded from here on
     from threadpoolctl import threadpool_limits
@@ -57,7 +61,7 @@ class Local:
 
     def run(self, fn: Callable[[Any], Any], jobs: list) -> Iterator[tuple[Any, Any]]:
         if self._pool is None:  # one pool for every run (workers keep their imports and caches)
-            self._pool = ProcessPoolExecutor(self.workers or os.cpu_count() or 1, initializer=_one_native_thread)
+            self._pool = ProcessPoolExecutor(self.workers or os.cpu_count() or 1, initializer=_worker_init, initargs=(os.getpid(),))
         try:
             futs = {self._pool.submit(fn, j): j for j in jobs}
             for f in as_completed(futs):

@@ -62,8 +62,24 @@ def test_killed_sweep_resumes_its_run_from_a_checkpoint(tmp_path, shared_cache):
     while time.time() < deadline and not list(ck.glob("ppo_*_steps.zip")):
         assert p.poll() is None, "the sweep ended before its first checkpoint"
         time.sleep(0.5)
-    os.killpg(p.pid, signal.SIGKILL)  # the driver and its run, mid-training
+    workers = [int(x) for x in subprocess.run(["pgrep", "-P", str(p.pid)], capture_output=True, text=True).stdout.split()]
+    assert workers, "no worker process under the sweep driver"
+    os.kill(p.pid, signal.SIGKILL)  # the driver alone, mid-training: its worker must not train on
     p.wait()
+
+    def running(pid: int) -> bool:
+        try:
+            return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+        except OSError:
+            return False
+
+    gone = time.time() + 20
+    while time.time() < gone and any(running(w) for w in workers):
+        time.sleep(0.2)
+    alive = [w for w in workers if running(w)]
+    if alive:
+        os.killpg(p.pid, signal.SIGKILL)
+    assert not alive, f"sweep workers {alive} outlived their driver"
     assert not (ck.parent / RESULT).exists()
     res = sweep(["sphere-pass"], None, 1, 8192, Local(1), out, shared_cache, DataPaths(), **SMALL)
     assert res[0]["resumed_from_steps"] >= 2048 and res[0]["steps"] == 8192

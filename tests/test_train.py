@@ -334,3 +334,21 @@ def test_checkpoints_hold_their_last_update_and_resume_keeps_the_start(bundle, t
     with pytest.raises(TaskCompilerError, match="disk is full"):
         train(TrainConfig(**{**cfg.__dict__, "steps": 320, "resume": True, "pregrasp": "auto"}))
     assert (out / "policy.zip").read_bytes() == before and not list(out.rglob(".*.tmp*"))
+
+
+def test_one_run_per_folder_at_a_time(bundle, tmp_path):
+    """A run folder another train (or sweep) holds is refused in one line; free again once it ends."""
+    import fcntl
+
+    out = tmp_path / "run"
+    out.mkdir()
+    cfg = TrainConfig(
+        bundle=str(bundle), steps=64, out=str(out), n_envs=2, eval_every=10**6, eval_episodes=1, checkpoint_every=64, progress=False, ppo=PPOConfig(steps_per_iteration=64, batch_size=64, n_epochs=1)
+    )
+    with open(out / ".lock", "a+") as other:
+        fcntl.flock(other, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        with pytest.raises(TaskCompilerError, match="in use by another train or sweep") as e:
+            train(cfg)
+        assert "\n" not in str(e.value) and not (out / "policy.zip").exists()
+    train(cfg)
+    assert (out / "policy.zip").is_file()

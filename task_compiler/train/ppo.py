@@ -471,8 +471,33 @@ def train(cfg: TrainConfig) -> Path:
     out = Path(cfg.out)
     if out.exists() and not out.is_dir():
         raise TaskCompilerError("the run folder is a file", where=out, fix="pass --out a folder (it is created)")
-    _check_folder(out, cfg)
     out.mkdir(parents=True, exist_ok=True)
+    held = _lock_run(out)  # one train (or sweep run) per folder at a time
+    try:
+        _check_folder(out, cfg)
+        return _train_in(cfg, b, out, bundle_info)
+    finally:
+        held.close()
+
+
+def _lock_run(out: Path):
+    """An exclusive lock on the run folder (``.lock``, released when the process ends), or a
+    one-line error naming the folder when another train or sweep holds it."""
+    import fcntl
+
+    fh = open(out / ".lock", "a+")  # noqa: SIM115 - held open for the run's length
+    try:
+        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        fh.close()
+        raise TaskCompilerError("the run folder is in use by another train or sweep", where=out, fix="wait for it to finish, or pass another --out") from None
+    return fh
+
+
+def _train_in(cfg: TrainConfig, b, out: Path, bundle_info: dict[str, Any]) -> Path:
+    """train()'s work, under the run folder's lock."""
+    from task_compiler.runtime.env import TaskEnv
+
     env = make_vec_env(cfg.bundle, cfg.n_envs, cfg.seed, cfg.baseline, cfg.pregrasp, cfg.vec_env)
     try:
         model = load_checkpoint(out / CHECKPOINTS, env, bundle_info, cfg) if cfg.resume else None
