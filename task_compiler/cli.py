@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 import sys
 from pathlib import Path
 
@@ -363,6 +364,12 @@ COMMANDS = {
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    from task_compiler.constants import GL_BACKENDS
+
+    gl = os.environ.get("MUJOCO_GL")
+    if gl is not None and gl.lower() not in GL_BACKENDS:  # MuJoCo's import would fail on it
+        print(f"error: MUJOCO_GL={gl!r} is not a backend MuJoCo knows; set it to one of {', '.join(GL_BACKENDS)} (egl for a headless machine) or unset it", file=sys.stderr)
+        return 2
     args.fn = COMMANDS[args.command]
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(levelname)s: %(message)s")
     try:
@@ -384,6 +391,22 @@ def main(argv: list[str] | None = None) -> int:
             raise
         print(f"error: {e.filename or ''}: permission denied; make it writable, or pass --out / --cache (TASK_COMPILER_OUTPUT / TASK_COMPILER_CACHE) to a writable folder", file=sys.stderr)
         return 2
+    except (NotADirectoryError, FileExistsError) as e:  # a file where a folder goes: the user's to fix
+        if args.debug:
+            raise
+        where = e.filename or ""
+        print(f"error: {where}: a file stands where a folder is needed; pass --out / --cache (TASK_COMPILER_OUTPUT / TASK_COMPILER_CACHE) a folder, or move the file", file=sys.stderr)
+        return 2
+    except OSError as e:
+        import errno
+
+        if args.debug:
+            raise
+        if e.errno in (errno.ENOSPC, errno.EDQUOT):
+            print(f"error: {e.filename or ''}: the disk is full; free some space and run again (outputs are renamed into place only when complete)", file=sys.stderr)
+            return 2
+        print(f"internal error: {type(e).__name__}: {e} (rerun with --debug for the traceback)", file=sys.stderr)
+        return 1
     except Exception as e:  # an unexpected failure: still one line, exit non-zero
         if args.debug:
             raise

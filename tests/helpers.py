@@ -52,3 +52,14 @@ def compiled_sphere(tmp_root: Path, cache_root: Path) -> Path:
 
     tmp_root.mkdir(parents=True, exist_ok=True)
     return compile_task(sphere_task_with_pregrasp(tmp_root), None, tmp_root / "out", Cache(cache_root)).bundle
+
+
+def rewrite_manifest(bundle: Path, manifest: dict) -> None:
+    """A deliberate edit of a bundle's manifest: the JSON and its sha256 (manifest.sha256) both
+    rewritten, as a tool editing bundles would (the reader's value checks still apply)."""
+    import json
+
+    from task_compiler.hashing import sha256_file
+
+    (bundle / "manifest.json").write_text(json.dumps(manifest))
+    (bundle / "manifest.sha256").write_text(f"{sha256_file(bundle / 'manifest.json')}  manifest.json\n")

@@ -215,6 +215,7 @@ def test_v1_bundles_stay_readable(tmp_path, sphere_bundle):
     m["schema_version"] = 1
     del m["object"]["kind"]
     (b / "manifest.json").write_text(json.dumps(m))
+    (b / "manifest.sha256").unlink()  # v1 bundles have no manifest hash
     env = TaskEnv(read_bundle(b))
     assert env.object_kind == "free"
     obs, _ = env.reset(seed=0)

@@ -16,6 +16,7 @@ from task_compiler.bundle import schema
 from task_compiler.bundle.reader import read_bundle
 from task_compiler.bundle.writer import TMP_PREFIX, write_bundle
 from task_compiler.errors import BundleError, HashMismatchError, SchemaVersionError
+from tests.helpers import rewrite_manifest
 
 
 def _arrays(n=5, nq=3):
@@ -25,7 +26,18 @@ def _arrays(n=5, nq=3):
 
 
 def _write(dest: Path, **kw):
-    manifest = {"task_id": "t-x", "robot": {"name": "adroit"}, "scene": "scene.xml", "reference": "reference.npz", "note": "ünïcode"}
+    from task_compiler.types import RewardParams
+
+    manifest = {
+        "task_id": "t-x",
+        "robot": {"name": "adroit"},
+        "object": {"name": "box"},
+        "control": {"timestep": 0.004, "substeps": 10},
+        "reward": RewardParams().to_dict(),
+        "scene": "scene.xml",
+        "reference": "reference.npz",
+        "note": "ünïcode",
+    }
     files = {"scene.xml": "<mujoco/>", "meshes/object/a.stl": b"\x00\x01solid"}
     return write_bundle(dest, manifest, _arrays(), files, **kw)
 
@@ -81,6 +93,11 @@ def test_path_traversal_refused(tmp_path, evil):
     m = json.loads((dest / schema.MANIFEST).read_text())
     m["files"][evil] = "0" * 64
     (dest / schema.MANIFEST).write_text(json.dumps(m))
+    with pytest.raises(HashMismatchError, match="manifest.json does not match its sha256"):
+        read_bundle(dest)
+    from task_compiler.hashing import sha256_file
+
+    (dest / schema.MANIFEST_HASH).write_text(sha256_file(dest / schema.MANIFEST))  # an edit with its hash redone
     with pytest.raises(BundleError, match="escapes the bundle"):
         read_bundle(dest)
 
@@ -100,7 +117,7 @@ def test_reader_loads_without_pickle(tmp_path):
     from task_compiler.hashing import sha256_file
 
     m["files"]["reference.npz"] = sha256_file(dest / "reference.npz")
-    (dest / schema.MANIFEST).write_text(json.dumps(m))
+    rewrite_manifest(dest, m)
     with pytest.raises(BundleError, match="cannot read reference.npz"):
         read_bundle(dest)
 
@@ -155,3 +172,45 @@ def test_without_latest_the_highest_version_by_number_wins(tmp_path):
     assert resolve_bundle(tmp_path).name == "v10"
     (tmp_path / "LATEST").write_text("v11\n")  # pointing at a missing version: the fallback
     assert resolve_bundle(tmp_path).name == "v10"
+
+
+def test_the_manifest_is_hashed_and_its_values_checked(sphere_bundle, tmp_path):
+    """An edited manifest.json is refused by its sha256 (manifest.sha256); a manifest whose values
+    are out of bounds, of the wrong type or missing is refused before any use, in one line, even
+    with its hash recomputed (v1-v4 bundles have no hash file)."""
+    import json
+    import shutil
+
+    from task_compiler.bundle.reader import read_bundle
+    from task_compiler.errors import BundleError, HashMismatchError
+    from task_compiler.hashing import sha256_bytes
+
+    b = tmp_path / "v1"
+    shutil.copytree(sphere_bundle, b)
+    m = json.loads((b / "manifest.json").read_text())
+    assert (b / "manifest.sha256").read_text().split()[0] == sha256_bytes((b / "manifest.json").read_bytes())
+
+    def write(man, rehash):
+        text = json.dumps(man, indent=2, sort_keys=True) + "\n"
+        (b / "manifest.json").write_text(text)
+        if rehash:
+            (b / "manifest.sha256").write_text(f"{sha256_bytes(text.encode())}  manifest.json\n")
+
+    write({**m, "reward": {**m["reward"], "omega": 0.5}}, rehash=False)
+    with pytest.raises(HashMismatchError, match="manifest.json does not match its sha256"):
+        read_bundle(b)
+    for change, says in (
+        ({"reward": {**m["reward"], "omega": -1}}, r"reward.omega = -1 is not a number in"),
+        ({"control": {**m["control"], "substeps": 1e9}}, r"control.substeps = 1000000000.0 is not a whole number"),
+        ({"control": {**m["control"], "timestep": "fast"}}, r"control.timestep = 'fast'"),
+        ({"control": None}, r"no 'control' section"),
+    ):
+        write({**m, **change}, rehash=True)
+        with pytest.raises(BundleError, match=says) as e:
+            read_bundle(b)
+        assert "\n" not in str(e.value)
+    write(m, rehash=True)
+    assert read_bundle(b).manifest["reward"] == m["reward"]
+    (b / "manifest.sha256").unlink()  # a v5 bundle without its hash file
+    with pytest.raises(BundleError, match="manifest.sha256 is missing"):
+        read_bundle(b)

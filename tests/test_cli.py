@@ -153,3 +153,26 @@ def test_read_only_output_is_a_one_line_error_and_an_up_to_date_compile_writes_n
     assert main(["compile", task, "--out", str(tmp_path / "ro"), "--cache", str(tmp_path / "c2")]) == 2
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and "permission denied" in err and "--out" in err and "internal error" not in err
+
+
+def test_user_mistakes_are_one_line_errors_not_internal_ones(tmp_path, capsys, monkeypatch, sphere_bundle):
+    """A file where --out or --cache should be a folder, an unknown MUJOCO_GL, plot before any
+    curve is logged: exit 2 with one line naming the input and the fix."""
+    afile = tmp_path / "afile"
+    afile.write_text("")
+    for flag in ("--out", "--cache"):
+        assert main(["compile", "sphere-pass", flag, str(afile)]) == 2
+        err = capsys.readouterr().err.strip()
+        assert "a file stands where a folder is needed" in err and "afile" in err and "\n" not in err
+    monkeypatch.setenv("MUJOCO_GL", "bogus")
+    assert main(["list"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "MUJOCO_GL='bogus'" in err and "egl" in err and "\n" not in err
+    monkeypatch.delenv("MUJOCO_GL")
+    (tmp_path / "run" / "tb").mkdir(parents=True)
+    from torch.utils.tensorboard import SummaryWriter
+
+    SummaryWriter(str(tmp_path / "run" / "tb")).close()  # an event file with no scalar in it
+    assert main(["plot", str(tmp_path / "run")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "no learning curve logged yet" in err and "\n" not in err

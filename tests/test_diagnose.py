@@ -7,6 +7,7 @@ import pytest
 
 from task_compiler.cli import main
 from task_compiler.train.diagnose import Trace, render_strip, trace_episode
+from tests.helpers import rewrite_manifest
 
 
 @pytest.fixture
@@ -73,7 +74,7 @@ def test_trace_of_an_episode_shorter_than_its_reference(bundle, tmp_path):
     m = json.loads((short / "manifest.json").read_text())
     frames = len(np.load(short / "reference.npz")["object_pos"])
     m["episode"] = {**m.get("episode", {}), "length": 8}
-    (short / "manifest.json").write_text(json.dumps(m))
+    rewrite_manifest(short, m)
     tr = trace_episode(short, None)
     assert frames > 8 and tr.steps == 7 and tr.steps + tr.held_frames == frames - 1
     hits = int(np.count_nonzero(tr.dx <= 0.01)) + tr.held_hits

@@ -11,6 +11,7 @@ import pytest
 
 from task_compiler.bundle.reader import read_bundle
 from task_compiler.bundle.validate import validate
+from tests.helpers import rewrite_manifest
 
 
 @pytest.fixture
@@ -107,6 +108,6 @@ def test_a_scene_pointing_outside_the_bundle_fails(good, tmp_path):
     tree.write(dst / "scene.xml")
     m = json.loads((dst / "manifest.json").read_text())
     m["files"]["scene.xml"] = sha256_file(dst / "scene.xml")
-    (dst / "manifest.json").write_text(json.dumps(m))
+    rewrite_manifest(dst, m)
     assert "scene files inside the bundle" in {c.name for c in _gate(dst).failures}
     assert main(["validate", str(dst)]) != 0

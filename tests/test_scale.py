@@ -48,6 +48,9 @@ def test_sweep_local_summary_and_relaunch(tmp_path, shared_cache):
     again = sweep(["sphere-pass", "coffeecan-tilt"], None, 2, 4096, Local(2), out, shared_cache, DataPaths(), **SMALL)
     assert {(r["task"], r["seed"]): r["seconds"] for r in again} == before  # finished runs are skipped:
     assert {p: p.stat().st_mtime_ns for p in written} == written  # no policy, checkpoint or result rewritten
+    longer = sweep(["sphere-pass"], None, 1, 8192, Local(2), out, shared_cache, DataPaths(), **SMALL)  # a relaunch with more steps
+    assert longer[0]["steps"] == 8192 and longer[0]["resumed_from_steps"] >= 4096
+    assert json.loads((out / "runs" / "sphere-pass" / "seed0" / "policy.json").read_text())["steps"] >= 8192
 
 
 @pytest.mark.slow

@@ -8,9 +8,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from task_compiler.bundle.schema import LATEST, MANIFEST, OBJECT_KINDS, REFERENCE, REQUIRED_ARRAYS, SCENE, SUPPORTED_SCHEMAS, check_relpath, object_kind
+from task_compiler.bundle.schema import LATEST, MANIFEST, MANIFEST_HASH, OBJECT_KINDS, REFERENCE, REQUIRED_ARRAYS, SCENE, SUPPORTED_SCHEMAS, check_relpath, check_values, object_kind
 from task_compiler.errors import BundleError, HashMismatchError, SchemaVersionError
-from task_compiler.hashing import sha256_file
+from task_compiler.hashing import sha256_bytes, sha256_file
 
 if TYPE_CHECKING:
     import numpy as np
@@ -67,8 +67,9 @@ def read_manifest(path: Path) -> dict[str, Any]:
     mpath = path / MANIFEST
     if not mpath.is_file():
         raise BundleError("bundle has no manifest.json", where=path, fix="recompile the task: the bundle is incomplete")
+    raw = mpath.read_bytes()
     try:
-        manifest = json.loads(mpath.read_text(encoding="utf-8"))
+        manifest = json.loads(raw.decode("utf-8"))
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
         raise BundleError(f"manifest.json is not valid JSON ({e})", where=mpath, fix="recompile the task") from None
     if not isinstance(manifest, dict):
@@ -80,6 +81,15 @@ def read_manifest(path: Path) -> dict[str, Any]:
             where=mpath,
             fix="upgrade task-compiler (pip install -U task-compiler) or recompile the task with this version",
         )
+    hpath = path / MANIFEST_HASH
+    if hpath.is_file() or version >= 5:  # v5 on: the manifest's own sha256 beside it
+        try:
+            recorded = hpath.read_text(encoding="utf-8").split()[0]
+        except (OSError, UnicodeDecodeError, IndexError):
+            raise BundleError(f"{MANIFEST_HASH} is missing or unreadable", where=path, fix="recompile the task (the bundle is incomplete or was edited)") from None
+        if recorded != sha256_bytes(raw):
+            raise HashMismatchError("manifest.json does not match its sha256 (manifest.sha256)", where=mpath, fix="the manifest was edited after compiling: recompile the task")
+    check_values(manifest, str(mpath))
     return manifest
 
 

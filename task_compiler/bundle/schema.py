@@ -12,6 +12,9 @@ v3: adds ``fidelity`` ("tcdm" | "compiler"; absent = "compiler"), the TCDM profi
 v4: adds ``provenance.tcdm_data`` to TCDM-profile bundles: which TCDM tree was read ("--tcdm-root",
     "TCDM_ROOT", "task file" or "shipped", the raw_data/tcdm copy), and which of the files read
     differ from the shipped copy's sha256 or are not in it. v1-v3 bundles read unchanged (absent).
+v5: adds ``manifest.sha256`` beside the manifest (the sha256 of manifest.json's bytes), checked on
+    every read; v1-v4 bundles have none and read unchanged. Every version's manifest values are
+    checked (``check_values``) before use.
 """
 
 from __future__ import annotations
@@ -21,12 +24,13 @@ from pathlib import PurePosixPath
 from task_compiler.errors import BundleError
 
 #: The one schema version constant. Readers accept SUPPORTED_SCHEMAS.
-SCHEMA_VERSION = 4
-SUPPORTED_SCHEMAS = (1, 2, 3, 4)
+SCHEMA_VERSION = 5
+SUPPORTED_SCHEMAS = (1, 2, 3, 4, 5)
 FIDELITIES = ("compiler", "tcdm")
 OBJECT_KINDS = ("free", "articulated")
 
 MANIFEST = "manifest.json"
+MANIFEST_HASH = "manifest.sha256"
 SCENE = "scene.xml"
 REFERENCE = "reference.npz"
 VALIDATION = "validation.json"
@@ -83,3 +87,39 @@ def check_relpath(rel: str, where: str) -> PurePosixPath:
             fix="the bundle is corrupt or hand-edited: recompile the task",
         )
     return p
+
+
+#: (lowest, highest) a manifest's numbers may take; outside, the bundle is refused before use.
+BOUNDS = {
+    ("control", "timestep"): (1e-5, 0.1),
+    ("control", "substeps"): (1, 1000),
+    ("reward", "lambda1"): (0.0, 1e6),
+    ("reward", "lambda2"): (0.0, 1e6),
+    ("reward", "alpha"): (0.0, 1e6),
+    ("reward", "beta"): (0.0, 1e6),
+    ("reward", "zeta"): (0.0, 10.0),
+    ("reward", "omega"): (1e-6, 100.0),
+}
+
+
+def check_values(manifest: dict, where: str) -> None:
+    """The manifest's control and reward values are numbers of the right type within ``BOUNDS``, and
+    the sections the runtime reads are there; else a one-line error naming the key."""
+    import math
+
+    for section in ("control", "reward", "robot", "object"):
+        if not isinstance(manifest.get(section), dict):
+            raise BundleError(f"manifest has no '{section}' section", where=where, fix="recompile the task (the manifest was edited or is incomplete)")
+    for (section, key), (lo, hi) in BOUNDS.items():
+        value = manifest[section].get(key)
+        if section == "reward" and key not in manifest[section]:
+            raise BundleError(f"manifest {section}.{key} is missing", where=where, fix="recompile the task")
+        if value is None:
+            raise BundleError(f"manifest {section}.{key} is missing", where=where, fix="recompile the task")
+        integer = key == "substeps"
+        if isinstance(value, bool) or not isinstance(value, int if integer else (int, float)) or not math.isfinite(value) or not lo <= value <= hi:
+            kind = "a whole number" if integer else "a number"
+            raise BundleError(f"manifest {section}.{key} = {value!r} is not {kind} in [{lo:g}, {hi:g}]", where=where, fix="recompile the task (the manifest was edited)")
+    length = (manifest.get("episode") or {}).get("length")
+    if length is not None and (isinstance(length, bool) or not isinstance(length, int) or length < 2):
+        raise BundleError(f"manifest episode.length = {length!r} is not a whole number >= 2", where=where, fix="recompile the task")

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from task_compiler.bundle.schema import MANIFEST, REFERENCE, REQUIRED_ARRAYS, SCHEMA_VERSION, check_relpath
+from task_compiler.bundle.schema import MANIFEST, MANIFEST_HASH, REFERENCE, REQUIRED_ARRAYS, SCHEMA_VERSION, check_relpath
 from task_compiler.errors import BundleError
 from task_compiler.hashing import sha256_bytes
 
@@ -99,11 +99,12 @@ def write_bundle(
         full["schema_version"] = SCHEMA_VERSION
         full["arrays"] = {k: list(np.shape(v)) for k, v in sorted(arrays.items())}
         full["files"] = dict(sorted(hashes.items()))
+        text = json.dumps(full, indent=2, sort_keys=True, allow_nan=False) + "\n"
         with open(tmp / MANIFEST, "w", encoding="utf-8") as f:
-            json.dump(full, f, indent=2, sort_keys=True, allow_nan=False)
-            f.write("\n")
+            f.write(text)
             f.flush()
             os.fsync(f.fileno())
+        (tmp / MANIFEST_HASH).write_text(f"{sha256_bytes(text.encode())}  {MANIFEST}\n")
         os.rename(tmp, dest)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)

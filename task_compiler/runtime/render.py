@@ -12,13 +12,23 @@ import numpy as np
 
 from task_compiler.bundle.reader import Bundle
 from task_compiler.bundle.scene import PREGRASP_KEY
+from task_compiler.constants import GL_BACKENDS
 from task_compiler.errors import TaskCompilerError
 from task_compiler.mjutil import qpos_adr
 
 
 def _renderer(model, width: int, height: int):
     os.environ.setdefault("MUJOCO_GL", "egl")
+    gl = os.environ["MUJOCO_GL"].lower()
+    if gl not in GL_BACKENDS:
+        raise TaskCompilerError(f"MUJOCO_GL={os.environ['MUJOCO_GL']!r} is not a backend MuJoCo knows", fix=f"set MUJOCO_GL to one of {', '.join(GL_BACKENDS)} (egl for a headless machine)")
+    if not (0 < width <= 8192 and 0 < height <= 8192):
+        raise TaskCompilerError(f"an image of {width} x {height} pixels", fix="give --width and --height between 1 and 8192")
     import mujoco
+
+    # the offscreen framebuffer sized to the image (the scene's default is 640 x 480)
+    model.vis.global_.offwidth = max(int(model.vis.global_.offwidth), width)
+    model.vis.global_.offheight = max(int(model.vis.global_.offheight), height)
 
     try:
         return mujoco.Renderer(model, height=height, width=width)

@@ -35,6 +35,8 @@ def plot_learning_curves(run_dir: Path, png: Path, title: str = "") -> Path:
 
     data = read_scalars(run_dir)
     tags = [t for t in TAGS if t in data]
+    if not tags:
+        raise TaskCompilerError("no learning curve logged yet (the first PPO iteration writes them)", where=run_dir, fix="plot once the run has trained one iteration (steps_per_iteration env steps)")
     fig, axes = plt.subplots(1, len(tags), figsize=(4 * len(tags), 3.2), squeeze=False)
     for ax, tag in zip(axes[0], tags):
         steps, vals = data[tag]

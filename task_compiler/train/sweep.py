@@ -43,7 +43,10 @@ def run_one(job: RunJob) -> dict[str, Any]:
     folder = Path(job.folder)
     done = folder / RESULT
     if done.is_file():
-        return json.loads(done.read_text())
+        prev = _finished(done)
+        if prev is not None and prev.get("steps", 0) >= job.steps:
+            return prev  # finished at this length or longer
+        done.unlink()  # a relaunch with more steps: continue the run from its checkpoints
     t0 = time.perf_counter()
     resumed = _checkpoint_steps(folder / CHECKPOINTS)
     policy = folder / FINAL
@@ -74,6 +77,15 @@ def run_one(job: RunJob) -> dict[str, Any]:
     tmp.write_text(json.dumps(out, indent=2))
     os.replace(tmp, done)
     return out
+
+
+def _finished(path: Path) -> dict | None:
+    """A run's result.json, None when absent or unreadable."""
+    try:
+        prev = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    return prev if isinstance(prev, dict) else None
 
 
 def _checkpoint_steps(folder: Path) -> int:
@@ -112,8 +124,13 @@ def sweep(tasks: list[str], robot: str | None, seeds: int, steps: int, launcher,
     out = Path(out)
     bundles = compile_tasks(tasks, robot, out, cache, data)
     jobs = [RunJob(t, s, bundles[t], steps, str(out / "runs" / t.replace("/", "_") / f"seed{s}"), n_envs, checkpoint_every, eval_episodes) for t in tasks for s in range(seeds)]
-    results = [json.loads((Path(j.folder) / RESULT).read_text()) for j in jobs if (Path(j.folder) / RESULT).is_file()]
-    todo = [j for j in jobs if not (Path(j.folder) / RESULT).is_file()]
+    results, todo = [], []
+    for j in jobs:  # a run finished at these steps (or more) is kept; a longer sweep continues the rest
+        prev = _finished(Path(j.folder) / RESULT)
+        if prev is not None and prev.get("steps", 0) >= steps:
+            results.append(prev)
+        else:
+            todo.append(j)
     if todo:
         for _, r in bar(launcher.run(run_one, todo), desc=f"sweep ({launcher.name})", total=len(todo)):
             results.append(r)
