@@ -220,3 +220,21 @@ def test_v1_bundles_stay_readable(tmp_path, sphere_bundle):
     assert env.object_kind == "free"
     obs, _ = env.reset(seed=0)
     assert np.all(np.isfinite(obs))
+
+
+def test_malformed_demonstration_shapes_are_named(tmp_path):
+    """A D4RL file with scalar actions and a GRAB-style track of the wrong width: one-line errors
+    naming the dataset and its shape (not an internal error)."""
+    import h5py
+
+    from task_compiler.errors import TaskFileError
+    from task_compiler.sources.adroit.readers import read_d4rl
+
+    p = tmp_path / "bad.hdf5"
+    with h5py.File(p, "w") as f:
+        f["actions"] = np.float64(0.5)
+        f["timeouts"] = np.array([False, True])
+        f.create_group("infos")["qpos"] = np.zeros((2, 3))
+    with pytest.raises(TaskFileError, match=r"dataset 'actions' has shape \(\), expected \(steps, nu\)") as e:
+        read_d4rl(p)
+    assert "bad.hdf5" in str(e.value) and "\n" not in str(e.value)

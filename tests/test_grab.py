@@ -244,3 +244,15 @@ def test_mano_files_go_through_the_restricted_unpickler(mano_dir, tmp_path):
     with pytest.raises(TaskFileError, match="refused by the restricted unpickler") as e:
         grab.hand_keypoints(evil, *args)
     assert "MANO_RIGHT.pkl" in str(e.value) and "\n" not in str(e.value) and not marker.exists()
+
+
+def test_a_pose_track_of_the_wrong_width_is_named(mano_dir, tmp_path):
+    mesh, pos, quat = _box_trajectory()
+    seq = synthetic_grab(tmp_path / "G", mano_dir, "flute", mesh, pos, quat, sequence="flute_pass_1")
+    z = dict(np.load(seq, allow_pickle=True))
+    rh = z["rhand"][()]
+    rh["params"]["transl"] = rh["params"]["transl"][:, :2]
+    np.savez(tmp_path / "t2.npz", **{**z, "rhand": np.array(rh, dtype=object)})
+    with pytest.raises(TaskFileError, match=r"rhand.params.transl has shape \(\d+, 2\), expected \(frames, 3\)") as e:
+        grab.read_sequence(tmp_path / "t2.npz")
+    assert "\n" not in str(e.value)

@@ -97,6 +97,9 @@ def read_sequence(path: str | Path) -> GrabSequence:
                 raise _fail(f"{part}.params.{k} holds {a.dtype} values, not numbers", path, "is this a GRAB sequence?")
             if a.ndim != 2 or len(a) < 2:
                 raise _fail(f"{part}.params.{k} has shape {a.shape}, expected (frames, values)", path, "is this a GRAB sequence?")
+            width = {"global_orient": 3, "transl": 3}.get(k)
+            if width is not None and a.shape[1] != width:
+                raise _fail(f"{part}.params.{k} has shape {a.shape}, expected (frames, {width})", path, "the sequence is damaged: unpack it again")
             if not np.all(np.isfinite(a)):
                 raise _fail(f"{part}.params.{k} holds a non-finite value at frame {int(np.argwhere(~np.isfinite(a))[0][0])}", path, "the sequence is damaged: unpack it again")
             if n is not None and len(a) != n:

@@ -129,6 +129,9 @@ def read_d4rl(path: str | Path, env: str | None = None) -> list[Episode]:
         if infos is None:
             raise TaskFileError("missing group 'infos' (the per-step states)", where=path, fix=fix)
         states = {k: infos[k][()] for k in infos if not hasattr(infos[k], "keys")}
+    for name, arr, ndim in (("actions", actions, 2), ("timeouts", timeouts, 1)):
+        if np.ndim(arr) != ndim:
+            raise TaskFileError(f"dataset '{name}' has shape {np.shape(arr)}, expected {'(steps, nu)' if ndim == 2 else '(steps,)'}", where=path, fix=fix)
     n = len(actions)
     for name, arr in [("timeouts", timeouts), ("observations", obs), ("rewards", rew)] + [(f"infos/{k}", v) for k, v in states.items()]:
         if arr is not None and len(arr) != n:
