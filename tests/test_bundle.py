@@ -214,3 +214,16 @@ def test_the_manifest_is_hashed_and_its_values_checked(sphere_bundle, tmp_path):
     (b / "manifest.sha256").unlink()  # a v5 bundle without its hash file
     with pytest.raises(BundleError, match="manifest.sha256 is missing"):
         read_bundle(b)
+
+
+def test_an_empty_reference_with_its_hash_redone_is_named(tmp_path):
+    from task_compiler.hashing import sha256_file
+
+    dest = _write(tmp_path / "v1")
+    (dest / "reference.npz").write_bytes(b"")
+    m = json.loads((dest / schema.MANIFEST).read_text())
+    m["files"]["reference.npz"] = sha256_file(dest / "reference.npz")
+    rewrite_manifest(dest, m)
+    with pytest.raises(BundleError, match="cannot read reference.npz") as e:
+        read_bundle(dest)
+    assert "\n" not in str(e.value)

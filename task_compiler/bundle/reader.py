@@ -128,8 +128,8 @@ def load_arrays(path: Path, manifest: dict[str, Any]) -> dict[str, np.ndarray]:
     try:
         with np.load(path / rel, allow_pickle=False) as npz:
             arrays = {k: npz[k] for k in npz.files}
-    except (ValueError, OSError, zipfile.BadZipFile) as e:
-        raise BundleError(f"cannot read {rel} ({e})", where=path, fix="recompile the task") from None
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile) as e:
+        raise BundleError(f"cannot read {rel} ({type(e).__name__}: {str(e)[:80] or 'empty file'})", where=path, fix="recompile the task") from None
     kind = object_kind(manifest)
     if kind not in OBJECT_KINDS:
         raise BundleError(f"object kind '{kind}' unknown", where=path / MANIFEST, fix="upgrade task-compiler or recompile the task")
