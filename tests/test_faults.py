@@ -162,3 +162,31 @@ def test_binary_latest_and_a_failed_validation_leave_nothing_misleading(tmp_path
     bad.write_text(sphere_task_text("no-pregrasp", ""))
     assert main(["compile", str(bad), "--out", str(out), "--cache", str(cache)]) == 2
     assert not (out / "no-pregrasp").exists()
+
+
+def test_mesh_files_that_are_damaged_empty_or_too_large_say_so(tmp_path):
+    """A NaN vertex is named as damage (not a scale problem); a valid 0-triangle STL as empty (not
+    "not an STL"); a mesh past MuJoCo's 200k faces is refused before any decomposition, naming the
+    fix."""
+    import numpy as np
+    import trimesh
+
+    from task_compiler.errors import MeshError
+    from task_compiler.objects.mesh import MAX_FACES, load_mesh
+
+    box = trimesh.creation.box(extents=[0.05, 0.05, 0.05])
+    v = box.vertices.copy()
+    v[3, 1] = np.nan
+    trimesh.Trimesh(v, box.faces, process=False).export(tmp_path / "nan.stl")
+    with pytest.raises(MeshError, match=r"vertex \d+ is not a finite number") as e:
+        load_mesh(tmp_path / "nan.stl")
+    assert "scale" not in str(e.value)
+    (tmp_path / "empty.stl").write_bytes(b"\0" * 80 + (0).to_bytes(4, "little"))
+    with pytest.raises(MeshError, match="holds no triangles"):
+        load_mesh(tmp_path / "empty.stl")
+    big = trimesh.creation.icosphere(subdivisions=7, radius=0.04)
+    assert len(big.faces) > MAX_FACES
+    big.export(tmp_path / "big.stl")
+    with pytest.raises(MeshError, match=r"327680 faces, more than the 200000 MuJoCo takes.*simplify") as e:
+        load_mesh(tmp_path / "big.stl")
+    assert "\n" not in str(e.value)

@@ -43,9 +43,18 @@ def load_mesh(path: str | Path, scale: float = 1.0) -> trimesh.Trimesh:
         raise MeshError(f"cannot parse the {path.suffix.lstrip('.').upper()} file ({type(e).__name__})", where=path, fix="re-export the mesh from your modelling tool") from None
     if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0 or len(loaded.vertices) == 0:
         raise MeshError("mesh is empty (no faces)", where=path, fix="export the object with its geometry, not an empty scene")
+    if not np.all(np.isfinite(loaded.vertices)):
+        bad = int(np.argwhere(~np.isfinite(loaded.vertices))[0][0])
+        raise MeshError(f"vertex {bad} is not a finite number (NaN or Inf)", where=path, fix="the file is damaged: re-export the mesh from your modelling tool")
+    if len(loaded.faces) > MAX_FACES:
+        raise MeshError(
+            f"mesh has {len(loaded.faces)} faces, more than the {MAX_FACES} MuJoCo takes",
+            where=path,
+            fix=f"simplify it below {MAX_FACES} faces (e.g. Blender's Decimate, or trimesh's simplify_quadric_decimation) and compile again",
+        )
     if scale != 1.0:
         loaded.apply_scale(scale)
-    size = float(np.max(loaded.extents)) if np.all(np.isfinite(loaded.vertices)) else float("nan")
+    size = float(np.max(loaded.extents))
     if not (MIN_SIZE <= size <= MAX_SIZE):
         raise MeshError(
             f"mesh is {size:.3g} m across after scale {scale:g}: not a hand-held object", where=path, fix="set [object] scale so the mesh is in metres (0.001 for millimetres, 0.01 for centimetres)"
@@ -55,6 +64,8 @@ def load_mesh(path: str | Path, scale: float = 1.0) -> trimesh.Trimesh:
 
 #: a hand-held object's largest extent [m] (TCDM's smallest, the cube, is 25 mm; the largest 0.4 m)
 MIN_SIZE, MAX_SIZE = 0.002, 5.0
+#: MuJoCo's limit on a mesh's faces (its compiler refuses more: "number of faces should be between 1 and 200000")
+MAX_FACES = 200_000
 
 
 def _check_stl(path: Path) -> None:
@@ -62,7 +73,9 @@ def _check_stl(path: Path) -> None:
     data = path.read_bytes()
     if len(data) >= 84:
         n = int.from_bytes(data[80:84], "little")
-        if len(data) == 84 + 50 * n and n > 0:
+        if len(data) == 84 + 50 * n:
+            if n == 0:
+                raise MeshError("the STL holds no triangles (a valid, empty binary STL)", where=path, fix="export the object with its geometry, not an empty selection")
             return
     head = data[:1024].lstrip().lower()
     if head.startswith(b"solid") and b"facet" in data[: 1 << 16].lower():
