@@ -14,7 +14,8 @@ success is diagnosed (``eval --diagnose``: where and how the object leaves the t
 state, the reward terms), its traced episode drawn to docs/img/diagnose-<task>.png.
 With --work, a task whose run folder already holds checkpoints continues from the newest.
 With --keep DIR (the README's commands: bench/results/learn, committed), the run's newest checkpoint
-and its TensorBoard logs are copied to DIR/<task> after every chunk, and a run folder without
+and its TensorBoard logs are copied to DIR/<task> at each milestone (1M, 2M, 5M, 10M and the last
+step), replacing the previous copy (one checkpoint per task in git), and a run folder without
 checkpoints starts from that copy: a 10M-step run outlives the session's machine (a session is
 shorter than 10M steps on 2 cores), and the next session continues it where the last one stopped.
 Default tasks: banana-pass1, duck-lift, toothpaste-lift, dmanus-crackerbox, door-open, hammer-use1.
@@ -137,7 +138,7 @@ def run(task: str, steps: int, minutes: float, work: Path, episodes: int, keep: 
         cfg = TrainConfig(bundle=str(bundle), steps=target, seed=0, out=str(out), resume=done > 0, progress=False, eval_every=10**9, checkpoint_every=CHUNK)
         policy = train(cfg)
         done = target
-        if keep is not None:
+        if keep is not None and (done in marks or done == steps):  # the kept (committed) copy moves at milestones only
             keep_run(out, keep / task)
         if done in marks:
             res = evaluate(bundle, policy, episodes=episodes, pregrasp=pregrasp)
