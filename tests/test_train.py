@@ -352,3 +352,19 @@ def test_one_run_per_folder_at_a_time(bundle, tmp_path):
         assert "\n" not in str(e.value) and not (out / "policy.zip").exists()
     train(cfg)
     assert (out / "policy.zip").is_file()
+
+
+def test_a_resume_from_another_folder_logs_into_the_run(bundle, tmp_path, monkeypatch):
+    """A run started with a relative --out, resumed from elsewhere: every TensorBoard file stays
+    under the run folder's tb/."""
+    a, b = tmp_path / "a", tmp_path / "b"
+    a.mkdir()
+    b.mkdir()
+    ppo = PPOConfig(steps_per_iteration=64, batch_size=64, n_epochs=1)
+    monkeypatch.chdir(a)
+    cfg = TrainConfig(bundle=str(bundle), steps=64, out="run", n_envs=2, eval_every=10**6, eval_episodes=1, checkpoint_every=64, progress=False, ppo=ppo)
+    train(cfg)
+    monkeypatch.chdir(b)
+    train(TrainConfig(**{**cfg.__dict__, "out": str(a / "run"), "steps": 128, "resume": True}))
+    events = list(tmp_path.rglob("events.out.tfevents.*"))
+    assert len(events) >= 2 and all((a / "run" / "tb") in e.parents for e in events)

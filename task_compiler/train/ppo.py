@@ -347,7 +347,7 @@ def load_checkpoint(folder: Path, env, bundle_info: dict[str, Any], cfg: TrainCo
             info = json.loads(meta.read_text())
             if info["bundle"]["build_key"] != bundle_info["build_key"]:
                 raise TaskCompilerError("checkpoint was trained on another bundle", where=meta, fix="use a new --out folder or the same bundle")
-            return policy_file.load(ck, env, ppo=cfg.ppo if cfg else None, n_envs=cfg.n_envs if cfg else None, tb_dir=folder.parent / "tb")
+            return policy_file.load(ck, env, ppo=cfg.ppo if cfg else None, n_envs=cfg.n_envs if cfg else None, tb_dir=(folder.parent / "tb").resolve())
         except PolicyFileError as e:  # a truncated or damaged zip: try the previous checkpoint
             print(f"warning: checkpoint {ck.name} does not load ({str(e).split(': ', 1)[-1].split(';')[0]}); trying the previous one", file=sys.stderr)
         except TaskCompilerError:
@@ -506,7 +506,7 @@ def _train_in(cfg: TrainConfig, b, out: Path, bundle_info: dict[str, Any]) -> Pa
         if model is not None:
             reset = False
         else:
-            model = build_model(cfg, env, out / "tb")
+            model = build_model(cfg, env, (out / "tb").resolve())
             if cfg.ppo.warm_start:
                 apply_warm_start(model, warm_start_action(TaskEnv(b, pregrasp=cfg.pregrasp)))
             reset = True
