@@ -70,6 +70,9 @@ def _plan_after_compile(bundle: Path, strict: bool) -> int:
         print(f"approach: already planned ({b.manifest.get('approach', {}).get('verification', {}).get('phase_failed') or 'verified'})")
         return 0
     res = plan_bundle(bundle)
+    if res.up_to_date:
+        print(f"approach: up to date: {res.bundle} (planned from {b.version} with these settings)")
+        return 0
     print(f"{res.verification.line()}  ({res.seconds:.1f} s)")
     if res.bundle is not None:
         print(f"written: {res.bundle}  (the approach, as a new version)")
@@ -325,6 +328,9 @@ def cmd_plan(args) -> int:
     from task_compiler.plan.run import plan_bundle
 
     res = plan_bundle(args.bundle, steps=args.steps, seed=args.seed, iterations=args.iterations, population=args.population)
+    if res.up_to_date:
+        print(f"up to date: {res.bundle} (this plan, verified: {res.verification.line()})")
+        return 0
     print(res.verification.line() + f"  ({res.seconds:.1f} s)")
     if res.bundle is None:
         print(

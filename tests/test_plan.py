@@ -28,6 +28,8 @@ def test_plan_reaches_the_pregrasp_without_disturbing_the_object(bundle, capsys)
     assert "approach ok" in out and "written:" in out
     b = read_bundle(bundle.parent)  # LATEST: the planned version
     assert b.version == "v2" and b.manifest["derived"][-1]["role"] == "approach planned"
+    assert main(["plan", str(bundle), "--iterations", "6"]) == 0  # the same plan again: found, not redone
+    assert "up to date" in capsys.readouterr().out and sorted(p.name for p in bundle.parent.glob("v*")) == ["v1", "v2"]
     ver = b.manifest["approach"]["verification"]
     assert ver["max_joint_error"] <= 0.05 and ver["max_tip_error"] <= 0.005
     assert ver["object_shift"] <= 0.005 and ver["object_rotation"] <= 2.0 and not ver["table_contact"]
@@ -166,3 +168,21 @@ def test_planner_workers_die_with_a_killed_parent(bundle):
     time.sleep(5)
     alive = [k for k in kids if Path(f"/proc/{k}").exists() and "Z" not in (Path(f"/proc/{k}/stat").read_text().rsplit(")", 1)[1].split()[0])]
     assert not alive, f"workers still running: {alive}"
+
+
+@pytest.mark.slow
+def test_two_plans_of_one_bundle_at_once_write_one_version(sphere_bundle, tmp_path):
+    """Two processes asked for the same plan at once: one plans, the other waits for it and finds
+    its version (one new version, no second plan)."""
+    import shutil
+    import subprocess
+    import sys
+
+    home = tmp_path / "sphere-pass" / "adroit"
+    shutil.copytree(sphere_bundle.parent, home)
+    cmd = [sys.executable, "-m", "task_compiler.cli", "plan", str(home / sphere_bundle.name), "--iterations", "6"]
+    procs = [subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True) for _ in range(2)]
+    outs = [p.communicate(timeout=900)[0] for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], outs
+    assert sum("written:" in o for o in outs) == 1 and sum("up to date" in o for o in outs) == 1, outs
+    assert sorted(p.name for p in home.glob("v*")) == ["v1", "v2"]

@@ -74,13 +74,14 @@ def find_up_to_date(home: Path, build_key: str) -> Path | None:
 
 
 @contextlib.contextmanager
-def lock(home: Path) -> Iterator[None]:
-    """Hold the task/robot folder's writer lock (blocks while another writer holds it)."""
+def lock(home: Path, purpose: str = "") -> Iterator[None]:
+    """Hold the task/robot folder's writer lock (blocks while another writer holds it); a
+    ``purpose`` ("plan") names a lock of its own, held for longer work than a write."""
     import fcntl
 
     locks = home.parent.parent / ".locks"
     locks.mkdir(parents=True, exist_ok=True)
-    with open(locks / f"{home.parent.name}__{home.name}{LOCK}", "a") as f:
+    with open(locks / f"{home.parent.name}__{home.name}{'.' + purpose if purpose else ''}{LOCK}", "a") as f:
         fcntl.flock(f, fcntl.LOCK_EX)
         try:
             yield

@@ -17,18 +17,59 @@ class PlanResult:
     verification: Verification
     seconds: float
     actions_shape: tuple[int, ...]
+    up_to_date: bool = False  # the same plan was found, written by an earlier (or concurrent) run
 
 
 RETRY_STEPS = 60
 
 
 def plan_bundle(path, steps: int = PlanConfig.steps, seed: int = 0, iterations: int = PlanConfig.iterations, population: int | None = None) -> PlanResult:
-    import mujoco
-
+    """Plan and verify the approach of the bundle at ``path``; a verified plan becomes a new
+    version. One plan per task and robot at a time (a lock): a second request for the same plan
+    waits, then finds the version the first wrote (``up_to_date``) instead of planning again."""
     from task_compiler.bundle.reader import read_bundle
-    from task_compiler.bundle.writer import derive_bundle
+    from task_compiler.bundle.store import lock
 
     b = read_bundle(path)
+    with lock(b.path.parent, "plan"):
+        done = planned_version(b, steps, seed, iterations, population)
+        if done is not None:
+            return done
+        return _plan(b, steps, seed, iterations, population)
+
+
+def planned_version(b, steps: int, seed: int, iterations: int, population: int | None) -> PlanResult | None:
+    """A version already planned from ``b`` with these settings (and still intact), else None."""
+    from task_compiler.bundle.reader import read_manifest, verify_files
+    from task_compiler.bundle.store import list_versions
+    from task_compiler.errors import BundleError
+
+    want = {"seed": seed, "iterations": iterations, "population": population or PlanConfig.population}
+    lengths = {steps} | ({RETRY_STEPS} if steps == PlanConfig().steps else set())
+    for v in reversed(list_versions(b.path.parent)):
+        try:
+            m = read_manifest(v)
+        except BundleError:
+            continue
+        ap = m.get("approach") or {}
+        cfg = ap.get("config") or {}
+        if m.get("build_key") != b.manifest.get("build_key") or not any(d.get("from") == b.version for d in m.get("derived", [])):
+            continue
+        if cfg.get("steps") in lengths and all(cfg.get(k) == x for k, x in want.items()):
+            try:
+                verify_files(v, m)
+            except BundleError:
+                continue
+            ver = Verification(**ap["verification"])
+            return PlanResult(v, ver, 0.0, tuple(np.shape(ap.get("params", []))), up_to_date=True)
+    return None
+
+
+def _plan(b, steps: int, seed: int, iterations: int, population: int | None) -> PlanResult:
+    import mujoco
+
+    from task_compiler.bundle.writer import derive_bundle
+
     model = mujoco.MjModel.from_xml_path(str(b.scene_path))
     t0 = time.perf_counter()
     tips = [site for site, _ in b.manifest["robot"]["fingertips"].values()]
