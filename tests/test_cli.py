@@ -164,6 +164,17 @@ def test_user_mistakes_are_one_line_errors_not_internal_ones(tmp_path, capsys, m
         assert main(["compile", "sphere-pass", flag, str(afile)]) == 2
         err = capsys.readouterr().err.strip()
         assert "a file stands where a folder is needed" in err and "afile" in err and "\n" not in err
+    for cmd, says in (
+        (["plan", str(sphere_bundle), "--steps", "-3"], "--steps: -3 must be at least 1"),
+        (["plan", str(sphere_bundle), "--population", "0"], "--population: 0 must be at least 1"),
+        (["render", str(sphere_bundle), "--width", "0"], "--width: 0 must be at least 1"),
+        (["render", str(sphere_bundle), "--width", "100000"], "more than the 8192 an offscreen buffer takes"),
+        (["sweep", "--tasks", "sphere-pass", "--seeds", "0", "--steps", "64", "--out", str(tmp_path / "s")], "--seeds: 0 must be at least 1"),
+    ):
+        with pytest.raises(SystemExit) as e:
+            main(cmd)
+        err = capsys.readouterr().err.strip()
+        assert e.value.code == 2 and says in err and "\n" not in err and "EGL" not in err, err
     monkeypatch.setenv("MUJOCO_GL", "bogus")
     assert main(["list"]) == 2
     err = capsys.readouterr().err.strip()

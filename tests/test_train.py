@@ -368,3 +368,31 @@ def test_a_resume_from_another_folder_logs_into_the_run(bundle, tmp_path, monkey
     train(TrainConfig(**{**cfg.__dict__, "out": str(a / "run"), "steps": 128, "resume": True}))
     events = list(tmp_path.rglob("events.out.tfevents.*"))
     assert len(events) >= 2 and all((a / "run" / "tb") in e.parents for e in events)
+
+
+def test_a_policy_evaluated_on_another_task_is_said(bundle, tmp_path, capsys, shared_cache):
+    """The policy's JSON names the task it was trained on; evaluating it on another one warns."""
+    from task_compiler.pipeline import Cache, compile_task
+    from tests.conftest import RAW_DATA
+
+    out = tmp_path / "run"
+    train(
+        TrainConfig(
+            bundle=str(bundle),
+            steps=64,
+            out=str(out),
+            n_envs=2,
+            eval_every=10**6,
+            eval_episodes=1,
+            checkpoint_every=64,
+            progress=False,
+            ppo=PPOConfig(steps_per_iteration=64, batch_size=64, n_epochs=1),
+        )
+    )
+    other = compile_task(RAW_DATA / "tasks" / "crackerbox-lift.toml", None, tmp_path / "out", Cache(shared_cache)).bundle
+    capsys.readouterr()
+    evaluate(other, out / "policy.zip", episodes=1)
+    err = capsys.readouterr().err
+    assert "was trained on test-sphere / adroit, evaluated here on crackerbox-lift / adroit" in err
+    evaluate(bundle, out / "policy.zip", episodes=1)
+    assert "trained on" not in capsys.readouterr().err
