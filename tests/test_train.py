@@ -244,6 +244,7 @@ def test_a_finished_run_is_never_trained_over_silently(bundle, tmp_path, capsys)
     assert (out / "policy.zip").read_bytes() != b"trained" and json.loads((out / "policy.json").read_text())["steps"] == 64
 
 
+@pytest.mark.slow
 def test_loading_a_policy_runs_no_code_from_it(bundle, tmp_path, capsys):
     """A policy zip whose pickled fields would run a command (as SB3's own loader shows) is loaded
     for eval and for --resume with them never unpickled: the command does not run, the odd field
@@ -302,6 +303,7 @@ def test_loading_a_policy_runs_no_code_from_it(bundle, tmp_path, capsys):
     assert not marker.exists() and json.loads((out / "policy.json").read_text())["steps"] == 128
 
 
+@pytest.mark.slow
 def test_checkpoints_hold_their_last_update_and_resume_keeps_the_start(bundle, tmp_path, monkeypatch):
     """A mid-run checkpoint is taken once the rollouts it counts have been trained on; a resume
     keeps the run's start mode (and refuses another one asked for); a full disk while saving
@@ -336,6 +338,7 @@ def test_checkpoints_hold_their_last_update_and_resume_keeps_the_start(bundle, t
     assert (out / "policy.zip").read_bytes() == before and not list(out.rglob(".*.tmp*"))
 
 
+@pytest.mark.slow
 def test_one_run_per_folder_at_a_time(bundle, tmp_path):
     """A run folder another train (or sweep) holds is refused in one line; free again once it ends."""
     import fcntl
@@ -354,6 +357,7 @@ def test_one_run_per_folder_at_a_time(bundle, tmp_path):
     assert (out / "policy.zip").is_file()
 
 
+@pytest.mark.slow
 def test_a_resume_from_another_folder_logs_into_the_run(bundle, tmp_path, monkeypatch):
     """A run started with a relative --out, resumed from elsewhere: every TensorBoard file stays
     under the run folder's tb/."""
@@ -370,6 +374,7 @@ def test_a_resume_from_another_folder_logs_into_the_run(bundle, tmp_path, monkey
     assert len(events) >= 2 and all((a / "run" / "tb") in e.parents for e in events)
 
 
+@pytest.mark.slow
 def test_a_policy_evaluated_on_another_task_is_said(bundle, tmp_path, capsys, shared_cache):
     """The policy's JSON names the task it was trained on; evaluating it on another one warns."""
     from task_compiler.pipeline import Cache, compile_task
