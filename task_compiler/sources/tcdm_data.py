@@ -58,12 +58,11 @@ def find(explicit: str | Path | None = None, task_file: str | Path | None = None
                     fix=f"point {origin} at a TCDM clone with its submodules, or unset it to use the shipped copy (raw_data/tcdm)",
                 )
             return Root(Path(value).resolve(), origin)
+    shipped = shipped_root()
     if task_file is not None:
         clone = Path(task_file).resolve().parent.parent
         if is_tree(clone):
-            shipped = shipped_root()
-            return Root(clone, "shipped" if shipped is not None and clone == shipped else "task file")
-    shipped = shipped_root()
+            return Root(clone, "shipped" if clone == shipped else "task file")
     if shipped is None:
         raise DataNotFoundError(
             "no TCDM data: the shipped copy (raw_data/tcdm) is missing",

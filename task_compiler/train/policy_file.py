@@ -79,7 +79,7 @@ def read(path: str | Path) -> tuple[dict[str, Any], list[str], dict, dict | None
 
 def ppo_settings(state: dict, base=None):
     """A PPOConfig whose network matches the weights: widths of the policy MLP, a state-dependent
-    std (the action layer twice the action size), observation normalisation (its buffers)."""
+    std (its log std a scalar offset), observation normalisation (its buffers)."""
     from task_compiler.train.ppo import PPOConfig
 
     base = base or PPOConfig()
@@ -87,14 +87,11 @@ def ppo_settings(state: dict, base=None):
     while f"mlp_extractor.policy_net.{i}.weight" in state:
         widths.append(int(state[f"mlp_extractor.policy_net.{i}.weight"].shape[0]))
         i += 2  # Linear, activation, Linear, ...
-    log_std = state.get("log_std")
-    n_act = int(log_std.numel()) if log_std is not None and log_std.ndim == 1 else None
-    out = int(state["action_net.weight"].shape[0])
-    sds = log_std is not None and log_std.ndim == 0 or (n_act is not None and out == 2 * n_act)
+    log_std = state.get("log_std")  # a vector for SB3's std; StateStdGaussian's fixed offset is a scalar
     return replace(
         base,
         net_arch=tuple(widths) or base.net_arch,
-        state_dependent_std=bool(sds),
+        state_dependent_std=log_std is not None and log_std.ndim == 0,
         normalize_obs="features_extractor.mean" in state,
         log_std_init=float(log_std.mean()) if log_std is not None else base.log_std_init,
     )
@@ -104,7 +101,6 @@ def load(path: str | Path, env, ppo=None, n_envs: int | None = None, tb_dir: Pat
     """A PPO model with the zip's weights (and optimiser state, for a resume), built around ``env``
     (a VecEnv or a gymnasium env) from this package's classes. ``ppo``: the run's PPOConfig
     (training settings), if known; the network is always the weights'."""
-    import torch  # noqa: F401
     from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
     from task_compiler.train.ppo import TrainConfig, build_model

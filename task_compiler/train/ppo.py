@@ -314,12 +314,23 @@ def checkpoint_steps(path: Path) -> int:
     return int(n) if n.isdigit() else -1
 
 
+def _checkpoints_newest_first(folder: Path, warn: bool = False) -> list[Path]:
+    """The run's checkpoint zips, ``latest.json``'s first, then the others by step count, newest
+    first (``warn``: say so in a line when latest.json is damaged)."""
+    cands: list[Path] = []
+    try:
+        cands.append(folder / json.loads((folder / "latest.json").read_text())["checkpoint"])
+    except (OSError, ValueError, KeyError, TypeError):
+        if warn and (folder / "latest.json").exists():
+            print(f"warning: {folder / 'latest.json'} is damaged; looking for the newest checkpoint that loads", file=sys.stderr)
+    return cands + sorted((p for p in folder.glob("ppo_*_steps.zip") if p not in cands), key=checkpoint_steps, reverse=True)
+
+
 def _checkpoint_start_mode(folder: Path) -> str | None:
     """The start mode the run's newest checkpoint was trained from (its JSON), None if unknown."""
-    cands = [folder / "latest.json"] + sorted(folder.glob("ppo_*_steps.json"), key=lambda p: checkpoint_steps(p.with_suffix(".zip")), reverse=True)
-    for p in cands:
+    for ck in _checkpoints_newest_first(folder):
         try:
-            mode = json.loads(p.read_text())["config"]["pregrasp"]
+            mode = json.loads(ck.with_suffix(".json").read_text())["config"]["pregrasp"]
         except (OSError, ValueError, KeyError, TypeError):
             continue
         if mode in ("initialized", "motion_planned"):
@@ -334,14 +345,7 @@ def load_checkpoint(folder: Path, env, bundle_info: dict[str, Any], cfg: TrainCo
     TensorBoard logs go to the run folder's ``tb``."""
     from task_compiler.train import policy_file
 
-    cands: list[Path] = []
-    try:
-        cands.append(folder / json.loads((folder / "latest.json").read_text())["checkpoint"])
-    except (OSError, ValueError, KeyError, TypeError):
-        if (folder / "latest.json").exists():
-            print(f"warning: {folder / 'latest.json'} is damaged; looking for the newest checkpoint that loads", file=sys.stderr)
-    cands += sorted((p for p in folder.glob("ppo_*_steps.zip") if p not in cands), key=checkpoint_steps, reverse=True)
-    for ck in cands:
+    for ck in _checkpoints_newest_first(folder, warn=True):
         meta = ck.with_suffix(".json")
         try:
             info = json.loads(meta.read_text())
@@ -349,7 +353,7 @@ def load_checkpoint(folder: Path, env, bundle_info: dict[str, Any], cfg: TrainCo
                 raise TaskCompilerError("checkpoint was trained on another bundle", where=meta, fix="use a new --out folder or the same bundle")
             return policy_file.load(ck, env, ppo=cfg.ppo if cfg else None, n_envs=cfg.n_envs if cfg else None, tb_dir=(folder.parent / "tb").resolve())
         except PolicyFileError as e:  # a truncated or damaged zip: try the previous checkpoint
-            print(f"warning: checkpoint {ck.name} does not load ({str(e).split(': ', 1)[-1].split(';')[0]}); trying the previous one", file=sys.stderr)
+            print(f"warning: checkpoint {ck.name} does not load ({e.what}); trying the previous one", file=sys.stderr)
         except TaskCompilerError:
             raise
         except (OSError, ValueError, KeyError, TypeError) as e:  # its JSON truncated or damaged
