@@ -36,28 +36,44 @@ sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "bench"))
 
 TASKS = ("banana-pass1", "duck-lift", "toothpaste-lift", "dmanus-crackerbox", "door-open", "hammer-use1")
-MILESTONES = (1_000_000, 2_000_000, 5_000_000, 10_000_000)
+MILESTONES = (500_000, 1_000_000, 2_000_000, 5_000_000, 10_000_000)
 CHUNK = 500_000
 
 
-def _bundle(task: str, work: Path) -> Path:
+def _bundle(task: str, work: Path, robot: str | None = None, fidelity: str | None = None) -> Path:
+    """The task compiled from the TCDM clone (door-open: the DAPG demos) onto ``robot`` (None: its
+    own) in ``fidelity`` (None: the TCDM profile on its own robot); a compiler-profile bundle is
+    planned (its approach to the pre-grasp), as ``compile --plan`` does."""
     import tcdm_reference
 
     from task_compiler.pipeline import Cache, compile_task
+    from task_compiler.plan.run import plan_bundle
 
     root = tcdm_reference.tcdm_root()
     if root is None:
         sys.exit("bench_learn: no TCDM clone (set TCDM_ROOT or TASK_COMPILER_REFERENCE)")
     cache = Cache(work / "cache")
     if task == "door-open":
-        from task_compiler.plan.run import plan_bundle
         from task_compiler.sources import adroit
 
         demos = root.parent / "dapg" / "door-v0_demos.pickle"
         b = compile_task(adroit.task_spec("door-open", demos, None, None, None), None, work / "out", cache).bundle
         res = plan_bundle(b)
         return res.bundle or b
-    return compile_task(root / "trajectories" / f"{task.replace('-', '_')}.npz", None, work / "out", cache, tcdm_root=root).bundle
+    b = compile_task(root / "trajectories" / f"{task.replace('-', '_')}.npz", robot, work / "out", cache, tcdm_root=root, fidelity=fidelity).bundle
+    if fidelity == "compiler" or robot is not None:
+        res = plan_bundle(b)
+        return res.bundle or b
+    return b
+
+
+def run_name(task: str, preset: str = "pgdm", robot: str | None = None, fidelity: str | None = None) -> str:
+    """The run's folder and kept copy's name: the task, then what differs from the learning
+    benchmark's PGDM runs (``fast-banana-pass1-compiler``, ``pgdm-banana-pass1-leap``)."""
+    parts = [task] + ([robot] if robot else []) + ([fidelity] if fidelity == "compiler" else [])
+    if preset == "pgdm" and len(parts) == 1:
+        return task
+    return "-".join([preset, *parts])
 
 
 def keep_run(out: Path, kept: Path) -> None:
@@ -109,59 +125,72 @@ def window_line(task: str, done: int, rows: list[tuple[int, float, float]]) -> s
     )
 
 
-def run(task: str, steps: int, minutes: float, work: Path, episodes: int, keep: Path | None = None, k: int = 5) -> None:
+def run(
+    task: str,
+    steps: int,
+    minutes: float,
+    work: Path,
+    episodes: int,
+    keep: Path | None = None,
+    k: int = 5,
+    preset: str = "pgdm",
+    chunk: int = CHUNK,
+    robot: str | None = None,
+    fidelity: str | None = None,
+) -> None:
     from task_compiler import catalog
     from task_compiler.bundle.reader import read_bundle
     from task_compiler.bundle.schema import fidelity
     from task_compiler.train.evaluate import evaluate
-    from task_compiler.train.ppo import TrainConfig, checkpoint_steps, default_pregrasp, train
+    from task_compiler.train.ppo import TrainConfig, checkpoint_steps, default_pregrasp, ppo_config, train
 
-    bundle = _bundle(task, work)
+    bundle = _bundle(task, work, robot, fidelity)
     pregrasp = default_pregrasp(read_bundle(bundle))
     paper = catalog.get(task).paper
-    out = work / "runs" / task
-    if keep is not None and restore_run(keep / task, out):
-        print(f"{task}: run folder {out} seeded from the kept copy {keep / task}", flush=True)
+    name = run_name(task, preset, robot, fidelity)
+    out = work / "runs" / name
+    if keep is not None and restore_run(keep / name, out):
+        print(f"{task}: run folder {out} seeded from the kept copy {keep / name}", flush=True)
     t0 = time.perf_counter()
     # a run left in --work (stopped by its budget or the session) continues from its newest checkpoint
     start = checkpoint_steps(newest[0]) if (newest := window(out, 1)) else 0
     done, why, res = start, "the step budget", None
     marks = [m for m in MILESTONES if m <= steps] or [steps]
-    print(f"{task}: bundle {bundle}, pregrasp {pregrasp}; Table 4: success {paper[0]:g} %, error {paper[1] * 1000:.2f} mm", flush=True)
+    print(f"{task} ({preset}): bundle {bundle}, pregrasp {pregrasp}; Table 4: success {paper[0]:g} %, error {paper[1] * 1000:.2f} mm", flush=True)
     if start:
         print(f"{task}: continuing {out} from its checkpoint at {start} steps (minutes and steps/s below count this run)", flush=True)
     while done < steps:
         if (time.perf_counter() - t0) / 60 >= minutes:
             why = f"{minutes:g} minutes"
             break
-        target = min(steps, done + CHUNK, next(m for m in marks + [steps] if m > done))
-        cfg = TrainConfig(bundle=str(bundle), steps=target, seed=0, out=str(out), resume=done > 0, progress=False, eval_every=10**9, checkpoint_every=CHUNK)
+        target = min(steps, done + chunk, next(m for m in marks + [steps] if m > done))
+        cfg = TrainConfig(bundle=str(bundle), steps=target, seed=0, out=str(out), resume=done > 0, progress=False, eval_every=10**9, checkpoint_every=chunk, ppo=ppo_config(preset))
         policy = train(cfg)
         done = target
+        res = evaluate(bundle, policy, episodes=episodes, pregrasp=pregrasp)
+        rate = (done - start) / (time.perf_counter() - t0)
+        print(
+            f"{task} {done / 1e6:5.2f}M steps ({(time.perf_counter() - t0) / 60:5.1f} min, {rate:.0f} steps/s): success {100 * res.success_mean:5.1f} % "
+            f"(paper {paper[0]:g} %, {100 * 100 * res.success_mean / paper[0]:.0f} % of it), error {res.err_mean * 1000:6.2f} mm (paper {paper[1] * 1000:.2f})",
+            flush=True,
+        )
         if keep is not None and (done in marks or done == steps):  # the kept (committed) copy moves at milestones only
-            keep_run(out, keep / task)
-        if done in marks:
-            res = evaluate(bundle, policy, episodes=episodes, pregrasp=pregrasp)
-            rate = (done - start) / (time.perf_counter() - t0)
-            print(
-                f"{task} {done / 1e6:4.1f}M steps ({(time.perf_counter() - t0) / 60:5.1f} min, {rate:.0f} steps/s): success {100 * res.success_mean:5.1f} % "
-                f"(paper {paper[0]:g} %, {100 * 100 * res.success_mean / paper[0]:.0f} % of it), error {res.err_mean * 1000:6.2f} mm (paper {paper[1] * 1000:.2f})",
-                flush=True,
-            )
-            if k > 1 and len(zips := window(out, k)) > 1:
-                rows = []
-                for z in zips:
-                    r = evaluate(bundle, z, episodes=episodes, pregrasp=pregrasp)
-                    rows.append((checkpoint_steps(z), 100 * r.success_mean, r.err_mean))
-                print(window_line(task, done, rows), flush=True)
-    if done not in marks and done > 0:
-        res = evaluate(bundle, out / "policy.zip", episodes=episodes, pregrasp=pregrasp)
-        print(f"{task} {done / 1e6:4.1f}M steps (stopped by {why}): success {100 * res.success_mean:5.1f} % (paper {paper[0]:g} %), error {res.err_mean * 1000:6.2f} mm", flush=True)
-    else:
-        print(f"{task}: stopped at {done / 1e6:.1f}M steps by {why}", flush=True)
+            keep_run(out, keep / name)
+        if done in marks and k > 1 and len(zips := window(out, k)) > 1:
+            rows = []
+            for z in zips:
+                r = evaluate(bundle, z, episodes=episodes, pregrasp=pregrasp)
+                rows.append((checkpoint_steps(z), 100 * r.success_mean, r.err_mean))
+            print(window_line(task, done, rows), flush=True)
+    if done < steps:
+        print(f"{task}: stopped at {done / 1e6:.2f}M steps by {why}", flush=True)
+    record = curve(task, out, bundle, pregrasp, episodes, paper, preset)
+    if keep is not None:
+        _write_json(keep / f"{name}.json", record)
+    print(f"{task}: steps to 90 % of Table 4's success: {record['steps_to_90pct_of_table4'] or 'not reached'}", flush=True)
     from task_compiler.train.plot import plot_learning_curves
 
-    png = plot_learning_curves(out, REPO / "docs" / "img" / f"learn-{task}.png", title=f"{task} ({fidelity(read_bundle(bundle).manifest)} profile, PGDM, seed 0)")
+    png = plot_learning_curves(out, REPO / "docs" / "img" / f"learn-{name}.png", title=f"{task} ({fidelity(read_bundle(bundle).manifest)} profile, {preset}, seed 0)")
     print(f"{task}: curves {png}", flush=True)
     if res is not None and 100 * res.success_mean < 0.9 * paper[0]:  # far below the paper: why (eval --diagnose)
         from task_compiler.train.diagnose import render_strip, trace_episode
@@ -169,8 +198,59 @@ def run(task: str, steps: int, minutes: float, work: Path, episodes: int, keep: 
         tr = trace_episode(bundle, out / "policy.zip", pregrasp=pregrasp)
         for line in tr.summary():
             print(f"{task} diagnosis: {line}", flush=True)
-        strip = render_strip(bundle, tr, REPO / "docs" / "img" / f"diagnose-{task}.png")
+        strip = render_strip(bundle, tr, REPO / "docs" / "img" / f"diagnose-{name}.png")
         print(f"{task}: traced episode {strip}", flush=True)
+
+
+def curve(task: str, out: Path, bundle: Path, pregrasp: str, episodes: int, paper, preset: str) -> dict:
+    """Every checkpoint of the run evaluated (deterministic, ``episodes``), the first step whose
+    checkpoint reaches 90 % of Table 4's success, and the mean of the last five checkpoints."""
+    import platform
+
+    from task_compiler.train.evaluate import evaluate
+    from task_compiler.train.ppo import checkpoint_steps, ppo_config, versions
+
+    rows = []
+    for z in window(out, 10**6):
+        r = evaluate(bundle, z, episodes=episodes, pregrasp=pregrasp)
+        rows.append({"steps": checkpoint_steps(z), "success_pct": round(100 * r.success_mean, 2), "error_mm": round(1000 * r.err_mean, 3)})
+    hit = next((r["steps"] for r in rows if r["success_pct"] >= 0.9 * paper[0]), None)
+    last = rows[-5:]
+    from dataclasses import asdict
+
+    return {
+        "task": task,
+        "preset": preset,
+        "ppo": asdict(ppo_config(preset)),
+        "seed": 0,
+        "table4": {"success_pct": paper[0], "error_mm": paper[1] * 1000},
+        "checkpoints": rows,
+        "steps_to_90pct_of_table4": hit,
+        "last5_mean_success_pct": round(sum(r["success_pct"] for r in last) / len(last), 2) if last else None,
+        "command": "python " + " ".join(sys.argv),
+        "date": time.strftime("%Y-%m-%d"),
+        "machine": f"{platform.machine()}, {os.cpu_count()} cores",
+        "commit": _commit(),
+        "versions": versions(),
+    }
+
+
+def _commit() -> str:
+    import subprocess
+
+    try:
+        return subprocess.run(["git", "-C", str(REPO), "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def _write_json(path: Path, record: dict) -> None:
+    import json
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(json.dumps(record, indent=1) + "\n")
+    os.replace(tmp, path)
 
 
 def main() -> None:
@@ -180,6 +260,10 @@ def main() -> None:
     ap.add_argument("--minutes", type=float, default=90.0, help="wall-clock budget per task")
     ap.add_argument("--episodes", type=int, default=1, help="evaluation episodes (the env and the deterministic policy are deterministic: 1 is enough)")
     ap.add_argument("--window", type=int, default=5, help="at each milestone also average the run's last N checkpoints (0.5M apart); 1: the final one only")
+    ap.add_argument("--preset", default="pgdm", help="PPO preset (train --preset)")
+    ap.add_argument("--robot", help="compile onto this robot (default: the task's own)")
+    ap.add_argument("--fidelity", choices=("tcdm", "compiler"), help="the profile (default: TCDM's on the task's own robot); compiler-profile bundles are planned")
+    ap.add_argument("--chunk", type=int, default=CHUNK, help="steps between checkpoints (and kept copies)")
     ap.add_argument("--work", help="folder for bundles and runs (default: a temporary one)")
     ap.add_argument("--keep", help="copy each run's newest checkpoint and logs to KEEP/<task>, and start a run without checkpoints from there")
     args = ap.parse_args()
@@ -187,7 +271,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(args.work) if args.work else Path(tmp)
         for task in args.tasks.split(","):
-            run(task, args.steps, args.minutes, work, args.episodes, Path(args.keep) if args.keep else None, args.window)
+            run(task, args.steps, args.minutes, work, args.episodes, Path(args.keep) if args.keep else None, args.window, args.preset, args.chunk, args.robot, args.fidelity)
 
 
 if __name__ == "__main__":

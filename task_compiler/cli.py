@@ -349,6 +349,42 @@ def cmd_plot(args) -> int:
     return 0
 
 
+def cmd_playback(args) -> int:
+    from task_compiler.bundle.reader import read_bundle
+    from task_compiler.playback.run import playback, write
+    from task_compiler.playback.scene import Base
+
+    try:
+        base = Base.parse(args.base) if args.base else None
+    except ValueError as e:
+        raise TaskCompilerError(str(e), fix="e.g. --base 0.6,-0.2,0,3.14") from None
+    b = read_bundle(args.bundle)
+    pb = playback(b, None if args.policy == "hold" else args.policy, args.arm, base, args.track, args.pregrasp, args.seed)
+    s = write(pb, Path(args.out), b)
+    r = s["replay"]
+    print(
+        f"{s['arm']} at base {', '.join(f'{v:.3f}' for v in s['base'])} ({'given' if base else 'placed'}), "
+        f"{s['steps']} steps of {s['control_dt'] * 1000:.0f} ms, following the {s['track']} wrist track"
+    )
+    print(f"floating wrist: success {100 * s['floating']['success']:.1f} %, error {s['floating']['error_mm']:.2f} mm; on the arm: success {100 * r['success']:.1f} %, error {r['error_mm']:.2f} mm")
+    w = r["wrist_error"]
+    print(
+        f"wrist tracking: max {w['max_mm']:.2f} mm / {w['max_deg']:.2f} deg, mean {w['mean_mm']:.2f} mm / {w['mean_deg']:.2f} deg; "
+        f"IK {s['ik']['max_pos_err_mm']:.3f} mm, joint margin {s['ik']['joint_margin_rad']:.2f} rad"
+    )
+    print(
+        f"peak share of the arm's limits: velocity {max(r['peak_velocity_of_limit']):.2f}, torque {max(r['peak_torque_of_limit']):.2f}"
+        + (f", trajectory acceleration {max(s['trajectory']['acceleration_of_limit']):.2f}" if s["trajectory"]["acceleration_of_limit"] else "")
+    )
+    print("limits exceeded: " + (", ".join(s["limits_exceeded"]) if s["limits_exceeded"] else "none"))
+    print(f"wrote {Path(args.out)}: trajectory.npz, trajectory.json, report.json, scene.xml")
+    if args.png:
+        from task_compiler.playback.render import render_replay
+
+        print(f"frames: {render_replay(pb, Path(args.png))}")
+    return 0
+
+
 #: command name -> its function
 COMMANDS = {
     "compile": cmd_compile,
@@ -365,6 +401,7 @@ COMMANDS = {
     "plan": cmd_plan,
     "plot": cmd_plot,
     "sweep": cmd_sweep,
+    "playback": cmd_playback,
 }
 
 

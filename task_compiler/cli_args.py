@@ -50,7 +50,23 @@ def build_parser() -> argparse.ArgumentParser:
             return _sub.add_parser(*a, parents=[flags], **k)
 
     sub = _Sub()
-    for add in (_add_compile, _add_compile_all, _add_list, _add_status, _add_cache, _add_validate, _add_show, _add_render, _add_train, _add_eval, _add_retarget, _add_plan, _add_plot, _add_sweep):
+    for add in (
+        _add_compile,
+        _add_compile_all,
+        _add_list,
+        _add_status,
+        _add_cache,
+        _add_validate,
+        _add_show,
+        _add_render,
+        _add_train,
+        _add_eval,
+        _add_retarget,
+        _add_plan,
+        _add_plot,
+        _add_sweep,
+        _add_playback,
+    ):
         add(sub)
     return p
 
@@ -187,7 +203,7 @@ def _add_train(sub) -> None:
     sp.add_argument("--steps", type=count, required=True, help="environment steps")
     sp.add_argument("--seed", type=int, default=0)
     sp.add_argument("--out", default="runs/ppo", help="run folder: checkpoints, TensorBoard logs, policy.zip")
-    sp.add_argument("--n-envs", type=count, default=32, help="parallel envs (TCDM's 32; batched in this process, physics on all cores)")
+    sp.add_argument("--n-envs", type=count, default=None, help="parallel envs (default: the preset's, pgdm TCDM's 32, fast 20; batched in this process, physics on all cores)")
     sp.add_argument("--vec-env", choices=("batched", "subproc"), default="batched", help="batched (default; the pgdm baseline) or TaskEnvs in subprocesses (every baseline)")
     sp.add_argument("--baseline", default="pgdm", choices=["pgdm", "deepmimic", "graff", "curriculum"])
     sp.add_argument("--pregrasp", default="auto", choices=["auto", "initialized", "motion_planned"], help="auto (PGDM's): motion_planned where the bundle has an approach, else initialized")
@@ -196,7 +212,7 @@ def _add_train(sub) -> None:
     sp.add_argument("--resume", action="store_true", help="continue from the run folder's latest checkpoint")
     sp.add_argument("--overwrite", action="store_true", help="start anew in a run folder that holds a run (its policy, checkpoints and logs are removed)")
     sp.add_argument("--no-warm-start", action="store_true", help="do not start the policy mean at the pre-grasp")
-    sp.add_argument("--preset", default="pgdm", help="PPO settings by name (pgdm: the paper's Table 3)")
+    sp.add_argument("--preset", default="pgdm", help="PPO settings by name (pgdm: the paper's Table 3; fast: the fork's trainer with normalised observations, docs/learning.md)")
     sp.add_argument(
         "--set",
         dest="ppo_set",
@@ -247,3 +263,16 @@ def _add_plot(sub) -> None:
     sp.add_argument("run", help="the train --out folder")
     sp.add_argument("--png")
     sp.add_argument("--title")
+
+
+def _add_playback(sub) -> None:
+    sp = sub.add_parser("playback", help="a policy's rollout as an arm trajectory plus hand targets, replayed on the arm in simulation")
+    sp.add_argument("bundle")
+    sp.add_argument("policy", help="policy.zip from train, or 'hold' (keep the start)")
+    sp.add_argument("--arm", default="franka", choices=["franka", "ur5"], help="the arm the hand is mounted on (example-robot-data's URDF: the 'arms' extra)")
+    sp.add_argument("--base", help="the arm's base X,Y,Z,YAW [m, rad] (default: placed so the whole track is reached with joint margin)")
+    sp.add_argument("--track", default="commanded", choices=["commanded", "reached"], help="the wrist poses the arm follows: the policy's servo targets, or where the floating wrist went")
+    sp.add_argument("--pregrasp", default="auto", choices=["auto", "initialized", "motion_planned"], help="the episode start; auto: the one the policy was trained from")
+    sp.add_argument("--seed", type=int, default=0)
+    sp.add_argument("--out", required=True, help="folder for trajectory.npz, trajectory.json, report.json and scene.xml")
+    sp.add_argument("--png", help="also draw the composed scene at the start and a strip of the replay to this PNG")

@@ -66,3 +66,14 @@ def apply_couplings(model: mujoco.MjModel, couplings, qpos: np.ndarray) -> None:
     """Set each coupled joint of a full ``qpos`` from its source (``joint_couplings``' rows)."""
     for a, b, mult, off in couplings:
         qpos[model.jnt_qposadr[a]] = mult * qpos[model.jnt_qposadr[b]] + off
+
+
+def strip_textures(spec: mujoco.MjSpec) -> None:
+    """Materials lose their textures and the textures read from image files go (visual only:
+    a bundle carries meshes, not images, and the shipped TCDM data leaves the images out)."""
+    for mat in spec.materials:
+        if any(mat.textures):
+            mat.textures = [""] * len(mat.textures)
+    for tex in list(spec.textures):
+        if tex.file:
+            spec.delete(tex)

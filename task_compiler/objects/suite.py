@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from task_compiler.errors import MeshError
+from task_compiler.mjutil import strip_textures
 from task_compiler.objects import OBJECT_JSON
 from task_compiler.types import ObjectSpec
 
@@ -44,10 +45,7 @@ def _strip(spec, env: str) -> None:
     for group in (spec.actuators, spec.sensors, spec.tendons, spec.equalities):
         for el in list(group):
             spec.delete(el)
-    for tex in list(spec.textures):
-        spec.delete(tex)
-    for mat in spec.materials:
-        mat.textures = [""] * len(mat.textures)
+    strip_textures(spec)
 
 
 def _prune_meshes(spec) -> None:

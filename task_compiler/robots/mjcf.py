@@ -16,15 +16,24 @@ ASSETS = Path(__file__).resolve().parent / "assets"
 
 
 def absolutize_assets(spec: mujoco.MjSpec, base: Path) -> None:
-    """Make every mesh and texture file path absolute (relative to the model file's meshdir)."""
+    """Make every mesh and texture file path absolute (relative to the model file's meshdir). A
+    texture whose image is absent goes, and its materials lose it: images are visual only, and
+    the shipped TCDM data (raw_data/tcdm) leaves them out."""
     meshdir = Path(spec.meshdir) if spec.meshdir else Path()
     texdir = Path(spec.texturedir) if spec.texturedir else Path()
     for mesh in spec.meshes:
         if mesh.file and not Path(mesh.file).is_absolute():
             mesh.file = str((base / meshdir / mesh.file).resolve())
-    for tex in spec.textures:
+    gone = set()
+    for tex in list(spec.textures):
         if tex.file and not Path(tex.file).is_absolute():
             tex.file = str((base / texdir / tex.file).resolve())
+        if tex.file and not Path(tex.file).is_file():
+            gone.add(tex.name)
+            spec.delete(tex)
+    for mat in spec.materials:
+        if gone & set(mat.textures):
+            mat.textures = ["" if t in gone else t for t in mat.textures]
     spec.meshdir = ""
     spec.texturedir = ""
 

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from task_compiler.errors import DataNotFoundError, TaskCompilerError, TaskFileError
+from task_compiler.mjutil import strip_textures
 from task_compiler.quat import rotation as quat_rotation
 from task_compiler.sources import Source
 from task_compiler.sources.safe_pickle import UNREADABLE, load_npz
@@ -187,11 +188,7 @@ def add_static_object(spec, root: Path, object_name: str, object_qpos: np.ndarra
     for g in list(body.geoms):
         if g.contype == 0 and g.conaffinity == 0 or (g.classname and g.classname.name == "object_visual"):
             ospec.delete(g)
-    for tex in list(ospec.textures):
-        ospec.delete(tex)
-    for mat in list(ospec.materials):
-        if mat.textures and any(mat.textures):
-            mat.textures = [""] * len(mat.textures)
+    strip_textures(ospec)
     frame = spec.worldbody.add_frame(pos=data.xpos[bid].tolist(), quat=data.xquat[bid].tolist())
     body.pos = [0, 0, 0]
     body.quat = [1, 0, 0, 0]
@@ -246,6 +243,7 @@ def load(spec):
     from task_compiler.robots.mjcf import absolutize_assets
 
     absolutize_assets(ospec, xml.parent)
+    strip_textures(ospec)
     model = ospec.compile()
     com_local = model.body_ipos[model.body("object").id].copy()
     # the file's quaternions keep their sign (TCDM's goal observations show them as stored); the

@@ -27,7 +27,7 @@ import mujoco
 import numpy as np
 
 from task_compiler.errors import DataNotFoundError, TaskFileError
-from task_compiler.mjutil import is_under
+from task_compiler.mjutil import is_under, strip_textures
 from task_compiler.robots.mjcf import add_actuators
 from task_compiler.sources.tcdm import OBJECT_BASE_POSE  # TCDM's object root poses, recorded once
 
@@ -103,15 +103,6 @@ def _object(a: Path, name: str) -> tuple[mujoco.MjSpec, Path]:
     return spec, xml
 
 
-def _strip_textures(spec: mujoco.MjSpec) -> None:
-    for mat in spec.materials:
-        if any(mat.textures):
-            mat.textures = [""] * len(mat.textures)
-    for tex in list(spec.textures):
-        if tex.file:
-            spec.delete(tex)
-
-
 def _robot_config(a: Path, robot: str) -> tuple[list[str], list[int]]:
     """BODIES and FINGERTIP_INDICES of robot_config.yaml (read with a plain parser: flat lists)."""
     path = a / "robot_config.yaml"
@@ -166,7 +157,7 @@ def build(root: Path, robot: str, object_name: str, task_name: str) -> TcdmScene
         tracked, mass_body = "dapghammer/mid_point", "dapghammer/object"
     else:
         tracked = mass_body = f"{roots[0]}object"
-    _strip_textures(parent)
+    strip_textures(parent)
     model = parent.compile()
     nr = model.body(prefix).id
     robot_bodies = {b for b in range(model.nbody) if is_under(model, b, nr)}

@@ -42,10 +42,25 @@ class PPOConfig:
     warm_start: bool = True
     normalize_obs: bool = False  # running mean / variance inside the policy (policies.RunningObsNorm)
     state_dependent_std: bool = False  # the action layer outputs the log std too (policies.StateStdPolicy)
+    n_envs: int = 32  # envs the iteration's steps are spread over (TCDM's 32); a run's --n-envs overrides it
 
 
 #: Named settings. ``pgdm`` is the paper's, the reference every other preset is held against.
-PRESETS = {"pgdm": PPOConfig()}
+#: ``fast``: the jamesheald/TCDM fork's trainer (a state-dependent std, [400, 300] networks,
+#: 20 envs x 204 steps, minibatch 255; docs/learning.md) with observations normalised inside the
+#: policy and SB3's default learning rate, the same for every task (Table 3's rule).
+PRESETS = {
+    "pgdm": PPOConfig(),
+    "fast": PPOConfig(
+        learning_rate=3e-4,
+        steps_per_iteration=4080,
+        batch_size=255,
+        net_arch=(400, 300),
+        normalize_obs=True,
+        state_dependent_std=True,
+        n_envs=20,
+    ),
+}
 
 
 def ppo_config(preset: str = "pgdm", overrides: dict[str, str] | None = None) -> PPOConfig:
@@ -82,7 +97,7 @@ class TrainConfig:
     steps: int
     seed: int = 0
     out: str = "runs/ppo"
-    n_envs: int = 32  # TCDM's
+    n_envs: int | None = None  # None: the PPO settings' (the preset's)
     baseline: str = "pgdm"
     pregrasp: str = "auto"  # motion_planned where the bundle has an approach (PGDM), else initialized
     vec_env: str = "batched"
@@ -93,6 +108,10 @@ class TrainConfig:
     overwrite: bool = False  # start anew in a folder that holds a run (its policy, checkpoints and logs go)
     progress: bool = True
     ppo: PPOConfig = field(default_factory=PPOConfig)
+
+    def __post_init__(self):
+        if self.n_envs is None:
+            self.n_envs = self.ppo.n_envs
 
 
 def _require():

@@ -1,0 +1,188 @@
+"""The arm trajectory and the hand's targets replayed in the composed scene, and measured."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from task_compiler.playback.rollout import Rollout
+from task_compiler.playback.scene import Composed
+
+
+@dataclass
+class ReplayReport:
+    success: float  # TCDM's obj_success of the replay
+    error: float  # TCDM's obj_err [m]
+    wrist_pos_mm: float  # the hand root's largest distance from its target over the replay
+    wrist_rot_deg: float
+    wrist_pos_mean_mm: float
+    wrist_rot_mean_deg: float
+    vs_floating_pos_mm: float  # the largest distance from the floating-wrist rollout's root
+    peak_velocity: np.ndarray  # (n,) rad/s, measured in the replay
+    peak_torque: np.ndarray  # (n,) N m, the joint torque: the servo's and the compensation's
+    palm_table_penetration_mm: float
+    object_com: np.ndarray
+    arm_qpos: np.ndarray  # (T + 1, n) measured
+    qpos: np.ndarray  # (T + 1, nq) the composed scene's state at the start and after each step
+
+    def as_dict(self, arm) -> dict:
+        v = self.peak_velocity / np.array(arm.velocity)
+        t = self.peak_torque / np.array(arm.effort)
+        return {
+            "success": self.success,
+            "error_mm": 1000 * self.error,
+            "wrist_error": {"max_mm": self.wrist_pos_mm, "max_deg": self.wrist_rot_deg, "mean_mm": self.wrist_pos_mean_mm, "mean_deg": self.wrist_rot_mean_deg},
+            "vs_floating_max_mm": self.vs_floating_pos_mm,
+            "peak_velocity_rad_s": self.peak_velocity.round(4).tolist(),
+            "peak_velocity_of_limit": v.round(4).tolist(),
+            "peak_torque_nm": self.peak_torque.round(3).tolist(),
+            "peak_torque_of_limit": t.round(4).tolist(),
+            "palm_table_penetration_mm": self.palm_table_penetration_mm,
+        }
+
+
+def _rot_deg(Ra: np.ndarray, Rb: np.ndarray) -> float:
+    c = (np.trace(Ra.T @ Rb) - 1.0) / 2.0
+    return float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
+
+
+def replay(c: Composed, ro: Rollout, q: np.ndarray, q_start: np.ndarray, targets: np.ndarray, bundle_model: mujoco.MjModel, substeps: int, ref_com: np.ndarray) -> ReplayReport:
+    """Drive ``c`` with the arm's joint targets ``q`` (T, n) from ``q_start`` and the hand's
+    servo targets of the rollout, from the rollout's start state (the arm at ``q_start``, at
+    rest). ``targets``: the root body's target poses (T, 4, 4)."""
+    from task_compiler.runtime.reward import ErrorTracker
+
+    m = c.model
+    d = mujoco.MjData(m)
+    _copy_start(c, d, ro, bundle_model)
+    d.qpos[c.arm_qpos] = q_start
+    d.ctrl[c.arm_act] = q_start
+    fingers = list(ro.hand.hand_actuators)
+    d.ctrl[c.hand_act] = ro.start_ctrl[fingers]
+    mujoco.mj_forward(m, d)
+    obj = _object_body(m, bundle_model, ro)
+    tracker = ErrorTracker(ref_com[1:])
+    n = len(c.arm_act)
+    peak_v, peak_t = np.zeros(n), np.zeros(n)
+    pe, re, vs, qs, com, full = [], [], [], [d.qpos[c.arm_qpos].copy()], [d.xipos[obj].copy()], [d.qpos.copy()]
+    table = _table_geom(m)
+    hand_geoms = _hand_geoms(m, c.root_body)
+    pen = 0.0
+    prev = q_start
+    lead = -m.actuator_biasprm[c.arm_act, 2] / m.actuator_gainprm[c.arm_act, 0]  # kv / kp [s]
+    for k in range(len(q)):
+        # the hand's targets held over the control step, the arm's moved linearly from the last
+        # step's (a robot interpolates at its servo rate)
+        # with the target's velocity fed forward through the servo's damping, as a joint
+        # impedance controller does (tau = kp (q_d - q) + kv (qd_d - qd)): ctrl = q_d + kv/kp qd_d
+        d.ctrl[c.hand_act] = ro.ctrl[k, fingers]
+        ff = lead * (q[k] - prev) / (substeps * m.opt.timestep)
+        for i in range(substeps):
+            d.ctrl[c.arm_act] = prev + (q[k] - prev) * ((i + 1) / substeps) + ff
+            # gravity (and the velocity terms) compensated where MuJoCo's own body gravcomp
+            # (a compiler-profile hand's) does not already
+            d.qfrc_applied[c.compensated] = d.qfrc_bias[c.compensated] - d.qfrc_gravcomp[c.compensated]
+            mujoco.mj_step(m, d)
+            np.maximum(peak_v, np.abs(d.qvel[c.arm_dof]), out=peak_v)
+            # the arm's joint torque: its servo's and what compensates the load
+            tau = d.actuator_force[c.arm_act] + d.qfrc_applied[c.arm_dof] + d.qfrc_gravcomp[c.arm_dof]
+            np.maximum(peak_t, np.abs(tau), out=peak_t)
+            pen = max(pen, _penetration(m, d, table, hand_geoms))
+        prev = q[k]
+        R, p = d.xmat[c.root_body].reshape(3, 3), d.xpos[c.root_body]
+        pe.append(1000 * float(np.linalg.norm(p - targets[k, :3, 3])))
+        re.append(_rot_deg(R, targets[k, :3, :3]))
+        vs.append(1000 * float(np.linalg.norm(p - ro.reached[k + 1, :3, 3])))
+        if k >= ro.approach_steps:  # TCDM's metric counts the episode, not the approach
+            tracker.append(d.xipos[obj].copy())
+        qs.append(d.qpos[c.arm_qpos].copy())
+        com.append(d.xipos[obj].copy())
+        full.append(d.qpos.copy())
+    err, succ = tracker.stats()
+    return ReplayReport(
+        float(succ),
+        float(err),
+        max(pe, default=0.0),
+        max(re, default=0.0),
+        float(np.mean(pe)) if pe else 0.0,
+        float(np.mean(re)) if re else 0.0,
+        max(vs, default=0.0),
+        peak_v,
+        peak_t,
+        1000 * pen,
+        np.array(com),
+        np.array(qs),
+        np.array(full),
+    )
+
+
+def _copy_start(c: Composed, d: mujoco.MjData, ro: Rollout, bm: mujoco.MjModel) -> None:
+    """The rollout's start state in the composed scene: every joint but the wrist's, by name."""
+    from task_compiler.playback.scene import HAND_PREFIX
+
+    wrist = set(ro.hand.wrist_joints)
+    m = c.model
+    for j in range(bm.njnt):
+        name = bm.joint(j).name
+        if name in wrist:
+            continue
+        cj = _find_joint(m, name, HAND_PREFIX)
+        if cj is None:
+            continue
+        nq = {mujoco.mjtJoint.mjJNT_FREE: 7, mujoco.mjtJoint.mjJNT_BALL: 4}.get(bm.jnt_type[j], 1)
+        nv = {7: 6, 4: 3}.get(nq, 1)
+        d.qpos[m.jnt_qposadr[cj] : m.jnt_qposadr[cj] + nq] = ro.start_qpos[bm.jnt_qposadr[j] : bm.jnt_qposadr[j] + nq]
+        d.qvel[m.jnt_dofadr[cj] : m.jnt_dofadr[cj] + nv] = ro.start_qvel[bm.jnt_dofadr[j] : bm.jnt_dofadr[j] + nv]
+
+
+def _find_joint(m: mujoco.MjModel, name: str, prefix: str) -> int | None:
+    for n in (prefix + name, name):
+        try:
+            return m.joint(n).id
+        except KeyError:
+            continue
+    return None
+
+
+def _object_body(m: mujoco.MjModel, bm: mujoco.MjModel, ro: Rollout) -> int:
+    from task_compiler.bundle.scene import OBJECT_BODY
+
+    names = [bm.body(i).name for i in range(bm.nbody)]
+    obj = next(n for n in names if n == OBJECT_BODY or n.endswith("/" + OBJECT_BODY))
+    return m.body(obj).id
+
+
+def _table_geom(m: mujoco.MjModel) -> int | None:
+    from task_compiler.bundle.scene import TABLE_GEOM
+
+    for g in range(m.ngeom):
+        if m.geom(g).name in (TABLE_GEOM, "table_contact") or m.geom(g).name.endswith("/" + TABLE_GEOM):
+            return g
+    return None
+
+
+def _hand_geoms(m: mujoco.MjModel, root: int) -> set[int]:
+    out = set()
+    for g in range(m.ngeom):
+        b = m.geom_bodyid[g]
+        while b > 0:
+            if b == root:
+                out.add(g)
+                break
+            b = m.body_parentid[b]
+    return out
+
+
+def _penetration(m: mujoco.MjModel, d: mujoco.MjData, table: int | None, hand: set[int]) -> float:
+    """The deepest hand-table contact [m] (0: none)."""
+    if table is None:
+        return 0.0
+    deepest = 0.0
+    for i in range(d.ncon):
+        con = d.contact[i]
+        g1, g2 = int(con.geom1), int(con.geom2)
+        if (g1 == table and g2 in hand) or (g2 == table and g1 in hand):
+            deepest = max(deepest, -float(con.dist))
+    return deepest

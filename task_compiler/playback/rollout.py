@@ -1,0 +1,111 @@
+"""A policy's episode in the bundle's own simulation (the floating wrist), recorded for playback:
+each control step's servo targets, the hand root's commanded and reached poses, the object."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from task_compiler.playback.scene import HandRoot, hand_root, root_pose_from_wrist
+
+
+@dataclass
+class Rollout:
+    dt: float  # control period [s]
+    ctrl: np.ndarray  # (T, nu) servo targets of every bundle actuator, step k applied over [k dt, (k+1) dt]
+    commanded: np.ndarray  # (T, 4, 4) the root body's pose at the wrist targets of step k
+    reached: np.ndarray  # (T + 1, 4, 4) the root body's pose at the start and after each step
+    start_qpos: np.ndarray  # the bundle model's qpos and qvel at the start
+    start_qvel: np.ndarray
+    start_ctrl: np.ndarray  # the servo targets at the start
+    object_com: np.ndarray  # (T + 1, 3)
+    success: float  # TCDM's obj_success of the episode
+    error: float  # TCDM's obj_err [m]
+    hand: HandRoot
+    approach_steps: int  # the leading steps that are the bundle's planned approach (from rest)
+    pregrasp: str
+    policy: str  # the zip, or "hold"
+    randomization: dict | None = None
+
+
+def _pose(data: mujoco.MjData, body: int) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3] = data.xmat[body].reshape(3, 3)
+    T[:3, 3] = data.xpos[body]
+    return T
+
+
+def roll_out(bundle, policy: str | Path | None, pregrasp: str = "auto", seed: int = 0, randomization=None) -> Rollout:
+    """One deterministic episode (``policy`` None: hold the start, the zero action) from the
+    start the policy was trained from (``pregrasp`` auto). Where that start is the bundle's
+    planned approach (compiler-profile bundles), the approach is recorded too, from rest: a robot
+    plays it before the episode. A TCDM-profile start is TCDM's stored state, the hand already
+    moving (``start_qvel``)."""
+    from task_compiler.runtime.env import TaskEnv
+    from task_compiler.train.evaluate import load_policy, start_mode
+
+    mode = start_mode(bundle.path, policy, pregrasp)
+    env = TaskEnv(bundle, pregrasp=mode, randomization=randomization)
+    model = env.model
+    hr = hand_root(model, bundle.manifest, bundle.path)
+    root = model.body(hr.body).id
+    wrist_adr = np.array([model.jnt_qposadr[model.joint(j).id] for j in hr.wrist_joints])
+    scratch = mujoco.MjData(model)
+    pol = load_policy(policy, env)
+    arrays = bundle.arrays
+    ctrl, commanded, reached, com = [], [], [], []
+    approach = mode == "motion_planned" and "planned_qpos" not in arrays and "approach_actions" in arrays
+    if approach:  # the approach from rest, as the env's reset plays it, recorded step by step
+        env.reset(seed=seed)
+        env._set_state(np.asarray(arrays["approach_start_qpos"], dtype=float))
+        start_qpos, start_qvel, start_ctrl = env.data.qpos.copy(), env.data.qvel.copy(), env.data.ctrl.copy()
+        reached.append(_pose(env.data, root))
+        com.append(env.data.xipos[env.obj_body].copy())
+        for a in np.asarray(arrays["approach_actions"], dtype=float):
+            env.data.ctrl[:] = a
+            mujoco.mj_step(model, env.data, nstep=env.substeps)
+            ctrl.append(a.copy())
+            commanded.append(root_pose_from_wrist(model, scratch, root, wrist_adr, a[list(hr.wrist_actuators)]))
+            reached.append(_pose(env.data, root))
+            com.append(env.data.xipos[env.obj_body].copy())
+        after = env.data.qpos.copy()
+    obs, info = env.reset(seed=seed)
+    if approach:
+        if not np.allclose(after, env.data.qpos, atol=1e-9):
+            raise RuntimeError("the recorded approach does not end in the env's start state")
+    else:
+        start_qpos, start_qvel, start_ctrl = env.data.qpos.copy(), env.data.qvel.copy(), env.data.ctrl.copy()
+        reached.append(_pose(env.data, root))
+        com.append(env.data.xipos[env.obj_body].copy())
+    n_approach = len(ctrl)
+    done = False
+    while not done:
+        a = env.zero_action() if pol is None else pol.predict(obs, deterministic=True)[0]
+        obs, _, term, trunc, step_info = env.step(a)
+        done = term or trunc
+        c = env.data.ctrl.copy()
+        ctrl.append(c)
+        commanded.append(root_pose_from_wrist(model, scratch, root, wrist_adr, c[list(hr.wrist_actuators)]))
+        reached.append(_pose(env.data, root))
+        com.append(env.data.xipos[env.obj_body].copy())
+    err, succ = env.tracker.stats()
+    return Rollout(
+        dt=float(bundle.manifest["control"]["control_dt"]) if "control_dt" in bundle.manifest["control"] else model.opt.timestep * env.substeps,
+        ctrl=np.array(ctrl),
+        commanded=np.array(commanded),
+        reached=np.array(reached),
+        start_qpos=start_qpos,
+        start_qvel=start_qvel,
+        start_ctrl=start_ctrl,
+        object_com=np.array(com),
+        success=float(succ),
+        error=float(err),
+        hand=hr,
+        approach_steps=n_approach,
+        pregrasp=mode,
+        policy=str(policy) if policy is not None else "hold",
+        randomization=info.get("randomization"),
+    )

@@ -1,0 +1,175 @@
+"""``task-compiler playback``: a policy's rollout as an arm trajectory plus hand targets, replayed
+on the arm in simulation, written as ``.npz`` arrays and a JSON trajectory (docs/playback.md)."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from task_compiler.errors import TaskCompilerError
+from task_compiler.playback.arms import arm_spec
+from task_compiler.playback.ik import Solved, place_base, solve_track
+from task_compiler.playback.replay import ReplayReport, replay
+from task_compiler.playback.rollout import Rollout, roll_out
+from task_compiler.playback.scene import Base, Composed, arm_ik_model, compose, hand_load, hand_root, mount_transform
+
+FORMAT = "task-compiler-playback"
+FORMAT_VERSION = 1
+TRACKS = ("commanded", "reached")
+
+
+@dataclass
+class Playback:
+    rollout: Rollout
+    solved: Solved
+    composed: Composed
+    report: ReplayReport
+    base_search: list[dict]
+    track: str
+    velocity: np.ndarray  # (T, n) rad/s of the exported trajectory (finite differences)
+    acceleration: np.ndarray
+
+    def summary(self) -> dict:
+        arm = self.composed.arm
+        acc = np.abs(self.acceleration).max(axis=0) if len(self.acceleration) else np.zeros(len(arm.joints))
+        vel = np.abs(self.velocity).max(axis=0) if len(self.velocity) else np.zeros(len(arm.joints))
+        lim = {
+            "velocity_of_limit": (vel / np.array(arm.velocity)).round(4).tolist(),
+            "acceleration_of_limit": (acc / np.array(arm.acceleration)).round(4).tolist() if arm.acceleration else None,
+        }
+        rep = self.report.as_dict(arm)
+        exceeded = [
+            name
+            for name, values in (
+                ("trajectory velocity", lim["velocity_of_limit"]),
+                ("trajectory acceleration", lim["acceleration_of_limit"] or []),
+                ("replay velocity", rep["peak_velocity_of_limit"]),
+                ("replay torque", rep["peak_torque_of_limit"]),
+            )
+            if any(v > 1.0 - 1e-6 for v in values)
+        ]
+        fl = self.rollout.success
+        return {
+            "arm": arm.name,
+            "base": self.composed.base.as_list(),
+            "track": self.track,
+            "steps": int(len(self.solved.q)),
+            "control_dt": self.rollout.dt,
+            "floating": {"success": fl, "error_mm": 1000 * self.rollout.error},
+            "replay": rep,
+            "replay_of_floating": (self.report.success / fl) if fl > 0 else None,
+            "ik": {"max_pos_err_mm": 1000 * float(self.solved.pos_err.max()), "max_rot_err_deg": float(np.degrees(self.solved.rot_err.max())), "joint_margin_rad": self.solved.margin},
+            "trajectory": {
+                "peak_velocity_rad_s": vel.round(4).tolist(),
+                "peak_acceleration_rad_s2": acc.round(3).tolist(),
+                **lim,
+            },
+            "limits_exceeded": exceeded,
+            "policy": self.rollout.policy,
+            "pregrasp": self.rollout.pregrasp,
+            "randomization": self.rollout.randomization,
+        }
+
+
+def playback(bundle, policy: str | Path | None, arm: str = "franka", base: Base | None = None, track: str = "commanded", pregrasp: str = "auto", seed: int = 0, randomization=None) -> Playback:
+    """Roll ``policy`` out (None: hold the start), solve the hand root's track into ``arm``'s
+    joints (the base placed automatically where ``base`` is None), and replay it."""
+    import mujoco
+
+    if track not in TRACKS:
+        raise TaskCompilerError(f"track '{track}' unknown", fix=f"known: {', '.join(TRACKS)}")
+    spec = arm_spec(arm)
+    ro = roll_out(bundle, policy, pregrasp, seed, randomization)
+    bm = mujoco.MjModel.from_xml_path(str(bundle.scene_path))
+    hr = hand_root(bm, bundle.manifest, bundle.path)
+    tips = [bm.site(v[0]).id for v in bundle.manifest["robot"]["fingertips"].values()]
+    mount = mount_transform(bm, bm.body(hr.body).id, tips)
+    ik_model = arm_ik_model(spec, mount, hand_load(bm, bm.body(hr.body).id))
+    targets = ro.commanded if track == "commanded" else ro.reached[1:]
+    start = ro.reached[0]
+    rows: list[dict] = []
+    if base is None:
+        base, rows = place_base(ik_model, spec, np.concatenate([start[None], targets]), mount, ro.dt)
+    solved = solve_track(ik_model, spec, base, np.concatenate([start[None], targets]), ro.dt)
+    q_start, q = solved.q[0], solved.q[1:]
+    c = compose(bundle, arm, base)
+    substeps = int(bundle.manifest["control"]["substeps"])
+    from task_compiler.runtime.env import TaskEnv
+
+    ref_com = TaskEnv(bundle).ref_com
+    rep = replay(c, ro, q, q_start, targets, bm, substeps, ref_com)
+    full = solved.q
+    vel = np.diff(full, axis=0) / ro.dt
+    acc = np.diff(vel, axis=0) / ro.dt
+    solved_track = Solved(full, solved.pos_err, solved.rot_err, solved.margin)
+    return Playback(ro, solved_track, c, rep, rows, track, vel, acc)
+
+
+def write(pb: Playback, out: Path, bundle) -> dict:
+    """``out``/trajectory.npz, trajectory.json, report.json and scene.xml (the composed scene),
+    written to a temporary folder beside ``out`` and renamed into place."""
+    out = Path(out)
+    tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    arm = pb.composed.arm
+    T = len(pb.solved.q)
+    times = np.arange(T) * pb.rollout.dt
+    vel = np.vstack([pb.velocity, np.zeros((1, pb.velocity.shape[1]))]) if T > 1 else np.zeros_like(pb.solved.q)
+    m = pb.composed.model
+    hand_names = [bundle.manifest["robot"]["actuators"][a] for a in pb.rollout.hand.hand_actuators]
+    hand_joints = [_actuated_joint(m, a) for a in pb.composed.hand_act]
+    fingers = list(pb.rollout.hand.hand_actuators)
+    hand = np.vstack([pb.rollout.start_ctrl[fingers], pb.rollout.ctrl[:, fingers]])
+    np.savez_compressed(
+        tmp / "trajectory.npz",
+        time=times,
+        arm_q=pb.solved.q,
+        arm_qd=vel,
+        hand_targets=hand,
+        wrist_target=np.concatenate([pb.rollout.reached[:1], pb.rollout.commanded if pb.track == "commanded" else pb.rollout.reached[1:]]),
+        replay_arm_q=pb.report.arm_qpos,
+        replay_object_com=pb.report.object_com,
+    )
+    doc = {
+        "format": FORMAT,
+        "format_version": FORMAT_VERSION,
+        "bundle": {"task_id": bundle.task_id, "robot": bundle.robot, "version": bundle.version, "build_key": bundle.manifest.get("build_key")},
+        "control_dt": pb.rollout.dt,
+        "arm": {
+            "name": arm.name,
+            "joints": list(arm.joints),
+            "flange": arm.flange,
+            "base": {"xyz": pb.composed.base.as_list()[:3], "yaw": pb.composed.base.yaw},
+            "hand_mount": pb.composed.mount.round(9).tolist(),
+            "limits": {"velocity": list(arm.velocity), "effort": list(arm.effort), "acceleration": list(arm.acceleration) if arm.acceleration else None},
+            "sources": arm.sources,
+        },
+        "hand": {"actuators": hand_names, "joints": hand_joints, "units": "the servo targets of each actuator: joint positions (rad, or m for a slide), as the bundle's position servos take them"},
+        "start": {"arm_q": pb.solved.q[0].tolist(), "hand_targets": hand[0].tolist(), "note": "move the arm here (and the hand to its targets) before time 0"},
+        "points": [{"time": float(t), "arm_q": qa.tolist(), "arm_qd": qd.tolist(), "hand_targets": h.tolist()} for t, qa, qd, h in zip(times, pb.solved.q, vel, hand)],
+    }
+    (tmp / "trajectory.json").write_text(json.dumps(doc, indent=1) + "\n")
+    summary = pb.summary()
+    summary["base_search"] = pb.base_search
+    (tmp / "report.json").write_text(json.dumps(summary, indent=1) + "\n")
+    (tmp / "scene.xml").write_text(pb.composed.xml)
+    old = out.with_name(f".{out.name}.{os.getpid()}.old")
+    if out.exists():
+        os.replace(out, old)
+    os.replace(tmp, out)
+    shutil.rmtree(old, ignore_errors=True)
+    return summary
+
+
+def _actuated_joint(m, a: int) -> str:
+    import mujoco
+
+    if m.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT:
+        return m.joint(int(m.actuator_trnid[a, 0])).name
+    return m.actuator(a).name

@@ -1,0 +1,293 @@
+"""The composed scene: the bundle's table and object, an arm from its URDF, and the bundle's hand
+at the arm's flange in place of the 6-dof wrist.
+
+The hand's root body is the one that carries the bundle's six wrist joints (3 slides and 3
+hinges, TCDM's "free base"). Those joints and their servos are removed and the body, with every
+finger, servo, tendon and equality under it, is attached at the flange (``MjSpec`` attach, names
+kept). The mount turns the hand so that the direction from its root body's origin to its
+fingertips at rest runs along the flange's z axis, with the root body's origin at the flange
+(``mount_transform``): a hand bolted on axially, measured from the hand's own model.
+
+The arm gets position servos with the real arm's stiffness, damping and torque limits
+(``arms.ArmSpec``), its joints the real rotor inertia. Gravity is compensated on the arm's joints
+(every arm controller does; Franka's and UR's do it inside), and on the hand's where the bundle's
+control does. The scene integrates with implicitfast: the arm's stiff servos are not a parity
+target, and Euler's explicit damping is unstable at their gains.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from task_compiler.errors import BundleError
+from task_compiler.playback.arms import ArmSpec, arm_mjspec, arm_spec
+
+ARM_PREFIX = "arm/"
+HAND_PREFIX = "hand/"  # the bundle's names under the flange (its meshes are still the scene's too)
+MOUNT_SITE = "hand_mount"
+
+
+@dataclass(frozen=True)
+class Base:
+    """The arm's base on the world: position [m] and yaw about z [rad]."""
+
+    x: float
+    y: float
+    z: float
+    yaw: float
+
+    def matrix(self) -> np.ndarray:
+        c, s = np.cos(self.yaw), np.sin(self.yaw)
+        T = np.eye(4)
+        T[:3, :3] = [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
+        T[:3, 3] = [self.x, self.y, self.z]
+        return T
+
+    def quat(self) -> np.ndarray:
+        return np.array([np.cos(self.yaw / 2), 0.0, 0.0, np.sin(self.yaw / 2)])
+
+    @classmethod
+    def parse(cls, text: str) -> Base:
+        parts = text.split(",")
+        if len(parts) != 4:
+            raise ValueError(f"--base {text!r}: give X,Y,Z,YAW (metres, radians)")
+        return cls(*(float(p) for p in parts))
+
+    def as_list(self) -> list[float]:
+        return [self.x, self.y, self.z, self.yaw]
+
+
+@dataclass
+class HandRoot:
+    """Where the hand hangs in the bundle: its root body, the wrist joints and servos on it."""
+
+    body: str
+    wrist_joints: tuple[str, ...]
+    wrist_actuators: tuple[int, ...]  # bundle actuator indices of the wrist servos, in joint order
+    hand_actuators: tuple[int, ...]  # the others (the fingers), in bundle order
+
+
+def hand_root(model: mujoco.MjModel, manifest: dict, where: Path | None = None) -> HandRoot:
+    """The bundle's root body of the hand (the six wrist joints on one body, each a position servo)."""
+    wrist = tuple(manifest["robot"]["joints"][:6])
+    bodies = {int(model.jnt_bodyid[model.joint(j).id]) for j in wrist}
+    if len(bodies) != 1:
+        raise BundleError("the hand's six wrist joints are not on one body", where=where, fix="playback needs a bundle whose robot has TCDM's free base (3 slides and 3 hinges on its root body)")
+    jids = [model.joint(j).id for j in wrist]
+    acts = []
+    for jid in jids:
+        found = [a for a in range(model.nu) if model.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT and model.actuator_trnid[a, 0] == jid]
+        if len(found) != 1:
+            raise BundleError(f"wrist joint {model.joint(jid).name} has {len(found)} servos", where=where, fix="playback needs one position servo per wrist joint")
+        a = found[0]
+        if not (model.actuator_gainprm[a, 0] > 0 and np.isclose(model.actuator_biasprm[a, 1], -model.actuator_gainprm[a, 0])):
+            raise BundleError(f"wrist servo {model.actuator(a).name} is not a position servo", where=where, fix="playback reads wrist targets as joint positions")
+        acts.append(a)
+    others = tuple(a for a in range(model.nu) if a not in acts)
+    return HandRoot(model.body(bodies.pop()).name, wrist, tuple(acts), others)
+
+
+def root_pose_from_wrist(model: mujoco.MjModel, data: mujoco.MjData, root_id: int, wrist_qpos_adr: np.ndarray, q_wrist: np.ndarray) -> np.ndarray:
+    """The root body's world pose (4x4) with the wrist joints at ``q_wrist`` (forward kinematics
+    on a scratch ``data``; the wrist joints alone move it)."""
+    data.qpos[wrist_qpos_adr] = q_wrist
+    mujoco.mj_kinematics(model, data)
+    T = np.eye(4)
+    T[:3, :3] = data.xmat[root_id].reshape(3, 3)
+    T[:3, 3] = data.xpos[root_id]
+    return T
+
+
+def mount_transform(model: mujoco.MjModel, root_id: int, tip_sites: list[int]) -> np.ndarray:
+    """The root body's frame in the flange's frame (4x4): its origin at the flange, the direction
+    from that origin to the fingertips' mean (at the model's rest pose) along the flange's z."""
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    R = data.xmat[root_id].reshape(3, 3)
+    tips = np.mean([data.site_xpos[s] for s in tip_sites], axis=0)
+    a = R.T @ (tips - data.xpos[root_id])  # in the root frame
+    a /= np.linalg.norm(a)
+    # the rotation taking the root frame's a onto z: the root frame expressed in the flange frame
+    z = np.array([0.0, 0.0, 1.0])
+    v, c = np.cross(a, z), float(a @ z)
+    if np.linalg.norm(v) < 1e-9:
+        Rm = np.eye(3) if c > 0 else np.diag([1.0, -1.0, -1.0])
+    else:
+        vx = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+        Rm = np.eye(3) + vx + vx @ vx * (1.0 / (1.0 + c))
+    T = np.eye(4)
+    T[:3, :3] = Rm
+    return T
+
+
+def _mat_quat(R: np.ndarray) -> np.ndarray:
+    q = np.zeros(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(R).reshape(9))
+    return q
+
+
+def hand_load(model: mujoco.MjModel, root_id: int) -> tuple[float, np.ndarray]:
+    """The hand's mass [kg] and centre of mass in its root body's frame, at the model's rest."""
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_comPos(model, data)
+    R, p = data.xmat[root_id].reshape(3, 3), data.xpos[root_id]
+    return float(model.body_subtreemass[root_id]), R.T @ (data.subtree_com[root_id] - p)
+
+
+def arm_ik_model(arm: ArmSpec, mount: np.ndarray, load: tuple[float, np.ndarray] | None = None) -> mujoco.MjModel:
+    """The arm alone, its base at the origin, with a site where the hand's root body sits and,
+    given ``load`` (``hand_load``), the hand's mass there as a point (for the gravity torques)."""
+    s = arm_mjspec(arm.name)
+    fl = s.body(arm.flange)
+    fl.add_site(name=MOUNT_SITE, pos=mount[:3, 3], quat=_mat_quat(mount[:3, :3]))
+    if load is not None and load[0] > 0:
+        com = mount[:3, :3] @ load[1] + mount[:3, 3]
+        fl.add_body(name="hand_load", pos=com, mass=load[0], inertia=[1e-6, 1e-6, 1e-6])
+    return s.compile()
+
+
+@dataclass
+class Composed:
+    model: mujoco.MjModel
+    arm: ArmSpec
+    base: Base
+    arm_qpos: np.ndarray  # qpos addresses of the arm joints
+    arm_dof: np.ndarray
+    arm_act: np.ndarray  # actuator ids of the arm servos
+    hand_act: np.ndarray  # composed actuator id of each bundle finger actuator (HandRoot.hand_actuators order)
+    root_body: int
+    compensated: np.ndarray  # dof addresses under gravity compensation
+    mount: np.ndarray
+    xml: str
+
+
+def compose(bundle, arm_name: str, base: Base) -> Composed:
+    """The composed scene for ``bundle`` (a read Bundle) with ``arm_name`` at ``base``."""
+    arm = arm_spec(arm_name)
+    scene_xml = bundle.scene_path
+    m0 = mujoco.MjModel.from_xml_path(str(scene_xml))
+    manifest = bundle.manifest
+    hr = hand_root(m0, manifest, bundle.path)
+    tips = [m0.site(v[0]).id for v in manifest["robot"]["fingertips"].values()]
+    mount = mount_transform(m0, m0.body(hr.body).id, tips)
+    finger_names = [m0.actuator(a).name for a in hr.hand_actuators]
+
+    scene = mujoco.MjSpec.from_file(str(scene_xml))
+    src = mujoco.MjSpec.from_file(str(scene_xml))
+    for k in list(src.keys):
+        src.delete(k)
+    wrist_names = set(hr.wrist_joints)
+    for a in list(src.actuators):
+        if a.target in wrist_names:
+            src.delete(a)
+    for j in list(src.joints):
+        if j.name in wrist_names:
+            src.delete(j)
+    root = scene.body(hr.body)
+    parent = root.parent
+    in_hand = _subtree_names(scene, root)
+    for k in list(scene.keys):
+        scene.delete(k)
+    for group in (scene.actuators, scene.tendons, scene.equalities, scene.excludes, scene.sensors):
+        for el in list(group):
+            if _refers(el, in_hand):
+                scene.delete(el)
+    scene.delete(root)
+
+    arm_s = arm_mjspec(arm.name)
+    base_frame = parent.add_frame(pos=[base.x, base.y, base.z], quat=base.quat())
+    base_frame.attach_body(arm_s.body(arm.base), ARM_PREFIX, "")
+    flange = scene.body(ARM_PREFIX + arm.flange)
+    flange.add_site(name=MOUNT_SITE, pos=mount[:3, 3], quat=_mat_quat(mount[:3, :3]))
+    mount_frame = flange.add_frame(pos=mount[:3, 3], quat=_mat_quat(mount[:3, :3]))
+    hand = src.body(hr.body)
+    hand.pos, hand.quat = [0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]  # its place on the wrist's mount: now the flange's
+    mount_frame.attach_body(hand, HAND_PREFIX, "")
+    # the flange's last two links never touch the hand bolted to them; links two apart on the
+    # chain never touch each other either, but MuJoCo collides their meshes' convex hulls, and
+    # the Panda's link5 hull covers link7 (Menagerie decomposes link5 for this reason)
+    chain = [flange]
+    while chain[-1].parent.name.startswith(ARM_PREFIX):
+        chain.append(chain[-1].parent)
+    for ln in chain[:2]:
+        scene.add_exclude(bodyname1=ln.name, bodyname2=HAND_PREFIX + hr.body)
+    for a, b in zip(chain, chain[2:]):
+        scene.add_exclude(bodyname1=a.name, bodyname2=b.name)
+    scene.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    for j, kp, eff in zip(arm.joints, arm.kp, arm.effort):
+        jn = ARM_PREFIX + j
+        a = scene.add_actuator(name=f"{ARM_PREFIX}A_{j}", target=jn, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        a.gaintype, a.biastype = mujoco.mjtGain.mjGAIN_FIXED, mujoco.mjtBias.mjBIAS_AFFINE
+        a.gainprm[0] = kp
+        a.biasprm[:3] = [0.0, -kp, 0.0]
+        a.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        a.forcerange = [-eff, eff]
+        a.ctrllimited = mujoco.mjtLimited.mjLIMITED_FALSE  # the target carries the fed-forward velocity (replay.py)
+    model = scene.compile()
+
+    arm_jid = [model.joint(ARM_PREFIX + j).id for j in arm.joints]
+    arm_qpos = np.array([model.jnt_qposadr[j] for j in arm_jid])
+    arm_dof = np.array([model.jnt_dofadr[j] for j in arm_jid])
+    arm_act = np.array([model.actuator(f"{ARM_PREFIX}A_{j}").id for j in arm.joints])
+    # servo damping: the arm's, or critical at the ready posture (2 sqrt(kp M_ii))
+    if arm.kv is not None:
+        kv = np.array(arm.kv)
+    else:
+        d = mujoco.MjData(model)
+        d.qpos[arm_qpos] = arm.ready
+        mujoco.mj_forward(model, d)
+        M = np.zeros((model.nv, model.nv))
+        mujoco.mj_fullM(model, d, M)
+        kv = 2.0 * np.sqrt(np.array(arm.kp) * M[arm_dof, arm_dof])
+    model.actuator_biasprm[arm_act, 2] = -kv
+    hand_act = np.array([model.actuator(HAND_PREFIX + n).id for n in finger_names])
+    root_id = model.body(HAND_PREFIX + hr.body).id
+    hand_dofs = [model.jnt_dofadr[j] + k for j in range(model.njnt) if _in_subtree(model, model.jnt_bodyid[j], root_id) for k in range(_ndof(model.jnt_type[j]))]
+    gc = manifest["control"].get("gravity_compensation")
+    comp = list(arm_dof) + (hand_dofs if isinstance(gc, dict) and gc.get("kind") == "qfrc_bias" else [])
+    return Composed(model, arm, base, arm_qpos, arm_dof, arm_act, hand_act, root_id, np.array(sorted(comp), dtype=int), mount, scene.to_xml())
+
+
+def _ndof(jtype: int) -> int:
+    return {mujoco.mjtJoint.mjJNT_FREE: 6, mujoco.mjtJoint.mjJNT_BALL: 3}.get(jtype, 1)
+
+
+def _in_subtree(model: mujoco.MjModel, body: int, root: int) -> bool:
+    while body > 0:
+        if body == root:
+            return True
+        body = model.body_parentid[body]
+    return False
+
+
+def _subtree_names(spec: mujoco.MjSpec, root) -> set[str]:
+    """Names of the bodies, joints, geoms and sites under ``root`` (itself included)."""
+    names, stack = set(), [root]
+    while stack:
+        b = stack.pop()
+        names.add(b.name)
+        for kind in (mujoco.mjtObj.mjOBJ_JOINT, mujoco.mjtObj.mjOBJ_GEOM, mujoco.mjtObj.mjOBJ_SITE):
+            names.update(e.name for e in b.find_all(kind))
+        stack.extend(b.bodies)
+    names.discard("")
+    return names
+
+
+def _refers(el, names: set[str]) -> bool:
+    """Whether an actuator, tendon, equality, exclude or sensor names something in ``names``."""
+    for attr in ("target", "name1", "name2", "bodyname1", "bodyname2", "objname", "refname"):
+        v = getattr(el, attr, None)
+        if isinstance(v, str) and v in names:
+            return True
+    wraps = getattr(el, "path", None)
+    if wraps is not None:  # a tendon: its joints or sites
+        try:
+            return any(getattr(w, "target", None) in names for w in wraps)
+        except TypeError:
+            return False
+    return False
