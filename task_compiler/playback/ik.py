@@ -92,12 +92,14 @@ def solve_track(model: mujoco.MjModel, arm: ArmSpec, base: Base, targets: np.nda
     return Solved(q, np.array(pe), np.array(re), margin)
 
 
-def place_base(model: mujoco.MjModel, arm: ArmSpec, targets: np.ndarray, mount: np.ndarray, dt: float, candidates: list[Base] | None = None, every: int = 4) -> tuple[Base, list[dict]]:
+def place_base(model: mujoco.MjModel, arm: ArmSpec, targets: np.ndarray, mount: np.ndarray, dt: float, candidates: list[Base] | None = None, every: int = 4, contacts=None) -> tuple[Base, list[dict]]:
     """The base placement from which the whole track is reached with the most joint margin:
     each candidate solves every ``every``-th frame (the velocity limit scaled to match); of those
-    that reach every frame (below 1 mm and 1 degree), the one with the largest joint margin, then
-    the slowest joints, wins (where none does: the smallest error). Returns it and every
-    candidate's figures."""
+    that reach every frame (below 1 mm and 1 degree) with no arm link touching the table or the
+    hand (``contacts(base, postures)`` counts them), the one that holds the hand up within
+    ``GRAVITY_SHARE`` of each joint's torque, then with the largest joint margin, then the
+    slowest joints, wins (where none does: the smallest error). Returns it and every candidate's
+    figures."""
     cands = candidates or default_candidates(targets, mount)
     sub = targets[::every]
     rows = []
@@ -113,9 +115,10 @@ def place_base(model: mujoco.MjModel, arm: ArmSpec, targets: np.ndarray, mount: 
                 "margin_rad": s.margin,
                 "peak_speed_rad_s": speed,
                 "gravity_torque_of_limit": gravity_torque(model, arm, s.q),
+                "arm_contacts": contacts(b, s.q) if contacts is not None else 0,
             }
         )
-    ok = [r for r in rows if r["pos_err_mm"] < 1.0 and r["rot_err_deg"] < 1.0]
+    ok = [r for r in rows if r["pos_err_mm"] < 1.0 and r["rot_err_deg"] < 1.0 and r["arm_contacts"] == 0]
     # holding the hand up within 60 % of every joint's torque first, then the most joint margin,
     # then the slowest joints (the smallest accelerations follow)
     best = (

@@ -22,6 +22,7 @@ class ReplayReport:
     vs_floating_pos_mm: float  # the largest distance from the floating-wrist rollout's root
     peak_velocity: np.ndarray  # (n,) rad/s, measured in the replay
     peak_torque: np.ndarray  # (n,) N m, the joint torque: the servo's and the compensation's
+    torque_over_s: float  # seconds of the replay with some joint's torque past its limit
     palm_table_penetration_mm: float
     object_com: np.ndarray
     arm_qpos: np.ndarray  # (T + 1, n) measured
@@ -39,6 +40,7 @@ class ReplayReport:
             "peak_velocity_of_limit": v.round(4).tolist(),
             "peak_torque_nm": self.peak_torque.round(3).tolist(),
             "peak_torque_of_limit": t.round(4).tolist(),
+            "torque_over_limit_s": self.torque_over_s,
             "palm_table_penetration_mm": self.palm_table_penetration_mm,
         }
 
@@ -66,6 +68,7 @@ def replay(c: Composed, ro: Rollout, q: np.ndarray, q_start: np.ndarray, targets
     tracker = ErrorTracker(ref_com[1:])
     n = len(c.arm_act)
     peak_v, peak_t = np.zeros(n), np.zeros(n)
+    effort, over = np.array(c.arm.effort), 0
     pe, re, vs, qs, com, full = [], [], [], [d.qpos[c.arm_qpos].copy()], [d.xipos[obj].copy()], [d.qpos.copy()]
     table = _table_geom(m)
     hand_geoms = _hand_geoms(m, c.root_body)
@@ -89,6 +92,7 @@ def replay(c: Composed, ro: Rollout, q: np.ndarray, q_start: np.ndarray, targets
             # the arm's joint torque: its servo's and what compensates the load
             tau = d.actuator_force[c.arm_act] + d.qfrc_applied[c.arm_dof] + d.qfrc_gravcomp[c.arm_dof]
             np.maximum(peak_t, np.abs(tau), out=peak_t)
+            over += bool(np.any(np.abs(tau) > effort))
             pen = max(pen, _penetration(m, d, table, hand_geoms))
         prev = q[k]
         R, p = d.xmat[c.root_body].reshape(3, 3), d.xpos[c.root_body]
@@ -111,6 +115,7 @@ def replay(c: Composed, ro: Rollout, q: np.ndarray, q_start: np.ndarray, targets
         max(vs, default=0.0),
         peak_v,
         peak_t,
+        over * m.opt.timestep,
         1000 * pen,
         np.array(com),
         np.array(qs),

@@ -16,7 +16,7 @@ from task_compiler.playback.arms import arm_spec
 from task_compiler.playback.ik import Solved, place_base, solve_track
 from task_compiler.playback.replay import ReplayReport, replay
 from task_compiler.playback.rollout import Rollout, roll_out
-from task_compiler.playback.scene import Base, Composed, arm_ik_model, compose, hand_load, hand_root, mount_transform
+from task_compiler.playback.scene import Base, Composed, arm_contacts, arm_ik_model, compose, hand_load, hand_root, mount_transform
 
 FORMAT = "task-compiler-playback"
 FORMAT_VERSION = 1
@@ -93,9 +93,11 @@ def playback(bundle, policy: str | Path | None, arm: str = "franka", base: Base 
     targets = ro.commanded if track == "commanded" else ro.reached[1:]
     start = ro.reached[0]
     rows: list[dict] = []
+    poses = np.concatenate([start[None], targets])
     if base is None:
-        base, rows = place_base(ik_model, spec, np.concatenate([start[None], targets]), mount, ro.dt)
-    solved = solve_track(ik_model, spec, base, np.concatenate([start[None], targets]), ro.dt)
+        probe = compose(bundle, arm, Base(0.0, 0.0, 0.0, 0.0))  # one model, its arm's base moved per candidate
+        base, rows = place_base(ik_model, spec, poses, mount, ro.dt, contacts=arm_contacts(probe, _composed_start(probe, ro, bm)))
+    solved = solve_track(ik_model, spec, base, poses, ro.dt)
     q_start, q = solved.q[0], solved.q[1:]
     c = compose(bundle, arm, base)
     substeps = int(bundle.manifest["control"]["substeps"])
@@ -108,6 +110,17 @@ def playback(bundle, policy: str | Path | None, arm: str = "franka", base: Base 
     acc = np.diff(vel, axis=0) / ro.dt
     solved_track = Solved(full, solved.pos_err, solved.rot_err, solved.margin)
     return Playback(ro, solved_track, c, rep, rows, track, vel, acc)
+
+
+def _composed_start(c: Composed, ro: Rollout, bm) -> np.ndarray:
+    """The rollout's start state in the composed scene's qpos (the arm's part left at zero)."""
+    import mujoco
+
+    from task_compiler.playback.replay import _copy_start
+
+    d = mujoco.MjData(c.model)
+    _copy_start(c, d, ro, bm)
+    return d.qpos.copy()
 
 
 def write(pb: Playback, out: Path, bundle) -> dict:

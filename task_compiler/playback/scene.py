@@ -177,8 +177,12 @@ def compose(bundle, arm_name: str, base: Base) -> Composed:
     mount = mount_transform(m0, m0.body(hr.body).id, tips)
     finger_names = [m0.actuator(a).name for a in hr.hand_actuators]
 
+    from task_compiler.robots.mjcf import absolutize_assets
+
     scene = mujoco.MjSpec.from_file(str(scene_xml))
     src = mujoco.MjSpec.from_file(str(scene_xml))
+    for sp in (scene, src):  # the written scene.xml names the bundle's meshes by their absolute paths
+        absolutize_assets(sp, scene_xml.parent)
     for k in list(src.keys):
         src.delete(k)
     wrist_names = set(hr.wrist_joints)
@@ -291,3 +295,32 @@ def _refers(el, names: set[str]) -> bool:
         except TypeError:
             return False
     return False
+
+
+def arm_contacts(c: Composed, start_qpos: np.ndarray | None = None):
+    """A function (base, postures) -> how many of the postures put an arm link into the table,
+    the hand or the object (a penetrating contact), with the arm's base moved to ``base`` on
+    ``c``'s own model (its other joints at ``start_qpos``, the composed scene's order)."""
+    m = c.model
+    link0 = m.body(ARM_PREFIX + c.arm.base).id
+    arm_bodies = {b for b in range(m.nbody) if m.body(b).name.startswith(ARM_PREFIX)}
+    d = mujoco.MjData(m)
+
+    def count(base: Base, postures: np.ndarray) -> int:
+        m.body_pos[link0] = [base.x, base.y, base.z]
+        m.body_quat[link0] = base.quat()
+        n = 0
+        for q in postures:
+            if start_qpos is not None:
+                d.qpos[:] = start_qpos
+            d.qpos[c.arm_qpos] = q
+            mujoco.mj_fwdPosition(m, d)
+            for i in range(d.ncon):
+                con = d.contact[i]
+                b1, b2 = int(m.geom_bodyid[con.geom1]), int(m.geom_bodyid[con.geom2])
+                if (b1 in arm_bodies) != (b2 in arm_bodies) and con.dist < 0:
+                    n += 1
+                    break
+        return n
+
+    return count

@@ -1,0 +1,155 @@
+"""Playback on an arm: the composed scene, the IK track, the replay's figures and the files."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+from task_compiler.cli import main
+
+pytest.importorskip("mink")
+
+
+@pytest.fixture(scope="module")
+def dmanus_bundle(tmp_path_factory, tcdm_tree, shared_cache):
+    """dmanus-crackerbox in the TCDM profile, from the shipped TCDM data."""
+    from task_compiler.bundle.reader import read_bundle
+    from task_compiler.pipeline import Cache, compile_task
+
+    out = tmp_path_factory.mktemp("pb")
+    res = compile_task(tcdm_tree / "trajectories" / "dmanus_crackerbox.npz", None, out, Cache(shared_cache), tcdm_root=tcdm_tree)
+    return read_bundle(res.bundle)
+
+
+@pytest.fixture(scope="module")
+def hold_playback(dmanus_bundle):
+    from task_compiler.playback.run import playback
+
+    return playback(dmanus_bundle, None, "franka")
+
+
+@pytest.mark.slow
+def test_composed_scene_keeps_the_hand(dmanus_bundle, hold_playback):
+    """The wrist's six joints and servos go, every finger servo stays with its gains, and the
+    arm's seven servos carry the Panda's stiffness and torque limits."""
+    bm = mujoco.MjModel.from_xml_path(str(dmanus_bundle.scene_path))
+    c = hold_playback.composed
+    m = c.model
+    assert m.nu == bm.nu - 6 + 7
+    assert m.njnt == bm.njnt - 6 + 7
+    for a_b, a_c in zip(hold_playback.rollout.hand.hand_actuators, c.hand_act):
+        assert np.allclose(m.actuator_gainprm[a_c, :3], bm.actuator_gainprm[a_b, :3])
+        assert np.allclose(m.actuator_biasprm[a_c, :3], bm.actuator_biasprm[a_b, :3])
+    assert m.actuator_gainprm[c.arm_act, 0].tolist() == [3000, 3000, 3000, 2500, 2500, 2000, 2000]
+    assert m.actuator_forcerange[c.arm_act, 1].tolist() == [87, 87, 87, 87, 12, 12, 12]
+    # the hand's mass hangs from the flange
+    assert m.body_subtreemass[c.root_body] == pytest.approx(bm.body_subtreemass[bm.body(hold_playback.rollout.hand.body).id])
+
+
+@pytest.mark.slow
+def test_ik_track_is_continuous_and_within_limits(hold_playback):
+    """The arm's joints reach every wrist pose (the IK's own figure), move at most their
+    velocity limit per control step, and keep off their position limits."""
+    pb = hold_playback
+    assert pb.solved.pos_err.max() < 1e-4 and pb.solved.rot_err.max() < np.radians(0.01)
+    step = np.abs(np.diff(pb.solved.q, axis=0)).max(axis=0)
+    assert np.all(step <= np.array(pb.composed.arm.velocity) * pb.rollout.dt + 1e-9)
+    rng = pb.composed.model.jnt_range[pb.composed.model.joint("arm/panda_joint1").id :][:7]
+    assert np.all(pb.solved.q > rng[:, 0]) and np.all(pb.solved.q < rng[:, 1])
+    # the IK model's mount site and the composed scene's hand agree: same kinematics
+    m = pb.composed.model
+    d = mujoco.MjData(m)
+    d.qpos[pb.composed.arm_qpos] = pb.solved.q[0]
+    mujoco.mj_kinematics(m, d)
+    assert np.linalg.norm(d.xpos[pb.composed.root_body] - pb.rollout.reached[0][:3, 3]) < 1e-4
+
+
+@pytest.mark.slow
+def test_hold_replay_matches_the_floating_wrist(hold_playback):
+    """Holding the start on the arm is the floating-wrist episode: the object ends where it did
+    (TCDM error within 2 mm), the wrist follows its track within 5 mm on average."""
+    s = hold_playback.summary()
+    assert abs(s["replay"]["error_mm"] - s["floating"]["error_mm"]) < 2.0
+    assert s["replay"]["wrist_error"]["mean_mm"] < 5.0
+    assert s["replay"]["wrist_error"]["mean_deg"] < 3.0
+    assert 0 < max(s["replay"]["peak_torque_of_limit"])
+    assert s["steps"] == len(hold_playback.rollout.ctrl) + 1
+
+
+@pytest.mark.slow
+def test_cli_writes_the_trajectory(dmanus_bundle, tmp_path, capsys):
+    out = tmp_path / "pb"
+    assert main(["playback", str(dmanus_bundle.path), "hold", "--arm", "franka", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "wrist tracking:" in text and "limits exceeded:" in text
+    doc = json.loads((out / "trajectory.json").read_text())
+    assert doc["format"] == "task-compiler-playback" and doc["format_version"] == 1
+    assert doc["arm"]["joints"] == [f"panda_joint{i}" for i in range(1, 8)]
+    times = [p["time"] for p in doc["points"]]
+    assert times[0] == 0.0 and np.allclose(np.diff(times), doc["control_dt"])
+    assert len(doc["points"][0]["hand_targets"]) == len(doc["hand"]["actuators"]) == 10  # D'Manus's finger servos (TCDM's model)
+    z = np.load(out / "trajectory.npz")
+    assert z["arm_q"].shape == (len(times), 7) and z["hand_targets"].shape == (len(times), 10)
+    assert np.allclose(z["arm_q"][0], doc["start"]["arm_q"])
+    rep = json.loads((out / "report.json").read_text())
+    assert rep["base_search"] and set(rep) >= {"replay", "floating", "ik", "trajectory", "limits_exceeded"}
+    assert mujoco.MjModel.from_xml_string((out / "scene.xml").read_text()).nu == 7 + 10
+
+
+@pytest.mark.slow
+def test_given_base_out_of_reach_is_reported(dmanus_bundle):
+    """A base 3 m away cannot reach the track: the IK's error says so (never hidden)."""
+    from task_compiler.playback.run import playback
+    from task_compiler.playback.scene import Base
+
+    pb = playback(dmanus_bundle, None, "franka", base=Base(3.0, 0.0, 0.0, np.pi))
+    assert pb.summary()["ik"]["max_pos_err_mm"] > 1000
+
+
+def test_bad_base_and_missing_arm_package(dmanus_bundle, monkeypatch, capsys):
+    assert main(["playback", str(dmanus_bundle.path), "hold", "--base", "1,2", "--out", "x"]) == 2
+    assert "X,Y,Z,YAW" in capsys.readouterr().err
+    import importlib.metadata as md
+
+    from task_compiler.errors import RobotError
+    from task_compiler.playback import arms
+
+    def missing(name):
+        raise md.PackageNotFoundError(name)
+
+    monkeypatch.setattr(md, "distribution", missing)
+    with pytest.raises(RobotError, match="example-robot-data") as e:
+        arms.robots_root()
+    assert "pip install" in e.value.fix
+
+
+def test_mount_puts_the_fingertips_along_the_flange_axis(dmanus_bundle):
+    from task_compiler.playback.scene import hand_root, mount_transform
+
+    m = mujoco.MjModel.from_xml_path(str(dmanus_bundle.scene_path))
+    hr = hand_root(m, dmanus_bundle.manifest)
+    rid = m.body(hr.body).id
+    tips = [m.site(v[0]).id for v in dmanus_bundle.manifest["robot"]["fingertips"].values()]
+    T = mount_transform(m, rid, tips)
+    d = mujoco.MjData(m)
+    mujoco.mj_kinematics(m, d)
+    a = d.xmat[rid].reshape(3, 3).T @ (np.mean([d.site_xpos[s] for s in tips], axis=0) - d.xpos[rid])
+    assert np.allclose(T[:3, :3] @ (a / np.linalg.norm(a)), [0, 0, 1], atol=1e-9)
+    assert np.allclose(T[:3, :3].T @ T[:3, :3], np.eye(3), atol=1e-12)
+
+
+def test_missing_texture_image_is_dropped(tmp_path):
+    """A model whose texture image is absent (the shipped TCDM data leaves images out) loads,
+    its material without the texture."""
+    from task_compiler.robots.mjcf import absolutize_assets
+
+    xml = tmp_path / "m.xml"
+    xml.write_text('<mujoco><asset><texture name="t" type="2d" file="gone.png"/><material name="m" texture="t"/></asset><worldbody><geom size="0.1" material="m"/></worldbody></mujoco>')
+    spec = mujoco.MjSpec.from_file(str(xml))
+    absolutize_assets(spec, Path(tmp_path))
+    model = spec.compile()
+    assert model.ntex == 0 and model.nmat == 1
