@@ -140,7 +140,7 @@ def run(
 ) -> None:
     from task_compiler import catalog
     from task_compiler.bundle.reader import read_bundle
-    from task_compiler.bundle.schema import fidelity
+    from task_compiler.bundle.schema import fidelity as profile_of
     from task_compiler.train.evaluate import evaluate
     from task_compiler.train.ppo import TrainConfig, checkpoint_steps, default_pregrasp, ppo_config, train
 
@@ -190,7 +190,7 @@ def run(
     print(f"{task}: steps to 90 % of Table 4's success: {record['steps_to_90pct_of_table4'] or 'not reached'}", flush=True)
     from task_compiler.train.plot import plot_learning_curves
 
-    png = plot_learning_curves(out, REPO / "docs" / "img" / f"learn-{name}.png", title=f"{task} ({fidelity(read_bundle(bundle).manifest)} profile, {preset}, seed 0)")
+    png = plot_learning_curves(out, REPO / "docs" / "img" / f"learn-{name}.png", title=f"{task} ({profile_of(read_bundle(bundle).manifest)} profile, {preset}, seed 0)")
     print(f"{task}: curves {png}", flush=True)
     if res is not None and 100 * res.success_mean < 0.9 * paper[0]:  # far below the paper: why (eval --diagnose)
         from task_compiler.train.diagnose import render_strip, trace_episode

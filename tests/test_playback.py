@@ -127,7 +127,7 @@ def test_bad_base_and_missing_arm_package(dmanus_bundle, monkeypatch, capsys):
     assert "pip install" in e.value.fix
 
 
-def test_mount_puts_the_fingertips_along_the_flange_axis(dmanus_bundle):
+def test_mount_puts_the_hand_base_at_the_flange_and_the_fingertips_along_its_axis(dmanus_bundle):
     from task_compiler.playback.scene import hand_root, mount_transform
 
     m = mujoco.MjModel.from_xml_path(str(dmanus_bundle.scene_path))
@@ -137,9 +137,15 @@ def test_mount_puts_the_fingertips_along_the_flange_axis(dmanus_bundle):
     T = mount_transform(m, rid, tips)
     d = mujoco.MjData(m)
     mujoco.mj_kinematics(m, d)
-    a = d.xmat[rid].reshape(3, 3).T @ (np.mean([d.site_xpos[s] for s in tips], axis=0) - d.xpos[rid])
+    from task_compiler.playback.scene import hand_base
+
+    base = hand_base(m, rid)
+    R = d.xmat[rid].reshape(3, 3)
+    a = R.T @ (np.mean([d.site_xpos[s] for s in tips], axis=0) - d.xpos[base])
     assert np.allclose(T[:3, :3] @ (a / np.linalg.norm(a)), [0, 0, 1], atol=1e-9)
     assert np.allclose(T[:3, :3].T @ T[:3, :3], np.eye(3), atol=1e-12)
+    # the hand's first body with geometry sits at the flange's origin
+    assert np.allclose(T[:3, :3] @ (R.T @ (d.xpos[base] - d.xpos[rid])) + T[:3, 3], 0.0, atol=1e-12)
 
 
 def test_missing_texture_image_is_dropped(tmp_path):

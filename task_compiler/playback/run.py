@@ -20,7 +20,7 @@ from task_compiler.playback.scene import Base, Composed, arm_contacts, arm_ik_mo
 
 FORMAT = "task-compiler-playback"
 FORMAT_VERSION = 1
-TRACKS = ("commanded", "reached")
+TRACKS = ("reached", "commanded")
 
 
 @dataclass
@@ -76,7 +76,7 @@ class Playback:
         }
 
 
-def playback(bundle, policy: str | Path | None, arm: str = "franka", base: Base | None = None, track: str = "commanded", pregrasp: str = "auto", seed: int = 0, randomization=None) -> Playback:
+def playback(bundle, policy: str | Path | None, arm: str = "franka", base: Base | None = None, track: str = "reached", pregrasp: str = "auto", seed: int = 0, randomization=None) -> Playback:
     """Roll ``policy`` out (None: hold the start), solve the hand root's track into ``arm``'s
     joints (the base placed automatically where ``base`` is None), and replay it."""
     import mujoco

@@ -3,10 +3,11 @@ at the arm's flange in place of the 6-dof wrist.
 
 The hand's root body is the one that carries the bundle's six wrist joints (3 slides and 3
 hinges, TCDM's "free base"). Those joints and their servos are removed and the body, with every
-finger, servo, tendon and equality under it, is attached at the flange (``MjSpec`` attach, names
-kept). The mount turns the hand so that the direction from its root body's origin to its
-fingertips at rest runs along the flange's z axis, with the root body's origin at the flange
-(``mount_transform``): a hand bolted on axially, measured from the hand's own model.
+finger, servo, tendon and equality under it, is attached at the flange (``MjSpec`` attach, its
+names under ``hand/``). The mount puts the hand's first body with geometry (Adroit's forearm,
+D'Manus's stand, a URDF hand's palm) at the flange, turned so that the direction from it to the
+fingertips at rest runs along the flange's z axis (``mount_transform``): a hand bolted on
+axially, measured from the hand's own model.
 
 The arm gets position servos with the real arm's stiffness, damping and torque limits
 (``arms.ArmSpec``), its joints the real rotor inertia. Gravity is compensated on the arm's joints
@@ -102,14 +103,29 @@ def root_pose_from_wrist(model: mujoco.MjModel, data: mujoco.MjData, root_id: in
     return T
 
 
+def hand_base(model: mujoco.MjModel, root_id: int) -> int:
+    """The hand's first body with geometry: the root body itself (Adroit's forearm, D'Manus's
+    stand), else its first descendant that has geoms (a URDF hand's palm, below our wrist's mount)."""
+    queue = [root_id]
+    while queue:
+        b = queue.pop(0)
+        if model.body_geomnum[b] > 0:
+            return b
+        queue += [c for c in range(model.nbody) if model.body_parentid[c] == b and c != b]
+    return root_id
+
+
 def mount_transform(model: mujoco.MjModel, root_id: int, tip_sites: list[int]) -> np.ndarray:
-    """The root body's frame in the flange's frame (4x4): its origin at the flange, the direction
-    from that origin to the fingertips' mean (at the model's rest pose) along the flange's z."""
+    """The root body's frame in the flange's frame (4x4): the hand's first body with geometry
+    (``hand_base``) at the flange, the direction from it to the fingertips' mean (at the model's
+    rest pose) along the flange's z."""
     data = mujoco.MjData(model)
     mujoco.mj_kinematics(model, data)
     R = data.xmat[root_id].reshape(3, 3)
+    base = hand_base(model, root_id)
+    p_base = R.T @ (data.xpos[base] - data.xpos[root_id])  # in the root frame
     tips = np.mean([data.site_xpos[s] for s in tip_sites], axis=0)
-    a = R.T @ (tips - data.xpos[root_id])  # in the root frame
+    a = R.T @ (tips - data.xpos[base])
     a /= np.linalg.norm(a)
     # the rotation taking the root frame's a onto z: the root frame expressed in the flange frame
     z = np.array([0.0, 0.0, 1.0])
@@ -121,6 +137,7 @@ def mount_transform(model: mujoco.MjModel, root_id: int, tip_sites: list[int]) -
         Rm = np.eye(3) + vx + vx @ vx * (1.0 / (1.0 + c))
     T = np.eye(4)
     T[:3, :3] = Rm
+    T[:3, 3] = -Rm @ p_base
     return T
 
 
