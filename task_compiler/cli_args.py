@@ -271,7 +271,7 @@ def _add_playback(sub) -> None:
     sp.add_argument("policy", help="policy.zip from train, or 'hold' (keep the start)")
     sp.add_argument("--arm", default="franka", choices=["franka", "ur5"], help="the arm the hand is mounted on (example-robot-data's URDF: the 'arms' extra)")
     sp.add_argument("--base", help="the arm's base X,Y,Z,YAW [m, rad] (default: placed so the whole track is reached with joint margin)")
-    sp.add_argument("--track", default="reached", choices=["reached", "commanded"], help="the wrist poses the arm follows: where the floating wrist went (default), or the policy's servo targets (they lead the wrist by up to 0.3 m: docs/playback.md)")
+    sp.add_argument("--track", default="reached", choices=["reached", "commanded"], help="the wrist poses the arm follows: where the floating wrist went, or its servo targets (docs/playback.md)")
     sp.add_argument("--pregrasp", default="auto", choices=["auto", "initialized", "motion_planned"], help="the episode start; auto: the one the policy was trained from")
     sp.add_argument("--seed", type=int, default=0)
     sp.add_argument("--out", required=True, help="folder for trajectory.npz, trajectory.json, report.json and scene.xml")
