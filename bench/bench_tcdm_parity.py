@@ -58,6 +58,8 @@ def _angle(q1: np.ndarray, q2: np.ndarray) -> float:
 def rollout_pair(ref, env, actions: np.ndarray | None, mode: str):
     """Step both envs with the same actions (None: TCDM's hold action from reset); returns figures
     and the reference's states for the identical-state check."""
+    # one seed for both: TCDM's task RandomState and ours draw the same (dmanus_sim2real's box)
+    ref.task._random = np.random.RandomState(0)
     ts = ref.reset()
     obs, _ = env.reset(seed=0)
     obj = ref.task.object_name

@@ -162,3 +162,33 @@ def test_a_policy_scores_the_same_in_the_original_env(tcdm_root, tmp_path):
     for k in ("success", "err", "return"):
         assert abs(ours[k] - theirs[k]) <= 1e-6, (k, ours[k], theirs[k])
     assert np.abs(o_obs - t_obs).max() <= 1e-6
+
+
+@pytest.mark.slow
+def test_sim2real_draws_are_tcdms(tcdm_root, tmp_path):
+    """dmanus_sim2real: with one seed, our resets draw TCDM's boxes, reset for reset (1000 of
+    them), and the episodes run step for step (the parity bench's verdict)."""
+    import tcdm_reference
+
+    why = tcdm_reference.why_unavailable()
+    if why:
+        pytest.skip(why)
+    import bench_tcdm_parity as bp
+
+    from task_compiler.runtime.env import TaskEnv
+
+    res = _compile(tcdm_root, "dmanus_sim2real", tmp_path)
+    env = TaskEnv(res.bundle)
+    ref = tcdm_reference.load("dmanus_sim2real")
+    ref.task._random = np.random.RandomState(3)
+    g = env.task_rand.geom
+    name = env.model.geom(g).name
+    for i in range(1000):
+        ref.reset()
+        env.reset(seed=3 if i == 0 else None)
+        p = ref.physics.named.model
+        assert env.model.geom_size[g, 0] == p.geom_size[name][0]
+        assert np.array_equal(env.model.geom_friction[g], p.geom_friction[name])
+        assert env.model.geom_priority[g] == p.geom_priority[name] == 10
+    row = bp.parity("dmanus_sim2real", tmp_path / "out", tmp_path / "cache", seeds=1, min_states=300)
+    assert bp.verdict(row) == []

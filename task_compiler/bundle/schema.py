@@ -15,6 +15,10 @@ v4: adds ``provenance.tcdm_data`` to TCDM-profile bundles: which TCDM tree was r
 v5: adds ``manifest.sha256`` beside the manifest (the sha256 of manifest.json's bytes), checked on
     every read; v1-v4 bundles have none and read unchanged. Every version's manifest values are
     checked (``check_values``) before use.
+v6: adds ``episode.randomization`` where the task draws its object anew at every reset (TCDM's
+    dmanus_sim2real: ``{"kind": "tcdm_sim2real", "geom", "friction", "half_width", "priority",
+    "source"}``, drawn by ``runtime/randomize.TaskDraws``). v1-v5 bundles read unchanged (absent:
+    no draws).
 """
 
 from __future__ import annotations
@@ -24,8 +28,8 @@ from pathlib import PurePosixPath
 from task_compiler.errors import BundleError
 
 #: The one schema version constant. Readers accept SUPPORTED_SCHEMAS.
-SCHEMA_VERSION = 5
-SUPPORTED_SCHEMAS = (1, 2, 3, 4, 5)
+SCHEMA_VERSION = 6
+SUPPORTED_SCHEMAS = (1, 2, 3, 4, 5, 6)
 FIDELITIES = ("compiler", "tcdm")
 OBJECT_KINDS = ("free", "articulated")
 

@@ -209,7 +209,7 @@ def _write(spec, t, scene, key, home: Path, root: Path, allow_warnings: bool, t0
             "stepping": "dm_control",
             "integrator": "euler",
         },
-        "episode": {"length": length, "data_substeps": 1, "end": "terminate"},
+        "episode": {"length": length, "data_substeps": 1, "end": "terminate", **_task_randomization(t, model)},
         "reward": spec.reward.to_dict(),
         "robot": {
             "name": t.robot,
@@ -276,3 +276,27 @@ def _full_inertia(model, b: int) -> tuple[list[float], list[float]]:
     r = r.reshape(3, 3)
     full = r @ np.diag(model.body_inertia[b]) @ r.T
     return [float(full[0, 0]), float(full[1, 1]), float(full[2, 2])], [float(full[0, 1]), float(full[0, 2]), float(full[1, 2])]
+
+
+def _task_randomization(t, model) -> dict:
+    """TCDM's per-reset draws where the task has them (dmanus_sim2real): ``randomization`` for
+    the manifest's episode (the runtime draws them as TCDM does), else nothing."""
+    from task_compiler.errors import BundleError
+    from task_compiler.sources import tcdm
+
+    r = tcdm.SIM2REAL
+    if t.name != r["file"]:
+        return {}
+    geoms = [model.geom(g).name for g in range(model.ngeom) if model.geom(g).name.split("/")[-1] == r["geom"]]
+    if len(geoms) != 1:
+        raise BundleError(f"dmanus_sim2real: {len(geoms)} geoms named {r['geom']} in the scene", fix="the TCDM crackerbox model changed: update sources/tcdm.SIM2REAL")
+    return {
+        "randomization": {
+            "kind": "tcdm_sim2real",
+            "geom": geoms[0],
+            "friction": [list(x) for x in r["friction"]],
+            "half_width": list(r["half_width"]),
+            "priority": r["priority"],
+            "source": "TCDM tcdm/envs/suite/tcdm.py Sim2RealMimicTask.initialize_episode",
+        }
+    }

@@ -52,7 +52,7 @@ from task_compiler.errors import BundleError, EnvStateError, TaskCompilerError
 from task_compiler.mjutil import apply_couplings, joint_couplings, qpos_adr
 from task_compiler.quat import rotation as quat_rotation
 from task_compiler.runtime.kernels import GOAL_OFFSETS, TIME_FREQS, control_step, goal_time_table, point_velocity  # noqa: F401 - the env's API
-from task_compiler.runtime.randomize import Randomization, load_models
+from task_compiler.runtime.randomize import Randomization, load_models, task_draws
 from task_compiler.runtime.reward import ErrorTracker, RewardConstants, mimic_reward
 
 PREGRASP_MODES = ("initialized", "motion_planned")
@@ -92,6 +92,7 @@ class TaskEnv(gym.Env):
         width: int = 480,
         height: int = 360,
         obs_layout: str | None = None,
+        task_randomization: bool = True,
     ):
         self.bundle = bundle if isinstance(bundle, Bundle) else read_bundle(bundle)
         m = self.bundle.manifest
@@ -142,6 +143,9 @@ class TaskEnv(gym.Env):
             raise TaskCompilerError("width randomisation needs a free object; this bundle's object is articulated", where=where, fix="drop width_scale (mass and friction work)")
         self._models, self._scales = load_models(self.bundle, randomization)
         self.model = self._models[0]
+        #: the task's own per-reset draws (TCDM's dmanus_sim2real), from the manifest's episode
+        self.task_rand = task_draws(self.model, m, where) if task_randomization else None
+        self._task_rs: np.random.RandomState | None = None
         self._couplings = joint_couplings(self.model)  # URDF mimic joints (equalities), set with their source
         self.data = mujoco.MjData(self.model)
         model = self.model
@@ -338,7 +342,11 @@ class TaskEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
         self._randomize()
-        if self._start_data is not None and self.randomization is None:
+        if self.task_rand is not None:
+            if seed is not None or self._task_rs is None:  # TCDM's task RandomState: a seed starts it anew
+                self._task_rs = np.random.RandomState(seed if seed is not None else int(self.np_random.integers(2**31)))
+            self.task_sample = self.task_rand.draw(self.model, self._task_rs)
+        if self._start_data is not None and self.randomization is None and self.task_rand is None:
             # the start state computed at the first reset, copied whole (the physics is deterministic,
             # so this is what resetting, setting and forwarding again gives, bit for bit)
             mujoco.mj_copyData(self.data, self.model, self._start_data)
@@ -354,6 +362,8 @@ class TaskEnv(gym.Env):
         info = {"time_frac": 0.0}
         if self.randomization is not None:
             info["randomization"] = dict(self.sample)
+        if self.task_rand is not None:
+            info["task_randomization"] = dict(self.task_sample)
         obs = self._observation()
         self._last_obs = obs
         self._live = True
@@ -375,7 +385,7 @@ class TaskEnv(gym.Env):
             self._set_full_state(arrays["start_qpos"], arrays["start_qvel"])
         else:
             self._set_state(self.pre_qpos)
-        if self.randomization is None:
+        if self.randomization is None and self.task_rand is None:
             self._start_data = mujoco.MjData(self.model)
             mujoco.mj_copyData(self._start_data, self.model, self.data)
 

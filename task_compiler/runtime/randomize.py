@@ -49,3 +49,51 @@ def load_models(bundle: Bundle, rnd: Randomization | None) -> tuple[list[mujoco.
         body.fullinertia = [v * s**4 for v in body.fullinertia]  # mass x s^2 x length^2
         models.append(spec.compile())
     return models, [float(s) for s in scales]
+
+
+@dataclass(frozen=True)
+class TaskDraws:
+    """A task's own per-reset draws, as its manifest's ``episode.randomization`` states them.
+
+    ``tcdm_sim2real`` (TCDM's dmanus_sim2real, ``Sim2RealMimicTask``): the contact geom's sliding,
+    torsional and rolling friction, then its half-width along x (geom_size[0]), each uniform, in
+    that order from the task's RandomState (TCDM's order, so one seed gives TCDM's boxes), and the
+    geom's contact priority. Like TCDM, the geom's bounding radius is left as compiled.
+    """
+
+    geom: int
+    friction: tuple[tuple[float, float], ...]
+    half_width: tuple[float, float]
+    priority: int
+
+    def draw(self, model: mujoco.MjModel, rs: np.random.RandomState) -> dict:
+        f = [rs.uniform(lo, hi) for lo, hi in self.friction]
+        w = rs.uniform(*self.half_width)
+        model.geom_priority[self.geom] = self.priority
+        model.geom_size[self.geom, 0] = w
+        model.geom_friction[self.geom] = f
+        return {"friction": [float(x) for x in f], "half_width": float(w)}
+
+
+TASK_DRAW_KINDS = ("tcdm_sim2real",)
+
+
+def task_draws(model: mujoco.MjModel, manifest: dict, where=None) -> TaskDraws | None:
+    """The manifest's per-reset draws (None where the task has none), or a one-line error."""
+    r = (manifest.get("episode") or {}).get("randomization")
+    if r is None:
+        return None
+    from task_compiler.errors import BundleError
+
+    if not isinstance(r, dict) or r.get("kind") not in TASK_DRAW_KINDS:
+        raise BundleError(f"episode.randomization kind {r.get('kind') if isinstance(r, dict) else r!r} unknown", where=where, fix=f"known: {', '.join(TASK_DRAW_KINDS)}; recompile the task")
+    try:
+        gid = model.geom(r["geom"]).id
+        friction = tuple((float(lo), float(hi)) for lo, hi in r["friction"])
+        half = (float(r["half_width"][0]), float(r["half_width"][1]))
+        prio = int(r["priority"])
+    except (KeyError, TypeError, ValueError, IndexError) as e:
+        raise BundleError(f"episode.randomization is malformed ({type(e).__name__}: {e})", where=where, fix="recompile the task") from None
+    if len(friction) != 3 or any(not 0 <= lo <= hi for lo, hi in friction) or not 0 < half[0] <= half[1]:
+        raise BundleError("episode.randomization ranges are not (lo, hi) with 0 <= lo <= hi", where=where, fix="recompile the task")
+    return TaskDraws(gid, friction, half, prio)

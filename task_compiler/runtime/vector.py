@@ -61,6 +61,8 @@ class BatchedTaskEnv(gym.vector.VectorEnv):
         if num_envs < 1:
             raise TaskCompilerError(f"num_envs = {num_envs}", fix="use 1 or more")
         b = bundle if isinstance(bundle, Bundle) else read_bundle(bundle)
+        if (b.manifest.get("episode") or {}).get("randomization") is not None:
+            raise TaskCompilerError("the batched env shares one model across its envs; this task draws its object anew at every reset", where=b.path, fix="run it on TaskEnv (train --vec-env subproc)")
         self.ref = TaskEnv(b, pregrasp=pregrasp, obs_layout=obs_layout)  # the constants, index tables and start state
         r = self.ref
         self.bundle, self.num_envs, self.model = b, int(num_envs), r.model

@@ -27,6 +27,18 @@ from task_compiler.sources.tcdm_data import ENV_TCDM_ROOT  # the one definition
 #: relative to it. The DAPG hammer has its own.
 OBJECT_BASE_POSE = {"default": ((0.0, 0.0, 0.2), (1.0, 0.0, 0.0, 0.0)), "dapghammer": ((0.0, -0.2, 0.035), (0.707388, 0.706825, 0.0, 0.0))}
 ROBOT_PREFIXES = ("dhand", "dmanus")
+#: TCDM's dmanus_sim2real (tcdm/envs/suite/tcdm.py: ``sim2real`` builds it with the YCB cracker box,
+#: ``Sim2RealMimicTask.initialize_episode`` randomises it): at every reset the box's contact geom
+#: gets its sliding, torsional and rolling friction and then its half-width along x (geom_size[0])
+#: drawn from these uniform ranges, in this order, from the task's RandomState, and priority 10
+SIM2REAL = {
+    "file": "dmanus_sim2real",
+    "object": "crackerbox",
+    "geom": "crackerbox_contact0",
+    "friction": ((0.3, 0.7), (0.0001, 0.005), (0.00001, 0.0002)),
+    "half_width": (0.015, 0.033),
+    "priority": 10,
+}
 ROBOT_NQ = {"adroit": 30, "dhand": 24, "dmanus": 16}
 TCDM_LICENCE = "MIT (TCDM, facebookresearch); object trajectories from GRAB (non-commercial) / ADROIT / animators"
 
@@ -78,6 +90,8 @@ def load_tcdm_task(path: str | Path) -> TcdmTask:
     first, _, rest = name.partition("_")
     robot = first if first in ROBOT_PREFIXES else "adroit"
     obj = rest if robot != "adroit" else first
+    if name == SIM2REAL["file"]:
+        obj = SIM2REAL["object"]
     pos = _array(arrays["object_translation"], "object_translation", path, width=3)
     quat = _array(arrays["object_orientation"], "object_orientation", path, width=4)
     if len(pos) != len(quat):

@@ -149,6 +149,12 @@ def _env_factory(bundle: str, rank: int, seed: int, n_envs: int, baseline: str, 
 VEC_ENVS = ("batched", "subproc")
 
 
+def _draws_per_reset(bundle: str) -> bool:
+    from task_compiler.bundle.reader import read_manifest, resolve_bundle
+
+    return (read_manifest(resolve_bundle(bundle)).get("episode") or {}).get("randomization") is not None
+
+
 def make_vec_env(bundle: str, n_envs: int, seed: int, baseline: str = "pgdm", pregrasp: str = "initialized", vec_env: str = "batched"):
     """The training envs: the batched env (all envs in this process, physics on all cores; the pgdm
     baseline) or, for the other baselines and randomisation, TaskEnvs in subprocesses."""
@@ -156,6 +162,9 @@ def make_vec_env(bundle: str, n_envs: int, seed: int, baseline: str = "pgdm", pr
 
     if vec_env not in VEC_ENVS:
         raise TaskCompilerError(f"vec env '{vec_env}' unknown", fix=f"known: {', '.join(VEC_ENVS)}")
+    if vec_env == "batched" and baseline == "pgdm" and _draws_per_reset(bundle):
+        print(f"note: {bundle}: the task draws its object anew at every reset (TCDM's sim2real): its envs run as TaskEnvs in subprocesses", file=sys.stderr)
+        vec_env = "subproc"
     if vec_env == "batched" and baseline == "pgdm":
         from task_compiler.runtime.vector import BatchedTaskEnv
         from task_compiler.train.vecenv import BatchedVecEnv

@@ -1,0 +1,67 @@
+"""TCDM's dmanus_sim2real: the cracker box drawn anew at every reset, as the manifest states it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+
+@pytest.fixture(scope="module")
+def sim2real_bundle(tmp_path_factory, tcdm_tree, shared_cache):
+    from task_compiler.pipeline import Cache, compile_task
+
+    out = tmp_path_factory.mktemp("s2r")
+    return compile_task(tcdm_tree / "trajectories" / "dmanus_sim2real.npz", None, out, Cache(shared_cache), tcdm_root=tcdm_tree).bundle
+
+
+def test_manifest_states_tcdms_ranges(sim2real_bundle):
+    from task_compiler.bundle.reader import read_bundle
+    from task_compiler.sources.tcdm import SIM2REAL
+
+    m = read_bundle(sim2real_bundle).manifest
+    r = m["episode"]["randomization"]
+    assert m["task_id"] == "dmanus-sim2real" and m["object"]["name"] == "crackerbox"
+    assert r["kind"] == "tcdm_sim2real" and r["geom"].endswith("crackerbox_contact0")
+    assert r["friction"] == [list(x) for x in SIM2REAL["friction"]] and r["half_width"] == [0.015, 0.033] and r["priority"] == 10
+
+
+def test_draws_over_1000_resets(sim2real_bundle):
+    """Every draw within its range, each mean within 4 standard errors of the range's middle, the
+    model changed to the draw, and one seed giving one sequence."""
+    from task_compiler.runtime.env import TaskEnv
+
+    env = TaskEnv(sim2real_bundle)
+    g = env.task_rand.geom
+    draws = []
+    for i in range(1000):
+        _, info = env.reset(seed=0 if i == 0 else None)
+        d = info["task_randomization"]
+        draws.append(d["friction"] + [d["half_width"]])
+        assert env.model.geom_size[g, 0] == d["half_width"] and env.model.geom_friction[g].tolist() == d["friction"]
+        assert env.model.geom_priority[g] == 10
+    x = np.array(draws)
+    ranges = np.array([[0.3, 0.7], [0.0001, 0.005], [0.00001, 0.0002], [0.015, 0.033]])
+    assert np.all(x >= ranges[:, 0]) and np.all(x <= ranges[:, 1])
+    mid, sd = ranges.mean(axis=1), (ranges[:, 1] - ranges[:, 0]) / np.sqrt(12)
+    assert np.all(np.abs(x.mean(axis=0) - mid) < 4 * sd / np.sqrt(len(x)))
+    assert np.all(x.std(axis=0) > 0.9 * sd)
+    again = TaskEnv(sim2real_bundle)
+    first = again.reset(seed=0)[1]["task_randomization"]
+    assert first["friction"] + [first["half_width"]] == draws[0]
+    fixed = TaskEnv(sim2real_bundle, task_randomization=False)
+    assert "task_randomization" not in fixed.reset(seed=0)[1]
+
+
+def test_batched_env_refuses_and_training_uses_taskenvs(sim2real_bundle):
+    from task_compiler.errors import TaskCompilerError
+    from task_compiler.runtime.vector import BatchedTaskEnv
+
+    with pytest.raises(TaskCompilerError, match="every reset") as e:
+        BatchedTaskEnv(sim2real_bundle, 2)
+    assert "subproc" in e.value.fix
+    pytest.importorskip("stable_baselines3")
+    from task_compiler.train.ppo import make_vec_env
+
+    venv = make_vec_env(str(sim2real_bundle), 1, 0, pregrasp="initialized")
+    assert type(venv).__name__ == "DummyVecEnv"
+    venv.close()
