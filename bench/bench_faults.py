@@ -48,8 +48,9 @@ PROBES = {
         "tests/test_grab.py::test_a_pose_track_of_the_wrong_width_is_named",
         "tests/test_bundle.py::test_an_empty_reference_with_its_hash_redone_is_named",
     ],
-    "wrong guidance corrected (mesh damage, empty STL, bounds, out-of-turn steps)": [
+    "wrong guidance corrected (mesh damage, empty STL, bounds, out-of-turn steps, Ctrl-C in train)": [
         "tests/test_faults.py::test_mesh_files_that_are_damaged_empty_or_too_large_say_so",
+        "tests/test_train.py::test_ctrl_c_stops_training_and_says_what_is_kept",
         "tests/test_cli.py::test_user_mistakes_are_one_line_errors_not_internal_ones",
         "tests/test_runtime.py::test_out_of_turn_steps_and_non_finite_actions_say_what_to_do",
     ],

@@ -405,6 +405,17 @@ COMMANDS = {
 }
 
 
+def _train_interrupted(args) -> str:
+    """What a stopped training run leaves: its newest checkpoint, or none yet."""
+    from task_compiler.train.ppo import CHECKPOINTS, checkpoint_steps
+
+    folder = Path(getattr(args, "out", "") or ".") / CHECKPOINTS
+    zips = sorted(folder.glob("ppo_*_steps.zip"), key=checkpoint_steps) if folder.is_dir() else []
+    if zips:
+        return f"interrupted: {folder.parent} keeps its checkpoint at {checkpoint_steps(zips[-1])} steps (train ... --resume continues from it)"
+    return f"interrupted before the first checkpoint: {folder.parent} holds no policy yet (train ... --overwrite starts it again)"
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     from task_compiler.constants import GL_BACKENDS
@@ -424,7 +435,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except KeyboardInterrupt:
         said = {
-            "train": "interrupted: the run folder keeps its last checkpoint (train ... --resume continues from it)",
+            "train": _train_interrupted(args),
             "sweep": "interrupted: finished runs are kept; the same command resumes the others from their checkpoints",
         }
         print(said.get(args.command, "interrupted: nothing half-written was left (outputs are renamed into place when complete)"), file=sys.stderr)

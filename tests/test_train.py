@@ -153,6 +153,37 @@ def test_preset_and_overrides_parse_or_name_the_fix():
             ppo_config("pgdm", bad)
     with pytest.raises(TaskCompilerError, match="preset 'fastest' unknown"):
         ppo_config("fastest")
+    fast = ppo_config("fast")
+    assert (fast.n_envs, fast.steps_per_iteration, fast.batch_size, fast.net_arch) == (20, 4080, 255, (400, 300))
+    assert fast.normalize_obs and fast.state_dependent_std and fast.learning_rate == 3e-4
+    assert TrainConfig(bundle="b", steps=1, ppo=fast).n_envs == 20 and TrainConfig(bundle="b", steps=1).n_envs == 32
+    assert TrainConfig(bundle="b", steps=1, n_envs=4, ppo=fast).n_envs == 4
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_training_and_says_what_is_kept(bundle, tmp_path):
+    """SIGINT (Ctrl-C) ends a run at once with exit 130, naming the checkpoint it keeps."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "task_compiler.cli", "train", str(bundle), "--steps", "10000000", "--out", str(out), "--n-envs", "2"]
+    cmd += ["--checkpoint-every", "256", "--set", "steps_per_iteration=256", "--set", "batch_size=64"]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    try:
+        for _ in range(600):  # a checkpoint written: the run is in its loop
+            if list((out / "checkpoints").glob("ppo_*_steps.zip")) or p.poll() is not None:
+                break
+            time.sleep(0.2)
+        assert p.poll() is None, p.stderr.read()
+        p.send_signal(signal.SIGINT)
+        _, err = p.communicate(timeout=60)
+    finally:
+        p.kill()
+    assert p.returncode == 130
+    assert "interrupted:" in err and "keeps its checkpoint at" in err and "--resume" in err
 
 
 def test_observation_normalisation_lives_in_the_policy(bundle, tmp_path):
