@@ -53,7 +53,9 @@ def _policy(case: str) -> Path | None:
     kept = CASES[case][4]
     if kept is None:
         return None
-    ck = sorted((REPO / "bench" / "results" / "learn" / kept / "checkpoints").glob("ppo_*_steps.zip"))
+    from task_compiler.train.ppo import checkpoint_steps
+
+    ck = sorted((REPO / "bench" / "results" / "learn" / kept / "checkpoints").glob("ppo_*_steps.zip"), key=checkpoint_steps)
     return ck[-1] if ck else None
 
 
@@ -97,6 +99,12 @@ def main() -> None:
                     from task_compiler.playback.render import render_replay
 
                     print(f"  frames: {render_replay(pb, REPO / 'docs' / 'img' / f'playback-{case}.png')}", flush=True)
+    # the cases run here replace their rows; the others' stay, each row with its own date
+    ran = {r["case"] for r in rows}
+    kept = json.loads(RESULTS.read_text())["rows"] if RESULTS.is_file() else []
+    for r in rows:
+        r["date"] = time.strftime("%Y-%m-%d")
+    rows = [r for r in kept if r["case"] not in ran] + rows
     doc = {
         "command": "python " + " ".join(sys.argv),
         "date": time.strftime("%Y-%m-%d"),
