@@ -359,12 +359,25 @@ def cmd_playback(args) -> int:
     except ValueError as e:
         raise TaskCompilerError(str(e), fix="e.g. --base 0.6,-0.2,0,3.14") from None
     b = read_bundle(args.bundle)
-    pb = playback(b, None if args.policy == "hold" else args.policy, args.arm, base, args.track, args.pregrasp, args.seed)
-    s = write(pb, Path(args.out), b)
+    for k in range(args.episodes):
+        out = Path(args.out) if args.episodes == 1 else Path(args.out) / f"episode{k}"
+        pb = playback(b, None if args.policy == "hold" else args.policy, args.arm, base, args.track, args.pregrasp, args.seed + k)
+        s = write(pb, out, b)
+        _say_playback(s, base, out)
+        if args.png:
+            from task_compiler.playback.render import render_replay
+
+            png = Path(args.png) if args.episodes == 1 else Path(args.png).with_name(f"{Path(args.png).stem}-episode{k}.png")
+            print(f"frames: {render_replay(pb, png)}")
+    return 0
+
+
+def _say_playback(s: dict, base, out: Path) -> None:
     r = s["replay"]
+    drew = f"; the box drawn: half-width {1000 * s['task_draw']['half_width']:.1f} mm, friction {s['task_draw']['friction'][0]:.2f}" if s.get("task_draw") else ""
     print(
         f"{s['arm']} at base {', '.join(f'{v:.3f}' for v in s['base'])} ({'given' if base else 'placed'}), "
-        f"{s['steps']} steps of {s['control_dt'] * 1000:.0f} ms, following the {s['track']} wrist track"
+        f"{s['steps']} steps of {s['control_dt'] * 1000:.0f} ms, following the {s['track']} wrist track{drew}"
     )
     print(f"floating wrist: success {100 * s['floating']['success']:.1f} %, error {s['floating']['error_mm']:.2f} mm; on the arm: success {100 * r['success']:.1f} %, error {r['error_mm']:.2f} mm")
     w = r["wrist_error"]
@@ -377,12 +390,7 @@ def cmd_playback(args) -> int:
         + (f", trajectory acceleration {max(s['trajectory']['acceleration_of_limit']):.2f}" if s["trajectory"]["acceleration_of_limit"] else "")
     )
     print("limits exceeded: " + (", ".join(s["limits_exceeded"]) if s["limits_exceeded"] else "none"))
-    print(f"wrote {Path(args.out)}: trajectory.npz, trajectory.json, report.json, scene.xml")
-    if args.png:
-        from task_compiler.playback.render import render_replay
-
-        print(f"frames: {render_replay(pb, Path(args.png))}")
-    return 0
+    print(f"wrote {out}: trajectory.npz, trajectory.json, report.json, scene.xml")
 
 
 #: command name -> its function

@@ -274,5 +274,6 @@ def _add_playback(sub) -> None:
     sp.add_argument("--track", default="reached", choices=["reached", "commanded"], help="the wrist poses the arm follows: where the floating wrist went, or its servo targets (docs/playback.md)")
     sp.add_argument("--pregrasp", default="auto", choices=["auto", "initialized", "motion_planned"], help="the episode start; auto: the one the policy was trained from")
     sp.add_argument("--seed", type=int, default=0)
+    sp.add_argument("--episodes", type=count, default=1, help="episodes from seeds SEED, SEED+1, ... (dmanus-sim2real draws a box for each); OUT/episode<k> each")
     sp.add_argument("--out", required=True, help="folder for trajectory.npz, trajectory.json, report.json and scene.xml")
     sp.add_argument("--png", help="also draw the composed scene at the start and a strip of the replay to this PNG")

@@ -65,3 +65,21 @@ def test_batched_env_refuses_and_training_uses_taskenvs(sim2real_bundle):
     venv = make_vec_env(str(sim2real_bundle), 1, 0, pregrasp="initialized")
     assert type(venv).__name__ == "DummyVecEnv"
     venv.close()
+
+
+@pytest.mark.slow
+def test_playback_replays_the_box_each_episode_drew(sim2real_bundle, tmp_path, capsys):
+    pytest.importorskip("mink")
+    from task_compiler.bundle.reader import read_bundle
+    from task_compiler.cli import main
+    from task_compiler.playback.run import playback
+
+    b = read_bundle(sim2real_bundle)
+    pb = playback(b, None, "franka", seed=1)
+    d = pb.rollout.task_draw
+    g = pb.composed.model.geom(d["geom"]).id
+    assert pb.composed.model.geom_size[g, 0] == d["half_width"] and pb.composed.model.geom_friction[g].tolist() == d["friction"]
+    assert main(["playback", str(sim2real_bundle), "hold", "--episodes", "2", "--out", str(tmp_path / "pb")]) == 0
+    said = [line for line in capsys.readouterr().out.splitlines() if "the box drawn" in line]
+    assert len(said) == 2 and said[0] != said[1]
+    assert (tmp_path / "pb" / "episode1" / "trajectory.json").is_file()

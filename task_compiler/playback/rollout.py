@@ -29,6 +29,7 @@ class Rollout:
     pregrasp: str
     policy: str  # the zip, or "hold"
     randomization: dict | None = None
+    task_draw: dict | None = None  # the task's own per-reset draw (dmanus-sim2real's box) and its geom
 
 
 def _pose(data: mujoco.MjData, body: int) -> np.ndarray:
@@ -108,4 +109,5 @@ def roll_out(bundle, policy: str | Path | None, pregrasp: str = "auto", seed: in
         pregrasp=mode,
         policy=str(policy) if policy is not None else "hold",
         randomization=info.get("randomization"),
+        task_draw={**info["task_randomization"], "geom": model.geom(env.task_rand.geom).name, "priority": env.task_rand.priority} if "task_randomization" in info else None,
     )

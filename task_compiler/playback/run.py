@@ -73,6 +73,7 @@ class Playback:
             "policy": self.rollout.policy,
             "pregrasp": self.rollout.pregrasp,
             "randomization": self.rollout.randomization,
+            "task_draw": self.rollout.task_draw,
         }
 
 
@@ -100,6 +101,11 @@ def playback(bundle, policy: str | Path | None, arm: str = "franka", base: Base 
     solved = solve_track(ik_model, spec, base, poses, ro.dt)
     q_start, q = solved.q[0], solved.q[1:]
     c = compose(bundle, arm, base)
+    if ro.task_draw is not None:  # the box this episode drew (dmanus-sim2real), in the composed scene too
+        g = c.model.geom(ro.task_draw["geom"]).id
+        c.model.geom_size[g, 0] = ro.task_draw["half_width"]
+        c.model.geom_friction[g] = ro.task_draw["friction"]
+        c.model.geom_priority[g] = ro.task_draw["priority"]
     substeps = int(bundle.manifest["control"]["substeps"])
     from task_compiler.runtime.env import TaskEnv
 
