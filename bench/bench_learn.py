@@ -190,7 +190,14 @@ def run(
     print(f"{task}: steps to 90 % of Table 4's success: {record['steps_to_90pct_of_table4'] or 'not reached'}", flush=True)
     from task_compiler.train.plot import plot_learning_curves
 
-    png = plot_learning_curves(out, REPO / "docs" / "img" / f"learn-{name}.png", title=f"{task} ({profile_of(read_bundle(bundle).manifest)} profile, {preset}, seed 0)")
+    title = f"{task} ({profile_of(read_bundle(bundle).manifest)} profile, {preset}, seed 0)"
+    base = REPO / "bench" / "results" / "learn" / task / "tb"  # the PGDM run of the same task, kept
+    if preset != "pgdm" and robot is None and fidelity != "compiler" and base.is_dir():
+        from task_compiler.train.plot import plot_compare
+
+        png = plot_compare({f"{preset} (this run)": out / "tb", "pgdm (the learning benchmark's run)": base}, REPO / "docs" / "img" / f"learn-{name}.png", title=title, upto=done)
+    else:
+        png = plot_learning_curves(out, REPO / "docs" / "img" / f"learn-{name}.png", title=title)
     print(f"{task}: curves {png}", flush=True)
     if res is not None and 100 * res.success_mean < 0.9 * paper[0]:  # far below the paper: why (eval --diagnose)
         from task_compiler.train.diagnose import render_strip, trace_episode

@@ -52,3 +52,34 @@ def plot_learning_curves(run_dir: Path, png: Path, title: str = "") -> Path:
     fig.savefig(png, dpi=110)
     plt.close(fig)
     return png
+
+
+def plot_compare(runs: dict[str, Path], png: Path, title: str = "", upto: int | None = None, tags: tuple[str, ...] = ("rollout/ep_rew_mean", "env/obj_success")) -> Path:
+    """Several runs' curves on shared axes (label -> its run folder or TensorBoard folder), each
+    up to ``upto`` env steps (None: all)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(tags), figsize=(4.5 * len(tags), 3.4), squeeze=False)
+    for label, folder in runs.items():
+        data = read_scalars(folder)
+        for ax, tag in zip(axes[0], tags):
+            if tag not in data:
+                continue
+            steps, vals = data[tag]
+            pts = sorted((s, v) for s, v in zip(steps, vals) if upto is None or s <= upto)
+            ax.plot([p[0] for p in pts], [p[1] for p in pts], label=label)
+    for ax, tag in zip(axes[0], tags):
+        ax.set_title(tag)
+        ax.set_xlabel("env steps")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    png.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(png, dpi=110)
+    plt.close(fig)
+    return png
