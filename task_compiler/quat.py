@@ -22,3 +22,9 @@ def rotation(q: np.ndarray):
 def wxyz(r) -> np.ndarray:
     """The wxyz quaternion(s) of a scipy ``Rotation``."""
     return r.as_quat()[..., [3, 0, 1, 2]]
+
+
+def matrix_angle(ra: np.ndarray, rb: np.ndarray) -> float:
+    """The rotation angle between two 3x3 rotation matrices [rad]."""
+    c = (float(np.trace(np.asarray(ra).T @ np.asarray(rb))) - 1.0) / 2.0
+    return float(np.arccos(np.clip(c, -1.0, 1.0)))

@@ -47,11 +47,10 @@ def _se3(T: np.ndarray):
 
 
 def _errors(model: mujoco.MjModel, data: mujoco.MjData, site: int, T: np.ndarray) -> tuple[float, float]:
-    p = data.site_xpos[site]
-    R = data.site_xmat[site].reshape(3, 3)
-    dp = float(np.linalg.norm(p - T[:3, 3]))
-    c = (np.trace(R.T @ T[:3, :3]) - 1.0) / 2.0
-    return dp, float(np.arccos(np.clip(c, -1.0, 1.0)))
+    from task_compiler.quat import matrix_angle
+
+    dp = float(np.linalg.norm(data.site_xpos[site] - T[:3, 3]))
+    return dp, matrix_angle(data.site_xmat[site].reshape(3, 3), T[:3, :3])
 
 
 def solve_track(model: mujoco.MjModel, arm: ArmSpec, base: Base, targets: np.ndarray, dt: float, q0: np.ndarray | None = None, iters: int = ITERS) -> Solved:

@@ -46,8 +46,9 @@ class ReplayReport:
 
 
 def _rot_deg(Ra: np.ndarray, Rb: np.ndarray) -> float:
-    c = (np.trace(Ra.T @ Rb) - 1.0) / 2.0
-    return float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
+    from task_compiler.quat import matrix_angle
+
+    return float(np.degrees(matrix_angle(Ra, Rb)))
 
 
 def replay(c: Composed, ro: Rollout, q: np.ndarray, q_start: np.ndarray, targets: np.ndarray, bundle_model: mujoco.MjModel, substeps: int, ref_com: np.ndarray) -> ReplayReport:
