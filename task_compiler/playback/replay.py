@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from task_compiler.mjutil import is_under
 from task_compiler.playback.rollout import Rollout
 from task_compiler.playback.scene import Composed
 
@@ -72,7 +73,7 @@ def replay(c: Composed, ro: Rollout, q: np.ndarray, q_start: np.ndarray, targets
     effort, over = np.array(c.arm.effort), 0
     pe, re, vs, qs, com, full = [], [], [], [d.qpos[c.arm_qpos].copy()], [d.xipos[obj].copy()], [d.qpos.copy()]
     table = _table_geom(m)
-    hand_geoms = _hand_geoms(m, c.root_body)
+    hand_geoms = {g for g in range(m.ngeom) if is_under(m, int(m.geom_bodyid[g]), c.root_body)}
     pen = 0.0
     prev = q_start
     lead = -m.actuator_biasprm[c.arm_act, 2] / m.actuator_gainprm[c.arm_act, 0]  # kv / kp [s]
@@ -167,18 +168,6 @@ def _table_geom(m: mujoco.MjModel) -> int | None:
         if m.geom(g).name in (TABLE_GEOM, "table_contact") or m.geom(g).name.endswith("/" + TABLE_GEOM):
             return g
     return None
-
-
-def _hand_geoms(m: mujoco.MjModel, root: int) -> set[int]:
-    out = set()
-    for g in range(m.ngeom):
-        b = m.geom_bodyid[g]
-        while b > 0:
-            if b == root:
-                out.add(g)
-                break
-            b = m.body_parentid[b]
-    return out
 
 
 def _penetration(m: mujoco.MjModel, d: mujoco.MjData, table: int | None, hand: set[int]) -> float:

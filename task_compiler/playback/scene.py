@@ -25,6 +25,7 @@ import mujoco
 import numpy as np
 
 from task_compiler.errors import BundleError
+from task_compiler.mjutil import is_under
 from task_compiler.playback.arms import ArmSpec, arm_mjspec, arm_spec
 
 ARM_PREFIX = "arm/"
@@ -268,22 +269,10 @@ def compose(bundle, arm_name: str, base: Base) -> Composed:
     model.actuator_biasprm[arm_act, 2] = -kv
     hand_act = np.array([model.actuator(HAND_PREFIX + n).id for n in finger_names])
     root_id = model.body(HAND_PREFIX + hr.body).id
-    hand_dofs = [model.jnt_dofadr[j] + k for j in range(model.njnt) if _in_subtree(model, model.jnt_bodyid[j], root_id) for k in range(_ndof(model.jnt_type[j]))]
+    hand_dofs = [d for d in range(model.nv) if is_under(model, int(model.dof_bodyid[d]), root_id)]
     gc = manifest["control"].get("gravity_compensation")
     comp = list(arm_dof) + (hand_dofs if isinstance(gc, dict) and gc.get("kind") == "qfrc_bias" else [])
     return Composed(model, arm, base, arm_qpos, arm_dof, arm_act, hand_act, root_id, np.array(sorted(comp), dtype=int), mount, scene.to_xml())
-
-
-def _ndof(jtype: int) -> int:
-    return {mujoco.mjtJoint.mjJNT_FREE: 6, mujoco.mjtJoint.mjJNT_BALL: 3}.get(jtype, 1)
-
-
-def _in_subtree(model: mujoco.MjModel, body: int, root: int) -> bool:
-    while body > 0:
-        if body == root:
-            return True
-        body = model.body_parentid[body]
-    return False
 
 
 def _subtree_names(spec: mujoco.MjSpec, root) -> set[str]:
