@@ -28,35 +28,17 @@ def read_scalars(run_dir: Path) -> dict[str, tuple[list[int], list[float]]]:
 
 
 def plot_learning_curves(run_dir: Path, png: Path, title: str = "") -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    """One run's curves, a panel per logged tag of ``TAGS``."""
     data = read_scalars(run_dir)
-    tags = [t for t in TAGS if t in data]
+    tags = tuple(t for t in TAGS if t in data)
     if not tags:
         raise TaskCompilerError("no learning curve logged yet (the first PPO iteration writes them)", where=run_dir, fix="plot once the run has trained one iteration (steps_per_iteration env steps)")
-    fig, axes = plt.subplots(1, len(tags), figsize=(4 * len(tags), 3.2), squeeze=False)
-    for ax, tag in zip(axes[0], tags):
-        steps, vals = data[tag]
-        order = sorted(range(len(steps)), key=steps.__getitem__)
-        ax.plot([steps[i] for i in order], [vals[i] for i in order])
-        ax.set_title(tag)
-        ax.set_xlabel("env steps")
-        ax.grid(alpha=0.3)
-    if title:
-        fig.suptitle(title)
-    fig.tight_layout()
-    png.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(png, dpi=110)
-    plt.close(fig)
-    return png
+    return plot_compare({"": run_dir}, png, title, tags=tags)
 
 
 def plot_compare(runs: dict[str, Path], png: Path, title: str = "", upto: int | None = None, tags: tuple[str, ...] = ("rollout/ep_rew_mean", "env/obj_success")) -> Path:
-    """Several runs' curves on shared axes (label -> its run folder or TensorBoard folder), each
-    up to ``upto`` env steps (None: all)."""
+    """Several runs' curves on shared axes (label -> its run folder or TensorBoard folder; one
+    run with the label "" draws no legend), each up to ``upto`` env steps (None: all)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -70,12 +52,13 @@ def plot_compare(runs: dict[str, Path], png: Path, title: str = "", upto: int | 
                 continue
             steps, vals = data[tag]
             pts = sorted((s, v) for s, v in zip(steps, vals) if upto is None or s <= upto)
-            ax.plot([p[0] for p in pts], [p[1] for p in pts], label=label)
+            ax.plot([p[0] for p in pts], [p[1] for p in pts], label=label or None)
     for ax, tag in zip(axes[0], tags):
         ax.set_title(tag)
         ax.set_xlabel("env steps")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        if any(runs):
+            ax.legend(fontsize=8)
     if title:
         fig.suptitle(title)
     fig.tight_layout()
