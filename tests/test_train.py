@@ -432,3 +432,15 @@ def test_a_policy_evaluated_on_another_task_is_said(bundle, tmp_path, capsys, sh
     assert "was trained on test-sphere / adroit, evaluated here on crackerbox-lift / adroit" in err
     evaluate(bundle, out / "policy.zip", episodes=1)
     assert "trained on" not in capsys.readouterr().err
+
+
+def test_target_kl_reaches_sb3(bundle):
+    from task_compiler.train.ppo import ppo_config
+
+    env = make_vec_env(str(bundle), 1, 0, pregrasp="initialized")
+    try:
+        on = build_model(TrainConfig(bundle=str(bundle), steps=1, n_envs=1, ppo=ppo_config("pgdm", {"target_kl": "0.02", "steps_per_iteration": "64", "batch_size": "64"})), env, None)
+        off = build_model(TrainConfig(bundle=str(bundle), steps=1, n_envs=1, ppo=ppo_config("pgdm", {"steps_per_iteration": "64", "batch_size": "64"})), env, None)
+    finally:
+        env.close()
+    assert on.target_kl == 0.02 and off.target_kl is None

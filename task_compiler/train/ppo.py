@@ -43,6 +43,7 @@ class PPOConfig:
     normalize_obs: bool = False  # running mean / variance inside the policy (policies.RunningObsNorm)
     state_dependent_std: bool = False  # the action layer outputs the log std too (policies.StateStdPolicy)
     n_envs: int = 32  # envs the iteration's steps are spread over (TCDM's 32); a run's --n-envs overrides it
+    target_kl: float = 0.0  # > 0: an update's epochs stop once the approximate KL passes 1.5x this (SB3); 0: off (PGDM)
 
 
 #: Named settings. ``pgdm`` is the paper's, the reference every other preset is held against.
@@ -411,6 +412,7 @@ def build_model(cfg: TrainConfig, env, tb_dir: Path | None):
         ent_coef=p.ent_coef,
         vf_coef=p.vf_coef,
         clip_range=p.clip_range,
+        target_kl=p.target_kl if p.target_kl > 0 else None,
         policy_kwargs=dict(
             net_arch=dict(pi=list(p.net_arch), vf=list(p.net_arch)),
             activation_fn=torch.nn.Tanh,
