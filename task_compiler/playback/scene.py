@@ -193,6 +193,7 @@ def compose(bundle, arm_name: str, base: Base) -> Composed:
     hr = hand_root(m0, manifest, bundle.path)
     tips = [m0.site(v[0]).id for v in manifest["robot"]["fingertips"].values()]
     mount = mount_transform(m0, m0.body(hr.body).id, tips)
+    bolted = sorted({hr.body, m0.body(hand_base(m0, m0.body(hr.body).id)).name})  # the bodies at the flange
     finger_names = [m0.actuator(a).name for a in hr.hand_actuators]
 
     from task_compiler.robots.mjcf import absolutize_assets
@@ -230,14 +231,16 @@ def compose(bundle, arm_name: str, base: Base) -> Composed:
     hand = src.body(hr.body)
     hand.pos, hand.quat = [0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]  # its place on the wrist's mount: now the flange's
     mount_frame.attach_body(hand, HAND_PREFIX, "")
-    # the flange's last two links never touch the hand bolted to them; links two apart on the
+    # the flange's last two links never touch the hand's bodies bolted to them (its root and its
+    # first body with geometry); links two apart on the
     # chain never touch each other either, but MuJoCo collides their meshes' convex hulls, and
     # the Panda's link5 hull covers link7 (Menagerie decomposes link5 for this reason)
     chain = [flange]
     while chain[-1].parent.name.startswith(ARM_PREFIX):
         chain.append(chain[-1].parent)
     for ln in chain[:2]:
-        scene.add_exclude(bodyname1=ln.name, bodyname2=HAND_PREFIX + hr.body)
+        for hb in bolted:
+            scene.add_exclude(bodyname1=ln.name, bodyname2=HAND_PREFIX + hb)
     for a, b in zip(chain, chain[2:]):
         scene.add_exclude(bodyname1=a.name, bodyname2=b.name)
     scene.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
