@@ -138,6 +138,8 @@ def run(
     robot: str | None = None,
     fidelity: str | None = None,
 ) -> None:
+    from _common import write_json
+
     from task_compiler import catalog
     from task_compiler.bundle.reader import read_bundle
     from task_compiler.bundle.schema import fidelity as profile_of
@@ -186,7 +188,7 @@ def run(
         print(f"{task}: stopped at {done / 1e6:.2f}M steps by {why}", flush=True)
     record = curve(task, out, bundle, pregrasp, episodes, paper, preset)
     if keep is not None:
-        _write_json(keep / f"{name}.json", record)
+        write_json(keep / f"{name}.json", record)
     print(f"{task}: steps to 90 % of Table 4's success: {record['steps_to_90pct_of_table4'] or 'not reached'}", flush=True)
     from task_compiler.train.plot import plot_learning_curves
 
@@ -212,10 +214,10 @@ def run(
 def curve(task: str, out: Path, bundle: Path, pregrasp: str, episodes: int, paper, preset: str) -> dict:
     """Every checkpoint of the run evaluated (deterministic, ``episodes``), the first step whose
     checkpoint reaches 90 % of Table 4's success, and the mean of the last five checkpoints."""
-    import platform
+    from _common import header
 
     from task_compiler.train.evaluate import evaluate
-    from task_compiler.train.ppo import checkpoint_steps, ppo_config, versions
+    from task_compiler.train.ppo import checkpoint_steps, ppo_config
 
     rows = []
     for z in window(out, 10**6):
@@ -234,30 +236,8 @@ def curve(task: str, out: Path, bundle: Path, pregrasp: str, episodes: int, pape
         "checkpoints": rows,
         "steps_to_90pct_of_table4": hit,
         "last5_mean_success_pct": round(sum(r["success_pct"] for r in last) / len(last), 2) if last else None,
-        "command": "python " + " ".join(sys.argv),
-        "date": time.strftime("%Y-%m-%d"),
-        "machine": f"{platform.machine()}, {os.cpu_count()} cores",
-        "commit": _commit(),
-        "versions": versions(),
+        **header(),
     }
-
-
-def _commit() -> str:
-    import subprocess
-
-    try:
-        return subprocess.run(["git", "-C", str(REPO), "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-
-
-def _write_json(path: Path, record: dict) -> None:
-    import json
-
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(record, indent=1) + "\n")
-    os.replace(tmp, path)
 
 
 def main() -> None:

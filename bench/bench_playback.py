@@ -18,8 +18,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
-import sys
 import time
 from pathlib import Path
 
@@ -68,9 +66,10 @@ def main() -> None:
     ap.add_argument("--png", action="store_true", help="draw each case's Franka replay (the policy's where there is one) to docs/img/playback-<case>.png")
     args = ap.parse_args()
     os.environ.setdefault("MUJOCO_GL", "egl")
+    from _common import header, write_json
+
     from task_compiler.bundle.reader import read_bundle
     from task_compiler.playback.run import playback
-    from task_compiler.train.ppo import versions
 
     rows = []
     for case in args.cases.split(","):
@@ -99,23 +98,13 @@ def main() -> None:
                     from task_compiler.playback.render import render_replay
 
                     print(f"  frames: {render_replay(pb, REPO / 'docs' / 'img' / f'playback-{case}.png')}", flush=True)
-    # the cases run here replace their rows; the others' stay, each row with its own date
-    ran = {r["case"] for r in rows}
+    # the rows run here (case, arm, policy) replace their old ones; the others stay, each with its date
+    ran = {(r["case"], r["arm"], r["policy"]) for r in rows}
     kept = json.loads(RESULTS.read_text())["rows"] if RESULTS.is_file() else []
     for r in rows:
         r["date"] = time.strftime("%Y-%m-%d")
-    rows = [r for r in kept if r["case"] not in ran] + rows
-    doc = {
-        "command": "python " + " ".join(sys.argv),
-        "date": time.strftime("%Y-%m-%d"),
-        "machine": f"{platform.machine()}, {os.cpu_count()} cores",
-        "versions": versions(),
-        "track": args.track,
-        "rows": rows,
-    }
-    tmp = RESULTS.with_name(f".{RESULTS.name}.tmp")
-    tmp.write_text(json.dumps(doc, indent=1) + "\n")
-    os.replace(tmp, RESULTS)
+    rows = [r for r in kept if (r["case"], r["arm"], r["policy"]) not in ran] + rows
+    write_json(RESULTS, {**header(), "track": args.track, "rows": rows})
     print(f"wrote {RESULTS}")
 
 

@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import subprocess
 import sys
 import tempfile
 import time
@@ -37,6 +36,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
+import _common  # noqa: E402  (bench/: the script's own folder)
 import numpy as np  # noqa: E402
 
 SPEED_MAX = 10.0  # [m/s]
@@ -158,13 +158,6 @@ def _compile_all(args, tmp: Path) -> list[tuple[str, str]]:
     return found
 
 
-def _commit() -> str:
-    try:
-        return subprocess.run(["git", "-C", str(REPO), "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-
-
 def _row(name: str, r: dict) -> str:
     return f"{name:36s} {r['steps']:7d} {r['warnings']:5d} {r['blowups']:6d} {r['penetration'] * 1000:6.1f} {r['rate']:7.0f}  {r['pair']}; {r['first'] or '-'}"
 
@@ -212,7 +205,7 @@ def main() -> None:
                     break
                 name, f = running.pop(0)
                 r = f.result()
-                r.update(name=name, segment=args.segment, commit=_commit())
+                r.update(name=name, segment=args.segment, commit=_common.commit())
                 rows[name] = r
                 print(_row(name, r), flush=True)
                 if args.results:
