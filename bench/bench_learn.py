@@ -67,6 +67,14 @@ def _bundle(task: str, work: Path, robot: str | None = None, fidelity: str | Non
     return b
 
 
+def preset_config(preset: str):
+    """A preset with ``+KEY=VALUE`` overrides (``fast+target_kl=0.02``): ``train --preset P --set ...``."""
+    from task_compiler.train.ppo import ppo_config
+
+    name, *sets = preset.split("+")
+    return ppo_config(name, dict(x.split("=", 1) for x in sets))
+
+
 def run_name(task: str, preset: str = "pgdm", robot: str | None = None, fidelity: str | None = None) -> str:
     """The run's folder and kept copy's name: the task, then what differs from the learning
     benchmark's PGDM runs (``fast-banana-pass1-compiler``, ``pgdm-banana-pass1-leap``)."""
@@ -144,7 +152,7 @@ def run(
     from task_compiler.bundle.reader import read_bundle
     from task_compiler.bundle.schema import fidelity as profile_of
     from task_compiler.train.evaluate import evaluate
-    from task_compiler.train.ppo import TrainConfig, checkpoint_steps, default_pregrasp, ppo_config, train
+    from task_compiler.train.ppo import TrainConfig, checkpoint_steps, default_pregrasp, train
 
     bundle = _bundle(task, work, robot, fidelity)
     pregrasp = default_pregrasp(read_bundle(bundle))
@@ -166,7 +174,7 @@ def run(
             why = f"{minutes:g} minutes"
             break
         target = min(steps, done + chunk, next(m for m in marks + [steps] if m > done))
-        cfg = TrainConfig(bundle=str(bundle), steps=target, seed=0, out=str(out), resume=done > 0, progress=False, eval_every=10**9, checkpoint_every=chunk, ppo=ppo_config(preset))
+        cfg = TrainConfig(bundle=str(bundle), steps=target, seed=0, out=str(out), resume=done > 0, progress=False, eval_every=10**9, checkpoint_every=chunk, ppo=preset_config(preset))
         policy = train(cfg)
         done = target
         res = evaluate(bundle, policy, episodes=episodes, pregrasp=pregrasp)
@@ -217,7 +225,7 @@ def curve(task: str, out: Path, bundle: Path, pregrasp: str, episodes: int, pape
     from _common import header
 
     from task_compiler.train.evaluate import evaluate
-    from task_compiler.train.ppo import checkpoint_steps, ppo_config
+    from task_compiler.train.ppo import checkpoint_steps
 
     rows = []
     for z in window(out, 10**6):
@@ -230,7 +238,7 @@ def curve(task: str, out: Path, bundle: Path, pregrasp: str, episodes: int, pape
     return {
         "task": task,
         "preset": preset,
-        "ppo": asdict(ppo_config(preset)),
+        "ppo": asdict(preset_config(preset)),
         "seed": 0,
         "table4": {"success_pct": paper[0], "error_mm": paper[1] * 1000},
         "checkpoints": rows,
@@ -247,7 +255,7 @@ def main() -> None:
     ap.add_argument("--minutes", type=float, default=90.0, help="wall-clock budget per task")
     ap.add_argument("--episodes", type=int, default=1, help="evaluation episodes (the env and the deterministic policy are deterministic: 1 is enough)")
     ap.add_argument("--window", type=int, default=5, help="at each milestone also average the run's last N checkpoints (0.5M apart); 1: the final one only")
-    ap.add_argument("--preset", default="pgdm", help="PPO preset (train --preset)")
+    ap.add_argument("--preset", default="pgdm", help="PPO preset (train --preset), with +KEY=VALUE overrides (fast+target_kl=0.02)")
     ap.add_argument("--robot", help="compile onto this robot (default: the task's own)")
     ap.add_argument("--fidelity", choices=("tcdm", "compiler"), help="the profile (default: TCDM's on the task's own robot); compiler-profile bundles are planned")
     ap.add_argument("--chunk", type=int, default=CHUNK, help="steps between checkpoints (and kept copies)")
