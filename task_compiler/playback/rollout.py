@@ -29,7 +29,9 @@ class Rollout:
     pregrasp: str
     policy: str  # the zip, or "hold"
     randomization: dict | None = None
-    task_draw: dict | None = None  # the task's own per-reset draw (dmanus-sim2real's box) and its geom
+    task_draw: dict | None = None  # the task's own per-reset draw (dmanus-sim2real's box) and its geom's name
+    task_draws: object = None  # the env's ``TaskDraws`` that made it (runtime/randomize.py)
+    ref_com: np.ndarray | None = None  # the reference's centre-of-mass track (the env's)
 
 
 def _pose(data: mujoco.MjData, body: int) -> np.ndarray:
@@ -109,5 +111,7 @@ def roll_out(bundle, policy: str | Path | None, pregrasp: str = "auto", seed: in
         pregrasp=mode,
         policy=str(policy) if policy is not None else "hold",
         randomization=info.get("randomization"),
-        task_draw={**info["task_randomization"], "geom": model.geom(env.task_rand.geom).name, "priority": env.task_rand.priority} if "task_randomization" in info else None,
+        task_draw={**info["task_randomization"], "geom": model.geom(env.task_rand.geom).name} if "task_randomization" in info else None,
+        task_draws=env.task_rand,
+        ref_com=env.ref_com,
     )

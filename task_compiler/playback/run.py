@@ -102,20 +102,11 @@ def playback(bundle, policy: str | Path | None, arm: str = "franka", base: Base 
     q_start, q = solved.q[0], solved.q[1:]
     c = compose(bundle, arm, base)
     if ro.task_draw is not None:  # the box this episode drew (dmanus-sim2real), in the composed scene too
-        g = c.model.geom(ro.task_draw["geom"]).id
-        c.model.geom_size[g, 0] = ro.task_draw["half_width"]
-        c.model.geom_friction[g] = ro.task_draw["friction"]
-        c.model.geom_priority[g] = ro.task_draw["priority"]
-    substeps = int(bundle.manifest["control"]["substeps"])
-    from task_compiler.runtime.env import TaskEnv
-
-    ref_com = TaskEnv(bundle).ref_com
-    rep = replay(c, ro, q, q_start, targets, bm, substeps, ref_com)
-    full = solved.q
-    vel = np.diff(full, axis=0) / ro.dt
+        ro.task_draws.apply(c.model, ro.task_draw, c.model.geom(ro.task_draw["geom"]).id)
+    rep = replay(c, ro, q, q_start, targets, bm, int(bundle.manifest["control"]["substeps"]), ro.ref_com)
+    vel = np.diff(solved.q, axis=0) / ro.dt
     acc = np.diff(vel, axis=0) / ro.dt
-    solved_track = Solved(full, solved.pos_err, solved.rot_err, solved.margin)
-    return Playback(ro, solved_track, c, rep, rows, track, vel, acc)
+    return Playback(ro, solved, c, rep, rows, track, vel, acc)
 
 
 def _composed_start(c: Composed, ro: Rollout, bm) -> np.ndarray:

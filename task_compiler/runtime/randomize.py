@@ -69,10 +69,17 @@ class TaskDraws:
     def draw(self, model: mujoco.MjModel, rs: np.random.RandomState) -> dict:
         f = [rs.uniform(lo, hi) for lo, hi in self.friction]
         w = rs.uniform(*self.half_width)
-        model.geom_priority[self.geom] = self.priority
-        model.geom_size[self.geom, 0] = w
-        model.geom_friction[self.geom] = f
-        return {"friction": [float(x) for x in f], "half_width": float(w)}
+        sample = {"friction": [float(x) for x in f], "half_width": float(w)}
+        self.apply(model, sample)
+        return sample
+
+    def apply(self, model: mujoco.MjModel, sample: dict, geom: int | None = None) -> None:
+        """A drawn box (``draw``'s sample) written into ``model`` (``geom``: its id there, where
+        that model is another, e.g. playback's composed scene)."""
+        g = self.geom if geom is None else geom
+        model.geom_priority[g] = self.priority
+        model.geom_size[g, 0] = sample["half_width"]
+        model.geom_friction[g] = sample["friction"]
 
 
 TASK_DRAW_KINDS = ("tcdm_sim2real",)
