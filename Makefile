@@ -14,7 +14,7 @@ OUT    ?= runs/$(TASK)-$(or $(ROBOT),default)
 # the task's own robot, as TCDM names its tasks (dhand-*, dmanus-*; every other task is Adroit's)
 OWN_ROBOT = $(if $(filter dmanus-%,$(TASK)),dmanus,$(if $(filter dhand-%,$(TASK)),dhand,adroit))
 
-.PHONY: setup setup-test compile compile-all compile-embedded train lint test test-fast bench clean
+.PHONY: setup setup-test compile compile-all compile-embedded train lint test test-fast bench bench-report clean
 
 setup: $(STAMP)
 setup-test: $(TSTAMP)
@@ -68,9 +68,14 @@ bench: setup-test
 	$(BIN)/python bench/bench_mass.py
 	$(BIN)/python bench/bench_env.py
 	$(BIN)/python bench/bench_retarget.py
+	$(BIN)/python bench/report.py
 	@echo "run by hand: bench/bench_ppo.py (200k-step PPO, ~10 min), bench/bench_train.py (throughput, 6-18 min by machine),"
 	@echo "  bench/bench_tcdm_parity.py and bench_env.py --tcdm (need TCDM's code: TCDM_ROOT), bench/bench_stress.py (~15 min at 10k steps),"
 	@echo "  bench/bench_learn.py (hours: nohup ... &), bench/bench_tcdm_learning.py (policies and PPO in TCDM's env; need TCDM_ROOT)"
+
+# docs/benchmarks.md from the figures the benches wrote (bench/results/**/*.json)
+bench-report: setup-test
+	$(BIN)/python bench/report.py
 
 clean:
 	find compiled_tasks -mindepth 1 -maxdepth 1 ! -name README.md -exec rm -rf {} +

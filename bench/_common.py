@@ -1,4 +1,15 @@
-"""What every benchmark records beside its figures, and how it writes them (bench/results/*.json)."""
+"""The benchmarks' shared harness: what every bench records beside its figures, how it writes them
+(``bench/results/<name>.json``), and the set-up several share (the TCDM tree, a compile into a
+temporary folder, a printed table).
+
+A results file holds the header (command, date, machine, CPU, commit, versions), the bench's
+section in docs/benchmarks.md, its ``figures`` (each a figure, a value and a unit) and whatever raw
+data the bench keeps. ``python bench/report.py`` (``make bench-report``) renders docs/benchmarks.md
+from these files alone, so no figure in it is typed by hand.
+
+The benches import ``task_compiler`` as installed (``make setup``) and this module from their own
+folder (Python puts a script's folder first on ``sys.path``).
+"""
 
 from __future__ import annotations
 
@@ -7,10 +18,28 @@ import os
 import platform
 import subprocess
 import sys
+import tempfile
 import time
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 REPO = Path(__file__).resolve().parent.parent
+RESULTS = REPO / "bench" / "results"
+
+#: docs/benchmarks.md's sections, in order; a results file names one of them.
+SECTIONS = (
+    "Compiling",
+    "Retargeting and planning",
+    "The TCDM profile against TCDM's own env",
+    "Runtime and training throughput",
+    "Stress",
+    "Learning",
+    "Why a public fork learns faster",
+    "Playback on an arm",
+    "Reliability",
+)
 
 
 def commit() -> str:
@@ -21,16 +50,30 @@ def commit() -> str:
         return "unknown"
 
 
+def cpu_model() -> str:
+    """The CPU's model name as the kernel reports it (``/proc/cpuinfo``), else the platform's."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
 def header() -> dict:
     """The command that ran, its date, machine, commit and tool versions."""
     from task_compiler.train.ppo import versions
 
+    script = Path(sys.argv[0]).resolve()
     return {
-        "command": "python " + " ".join(sys.argv),
+        "command": "python " + " ".join([script.relative_to(REPO).as_posix() if script.is_relative_to(REPO) else sys.argv[0], *sys.argv[1:]]),
         "date": time.strftime("%Y-%m-%d"),
         "machine": f"{platform.machine()}, {os.cpu_count()} cores",
+        "cpu": cpu_model(),
         "commit": commit(),
         "versions": versions(),
+        "load": round(os.getloadavg()[0], 2),  # the 1-minute load when the figures were written: other work on the cores
     }
 
 
@@ -41,3 +84,130 @@ def write_json(path: Path, record: dict) -> Path:
     tmp.write_text(json.dumps(record, indent=1) + "\n")
     os.replace(tmp, path)
     return path
+
+
+def figure(name: str, value: Any, unit: str = "", note: str = "") -> dict:
+    """One figure: what was measured, its value (a number, or a short text for a count such as
+    "49/50"), its unit, and an optional note on the conditions."""
+    if not name:
+        raise ValueError("a figure needs a name")
+    row = {"figure": name, "value": value, "unit": unit}
+    if note:
+        row["note"] = note
+    return row
+
+
+class Results:
+    """The figures of one bench run, written to ``bench/results/<name>.json``.
+
+    ``name``: the file's stem; ``section``: one of SECTIONS; ``title``: the line the report gives
+    the run. ``add`` a figure at a time, then ``write`` with any raw data to keep beside them."""
+
+    def __init__(self, name: str, section: str, title: str, results: Path = RESULTS):
+        if section not in SECTIONS:
+            raise ValueError(f"section {section!r} unknown; known: {', '.join(SECTIONS)}")
+        self.path = results / f"{name}.json"
+        self.section, self.title = section, title
+        self.figures: list[dict] = []
+
+    def add(self, name: str, value: Any, unit: str = "", note: str = "") -> None:
+        self.figures.append(figure(name, value, unit, note))
+
+    def write(self, **data: Any) -> Path:
+        if not self.figures:
+            raise ValueError(f"{self.path.name}: no figures to write")
+        rec = {**header(), "section": self.section, "title": self.title, "figures": self.figures, **data}
+        path = write_json(self.path, rec)
+        print(f"figures: {path.relative_to(REPO) if path.is_relative_to(REPO) else path}")
+        return path
+
+
+def load(path: Path) -> dict:
+    """A results file, or a one-line error naming it."""
+    try:
+        return json.loads(Path(path).read_text())
+    except (OSError, json.JSONDecodeError) as e:
+        raise SystemExit(f"{path}: unreadable results file ({e}); rerun the bench that writes it") from None
+
+
+def tcdm_root(required: bool = True) -> Path | None:
+    """TCDM's clone with its code, for the benches that run TCDM's own env (``tcdm_reference``:
+    ``TCDM_ROOT``, then ``TASK_COMPILER_REFERENCE/tcdm``); exits with the fix when ``required``
+    and there is none. The task files themselves resolve through ``sources.tcdm_data``."""
+    from tcdm_reference import tcdm_root as found
+
+    root = found()
+    if root is None and required:
+        raise SystemExit("TCDM's code not found: set TCDM_ROOT to a clone of facebookresearch/TCDM (or TASK_COMPILER_REFERENCE to a folder holding tcdm/)")
+    return root
+
+
+def reference(rel: str, env: str | None = None) -> Path:
+    """A reference file or folder: the variable ``env`` when set, else ``rel`` under the reference
+    data (``TASK_COMPILER_REFERENCE``, or a developer checkout's ``../shared/data``); exits with
+    the fix when it is not there."""
+    from task_compiler.paths import reference_data_dir
+
+    if env and os.environ.get(env):
+        cand = Path(os.environ[env])
+    else:
+        root = reference_data_dir() or (REPO.parent / "shared" / "data")
+        cand = root / rel
+    if not cand.exists():
+        raise SystemExit(f"{cand}: reference data not found; set {env or 'TASK_COMPILER_REFERENCE'} to where your copy is")
+    return cand
+
+
+def tcdm_tree() -> Path:
+    """The TCDM tree the benches compile from: TCDM's clone where one is found (``tcdm_root``),
+    else the data ``sources.tcdm_data`` finds (``TCDM_ROOT``, then the shipped copy)."""
+    from task_compiler.sources import tcdm_data
+
+    return tcdm_root(required=False) or tcdm_data.find().path
+
+
+def tcdm_bundle(task: str, work: Path, robot: str | None = None, fidelity: str | None = None, plan: bool | None = None) -> Path:
+    """A TCDM task (``duck-lift`` or ``duck_lift``; ``door-open``: the DAPG door demos) compiled
+    into ``work`` onto ``robot`` (None: its own) in ``fidelity`` (None: the TCDM profile on its
+    own robot). ``plan`` (None: for a compiler-profile bundle) plans its approach to the
+    pre-grasp, as ``compile --plan`` does, and returns the planned bundle."""
+    from task_compiler.pipeline import Cache, compile_task
+    from task_compiler.plan.run import plan_bundle
+
+    cache = Cache(work / "cache")
+    if task == "door-open":
+        from task_compiler.sources import adroit
+
+        demos = reference("dapg/door-v0_demos.pickle", adroit.ENV_ADROIT_DATA)
+        b = compile_task(adroit.task_spec("door-open", demos, None, None, None), robot, work / "out", cache).bundle
+        plan = True if plan is None else plan
+    else:
+        root = tcdm_tree()
+        b = compile_task(root / "trajectories" / f"{task.replace('-', '_')}.npz", robot, work / "out", cache, tcdm_root=root, fidelity=fidelity).bundle
+        plan = (fidelity == "compiler" or robot is not None) if plan is None else plan
+    if plan:
+        b = plan_bundle(b).bundle or b
+    return Path(b)
+
+
+@contextmanager
+def compile_tmp(task: str | Path, robot: str | None = None, **kw: Any) -> Iterator[Path]:
+    """``task`` compiled (``compile_task``) into a temporary folder with its own cache; yields the
+    bundle's folder and removes everything after."""
+    from task_compiler.pipeline import Cache, compile_task
+    from task_compiler.taskspec import find_task
+
+    with tempfile.TemporaryDirectory() as tmp:
+        spec = Path(task) if Path(task).is_file() else find_task(str(task), REPO / "raw_data")
+        res = compile_task(spec, robot, Path(tmp) / "out", Cache(Path(tmp) / "cache"), **kw)
+        yield Path(res.bundle)
+
+
+def table(headers: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
+    """Rows as a fixed-width text table, numbers right-aligned."""
+    cells = [[str(h) for h in headers]] + [[f"{c:.4g}" if isinstance(c, float) else str(c) for c in r] for r in rows]
+    widths = [max(len(r[i]) for r in cells) for i in range(len(headers))]
+    lines = []
+    for r in cells:
+        lines.append("  ".join(c.rjust(w) if c[:1].isdigit() or c[:1] == "-" else c.ljust(w) for c, w in zip(r, widths)).rstrip())
+    return "\n".join(lines)

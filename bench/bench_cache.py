@@ -19,11 +19,10 @@ import tempfile
 import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(REPO))
+from _common import REPO, Results
 
-from task_compiler.pipeline import Cache, compile_task  # noqa: E402
-from task_compiler.taskspec import find_task  # noqa: E402
+from task_compiler.pipeline import Cache, compile_task
+from task_compiler.taskspec import find_task
 
 
 def main() -> None:
@@ -54,6 +53,14 @@ def main() -> None:
     print(f"  compile_task  cold {med(cold):.3f} s   warm {med(warm):.4f} s   speed-up {med(cold) / med(warm):.1f}x")
     print(f"  CLI process   cold {med(cli_cold):.3f} s   warm {med(cli_warm):.3f} s   speed-up {med(cli_cold) / med(cli_warm):.1f}x")
     shutil.rmtree(REPO / "bench" / "out", ignore_errors=True)
+    res = Results("cache", "Compiling", f"The pipeline cache: cold and warm compiles of {args.task}")
+    res.add("cold compile, in process (median)", med(cold), "s", f"{args.repeat} repeats, every stage run, coacd included")
+    res.add("warm compile, in process (median)", med(warm), "s", "every stage a cache hit")
+    res.add("speed-up, in process", med(cold) / med(warm), "x")
+    res.add("cold compile, whole CLI process", med(cli_cold), "s", "Python start-up included")
+    res.add("warm compile, whole CLI process", med(cli_warm), "s")
+    res.add("speed-up, CLI process", med(cli_cold) / med(cli_warm), "x")
+    res.write(task=args.task, repeat=args.repeat, cold_s=cold, warm_s=warm, cli_cold_s=cli_cold, cli_warm_s=cli_warm)
 
 
 if __name__ == "__main__":

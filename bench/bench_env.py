@@ -16,13 +16,11 @@ import sys
 import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(REPO))
+import mujoco
+import numpy as np
+from _common import REPO, Results
 
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
-
-from task_compiler.runtime.env import TaskEnv  # noqa: E402
+from task_compiler.runtime.env import TaskEnv
 
 
 def main() -> None:
@@ -63,6 +61,12 @@ def main() -> None:
     print(f"bundle {env.bundle.task_id}/{env.bundle.robot}, {substeps} substeps of {model.opt.timestep} s, nq {model.nq}")
     print(f"  raw mj_step x {substeps}: {raw:8.0f} control steps/s")
     print(f"  TaskEnv.step:        {envr:8.0f} env steps/s   ({100 * envr / raw:.1f} % of raw; resets included)")
+    task = f"{env.bundle.task_id}/{env.bundle.robot}"
+    res = Results(f"env-{env.bundle.task_id}", "Runtime and training throughput", f"TaskEnv.step against raw mj_step x {substeps} on {task}, one thread")
+    res.add("raw mj_step", raw, "control steps/s", f"median of {args.repeat} x {args.steps} steps")
+    res.add("TaskEnv.step, hold action, resets included", envr, "env steps/s")
+    res.add("TaskEnv's share of the raw rate", 100 * envr / raw, "%")
+    res.write(bundle=task, steps=args.steps, repeat=args.repeat, raw_rates=raw_rates, env_rates=env_rates)
 
 
 def tcdm_side_by_side(stems: list[str], steps: int, repeat: int, fidelity: str = "tcdm") -> None:
@@ -72,7 +76,6 @@ def tcdm_side_by_side(stems: list[str], steps: int, repeat: int, fidelity: str =
     this scene on these states."""
     import tempfile
 
-    sys.path.insert(0, str(REPO / "bench"))
     import tcdm_reference
 
     from task_compiler.pipeline import Cache, compile_task
@@ -81,6 +84,8 @@ def tcdm_side_by_side(stems: list[str], steps: int, repeat: int, fidelity: str =
     if why:
         sys.exit(f"bench_env --tcdm: {why}")
     root = tcdm_reference.tcdm_root()
+    res = Results(f"env-tcdm-{fidelity}", "The TCDM profile against TCDM's own env", f"TaskEnv against TCDM's env ({fidelity} profile), the hold action, one thread, control steps/s")
+    rows = {}
     print(f"profile: {fidelity}")
     print(f"{'task':20s} {'physics':>8s} {'TaskEnv':>8s} {'TCDM env':>8s}  TaskEnv/TCDM  TaskEnv/physics   (control steps/s, one thread, median of {repeat})")
     with tempfile.TemporaryDirectory() as tmp:
@@ -120,6 +125,9 @@ def tcdm_side_by_side(stems: list[str], steps: int, repeat: int, fidelity: str =
                 rates["ref"].append(steps / (time.perf_counter() - t0))
             r = {k: float(np.median(v)) for k, v in rates.items()}
             print(f"{stem:20s} {r['physics']:8.0f} {r['env']:8.0f} {r['ref']:8.0f}  {r['env'] / r['ref']:11.2f}x  {100 * r['env'] / r['physics']:14.1f} %")
+            rows[stem] = r
+            res.add(f"{stem}: TaskEnv against TCDM's env", r["env"] / r["ref"], "x", f"{r['env']:.0f} against {r['ref']:.0f} steps/s; {100 * r['env'] / r['physics']:.1f} % of its own physics time")
+    res.write(steps=steps, repeat=repeat, rates=rows)
 
 
 if __name__ == "__main__":

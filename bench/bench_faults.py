@@ -12,9 +12,7 @@ machine). Several minutes on 2 cores: the sweep and planning probes train and pl
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import platform
 import subprocess
 import sys
 import tempfile
@@ -22,7 +20,7 @@ import time
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parent.parent
+from _common import REPO, Results
 
 #: probe -> the tests that replay it
 PROBES = {
@@ -82,18 +80,11 @@ def main() -> int:
         print(f"{'held ' if held else 'BROKE'}  {probe}")
     n_held = sum(r["held"] for r in rows)
     print(f"{n_held} of {len(rows)} probes held ({seconds:.0f} s)")
-    rec = {
-        "figure": "reliability probes held",
-        "value": n_held,
-        "of": len(rows),
-        "unit": "probes",
-        "command": "python bench/bench_faults.py " + " ".join(sys.argv[1:]),
-        "date": time.strftime("%Y-%m-%d"),
-        "machine": f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores",
-        "commit": subprocess.run(["git", "-C", str(REPO), "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip(),
-        "rows": rows,
-    }
-    (REPO / "bench" / "results" / "faults.json").write_text(json.dumps(rec, indent=2) + "\n")
+    res = Results("faults", "Reliability", "The reliability probes of reliability.md, replayed (each probe: the tests that reproduce its fault)")
+    res.add("probes held", f"{n_held}/{len(rows)}", "", f"{seconds:.0f} s")
+    for r in rows:
+        res.add(r["probe"], "held" if r["held"] else "BROKE")
+    res.write(rows=rows)
     return 0 if n_held == len(rows) else 1
 
 

@@ -19,14 +19,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import shutil
 import subprocess
 import sys
-import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parent.parent
+from _common import REPO, Results
+
 TASK = "hammer_use1"
 BASELINE = REPO / "bench" / "results" / "learn" / "hammer-use1" / "tb"
 STATE_DEP = ["--set", "state_dependent_std=true"]
@@ -160,20 +159,11 @@ def report(args) -> int:
         Path(args.png).parent.mkdir(parents=True, exist_ok=True)
         fig.savefig(args.png, dpi=110)
         print(f"curves: {args.png}")
-    from task_compiler.tools import tool_versions
-
-    rec = {
-        "command": "python bench/bench_fork_factors.py report " + " ".join(sys.argv[2:]),
-        "date": time.strftime("%Y-%m-%d"),
-        "machine": f"{platform.processor() or platform.machine()}, {__import__('os').cpu_count()} cores",
-        "versions": tool_versions("task-compiler", "mujoco", "stable-baselines3", "torch"),
-        "commit": subprocess.run(["git", "-C", str(REPO), "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip(),
-        "variants": {k: v[0] for k, v in VARIANTS.items()},
-        "rows": rows,
-    }
-    out = REPO / "bench" / "results" / "fork-factors.json"
-    out.write_text(json.dumps(rec, indent=2) + "\n")
-    print(f"figures: {out.relative_to(REPO)}")
+    res = Results("fork-factors", "Why a public fork learns faster", "The jamesheald/TCDM fork's changes one at a time, hammer-use1, TCDM profile, seed 0")
+    for r in rows:
+        det = f"; deterministic {100 * r['success']:.1f} %, {1000 * r['error_m']:.2f} mm" if "success" in r else ""
+        res.add(f"{r['variant']} at {r['steps'] / 1e6:.2f}M: mean training return", r["return"], "", f"training obj_success {r['obj_success']:.3f}{det}")
+    res.write(variants={k: v[0] for k, v in VARIANTS.items()}, rows=rows)
     return 0
 
 

@@ -2,7 +2,7 @@
 
     nohup python bench/bench_learn.py [--tasks banana-pass1,...] [--steps 10000000] [--minutes 90] > learn.txt &
 
-Each task is compiled from ../shared (TCDM_ROOT / TASK_COMPILER_REFERENCE) onto its own robot in
+Each task is compiled from TCDM's data (``_common.tcdm_tree``: a TCDM clone, else the shipped copy) onto its own robot in
 the TCDM profile (door-open: from the real DAPG door demos, planned), then trained with the
 default trainer (PPO, PGDM's hyper-parameters, 32 batched envs, motion_planned start, seed 0)
 for ``--steps`` or as far as ``--minutes`` allow, whichever comes first (the line says which).
@@ -26,45 +26,15 @@ from __future__ import annotations
 import argparse
 import os
 import shutil
-import sys
 import tempfile
 import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(REPO))
-sys.path.insert(0, str(REPO / "bench"))
+from _common import REPO, tcdm_bundle
 
 TASKS = ("banana-pass1", "duck-lift", "toothpaste-lift", "dmanus-crackerbox", "door-open", "hammer-use1")
 MILESTONES = (500_000, 1_000_000, 2_000_000, 5_000_000, 10_000_000)
 CHUNK = 500_000
-
-
-def _bundle(task: str, work: Path, robot: str | None = None, fidelity: str | None = None) -> Path:
-    """The task compiled from the TCDM clone (door-open: the DAPG demos) onto ``robot`` (None: its
-    own) in ``fidelity`` (None: the TCDM profile on its own robot); a compiler-profile bundle is
-    planned (its approach to the pre-grasp), as ``compile --plan`` does."""
-    import tcdm_reference
-
-    from task_compiler.pipeline import Cache, compile_task
-    from task_compiler.plan.run import plan_bundle
-
-    root = tcdm_reference.tcdm_root()
-    if root is None:
-        sys.exit("bench_learn: no TCDM clone (set TCDM_ROOT or TASK_COMPILER_REFERENCE)")
-    cache = Cache(work / "cache")
-    if task == "door-open":
-        from task_compiler.sources import adroit
-
-        demos = root.parent / "dapg" / "door-v0_demos.pickle"
-        b = compile_task(adroit.task_spec("door-open", demos, None, None, None), None, work / "out", cache).bundle
-        res = plan_bundle(b)
-        return res.bundle or b
-    b = compile_task(root / "trajectories" / f"{task.replace('-', '_')}.npz", robot, work / "out", cache, tcdm_root=root, fidelity=fidelity).bundle
-    if fidelity == "compiler" or robot is not None:
-        res = plan_bundle(b)
-        return res.bundle or b
-    return b
 
 
 def preset_config(preset: str):
@@ -154,7 +124,7 @@ def run(
     from task_compiler.train.evaluate import evaluate
     from task_compiler.train.ppo import TrainConfig, checkpoint_steps, default_pregrasp, train
 
-    bundle = _bundle(task, work, robot, fidelity)
+    bundle = tcdm_bundle(task, work, robot, fidelity)
     pregrasp = default_pregrasp(read_bundle(bundle))
     paper = catalog.get(task).paper
     name = run_name(task, preset, robot, fidelity)
@@ -196,7 +166,7 @@ def run(
         print(f"{task}: stopped at {done / 1e6:.2f}M steps by {why}", flush=True)
     record = curve(task, out, bundle, pregrasp, episodes, paper, preset)
     if keep is not None:
-        write_json(keep / f"{name}.json", record)
+        write_json(keep / f"{name}.json", section_record(record))
     print(f"{task}: steps to 90 % of Table 4's success: {record['steps_to_90pct_of_table4'] or 'not reached'}", flush=True)
     from task_compiler.train.plot import plot_learning_curves
 
@@ -235,9 +205,13 @@ def curve(task: str, out: Path, bundle: Path, pregrasp: str, episodes: int, pape
     last = rows[-5:]
     from dataclasses import asdict
 
+    from task_compiler.bundle.reader import read_bundle
+    from task_compiler.bundle.schema import fidelity as profile_of
+
     return {
         "task": task,
         "preset": preset,
+        "profile": f"{profile_of(read_bundle(bundle).manifest)} profile on {read_bundle(bundle).robot}",
         "ppo": asdict(preset_config(preset)),
         "seed": 0,
         "table4": {"success_pct": paper[0], "error_mm": paper[1] * 1000},
@@ -248,8 +222,101 @@ def curve(task: str, out: Path, bundle: Path, pregrasp: str, episodes: int, pape
     }
 
 
+def _at(rows: list[dict], steps: int) -> dict | None:
+    """The last checkpoint at or before ``steps`` (a checkpoint lands a few thousand steps past its
+    mark: within 2 %), or None."""
+    near = [r for r in rows if r["steps"] <= steps * 1.02]
+    return near[-1] if near else None
+
+
+def figures_of(record: dict) -> list[dict]:
+    """A learning record's figures for docs/benchmarks.md, derived from its checkpoints."""
+    from _common import figure
+
+    rows, paper = record["checkpoints"], record["table4"]["success_pct"]
+    out = []
+    hit = record.get("steps_to_90pct_of_table4")
+    out.append(figure("steps to 90 % of Table 4's success", f"{hit / 1e6:.2f}M" if hit else f"not within {rows[-1]['steps'] / 1e6:.2f}M", "", f"Table 4: {paper:g} %, 50M steps x 3 seeds"))
+    for mark in (500_000, 1_000_000, 2_000_000, 5_000_000, 10_000_000):
+        r = _at(rows, mark)
+        if r is not None and rows[-1]["steps"] >= mark * 0.98:
+            out.append(figure(f"success at {mark / 1e6:g}M (checkpoint {r['steps']})", r["success_pct"], "%", f"error {r['error_mm']:.2f} mm"))
+    if record.get("last5_mean_success_pct") is not None and len(rows) >= 5:
+        span = f"{rows[-5]['steps'] / 1e6:.2f}-{rows[-1]['steps'] / 1e6:.2f}M"
+        out.append(figure(f"mean success of the last 5 checkpoints ({span})", record["last5_mean_success_pct"], "%"))
+    return out
+
+
+def section_record(record: dict) -> dict:
+    """``record`` with its report fields: section, title and figures."""
+    prof = record.get("profile", "TCDM profile")
+    title = f"{record['task']}, `{record['preset']}`, seed {record['seed']}, {prof}"
+    return {**record, "section": "Learning", "title": title, "figures": figures_of(record)}
+
+
+def refigure(results: Path) -> None:
+    """The figures of every kept learning record (``results/learn/*.json``) redone from its
+    checkpoints, and each ``learn-sweep-<task>.txt`` (a run's checkpoints as ``eval`` printed
+    them) turned into ``learn/pgdm-<task>.json``; nothing is trained or evaluated."""
+    import json
+
+    from _common import write_json
+
+    from task_compiler import catalog
+
+    for txt in sorted(results.glob("learn-sweep-*.txt")):
+        task = txt.stem.removeprefix("learn-sweep-")
+        lines = txt.read_text().splitlines()
+        notes = [ln[2:] for ln in lines if ln.startswith("# ")]
+        rows = []
+        for ln in lines:
+            if ln and not ln.startswith("#"):
+                steps, succ, err = ln.split()[:3]
+                rows.append({"steps": int(steps), "success_pct": round(100 * float(succ), 2), "error_mm": round(1000 * float(err), 3)})
+        paper = catalog.get(task).paper
+        hit = next((r["steps"] for r in rows if r["success_pct"] >= 0.9 * paper[0]), None)
+        command = next((n.split("printed by: ", 1)[1].split(" (", 1)[0] for n in notes if n.startswith("printed by: ")), "task-compiler eval")
+        date = time.strftime("%Y-%m-%d", time.gmtime(txt.stat().st_mtime))
+        rec = {
+            "task": task,
+            "preset": "pgdm",
+            "seed": 0,
+            "profile": notes[0].split("(", 1)[1].split(")")[0].replace(", PGDM, seed 0", "") if notes and "(" in notes[0] else "TCDM profile",
+            "table4": {"success_pct": paper[0], "error_mm": paper[1] * 1000},
+            "checkpoints": rows,
+            "steps_to_90pct_of_table4": hit,
+            "last5_mean_success_pct": round(sum(r["success_pct"] for r in rows[-5:]) / len(rows[-5:]), 2),
+            "command": command,
+            "date": date,
+            "machine": "x86_64, 2 cores",
+            "commit": "see git log of " + txt.name,
+            "source": txt.name,
+            "notes": notes,
+        }
+        write_json(results / "learn" / f"pgdm-{task}.json", section_record(rec))
+        print(f"{txt.name} -> learn/pgdm-{task}.json")
+    for folder in sorted(p.parent.parent for p in (results / "learn").glob("*/checkpoints/latest.json")):
+        task = folder.name
+        if task in TASKS and not (results / "learn" / f"pgdm-{task}.json").is_file():  # a kept PGDM run without its sweep: its kept checkpoint
+            with tempfile.TemporaryDirectory() as tmp:
+                bundle = tcdm_bundle(task, Path(tmp))
+                from task_compiler.bundle.reader import read_bundle
+                from task_compiler.train.ppo import default_pregrasp
+
+                rec = curve(task, folder, bundle, default_pregrasp(read_bundle(bundle)), 1, catalog.get(task).paper, "pgdm")
+            rec["kept"] = f"{folder.relative_to(REPO)}: the run's last checkpoint only"
+            write_json(results / "learn" / f"pgdm-{task}.json", section_record(rec))
+            print(f"{folder.name}: its kept checkpoint evaluated -> learn/pgdm-{task}.json")
+    for path in sorted((results / "learn").glob("*.json")):
+        rec = json.loads(path.read_text())
+        if "checkpoints" in rec:
+            write_json(path, section_record(rec))
+            print(f"{path.name}: {len(rec['checkpoints'])} checkpoints, figures redone")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
+    ap.add_argument("--refigure", action="store_true", help="redo the kept records' figures from their checkpoints (bench/results), training nothing")
     ap.add_argument("--tasks", default=",".join(TASKS))
     ap.add_argument("--steps", type=int, default=10_000_000)
     ap.add_argument("--minutes", type=float, default=90.0, help="wall-clock budget per task")
@@ -262,6 +329,8 @@ def main() -> None:
     ap.add_argument("--work", help="folder for bundles and runs (default: a temporary one)")
     ap.add_argument("--keep", help="copy each run's newest checkpoint and logs to KEEP/<task>, and start a run without checkpoints from there")
     args = ap.parse_args()
+    if args.refigure:
+        return refigure(REPO / "bench" / "results")
     os.environ.setdefault("MUJOCO_GL", "egl")
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(args.work) if args.work else Path(tmp)

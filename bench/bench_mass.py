@@ -10,17 +10,15 @@ the exact mass; "hulls" keeps TCDM's behaviour.
 from __future__ import annotations
 
 import argparse
-import sys
 import tempfile
 import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(REPO))
+from _common import Results
 
-from task_compiler.objects.build import build_object  # noqa: E402
-from task_compiler.objects.primitives import build_primitive  # noqa: E402
-from task_compiler.types import ObjectSpec  # noqa: E402
+from task_compiler.objects.build import build_object
+from task_compiler.objects.primitives import build_primitive
+from task_compiler.types import ObjectSpec
 
 OBJECTS = [
     ("sphere r 4 cm", "sphere", {"radius": 0.04}),
@@ -38,6 +36,8 @@ def main() -> None:
     ap.add_argument("--threshold", type=float, default=0.05)
     args = ap.parse_args()
     print(f"coacd threshold {args.threshold}, density 1250 kg/m^3")
+    res = Results("mass", "Compiling", f"Object mass: the mass written into the scene against the exact mesh mass (coacd threshold {args.threshold}, 1250 kg/m^3)")
+    rows = []
     print(f"{'object':16s} {'exact g':>9s} {'written g':>9s} {'err %':>7s} {'hulls':>5s} {'hulls g':>9s} {'+%':>7s} {'1 hull g':>9s} {'+%':>7s} {'coacd s':>8s}")
     for label, shape, params in OBJECTS:
         spec = ObjectSpec(name=label, shape=shape, params=params, threshold=args.threshold)
@@ -54,6 +54,9 @@ def main() -> None:
             f"{label:16s} {exact * 1e3:9.1f} {scene * 1e3:9.1f} {100 * (scene / exact - 1):7.2f} {len(info['parts']):5d} "
             f"{hulls * 1e3:9.1f} {100 * (hulls / exact - 1):7.1f} {single * 1e3:9.1f} {100 * (single / exact - 1):7.1f} {dt:8.2f}"
         )
+        rows.append({"object": label, "exact_g": exact * 1e3, "written_g": scene * 1e3, "hulls": len(info["parts"]), "hulls_g": hulls * 1e3, "one_hull_g": single * 1e3, "coacd_s": dt})
+        res.add(f"{label}: written vs exact mass", 100 * (scene / exact - 1), "%", f"TCDM's hull sum {100 * (hulls / exact - 1):+.1f} % over {len(info['parts'])} hulls")
+    res.write(threshold=args.threshold, rows=rows)
 
 
 if __name__ == "__main__":

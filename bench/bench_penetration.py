@@ -14,16 +14,12 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 import tempfile
 from pathlib import Path
 
 import numpy as np
-
-REPO = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(REPO))
-sys.path.insert(0, str(REPO / "bench"))
-from bench_stress import SPEED_MAX  # noqa: E402 - the stress benchmark's blow-up speed
+from _common import REPO, Results
+from bench_stress import SPEED_MAX  # the stress benchmark's blow-up speed
 
 VARIANTS = (("as compiled", None, None), ("wrist hinges <= 28 N m", 28.0, None), ("and table solref 0.008 s", 28.0, 0.008))
 #: 28 N m: the rated torque of a UR5e's wrist joints (Universal Robots, UR5e technical specifications)
@@ -90,14 +86,20 @@ def main() -> None:
 
             bundle = str(compile_task(REPO / "raw_data" / "tasks" / "sphere-pass.toml", "adroit", Path(tmp) / "out", Cache(Path(tmp) / "cache")).bundle)
         print(f"{bundle}: {args.steps} smooth random control steps per variant")
+        label = "sphere-pass-adroit" if args.bundle is None else f"{Path(bundle).parent.parent.name}-{Path(bundle).parent.name}"
+        res = Results(f"penetration-{label}", "Stress", f"Hand-table penetration under {args.steps} smooth random control steps, {label}, with the model changed in memory")
+        rows = []
         for name, torque, tc in VARIANTS:
             r = probe(bundle, args.steps, torque, tc)
             geom, force, acts = r["at"] or ("-", 0.0, [])
+            rows.append({"variant": name, **{k: v for k, v in r.items() if k != "at"}, "deepest_geom": geom, "normal_force_n": force, "wrist_forces": acts})
+            res.add(f"{name}: deepest hand-table penetration", r["hand_table"] * 1000, "mm", f"normal force {force:.0f} N on {geom}; object above {SPEED_MAX:g} m/s on {r['fast']} steps")
             print(
                 f"{name:26s} hand-table {r['hand_table'] * 1000:6.1f} mm, object-table/floor {r['object_support'] * 1000:6.1f} mm, object above {SPEED_MAX:g} m/s on {r['fast']} steps; "
                 f"deepest: {geom}, normal force {force:7.0f} N, wrist actuators {dict(zip(r['wrist'], acts))}",
                 flush=True,
             )
+        res.write(bundle=str(bundle), steps=args.steps, rows=rows)
 
 
 if __name__ == "__main__":

@@ -12,19 +12,16 @@ from __future__ import annotations
 import argparse
 import os
 import shutil
-import sys
 import tempfile
 import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(REPO))
-os.environ.setdefault("TASK_COMPILER_PROGRESS", "0")
+from _common import REPO, Results
 
-from task_compiler.paths import cache_dir  # noqa: E402
-from task_compiler.pipeline import Cache, compile_task  # noqa: E402
-from task_compiler.plan.run import plan_bundle  # noqa: E402
-from task_compiler.taskspec import embedded_tasks  # noqa: E402
+from task_compiler.paths import cache_dir
+from task_compiler.pipeline import Cache, compile_task
+from task_compiler.plan.run import plan_bundle
+from task_compiler.taskspec import embedded_tasks
 
 
 def main() -> None:
@@ -32,6 +29,7 @@ def main() -> None:
     ap.add_argument("bundles", nargs="*")
     ap.add_argument("--robots", default="adroit,dhand,dmanus")
     args = ap.parse_args()
+    os.environ.setdefault("TASK_COMPILER_PROGRESS", "0")
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         bundles = [Path(b) for b in args.bundles]
@@ -54,6 +52,14 @@ def main() -> None:
         f"{len(ok)}/{len(rows)} verified; worst object displacement {max(r[5] for r in rows) * 1000:.1f} mm, worst final joint error {max(r[3] for r in rows):.3f}; "
         f"median {sorted(r[7] for r in rows)[len(rows) // 2]:.1f} s, max {max(r[7] for r in rows):.1f} s per plan (its two CEM starts in two processes)"
     )
+    title = "Approach planning (CEM, seed 0), verified by replaying the stored actions" + (", the embedded tasks on " + args.robots if not args.bundles else "")
+    res = Results("plan" if not args.bundles else "plan-given", "Retargeting and planning", title)
+    res.add("plans verified", f"{len(ok)}/{len(rows)}", "", ", ".join(f"{r[0]}: {r[2]}" for r in rows if not r[1]))
+    res.add("worst final joint error", max(r[3] for r in rows), "rad")
+    res.add("worst fingertip error", max(r[4] for r in rows) * 1000, "mm")
+    res.add("worst object displacement", max(r[5] for r in rows) * 1000, "mm")
+    res.add("median time per plan", sorted(r[7] for r in rows)[len(rows) // 2], "s", "two CEM starts in two processes")
+    res.write(rows=[dict(zip(("bundle", "ok", "failed", "joint_error", "tip_error_m", "object_shift_m", "object_rotation_deg", "seconds"), r)) for r in rows])
 
 
 if __name__ == "__main__":

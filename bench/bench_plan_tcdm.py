@@ -1,6 +1,6 @@
 """Approach planning on TCDM task files, beside TCDM's own planner (long: not in CI).
 
-    python bench/bench_plan_tcdm.py [--tcdm-root ../shared/data/tcdm] [--tasks a,b,...] [--robots own|adroit,dhand,dmanus]
+    python bench/bench_plan_tcdm.py [--tcdm-root DIR] [--tasks a,b,...] [--robots own|adroit,dhand,dmanus]
 
 Each task file is compiled (onto its own robot, or the robots given) and planned (CEM, seed 0),
 the plan verified by replay. TCDM stores both its labelled pre-grasp (s_0 'initialized') and
@@ -14,20 +14,17 @@ from __future__ import annotations
 import argparse
 import os
 import shutil
-import sys
 import tempfile
 import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(REPO))
-os.environ.setdefault("TASK_COMPILER_PROGRESS", "0")
+import numpy as np
+from _common import Results
 
-import numpy as np  # noqa: E402
-
-from task_compiler.pipeline import Cache, compile_task  # noqa: E402
-from task_compiler.plan.run import plan_bundle  # noqa: E402
-from task_compiler.sources.tcdm import ROBOT_NQ, load_tcdm_task  # noqa: E402
+from task_compiler.pipeline import Cache, compile_task
+from task_compiler.plan.run import plan_bundle
+from task_compiler.sources import tcdm_data
+from task_compiler.sources.tcdm import ROBOT_NQ, load_tcdm_task
 
 DEFAULT = ",".join(
     (
@@ -55,15 +52,17 @@ DEFAULT = ",".join(
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--tcdm-root", default=str(REPO.parent / "shared" / "data" / "tcdm"))
+    ap.add_argument("--tcdm-root", help="a TCDM tree (default: TCDM_ROOT, else the shipped copy)")
     ap.add_argument("--tasks", default=DEFAULT)
     ap.add_argument("--robots", default="own")
     args = ap.parse_args()
+    os.environ.setdefault("TASK_COMPILER_PROGRESS", "0")
+    root = tcdm_data.find(args.tcdm_root).path
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         cache = Cache(Path(tmp) / "cache")
         for name in args.tasks.split(","):
-            f = Path(args.tcdm_root) / "trajectories" / f"{name}.npz"
+            f = root / "trajectories" / f"{name}.npz"
             t = load_tcdm_task(f)
             nq = ROBOT_NQ[t.robot]
             tcdm_gap = float(np.max(np.abs(t.motion_planned_qpos[:nq] - t.initialized_qpos[:nq])))
@@ -90,6 +89,13 @@ def main() -> None:
         f"{len(ok)}/{len(rows)} verified; worst object displacement {np.nanmax([r[5] for r in rows]) * 1000:.1f} mm; "
         f"median {np.median([r[6] for r in rows if r[6] > 0]):.1f} / max {max(r[6] for r in rows):.1f} s per plan ({sum(np.isnan(r[3]) for r in rows)} did not compile)"
     )
+    which = "own" if args.robots == "own" else args.robots.replace(",", "-")
+    onto = "their own robots" if args.robots == "own" else args.robots
+    title = f"Approach planning on {len(args.tasks.split(','))} TCDM task files onto {onto} (compiler profile)"
+    res = Results(f"plan-tcdm-{which}" if args.tasks == DEFAULT else f"plan-tcdm-{which}-{len(rows)}", "Retargeting and planning", title)
+    res.add("plans verified", f"{len(ok)}/{len(rows)}", "", "; ".join(f"{r[0]} on {r[1]}: {r[7][:80]}" for r in rows if not r[2]))
+    res.add("worst object displacement", float(np.nanmax([r[5] for r in rows]) * 1000), "mm")
+    res.add("median time per plan", float(np.median([r[6] for r in rows if r[6] > 0])), "s")
     own = [r for r in rows if not np.isnan(r[8]) and not np.isnan(r[3])]  # compiled, on its own robot
     if own:
         ours = np.array([r[3] for r in own])
@@ -98,6 +104,9 @@ def main() -> None:
             f"reached-vs-target joint error over {len(own)} tasks on their own robot: ours median {np.median(ours):.3f} / max {np.max(ours):.3f} rad; "
             f"TCDM's motion_planned vs initialized median {np.median(theirs):.3f} / max {np.max(theirs):.3f} rad"
         )
+        res.add("reached-against-target joint error, median / max", f"{np.median(ours):.3f} / {np.max(ours):.3f}", "rad", f"TCDM's own planner: {np.median(theirs):.3f} / {np.max(theirs):.3f} rad")
+    keys = ("task", "robot", "ok", "joint_error", "tip_error_m", "object_shift_m", "seconds", "failed", "tcdm_gap")
+    res.write(rows=[dict(zip(keys, [x if not (isinstance(x, float) and np.isnan(x)) else None for x in r])) for r in rows])
 
 
 if __name__ == "__main__":

@@ -21,7 +21,8 @@ import os
 import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parent.parent
+from _common import REPO, tcdm_bundle
+
 RESULTS = REPO / "bench" / "results" / "playback.json"
 
 #: case -> (task file stem, robot (None: its own), fidelity, plan, kept policy folder under bench/results/learn)
@@ -34,17 +35,8 @@ CASES = {
 
 
 def _bundle(case: str, work: Path):
-    from task_compiler.pipeline import Cache, compile_task
-    from task_compiler.plan.run import plan_bundle
-    from task_compiler.sources.tcdm_data import shipped_root
-
     stem, robot, fidelity, plan, _ = CASES[case]
-    root = shipped_root()
-    b = compile_task(root / "trajectories" / f"{stem}.npz", robot, work / "out", Cache(work / "cache"), tcdm_root=root, fidelity=fidelity).bundle
-    if plan:
-        res = plan_bundle(b)
-        b = res.bundle or b
-    return b
+    return tcdm_bundle(stem, work, robot, fidelity, plan)
 
 
 def _policy(case: str) -> Path | None:
@@ -57,16 +49,39 @@ def _policy(case: str) -> Path | None:
     return ck[-1] if ck else None
 
 
+def write(rows: list[dict], track: str) -> None:
+    """The rows with their figures (one per case, arm and policy) to bench/results/playback.json."""
+    from _common import Results
+
+    title = f"Playback on an arm: the floating-wrist rollout tracked by the arm (mink IK, the {track} track) and replayed in the composed scene"
+    res = Results("playback", "Playback on an arm", title)
+    for r in rows:
+        rp, w = r["replay"], r["replay"]["wrist_error"]
+        policy = "hold action" if r["policy"] == "hold" else "policy " + Path(r["policy"]).name
+        over = ", ".join(r["limits_exceeded"]) or "none"
+        res.add(
+            f"{r['case']} on {r['arm']}, {policy}: success on the arm / floating",
+            f"{100 * rp['success']:.1f} / {100 * r['floating']['success']:.1f}",
+            "%",
+            f"error {rp['error_mm']:.2f} / {r['floating']['error_mm']:.2f} mm; wrist max {w['max_mm']:.2f} mm {w['max_deg']:.2f} deg, mean {w['mean_mm']:.2f} mm; "
+            f"peak velocity {max(rp['peak_velocity_of_limit']):.2f}, torque {max(rp['peak_torque_of_limit']):.2f} of the limits "
+            f"({rp['torque_over_limit_s']:.2f} s over); exceeded: {over}; {r.get('date', '')}",
+        )
+    res.write(track=track, rows=rows)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--cases", default=",".join(CASES))
     ap.add_argument("--arms", default="franka,ur5")
     ap.add_argument("--work", default="/tmp/bench-playback")
     ap.add_argument("--track", default="reached", choices=["reached", "commanded"])
+    ap.add_argument("--refigure", action="store_true", help="redo the figures of bench/results/playback.json from its rows, running nothing")
     ap.add_argument("--png", action="store_true", help="draw each case's Franka replay (the policy's where there is one) to docs/img/playback-<case>.png")
     args = ap.parse_args()
+    if args.refigure:
+        return write(json.loads(RESULTS.read_text())["rows"], args.track)
     os.environ.setdefault("MUJOCO_GL", "egl")
-    from _common import header, write_json
 
     from task_compiler.bundle.reader import read_bundle
     from task_compiler.playback.run import playback
@@ -104,8 +119,7 @@ def main() -> None:
     for r in rows:
         r["date"] = time.strftime("%Y-%m-%d")
     rows = [r for r in kept if (r["case"], r["arm"], r["policy"]) not in ran] + rows
-    write_json(RESULTS, {**header(), "track": args.track, "rows": rows})
-    print(f"wrote {RESULTS}")
+    write(rows, args.track)
 
 
 if __name__ == "__main__":

@@ -14,12 +14,10 @@ the run shows up as a difference between rounds rather than between checkpoints.
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(REPO))
+from _common import Results
 
 
 def cost(env, model, episodes: int) -> tuple[int, float, float, float]:
@@ -54,10 +52,16 @@ def main() -> None:
     env = TaskEnv(args.bundle, pregrasp=start_mode(args.bundle, args.checkpoints[0], "auto"))
     models = [(Path(c).name, load_policy(c, env)) for c in args.checkpoints]
     print(f"{args.bundle}: start {env.pregrasp_mode}, {args.episodes} episodes per checkpoint, stochastic actions")
+    task = f"{env.bundle.task_id}-{env.bundle.robot}"
+    res = Results(f"policy-cost-{task}", "Runtime and training throughput", f"CPU per control step under a policy's stochastic actions, {task}, {args.episodes} episodes per checkpoint")
+    rows = []
     for r in range(args.rounds):
         for name, model in models:
             n, per, con, it = cost(env, model, args.episodes)
             print(f"round {r} {name}: {n} control steps, {1e3 * per:.2f} ms CPU per step, contacts {con:.1f}, solver iterations {it:.1f}", flush=True)
+            rows.append({"round": r, "checkpoint": name, "steps": n, "cpu_ms_per_step": 1e3 * per, "contacts": con, "solver_iterations": it})
+            res.add(f"round {r}, {name}: CPU per control step", 1e3 * per, "ms", f"{con:.1f} contacts, {it:.1f} solver iterations")
+    res.write(bundle=str(args.bundle), rows=rows)
 
 
 if __name__ == "__main__":

@@ -10,19 +10,16 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 import time
-from pathlib import Path
 
-REPO = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(REPO))
+from _common import REPO, Results
 
-from task_compiler.paths import cache_dir  # noqa: E402
-from task_compiler.pipeline import Cache, compile_task  # noqa: E402
-from task_compiler.taskspec import find_task  # noqa: E402
-from task_compiler.train.evaluate import evaluate  # noqa: E402
-from task_compiler.train.plot import plot_learning_curves  # noqa: E402
-from task_compiler.train.ppo import TrainConfig, train  # noqa: E402
+from task_compiler.paths import cache_dir
+from task_compiler.pipeline import Cache, compile_task
+from task_compiler.taskspec import find_task
+from task_compiler.train.evaluate import evaluate
+from task_compiler.train.plot import plot_learning_curves
+from task_compiler.train.ppo import TrainConfig, train
 
 
 def main() -> None:
@@ -45,6 +42,11 @@ def main() -> None:
     print(f"  trained policy : {trained.line()}")
     print(f"  hold pre-grasp : {hold.line()}")
     print(f"  curves         : {png}")
+    out = Results(f"ppo-{args.task}", "Learning", f"PPO (PGDM's settings) on the embedded {args.task}, {args.steps} steps, {args.n_envs} envs, seed {args.seed}")
+    out.add("throughput, updates included", args.steps / wall, "env steps/s", f"{wall:.0f} s wall")
+    out.add("trained policy, deterministic, 10 episodes", trained.line())
+    out.add("holding the pre-grasp, 10 episodes", hold.line())
+    out.write(curves=str(png.relative_to(REPO)) if png.is_relative_to(REPO) else str(png))
 
 
 if __name__ == "__main__":

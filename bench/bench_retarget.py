@@ -17,13 +17,8 @@ import os
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-import sys  # noqa: E402
-from pathlib import Path  # noqa: E402
-
-REPO = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(REPO))
-
-import numpy as np  # noqa: E402
+import numpy as np  # noqa: E402 - after the thread settings
+from _common import Results  # noqa: E402
 from scipy.interpolate import CubicSpline  # noqa: E402
 
 from task_compiler.retarget.ik import RetargetConfig, Retargeter, fk_keypoints  # noqa: E402
@@ -51,6 +46,9 @@ def main() -> None:
     ap.add_argument("--ik", default="mink", help="comma-separated backends: mink, pink, placo (the first is the one the others are compared with)")
     args = ap.parse_args()
     backends = args.ik.split(",")
+    title = f"Retargeting self-consistency: {args.clips} clips x {args.frames} frames of random smooth joint motion -> FK -> IK, one thread"
+    out = Results("retarget" if backends == ["mink"] else "retarget-" + "-".join(backends), "Retargeting and planning", title)
+    rows = []
     print(f"{args.clips} clips x {args.frames} frames per robot, 1 mm iteration tolerance; 'vs {backends[0]}': fingertip distance between the two backends' solutions")
     print(f"{'robot':8s} {'ik':6s} {'median mm':>10s} {'p95 mm':>8s} {'max mm':>8s} {'over 3mm':>9s} {'iters':>6s} {'frames/s':>9s} {'limit viol':>10s} {'vs ' + backends[0] + ' med/p95 mm':>20s}")
     for name in args.robots.split(","):
@@ -85,6 +83,12 @@ def main() -> None:
             print(
                 f"{name:8s} {ik:6s} {np.median(res) * 1e3:10.3f} {np.percentile(res, 95) * 1e3:8.3f} {res.max() * 1e3:8.3f} {over:9d} {np.mean(iters):6.2f} {fps:9.0f} {viol:10d} {vs:>20s}", flush=True
             )
+            med, p95 = float(np.median(res) * 1e3), float(np.percentile(res, 95) * 1e3)
+            rows.append({"robot": name, "ik": ik, "median_mm": med, "p95_mm": p95, "max_mm": float(res.max() * 1e3), "over_3mm": over, "frames_per_s": fps, "limit_violations": viol, "vs_first": vs})
+            note = f"max {res.max() * 1e3:.3f} mm, {over} frames over 3 mm, {fps:.0f} frames/s"
+            note += (f", {viol} limit violations" if viol else "") + (f", {vs} mm from {backends[0]}" if vs != "-" else "")
+            out.add(f"{name}, {ik}: fingertip residual median / p95", f"{med:.3f} / {p95:.3f}", "mm", note)
+    out.write(rows=rows)
 
 
 if __name__ == "__main__":

@@ -1,7 +1,7 @@
 """compile-all on the local process pool and on a local Ray, side by side on the same cores, and
 what a cluster would take.
 
-    TCDM_ROOT=../shared/data/tcdm python bench/bench_scale.py [--tasks 10] [--robots adroit,dhand,dmanus] [-j 2]
+    python bench/bench_scale.py [--tasks 10] [--robots adroit,dhand,dmanus] [-j 2]
 
 Ray is started before the clock runs (its start is printed apart: once per run, not per compile).
 Each launcher compiles the same TCDM tasks (the first --tasks files of the TCDM-50 catalog that
@@ -16,14 +16,11 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 import tempfile
 import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(REPO))
-os.environ.setdefault("TASK_COMPILER_PROGRESS", "0")
+from _common import Results
 
 
 def run(launcher, tasks, robots, root: Path, jobs: int, data):
@@ -43,12 +40,13 @@ def main() -> None:
     ap.add_argument("-j", "--jobs", type=int, default=2)
     ap.add_argument("--ray-first", action="store_true", help="run Ray before the local pool (the second run finds the files in the OS page cache)")
     args = ap.parse_args()
+    os.environ.setdefault("TASK_COMPILER_PROGRESS", "0")
     from task_compiler import catalog
     from task_compiler.launch import Local, Ray
     from task_compiler.resolve import DataPaths
-    from task_compiler.sources.tcdm import tcdm_root
+    from task_compiler.sources import tcdm_data
 
-    root = tcdm_root(os.environ.get("TCDM_ROOT") or REPO.parent / "shared" / "data" / "tcdm")
+    root = tcdm_data.find().path
     data = DataPaths(tcdm_root=str(root))
     tasks = [str(t.id) for t in catalog.suite("tcdm50") if t.tcdm_file and (root / "trajectories" / t.tcdm_file).is_file() and t.id != "hammer-strike"][: args.tasks]
     robots = args.robots.split(",")
@@ -78,11 +76,16 @@ def main() -> None:
     over = max(0.0, (rw - lw) / len(rrows) * args.jobs)  # Ray's measured overhead per compile, per worker
     n_all = 49 * 3
     print(f"per compile (local): mean {mean:.1f} s, longest {longest:.1f} s; Ray adds {over:.2f} s per compile")
+    out = Results("scale", "Compiling", f"Scale-out: {len(tasks)} TCDM task files x {len(robots)} robots, {args.jobs} workers, cold caches")
+    out.add("local process pool", lw, "s", f"{len(lrows)} compiles")
+    out.add("Ray, local", rw, "s", f"{100 * (rw / lw - 1):+.1f} % over the pool; starting Ray {start:.1f} s more")
+    out.add("per compile (local pool): mean / longest", f"{mean:.1f} / {longest:.1f}", "s")
     print(f"{'nodes x cores':>14s} {'TCDM-50 x 3 robots (147 compiles)':>36s}")
     for nodes, cores in ((1, 2), (1, 32), (10, 32), (100, 32)):
         workers = nodes * cores
         span = max(longest, n_all * (mean + over) / workers)
         print(f"{nodes:>6d} x {cores:<6d} {span / 60:30.1f} min" + ("  (the longest compile bounds it)" if span == longest else ""))
+    out.write(tasks=tasks, robots=robots, fails={k: [f"{r.task}/{r.robot}" for r in v[1] if r.status == "FAIL"] for k, v in res.items()})
 
 
 if __name__ == "__main__":

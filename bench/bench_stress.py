@@ -33,11 +33,9 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(REPO))
-
-import _common  # noqa: E402  (bench/: the script's own folder)
-import numpy as np  # noqa: E402
+import _common
+import numpy as np
+from _common import REPO
 
 SPEED_MAX = 10.0  # [m/s]
 PENETRATION_MAX = 0.005  # [m]
@@ -141,7 +139,6 @@ def _compile_all(args, tmp: Path) -> list[tuple[str, str]]:
             for robot in ("adroit", "dhand", "dmanus"):
                 found.append((f"{toml.stem}/{robot}", str(compile_task(toml, robot, out_root, cache).bundle)))
     if args.tcdm:
-        sys.path.insert(0, str(REPO / "bench"))
         import tcdm_reference
 
         root = tcdm_reference.tcdm_root()
@@ -173,9 +170,14 @@ def main() -> None:
     ap.add_argument("--results", help="JSON-lines file of finished rows: printed, not rerun; new rows appended")
     ap.add_argument("--minutes", type=float, help="start no new bundle after this many minutes")
     ap.add_argument("--confirm", action="store_true", help="with --results: replay each TCDM-profile bundle's first warning in TCDM's original env")
+    ap.add_argument("--summary", action="store_true", help="with --results: write the figures of the rows it holds (bench/results/<FILE stem>.json), running nothing")
     args = ap.parse_args()
     if args.confirm:
         return confirm(args)
+    if args.summary:
+        if not args.results or not Path(args.results).is_file():
+            sys.exit("bench_stress --summary: give --results FILE, the JSON-lines file of a run")
+        return summary([json.loads(line) for line in Path(args.results).read_text().splitlines()], args.steps, Path(args.results))
     if not args.embedded and not args.tcdm:
         args.embedded = True
     done: dict[str, dict] = {}
@@ -220,11 +222,29 @@ def main() -> None:
         print(f"{clean}/{len(rows)} bundles clean: no MuJoCo warning, no object above {SPEED_MAX:g} m/s, no penetration past {PENETRATION_MAX * 1000:g} mm")
 
 
+def summary(rows: list[dict], steps: int, source: Path) -> None:
+    """The figures of a run's rows, per group (the embedded tasks, each TCDM profile)."""
+    rows = [r for r in rows if r["steps"] == steps]
+    if not rows:
+        sys.exit(f"{source}: no rows of {steps} steps; pass the --steps the run used")
+    groups: dict[str, list[dict]] = {}
+    for r in rows:
+        groups.setdefault(r["name"].rsplit("[", 1)[1].rstrip("]") + " profile" if "[" in r["name"] else "embedded", []).append(r)
+    res = _common.Results(source.stem, "Stress", f"{steps} control steps of smooth random actions per bundle, {len(rows)} bundles (rows: {source.name})")
+    for group, rs in groups.items():
+        warned = sum(bool(r["warnings"]) for r in rs)
+        pen = np.array([r["penetration"] for r in rs]) * 1000
+        res.add(f"{group}: bundles with MuJoCo warnings", f"{warned}/{len(rs)}")
+        res.add(f"{group}: bundles with the object above {SPEED_MAX:g} m/s", f"{sum(bool(r['blowups']) for r in rs)}/{len(rs)}")
+        res.add(f"{group}: deepest penetration, median / max", f"{np.median(pen):.1f} / {pen.max():.1f}", "mm")
+        res.add(f"{group}: steps/s per bundle, median", float(np.median([r["rate"] for r in rs])), "steps/s", f"commits {', '.join(sorted({r.get('commit', '?') for r in rs}))}")
+    res.write(rows_file=source.name)
+
+
 def confirm(args) -> None:
     """The TCDM-profile rows of --results with a warning, replayed in TCDM's own env."""
     import re
 
-    sys.path.insert(0, str(REPO / "bench"))
     rows = [json.loads(line) for line in Path(args.results).read_text().splitlines()]
     print(f"{'bundle':28s} {'ours: first warning':52s} {'TCDM env: PhysicsError at':>26s}")
     same = 0

@@ -31,13 +31,10 @@ import tempfile
 import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(REPO))
-sys.path.insert(0, str(REPO / "bench"))
-
-import gymnasium as gym  # noqa: E402
-import numpy as np  # noqa: E402
-import tcdm_reference  # noqa: E402
+import gymnasium as gym
+import numpy as np
+import tcdm_reference
+from _common import REPO, Results, tcdm_bundle
 
 TASKS = ("banana-pass1", "duck-lift", "toothpaste-lift", "dmanus-crackerbox", "hammer-use1")
 KEPT = REPO / "bench" / "results" / "learn"
@@ -88,19 +85,21 @@ def _episode(env, model) -> tuple[dict, np.ndarray]:
 
 
 def eval_kept(tasks: list[str], work: Path) -> None:
-    from bench_learn import _bundle
-
     from task_compiler.runtime.env import TaskEnv
     from task_compiler.train import policy_file
     from task_compiler.train.ppo import checkpoint_steps
 
     print("kept checkpoint, one deterministic episode from TCDM's motion_planned start: TaskEnv (compiled here) | TCDM's env")
+    res = Results(
+        "tcdm-learning-eval", "The TCDM profile against TCDM's own env", "The kept policies in TaskEnv and in TCDM's env: one deterministic episode each from TCDM's motion_planned start (here / TCDM)"
+    )
+    rows = {}
     for task in tasks:
         zips = sorted((KEPT / task / "checkpoints").glob("ppo_*_steps.zip"), key=checkpoint_steps)
         if not zips:
             print(f"  {task}: no kept checkpoint in {KEPT / task}")
             continue
-        env = TaskEnv(_bundle(task, work), pregrasp="motion_planned")
+        env = TaskEnv(tcdm_bundle(task, work), pregrasp="motion_planned")
         model = policy_file.load(zips[-1], env)
         ours, o_obs = _episode(env, model)
         theirs, t_obs = _episode(OriginalEnv(_stem(task)), model)
@@ -116,6 +115,17 @@ def eval_kept(tasks: list[str], work: Path) -> None:
             f"({'first above 1e-3 at step ' + str(first) if first is not None else 'never above 1e-3'})",
             flush=True,
         )
+        at = f"{checkpoint_steps(zips[-1]) / 1e6:.1f}M"
+        same = "the same" if all(f"{ours[k]:.4g}" == f"{theirs[k]:.4g}" for k in ours) else "different"
+        res.add(
+            f"{task} at {at}: success",
+            f"{100 * ours['success']:.1f} / {100 * theirs['success']:.1f}",
+            "%",
+            f"error {1000 * ours['err']:.2f} / {1000 * theirs['err']:.2f} mm; {same} episode figures; observations within {d.max():.1e}",
+        )
+        rows[task] = {"checkpoint": str(zips[-1].relative_to(REPO)), "here": ours, "tcdm": theirs, "obs_max_diff": float(d.max())}
+    if rows:
+        res.write(rows=rows)
 
 
 class _Curve:
@@ -154,13 +164,12 @@ def _learn(env, model, warm: np.ndarray, steps: int, every: int, label: str) -> 
 
 
 def train_side_by_side(task: str, steps: int, every: int, work: Path) -> None:
-    from bench_learn import _bundle
     from stable_baselines3.common.vec_env import SubprocVecEnv, VecMonitor
 
     from task_compiler.runtime.env import TaskEnv
     from task_compiler.train.ppo import PPOConfig, TrainConfig, _torch_threads, build_model, make_vec_env, warm_start_action
 
-    bundle = str(_bundle(task, work))
+    bundle = str(tcdm_bundle(task, work))
     n = 32
     cfg = TrainConfig(bundle=bundle, steps=steps, out=str(work), n_envs=n, vec_env="batched", pregrasp="motion_planned", ppo=PPOConfig())
     _torch_threads()
@@ -178,10 +187,17 @@ def train_side_by_side(task: str, steps: int, every: int, work: Path) -> None:
     env = make_vec_env(bundle, n, 0, "pgdm", "motion_planned", "batched")
     ours = _learn(env, build_model(cfg, env, None), ours_warm, steps, every, "compiled here, batched env")
     print("steps | return: here, TCDM | training success: here, TCDM | minutes: here, TCDM")
+    res = Results(
+        f"tcdm-learning-train-{task}",
+        "The TCDM profile against TCDM's own env",
+        f"PPO from scratch on TCDM's env and on TaskEnv, {task}, {steps} steps, {n} envs, seed 0: mean training return (here / TCDM)",
+    )
     for mark in range(every, steps + 1, every):
         a = next((r for r in ours if r[0] >= mark), ours[-1])
         b = next((r for r in theirs if r[0] >= mark), theirs[-1])
         print(f"  {a[0]:>8} | {a[2]:7.2f} {b[2]:7.2f} | {100 * a[3]:5.1f} % {100 * b[3]:5.1f} % | {a[1] / 60:5.1f} {b[1] / 60:5.1f}", flush=True)
+        res.add(f"return at {a[0]} / {b[0]} steps", f"{a[2]:.2f} / {b[2]:.2f}", "", f"training success {100 * a[3]:.1f} / {100 * b[3]:.1f} %")
+    res.write(here=ours, tcdm=theirs)
 
 
 def main() -> None:

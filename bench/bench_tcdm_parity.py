@@ -26,12 +26,9 @@ import tempfile
 import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(REPO))
-sys.path.insert(0, str(REPO / "bench"))
-
-import numpy as np  # noqa: E402
-import tcdm_reference  # noqa: E402
+import numpy as np
+import tcdm_reference
+from _common import Results
 
 LIMITS = {"reward": 1e-9, "hold_pos": 1e-6, "rand_pos": 1e-4, "rand_rot": 1e-3, "obs": 1e-9}
 
@@ -169,13 +166,14 @@ def main() -> None:
     root = tcdm_reference.tcdm_root()
     stems = args.tasks.split(",") if args.tasks else sorted(p.stem for p in (root / "trajectories").glob("*.npz"))
     print(f"{'task':24s} {'len':>7s} {'states':>6s} {'states dr':>9s} {'hold m':>8s} {'rand m':>8s} {'rand rad':>8s} {'obs':>8s} {'compile':>7s}  verdict")
-    ok = 0
+    ok, rows, worst = 0, {}, {"reward": 0.0, "hold": 0.0, "rand": 0.0, "obs": 0.0}
     with tempfile.TemporaryDirectory() as tmp:
         for stem in stems:
             try:
                 row = parity(stem, Path(tmp) / "out", Path(tmp) / "cache", args.fidelity, args.seeds)
             except Exception as e:  # noqa: BLE001 - a benchmark row, not a crash
                 print(f"{stem:24s} error: {type(e).__name__}: {str(e)[:120]}")
+                rows[stem] = {"error": f"{type(e).__name__}: {str(e)[:200]}"}
                 continue
             figs = [v for k, v in row.items() if "/" in k]
             hold = max(v["pos"] for k, v in row.items() if k.endswith("hold"))
@@ -185,6 +183,9 @@ def main() -> None:
             steps = row["initialized/hold"]["steps"]
             bad = verdict(row)
             ok += not bad
+            rows[stem] = {"steps": list(steps), "states": row["states"][2], "reward": row["states"][0], "hold_m": hold, "rand_m": rand, "rand_rad": rrot, "obs": obs, "verdict": bad or "ok"}
+            for k, v in (("reward", row["states"][0]), ("hold", hold), ("rand", rand), ("obs", obs)):
+                worst[k] = max(worst[k], v)
             print(
                 f"{stem:24s} {str(steps[0]) + '/' + str(steps[1]):>7s} {row['states'][2]:6d} {row['states'][0]:9.1e} {hold:8.1e} {rand:8.1e} {rrot:8.1e} {obs:8.1e} "
                 f"{row['compile_s']:6.1f}s  {'ok' if not bad else '; '.join(bad)[:200]}"
@@ -192,6 +193,15 @@ def main() -> None:
     print(
         f"{ok}/{len(stems)} tasks at parity (limits: reward {LIMITS['reward']:g}, hold {LIMITS['hold_pos']:g} m, random {LIMITS['rand_pos']:g} m / {LIMITS['rand_rot']:g} rad, obs {LIMITS['obs']:g})"
     )
+    name = f"parity-{args.fidelity}" + ("" if not args.tasks else f"-{len(stems)}")
+    res = Results(name, "The TCDM profile against TCDM's own env", f"Parity with TCDM's own env (dm_control, TCDM's code from TCDM_ROOT), {args.fidelity} profile, {len(stems)} task files")
+    off = [s for s, r in rows.items() if r.get("verdict") != "ok"]
+    res.add("task files at parity", f"{ok}/{len(stems)}", "", "; ".join(f"{s}: {str(rows[s].get('verdict') or rows[s].get('error'))[:160]}" for s in off))
+    res.add("largest reward difference on identical states", worst["reward"], "", f"limit {LIMITS['reward']:g}")
+    res.add("hold rollouts, largest object distance", worst["hold"], "m", f"limit {LIMITS['hold_pos']:g} m")
+    res.add("random-action rollouts, largest object distance", worst["rand"], "m", f"limit {LIMITS['rand_pos']:g} m")
+    res.add("largest observation difference", worst["obs"], "", f"limit {LIMITS['obs']:g}")
+    res.write(rows=rows)
 
 
 if __name__ == "__main__":

@@ -15,12 +15,9 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-from pathlib import Path
 
 import numpy as np
-
-REPO = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(REPO / "bench"))
+from _common import Results
 
 THRESH = 0.01  # TCDM's success threshold [m]
 
@@ -61,6 +58,7 @@ def main() -> None:
     stems = args.tasks.split(",") if args.tasks else sorted(p.stem for p in (root / "trajectories").glob("*.npz") if p.stem != "dmanus_sim2real")
     print(f"{'task':24s} {'frames':>6s} {'initialized: mm from frame 1':>29s} {'motion_planned: mm':>19s} {'hand-object mm':>14s}")
     far = {"initialized": [], "motion_planned": []}
+    rows = {}
     for stem in stems:
         row = {}
         for mode in far:
@@ -70,8 +68,13 @@ def main() -> None:
         n = row["initialized"][1]
         mp = row["motion_planned"]
         print(f"{stem:24s} {n:6d} {row['initialized'][0] * 1000:29.1f} {mp[0] * 1000:19.1f} {mp[2] * 1000:14.1f}", flush=True)
+        rows[stem] = {"frames": n, "initialized_mm": row["initialized"][0] * 1000, "motion_planned_mm": mp[0] * 1000, "hand_object_mm": mp[2] * 1000}
+    res = Results("tcdm-starts" if not args.tasks else "tcdm-starts-some", "The TCDM profile against TCDM's own env", "Where TCDM's released start states put the object, in TCDM's own env")
     for mode, names in far.items():
         print(f"{mode}: {len(names)}/{len(stems)} tasks start the object more than {THRESH * 1000:g} mm from the first tracked frame" + (f": {', '.join(names)}" if names else ""))
+        worst = sorted(names, key=lambda s: -rows[s][f"{mode}_mm"])[:3]
+        res.add(f"{mode} starts more than {THRESH * 1000:g} mm from the first tracked frame", f"{len(names)}/{len(stems)}", "", ", ".join(f"{s} {rows[s][f'{mode}_mm']:.1f} mm" for s in worst))
+    res.write(rows=rows)
 
 
 if __name__ == "__main__":

@@ -22,16 +22,13 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 import tempfile
 import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(REPO))
-
-import mujoco  # noqa: E402
-import numpy as np  # noqa: E402
+import mujoco
+import numpy as np
+from _common import REPO, Results
 
 
 def _snap() -> np.ndarray:
@@ -183,6 +180,7 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=100_000)
     ap.add_argument("--n-envs", type=int, default=32)
     args = ap.parse_args()
+    args.bundle_given = args.bundle
     with tempfile.TemporaryDirectory() as tmp:
         if args.bundle is None:
             from task_compiler.pipeline import Cache, compile_task
@@ -203,6 +201,18 @@ def main() -> None:
     print(f"  (b)'s wall time: rollouts {r:.1f} s ({args.steps / r:.0f} env steps/s while collecting, {_usage(split.sums['rollout'])}),", end="")
     print(f" PPO updates {u:.1f} s ({100 * u / (r + u):.1f} %, {_usage(split.sums['update'])})")
     print(f"  one PPO update (4096 steps, 5 epochs): {threads[1]:.3f} s at 1 torch thread, {threads[2]:.3f} s at 2")
+    name = "train" if args.bundle_given is None else f"train-{Path(args.bundle).parent.parent.name}-{Path(args.bundle).parent.name}"
+    title = f"Training throughput, {args.steps} env steps, PPO updates included ({Path(args.bundle).parent.parent.name} on {Path(args.bundle).parent.name})"
+    res = Results(name, "Runtime and training throughput", title)
+    res.add("(a) PPO over 2 TaskEnvs in subprocesses", a, "env steps/s", a_use)
+    res.add(f"(b) the default trainer, {args.n_envs} batched envs", b, "env steps/s", f"{b / a:.2f}x (a); {b_use}")
+    res.add("(c) the batched env stepped with a fixed action", env_rate, "env steps/s", f"bare physics of its threads {phys_rate:.0f}; {env_cores}")
+    res.add("the batched env under PPO's first policy's noise", noisy_rate, "env steps/s", noisy_cores)
+    res.add("(b) against the noisy ceiling", 100 * b / noisy_rate, "%")
+    res.add("PPO's update, share of (b)'s wall time", 100 * u / (r + u), "%", f"rollouts {r:.1f} s, updates {u:.1f} s")
+    if ro_rate:
+        res.add("bare physics through mujoco.rollout's pool", ro_rate, "env steps/s")
+    res.write(bundle=str(args.bundle), steps=args.steps, n_envs=args.n_envs, update_s_by_threads=threads)
 
 
 if __name__ == "__main__":

@@ -1,6 +1,6 @@
-"""#14's end to end on the URDF hands: compile, gate, plan, check_env, a PPO smoke run, a picture.
+"""The URDF hands end to end: compile, gate, plan, check_env, a PPO smoke run, a picture.
 
-    HANDS_ROOT=../shared/data/urdf_hands TCDM_ROOT=../shared/data/tcdm MUJOCO_GL=egl \\
+    HANDS_ROOT=DIR MUJOCO_GL=egl \\
         python bench/bench_urdf_hands.py [--hands leap,allegro,inspire] [--ppo-steps 4096] [--img docs/img]
 
 Tasks: banana_pass1 and dmanus_crackerbox (TCDM files: an Adroit and a D'Manus label) and
@@ -13,15 +13,12 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 import tempfile
 import time
 import warnings
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(REPO))
-os.environ.setdefault("TASK_COMPILER_PROGRESS", "0")
+from _common import REPO, Results, tcdm_tree
 
 TASKS = ("banana_pass1", "dmanus_crackerbox", "crackerbox-lift")
 
@@ -37,6 +34,7 @@ def main() -> None:
     ap.add_argument("--ppo-steps", type=int, default=4096)
     ap.add_argument("--img", default=str(REPO / "docs" / "img"))
     args = ap.parse_args()
+    os.environ.setdefault("TASK_COMPILER_PROGRESS", "0")
     from gymnasium.utils.env_checker import check_env
 
     from task_compiler.bundle.reader import read_bundle
@@ -46,10 +44,10 @@ def main() -> None:
     from task_compiler.plan.run import plan_bundle
     from task_compiler.runtime.env import TaskEnv
     from task_compiler.runtime.render import render_pregrasp
-    from task_compiler.sources.tcdm import tcdm_root
     from task_compiler.train.ppo import PPOConfig, TrainConfig, train
 
-    tcdm = tcdm_root(os.environ.get("TCDM_ROOT") or REPO.parent / "shared" / "data" / "tcdm")
+    tcdm = tcdm_tree()
+    out = Results("urdf-hands", "Retargeting and planning", f"URDF hands end to end ({args.hands}): compile, gate, planned approach, check_env, a {args.ppo_steps}-step PPO run")
     cache = Cache(cache_dir())
     print(f"{'task':20s} {'hand':8s} {'gate':50s} {'approach':9s} {'check_env':9s} {'PPO steps/s':>11s} {'s':>6s}", flush=True)
     with tempfile.TemporaryDirectory() as tmp:
@@ -77,8 +75,10 @@ def main() -> None:
                 except TaskCompilerError as e:
                     gate = gate or f"fails: {e}"
                 print(f"{task:20s} {hand:8s} {gate[:50]:50s} {approach:9s} {checked:9s} {rate:11.0f} {time.perf_counter() - t0:6.0f}", flush=True)
+                out.add(f"{task} onto {hand}: gate / approach / check_env", f"{gate.split(':')[0]} / {approach} / {checked}", "", gate if len(gate) > 50 else "")
                 if len(gate) > 50:
                     print(f"    {gate}", flush=True)
+    out.write()
 
 
 if __name__ == "__main__":

@@ -1,7 +1,7 @@
 """Our retargeting beside dex-retargeting 0.5.0 (the field's usual tool), on Allegro, LEAP and
 Inspire from the same URDFs, one thread each, in one run.
 
-    HANDS_ROOT=../shared/data/urdf_hands TCDM_ROOT=../shared/data/tcdm \\
+    HANDS_ROOT=DIR \\
         python bench/bench_vs_dex_retargeting.py [--hands leap,allegro,inspire] [--tcdm banana_pass1,...]
 
 Needs ``pip install dex-retargeting==0.5.0 six`` beside the test extra (it also uses torch, the CPU
@@ -49,11 +49,9 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("TASK_COMPILER_PROGRESS", "0")
 
-REPO = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(REPO))
-
-import mujoco  # noqa: E402
+import mujoco  # noqa: E402 - after the thread settings
 import numpy as np  # noqa: E402
+from _common import Results, tcdm_tree  # noqa: E402
 
 from task_compiler.retarget.ik import RetargetConfig, Retargeter, fk_keypoints  # noqa: E402
 from task_compiler.retarget.keypoints import KeypointTrajectory, to_mano_names  # noqa: E402
@@ -234,15 +232,16 @@ def main() -> None:
     ap.add_argument("--grab", default="hammer_use1,mug_drink3,cup_pour1", help="TCDM tracks a synthetic MANO hand carries (GRAB format); '' for none")
     args = ap.parse_args()
     from task_compiler.robots.urdf import hands_root
-    from task_compiler.sources.tcdm import tcdm_root
 
     hroot = hands_root()
-    troot = tcdm_root(os.environ.get("TCDM_ROOT") or REPO.parent / "shared" / "data" / "tcdm")
+    troot = tcdm_tree()
     if hroot is None:
-        sys.exit("bench_vs_dex_retargeting: set HANDS_ROOT (dex-urdf's robots/hands, or ../shared/data/urdf_hands)")
+        sys.exit("bench_vs_dex_retargeting: set HANDS_ROOT (dex-urdf's robots/hands)")
     from importlib.metadata import version
 
     print(f"dex-retargeting {version('dex-retargeting')}, URDFs from {hroot}")
+    out = Results("vs-dex-retargeting", "Retargeting and planning", f"Retargeting beside dex-retargeting {version('dex-retargeting')} on the same URDFs and keypoints, one thread each: ours / theirs")
+    rows = []
     seqs = []
     with tempfile.TemporaryDirectory() as tmp:
         for stem in [s for s in args.grab.split(",") if s]:
@@ -277,6 +276,12 @@ def main() -> None:
                     pen_o = our_depth(m, d, robot, obj, res.qpos)
                 for tool, e, f, v, j, tab, p in (("ours", e_o, f_o, v_o, j_o, tab_o, pen_o), ("dex", e_t, f_t, v_t, j_t, tab_t, pen_t)):
                     print(f"{hand:8s} {name:24s} {tool:5s} {np.median(e) * 1e3:10.2f} {np.percentile(e, 95) * 1e3:8.2f} {f:9.0f} {v:8d} {j:11.1f} {tab * 1e3:9.2f} {p * 1e3:7.2f}", flush=True)
+                    tips = {"tip_median_mm": float(np.median(e) * 1e3), "tip_p95_mm": float(np.percentile(e, 95) * 1e3)}
+                    rows.append({"hand": hand, "sequence": name, "tool": tool, **tips, "frames_per_s": f, "limit_violations": v, "jerk": j, "table_mm": tab * 1e3, "penetration_mm": p * 1e3})
+                pen = f"; object penetration {pen_o * 1e3:.2f} / {pen_t * 1e3:.2f} mm" if t is not None else ""
+                note = f"{f_o:.0f} / {f_t:.0f} frames/s; table {tab_o * 1e3:.2f} / {tab_t * 1e3:.2f} mm{pen}"
+                out.add(f"{hand}, {name}: fingertip error median", f"{np.median(e_o) * 1e3:.2f} / {np.median(e_t) * 1e3:.2f}", "mm", note)
+    out.write(rows=[{k: (None if isinstance(v, float) and np.isnan(v) else v) for k, v in r.items()} for r in rows])
 
 
 if __name__ == "__main__":

@@ -7,14 +7,12 @@ dm_control, the bundle's physics is checked against the values read from TCDM's 
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 REPO = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(REPO / "bench"))
 
 pytestmark = pytest.mark.reference
 
