@@ -21,10 +21,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from task_compiler.constants import SUITES  # noqa: F401 - named once there, read (and re-exported) here
 from task_compiler.errors import TaskCompilerError
 from task_compiler.types import TaskId
 
-SUITES = ("tcdm30", "tcdm50")
 TRAJECTORY_SOURCES = ("grab", "adroit", "animator")
 PREGRASP_SOURCES = ("MoCap", "Tele-Op", "Labeled", "Learned")
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from task_compiler import __version__
+from task_compiler.constants import BASELINES, FIDELITIES, IK_BACKENDS, LAUNCHERS, PREGRASP_CHOICES, SUITES, VEC_ENVS
 from task_compiler.types import PREGRASP_CLEARANCE
 
 
@@ -107,7 +108,7 @@ def _add_compile(sub) -> None:
     sp.add_argument("--allow-outside", action="store_true", help="let a task file's mesh lie outside its folder")
     sp.add_argument(
         "--fidelity",
-        choices=("tcdm", "compiler"),
+        choices=FIDELITIES,
         default=None,
         help="a TCDM task file: tcdm (default on its own robot: TCDM's models, physics and s_0, step for step) or compiler (our models, repaired pre-grasp)",
     )
@@ -121,7 +122,7 @@ def _add_compile_all(sub) -> None:
     sp = sub.add_parser("compile-all", help="compile a TCDM suite in parallel and print a summary table")
     _add_store_flags(sp)
     _add_data_flags(sp)
-    sp.add_argument("--suite", choices=("tcdm30", "tcdm50"), default="tcdm30")
+    sp.add_argument("--suite", choices=SUITES, default="tcdm30")
     sp.add_argument("--robot", help="one robot for every task (default: each task's own)")
     sp.add_argument("-j", "--jobs", type=count, default=2, help="worker processes (default 2; with --launcher ray: a local Ray's CPUs)")
     sp.add_argument("--tasks", help="comma-separated catalog ids: these instead of the whole suite")
@@ -129,7 +130,7 @@ def _add_compile_all(sub) -> None:
 
 
 def _add_launcher_flags(sp) -> None:
-    sp.add_argument("--launcher", default="local", choices=["local", "ray", "slurm", "slurm-local"], help="where the jobs run (ray, slurm: the 'scale' extra; slurm-local: submitit's LocalExecutor)")
+    sp.add_argument("--launcher", default="local", choices=LAUNCHERS, help="where the jobs run (ray, slurm: the 'scale' extra; slurm-local: submitit's LocalExecutor)")
     sp.add_argument("--address", help="--launcher ray: a running cluster ('auto', or HEAD:6379); default a local Ray")
     sp.add_argument("--partition", help="--launcher slurm: the SLURM partition")
     sp.add_argument("--time-min", type=count, default=24 * 60, help="--launcher slurm: each job's time limit [min]")
@@ -204,9 +205,9 @@ def _add_train(sub) -> None:
     sp.add_argument("--seed", type=int, default=0)
     sp.add_argument("--out", default="runs/ppo", help="run folder: checkpoints, TensorBoard logs, policy.zip")
     sp.add_argument("--n-envs", type=count, default=None, help="parallel envs (default: the preset's, pgdm TCDM's 32, fast 20; batched in this process, physics on all cores)")
-    sp.add_argument("--vec-env", choices=("batched", "subproc"), default="batched", help="batched (default; the pgdm baseline) or TaskEnvs in subprocesses (every baseline)")
-    sp.add_argument("--baseline", default="pgdm", choices=["pgdm", "deepmimic", "graff", "curriculum"])
-    sp.add_argument("--pregrasp", default="auto", choices=["auto", "initialized", "motion_planned"], help="auto (PGDM's): motion_planned where the bundle has an approach, else initialized")
+    sp.add_argument("--vec-env", choices=VEC_ENVS, default="batched", help="batched (default; the pgdm baseline) or TaskEnvs in subprocesses (every baseline)")
+    sp.add_argument("--baseline", default="pgdm", choices=BASELINES)
+    sp.add_argument("--pregrasp", default="auto", choices=PREGRASP_CHOICES, help="auto (PGDM's): motion_planned where the bundle has an approach, else initialized")
     sp.add_argument("--eval-every", type=count, default=20_480, help="env steps between deterministic evaluations")
     sp.add_argument("--checkpoint-every", type=count, default=20_480)
     sp.add_argument("--resume", action="store_true", help="continue from the run folder's latest checkpoint")
@@ -230,7 +231,7 @@ def _add_eval(sub) -> None:
     sp.add_argument("policy", help="policy.zip from train, or 'hold' (keep the pre-grasp)")
     sp.add_argument("--episodes", type=count, default=10)
     sp.add_argument("--seed", type=int, default=0)
-    sp.add_argument("--pregrasp", default="auto", choices=["auto", "initialized", "motion_planned"], help="the episode start; auto: the one the policy was trained from")
+    sp.add_argument("--pregrasp", default="auto", choices=PREGRASP_CHOICES, help="the episode start; auto: the one the policy was trained from")
     sp.add_argument("--video", help="record the first episode to this .mp4 or .gif")
     sp.add_argument("--diagnose", action="store_true", help="trace one episode: where the object leaves the track and how, the start state, the reward terms")
     sp.add_argument("--png", help="with --diagnose: frames of the traced episode, the reference as a green ball")
@@ -245,7 +246,7 @@ def _add_retarget(sub) -> None:
     sp.add_argument("--source", help="for keypoint files: mano (default) or the robot whose keypoint names they use")
     sp.add_argument("--tcdm-root", help="a TCDM clone for a task file's object (default TCDM_ROOT, else the copy in raw_data/tcdm)")
     sp.add_argument("--clearance", type=float, default=PREGRASP_CLEARANCE, help="pre-grasp hand-object clearance [m]")
-    sp.add_argument("--ik", default="mink", choices=["mink", "pink", "placo"], help="IK backend for keypoint files (pink, placo: the 'ik' extra; no collision avoidance, so pre-grasps take mink)")
+    sp.add_argument("--ik", default="mink", choices=IK_BACKENDS, help="IK backend for keypoint files (pink, placo: the 'ik' extra; no collision avoidance, so pre-grasps take mink)")
     sp.add_argument("-o", "--out", required=True, help="output .npz (a .json report is written beside it)")
 
 
@@ -272,7 +273,7 @@ def _add_playback(sub) -> None:
     sp.add_argument("--arm", default="franka", choices=["franka", "ur5"], help="the arm the hand is mounted on (example-robot-data's URDF: the 'arms' extra)")
     sp.add_argument("--base", help="the arm's base X,Y,Z,YAW [m, rad] (default: placed so the whole track is reached with joint margin)")
     sp.add_argument("--track", default="reached", choices=["reached", "commanded"], help="the wrist poses the arm follows: where the floating wrist went, or its servo targets (docs/playback.md)")
-    sp.add_argument("--pregrasp", default="auto", choices=["auto", "initialized", "motion_planned"], help="the episode start; auto: the one the policy was trained from")
+    sp.add_argument("--pregrasp", default="auto", choices=PREGRASP_CHOICES, help="the episode start; auto: the one the policy was trained from")
     sp.add_argument("--seed", type=int, default=0)
     sp.add_argument("--episodes", type=count, default=1, help="episodes from seeds SEED, SEED+1, ... (dmanus-sim2real draws a box for each); OUT/episode<k> each")
     sp.add_argument("--out", required=True, help="folder for trajectory.npz, trajectory.json, report.json and scene.xml")

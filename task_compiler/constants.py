@@ -1,6 +1,39 @@
-"""Names the command line, the runtime and the tests share (no imports: safe to read first)."""
+"""Names the command line, the stages, the runtime and the tests share: each is written here once
+(no imports: safe to read first)."""
 
 from __future__ import annotations
 
+# -- environment variables (the order each is read in: a flag, then the variable, then a default;
+#    docs/cli.md lists them) --
+ENV_RAW_DATA = "TASK_COMPILER_RAW_DATA"  # the embedded tasks and the shipped TCDM data
+ENV_CACHE = "TASK_COMPILER_CACHE"  # the pipeline's stage cache
+ENV_OUTPUT = "TASK_COMPILER_OUTPUT"  # where bundles go
+ENV_REFERENCE = "TASK_COMPILER_REFERENCE"  # reference data for the tests and benches
+ENV_PROGRESS = "TASK_COMPILER_PROGRESS"  # "1" forces progress bars on, "0" off
+ENV_TCDM_ROOT = "TCDM_ROOT"  # a TCDM clone (its data; the benches also run its code)
+ENV_ADROIT_DATA = "ADROIT_DATA"  # DAPG / D4RL / Minari demonstrations
+ENV_GRAB_ROOT = "GRAB_ROOT"  # the user's GRAB copy
+ENV_MANO_DIR = "MANO_DIR"  # the user's MANO models
+ENV_HANDS_ROOT = "HANDS_ROOT"  # the URDF hands (dex-urdf's robots/hands layout)
+ENV_MUJOCO_GL = "MUJOCO_GL"  # MuJoCo's offscreen OpenGL backend
+
 #: The offscreen OpenGL backends MuJoCo accepts in MUJOCO_GL (egl for a headless machine).
 GL_BACKENDS = ("egl", "osmesa", "glfw")
+
+# -- choices --
+#: An episode's start: the labelled pre-grasp, or the state the approach plan reached (PGDM).
+PREGRASP_MODES = ("initialized", "motion_planned")
+#: ``--pregrasp`` on the command line: ``auto`` picks motion_planned where a bundle has an approach.
+PREGRASP_CHOICES = ("auto", *PREGRASP_MODES)
+#: The reward and episode baselines of PGDM's Table 2.
+BASELINES = ("pgdm", "deepmimic", "graff", "curriculum")
+#: A TCDM task's profile: the compiler's models and repaired pre-grasp, or TCDM's own env.
+FIDELITIES = ("compiler", "tcdm")
+#: Where compile-all and sweep jobs run (slurm-local: submitit's LocalExecutor, for a test run).
+LAUNCHERS = ("local", "ray", "slurm", "slurm-local")
+#: The task suites compile-all and sweep know (catalog.py holds their tasks).
+SUITES = ("tcdm30", "tcdm50")
+#: The trainer's vector envs: the batched simulations in one process, or TaskEnvs in subprocesses.
+VEC_ENVS = ("batched", "subproc")
+#: Inverse-kinematics backends for keypoint retargeting.
+IK_BACKENDS = ("mink", "pink", "placo")

@@ -26,9 +26,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from task_compiler.constants import LAUNCHERS  # noqa: F401 - named once there, read (and re-exported) here
 from task_compiler.errors import TaskCompilerError
-
-LAUNCHERS = ("local", "ray", "slurm")
 
 
 def _need(module: str, launcher: str) -> None:

@@ -10,12 +10,8 @@ import importlib.util
 import os
 from pathlib import Path
 
+from task_compiler.constants import ENV_CACHE, ENV_OUTPUT, ENV_RAW_DATA, ENV_REFERENCE  # noqa: F401 - named once there, read (and re-exported) here
 from task_compiler.errors import DataNotFoundError
-
-ENV_RAW_DATA = "TASK_COMPILER_RAW_DATA"
-ENV_CACHE = "TASK_COMPILER_CACHE"
-ENV_OUTPUT = "TASK_COMPILER_OUTPUT"
-ENV_REFERENCE = "TASK_COMPILER_REFERENCE"
 
 
 def shipped_raw_data() -> Path | None:

@@ -9,7 +9,7 @@ from contextlib import contextmanager
 
 from tqdm import tqdm
 
-ENV_PROGRESS = "TASK_COMPILER_PROGRESS"  # "1" forces bars on, "0" off
+from task_compiler.constants import ENV_PROGRESS  # noqa: F401 - named once there, read (and re-exported) here
 
 
 def _enabled() -> bool:

@@ -6,6 +6,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from task_compiler.catalog import get
+from task_compiler.constants import ENV_GRAB_ROOT, ENV_MANO_DIR
 
 
 @dataclass(frozen=True)
@@ -29,8 +30,8 @@ def resolve(task: str, data: DataPaths = DataPaths(), demo: int | None = None, m
     from task_compiler.sources import adroit, tcdm_data
 
     t = get(task)
-    grab_root = data.grab_root or os.environ.get("GRAB_ROOT")
-    mano_dir = data.mano_dir or os.environ.get("MANO_DIR")
+    grab_root = data.grab_root or os.environ.get(ENV_GRAB_ROOT)
+    mano_dir = data.mano_dir or os.environ.get(ENV_MANO_DIR)
     if t.trajectory == "grab" and grab_root and mano_dir:
         from task_compiler.sources import grab
 

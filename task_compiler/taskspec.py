@@ -8,6 +8,7 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
+from task_compiler.constants import ENV_RAW_DATA
 from task_compiler.errors import TaskCompilerError, TaskFileError
 from task_compiler.hashing import sha256_file
 from task_compiler.types import ControlSettings, ObjectSpec, RewardParams, TaskId, TaskSpec  # noqa: F401 - TaskSpec: its home is types.py
@@ -86,7 +87,7 @@ def load_task_file(path: str | Path, allow_outside: bool = False) -> TaskSpec:
         params = {k: v for k, v in obj.items() if k not in _OBJECT_KEYS}
         if "file" in params:
             mesh_path = (path.parent / str(params["file"])).resolve()
-            roots = [path.parent.resolve()] + ([Path(os.environ["TASK_COMPILER_RAW_DATA"]).resolve()] if os.environ.get("TASK_COMPILER_RAW_DATA") else [])
+            roots = [path.parent.resolve()] + ([Path(os.environ[ENV_RAW_DATA]).resolve()] if os.environ.get(ENV_RAW_DATA) else [])
             if not allow_outside and not any(mesh_path.is_relative_to(r) for r in roots):
                 raise TaskFileError(
                     f"object file '{params['file']}' lies outside the task file's folder",

@@ -25,12 +25,12 @@ from __future__ import annotations
 
 from pathlib import PurePosixPath
 
+from task_compiler.constants import FIDELITIES  # noqa: F401 - named once there, read (and re-exported) here
 from task_compiler.errors import BundleError
 
 #: The one schema version constant. Readers accept SUPPORTED_SCHEMAS.
 SCHEMA_VERSION = 6
 SUPPORTED_SCHEMAS = (1, 2, 3, 4, 5, 6)
-FIDELITIES = ("compiler", "tcdm")
 OBJECT_KINDS = ("free", "articulated")
 
 MANIFEST = "manifest.json"

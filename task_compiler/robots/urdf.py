@@ -42,10 +42,10 @@ from pathlib import Path
 
 import numpy as np
 
+from task_compiler.constants import ENV_HANDS_ROOT  # noqa: F401 - named once there, read (and re-exported) here
 from task_compiler.errors import RobotError
 from task_compiler.robots.spec import MANO_KEYPOINTS, ModelSource, RobotSpec, read_spec_toml
 
-ENV_HANDS_ROOT = "HANDS_ROOT"
 SPEC_DIR = Path(__file__).resolve().parent / "hand_specs"
 BUILTIN = ("allegro", "leap", "inspire")
 WRIST_JOINTS = ("ARTx", "ARTy", "ARTz", "ARRx", "ARRy", "ARRz")

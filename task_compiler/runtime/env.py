@@ -48,6 +48,7 @@ from task_compiler.bundle.schema import episode as episode_of
 from task_compiler.bundle.schema import fidelity as fidelity_of
 from task_compiler.bundle.schema import object_kind
 from task_compiler.bundle.validate import PHYSICS_WARNINGS
+from task_compiler.constants import BASELINES, PREGRASP_MODES  # noqa: F401 - named once there, read (and re-exported) here
 from task_compiler.errors import BundleError, EnvStateError, TaskCompilerError
 from task_compiler.mjutil import apply_couplings, joint_couplings, qpos_adr
 from task_compiler.quat import rotation as quat_rotation
@@ -55,10 +56,7 @@ from task_compiler.runtime.kernels import GOAL_OFFSETS, TIME_FREQS, control_step
 from task_compiler.runtime.randomize import Randomization, load_models, task_draws
 from task_compiler.runtime.reward import ErrorTracker, RewardConstants, mimic_reward
 
-PREGRASP_MODES = ("initialized", "motion_planned")
 OBS_LAYOUTS = ("compiler", "tcdm")
-
-BASELINES = ("pgdm", "deepmimic", "graff", "curriculum")
 
 
 @dataclass(frozen=True)

@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from task_compiler.constants import ENV_GRAB_ROOT, ENV_MANO_DIR  # noqa: F401 - named once there, read (and re-exported) here
 from task_compiler.errors import DataNotFoundError, TaskFileError
 from task_compiler.quat import rotation as quat_rotation
 from task_compiler.quat import wxyz as quat_wxyz
@@ -36,8 +37,6 @@ from task_compiler.sources import Source
 from task_compiler.sources.safe_pickle import UNREADABLE, load_npz
 from task_compiler.types import PREGRASP_CLEARANCE
 
-ENV_GRAB_ROOT = "GRAB_ROOT"
-ENV_MANO_DIR = "MANO_DIR"
 GRAB_LICENCE = "GRAB dataset licence: non-commercial scientific research only (grab.is.tue.mpg.de); MANO: non-commercial (mano.is.tue.mpg.de)"
 #: MANO vertex ids of the fingertips (the tip selection smplx leaves commented out).
 TIP_VERTICES = {"thumb": 744, "index": 320, "middle": 443, "ring": 554, "pinky": 671}

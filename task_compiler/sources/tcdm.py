@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from task_compiler.constants import PREGRASP_MODES
 from task_compiler.errors import DataNotFoundError, TaskCompilerError, TaskFileError
 from task_compiler.mjutil import strip_textures
 from task_compiler.quat import rotation as quat_rotation
@@ -107,7 +108,7 @@ def load_tcdm_task(path: str | Path) -> TcdmTask:
     if substeps < 1:
         raise TaskFileError(f"SIM_SUBSTEPS = {substeps}", where=path, fix="physics steps per control step: a positive integer (TCDM: 10)")
     states, vels = {}, {}
-    for mode in ("initialized", "motion_planned"):
+    for mode in PREGRASP_MODES:
         st = s0.get(mode)
         if not isinstance(st, dict) or "position" not in st:
             raise TaskFileError(f"s_0 has no '{mode}' state with a 'position'", where=path, fix="TCDM's s_0 holds {'initialized': {position, velocity}, 'motion_planned': {...}}")

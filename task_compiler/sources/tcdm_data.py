@@ -13,9 +13,9 @@ from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
+from task_compiler.constants import ENV_TCDM_ROOT  # noqa: F401 - named once there, read (and re-exported) here
 from task_compiler.errors import DataNotFoundError, TaskFileError
 
-ENV_TCDM_ROOT = "TCDM_ROOT"
 README = "README.md"
 #: The folder below raw_data/ that holds the shipped copy.
 SUBDIR = "tcdm"

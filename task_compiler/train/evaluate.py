@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from task_compiler.constants import PREGRASP_MODES
 from task_compiler.errors import TaskCompilerError
 
 
@@ -33,7 +34,7 @@ def start_mode(bundle, policy: str | Path | None, pregrasp: str = "auto") -> str
     if policy is not None:
         try:
             mode = json.loads(Path(policy).with_suffix(".json").read_text())["config"]["pregrasp"]
-            if mode in ("initialized", "motion_planned"):
+            if mode in PREGRASP_MODES:
                 return mode
         except (OSError, ValueError, KeyError, TypeError):
             pass

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from task_compiler.constants import PREGRASP_MODES
 from task_compiler.errors import PolicyFileError, TaskCompilerError
 
 CHECKPOINTS = "checkpoints"
@@ -362,7 +363,7 @@ def _checkpoint_start_mode(folder: Path) -> str | None:
             mode = json.loads(ck.with_suffix(".json").read_text())["config"]["pregrasp"]
         except (OSError, ValueError, KeyError, TypeError):
             continue
-        if mode in ("initialized", "motion_planned"):
+        if mode in PREGRASP_MODES:
             return mode
     return None
 

@@ -10,12 +10,12 @@ from pathlib import Path
 
 import numpy as np
 
+from task_compiler.constants import ENV_ADROIT_DATA  # noqa: F401 - named once there, read (and re-exported) here
 from task_compiler.errors import DataNotFoundError, TaskFileError
 from task_compiler.sources.adroit.suite import SUITES, detect_env
 from task_compiler.sources.safe_pickle import restricted_load
 
 #: where the user's ADROIT demonstrations are (a file or a folder)
-ENV_ADROIT_DATA = "ADROIT_DATA"
 
 
 @dataclass(frozen=True)
