@@ -181,3 +181,26 @@ def test_four_concurrent_compiles_of_one_task(tmp_path):
     assert (home / "LATEST").read_text().strip() == "v1"
     assert sum("written" in o for o, _, _ in results) == 1 and sum("up to date" in o for o, _, _ in results) == 3
     assert not [p for p in home.iterdir() if p.name.startswith(".tmp")]
+
+
+def test_stages_import_only_what_comes_before_them():
+    """The import levels follow the stage order: sources, objects and retarget read nothing from
+    the stages after them (bundle, plan, runtime, train, playback); the facts they share with the
+    scene live below them (world.py, constants.py). retarget/run.py is the ``retarget`` command,
+    which also reads a finished bundle, so it is not a stage module."""
+    import ast
+    from pathlib import Path
+
+    import task_compiler
+
+    pkg = Path(task_compiler.__file__).parent
+    later = ("bundle", "plan", "runtime", "train", "playback")
+    found = []
+    for stage in ("sources", "objects", "retarget"):
+        for f in sorted((pkg / stage).rglob("*.py")):
+            if f.relative_to(pkg).as_posix() == "retarget/run.py":
+                continue
+            for node in ast.walk(ast.parse(f.read_text())):
+                names = [node.module or ""] if isinstance(node, ast.ImportFrom) else [a.name for a in node.names] if isinstance(node, ast.Import) else []
+                found += [f"{f.relative_to(pkg)}: {n}" for n in names if n.split(".")[:2] in ([["task_compiler", s] for s in later])]
+    assert not found, found

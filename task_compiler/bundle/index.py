@@ -9,9 +9,9 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from task_compiler.bundle.scene import OBJECT_BODY, PREGRASP_KEY, TABLE_GEOM
 from task_compiler.bundle.schema import object_kind
 from task_compiler.mjutil import collision_geoms, dof_adr, qpos_adr, subtree_bodies
+from task_compiler.world import OBJECT_BODY, PREGRASP_KEY, TABLE_GEOM
 
 
 @dataclass(frozen=True)

@@ -17,11 +17,7 @@ from task_compiler.errors import BundleError
 from task_compiler.mjutil import apply_couplings, joint_couplings
 from task_compiler.robots.spec import RobotSpec
 from task_compiler.types import ControlSettings
-
-OBJECT_BODY = "object"
-OBJECT_JOINT = "object_root"
-TABLE_GEOM = "table_top"
-PREGRASP_KEY = "pregrasp"
+from task_compiler.world import OBJECT_BODY, OBJECT_JOINT, PREGRASP_KEY, TABLE_GEOM, TABLE_HALF  # noqa: F401 - the scene's names; their home is world.py
 
 #: The scene's cameras (name, position, target) [m], looking at the object's start: "front" faces the hand
 CAMERAS = (
@@ -30,8 +26,6 @@ CAMERAS = (
     ("top", [0.0, -0.05, 0.95], [0.0, 0.0, 0.05]),
     ("skew", [-0.55, 0.55, 0.55], [0.0, -0.05, 0.12]),
 )
-#: Table top half-extents [m]; top surface at z = 0 (TCDM's table).
-TABLE_HALF = (0.45, 0.45, 0.025)
 
 
 #: why the compiler profile integrates with implicitfast (each compiled manifest says it)

@@ -16,6 +16,7 @@ from task_compiler.bundle.scene import PREGRASP_KEY
 from task_compiler.mjutil import qpos_adr
 from task_compiler.quat import angle as quat_angle
 from task_compiler.types import RESTING_TOLERANCE
+from task_compiler.world import reachable_box  # noqa: F401 - the gate's reach check; its home is world.py
 
 #: Limits (documented in docs/bundle.md).
 FINGERTIP_MAX_GAP = 0.03  # mapped fingertip to object surface at the pre-grasp [m]
@@ -106,35 +107,6 @@ def _warnings(data: mujoco.MjData) -> list[str]:
         if data.warning[i].number > 0:
             out.append(by_value.get(i, str(i)))
     return out
-
-
-def reachable_box(model: mujoco.MjModel, data: mujoco.MjData, rc: dict[str, Any], key: int | None, joints_at: dict[str, float] | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Axis-aligned box [m] the fingertips reach over the wrist joints' ranges (slides at both
-    ends, hinges at both ends and the middle), fingers at the pre-grasp (key), at ``joints_at``,
-    or at qpos0.
-    rc: the manifest's robot table (wrist_joints, fingertips)."""
-    import itertools
-
-    if key is None:
-        mujoco.mj_resetData(model, data)
-    else:
-        mujoco.mj_resetDataKeyframe(model, data, key)
-    for n, v in (joints_at or {}).items():  # e.g. the fingers of a pre-grasp
-        data.qpos[model.joint(n).qposadr[0]] = v
-    joints = [model.joint(n) for n in rc["wrist_joints"]]
-    values = []
-    for j in joints:
-        lo, hi = model.jnt_range[j.id]
-        values.append((lo, hi) if model.jnt_type[j.id] == mujoco.mjtJoint.mjJNT_SLIDE else (lo, (lo + hi) / 2, hi))
-    sites = [model.site(s).id for s, _ in rc["fingertips"].values()]
-    pts = []
-    for combo in itertools.product(*values):
-        for j, v in zip(joints, combo):
-            data.qpos[j.qposadr[0]] = v
-        mujoco.mj_kinematics(model, data)
-        pts.append(data.site_xpos[sites].copy())
-    pts = np.concatenate(pts)
-    return pts.min(axis=0), pts.max(axis=0)
 
 
 def object_bottom_z(model: mujoco.MjModel, data: mujoco.MjData, geoms: list[int]) -> float:

@@ -162,7 +162,7 @@ def _object_body(m: mujoco.MjModel, bm: mujoco.MjModel, ro: Rollout) -> int:
 
 
 def _table_geom(m: mujoco.MjModel) -> int | None:
-    from task_compiler.bundle.scene import TABLE_GEOM
+    from task_compiler.world import TABLE_GEOM
 
     for g in range(m.ngeom):
         if m.geom(g).name in (TABLE_GEOM, "table_contact") or m.geom(g).name.endswith("/" + TABLE_GEOM):

@@ -11,11 +11,11 @@ from typing import Any
 
 import numpy as np
 
-from task_compiler.bundle.scene import TABLE_GEOM
 from task_compiler.errors import TaskCompilerError
 from task_compiler.mjutil import apply_couplings, is_under, joint_couplings, qpos_adr
 from task_compiler.retarget.keypoints import KeypointError, KeypointTrajectory, hand_length, to_mano_names
 from task_compiler.robots.spec import RobotSpec
+from task_compiler.world import TABLE_GEOM
 
 #: iterations in a row without ``RetargetConfig.stall``'s improvement that end a trajectory frame
 STALL_PATIENCE = 3

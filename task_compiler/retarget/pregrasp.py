@@ -14,10 +14,10 @@ import mujoco
 import numpy as np
 from scipy.optimize import least_squares
 
-from task_compiler.bundle.scene import TABLE_GEOM
 from task_compiler.retarget.ik import RetargetConfig, Retargeter, fk_keypoints, table_gap
 from task_compiler.robots.spec import RobotSpec
 from task_compiler.types import PREGRASP_CLEARANCE
+from task_compiler.world import TABLE_GEOM
 
 PENALTY = 30.0  # weight of a clearance violation [1/m] relative to fingertip error [1/m]
 STIFFER = (10.0, 100.0)  # the penalty continuation: PENALTY and NEAR times these, where no start meets the conditions

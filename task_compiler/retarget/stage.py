@@ -218,7 +218,7 @@ def task_offset(robot: RobotSpec, demo: Demonstration, obj: dict[str, Any], qpos
     import mujoco
     import numpy as np
 
-    from task_compiler.bundle.validate import reachable_box
+    from task_compiler.world import reachable_box
 
     if obj.get("kind") != "articulated" or robot.name == demo.robot:
         return np.zeros(3)
