@@ -444,3 +444,25 @@ def test_target_kl_reaches_sb3(bundle):
     finally:
         env.close()
     assert on.target_kl == 0.02 and off.target_kl is None
+
+
+@pytest.mark.parametrize("target, factor", [(1e-12, 1 / 1.5), (1e6, 1.5)])
+def test_adaptive_kl_moves_the_rate_per_update_and_a_resume_keeps_it(bundle, tmp_path, target, factor):
+    """An update whose mean KL is past twice the target divides the rate by 1.5, one below half
+    multiplies it; the rate reached is in the checkpoint, so a resume continues from it."""
+    from task_compiler.train.ppo import ADAPT_BOUNDS, CHECKPOINTS, ppo_config
+
+    ppo = ppo_config("pgdm", {"adaptive_kl": str(target), "steps_per_iteration": "64", "batch_size": "32", "n_epochs": "3", "learning_rate": "1e-4"})
+    out = tmp_path / "run"
+    cfg = TrainConfig(bundle=str(bundle), steps=128, out=str(out), n_envs=1, vec_env="batched", progress=False, eval_every=10**9, checkpoint_every=64, ppo=ppo)
+    train(cfg)
+    from task_compiler.train import policy_file
+
+    model = policy_file.load(out / "policy.zip", TaskEnv(bundle), ppo=ppo, n_envs=1)
+    assert type(model).__name__ == "AdaptiveKLPPO" and model.target_kl == pytest.approx(2 * target)
+    lr = model.policy.optimizer.param_groups[0]["lr"]
+    assert lr == pytest.approx(np.clip(1e-4 * factor**2, *ADAPT_BOUNDS))  # two updates
+    train(TrainConfig(bundle=str(bundle), steps=192, out=str(out), n_envs=1, vec_env="batched", progress=False, eval_every=10**9, checkpoint_every=64, resume=True, ppo=ppo))
+    resumed = policy_file.load(out / "policy.zip", TaskEnv(bundle), ppo=ppo, n_envs=1)
+    assert resumed.policy.optimizer.param_groups[0]["lr"] == pytest.approx(np.clip(1e-4 * factor**3, *ADAPT_BOUNDS))
+    assert (out / CHECKPOINTS).is_dir()

@@ -185,9 +185,17 @@ class ApproachPlanner:
         delta = np.linalg.lstsq(self._slide_axes(), world_delta, rcond=None)[0]
         out = q.copy()
         for k, dv in zip(self.wrist[:3], delta):
-            lo, hi = self.m.jnt_range[self.m.joint(self.robot["joints"][k]).id]
-            out[k] = np.clip(out[k] + dv, lo, hi)
+            out[k] = np.clip(out[k] + dv, *self._holdable(k))
         return out
+
+    def _holdable(self, k: int) -> tuple[float, float]:
+        """The values joint ``k`` can be held at: its range, and within it its servo's control
+        range (TCDM's D'Hand and D'Manus wrist servos aim at z -0.3..0.5 on a -0.1..0.7 slide: a
+        start above 0.5 would fall to it when the rollout begins)."""
+        lo, hi = self.m.jnt_range[self.m.joint(self.robot["joints"][k]).id]
+        for a in np.nonzero(self.act_index == k)[0]:
+            lo, hi = max(lo, self.ctrl_lo[a]), min(hi, self.ctrl_hi[a])
+        return float(lo), float(hi)
 
     def _start_pose(self, lowered: bool) -> np.ndarray:
         """The pre-grasp wrist lifted (up to ``lift``), thumb then fingers opened as far as keeps

@@ -45,6 +45,7 @@ class PPOConfig:
     state_dependent_std: bool = False  # the action layer outputs the log std too (policies.StateStdPolicy)
     n_envs: int = 32  # envs the iteration's steps are spread over (TCDM's 32); a run's --n-envs overrides it
     target_kl: float = 0.0  # > 0: an update's epochs stop once the approximate KL passes 1.5x this (SB3); 0: off (PGDM)
+    adaptive_kl: float = 0.0  # > 0: the learning rate adapts per update to hold its mean approximate KL near this (AdaptiveKLPPO); 0: fixed (PGDM)
 
 
 #: Named settings. ``pgdm`` is the paper's, the reference every other preset is held against.
@@ -391,6 +392,51 @@ def load_checkpoint(folder: Path, env, bundle_info: dict[str, Any], cfg: TrainCo
     return None
 
 
+#: The adaptive schedule's step and bounds: the rate is divided by ADAPT_STEP after an update whose
+#: mean approximate KL passed twice the target, multiplied by it after one below half the target
+#: (rl_games' and legged_gym's "adaptive" schedule, applied once per update), within ADAPT_BOUNDS.
+ADAPT_STEP = 1.5
+ADAPT_BOUNDS = (1e-6, 1e-3)
+
+
+def adaptive_kl_ppo():
+    """SB3's PPO with ``adaptive_kl``'s learning rate: after each update the rate moves by
+    ADAPT_STEP towards keeping the update's mean approximate KL within [target / 2, 2 target],
+    and, as a guard within an update, its epochs stop once a minibatch's KL passes 3x the target
+    (SB3's ``target_kl`` set to 2x). The rate lives in the optimiser's state, so a resumed run
+    continues at the rate it had reached."""
+    from stable_baselines3 import PPO
+
+    class AdaptiveKLPPO(PPO):
+        def __init__(self, *args, adaptive_kl: float, **kwargs):
+            super().__init__(*args, **kwargs)
+            self.adaptive_kl = adaptive_kl
+
+        def _update_learning_rate(self, optimizers) -> None:
+            opts = optimizers if isinstance(optimizers, list) else [optimizers]
+            lr = opts[0].param_groups[0]["lr"]  # the rate reached so far (a fresh model: learning_rate)
+            self.logger.record("train/learning_rate", lr)
+            for opt in opts:
+                for group in opt.param_groups:
+                    group["lr"] = lr
+
+        def train(self) -> None:
+            super().train()
+            kl = self.logger.name_to_value.get("train/approx_kl")
+            if kl is None or not np.isfinite(kl):
+                return
+            lr = self.policy.optimizer.param_groups[0]["lr"]
+            if kl > 2.0 * self.adaptive_kl:
+                lr /= ADAPT_STEP
+            elif kl < 0.5 * self.adaptive_kl:
+                lr *= ADAPT_STEP
+            lr = float(np.clip(lr, *ADAPT_BOUNDS))
+            for group in self.policy.optimizer.param_groups:
+                group["lr"] = lr
+
+    return AdaptiveKLPPO
+
+
 def build_model(cfg: TrainConfig, env, tb_dir: Path | None):
     import torch
     from stable_baselines3 import PPO
@@ -401,7 +447,9 @@ def build_model(cfg: TrainConfig, env, tb_dir: Path | None):
     if p.steps_per_iteration % cfg.n_envs:
         raise TaskCompilerError(f"steps per iteration {p.steps_per_iteration} not divisible by n_envs {cfg.n_envs}", fix=f"use an n_envs that divides {p.steps_per_iteration} (32, 16, 8, ...)")
     extra = dict(features_extractor_class=RunningObsNorm) if p.normalize_obs else {}
-    model = PPO(
+    algo, adaptive = (adaptive_kl_ppo(), dict(adaptive_kl=p.adaptive_kl)) if p.adaptive_kl > 0 else (PPO, {})
+    target_kl = p.target_kl if p.target_kl > 0 else (2.0 * p.adaptive_kl if p.adaptive_kl > 0 else None)
+    model = algo(
         StateStdPolicy if p.state_dependent_std else "MlpPolicy",
         env,
         n_steps=p.steps_per_iteration // cfg.n_envs,
@@ -413,7 +461,7 @@ def build_model(cfg: TrainConfig, env, tb_dir: Path | None):
         ent_coef=p.ent_coef,
         vf_coef=p.vf_coef,
         clip_range=p.clip_range,
-        target_kl=p.target_kl if p.target_kl > 0 else None,
+        target_kl=target_kl,
         policy_kwargs=dict(
             net_arch=dict(pi=list(p.net_arch), vf=list(p.net_arch)),
             activation_fn=torch.nn.Tanh,
@@ -428,6 +476,7 @@ def build_model(cfg: TrainConfig, env, tb_dir: Path | None):
         seed=cfg.seed,
         device="cpu",
         verbose=0,
+        **adaptive,
     )
     if tb_dir is None:  # SB3 would otherwise make an empty /tmp/SB3-<date> folder at each learn()
         from stable_baselines3.common.logger import Logger
