@@ -33,15 +33,19 @@ def test_every_robot_is_complete_and_steps_cleanly(name, make):
     m = r.build().compile()
     assert [m.joint(i).name for i in range(m.njnt)] == list(r.joints), "spec joints = model joints, in order"
     assert r.wrist_joints == ("ARTx", "ARTy", "ARTz", "ARRx", "ARRy", "ARRz")
-    # one position actuator per joint; ctrl ranges as TCDM's actuators.xml has them: within 0.3 of the
-    # joint's range (TCDM aims the ARTz slide at -0.3..0.5 on a -0.1..0.7 joint, Adroit's fingers at 0..1.6 on 0..1.571)
+    # one position actuator per joint; ctrl ranges as TCDM's actuators.xml has them, within 0.3 of the
+    # joint's range (TCDM aims the ARTz slide below its -0.1 joint limit, at -0.3; Adroit's fingers at 0..1.6 on 0..1.571),
+    # and covering the joint's range but for TCDM's few mrad of rounding: a servo holds every position
+    # the retargeter may choose (within the gate's HOLD_JOINT_DRIFT_MAX)
     assert sorted(m.actuator_trnid[:, 0]) == list(range(m.njnt))
     for i in range(m.nu):
         j = m.actuator_trnid[i, 0]
         lo, hi = m.actuator_ctrlrange[i]
         assert lo < hi and m.jnt_range[j][0] - 0.3 <= lo and hi <= m.jnt_range[j][1] + 0.3, m.actuator(i).name
+        if not name.endswith("-original"):  # TCDM's own D'Hand and D'Manus aim ARTz at -0.3..0.5 on -0.1..0.7
+            assert lo <= m.jnt_range[j][0] + 0.05 and hi >= m.jnt_range[j][1] - 0.05, f"{m.actuator(i).name} cannot hold its joint's whole range"
         assert m.actuator_biastype[i] == mujoco.mjtBias.mjBIAS_AFFINE
-    assert tuple(m.actuator("A_ARTz").ctrlrange) == (-0.3, 0.5)  # TCDM's, on every hand
+    assert m.actuator("A_ARTz").ctrlrange[0] == -0.3  # TCDM's lower end, on every hand
     for _name, kind, element in r.keypoints:
         getattr(m, kind)(element)
     for site, geom in r.fingertips.values():

@@ -225,10 +225,12 @@
 
   <actuator>
     <!-- wrist-mount gains from TCDM robots/dhand/actuators.xml; finger kp 5 from the ROBEL classes;
-         ctrlrange = joint range -->
+         ctrlrange = joint range, but ARTz: TCDM's -0.3 below (past the joint's -0.1, as TCDM aims it)
+         and the joint's 0.7 above (TCDM's 0.5 cannot hold the pre-grasps at 0.55-0.70 that objects
+         lower than TCDM's need; bench/bench_plan.py) -->
     <position name="A_ARTx" joint="ARTx" kp="175" ctrlrange="-0.25 0.25"/>
     <position name="A_ARTy" joint="ARTy" kp="175" ctrlrange="-0.2 0.1"/>
-    <position name="A_ARTz" joint="ARTz" kp="175" ctrlrange="-0.3 0.5"/>
+    <position name="A_ARTz" joint="ARTz" kp="175" ctrlrange="-0.3 0.7"/>
     <position name="A_ARRx" joint="ARRx" kp="150" ctrlrange="-1.75 1.75"/>
     <position name="A_ARRy" joint="ARRy" kp="150" ctrlrange="-1.75 1.75"/>
     <position name="A_ARRz" joint="ARRz" kp="150" ctrlrange="-2.5 2.5"/>

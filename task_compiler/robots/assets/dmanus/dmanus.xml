@@ -143,10 +143,12 @@
   </contact>
 
   <actuator>
-    <!-- gains from TCDM robots/dmanus/actuators.xml; ctrlrange = joint range -->
+    <!-- gains from TCDM robots/dmanus/actuators.xml; ctrlrange = joint range, but ARTz: TCDM's -0.3
+         below (past the joint's -0.1, as TCDM aims it) and the joint's 0.7 above (TCDM's 0.5
+         cannot hold the pre-grasps at 0.55-0.70 that objects lower than TCDM's need) -->
     <position name="A_ARTx" joint="ARTx" kp="50" ctrlrange="-0.25 0.25"/>
     <position name="A_ARTy" joint="ARTy" kp="50" ctrlrange="-0.2 0.1"/>
-    <position name="A_ARTz" joint="ARTz" kp="50" ctrlrange="-0.3 0.5"/>
+    <position name="A_ARTz" joint="ARTz" kp="50" ctrlrange="-0.3 0.7"/>
     <position name="A_ARRx" joint="ARRx" kp="25" ctrlrange="-1.75 1.75"/>
     <position name="A_ARRy" joint="ARRy" kp="25" ctrlrange="-1.75 1.75"/>
     <position name="A_ARRz" joint="ARRz" kp="25" ctrlrange="-2.5 2.5"/>
