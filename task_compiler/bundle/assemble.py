@@ -8,7 +8,6 @@ its own bundles with ``manifest_identity`` and ``make_gate`` from here.
 
 from __future__ import annotations
 
-import json
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -17,7 +16,6 @@ from pathlib import Path
 from typing import Any
 
 import task_compiler
-from task_compiler import objects
 from task_compiler.bundle import schema as bundle_schema
 from task_compiler.bundle.store import find_up_to_date, next_version, set_latest
 from task_compiler.cache import Cache, StageKey
@@ -60,78 +58,119 @@ def pregrasp_source(spec: TaskSpec) -> str:
     return get_source(spec.source).pregrasp_kind
 
 
-def assemble(
-    spec: TaskSpec, robot: RobotSpec, keys: dict[str, StageKey], hits: dict[str, bool], src_dir: Path, obj_dir: Path, rt_dir: Path | None, home: Path, cache: Cache, allow_warnings: bool, t0: float
-) -> CompileResult:
-    """The bundle stage (under the store's lock): up to date, or a new version written and validated."""
-    existing = find_up_to_date(home, keys["bundle"].digest)
-    if existing is not None:
-        hits["bundle"] = True
-        cache.record_run(str(spec.task_id), robot.name, keys)
-        set_latest(home, existing.name)
-        return CompileResult(existing, "up to date", hits, time.perf_counter() - t0)
-    hits["bundle"] = False
+@dataclass
+class Inputs:
+    """What the bundle is made of: the earlier stages' outputs, loaded, and what follows from them
+    (the pre-grasp, the trajectory placed for the robot's reach, the object's start, the notes)."""
 
+    demo: Any  # sources.Demonstration
+    obj: dict[str, Any]  # objects: object.json
+    retargeted: Any  # retarget.stage.Retargeted, or None where the source's label is the robot's own
+    pregrasp: Any  # np.ndarray
+    trajectory: ObjectTrajectory
+    offset: Any  # np.ndarray [m]
+    resting_tol: float
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def articulated(self) -> bool:
+        return self.obj.get("kind") == "articulated"
+
+    def object_start(self) -> Any:
+        """The object's start: its joints' first values (articulated) or its first pose."""
+        import numpy as np
+
+        if self.articulated:
+            from task_compiler.objects.suite import PREFIX
+
+            return {PREFIX + n: float(v) for n, v in zip(self.demo.object_joints, self.demo.object_joint_qpos[0])}
+        return np.concatenate([self.trajectory.position[0], self.trajectory.quaternion[0]])
+
+
+def load_inputs(spec: TaskSpec, robot: RobotSpec, src_dir: Path, obj_dir: Path, rt_dir: Path | None) -> Inputs:
+    """The stages' outputs read back through each stage's ``load``; the resting check; the
+    pre-grasp (the retarget stage's, else the source's label for this robot) and the placement."""
     import numpy as np
     import trimesh
 
-    from task_compiler.bundle.scene import INTEGRATOR_NOTE, build_scene, scene_xml
-    from task_compiler.bundle.writer import write_bundle
+    from task_compiler.objects import stage as objects_stage
+    from task_compiler.retarget import stage as retarget_stage
     from task_compiler.sources import animator
 
     demo = source_stage.load(src_dir)
-    obj = json.loads((obj_dir / objects.OBJECT_JSON).read_text())
-    articulated = obj.get("kind") == "articulated"
+    obj = objects_stage.load(obj_dir)
     resting_tol = RESTING_TOLERANCE.get(demo.source_kind, RESTING_TOLERANCE["animator"])
-    if not articulated:  # an articulated object hangs on its joints: the gate checks its start state instead
+    if obj.get("kind") != "articulated":  # an articulated object hangs on its joints: the gate checks its start state instead
         # resting is judged on the collision parts (what touches the table), as the gate does
         hull_vertices = np.concatenate([trimesh.load(obj_dir / p["file"], force="mesh", process=False).vertices for p in obj["parts"]])
         animator.check_resting(demo.trajectory, hull_vertices, spec.path, tol=resting_tol)
-    robot_model = robot.build().compile()
-    ranges = {n: tuple(map(float, robot_model.joint(n).range)) for n in robot.joints}
     notes = list(demo.notes)
     if spec.source == "tcdm":
         notes.append(
             "compiler profile: our robot model, table and physics; the pre-grasp repaired by IK" + (f" (the TCDM profile needs the file's own robot, {spec.robot})" if robot.name != spec.robot else "")
         )
-    retarget_figures: dict[str, float] = {}
-    if rt_dir is not None:
-        pre = np.load(rt_dir / "pregrasp_qpos.npy", allow_pickle=False)
-        rt_report = json.loads((rt_dir / "report.json").read_text())
-        retarget_figures["pregrasp_tip_residual_max"] = float(max(rt_report["tip_residual_m"]))
-        if "hand_trajectory" in rt_report:
-            retarget_figures["hand_trajectory_median"] = float(rt_report["hand_trajectory"]["median_m"])
-        notes.append(f"pre-grasp solved by IK from {rt_report['from']}: {rt_report['line']}")
+    rt = retarget_stage.load(rt_dir) if rt_dir is not None else None
+    if rt is not None:
+        pre = rt.pregrasp_qpos
+        notes.append(f"pre-grasp solved by IK from {rt.report['from']}: {rt.report['line']}")
     else:
+        robot_model = robot.build().compile()
+        ranges = {n: tuple(map(float, robot_model.joint(n).range)) for n in robot.joints}
         clipped: list = [] if demo.source_kind != "animator" else None
         pre = pregrasp_vector(robot, demo.pregrasp_joints, ranges, spec.path, clip=clipped)
         if clipped:
             notes.append("pre-grasp clipped into joint ranges: " + ", ".join(f"{n} {v:.3f} -> {c:.3f}" for n, v, c in clipped))
-    offset = np.asarray(rt_report["offset"]) if rt_dir is not None and "offset" in rt_report else np.zeros(3)
+    offset = rt.offset if rt is not None else np.zeros(3)
     if np.any(offset):
         tr = ObjectTrajectory(time=demo.trajectory.time, position=demo.trajectory.position + offset, quaternion=demo.trajectory.quaternion)
         notes.append(f"task placed for {robot.name}'s reach: moved by ({offset[0]:+.3f}, {offset[1]:+.3f}, {offset[2]:+.3f}) m (object, trajectory and the source hand together)")
     else:
         tr = demo.trajectory
-    if articulated:
-        from task_compiler.objects.suite import PREFIX
+    return Inputs(demo, obj, rt, pre, tr, offset, resting_tol, notes)
 
-        object_start = {PREFIX + n: float(v) for n, v in zip(demo.object_joints, demo.object_joint_qpos[0])}
-    else:
-        object_start = np.concatenate([tr.position[0], tr.quaternion[0]])
-    scene_spec, files = build_scene(robot, obj, obj_dir, spec.control, pre, object_start, focus=tr.position[0] if articulated else None, offset=offset)
-    model = scene_spec.compile()
-    xml = scene_xml(scene_spec, files)
-    bundle_files: dict[str, Any] = {bundle_schema.SCENE: xml}
-    for rel, src in files.values():
-        bundle_files[f"meshes/{rel}"] = Path(src)
 
-    version = next_version(home)
-    manifest = {
+def build_arrays(inp: Inputs, robot: RobotSpec) -> dict[str, Any]:
+    """reference.npz: the object's track, the pre-grasp, and what the source adds (the object's
+    joints, the hand's motion, human keypoints, contact targets); a note for a retargeted hand."""
+    import numpy as np
+
+    demo, rt, tr = inp.demo, inp.retargeted, inp.trajectory
+    arrays = {"time": tr.time, "object_pos": tr.position, "object_quat": tr.quaternion, "pregrasp_qpos": inp.pregrasp}
+    if inp.articulated:
+        arrays["object_joint_qpos"] = np.asarray(demo.object_joint_qpos, dtype=float)
+    if demo.hand_qpos is not None and demo.robot == robot.name:
+        arrays["hand_qpos"] = demo.hand_qpos_in(robot.joints)
+    elif rt is not None and rt.hand_qpos is not None:
+        arrays["hand_qpos"] = rt.hand_qpos
+        hr = rt.report["hand_trajectory"]
+        inp.notes.append(f"hand trajectory retargeted from {demo.robot} by keypoint IK: fingertip residual median {hr['median_m'] * 1000:.1f} mm")
+    if demo.human_keypoints is not None:
+        arrays["human_keypoints"] = demo.human_keypoints
+    if demo.contact_targets is not None:  # by MANO finger -> the robot's fingertips (manifest order)
+        from task_compiler.robots.spec import MANO_FINGERS
+
+        by_robot = {v: k for k, v in robot.finger_map.items()}
+        arrays["contact_targets"] = np.stack([demo.contact_targets[:, MANO_FINGERS.index(by_robot[f])] for f in robot.fingertips], axis=1)
+    return arrays
+
+
+def build_manifest(spec: TaskSpec, robot: RobotSpec, keys: dict[str, StageKey], version: str, inp: Inputs, model: Any) -> dict[str, Any]:
+    """manifest.json: identity, stage keys, sources, provenance, control, reward, the robot's and
+    the object's tables, and the validation settings."""
+    from task_compiler.bundle.scene import INTEGRATOR_NOTE
+
+    demo, obj, articulated = inp.demo, inp.obj, inp.articulated
+    retarget_figures: dict[str, float] = {}
+    if inp.retargeted is not None:
+        rep = inp.retargeted.report
+        retarget_figures["pregrasp_tip_residual_max"] = float(max(rep["tip_residual_m"]))
+        if "hand_trajectory" in rep:
+            retarget_figures["hand_trajectory_median"] = float(rep["hand_trajectory"]["median_m"])
+    return {
         **manifest_identity(spec, version, keys["bundle"].digest, ("mujoco", "numpy", "scipy", "trimesh", "coacd", "gymnasium-robotics")),
         "stages": {name: {"key": k.digest, "version": k.version} for name, k in keys.items()},
         "sources": [s.to_dict() for s in demo.sources] + [{"path": p.name, "sha256": sha256_file(p), "licence": robot.source.licence, "role": "robot model"} for p in robot.source.files()],
-        "provenance": {"source_kind": demo.source_kind, "pregrasp_source": pregrasp_source(spec), "notes": [*notes, INTEGRATOR_NOTE], "robot_model": robot.source.description},
+        "provenance": {"source_kind": demo.source_kind, "pregrasp_source": pregrasp_source(spec), "notes": [*inp.notes, INTEGRATOR_NOTE], "robot_model": robot.source.description},
         "control": {**spec.control.to_dict(), "integrator": "implicitfast"},
         "reward": spec.reward.to_dict(),
         "robot": {
@@ -165,35 +204,42 @@ def assemble(
         },
         "scene": bundle_schema.SCENE,
         "reference": bundle_schema.REFERENCE,
-        "length": len(tr),
-        "validation": {"resting_tolerance": resting_tol, **({"retarget": retarget_figures} if retarget_figures else {})},
+        "length": len(inp.trajectory),
+        "validation": {"resting_tolerance": inp.resting_tol, **({"retarget": retarget_figures} if retarget_figures else {})},
     }
-    arrays = {
-        "time": tr.time,
-        "object_pos": tr.position,
-        "object_quat": tr.quaternion,
-        "pregrasp_qpos": pre,
-    }
-    if articulated:
-        arrays["object_joint_qpos"] = np.asarray(demo.object_joint_qpos, dtype=float)
-    if demo.hand_qpos is not None and demo.robot == robot.name:
-        arrays["hand_qpos"] = demo.hand_qpos_in(robot.joints)
-    elif rt_dir is not None and (rt_dir / "hand_qpos.npy").is_file():
-        arrays["hand_qpos"] = np.load(rt_dir / "hand_qpos.npy", allow_pickle=False)
-        hr = rt_report["hand_trajectory"]
-        notes.append(f"hand trajectory retargeted from {demo.robot} by keypoint IK: fingertip residual median {hr['median_m'] * 1000:.1f} mm")
-    if demo.human_keypoints is not None:
-        arrays["human_keypoints"] = demo.human_keypoints
-    if demo.contact_targets is not None:  # by MANO finger -> the robot's fingertips (manifest order)
-        from task_compiler.robots.spec import MANO_FINGERS
 
-        by_robot = {v: k for k, v in robot.finger_map.items()}
-        arrays["contact_targets"] = np.stack([demo.contact_targets[:, MANO_FINGERS.index(by_robot[f])] for f in robot.fingertips], axis=1)
+
+def assemble(
+    spec: TaskSpec, robot: RobotSpec, keys: dict[str, StageKey], hits: dict[str, bool], src_dir: Path, obj_dir: Path, rt_dir: Path | None, home: Path, cache: Cache, allow_warnings: bool, t0: float
+) -> CompileResult:
+    """The bundle stage (under the store's lock): up to date, or a new version written and validated:
+    the inputs loaded, the scene built, the arrays and the manifest made, the gate run on the
+    temporary folder, the folder renamed into place."""
+    existing = find_up_to_date(home, keys["bundle"].digest)
+    if existing is not None:
+        hits["bundle"] = True
+        cache.record_run(str(spec.task_id), robot.name, keys)
+        set_latest(home, existing.name)
+        return CompileResult(existing, "up to date", hits, time.perf_counter() - t0)
+    hits["bundle"] = False
+
+    from task_compiler.bundle.scene import build_scene, scene_xml
+    from task_compiler.bundle.writer import write_bundle
+
+    inp = load_inputs(spec, robot, src_dir, obj_dir, rt_dir)
+    tr = inp.trajectory
+    scene_spec, files = build_scene(robot, inp.obj, obj_dir, spec.control, inp.pregrasp, inp.object_start(), focus=tr.position[0] if inp.articulated else None, offset=inp.offset)
+    model = scene_spec.compile()
+    bundle_files: dict[str, Any] = {bundle_schema.SCENE: scene_xml(scene_spec, files)}
+    for rel, src in files.values():
+        bundle_files[f"meshes/{rel}"] = Path(src)
+    arrays = build_arrays(inp, robot)  # before the manifest: it may add a note
+    version = next_version(home)
+    manifest = build_manifest(spec, robot, keys, version, inp, model)
     report_holder: dict[str, Any] = {}
     gate = make_gate(
         manifest, arrays, spec.path, allow_warnings, report_holder, fix="fix the task file (run task-compiler validate on a bundle for the full table)", strict_fix="fix it or drop --strict"
     )
-
     dest = write_bundle(home / version, manifest, arrays, bundle_files, check=gate)
     set_latest(home, version)
     cache.record_run(str(spec.task_id), robot.name, keys)

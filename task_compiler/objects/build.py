@@ -112,4 +112,5 @@ def build_object(spec: ObjectSpec, out_dir: Path) -> dict[str, Any]:
 
 
 def load_object(folder: Path) -> dict[str, Any]:
+    """A built object's ``object.json``, as ``build_object`` wrote it."""
     return json.loads((folder / OBJECT_JSON).read_text())

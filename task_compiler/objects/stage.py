@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 from task_compiler.cache import StageKey
 from task_compiler.hashing import sha256_file, sha256_json
@@ -32,6 +33,13 @@ def key(spec: TaskSpec, src: StageKey | None = None) -> StageKey:
         inputs["model"] = sha256_file(suite_xml(spec.object.params["env"]))
         inputs["source"] = src.digest
     return StageKey("objects", STAGE_VERSION, spec.object.to_config(), inputs, tool_versions("numpy", "trimesh", "coacd"))
+
+
+def load(folder: Path) -> dict[str, Any]:
+    """The stage's output: ``object.json`` (name, shape, parts, mass properties, repair report)."""
+    from task_compiler.objects.build import load_object
+
+    return load_object(folder)
 
 
 def run(spec: TaskSpec, src_dir: Path, out: Path) -> None:

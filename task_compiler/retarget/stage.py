@@ -21,7 +21,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from task_compiler import objects
 from task_compiler.cache import StageKey
 from task_compiler.errors import TaskFileError
 from task_compiler.quat import rotation as quat_rotation
@@ -91,12 +90,43 @@ def _obstacles(demo: Demonstration, obj: dict[str, Any], obj_dir: Path) -> _Obst
     return _Obstacles(add, tuple(names))
 
 
+@dataclass(frozen=True)
+class Retargeted:
+    """The stage's output: the pre-grasp, the solve's report (its source, residuals, the task's
+    placement ``offset``, the hand trajectory's figures) and the hand's retargeted motion."""
+
+    pregrasp_qpos: np.ndarray
+    report: dict[str, Any]
+    hand_qpos: np.ndarray | None = None
+
+    @property
+    def offset(self) -> np.ndarray:
+        """Where the task was moved for the robot's reach [m] (zero when it was not)."""
+        import numpy as np
+
+        return np.asarray(self.report.get("offset", np.zeros(3)), dtype=float)
+
+
+def load(folder: Path) -> Retargeted:
+    """The stage's output as ``run`` wrote it."""
+    import numpy as np
+
+    hand = folder / "hand_qpos.npy"
+    return Retargeted(
+        np.load(folder / "pregrasp_qpos.npy", allow_pickle=False),
+        json.loads((folder / "report.json").read_text()),
+        np.load(hand, allow_pickle=False) if hand.is_file() else None,
+    )
+
+
 def run(spec: TaskSpec, robot: RobotSpec, src_dir: Path, obj_dir: Path, out: Path) -> None:
     """Solve the pre-grasp for ``robot`` the way its source gives it, and write it into ``out``."""
     import numpy as np
 
+    from task_compiler.objects import stage as objects_stage
+
     demo = source_stage.load(src_dir)
-    obj = json.loads((obj_dir / objects.OBJECT_JSON).read_text())
+    obj = objects_stage.load(obj_dir)
     ob = _obstacles(demo, obj, obj_dir)
     if spec.grabnet is not None:
         res, origin, extra = from_grabnet(robot, demo, obj, obj_dir, ob, spec.grabnet)
