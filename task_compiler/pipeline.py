@@ -24,25 +24,36 @@ from task_compiler.retarget import stage as retarget_stage
 from task_compiler.robots import RobotSpec, get_robot
 from task_compiler.sources import stage as source_stage
 from task_compiler.taskspec import TaskSpec, load_task_file
+from task_compiler.types import StageContext
 
 # Stage implementations (mujoco, trimesh, coacd, scipy) are imported inside the functions that
 # run them, so a fully cached compile never pays for their import.
 
 
+#: The stages in the order they run, each a module with ``key(ctx)``, ``run(ctx, out)`` and
+#: ``load(folder)``; the bundle stage (bundle/assemble.py) follows them under the store's lock.
+STAGES = (("source", source_stage), ("objects", objects_stage), ("retarget", retarget_stage))
+
+
+def context(spec: TaskSpec, robot: RobotSpec) -> StageContext:
+    """A compile's context with every stage's key, each computed once, in the order the keys
+    depend on each other (suite objects follow the source, a TCDM source follows its object
+    model); a stage whose key is None does not run (a physical label on its own robot needs no IK)."""
+    ctx = StageContext(spec, robot)
+    first = ("source", "objects") if spec.object.shape == "suite" else ("objects", "source")
+    mods = dict(STAGES)
+    for name in (*first, "retarget"):
+        k = mods[name].key(ctx)
+        if k is not None:
+            ctx.keys[name] = k
+    ctx.keys = {n: ctx.keys[n] for n, _ in STAGES if n in ctx.keys}  # in stage order
+    ctx.keys["bundle"] = assemble.key(ctx)
+    return ctx
+
+
 def stage_keys(spec: TaskSpec, robot: RobotSpec) -> dict[str, StageKey]:
-    """Every stage's key, each computed once: suite objects follow the source, a TCDM source follows its object model."""
-    if spec.object.shape == "suite":
-        src = source_stage.key(spec)
-        obj = objects_stage.key(spec, src)
-    else:
-        obj = objects_stage.key(spec)
-        src = source_stage.key(spec, obj)
-    keys = {"source": src, "objects": obj}
-    rt = retarget_stage.key(spec, robot, src, obj)
-    if rt is not None:
-        keys["retarget"] = rt
-    keys["bundle"] = assemble.key(spec, robot, src, obj, rt)
-    return keys
+    """Every stage's key (``context``'s)."""
+    return context(spec, robot).keys
 
 
 def compile_task(
@@ -69,16 +80,13 @@ def compile_task(
 
         return tcdm_profile.compile_profile(spec, out_root, tcdm_root, allow_warnings=allow_warnings)
     robot = get_robot(robot_name or spec.robot, hand_spec=hand_spec)
-    keys = stage_keys(spec, robot)
-    hits: dict[str, bool] = {}
-    src_dir, hits["source"] = cache.run(keys["source"], lambda out: source_stage.run(spec, out))
-    obj_dir, hits["objects"] = cache.run(keys["objects"], lambda out: objects_stage.run(spec, src_dir, out))
-    rt_dir = None
-    if "retarget" in keys:
-        rt_dir, hits["retarget"] = cache.run(keys["retarget"], lambda out: retarget_stage.run(spec, robot, src_dir, obj_dir, out))
+    ctx = context(spec, robot)
+    for name, stage in STAGES:  # each stage from the cache, or run into it
+        if name in ctx.keys:
+            ctx.dirs[name], ctx.hits[name] = cache.run(ctx.keys[name], lambda out, stage=stage: stage.run(ctx, out))
     home = bundle_home(out_root, str(spec.task_id), robot.name)
     with lock(home):  # one writer per task/robot at a time: a concurrent compile finds this one's bundle
-        return assemble.assemble(spec, robot, keys, hits, src_dir, obj_dir, rt_dir, home, cache, allow_warnings, t0)
+        return assemble.assemble(ctx, home, cache, allow_warnings, t0)
 
 
 def resolve_fidelity(spec: TaskSpec, robot_name: str | None, fidelity: str | None) -> str:

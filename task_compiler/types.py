@@ -10,6 +10,8 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     import numpy as np
 
+    from task_compiler.cache import StageKey
+
 from task_compiler.errors import TaskCompilerError
 
 #: PLA, the density TCDM used for every object [kg/m^3].
@@ -309,3 +311,17 @@ class TaskSpec:
     pregrasp: dict[str, Any] | None = None
     #: GrabNet predictions replacing the pre-grasp (``--grasp``)
     grabnet: GrabNetConfig | None = None
+
+
+@dataclass
+class StageContext:
+    """What every stage reads, one object through the compile: the task, the robot it compiles
+    onto, and the earlier stages' keys and cached output folders (``keys[name]``,
+    ``dirs[name]``), filled in stage order by ``pipeline.compile_task``. Each stage module
+    exposes ``key(ctx)``, ``run(ctx, out)`` and ``load(folder)`` over it."""
+
+    spec: TaskSpec
+    robot: Any = None  # robots.RobotSpec (None for the stages that come before the robot)
+    keys: dict[str, StageKey] = field(default_factory=dict)
+    dirs: dict[str, Path] = field(default_factory=dict)
+    hits: dict[str, bool] = field(default_factory=dict)  # each stage: its output came from the cache

@@ -21,9 +21,8 @@ import numpy as np
 
 from task_compiler.bundle.scene import OBJECT_BODY, OBJECT_JOINT, TABLE_GEOM, build_scene
 from task_compiler.objects import stage as objects_stage
-from task_compiler.objects.build import load_object
 from task_compiler.paths import cache_dir
-from task_compiler.pipeline import Cache, stage_keys
+from task_compiler.pipeline import STAGES, Cache, context
 from task_compiler.robots import get_robot
 from task_compiler.sources import stage as source_stage
 from task_compiler.taskspec import load_task_file
@@ -43,10 +42,11 @@ def main() -> None:
     spec = load_task_file(args.task)
     robot = get_robot(spec.robot)
     cache = Cache(cache_dir())
-    keys = stage_keys(spec, robot)
-    src, _ = cache.run(keys["source"], lambda o: source_stage.run(spec, o))
-    objd, _ = cache.run(keys["objects"], lambda o: objects_stage.run(spec, src, o))
-    demo, obj = source_stage.load(src), load_object(objd)
+    ctx = context(spec, robot)
+    for name in ("source", "objects"):
+        ctx.dirs[name], _ = cache.run(ctx.keys[name], lambda o, name=name: dict(STAGES)[name].run(ctx, o))
+    src, objd = ctx.dirs["source"], ctx.dirs["objects"]
+    demo, obj = source_stage.load(src), objects_stage.load(objd)
     p0, q0 = demo.trajectory.position[0], demo.trajectory.quaternion[0]
     sspec, _ = build_scene(robot, obj, objd, spec.control, np.zeros(robot.nq), np.concatenate([p0, q0]))
     # weld the object at its start pose for IK

@@ -26,7 +26,7 @@ from task_compiler.robots import model_hash as robot_model_hash
 from task_compiler.sources import get_source
 from task_compiler.sources import stage as source_stage
 from task_compiler.tools import tool_versions
-from task_compiler.types import RESTING_TOLERANCE, ObjectTrajectory, TaskSpec
+from task_compiler.types import RESTING_TOLERANCE, ObjectTrajectory, StageContext, TaskSpec
 
 STAGE_VERSION = 3
 
@@ -41,8 +41,9 @@ class CompileResult:
     report_table: str = ""
 
 
-def key(spec: TaskSpec, robot: RobotSpec, src: StageKey, obj: StageKey, rt: StageKey | None = None) -> StageKey:
+def key(ctx: StageContext) -> StageKey:
     """The bundle's build key: the task's settings, the stages' keys and the robot model."""
+    spec, robot, src, obj, rt = ctx.spec, ctx.robot, ctx.keys["source"], ctx.keys["objects"], ctx.keys.get("retarget")
     config = {"robot": robot.name, "control": spec.control.to_dict(), "reward": spec.reward.to_dict(), "task_id": str(spec.task_id), "description": spec.description}
     inputs = {"source": src.digest, "objects": obj.digest, "robot_model": robot_model_hash(robot)}
     if rt is not None:
@@ -87,7 +88,7 @@ class Inputs:
         return np.concatenate([self.trajectory.position[0], self.trajectory.quaternion[0]])
 
 
-def load_inputs(spec: TaskSpec, robot: RobotSpec, src_dir: Path, obj_dir: Path, rt_dir: Path | None) -> Inputs:
+def load_inputs(ctx: StageContext) -> Inputs:
     """The stages' outputs read back through each stage's ``load``; the resting check; the
     pre-grasp (the retarget stage's, else the source's label for this robot) and the placement."""
     import numpy as np
@@ -97,7 +98,8 @@ def load_inputs(spec: TaskSpec, robot: RobotSpec, src_dir: Path, obj_dir: Path, 
     from task_compiler.retarget import stage as retarget_stage
     from task_compiler.sources import animator
 
-    demo = source_stage.load(src_dir)
+    spec, robot, obj_dir, rt_dir = ctx.spec, ctx.robot, ctx.dirs["objects"], ctx.dirs.get("retarget")
+    demo = source_stage.load(ctx.dirs["source"])
     obj = objects_stage.load(obj_dir)
     resting_tol = RESTING_TOLERANCE.get(demo.source_kind, RESTING_TOLERANCE["animator"])
     if obj.get("kind") != "articulated":  # an articulated object hangs on its joints: the gate checks its start state instead
@@ -154,11 +156,12 @@ def build_arrays(inp: Inputs, robot: RobotSpec) -> dict[str, Any]:
     return arrays
 
 
-def build_manifest(spec: TaskSpec, robot: RobotSpec, keys: dict[str, StageKey], version: str, inp: Inputs, model: Any) -> dict[str, Any]:
+def build_manifest(ctx: StageContext, version: str, inp: Inputs, model: Any) -> dict[str, Any]:
     """manifest.json: identity, stage keys, sources, provenance, control, reward, the robot's and
     the object's tables, and the validation settings."""
     from task_compiler.bundle.scene import INTEGRATOR_NOTE
 
+    spec, robot, keys = ctx.spec, ctx.robot, ctx.keys
     demo, obj, articulated = inp.demo, inp.obj, inp.articulated
     retarget_figures: dict[str, float] = {}
     if inp.retargeted is not None:
@@ -209,12 +212,11 @@ def build_manifest(spec: TaskSpec, robot: RobotSpec, keys: dict[str, StageKey], 
     }
 
 
-def assemble(
-    spec: TaskSpec, robot: RobotSpec, keys: dict[str, StageKey], hits: dict[str, bool], src_dir: Path, obj_dir: Path, rt_dir: Path | None, home: Path, cache: Cache, allow_warnings: bool, t0: float
-) -> CompileResult:
+def assemble(ctx: StageContext, home: Path, cache: Cache, allow_warnings: bool, t0: float) -> CompileResult:
     """The bundle stage (under the store's lock): up to date, or a new version written and validated:
     the inputs loaded, the scene built, the arrays and the manifest made, the gate run on the
     temporary folder, the folder renamed into place."""
+    spec, robot, keys, hits = ctx.spec, ctx.robot, ctx.keys, ctx.hits
     existing = find_up_to_date(home, keys["bundle"].digest)
     if existing is not None:
         hits["bundle"] = True
@@ -226,16 +228,16 @@ def assemble(
     from task_compiler.bundle.scene import build_scene, scene_xml
     from task_compiler.bundle.writer import write_bundle
 
-    inp = load_inputs(spec, robot, src_dir, obj_dir, rt_dir)
+    inp = load_inputs(ctx)
     tr = inp.trajectory
-    scene_spec, files = build_scene(robot, inp.obj, obj_dir, spec.control, inp.pregrasp, inp.object_start(), focus=tr.position[0] if inp.articulated else None, offset=inp.offset)
+    scene_spec, files = build_scene(robot, inp.obj, ctx.dirs["objects"], spec.control, inp.pregrasp, inp.object_start(), focus=tr.position[0] if inp.articulated else None, offset=inp.offset)
     model = scene_spec.compile()
     bundle_files: dict[str, Any] = {bundle_schema.SCENE: scene_xml(scene_spec, files)}
     for rel, src in files.values():
         bundle_files[f"meshes/{rel}"] = Path(src)
     arrays = build_arrays(inp, robot)  # before the manifest: it may add a note
     version = next_version(home)
-    manifest = build_manifest(spec, robot, keys, version, inp, model)
+    manifest = build_manifest(ctx, version, inp, model)
     report_holder: dict[str, Any] = {}
     gate = make_gate(
         manifest, arrays, spec.path, allow_warnings, report_holder, fix="fix the task file (run task-compiler validate on a bundle for the full table)", strict_fix="fix it or drop --strict"

@@ -12,11 +12,13 @@ from task_compiler.cache import StageKey
 from task_compiler.hashing import sha256_file, sha256_json
 from task_compiler.objects import STAGE_VERSION
 from task_compiler.tools import tool_versions
-from task_compiler.types import TaskSpec
+from task_compiler.types import StageContext
 
 
-def key(spec: TaskSpec, src: StageKey | None = None) -> StageKey:
-    """src: the source stage's key (needed for a suite object, which the source places)."""
+def key(ctx: StageContext) -> StageKey:
+    """The objects stage's key; a suite object, which the source places, reads the source stage's
+    key from ``ctx.keys["source"]``."""
+    spec, src = ctx.spec, ctx.keys.get("source")
     inputs = {}
     if spec.object.shape == "mesh":
         f = Path(spec.object.params["file"])
@@ -42,12 +44,12 @@ def load(folder: Path) -> dict[str, Any]:
     return load_object(folder)
 
 
-def run(spec: TaskSpec, src_dir: Path, out: Path) -> None:
+def run(ctx: StageContext, out: Path) -> None:
     """Build the object into ``out``; a suite object where the source stage's demonstration placed it."""
     from task_compiler.objects.build import build_object
 
-    obj_spec = spec.object
+    obj_spec = ctx.spec.object
     if obj_spec.shape == "suite":
-        placement = json.loads((src_dir / "demo.json").read_text()).get("scene_placement") or {}
+        placement = json.loads((ctx.dirs["source"] / "demo.json").read_text()).get("scene_placement") or {}
         obj_spec = replace(obj_spec, params={**obj_spec.params, "placement": placement})
     build_object(obj_spec, out)

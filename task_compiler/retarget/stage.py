@@ -30,7 +30,7 @@ from task_compiler.robots import pregrasp_vector as robot_pregrasp_vector
 from task_compiler.sources import get_source
 from task_compiler.sources import stage as source_stage
 from task_compiler.tools import tool_versions
-from task_compiler.types import PREGRASP_CLEARANCE, Demonstration, GrabNetConfig, TaskSpec
+from task_compiler.types import PREGRASP_CLEARANCE, Demonstration, GrabNetConfig, StageContext, TaskSpec
 
 if TYPE_CHECKING:
     import numpy as np
@@ -47,8 +47,9 @@ REACH_MARGIN = 0.03
 Solved = tuple["PregraspResult", str, dict[str, Any]]
 
 
-def key(spec: TaskSpec, robot: RobotSpec, src: StageKey, obj: StageKey) -> StageKey | None:
+def key(ctx: StageContext) -> StageKey | None:
     """The pre-grasp IK stage's key, or None where the pre-grasp needs no IK (a physical label on its own robot)."""
+    spec, robot, src, obj = ctx.spec, ctx.robot, ctx.keys["source"], ctx.keys["objects"]
     pre = spec.pregrasp or {}
     gn = spec.grabnet
     by_tips = "fingertips" in pre
@@ -119,13 +120,14 @@ def load(folder: Path) -> Retargeted:
     )
 
 
-def run(spec: TaskSpec, robot: RobotSpec, src_dir: Path, obj_dir: Path, out: Path) -> None:
-    """Solve the pre-grasp for ``robot`` the way its source gives it, and write it into ``out``."""
+def run(ctx: StageContext, out: Path) -> None:
+    """Solve the pre-grasp for ``ctx.robot`` the way its source gives it, and write it into ``out``."""
     import numpy as np
 
     from task_compiler.objects import stage as objects_stage
 
-    demo = source_stage.load(src_dir)
+    spec, robot, obj_dir = ctx.spec, ctx.robot, ctx.dirs["objects"]
+    demo = source_stage.load(ctx.dirs["source"])
     obj = objects_stage.load(obj_dir)
     ob = _obstacles(demo, obj, obj_dir)
     if spec.grabnet is not None:

@@ -13,14 +13,16 @@ from pathlib import Path
 from task_compiler.cache import StageKey
 from task_compiler.sources import get_source
 from task_compiler.tools import tool_versions
-from task_compiler.types import Demonstration, ObjectTrajectory, SourceFile, TaskSpec
+from task_compiler.types import Demonstration, ObjectTrajectory, SourceFile, StageContext
 
 #: the optional per-frame arrays a Demonstration may carry, as stored in demo.npz
 _EXTRA = ("hand_qpos", "object_joint_qpos", "human_keypoints", "contact_targets")
 
 
-def key(spec: TaskSpec, obj: StageKey | None = None) -> StageKey:
-    """The source stage's key. obj: the objects stage's key (needed by a source that follows it, a TCDM file)."""
+def key(ctx: StageContext) -> StageKey:
+    """The source stage's key; a source that follows the objects stage (a TCDM file) reads its key
+    from ``ctx.keys["objects"]``."""
+    spec, obj = ctx.spec, ctx.keys.get("objects")
     src = get_source(spec.source, spec.path)
     if src.follows_objects and obj is None:
         raise ValueError(f"the {spec.source} source's key follows the objects stage's: pass its key (pipeline.stage_keys does)")
@@ -28,11 +30,11 @@ def key(spec: TaskSpec, obj: StageKey | None = None) -> StageKey:
     return StageKey("source", src.stage_version, config, {}, tool_versions(*src.tools))
 
 
-def run(spec: TaskSpec, out: Path) -> None:
+def run(ctx: StageContext, out: Path) -> None:
     """Read the task's input and write the Demonstration into ``out``."""
     import numpy as np
 
-    demo = get_source(spec.source, spec.path).load(spec)
+    demo = get_source(ctx.spec.source, ctx.spec.path).load(ctx.spec)
     tr = demo.trajectory
     extra = {k: getattr(demo, k) for k in _EXTRA if getattr(demo, k) is not None}
     np.savez(out / "demo.npz", time=tr.time, position=tr.position, quaternion=tr.quaternion, **extra)
