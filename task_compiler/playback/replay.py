@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from task_compiler.bundle.index import SceneIndex
 from task_compiler.mjutil import is_under
 from task_compiler.playback.rollout import Rollout
 from task_compiler.playback.scene import Composed
@@ -52,10 +53,11 @@ def _rot_deg(Ra: np.ndarray, Rb: np.ndarray) -> float:
     return float(np.degrees(matrix_angle(Ra, Rb)))
 
 
-def replay(c: Composed, ro: Rollout, q: np.ndarray, q_start: np.ndarray, targets: np.ndarray, bundle_model: mujoco.MjModel, substeps: int, ref_com: np.ndarray) -> ReplayReport:
+def replay(c: Composed, ro: Rollout, q: np.ndarray, q_start: np.ndarray, targets: np.ndarray, bundle_model: mujoco.MjModel, index: SceneIndex, substeps: int, ref_com: np.ndarray) -> ReplayReport:
     """Drive ``c`` with the arm's joint targets ``q`` (T, n) from ``q_start`` and the hand's
     servo targets of the rollout, from the rollout's start state (the arm at ``q_start``, at
-    rest). ``targets``: the root body's target poses (T, 4, 4)."""
+    rest). ``targets``: the root body's target poses (T, 4, 4); ``index``: the bundle model's
+    SceneIndex, whose object body and table geom the composed scene keeps by name."""
     from task_compiler.runtime.reward import ErrorTracker
 
     m = c.model
@@ -66,13 +68,13 @@ def replay(c: Composed, ro: Rollout, q: np.ndarray, q_start: np.ndarray, targets
     fingers = list(ro.hand.hand_actuators)
     d.ctrl[c.hand_act] = ro.start_ctrl[fingers]
     mujoco.mj_forward(m, d)
-    obj = _object_body(m, bundle_model, ro)
+    obj = m.body(bundle_model.body(index.object_body).name).id
     tracker = ErrorTracker(ref_com[1:])
     n = len(c.arm_act)
     peak_v, peak_t = np.zeros(n), np.zeros(n)
     effort, over = np.array(c.arm.effort), 0
     pe, re, vs, qs, com, full = [], [], [], [d.qpos[c.arm_qpos].copy()], [d.xipos[obj].copy()], [d.qpos.copy()]
-    table = _table_geom(m)
+    table = m.geom(bundle_model.geom(index.table_geom).name).id
     hand_geoms = {g for g in range(m.ngeom) if is_under(m, int(m.geom_bodyid[g]), c.root_body)}
     pen = 0.0
     prev = q_start
@@ -150,23 +152,6 @@ def _find_joint(m: mujoco.MjModel, name: str, prefix: str) -> int | None:
             return m.joint(n).id
         except KeyError:
             continue
-    return None
-
-
-def _object_body(m: mujoco.MjModel, bm: mujoco.MjModel, ro: Rollout) -> int:
-    from task_compiler.bundle.scene import OBJECT_BODY
-
-    names = [bm.body(i).name for i in range(bm.nbody)]
-    obj = next(n for n in names if n == OBJECT_BODY or n.endswith("/" + OBJECT_BODY))
-    return m.body(obj).id
-
-
-def _table_geom(m: mujoco.MjModel) -> int | None:
-    from task_compiler.world import TABLE_GEOM
-
-    for g in range(m.ngeom):
-        if m.geom(g).name in (TABLE_GEOM, "table_contact") or m.geom(g).name.endswith("/" + TABLE_GEOM):
-            return g
     return None
 
 

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from task_compiler.bundle.index import SceneIndex
 from task_compiler.errors import TaskCompilerError
 from task_compiler.playback.arms import arm_spec
 from task_compiler.playback.ik import Solved, place_base, solve_track
@@ -103,7 +104,7 @@ def playback(bundle, policy: str | Path | None, arm: str = "franka", base: Base 
     c = compose(bundle, arm, base)
     if ro.task_draw is not None:  # the box this episode drew (dmanus-sim2real), in the composed scene too
         ro.task_draws.apply(c.model, ro.task_draw, c.model.geom(ro.task_draw["geom"]).id)
-    rep = replay(c, ro, q, q_start, targets, bm, int(bundle.manifest["control"]["substeps"]), ro.ref_com)
+    rep = replay(c, ro, q, q_start, targets, bm, SceneIndex.of(bm, bundle.manifest), int(bundle.manifest["control"]["substeps"]), ro.ref_com)
     vel = np.diff(solved.q, axis=0) / ro.dt
     acc = np.diff(vel, axis=0) / ro.dt
     return Playback(ro, solved, c, rep, rows, track, vel, acc)
