@@ -344,7 +344,7 @@ class TaskEnv(gym.Env):
             if seed is not None or self._task_rs is None:  # TCDM's task RandomState: a seed starts it anew
                 self._task_rs = np.random.RandomState(seed if seed is not None else int(self.np_random.integers(2**31)))
             self.task_sample = self.task_rand.draw(self.model, self._task_rs)
-        if self._start_data is not None and self.randomization is None and self.task_rand is None:
+        if self._start_data is not None and self._fixed_model:
             # the start state computed at the first reset, copied whole (the physics is deterministic,
             # so this is what resetting, setting and forwarding again gives, bit for bit)
             mujoco.mj_copyData(self.data, self.model, self._start_data)
@@ -367,6 +367,12 @@ class TaskEnv(gym.Env):
         self._live = True
         return obs, info
 
+    @property
+    def _fixed_model(self) -> bool:
+        """No reset changes the model (no randomisation, no task draw): the first reset's start
+        state is kept and copied at every later one."""
+        return self.randomization is None and self.task_rand is None
+
     def _start_state(self) -> None:
         """The episode's start state from the bundle (``pregrasp_mode``); kept for the next reset
         where no randomisation changes the model."""
@@ -383,7 +389,7 @@ class TaskEnv(gym.Env):
             self._set_full_state(arrays["start_qpos"], arrays["start_qvel"])
         else:
             self._set_state(self.pre_qpos)
-        if self.randomization is None and self.task_rand is None:
+        if self._fixed_model:
             self._start_data = mujoco.MjData(self.model)
             mujoco.mj_copyData(self._start_data, self.model, self.data)
 
