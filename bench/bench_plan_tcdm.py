@@ -68,7 +68,7 @@ def main() -> None:
             tcdm_gap = float(np.max(np.abs(t.motion_planned_qpos[:nq] - t.initialized_qpos[:nq])))
             for robot in [t.robot] if args.robots == "own" else args.robots.split(","):
                 try:
-                    b = compile_task(f, robot, Path(tmp) / "out", cache).bundle
+                    b = compile_task(f, robot, Path(tmp) / "out", cache, fidelity="compiler").bundle
                 except Exception as e:  # report, keep going
                     rows.append((name, robot, False, np.nan, np.nan, np.nan, 0.0, f"compile: {e}"[:60], tcdm_gap))
                     continue

@@ -186,3 +186,14 @@ def test_two_plans_of_one_bundle_at_once_write_one_version(sphere_bundle, tmp_pa
     assert [p.returncode for p in procs] == [0, 0], outs
     assert sum("written:" in o for o in outs) == 1 and sum("up to date" in o for o in outs) == 1, outs
     assert sorted(p.name for p in home.glob("v*")) == ["v1", "v2"]
+
+
+def test_a_tcdm_profile_bundle_is_not_planned_but_told_why(tcdm_tree, tmp_path, shared_cache, capsys):
+    """TCDM's profile carries TCDM's own planned start: `plan` says so in one line and names the fix."""
+    from task_compiler.pipeline import Cache, compile_task
+
+    b = compile_task(tcdm_tree / "trajectories" / "duck_lift.npz", None, tmp_path / "out", Cache(shared_cache), tcdm_root=tcdm_tree).bundle
+    assert main(["plan", str(b)]) != 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "TCDM-profile bundle" in err[0] and "--fidelity compiler" in err[0], err
+    assert [p.name for p in b.parent.iterdir() if p.name.startswith("v")] == [b.name]  # nothing written

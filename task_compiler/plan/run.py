@@ -31,6 +31,14 @@ def plan_bundle(path, steps: int = PlanConfig.steps, seed: int = 0, iterations: 
     from task_compiler.bundle.store import lock
 
     b = read_bundle(path)
+    if "planned_qpos" in b.arrays:  # the TCDM profile: TCDM's own scene and its planned start state
+        from task_compiler.errors import TaskCompilerError
+
+        raise TaskCompilerError(
+            "a TCDM-profile bundle starts from the TCDM file's own planned state (motion_planned): there is no approach to plan",
+            where=b.path,
+            fix="plan a compiler-profile bundle instead (compile the task file with --fidelity compiler --plan)",
+        )
     with lock(b.path.parent, "plan"):
         done = planned_version(b, steps, seed, iterations, population)
         if done is not None:
