@@ -249,8 +249,19 @@ def figures_of(record: dict) -> list[dict]:
 
 def section_record(record: dict) -> dict:
     """``record`` with its report fields: section, title and figures."""
+    from dataclasses import asdict
+
+    from task_compiler.train.ppo import PRESETS
+
     prof = record.get("profile", "TCDM profile")
-    title = f"{record['task']}, `{record['preset']}`, seed {record['seed']}, {prof}"
+    base = asdict(PRESETS["pgdm"])
+    ppo = record.get("ppo") or {}
+
+    def text(v):
+        return ",".join(map(str, v)) if isinstance(v, list | tuple) else str(v)
+
+    diff = ", ".join(f"{k} {text(v)}" for k, v in ppo.items() if k in base and text(base[k]) != text(v))
+    title = f"{record['task']}, `{record['preset']}`, seed {record['seed']}, {prof}" + (f" (PGDM's settings but {diff})" if diff else "")
     return {**record, "section": "Learning", "title": title, "figures": figures_of(record)}
 
 
