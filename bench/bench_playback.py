@@ -27,9 +27,9 @@ RESULTS = REPO / "bench" / "results" / "playback.json"
 
 #: case -> (task file stem, robot (None: its own), fidelity, plan, kept policy folder under bench/results/learn)
 CASES = {
-    "dmanus-crackerbox": ("dmanus_crackerbox", None, None, False, "fast-dmanus-crackerbox"),
+    "dmanus-crackerbox": ("dmanus_crackerbox", None, None, False, "fast-fixedlr-dmanus-crackerbox"),
     "dmanus-crackerbox-compiler": ("dmanus_crackerbox", None, "compiler", True, None),
-    "duck-lift": ("duck_lift", None, None, False, "fast-duck-lift"),
+    "duck-lift": ("duck_lift", None, None, False, "fast-fixedlr-duck-lift"),
     "banana-pass1-leap": ("banana_pass1", "leap", None, True, None),
 }
 

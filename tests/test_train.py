@@ -155,7 +155,7 @@ def test_preset_and_overrides_parse_or_name_the_fix():
         ppo_config("fastest")
     fast = ppo_config("fast")
     assert (fast.n_envs, fast.steps_per_iteration, fast.batch_size, fast.net_arch) == (20, 4080, 255, (400, 300))
-    assert fast.normalize_obs and fast.state_dependent_std and fast.learning_rate == 3e-4
+    assert fast.normalize_obs and fast.state_dependent_std and fast.learning_rate == 3e-4 and fast.adaptive_kl == 0.5
     assert TrainConfig(bundle="b", steps=1, ppo=fast).n_envs == 20 and TrainConfig(bundle="b", steps=1).n_envs == 32
     assert TrainConfig(bundle="b", steps=1, n_envs=4, ppo=fast).n_envs == 4
 

@@ -51,7 +51,9 @@ class PPOConfig:
 #: Named settings. ``pgdm`` is the paper's, the reference every other preset is held against.
 #: ``fast``: the jamesheald/TCDM fork's trainer (a state-dependent std, [400, 300] networks,
 #: 20 envs x 204 steps, minibatch 255; docs/learning.md) with observations normalised inside the
-#: policy and SB3's default learning rate, the same for every task (Table 3's rule).
+#: policy and a learning rate from SB3's default 3e-4 that adapts to hold each update's KL near
+#: 0.5 (at a fixed 3e-4, updates of KL 7 and 22 collapsed dmanus-crackerbox at 0.95M), the same
+#: for every task (Table 3's rule).
 PRESETS = {
     "pgdm": PPOConfig(),
     "fast": PPOConfig(
@@ -62,6 +64,7 @@ PRESETS = {
         normalize_obs=True,
         state_dependent_std=True,
         n_envs=20,
+        adaptive_kl=0.5,
     ),
 }
 
