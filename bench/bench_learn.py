@@ -241,6 +241,9 @@ def figures_of(record: dict) -> list[dict]:
         r = _at(rows, mark)
         if r is not None and rows[-1]["steps"] >= mark * 0.98:
             out.append(figure(f"success at {mark / 1e6:g}M (checkpoint {r['steps']})", r["success_pct"], "%", f"error {r['error_mm']:.2f} mm"))
+    last = rows[-1]
+    if not any(abs(last["steps"] - m) <= 0.02 * m for m in (500_000, 1_000_000, 2_000_000, 5_000_000, 10_000_000)):
+        out.append(figure(f"success at the last checkpoint ({last['steps']})", last["success_pct"], "%", f"error {last['error_mm']:.2f} mm"))
     if record.get("last5_mean_success_pct") is not None and len(rows) >= 5:
         span = f"{rows[-5]['steps'] / 1e6:.2f}-{rows[-1]['steps'] / 1e6:.2f}M"
         out.append(figure(f"mean success of the last 5 checkpoints ({span})", record["last5_mean_success_pct"], "%"))
