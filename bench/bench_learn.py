@@ -323,6 +323,8 @@ def refigure(results: Path) -> None:
             print(f"{folder.name}: its kept checkpoint evaluated -> learn/pgdm-{task}.json")
     for path in sorted((results / "learn").glob("*.json")):
         rec = json.loads(path.read_text())
+        if "checkpoints" in rec and "profile" not in rec:  # a record from before runs named their profile
+            rec["profile"] = "compiler profile, planned" if path.stem.endswith("-compiler") else "TCDM profile"
         if "checkpoints" in rec:
             write_json(path, section_record(rec))
             print(f"{path.name}: {len(rec['checkpoints'])} checkpoints, figures redone")
