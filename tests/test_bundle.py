@@ -132,8 +132,7 @@ def test_failed_check_leaves_no_bundle(tmp_path):
 
 
 WRITER = """
-import sys, time
-sys.path.insert(0, {repo!r})
+import time
 from tests.test_bundle import _write
 from pathlib import Path
 def slow(rel):
@@ -147,7 +146,8 @@ def test_killed_writer_leaves_no_bundle_and_keeps_previous(tmp_path):
     repo = str(Path(__file__).resolve().parent.parent)
     v1 = _write(tmp_path / "v1")
     before = {p.name: p.read_bytes() for p in v1.rglob("*") if p.is_file()}
-    proc = subprocess.Popen([sys.executable, "-c", WRITER.format(repo=repo, dest=str(tmp_path / "v2"))], stdout=subprocess.PIPE, text=True)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [repo, os.environ.get("PYTHONPATH")]))}  # tests/ importable in the child
+    proc = subprocess.Popen([sys.executable, "-c", WRITER.format(dest=str(tmp_path / "v2"))], stdout=subprocess.PIPE, text=True, env=env)
     line = proc.stdout.readline()  # the writer is mid-way: one file written, sleeping
     assert line.startswith("wrote")
     assert list(tmp_path.glob(f"{TMP_PREFIX}v2-*"))
