@@ -446,6 +446,7 @@ def test_target_kl_reaches_sb3(bundle):
     assert on.target_kl == 0.02 and off.target_kl is None
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("target, factor", [(1e-12, 1 / 1.5), (1e6, 1.5)])
 def test_adaptive_kl_moves_the_rate_per_update_and_a_resume_keeps_it(bundle, tmp_path, target, factor):
     """An update whose mean KL is past twice the target divides the rate by 1.5, one below half
