@@ -1,6 +1,5 @@
 """The benchmarks' shared harness: what every bench records beside its figures, how it writes them
-(``bench/results/<name>.json``), and the set-up several share (the TCDM tree, a compile into a
-temporary folder, a printed table).
+(``bench/results/<name>.json``), and the set-up several share (the TCDM tree and a compiled TCDM task).
 
 A results file holds the header (command, date, machine, CPU, commit, versions), the bench's
 section in docs/benchmarks.md, its ``figures`` (each a figure, a value and a unit) and whatever raw
@@ -18,10 +17,7 @@ import os
 import platform
 import subprocess
 import sys
-import tempfile
 import time
-from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -188,26 +184,3 @@ def tcdm_bundle(task: str, work: Path, robot: str | None = None, fidelity: str |
     if plan:
         b = plan_bundle(b).bundle or b
     return Path(b)
-
-
-@contextmanager
-def compile_tmp(task: str | Path, robot: str | None = None, **kw: Any) -> Iterator[Path]:
-    """``task`` compiled (``compile_task``) into a temporary folder with its own cache; yields the
-    bundle's folder and removes everything after."""
-    from task_compiler.pipeline import Cache, compile_task
-    from task_compiler.taskspec import find_task
-
-    with tempfile.TemporaryDirectory() as tmp:
-        spec = Path(task) if Path(task).is_file() else find_task(str(task), REPO / "raw_data")
-        res = compile_task(spec, robot, Path(tmp) / "out", Cache(Path(tmp) / "cache"), **kw)
-        yield Path(res.bundle)
-
-
-def table(headers: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
-    """Rows as a fixed-width text table, numbers right-aligned."""
-    cells = [[str(h) for h in headers]] + [[f"{c:.4g}" if isinstance(c, float) else str(c) for c in r] for r in rows]
-    widths = [max(len(r[i]) for r in cells) for i in range(len(headers))]
-    lines = []
-    for r in cells:
-        lines.append("  ".join(c.rjust(w) if c[:1].isdigit() or c[:1] == "-" else c.ljust(w) for c, w in zip(r, widths)).rstrip())
-    return "\n".join(lines)

@@ -208,10 +208,11 @@ def curve(task: str, out: Path, bundle: Path, pregrasp: str, episodes: int, pape
     from task_compiler.bundle.reader import read_bundle
     from task_compiler.bundle.schema import fidelity as profile_of
 
+    b = read_bundle(bundle)
     return {
         "task": task,
         "preset": preset,
-        "profile": f"{profile_of(read_bundle(bundle).manifest)} profile on {read_bundle(bundle).robot}",
+        "profile": f"{profile_of(b.manifest)} profile on {b.robot}",
         "ppo": asdict(preset_config(preset)),
         "seed": 0,
         "table4": {"success_pct": paper[0], "error_mm": paper[1] * 1000},
