@@ -5,6 +5,7 @@ Needs the ``train`` extra (torch CPU 2.13.0, stable-baselines3, tensorboard).
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import platform
@@ -402,6 +403,7 @@ ADAPT_STEP = 1.5
 ADAPT_BOUNDS = (1e-6, 1e-3)
 
 
+@functools.lru_cache(maxsize=1)
 def adaptive_kl_ppo():
     """SB3's PPO with ``adaptive_kl``'s learning rate: after each update the rate moves by
     ADAPT_STEP towards keeping the update's mean approximate KL within [target / 2, 2 target],
