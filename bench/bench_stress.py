@@ -39,9 +39,35 @@ from _common import REPO
 
 SPEED_MAX = 10.0  # [m/s]
 PENETRATION_MAX = 0.005  # [m]
+PALM_MAX = 0.010  # [m]: the palm (or wrist, or mount) no deeper in the table than this
 
 
-def stress(bundle: str, steps: int, segment: int = 100, seed: int = 0) -> dict:
+def palm_and_fingers(env) -> tuple[set[int], set[int]]:
+    """The hand's colliding geoms split: those no finger joint moves (palm, wrist, mount) and the fingers'."""
+    m = env.model
+    fingers = {m.joint(n).id for n in env.bundle.manifest["robot"]["joints"]} - {m.joint(n).id for n in env.bundle.manifest["robot"]["wrist_joints"]}
+
+    def on_finger(b: int) -> bool:
+        while b > 0:
+            if any(m.body_jntadr[b] <= j < m.body_jntadr[b] + m.body_jntnum[b] for j in fingers):
+                return True
+            b = int(m.body_parentid[b])
+        return False
+
+    hand = env.index.hand_geoms(m)
+    finger = {g for g in hand if on_finger(int(m.geom_bodyid[g]))}
+    return hand - finger, finger
+
+
+def unlimit_wrist(env) -> None:
+    """Lift the wrist servos' force limits in memory: the model of ``wrist_arm = "none"`` (and of
+    every bundle before schema 7), from the same pre-grasp."""
+    m = env.model
+    mount = {m.joint(n).id for n in env.bundle.manifest["robot"]["wrist_joints"]}
+    m.actuator_forcelimited[[i for i in range(m.nu) if m.actuator_trnid[i, 0] in mount]] = 0
+
+
+def stress(bundle: str, steps: int, segment: int = 100, seed: int = 0, unlimited_wrist: bool = False) -> dict:
     import mujoco
 
     from task_compiler.bundle.validate import PHYSICS_WARNINGS
@@ -49,8 +75,12 @@ def stress(bundle: str, steps: int, segment: int = 100, seed: int = 0) -> dict:
 
     env = TaskEnv(bundle)
     m = env.model
+    if unlimited_wrist:
+        unlimit_wrist(env)
+    palm, finger = palm_and_fingers(env)
+    table = env.index.table_geom
     rng = np.random.default_rng(seed)
-    out = {"bundle": bundle, "steps": steps, "warnings": 0, "first": "", "blowups": 0, "penetration": 0.0, "pair": ""}
+    out = {"bundle": bundle, "steps": steps, "warnings": 0, "first": "", "blowups": 0, "penetration": 0.0, "pair": "", "palm_table": 0.0, "finger_table": 0.0, "unlimited_wrist": unlimited_wrist}
     ob = env.obj_body
     vel = np.zeros(6)
     t0 = time.perf_counter()
@@ -80,6 +110,12 @@ def stress(bundle: str, steps: int, segment: int = 100, seed: int = 0) -> dict:
         if np.linalg.norm(vel[3:]) > SPEED_MAX:
             out["blowups"] += 1
         if d.ncon:
+            for g1, g2, dist in zip(d.contact.geom1[: d.ncon], d.contact.geom2[: d.ncon], d.contact.dist[: d.ncon]):
+                other = int(g2) if g1 == table else int(g1) if g2 == table else -1
+                if other in palm:
+                    out["palm_table"] = max(out["palm_table"], float(-dist))
+                elif other in finger:
+                    out["finger_table"] = max(out["finger_table"], float(-dist))
             i = int(np.argmin(d.contact.dist[: d.ncon]))
             if -d.contact.dist[i] > out["penetration"]:
                 out["penetration"] = float(-d.contact.dist[i])
@@ -156,7 +192,8 @@ def _compile_all(args, tmp: Path) -> list[tuple[str, str]]:
 
 
 def _row(name: str, r: dict) -> str:
-    return f"{name:36s} {r['steps']:7d} {r['warnings']:5d} {r['blowups']:6d} {r['penetration'] * 1000:6.1f} {r['rate']:7.0f}  {r['pair']}; {r['first'] or '-'}"
+    parts = f"{r['palm_table'] * 1000:6.1f} {r['finger_table'] * 1000:6.1f}" if "palm_table" in r else f"{'-':>6s} {'-':>6s}"
+    return f"{name:36s} {r['steps']:7d} {r['warnings']:5d} {r['blowups']:6d} {r['penetration'] * 1000:6.1f} {parts} {r['rate']:7.0f}  {r['pair']}; {r['first'] or '-'}"
 
 
 def main() -> None:
@@ -169,6 +206,7 @@ def main() -> None:
     ap.add_argument("-j", type=int, default=2)
     ap.add_argument("--results", help="JSON-lines file of finished rows: printed, not rerun; new rows appended")
     ap.add_argument("--minutes", type=float, help="start no new bundle after this many minutes")
+    ap.add_argument("--unlimited-wrist", action="store_true", help='lift the wrist servos\' force limits in memory (wrist_arm = "none", the model before schema 7)')
     ap.add_argument("--confirm", action="store_true", help="with --results: replay each TCDM-profile bundle's first warning in TCDM's original env")
     ap.add_argument("--summary", action="store_true", help="with --results: write the figures of the rows it holds (bench/results/<FILE stem>.json), running nothing")
     args = ap.parse_args()
@@ -184,12 +222,12 @@ def main() -> None:
     if args.results and Path(args.results).is_file():
         for line in Path(args.results).read_text().splitlines():
             r = json.loads(line)
-            if r["steps"] == args.steps and r.get("segment") == args.segment:
+            if r["steps"] == args.steps and r.get("segment") == args.segment and r.get("unlimited_wrist", False) == args.unlimited_wrist:
                 done[r["name"]] = r
     with tempfile.TemporaryDirectory() as tmp:
         bundles = _compile_all(args, Path(tmp))
         t_start = time.perf_counter()  # --minutes counts the stepping, not the compiles
-        print(f"{'bundle':36s} {'steps':>7s} {'warn':>5s} {'>10m/s':>6s} {'pen mm':>6s} {'steps/s':>7s}  deepest pair; first warning", flush=True)
+        print(f"{'bundle':36s} {'steps':>7s} {'warn':>5s} {'>10m/s':>6s} {'pen mm':>6s} {'palm':>6s} {'finger':>6s} {'steps/s':>7s}  deepest pair; first warning", flush=True)
         rows: dict[str, dict] = {}
         for name, _ in bundles:
             if name in done:
@@ -202,7 +240,7 @@ def main() -> None:
             while pending or running:
                 while pending and len(running) < args.j and (args.minutes is None or (time.perf_counter() - t_start) / 60 < args.minutes):
                     name, b = pending.pop(0)
-                    running.append((name, pool.submit(stress, b, args.steps, args.segment)))
+                    running.append((name, pool.submit(stress, b, args.steps, args.segment, 0, args.unlimited_wrist)))
                 if not running:
                     break
                 name, f = running.pop(0)
@@ -220,6 +258,9 @@ def main() -> None:
         print(f"{len(rows)}/{len(bundles)} bundles run ({left} left: --minutes)" if left else f"{len(rows)}/{len(bundles)} bundles run")
         print(f"{len(warned)}/{len(rows)} with MuJoCo warnings{': ' + ', '.join(warned) if warned else ''}")
         print(f"{clean}/{len(rows)} bundles clean: no MuJoCo warning, no object above {SPEED_MAX:g} m/s, no penetration past {PENETRATION_MAX * 1000:g} mm")
+        palm = [r["palm_table"] for r in rows.values() if "palm_table" in r]
+        if palm:
+            print(f"palm-table penetration past {PALM_MAX * 1000:g} mm: {sum(p > PALM_MAX for p in palm)}/{len(palm)} bundles (deepest {max(palm) * 1000:.1f} mm)")
 
 
 def summary(rows: list[dict], steps: int, source: Path) -> None:
@@ -229,7 +270,8 @@ def summary(rows: list[dict], steps: int, source: Path) -> None:
         sys.exit(f"{source}: no rows of {steps} steps; pass the --steps the run used")
     groups: dict[str, list[dict]] = {}
     for r in rows:
-        groups.setdefault(r["name"].rsplit("[", 1)[1].rstrip("]") + " profile" if "[" in r["name"] else "embedded", []).append(r)
+        group = r["name"].rsplit("[", 1)[1].rstrip("]") + " profile" if "[" in r["name"] else "embedded"
+        groups.setdefault(group + (", wrist unlimited" if r.get("unlimited_wrist") else ""), []).append(r)
     res = _common.Results(source.stem, "Stress", f"{steps} control steps of smooth random actions per bundle, {len(rows)} bundles (rows: {source.name})")
     for group, rs in groups.items():
         warned = sum(bool(r["warnings"]) for r in rs)
@@ -237,6 +279,11 @@ def summary(rows: list[dict], steps: int, source: Path) -> None:
         res.add(f"{group}: bundles with MuJoCo warnings", f"{warned}/{len(rs)}")
         res.add(f"{group}: bundles with the object above {SPEED_MAX:g} m/s", f"{sum(bool(r['blowups']) for r in rs)}/{len(rs)}")
         res.add(f"{group}: deepest penetration, median / max", f"{np.median(pen):.1f} / {pen.max():.1f}", "mm")
+        if all("palm_table" in r for r in rs):
+            palm = np.array([r["palm_table"] for r in rs]) * 1000
+            fing = np.array([r["finger_table"] for r in rs]) * 1000
+            res.add(f"{group}: palm-table penetration past {PALM_MAX * 1000:g} mm", f"{int(np.sum(palm > PALM_MAX * 1000))}/{len(rs)}", "", f"deepest {palm.max():.1f} mm")
+            res.add(f"{group}: palm-table / finger-table penetration, median / max", f"{np.median(palm):.1f} / {palm.max():.1f}; {np.median(fing):.1f} / {fing.max():.1f}", "mm")
         res.add(f"{group}: steps/s per bundle, median", float(np.median([r["rate"] for r in rs])), "steps/s", f"commits {', '.join(sorted({r.get('commit', '?') for r in rs}))}")
     res.write(rows_file=source.name)
 

@@ -130,7 +130,18 @@ def load_task_file(path: str | Path, allow_outside: bool = False) -> TaskSpec:
         object=object_spec,
         config=source.from_file(raw, path),
         pregrasp=raw.get("pregrasp"),
+        wrist_arm=_wrist_arm(control_sec, path),
     )
+
+
+def _wrist_arm(control: dict[str, Any], path: Path) -> str:
+    """``[control] wrist_arm``: the arm class whose limits the wrist servos get."""
+    from task_compiler.robots.wrist import DEFAULT_WRIST_ARM, WRIST_ARM_CHOICES
+
+    arm = control.get("wrist_arm", DEFAULT_WRIST_ARM)
+    if arm not in WRIST_ARM_CHOICES:
+        raise TaskFileError(f"control.wrist_arm = {arm!r} unknown", where=path, fix=f"use one of {', '.join(WRIST_ARM_CHOICES)}")
+    return str(arm)
 
 
 _OBJECT_KEYS = {"name", "shape", "mass", "density", "mass_from", "decomposition", "friction", "rgba"}

@@ -311,6 +311,9 @@ class TaskSpec:
     pregrasp: dict[str, Any] | None = None
     #: GrabNet predictions replacing the pre-grasp (``--grasp``)
     grabnet: GrabNetConfig | None = None
+    #: the arm class the wrist stands for: its servos' force and torque limits in the compiler
+    #: profile (``robots/wrist.WRIST_ARMS``; "none": unlimited)
+    wrist_arm: str = "franka"
 
 
 @dataclass

@@ -23,6 +23,7 @@ from task_compiler.errors import ValidationError
 from task_compiler.hashing import sha256_file
 from task_compiler.robots import RobotSpec, pregrasp_vector
 from task_compiler.robots import model_hash as robot_model_hash
+from task_compiler.robots.wrist import wrist_limits
 from task_compiler.sources import get_source
 from task_compiler.sources import stage as source_stage
 from task_compiler.tools import tool_versions
@@ -45,6 +46,9 @@ def key(ctx: StageContext) -> StageKey:
     """The bundle's build key: the task's settings, the stages' keys and the robot model."""
     spec, robot, src, obj, rt = ctx.spec, ctx.robot, ctx.keys["source"], ctx.keys["objects"], ctx.keys.get("retarget")
     config = {"robot": robot.name, "control": spec.control.to_dict(), "reward": spec.reward.to_dict(), "task_id": str(spec.task_id), "description": spec.description}
+    limits = wrist_limits(spec.wrist_arm)
+    if limits is not None:  # absent for an unlimited wrist, so such a bundle keeps its schema-6 key
+        config["wrist_limits"] = limits.to_dict()
     inputs = {"source": src.digest, "objects": obj.digest, "robot_model": robot_model_hash(robot)}
     if rt is not None:
         inputs["retarget"] = rt.digest
@@ -187,6 +191,7 @@ def build_manifest(ctx: StageContext, version: str, inp: Inputs, model: Any) -> 
             "root_body": robot.root_body,
             "nq": robot.nq,
             "nu": int(model.nu),
+            "wrist_limits": None if (limits := wrist_limits(spec.wrist_arm)) is None else limits.to_dict(),
         },
         "object": {
             "name": obj["name"],
@@ -230,7 +235,9 @@ def assemble(ctx: StageContext, home: Path, cache: Cache, allow_warnings: bool, 
 
     inp = load_inputs(ctx)
     tr = inp.trajectory
-    scene_spec, files = build_scene(robot, inp.obj, ctx.dirs["objects"], spec.control, inp.pregrasp, inp.object_start(), focus=tr.position[0] if inp.articulated else None, offset=inp.offset)
+    scene_spec, files = build_scene(
+        robot, inp.obj, ctx.dirs["objects"], spec.control, inp.pregrasp, inp.object_start(), focus=tr.position[0] if inp.articulated else None, offset=inp.offset, wrist=wrist_limits(spec.wrist_arm)
+    )
     model = scene_spec.compile()
     bundle_files: dict[str, Any] = {bundle_schema.SCENE: scene_xml(scene_spec, files)}
     for rel, src in files.values():

@@ -19,6 +19,9 @@ v6: adds ``episode.randomization`` where the task draws its object anew at every
     dmanus_sim2real: ``{"kind": "tcdm_sim2real", "geom", "friction", "half_width", "priority",
     "source"}``, drawn by ``runtime/randomize.TaskDraws``). v1-v5 bundles read unchanged (absent:
     no draws).
+v7: adds ``robot.wrist_limits`` to compiler-profile bundles: the arm class the wrist stands for and
+    its servos' limits (``{"arm", "force_n", "torque_nm", "source"}``, ``robots/wrist.py``; null:
+    unlimited). v1-v6 bundles read unchanged (absent: the wrist servos as the scene has them).
 """
 
 from __future__ import annotations
@@ -29,8 +32,8 @@ from task_compiler.constants import FIDELITIES  # noqa: F401 - named once there,
 from task_compiler.errors import BundleError
 
 #: The one schema version constant. Readers accept SUPPORTED_SCHEMAS.
-SCHEMA_VERSION = 6
-SUPPORTED_SCHEMAS = (1, 2, 3, 4, 5, 6)
+SCHEMA_VERSION = 7
+SUPPORTED_SCHEMAS = (1, 2, 3, 4, 5, 6, 7)
 OBJECT_KINDS = ("free", "articulated")
 
 MANIFEST = "manifest.json"

@@ -1,0 +1,76 @@
+"""The wrist's force and torque limits: the 6-dof wrist stands for an arm, and its servos push no
+harder than that arm can.
+
+In the compiler profile each wrist servo is force-limited to what the arm it stands for delivers
+at its flange: every slide to ``force`` [N], every hinge to ``torque`` [N m]. The figures are
+the arm's static flange wrench at its ready posture (``playback/arms.ArmSpec.ready``), the same
+along every axis: for a wrench w along one world axis the joints need tau = J^T w, so the
+largest |w| is min_j (effort_j - |gravity_j|) / |(J^T e)_j| (the arm's URDF effort limits, less
+the torque that holds the arm up at that posture), and the smallest over the three axes is kept.
+``tests/test_wrist.py`` recomputes them from the arm's URDF.
+
+Without limits (``wrist_arm = "none"``, TCDM's own model, bundles of schema 6 and older) a wrist
+hinge servo reaches 236-280 N m under exploring actions and levers the palm 62-64 mm into the
+table (bench/bench_penetration.py).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    import mujoco
+
+    from task_compiler.robots.spec import RobotSpec
+
+
+@dataclass(frozen=True)
+class WristLimits:
+    """The arm class a wrist stands for, and its servos' limits."""
+
+    arm: str
+    force: float  # N, each slide servo
+    torque: float  # N m, each hinge servo
+    source: str
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"arm": self.arm, "force_n": self.force, "torque_nm": self.torque, "source": self.source}
+
+
+_DERIVED = "static flange wrench at the ready posture from the URDF's effort limits less gravity (example-robot-data 6.0.0), smallest over the world axes"
+
+#: by arm class (the arms of task-compiler playback); "none" leaves the wrist servos unlimited
+WRIST_ARMS: dict[str, WristLimits] = {
+    "franka": WristLimits("franka", 96.3, 10.3, f"Franka Panda: {_DERIVED}"),
+    "ur5": WristLimits("ur5", 275.5, 27.8, f"UR5: {_DERIVED}"),
+}
+DEFAULT_WRIST_ARM = "franka"  # the arm of the paper's real-world playback (App. E)
+WRIST_ARM_CHOICES = (*WRIST_ARMS, "none")
+
+
+def wrist_limits(arm: str) -> WristLimits | None:
+    """The limits of one arm class; None for "none"."""
+    return None if arm == "none" else WRIST_ARMS[arm]
+
+
+def limit_wrist(spec: mujoco.MjSpec, robot: RobotSpec, limits: WristLimits | None) -> None:
+    """Force-limit the actuators driving the robot's wrist joints in ``spec`` (a tighter limit the
+    model already has is kept)."""
+    import mujoco
+
+    if limits is None:
+        return
+    wrist = set(robot.wrist_joints)
+    for act in spec.actuators:
+        if act.target not in wrist:
+            continue
+        joint = spec.joint(act.target)
+        cap = limits.force if joint.type == mujoco.mjtJoint.mjJNT_SLIDE else limits.torque
+        lo, hi = float(act.forcerange[0]), float(act.forcerange[1])
+        limited = act.forcelimited == mujoco.mjtLimited.mjLIMITED_TRUE or (act.forcelimited == mujoco.mjtLimited.mjLIMITED_AUTO and lo < hi)
+        if limited:
+            act.forcerange = [max(lo, -cap), min(hi, cap)]
+        else:
+            act.forcerange = [-cap, cap]
+        act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE

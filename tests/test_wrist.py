@@ -1,0 +1,102 @@
+"""The wrist's force and torque limits (robots/wrist.py): derived from the arm, applied to the
+compiled scene, recorded in the manifest, chosen by the task file."""
+
+from __future__ import annotations
+
+import json
+
+import mujoco
+import numpy as np
+import pytest
+
+from task_compiler.errors import TaskFileError
+from task_compiler.robots import get_robot
+from task_compiler.robots.wrist import WRIST_ARMS, limit_wrist, wrist_limits
+from task_compiler.taskspec import load_task_file
+from tests.helpers import sphere_task_text
+
+
+@pytest.mark.parametrize("arm", sorted(WRIST_ARMS))
+def test_the_limits_are_the_arms_flange_wrench_at_its_ready_posture(arm):
+    """Recomputed from the arm's URDF: for a wrench along one world axis tau = J^T w, so the largest
+    is min_j (effort_j - |gravity_j|) / |(J^T e)_j|; the smallest over the axes, to 0.1."""
+    from task_compiler.playback.arms import arm_mjspec, arm_spec
+
+    a = arm_spec(arm)
+    m = arm_mjspec(arm).compile()
+    d = mujoco.MjData(m)
+    for j, v in zip(a.joints, a.ready):
+        d.qpos[m.joint(j).qposadr[0]] = v
+    mujoco.mj_forward(m, d)
+    jp, jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+    mujoco.mj_jacBody(m, d, jp, jr, m.body(a.flange).id)
+    dofs = [m.joint(j).dofadr[0] for j in a.joints]
+    free = np.array(a.effort) - np.abs(d.qfrc_bias[dofs])
+    jac = np.vstack([jp[:, dofs], jr[:, dofs]])
+    best = []
+    for row in np.abs(jac):
+        moved = row > 1e-9
+        best.append(np.min(free[moved] / row[moved]))
+    lim = WRIST_ARMS[arm]
+    assert lim.force == pytest.approx(min(best[:3]), abs=0.051)
+    assert lim.torque == pytest.approx(min(best[3:]), abs=0.051)
+
+
+def test_the_compiled_wrist_saturates_at_the_limits_and_the_manifest_says_so(sphere_bundle):
+    m = mujoco.MjModel.from_xml_path(str(sphere_bundle / "scene.xml"))
+    manifest = json.loads((sphere_bundle / "manifest.json").read_text())
+    lim = manifest["robot"]["wrist_limits"]
+    assert lim["arm"] == "franka" and manifest["schema_version"] == 7
+    wrist = {m.joint(n).id for n in manifest["robot"]["wrist_joints"]}
+    acts = [i for i in range(m.nu) if m.actuator_trnid[i, 0] in wrist]
+    assert len(acts) == 6
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, 0)
+    d.ctrl[:] = m.key_ctrl[0]
+    d.ctrl[acts] = m.actuator_ctrlrange[acts, 1]  # every wrist servo to the far end of its range
+    mujoco.mj_forward(m, d)
+    saturated = 0
+    for i in acts:
+        cap = lim["force_n"] if m.jnt_type[m.actuator_trnid[i, 0]] == mujoco.mjtJoint.mjJNT_SLIDE else lim["torque_nm"]
+        q = d.qpos[m.jnt_qposadr[m.actuator_trnid[i, 0]]]
+        pd = m.actuator_gainprm[i, 0] * d.ctrl[i] + m.actuator_biasprm[i, 1] * q  # the servo's unlimited force (at rest)
+        assert abs(d.actuator_force[i]) == pytest.approx(min(abs(pd), cap)), m.actuator(i).name
+        saturated += abs(pd) > cap
+    assert saturated >= 3  # the hinges (150 N m/rad) and the long slide reach their limits
+    fingers = [i for i in range(m.nu) if i not in acts]
+    assert not m.actuator_forcelimited[fingers].any()  # the hand's own servos as the robot model has them
+
+
+def test_wrist_arm_none_keeps_the_servos_unlimited_and_a_tighter_limit_is_kept():
+    robot = get_robot("adroit")
+    spec = robot.build()
+    limit_wrist(spec, robot, wrist_limits("none"))
+    m = spec.compile()
+    assert not m.actuator_forcelimited[:6].any()
+    spec = robot.build()
+    tight = spec.actuators[3]  # A_ARRx
+    tight.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+    tight.forcerange = [-2.0, 5.0]
+    limit_wrist(spec, robot, wrist_limits("ur5"))
+    m = spec.compile()
+    assert m.actuator_forcerange[3].tolist() == [-2.0, 5.0]
+    assert m.actuator_forcerange[0].tolist() == [-275.5, 275.5] and m.actuator_forcerange[4].tolist() == [-27.8, 27.8]
+
+
+def test_the_task_file_chooses_the_arm_and_the_choice_enters_the_build_key(tmp_path):
+    from task_compiler.bundle import assemble
+    from task_compiler.pipeline import context
+
+    keys = {}
+    for arm in ("franka", "ur5", "none"):
+        p = tmp_path / f"{arm}.toml"
+        p.write_text(sphere_task_text("test-sphere", "").replace("[object]", f'[control]\nwrist_arm = "{arm}"\n[object]'))
+        spec = load_task_file(p)
+        assert spec.wrist_arm == arm
+        keys[arm] = assemble.key(context(spec, get_robot("adroit"))).digest
+    assert len(set(keys.values())) == 3
+    bad = tmp_path / "kuka.toml"
+    bad.write_text(sphere_task_text("test-sphere", "").replace("[object]", '[control]\nwrist_arm = "kuka"\n[object]'))
+    with pytest.raises(TaskFileError) as e:
+        load_task_file(bad)
+    assert "kuka.toml" in str(e.value) and "franka, ur5, none" in str(e.value) and "\n" not in str(e.value)
