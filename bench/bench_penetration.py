@@ -1,13 +1,15 @@
-"""Why hands sink into the table under exploring actions, and what would stop it (#18).
+"""Why hands sink into the table under exploring actions, and what stops it.
 
     python bench/bench_penetration.py [BUNDLE] [--steps 20000]
 
 The stress benchmark's smooth random actions (bang-bang stretches, a restart from the pre-grasp
 every 100 steps) on one bundle (default: sphere-pass onto Adroit, compiled into a temporary
-folder), with variants of the model changed in memory: as compiled; the wrist's hinge servos
-limited to a torque; that and a stiffer table contact (solref time constant). For each: the
-deepest hand-table and object-table/floor penetration, the steps with the object above 10 m/s, and at the deepest hand-table contact the
-contact's normal force, the wrist actuators' forces and torques and the geom.
+folder), with the wrist servos' limits set in memory: unlimited (``wrist_arm = "none"``, the
+model of schema 6 and before); each arm class of ``robots/wrist.WRIST_ARMS`` (franka is the
+compiled default); franka's and a stiffer table contact (solref time constant). For each: the
+deepest palm-table (a hand geom no finger joint moves) and finger-table penetration, the
+object-table/floor penetration, the steps with the object above 10 m/s, and at the deepest
+hand-table contact the contact's normal force, the wrist actuators' forces and torques and the geom.
 """
 
 from __future__ import annotations
@@ -19,13 +21,15 @@ from pathlib import Path
 
 import numpy as np
 from _common import REPO, Results
-from bench_stress import SPEED_MAX  # the stress benchmark's blow-up speed
+from bench_stress import SPEED_MAX, palm_and_fingers  # the stress benchmark's blow-up speed and hand split
 
-VARIANTS = (("as compiled", None, None), ("wrist hinges <= 28 N m", 28.0, None), ("and table solref 0.008 s", 28.0, 0.008))
-#: 28 N m: the rated torque of a UR5e's wrist joints (Universal Robots, UR5e technical specifications)
+from task_compiler.robots.wrist import WRIST_ARMS
+
+#: (name, arm class or None for unlimited, table solref time constant or None for the scene's)
+VARIANTS = (("wrist unlimited", None, None), *((f"wrist as {a}", a, None) for a in WRIST_ARMS), ("wrist as franka, table solref 0.008 s", "franka", 0.008))
 
 
-def probe(bundle: str, steps: int, torque: float | None, timeconst: float | None, seed: int = 0) -> dict:
+def probe(bundle: str, steps: int, arm: str | None, timeconst: float | None, seed: int = 0) -> dict:
     import mujoco
 
     from task_compiler.runtime.env import TaskEnv
@@ -34,10 +38,13 @@ def probe(bundle: str, steps: int, torque: float | None, timeconst: float | None
     m = env.model
     mount = {m.joint(n).id for n in env.bundle.manifest["robot"]["wrist_joints"]}  # the robot table's 6 mount joints
     wrist = [i for i in range(m.nu) if m.actuator_trnid[i, 0] in mount]
-    wrist_hinges = [i for i in wrist if m.jnt_type[m.actuator_trnid[i, 0]] == mujoco.mjtJoint.mjJNT_HINGE]
-    if torque is not None:
-        m.actuator_forcelimited[wrist_hinges] = 1
-        m.actuator_forcerange[wrist_hinges] = [-torque, torque]
+    m.actuator_forcelimited[wrist] = arm is not None
+    if arm is not None:
+        lim = WRIST_ARMS[arm]
+        for i in wrist:
+            cap = lim.force if m.jnt_type[m.actuator_trnid[i, 0]] == mujoco.mjtJoint.mjJNT_SLIDE else lim.torque
+            m.actuator_forcerange[i] = [-cap, cap]
+    palm, finger = palm_and_fingers(env)
     table = env.index.table_geom
     floors = [g for g in range(m.ngeom) if m.geom(g).name == "floor"]
     if timeconst is not None:
@@ -47,7 +54,7 @@ def probe(bundle: str, steps: int, torque: float | None, timeconst: float | None
     rng = np.random.default_rng(seed)
     x = rng.uniform(-1, 1, m.nu)
     f6 = np.zeros(6)
-    out = {"hand_table": 0.0, "object_support": 0.0, "at": None, "fast": 0}
+    out = {"hand_table": 0.0, "palm_table": 0.0, "finger_table": 0.0, "object_support": 0.0, "at": None, "fast": 0}
     vel = np.zeros(6)
     for k in range(steps):
         if k % 100 == 0:
@@ -63,6 +70,8 @@ def probe(bundle: str, steps: int, torque: float | None, timeconst: float | None
             c = d.contact[i]
             g1, g2 = int(c.geom1), int(c.geom2)
             if (g1 == table and g2 in hand) or (g2 == table and g1 in hand):
+                part = "palm_table" if (g2 if g1 == table else g1) in palm else "finger_table"
+                out[part] = max(out[part], -c.dist)
                 if -c.dist > out["hand_table"]:
                     mujoco.mj_contactForce(m, d, i, f6)
                     out["hand_table"] = -c.dist
@@ -89,13 +98,15 @@ def main() -> None:
         label = "sphere-pass-adroit" if args.bundle is None else f"{Path(bundle).parent.parent.name}-{Path(bundle).parent.name}"
         res = Results(f"penetration-{label}", "Stress", f"Hand-table penetration under {args.steps} smooth random control steps, {label}, with the model changed in memory")
         rows = []
-        for name, torque, tc in VARIANTS:
-            r = probe(bundle, args.steps, torque, tc)
+        for name, arm, tc in VARIANTS:
+            r = probe(bundle, args.steps, arm, tc)
             geom, force, acts = r["at"] or ("-", 0.0, [])
             rows.append({"variant": name, **{k: v for k, v in r.items() if k != "at"}, "deepest_geom": geom, "normal_force_n": force, "wrist_forces": acts})
+            res.add(f"{name}: deepest palm-table penetration", r["palm_table"] * 1000, "mm", f"fingers {r['finger_table'] * 1000:.1f} mm")
             res.add(f"{name}: deepest hand-table penetration", r["hand_table"] * 1000, "mm", f"normal force {force:.0f} N on {geom}; object above {SPEED_MAX:g} m/s on {r['fast']} steps")
             print(
-                f"{name:26s} hand-table {r['hand_table'] * 1000:6.1f} mm, object-table/floor {r['object_support'] * 1000:6.1f} mm, object above {SPEED_MAX:g} m/s on {r['fast']} steps; "
+                f"{name:38s} palm-table {r['palm_table'] * 1000:6.1f} mm, finger-table {r['finger_table'] * 1000:6.1f} mm, "
+                f"object-table/floor {r['object_support'] * 1000:6.1f} mm, object above {SPEED_MAX:g} m/s on {r['fast']} steps; "
                 f"deepest: {geom}, normal force {force:7.0f} N, wrist actuators {dict(zip(r['wrist'], acts))}",
                 flush=True,
             )

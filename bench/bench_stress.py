@@ -1,7 +1,7 @@
 """Stress: bundles under an exploring policy. Counts MuJoCo warnings, energy blow-ups and deep penetration.
 
     python bench/bench_stress.py [--steps 200000] [--embedded] [--tcdm banana_pass1,...|all] [--fidelity tcdm,compiler] [-j 2]
-                                 [--results bench/results/stress.jsonl] [--minutes 50]
+                                 [--results bench/results/stress.jsonl] [--minutes 50] [--work DIR] [--unlimited-wrist]
 
 For every bundle (the embedded tasks on Adroit, D'Hand and D'Manus; TCDM task files on their own
 robot, in each profile asked for) it drives the runtime's own physics (``TaskEnv._physics``:
@@ -12,6 +12,11 @@ termination (an exploring policy is what PPO runs for millions of steps). Per bu
 the count of new MuJoCo warnings (bad qacc / qvel / qpos, buffer overflows) with the first one's
 step, kind, body and dof, the steps where the object moved faster than 10 m/s, the deepest
 contact penetration past 5 mm, and the steps/s.
+
+``--unlimited-wrist`` lifts the wrist servos' force limits in memory (the compiler profile's model
+with ``wrist_arm = "none"``, as every bundle before schema 7 had it): the same bundles before and
+after ``robots/wrist.py``. The palm column is the deepest penetration of a hand geom that no
+finger joint moves (palm, wrist, mount) into the table; the finger column the fingers'.
 
 ``--confirm --results FILE`` replays the first warning of every TCDM-profile row in TCDM's
 original env (dm_control, whose physics raises PhysicsError on a MuJoCo warning), from the same
@@ -43,19 +48,23 @@ PALM_MAX = 0.010  # [m]: the palm (or wrist, or mount) no deeper in the table th
 
 
 def palm_and_fingers(env) -> tuple[set[int], set[int]]:
-    """The hand's colliding geoms split: those no finger joint moves (palm, wrist, mount) and the fingers'."""
+    """The hand's colliding geoms split at the palm: the palm is the deepest body every fingertip
+    hangs from; the fingers are the bodies below it, the palm side is the rest (the palm itself,
+    the hand's own wrist, the forearm, the mount)."""
     m = env.model
-    fingers = {m.joint(n).id for n in env.bundle.manifest["robot"]["joints"]} - {m.joint(n).id for n in env.bundle.manifest["robot"]["wrist_joints"]}
 
-    def on_finger(b: int) -> bool:
+    def chain(b: int) -> list[int]:
+        out = [b]
         while b > 0:
-            if any(m.body_jntadr[b] <= j < m.body_jntadr[b] + m.body_jntnum[b] for j in fingers):
-                return True
             b = int(m.body_parentid[b])
-        return False
+            out.append(b)
+        return out
 
+    tips = [chain(int(m.geom_bodyid[m.geom(g).id])) for _, g in env.bundle.manifest["robot"]["fingertips"].values()]
+    common = set(tips[0]).intersection(*map(set, tips[1:]))
+    palm_body = next(b for b in tips[0] if b in common)  # the deepest common ancestor
     hand = env.index.hand_geoms(m)
-    finger = {g for g in hand if on_finger(int(m.geom_bodyid[g]))}
+    finger = {g for g in hand if palm_body in chain(int(m.geom_bodyid[g]))[1:]}
     return hand - finger, finger
 
 
@@ -206,6 +215,7 @@ def main() -> None:
     ap.add_argument("-j", type=int, default=2)
     ap.add_argument("--results", help="JSON-lines file of finished rows: printed, not rerun; new rows appended")
     ap.add_argument("--minutes", type=float, help="start no new bundle after this many minutes")
+    ap.add_argument("--work", help="folder for the compiled bundles and their stage cache, kept between runs (default: a temporary one)")
     ap.add_argument("--unlimited-wrist", action="store_true", help='lift the wrist servos\' force limits in memory (wrist_arm = "none", the model before schema 7)')
     ap.add_argument("--confirm", action="store_true", help="with --results: replay each TCDM-profile bundle's first warning in TCDM's original env")
     ap.add_argument("--summary", action="store_true", help="with --results: write the figures of the rows it holds (bench/results/<FILE stem>.json), running nothing")
@@ -225,7 +235,7 @@ def main() -> None:
             if r["steps"] == args.steps and r.get("segment") == args.segment and r.get("unlimited_wrist", False) == args.unlimited_wrist:
                 done[r["name"]] = r
     with tempfile.TemporaryDirectory() as tmp:
-        bundles = _compile_all(args, Path(tmp))
+        bundles = _compile_all(args, Path(args.work or tmp))
         t_start = time.perf_counter()  # --minutes counts the stepping, not the compiles
         print(f"{'bundle':36s} {'steps':>7s} {'warn':>5s} {'>10m/s':>6s} {'pen mm':>6s} {'palm':>6s} {'finger':>6s} {'steps/s':>7s}  deepest pair; first warning", flush=True)
         rows: dict[str, dict] = {}
