@@ -6,7 +6,9 @@ The stress benchmark's smooth random actions (bang-bang stretches, a restart fro
 every 100 steps) on one bundle (default: sphere-pass onto Adroit, compiled into a temporary
 folder), with the wrist servos' limits set in memory: unlimited (``wrist_arm = "none"``, the
 model of schema 6 and before); each arm class of ``robots/wrist.WRIST_ARMS`` (franka is the
-compiled default); franka's and a stiffer table contact (solref time constant). For each: the
+compiled default); franka's and a stiffer table contact (solref time constant); franka's with the
+hand's own wrist servos (joints between the mount and the palm: D'Hand's, Adroit's) limited to its
+torque too. For each: the
 deepest palm-table (a hand geom no finger joint moves) and finger-table penetration, the
 object-table/floor penetration, the steps with the object above 10 m/s, and at the deepest
 hand-table contact the contact's normal force, the wrist actuators' forces and torques and the geom.
@@ -21,15 +23,21 @@ from pathlib import Path
 
 import numpy as np
 from _common import REPO, Results
-from bench_stress import SPEED_MAX, palm_and_fingers  # the stress benchmark's blow-up speed and hand split
+from bench_stress import SPEED_MAX, body_chain, palm_and_fingers, palm_body  # the stress benchmark's blow-up speed and hand split
 
 from task_compiler.robots.wrist import WRIST_ARMS
 
-#: (name, arm class or None for unlimited, table solref time constant or None for the scene's)
-VARIANTS = (("wrist unlimited", None, None), *((f"wrist as {a}", a, None) for a in WRIST_ARMS), ("wrist as franka, table solref 0.008 s", "franka", 0.008))
+#: (name, arm class or None for unlimited, table solref time constant or None for the scene's,
+#: the hand's own wrist servos (its joints between the mount and the palm) limited to the arm's torque too)
+VARIANTS = (
+    ("wrist unlimited", None, None, False),
+    *((f"wrist as {a}", a, None, False) for a in WRIST_ARMS),
+    ("wrist as franka, table solref 0.008 s", "franka", 0.008, False),
+    ("wrist and the hand's own wrist as franka", "franka", None, True),
+)
 
 
-def probe(bundle: str, steps: int, arm: str | None, timeconst: float | None, seed: int = 0) -> dict:
+def probe(bundle: str, steps: int, arm: str | None, timeconst: float | None, hand_wrist: bool = False, seed: int = 0) -> dict:
     import mujoco
 
     from task_compiler.runtime.env import TaskEnv
@@ -44,6 +52,10 @@ def probe(bundle: str, steps: int, arm: str | None, timeconst: float | None, see
         for i in wrist:
             cap = lim.force if m.jnt_type[m.actuator_trnid[i, 0]] == mujoco.mjtJoint.mjJNT_SLIDE else lim.torque
             m.actuator_forcerange[i] = [-cap, cap]
+    own = [i for i in range(m.nu) if m.actuator_trnid[i, 0] not in mount and m.jnt_bodyid[m.actuator_trnid[i, 0]] in body_chain(m, palm_body(env))]
+    if hand_wrist and arm is not None:
+        m.actuator_forcelimited[own] = 1
+        m.actuator_forcerange[own] = [-WRIST_ARMS[arm].torque, WRIST_ARMS[arm].torque]
     palm, finger = palm_and_fingers(env)
     table = env.index.table_geom
     floors = [g for g in range(m.ngeom) if m.geom(g).name == "floor"]
@@ -79,6 +91,7 @@ def probe(bundle: str, steps: int, arm: str | None, timeconst: float | None, see
             if ((g1 == table or g1 in floors) and g2 in obj) or ((g2 == table or g2 in floors) and g1 in obj):
                 out["object_support"] = max(out["object_support"], -c.dist)
     out["wrist"] = [m.actuator(i).name for i in wrist]
+    out["hand_wrist"] = [m.actuator(i).name for i in own]
     return out
 
 
@@ -98,8 +111,8 @@ def main() -> None:
         label = "sphere-pass-adroit" if args.bundle is None else f"{Path(bundle).parent.parent.name}-{Path(bundle).parent.name}"
         res = Results(f"penetration-{label}", "Stress", f"Hand-table penetration under {args.steps} smooth random control steps, {label}, with the model changed in memory")
         rows = []
-        for name, arm, tc in VARIANTS:
-            r = probe(bundle, args.steps, arm, tc)
+        for name, arm, tc, hand_wrist in VARIANTS:
+            r = probe(bundle, args.steps, arm, tc, hand_wrist)
             geom, force, acts = r["at"] or ("-", 0.0, [])
             rows.append({"variant": name, **{k: v for k, v in r.items() if k != "at"}, "deepest_geom": geom, "normal_force_n": force, "wrist_forces": acts})
             res.add(f"{name}: deepest palm-table penetration", r["palm_table"] * 1000, "mm", f"fingers {r['finger_table'] * 1000:.1f} mm")

@@ -47,24 +47,30 @@ PENETRATION_MAX = 0.005  # [m]
 PALM_MAX = 0.010  # [m]: the palm (or wrist, or mount) no deeper in the table than this
 
 
-def palm_and_fingers(env) -> tuple[set[int], set[int]]:
-    """The hand's colliding geoms split at the palm: the palm is the deepest body every fingertip
-    hangs from; the fingers are the bodies below it, the palm side is the rest (the palm itself,
-    the hand's own wrist, the forearm, the mount)."""
+def body_chain(m, b: int) -> list[int]:
+    """A body and its ancestors up to the world, nearest first."""
+    out = [b]
+    while b > 0:
+        b = int(m.body_parentid[b])
+        out.append(b)
+    return out
+
+
+def palm_body(env) -> int:
+    """The palm: the deepest body every fingertip hangs from."""
     m = env.model
-
-    def chain(b: int) -> list[int]:
-        out = [b]
-        while b > 0:
-            b = int(m.body_parentid[b])
-            out.append(b)
-        return out
-
-    tips = [chain(int(m.geom_bodyid[m.geom(g).id])) for _, g in env.bundle.manifest["robot"]["fingertips"].values()]
+    tips = [body_chain(m, int(m.geom_bodyid[m.geom(g).id])) for _, g in env.bundle.manifest["robot"]["fingertips"].values()]
     common = set(tips[0]).intersection(*map(set, tips[1:]))
-    palm_body = next(b for b in tips[0] if b in common)  # the deepest common ancestor
+    return next(b for b in tips[0] if b in common)
+
+
+def palm_and_fingers(env) -> tuple[set[int], set[int]]:
+    """The hand's colliding geoms split at the palm (``palm_body``): the fingers are the bodies
+    below it, the palm side is the rest (the palm itself, the hand's own wrist, the forearm, the mount)."""
+    m = env.model
+    palm = palm_body(env)
     hand = env.index.hand_geoms(m)
-    finger = {g for g in hand if palm_body in chain(int(m.geom_bodyid[g]))[1:]}
+    finger = {g for g in hand if palm in body_chain(m, int(m.geom_bodyid[g]))[1:]}
     return hand - finger, finger
 
 

@@ -42,7 +42,7 @@ def test_the_limits_are_the_arms_flange_wrench_at_its_ready_posture(arm):
     assert lim.torque == pytest.approx(min(best[3:]), abs=0.051)
 
 
-def test_the_compiled_wrist_saturates_at_the_limits_and_the_manifest_says_so(sphere_bundle):
+def test_the_compiled_wrist_saturates_at_the_limits_and_the_manifest_says_so(sphere_bundle, capsys):
     m = mujoco.MjModel.from_xml_path(str(sphere_bundle / "scene.xml"))
     manifest = json.loads((sphere_bundle / "manifest.json").read_text())
     lim = manifest["robot"]["wrist_limits"]
@@ -65,6 +65,10 @@ def test_the_compiled_wrist_saturates_at_the_limits_and_the_manifest_says_so(sph
     assert saturated >= 3  # the hinges (150 N m/rad) and the long slide reach their limits
     fingers = [i for i in range(m.nu) if i not in acts]
     assert not m.actuator_forcelimited[fingers].any()  # the hand's own servos as the robot model has them
+    from task_compiler.cli import main
+
+    assert main(["show", str(sphere_bundle)]) == 0
+    assert "wrist      as franka: slides <= 96.3 N, hinges <= 10.3 N m" in capsys.readouterr().out
 
 
 def test_wrist_arm_none_keeps_the_servos_unlimited_and_a_tighter_limit_is_kept():
