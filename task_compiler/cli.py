@@ -364,7 +364,7 @@ def cmd_playback(args) -> int:
     b = read_bundle(args.bundle)
     for k in range(args.episodes):
         out = Path(args.out) if args.episodes == 1 else Path(args.out) / f"episode{k}"
-        pb = playback(b, None if args.policy == "hold" else args.policy, args.arm, base, args.track, args.pregrasp, args.seed + k)
+        pb = playback(b, None if args.policy == "hold" else args.policy, args.arm, base, args.track, args.pregrasp, args.seed + k, adapter=args.adapter)
         s = write(pb, out, b)
         _say_playback(s, base, out)
         if args.png:
@@ -377,9 +377,10 @@ def cmd_playback(args) -> int:
 
 def _say_playback(s: dict, base, out: Path) -> None:
     r = s["replay"]
+    mounted = f"a {1000 * s['adapter_m']:.0f} mm spacer" if s.get("adapter_m") else "the flange"
     drew = f"; the box drawn: half-width {1000 * s['task_draw']['half_width']:.1f} mm, friction {s['task_draw']['friction'][0]:.2f}" if s.get("task_draw") else ""
     print(
-        f"{s['arm']} at base {', '.join(f'{v:.3f}' for v in s['base'])} ({'given' if base else 'placed'}), "
+        f"{s['arm']} at base {', '.join(f'{v:.3f}' for v in s['base'])} ({'given' if base else 'placed'}), the hand on {mounted}, "
         f"{s['steps']} steps of {s['control_dt'] * 1000:.0f} ms, following the {s['track']} wrist track{drew}"
     )
     print(f"floating wrist: success {100 * s['floating']['success']:.1f} %, error {s['floating']['error_mm']:.2f} mm; on the arm: success {100 * r['success']:.1f} %, error {r['error_mm']:.2f} mm")

@@ -27,6 +27,17 @@ def count(text: str) -> int:
     return v
 
 
+def millimetres(text: str) -> float:
+    """A length 0 to 500 mm, returned in metres."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of millimetres") from None
+    if not 0 <= v <= 500:
+        raise argparse.ArgumentTypeError(f"{v:g} mm is outside 0 to 500 mm")
+    return v / 1000
+
+
 def pixels(text: str) -> int:
     """An image side: 1 to 8192 pixels (MuJoCo's offscreen buffer is sized to it)."""
     v = count(text)
@@ -272,6 +283,9 @@ def _add_playback(sub) -> None:
     sp.add_argument("policy", help="policy.zip from train, or 'hold' (keep the start)")
     sp.add_argument("--arm", default="franka", choices=["franka", "ur5"], help="the arm the hand is mounted on (example-robot-data's URDF: the 'arms' extra)")
     sp.add_argument("--base", help="the arm's base X,Y,Z,YAW [m, rad] (default: placed so the whole track is reached with joint margin)")
+    sp.add_argument(
+        "--adapter", type=millimetres, help="length of the spacer between flange and hand [mm] (default: the shortest of 0, 30, 60, 90 mm with which no arm link touches the hand, table or object)"
+    )
     sp.add_argument("--track", default="reached", choices=["reached", "commanded"], help="the wrist poses the arm follows: where the floating wrist went, or its servo targets (docs/playback.md)")
     sp.add_argument("--pregrasp", default="auto", choices=PREGRASP_CHOICES, help="the episode start; auto: the one the policy was trained from")
     sp.add_argument("--seed", type=int, default=0)

@@ -17,7 +17,7 @@ from task_compiler.playback.arms import arm_spec
 from task_compiler.playback.ik import Solved, place_base, solve_track
 from task_compiler.playback.replay import ReplayReport, replay
 from task_compiler.playback.rollout import Rollout, roll_out
-from task_compiler.playback.scene import Base, Composed, arm_contacts, arm_ik_model, compose, hand_load, hand_root, mount_transform
+from task_compiler.playback.scene import ADAPTERS, Base, Composed, arm_contacts, arm_ik_model, compose, hand_load, hand_root, mount_transform, with_adapter
 
 FORMAT = "task-compiler-playback"
 FORMAT_VERSION = 1
@@ -58,6 +58,7 @@ class Playback:
         return {
             "arm": arm.name,
             "base": self.composed.base.as_list(),
+            "adapter_m": self.composed.adapter,
             "track": self.track,
             "steps": int(len(self.solved.q)),
             "control_dt": self.rollout.dt,
@@ -78,9 +79,13 @@ class Playback:
         }
 
 
-def playback(bundle, policy: str | Path | None, arm: str = "franka", base: Base | None = None, track: str = "reached", pregrasp: str = "auto", seed: int = 0, randomization=None) -> Playback:
+def playback(
+    bundle, policy: str | Path | None, arm: str = "franka", base: Base | None = None, track: str = "reached", pregrasp: str = "auto", seed: int = 0, randomization=None, adapter: float | None = None
+) -> Playback:
     """Roll ``policy`` out (None: hold the start), solve the hand root's track into ``arm``'s
-    joints (the base placed automatically where ``base`` is None), and replay it."""
+    joints (the base placed automatically where ``base`` is None), and replay it. ``adapter``:
+    the spacer between flange and hand [m]; None: the shortest of ``ADAPTERS`` with which some
+    base reaches the whole track with no arm link touching the table, the hand or the object."""
     import mujoco
 
     if track not in TRACKS:
@@ -90,18 +95,33 @@ def playback(bundle, policy: str | Path | None, arm: str = "franka", base: Base 
     bm = mujoco.MjModel.from_xml_path(str(bundle.scene_path))
     hr = hand_root(bm, bundle.manifest, bundle.path)
     tips = [bm.site(v[0]).id for v in bundle.manifest["robot"]["fingertips"].values()]
-    mount = mount_transform(bm, bm.body(hr.body).id, tips)
-    ik_model = arm_ik_model(spec, mount, hand_load(bm, bm.body(hr.body).id))
+    mount0 = mount_transform(bm, bm.body(hr.body).id, tips)
+    load = hand_load(bm, bm.body(hr.body).id)
     targets = ro.commanded if track == "commanded" else ro.reached[1:]
     start = ro.reached[0]
-    rows: list[dict] = []
     poses = np.concatenate([start[None], targets])
-    if base is None:
-        probe = compose(bundle, arm, Base(0.0, 0.0, 0.0, 0.0))  # one model, its arm's base moved per candidate
-        base, rows = place_base(ik_model, spec, poses, mount, ro.dt, contacts=arm_contacts(probe, _composed_start(probe, ro, bm)))
+    rows: list[dict] = []
+    fewest = None
+    for length in ADAPTERS if adapter is None else (adapter,):
+        mount = with_adapter(mount0, length)
+        ik_model = arm_ik_model(spec, mount, load, length)
+        probe = compose(bundle, arm, Base(0.0, 0.0, 0.0, 0.0), length)  # one model, its arm's base moved per candidate
+        contacts = arm_contacts(probe, _composed_start(probe, ro, bm))
+        if base is None:
+            chosen, tried = place_base(ik_model, spec, poses, mount, ro.dt, contacts=contacts)
+            best = next(r for r in tried if r["base"] == chosen.as_list())
+        else:
+            chosen, tried = base, []
+            best = {"arm_contacts": contacts(base, solve_track(ik_model, spec, base, poses[::4], ro.dt * 4, iters=6).q)}
+        rows += [{**r, "adapter_m": length} for r in tried]
+        if fewest is None or best["arm_contacts"] < fewest[0]:
+            fewest = (best["arm_contacts"], length, chosen, mount, ik_model)
+        if best["arm_contacts"] == 0:
+            break
+    _, length, base, mount, ik_model = fewest
     solved = solve_track(ik_model, spec, base, poses, ro.dt)
     q_start, q = solved.q[0], solved.q[1:]
-    c = compose(bundle, arm, base)
+    c = compose(bundle, arm, base, length)
     if ro.task_draw is not None:  # the box this episode drew (dmanus-sim2real), in the composed scene too
         ro.task_draws.apply(c.model, ro.task_draw, c.model.geom(ro.task_draw["geom"]).id)
     rep = replay(c, ro, q, q_start, targets, bm, SceneIndex.of(bm, bundle.manifest), int(bundle.manifest["control"]["substeps"]), ro.ref_com)
@@ -158,6 +178,7 @@ def write(pb: Playback, out: Path, bundle) -> dict:
             "flange": arm.flange,
             "base": {"xyz": pb.composed.base.as_list()[:3], "yaw": pb.composed.base.yaw},
             "hand_mount": pb.composed.mount.round(9).tolist(),
+            "adapter_m": pb.composed.adapter,
             "limits": {"velocity": list(arm.velocity), "effort": list(arm.effort), "acceleration": list(arm.acceleration) if arm.acceleration else None},
             "sources": arm.sources,
         },

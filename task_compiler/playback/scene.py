@@ -31,6 +31,13 @@ from task_compiler.playback.arms import ArmSpec, arm_mjspec, arm_spec
 ARM_PREFIX = "arm/"
 HAND_PREFIX = "hand/"  # the bundle's names under the flange (its meshes are still the scene's too)
 MOUNT_SITE = "hand_mount"
+#: the spacer between flange and hand: a solid aluminium cylinder (2700 kg/m^3) 60 mm across,
+#: covering the bolt circles of both arms' flanges (the Panda's ISO 9409-1-31.5, the UR5's
+#: ISO 9409-1-50); the lengths ``playback`` tries, shortest first, when none is given [m]
+ADAPTER_BODY = "adapter"
+ADAPTER_RADIUS = 0.03
+ADAPTER_DENSITY = 2700.0
+ADAPTERS = (0.0, 0.03, 0.06, 0.09)
 
 
 @dataclass(frozen=True)
@@ -157,11 +164,31 @@ def hand_load(model: mujoco.MjModel, root_id: int) -> tuple[float, np.ndarray]:
     return float(model.body_subtreemass[root_id]), R.T @ (data.subtree_com[root_id] - p)
 
 
-def arm_ik_model(arm: ArmSpec, mount: np.ndarray, load: tuple[float, np.ndarray] | None = None) -> mujoco.MjModel:
+def with_adapter(mount: np.ndarray, length: float) -> np.ndarray:
+    """The hand's mount moved ``length`` along the flange's z: bolted on a spacer that long."""
+    T = mount.copy()
+    T[2, 3] += length
+    return T
+
+
+def add_adapter(flange, length: float, prefix: str = ""):
+    """The spacer as a body on the flange (its own mass and inertia, from its geom); returns the
+    body the hand is bolted to (the flange itself where ``length`` is 0)."""
+    if length <= 0:
+        return flange
+    body = flange.add_body(name=prefix + ADAPTER_BODY)
+    body.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[ADAPTER_RADIUS, length / 2, 0.0], pos=[0.0, 0.0, length / 2], density=ADAPTER_DENSITY, rgba=[0.6, 0.6, 0.65, 1.0])
+    return body
+
+
+def arm_ik_model(arm: ArmSpec, mount: np.ndarray, load: tuple[float, np.ndarray] | None = None, adapter: float = 0.0) -> mujoco.MjModel:
     """The arm alone, its base at the origin, with a site where the hand's root body sits and,
-    given ``load`` (``hand_load``), the hand's mass there as a point (for the gravity torques)."""
+    given ``load`` (``hand_load``), the hand's mass there as a point (for the gravity torques);
+    ``mount`` is the hand's place on the flange (``with_adapter`` for a spacer of ``adapter`` m,
+    whose body is added)."""
     s = arm_mjspec(arm.name)
     fl = s.body(arm.flange)
+    add_adapter(fl, adapter)
     fl.add_site(name=MOUNT_SITE, pos=mount[:3, 3], quat=_mat_quat(mount[:3, :3]))
     if load is not None and load[0] > 0:
         com = mount[:3, :3] @ load[1] + mount[:3, 3]
@@ -182,17 +209,19 @@ class Composed:
     compensated: np.ndarray  # dof addresses under gravity compensation
     mount: np.ndarray
     xml: str
+    adapter: float = 0.0  # the spacer's length between flange and hand [m]
 
 
-def compose(bundle, arm_name: str, base: Base) -> Composed:
-    """The composed scene for ``bundle`` (a read Bundle) with ``arm_name`` at ``base``."""
+def compose(bundle, arm_name: str, base: Base, adapter: float = 0.0) -> Composed:
+    """The composed scene for ``bundle`` (a read Bundle) with ``arm_name`` at ``base``, the hand
+    on a spacer ``adapter`` m long (0: on the flange itself)."""
     arm = arm_spec(arm_name)
     scene_xml = bundle.scene_path
     m0 = mujoco.MjModel.from_xml_path(str(scene_xml))
     manifest = bundle.manifest
     hr = hand_root(m0, manifest, bundle.path)
     tips = [m0.site(v[0]).id for v in manifest["robot"]["fingertips"].values()]
-    mount = mount_transform(m0, m0.body(hr.body).id, tips)
+    mount = with_adapter(mount_transform(m0, m0.body(hr.body).id, tips), adapter)
     bolted = sorted({hr.body, m0.body(hand_base(m0, m0.body(hr.body).id)).name})  # the bodies at the flange
     finger_names = [m0.actuator(a).name for a in hr.hand_actuators]
 
@@ -227,7 +256,8 @@ def compose(bundle, arm_name: str, base: Base) -> Composed:
     base_frame.attach_body(arm_s.body(arm.base), ARM_PREFIX, "")
     flange = scene.body(ARM_PREFIX + arm.flange)
     flange.add_site(name=MOUNT_SITE, pos=mount[:3, 3], quat=_mat_quat(mount[:3, :3]))
-    mount_frame = flange.add_frame(pos=mount[:3, 3], quat=_mat_quat(mount[:3, :3]))
+    spacer = add_adapter(flange, adapter, ARM_PREFIX)
+    mount_frame = spacer.add_frame(pos=mount[:3, 3], quat=_mat_quat(mount[:3, :3]))
     hand = src.body(hr.body)
     hand.pos, hand.quat = [0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]  # its place on the wrist's mount: now the flange's
     mount_frame.attach_body(hand, HAND_PREFIX, "")
@@ -238,6 +268,8 @@ def compose(bundle, arm_name: str, base: Base) -> Composed:
     chain = [flange]
     while chain[-1].parent.name.startswith(ARM_PREFIX):
         chain.append(chain[-1].parent)
+    if spacer is not flange:  # the spacer is the chain's last link (its parent, the flange, never collides with it)
+        chain.insert(0, spacer)
     for ln in chain[:2]:
         for hb in bolted:
             scene.add_exclude(bodyname1=ln.name, bodyname2=HAND_PREFIX + hb)
@@ -275,7 +307,7 @@ def compose(bundle, arm_name: str, base: Base) -> Composed:
     hand_dofs = [d for d in range(model.nv) if is_under(model, int(model.dof_bodyid[d]), root_id)]
     gc = manifest["control"].get("gravity_compensation")
     comp = list(arm_dof) + (hand_dofs if isinstance(gc, dict) and gc.get("kind") == "qfrc_bias" else [])
-    return Composed(model, arm, base, arm_qpos, arm_dof, arm_act, hand_act, root_id, np.array(sorted(comp), dtype=int), mount, scene.to_xml())
+    return Composed(model, arm, base, arm_qpos, arm_dof, arm_act, hand_act, root_id, np.array(sorted(comp), dtype=int), mount, scene.to_xml(), adapter)
 
 
 def _subtree_names(spec: mujoco.MjSpec, root) -> set[str]:
