@@ -159,3 +159,36 @@ def test_missing_texture_image_is_dropped(tmp_path):
     absolutize_assets(spec, Path(tmp_path))
     model = spec.compile()
     assert model.ntex == 0 and model.nmat == 1
+
+
+def test_an_adapter_moves_the_hand_out_along_the_flange_and_weighs_its_aluminium(dmanus_bundle):
+    """A 50 mm spacer: the hand's root 50 mm further out along the flange's z than on the bare
+    flange, in the IK model and in the composed scene alike, and the spacer's mass on the arm."""
+    from task_compiler.playback.arms import arm_spec
+    from task_compiler.playback.scene import ADAPTER_BODY, ARM_PREFIX, MOUNT_SITE, Base, arm_ik_model, compose, hand_root, mount_transform, with_adapter
+
+    m = mujoco.MjModel.from_xml_path(str(dmanus_bundle.scene_path))
+    hr = hand_root(m, dmanus_bundle.manifest)
+    tips = [m.site(v[0]).id for v in dmanus_bundle.manifest["robot"]["fingertips"].values()]
+    mount = mount_transform(m, m.body(hr.body).id, tips)
+    arm = arm_spec("franka")
+    roots = {}
+    for length in (0.0, 0.05):
+        c = compose(dmanus_bundle, "franka", Base(0.6, 0.0, 0.0, np.pi), length)
+        d = mujoco.MjData(c.model)
+        d.qpos[c.arm_qpos] = arm.ready
+        mujoco.mj_kinematics(c.model, d)
+        fl = c.model.body(ARM_PREFIX + arm.flange).id
+        roots[length] = d.xmat[fl].reshape(3, 3).T @ (d.xpos[c.root_body] - d.xpos[fl])  # in the flange's frame
+        ik = arm_ik_model(arm, with_adapter(mount, length), None, length)
+        di = mujoco.MjData(ik)
+        di.qpos[: len(arm.ready)] = arm.ready
+        mujoco.mj_kinematics(ik, di)
+        fi = ik.body(arm.flange).id
+        assert np.allclose(di.xmat[fi].reshape(3, 3).T @ (di.site_xpos[ik.site(MOUNT_SITE).id] - di.xpos[fi]), roots[length], atol=1e-9)
+        assert c.adapter == length
+    assert np.allclose(roots[0.05] - roots[0.0], [0.0, 0.0, 0.05], atol=1e-9)
+    spacer = c.model.body(ARM_PREFIX + ADAPTER_BODY).id
+    assert c.model.body_mass[spacer] == pytest.approx(2700 * np.pi * 0.03**2 * 0.05, rel=1e-6)
+    with pytest.raises(SystemExit):
+        main(["playback", str(dmanus_bundle.path), "hold", "--adapter", "-5", "--out", "x"])
