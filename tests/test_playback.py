@@ -87,7 +87,7 @@ def test_cli_writes_the_trajectory(dmanus_bundle, tmp_path, capsys):
     text = capsys.readouterr().out
     assert "wrist tracking:" in text and "limits exceeded:" in text
     doc = json.loads((out / "trajectory.json").read_text())
-    assert doc["format"] == "task-compiler-playback" and doc["format_version"] == 1
+    assert doc["format"] == "task-compiler-playback" and doc["format_version"] == 2 and doc["arm"]["adapter_m"] == 0.0
     assert doc["arm"]["joints"] == [f"panda_joint{i}" for i in range(1, 8)]
     times = [p["time"] for p in doc["points"]]
     assert times[0] == 0.0 and np.allclose(np.diff(times), doc["control_dt"])

@@ -20,7 +20,7 @@ from task_compiler.playback.rollout import Rollout, roll_out
 from task_compiler.playback.scene import ADAPTERS, Base, Composed, arm_contacts, arm_ik_model, compose, hand_load, hand_root, mount_transform, with_adapter
 
 FORMAT = "task-compiler-playback"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: arm.adapter_m (the spacer between flange and hand)
 TRACKS = ("reached", "commanded")
 
 
