@@ -162,11 +162,12 @@ def tcdm_tree() -> Path:
     return tcdm_root(required=False) or tcdm_data.find().path
 
 
-def tcdm_bundle(task: str, work: Path, robot: str | None = None, fidelity: str | None = None, plan: bool | None = None) -> Path:
+def tcdm_bundle(task: str, work: Path, robot: str | None = None, fidelity: str | None = None, plan: bool | None = None, wrist_arm: str | None = None) -> Path:
     """A TCDM task (``duck-lift`` or ``duck_lift``; ``door-open``: the DAPG door demos) compiled
     into ``work`` onto ``robot`` (None: its own) in ``fidelity`` (None: the TCDM profile on its
     own robot). ``plan`` (None: for a compiler-profile bundle) plans its approach to the
-    pre-grasp, as ``compile --plan`` does, and returns the planned bundle."""
+    pre-grasp, as ``compile --plan`` does, and returns the planned bundle. ``wrist_arm``: the
+    compiler profile's wrist limits (``compile --wrist-arm``)."""
     from task_compiler.pipeline import Cache, compile_task
     from task_compiler.plan.run import plan_bundle
 
@@ -175,11 +176,11 @@ def tcdm_bundle(task: str, work: Path, robot: str | None = None, fidelity: str |
         from task_compiler.sources import adroit
 
         demos = reference("dapg/door-v0_demos.pickle", adroit.ENV_ADROIT_DATA)
-        b = compile_task(adroit.task_spec("door-open", demos, None, None, None), robot, work / "out", cache).bundle
+        b = compile_task(adroit.task_spec("door-open", demos, None, None, None), robot, work / "out", cache, wrist_arm=wrist_arm).bundle
         plan = True if plan is None else plan
     else:
         root = tcdm_tree()
-        b = compile_task(root / "trajectories" / f"{task.replace('-', '_')}.npz", robot, work / "out", cache, tcdm_root=root, fidelity=fidelity).bundle
+        b = compile_task(root / "trajectories" / f"{task.replace('-', '_')}.npz", robot, work / "out", cache, tcdm_root=root, fidelity=fidelity, wrist_arm=wrist_arm).bundle
         plan = (fidelity == "compiler" or robot is not None) if plan is None else plan
     if plan:
         b = plan_bundle(b).bundle or b

@@ -45,10 +45,10 @@ def preset_config(preset: str):
     return ppo_config(name, dict(x.split("=", 1) for x in sets))
 
 
-def run_name(task: str, preset: str = "pgdm", robot: str | None = None, fidelity: str | None = None) -> str:
+def run_name(task: str, preset: str = "pgdm", robot: str | None = None, fidelity: str | None = None, wrist_arm: str | None = None) -> str:
     """The run's folder and kept copy's name: the task, then what differs from the learning
     benchmark's PGDM runs (``fast-banana-pass1-compiler``, ``pgdm-banana-pass1-leap``)."""
-    parts = [task] + ([robot] if robot else []) + ([fidelity] if fidelity == "compiler" else [])
+    parts = [task] + ([robot] if robot else []) + ([fidelity] if fidelity == "compiler" else []) + ([f"wrist-{wrist_arm}"] if wrist_arm else [])
     if preset == "pgdm" and len(parts) == 1:
         return task
     return "-".join([preset, *parts])
@@ -115,6 +115,7 @@ def run(
     chunk: int = CHUNK,
     robot: str | None = None,
     fidelity: str | None = None,
+    wrist_arm: str | None = None,
 ) -> None:
     from _common import write_json
 
@@ -124,10 +125,10 @@ def run(
     from task_compiler.train.evaluate import evaluate
     from task_compiler.train.ppo import TrainConfig, checkpoint_steps, default_pregrasp, train
 
-    bundle = tcdm_bundle(task, work, robot, fidelity)
+    bundle = tcdm_bundle(task, work, robot, fidelity, wrist_arm=wrist_arm)
     pregrasp = default_pregrasp(read_bundle(bundle))
     paper = catalog.get(task).paper
-    name = run_name(task, preset, robot, fidelity)
+    name = run_name(task, preset, robot, fidelity, wrist_arm)
     out = work / "runs" / name
     if keep is not None and restore_run(keep / name, out):
         print(f"{task}: run folder {out} seeded from the kept copy {keep / name}", flush=True)
@@ -325,7 +326,7 @@ def refigure(results: Path) -> None:
     for path in sorted((results / "learn").glob("*.json")):
         rec = json.loads(path.read_text())
         if "checkpoints" in rec and "profile" not in rec:  # a record from before runs named their profile
-            rec["profile"] = "compiler profile, planned" if path.stem.endswith("-compiler") else "TCDM profile"
+            rec["profile"] = "compiler profile, planned" if "-compiler" in path.stem else "TCDM profile"
         if "checkpoints" in rec:
             write_json(path, section_record(rec))
             print(f"{path.name}: {len(rec['checkpoints'])} checkpoints, figures redone")
@@ -342,6 +343,7 @@ def main() -> None:
     ap.add_argument("--preset", default="pgdm", help="PPO preset (train --preset), with +KEY=VALUE overrides (fast+target_kl=0.02)")
     ap.add_argument("--robot", help="compile onto this robot (default: the task's own)")
     ap.add_argument("--fidelity", choices=("tcdm", "compiler"), help="the profile (default: TCDM's on the task's own robot); compiler-profile bundles are planned")
+    ap.add_argument("--wrist-arm", help="the compiler profile's wrist limits (compile --wrist-arm: franka, ur5, none); default the task's")
     ap.add_argument("--chunk", type=int, default=CHUNK, help="steps between checkpoints (and kept copies)")
     ap.add_argument("--work", help="folder for bundles and runs (default: a temporary one)")
     ap.add_argument("--keep", help="copy each run's newest checkpoint and logs to KEEP/<task>, and start a run without checkpoints from there")
@@ -352,7 +354,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(args.work) if args.work else Path(tmp)
         for task in args.tasks.split(","):
-            run(task, args.steps, args.minutes, work, args.episodes, Path(args.keep) if args.keep else None, args.window, args.preset, args.chunk, args.robot, args.fidelity)
+            run(task, args.steps, args.minutes, work, args.episodes, Path(args.keep) if args.keep else None, args.window, args.preset, args.chunk, args.robot, args.fidelity, args.wrist_arm)
 
 
 if __name__ == "__main__":

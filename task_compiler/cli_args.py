@@ -6,6 +6,7 @@ import argparse
 
 from task_compiler import __version__
 from task_compiler.constants import BASELINES, FIDELITIES, IK_BACKENDS, LAUNCHERS, PREGRASP_CHOICES, SUITES, VEC_ENVS
+from task_compiler.robots.wrist import WRIST_ARM_CHOICES
 from task_compiler.types import PREGRASP_CLEARANCE
 
 
@@ -122,6 +123,9 @@ def _add_compile(sub) -> None:
         choices=FIDELITIES,
         default=None,
         help="a TCDM task file: tcdm (default on its own robot: TCDM's models, physics and s_0, step for step) or compiler (our models, repaired pre-grasp)",
+    )
+    sp.add_argument(
+        "--wrist-arm", choices=WRIST_ARM_CHOICES, help="the arm the wrist servos stand for: their force and torque limits (default: the task file's [control] wrist_arm, else franka; none: unlimited)"
     )
     sp.add_argument("--tcdm-decompose", choices=("as-is", "coacd"), default="as-is", help="a TCDM object's collision: its convex pieces as TCDM simulated them (default), or coacd on its visual mesh")
     sp.add_argument("--grasp", help="GrabNet predictions (.npz, format in sources/grabnet.py): the pre-grasp comes from them (Learned)")

@@ -65,6 +65,7 @@ def compile_task(
     tcdm_root: Path | None = None,
     fidelity: str | None = None,
     hand_spec: Path | None = None,
+    wrist_arm: str | None = None,
 ) -> CompileResult:
     """Compile one task (a TOML file, a TCDM task .npz, or a TaskSpec, e.g. ADROIT's) onto one
     robot; returns where the bundle is and what was cached.
@@ -72,9 +73,20 @@ def compile_task(
     fidelity: for a TCDM task file, "tcdm" (the default on the file's own robot: TCDM's models,
     physics and s_0, see ``bundle/tcdm_profile.py``) or "compiler" (our models, repaired
     pre-grasp; the only choice onto another robot). hand_spec: with robot ``urdf:PATH``, the
-    hand's spec (robots/urdf.py)."""
+    hand's spec (robots/urdf.py). wrist_arm: the arm class the wrist stands for, in place of the
+    task's (``robots/wrist.py``; compiler profile only)."""
     t0 = time.perf_counter()
     spec = load_spec(task_file, tcdm_root)
+    if wrist_arm is not None:
+        from dataclasses import replace
+
+        from task_compiler.robots.wrist import WRIST_ARM_CHOICES
+
+        if wrist_arm not in WRIST_ARM_CHOICES:
+            raise TaskFileError(f"wrist arm '{wrist_arm}' unknown", where=spec.path, fix=f"use one of {', '.join(WRIST_ARM_CHOICES)}")
+        if resolve_fidelity(spec, robot_name, fidelity) == "tcdm":
+            raise TaskFileError("--wrist-arm applies to the compiler profile; the TCDM profile keeps TCDM's unlimited wrist", where=spec.path, fix="add --fidelity compiler, or drop --wrist-arm")
+        spec = replace(spec, wrist_arm=wrist_arm)
     if resolve_fidelity(spec, robot_name, fidelity) == "tcdm":
         from task_compiler.bundle import tcdm_profile
 

@@ -104,3 +104,17 @@ def test_the_task_file_chooses_the_arm_and_the_choice_enters_the_build_key(tmp_p
     with pytest.raises(TaskFileError) as e:
         load_task_file(bad)
     assert "kuka.toml" in str(e.value) and "franka, ur5, none" in str(e.value) and "\n" not in str(e.value)
+
+
+def test_compile_wrist_arm_overrides_the_task_and_the_tcdm_profile_refuses_it(tmp_path, tcdm_tree):
+    from task_compiler.pipeline import Cache, compile_task
+
+    p = tmp_path / "ball.toml"
+    p.write_text(sphere_task_text("test-sphere", ""))
+    with pytest.raises(TaskFileError) as e:
+        compile_task(p, None, tmp_path / "out", Cache(tmp_path / "cache"), wrist_arm="kuka")
+    assert "franka, ur5, none" in e.value.fix
+    npz = tcdm_tree / "trajectories" / "dmanus_crackerbox.npz"
+    with pytest.raises(TaskFileError) as e:
+        compile_task(npz, None, tmp_path / "out", Cache(tmp_path / "cache"), tcdm_root=tcdm_tree, wrist_arm="none")
+    assert "--fidelity compiler" in e.value.fix and "dmanus_crackerbox.npz" in str(e.value)
