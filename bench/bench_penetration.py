@@ -23,8 +23,9 @@ from pathlib import Path
 
 import numpy as np
 from _common import REPO, Results
-from bench_stress import SPEED_MAX, body_chain, palm_and_fingers, palm_body  # the stress benchmark's blow-up speed and hand split
+from bench_stress import SPEED_MAX, palm_and_fingers, palm_body  # the stress benchmark's blow-up speed and hand split
 
+from task_compiler.mjutil import is_under
 from task_compiler.robots.wrist import WRIST_ARMS
 
 #: (name, arm class or None for unlimited, table solref time constant or None for the scene's,
@@ -50,9 +51,10 @@ def probe(bundle: str, steps: int, arm: str | None, timeconst: float | None, han
     if arm is not None:
         lim = WRIST_ARMS[arm]
         for i in wrist:
-            cap = lim.force if m.jnt_type[m.actuator_trnid[i, 0]] == mujoco.mjtJoint.mjJNT_SLIDE else lim.torque
+            cap = lim.cap(m.jnt_type[m.actuator_trnid[i, 0]] == mujoco.mjtJoint.mjJNT_SLIDE)
             m.actuator_forcerange[i] = [-cap, cap]
-    own = [i for i in range(m.nu) if m.actuator_trnid[i, 0] not in mount and m.jnt_bodyid[m.actuator_trnid[i, 0]] in body_chain(m, palm_body(env))]
+    palm_id = palm_body(env)
+    own = [i for i in range(m.nu) if m.actuator_trnid[i, 0] not in mount and is_under(m, palm_id, int(m.jnt_bodyid[m.actuator_trnid[i, 0]]))]
     if hand_wrist and arm is not None:
         m.actuator_forcelimited[own] = 1
         m.actuator_forcerange[own] = [-WRIST_ARMS[arm].torque, WRIST_ARMS[arm].torque]

@@ -47,30 +47,27 @@ PENETRATION_MAX = 0.005  # [m]
 PALM_MAX = 0.010  # [m]: the palm (or wrist, or mount) no deeper in the table than this
 
 
-def body_chain(m, b: int) -> list[int]:
-    """A body and its ancestors up to the world, nearest first."""
-    out = [b]
-    while b > 0:
-        b = int(m.body_parentid[b])
-        out.append(b)
-    return out
-
-
 def palm_body(env) -> int:
     """The palm: the deepest body every fingertip hangs from."""
+    from task_compiler.mjutil import is_under
+
     m = env.model
-    tips = [body_chain(m, int(m.geom_bodyid[m.geom(g).id])) for _, g in env.bundle.manifest["robot"]["fingertips"].values()]
-    common = set(tips[0]).intersection(*map(set, tips[1:]))
-    return next(b for b in tips[0] if b in common)
+    tips = [int(m.geom_bodyid[m.geom(g).id]) for _, g in env.bundle.manifest["robot"]["fingertips"].values()]
+    b = tips[0]
+    while not all(is_under(m, t, b) for t in tips):
+        b = int(m.body_parentid[b])
+    return b
 
 
 def palm_and_fingers(env) -> tuple[set[int], set[int]]:
     """The hand's colliding geoms split at the palm (``palm_body``): the fingers are the bodies
     below it, the palm side is the rest (the palm itself, the hand's own wrist, the forearm, the mount)."""
+    from task_compiler.mjutil import is_under
+
     m = env.model
     palm = palm_body(env)
     hand = env.index.hand_geoms(m)
-    finger = {g for g in hand if palm in body_chain(m, int(m.geom_bodyid[g]))[1:]}
+    finger = {g for g in hand if int(m.geom_bodyid[g]) != palm and is_under(m, int(m.geom_bodyid[g]), palm)}
     return hand - finger, finger
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from task_compiler import __version__
-from task_compiler.constants import BASELINES, FIDELITIES, IK_BACKENDS, LAUNCHERS, PREGRASP_CHOICES, SUITES, VEC_ENVS
+from task_compiler.constants import ADAPTER_LENGTHS, BASELINES, FIDELITIES, IK_BACKENDS, LAUNCHERS, PREGRASP_CHOICES, SUITES, VEC_ENVS
 from task_compiler.robots.wrist import WRIST_ARM_CHOICES
 from task_compiler.types import PREGRASP_CLEARANCE
 
@@ -281,6 +281,9 @@ def _add_plot(sub) -> None:
     sp.add_argument("--title")
 
 
+_ADAPTERS_MM = ", ".join(f"{1000 * v:g}" for v in ADAPTER_LENGTHS)
+
+
 def _add_playback(sub) -> None:
     sp = sub.add_parser("playback", help="a policy's rollout as an arm trajectory plus hand targets, replayed on the arm in simulation")
     sp.add_argument("bundle")
@@ -288,7 +291,7 @@ def _add_playback(sub) -> None:
     sp.add_argument("--arm", default="franka", choices=["franka", "ur5"], help="the arm the hand is mounted on (example-robot-data's URDF: the 'arms' extra)")
     sp.add_argument("--base", help="the arm's base X,Y,Z,YAW [m, rad] (default: placed so the whole track is reached with joint margin)")
     sp.add_argument(
-        "--adapter", type=millimetres, help="length of the spacer between flange and hand [mm] (default: the shortest of 0, 30, 60, 90 mm with which no arm link touches the hand, table or object)"
+        "--adapter", type=millimetres, help=f"length of the spacer between flange and hand [mm] (default: the shortest of {_ADAPTERS_MM} mm with which no arm link touches the hand, table or object)"
     )
     sp.add_argument("--track", default="reached", choices=["reached", "commanded"], help="the wrist poses the arm follows: where the floating wrist went, or its servo targets (docs/playback.md)")
     sp.add_argument("--pregrasp", default="auto", choices=PREGRASP_CHOICES, help="the episode start; auto: the one the policy was trained from")

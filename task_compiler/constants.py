@@ -37,3 +37,6 @@ SUITES = ("tcdm30", "tcdm50")
 VEC_ENVS = ("batched", "subproc")
 #: Inverse-kinematics backends for keypoint retargeting.
 IK_BACKENDS = ("mink", "pink", "placo")
+
+#: the spacer lengths between flange and hand ``playback`` tries, shortest first, when none is given [m]
+ADAPTER_LENGTHS = (0.0, 0.03, 0.06, 0.09)

@@ -77,17 +77,16 @@ def compile_task(
     task's (``robots/wrist.py``; compiler profile only)."""
     t0 = time.perf_counter()
     spec = load_spec(task_file, tcdm_root)
+    profile = resolve_fidelity(spec, robot_name, fidelity)
     if wrist_arm is not None:
         from dataclasses import replace
 
-        from task_compiler.robots.wrist import WRIST_ARM_CHOICES
+        from task_compiler.robots.wrist import check_wrist_arm
 
-        if wrist_arm not in WRIST_ARM_CHOICES:
-            raise TaskFileError(f"wrist arm '{wrist_arm}' unknown", where=spec.path, fix=f"use one of {', '.join(WRIST_ARM_CHOICES)}")
-        if resolve_fidelity(spec, robot_name, fidelity) == "tcdm":
+        if profile == "tcdm":
             raise TaskFileError("--wrist-arm applies to the compiler profile; the TCDM profile keeps TCDM's unlimited wrist", where=spec.path, fix="add --fidelity compiler, or drop --wrist-arm")
-        spec = replace(spec, wrist_arm=wrist_arm)
-    if resolve_fidelity(spec, robot_name, fidelity) == "tcdm":
+        spec = replace(spec, wrist_arm=check_wrist_arm(wrist_arm, spec.path, "--wrist-arm"))
+    if profile == "tcdm":
         from task_compiler.bundle import tcdm_profile
 
         return tcdm_profile.compile_profile(spec, out_root, tcdm_root, allow_warnings=allow_warnings)

@@ -136,12 +136,9 @@ def load_task_file(path: str | Path, allow_outside: bool = False) -> TaskSpec:
 
 def _wrist_arm(control: dict[str, Any], path: Path) -> str:
     """``[control] wrist_arm``: the arm class whose limits the wrist servos get."""
-    from task_compiler.robots.wrist import DEFAULT_WRIST_ARM, WRIST_ARM_CHOICES
+    from task_compiler.robots.wrist import DEFAULT_WRIST_ARM, check_wrist_arm
 
-    arm = control.get("wrist_arm", DEFAULT_WRIST_ARM)
-    if arm not in WRIST_ARM_CHOICES:
-        raise TaskFileError(f"control.wrist_arm = {arm!r} unknown", where=path, fix=f"use one of {', '.join(WRIST_ARM_CHOICES)}")
-    return str(arm)
+    return check_wrist_arm(control.get("wrist_arm", DEFAULT_WRIST_ARM), path, "control.wrist_arm")
 
 
 _OBJECT_KEYS = {"name", "shape", "mass", "density", "mass_from", "decomposition", "friction", "rgba"}

@@ -12,12 +12,13 @@ from pathlib import Path
 import numpy as np
 
 from task_compiler.bundle.index import SceneIndex
+from task_compiler.constants import ADAPTER_LENGTHS
 from task_compiler.errors import TaskCompilerError
 from task_compiler.playback.arms import arm_spec
 from task_compiler.playback.ik import Solved, place_base, solve_track
 from task_compiler.playback.replay import ReplayReport, replay
 from task_compiler.playback.rollout import Rollout, roll_out
-from task_compiler.playback.scene import ADAPTERS, Base, Composed, arm_contacts, arm_ik_model, compose, hand_load, hand_root, mount_transform, with_adapter
+from task_compiler.playback.scene import Base, Composed, arm_contacts, arm_ik_model, compose, hand_load, hand_root, mount_transform, with_adapter
 
 FORMAT = "task-compiler-playback"
 FORMAT_VERSION = 2  # 2: arm.adapter_m (the spacer between flange and hand)
@@ -84,7 +85,7 @@ def playback(
 ) -> Playback:
     """Roll ``policy`` out (None: hold the start), solve the hand root's track into ``arm``'s
     joints (the base placed automatically where ``base`` is None), and replay it. ``adapter``:
-    the spacer between flange and hand [m]; None: the shortest of ``ADAPTERS`` with which some
+    the spacer between flange and hand [m]; None: the shortest of ``ADAPTER_LENGTHS`` with which some
     base reaches the whole track with no arm link touching the table, the hand or the object."""
     import mujoco
 
@@ -102,7 +103,7 @@ def playback(
     poses = np.concatenate([start[None], targets])
     rows: list[dict] = []
     fewest = None
-    for length in ADAPTERS if adapter is None else (adapter,):
+    for length in ADAPTER_LENGTHS if adapter is None else (adapter,):
         mount = with_adapter(mount0, length)
         ik_model = arm_ik_model(spec, mount, load, length)
         probe = compose(bundle, arm, Base(0.0, 0.0, 0.0, 0.0), length)  # one model, its arm's base moved per candidate
@@ -115,10 +116,10 @@ def playback(
             best = {"arm_contacts": contacts(base, solve_track(ik_model, spec, base, poses[::4], ro.dt * 4, iters=6).q)}
         rows += [{**r, "adapter_m": length} for r in tried]
         if fewest is None or best["arm_contacts"] < fewest[0]:
-            fewest = (best["arm_contacts"], length, chosen, mount, ik_model)
+            fewest = (best["arm_contacts"], length, chosen, ik_model)
         if best["arm_contacts"] == 0:
             break
-    _, length, base, mount, ik_model = fewest
+    _, length, base, ik_model = fewest
     solved = solve_track(ik_model, spec, base, poses, ro.dt)
     q_start, q = solved.q[0], solved.q[1:]
     c = compose(bundle, arm, base, length)

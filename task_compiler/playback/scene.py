@@ -33,11 +33,10 @@ HAND_PREFIX = "hand/"  # the bundle's names under the flange (its meshes are sti
 MOUNT_SITE = "hand_mount"
 #: the spacer between flange and hand: a solid aluminium cylinder (2700 kg/m^3) 60 mm across,
 #: covering the bolt circles of both arms' flanges (the Panda's ISO 9409-1-31.5, the UR5's
-#: ISO 9409-1-50); the lengths ``playback`` tries, shortest first, when none is given [m]
+#: ISO 9409-1-50); the lengths ``playback`` tries are ``constants.ADAPTER_LENGTHS``
 ADAPTER_BODY = "adapter"
 ADAPTER_RADIUS = 0.03
 ADAPTER_DENSITY = 2700.0
-ADAPTERS = (0.0, 0.03, 0.06, 0.09)
 
 
 @dataclass(frozen=True)

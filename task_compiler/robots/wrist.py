@@ -17,6 +17,7 @@ table (bench/bench_penetration.py).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
@@ -34,6 +35,10 @@ class WristLimits:
     torque: float  # N m, each hinge servo
     source: str
 
+    def cap(self, slide: bool) -> float:
+        """A wrist servo's limit: ``force`` for a slide, ``torque`` for a hinge."""
+        return self.force if slide else self.torque
+
     def to_dict(self) -> dict[str, Any]:
         return {"arm": self.arm, "force_n": self.force, "torque_nm": self.torque, "source": self.source}
 
@@ -47,6 +52,15 @@ WRIST_ARMS: dict[str, WristLimits] = {
 }
 DEFAULT_WRIST_ARM = "franka"  # the arm of the paper's real-world playback (App. E)
 WRIST_ARM_CHOICES = (*WRIST_ARMS, "none")
+
+
+def check_wrist_arm(arm: object, where: Path | None, asked: str = "wrist_arm") -> str:
+    """``arm`` if it names an arm class (or "none"), else a one-line error naming ``where`` and the choices."""
+    from task_compiler.errors import TaskFileError
+
+    if arm not in WRIST_ARM_CHOICES:
+        raise TaskFileError(f"{asked} {arm!r} unknown", where=where, fix=f"use one of {', '.join(WRIST_ARM_CHOICES)}")
+    return str(arm)
 
 
 def wrist_limits(arm: str) -> WristLimits | None:
@@ -65,8 +79,7 @@ def limit_wrist(spec: mujoco.MjSpec, robot: RobotSpec, limits: WristLimits | Non
     for act in spec.actuators:
         if act.target not in wrist:
             continue
-        joint = spec.joint(act.target)
-        cap = limits.force if joint.type == mujoco.mjtJoint.mjJNT_SLIDE else limits.torque
+        cap = limits.cap(spec.joint(act.target).type == mujoco.mjtJoint.mjJNT_SLIDE)
         lo, hi = float(act.forcerange[0]), float(act.forcerange[1])
         limited = act.forcelimited == mujoco.mjtLimited.mjLIMITED_TRUE or (act.forcelimited == mujoco.mjtLimited.mjLIMITED_AUTO and lo < hi)
         if limited:
