@@ -162,12 +162,13 @@ def tcdm_tree() -> Path:
     return tcdm_root(required=False) or tcdm_data.find().path
 
 
-def tcdm_bundle(task: str, work: Path, robot: str | None = None, fidelity: str | None = None, plan: bool | None = None, wrist_arm: str | None = None) -> Path:
+def tcdm_bundle(task: str, work: Path, robot: str | None = None, fidelity: str | None = None, plan: bool | None = None, wrist_arm: str | None = None, tcdm_start: str | None = None) -> Path:
     """A TCDM task (``duck-lift`` or ``duck_lift``; ``door-open``: the DAPG door demos) compiled
     into ``work`` onto ``robot`` (None: its own) in ``fidelity`` (None: the TCDM profile on its
     own robot). ``plan`` (None: for a compiler-profile bundle) plans its approach to the
     pre-grasp, as ``compile --plan`` does, and returns the planned bundle. ``wrist_arm``: the
-    compiler profile's wrist limits (``compile --wrist-arm``)."""
+    compiler profile's wrist limits (``compile --wrist-arm``); ``tcdm_start``: the TCDM profile's
+    motion_planned start velocity (``compile --tcdm-start-velocity``)."""
     from task_compiler.pipeline import Cache, compile_task
     from task_compiler.plan.run import plan_bundle
 
@@ -180,7 +181,7 @@ def tcdm_bundle(task: str, work: Path, robot: str | None = None, fidelity: str |
         plan = True if plan is None else plan
     else:
         root = tcdm_tree()
-        b = compile_task(root / "trajectories" / f"{task.replace('-', '_')}.npz", robot, work / "out", cache, tcdm_root=root, fidelity=fidelity, wrist_arm=wrist_arm).bundle
+        b = compile_task(root / "trajectories" / f"{task.replace('-', '_')}.npz", robot, work / "out", cache, tcdm_root=root, fidelity=fidelity, wrist_arm=wrist_arm, tcdm_start=tcdm_start).bundle
         plan = (fidelity == "compiler" or robot is not None) if plan is None else plan
     if plan:
         b = plan_bundle(b).bundle or b

@@ -32,6 +32,8 @@ from pathlib import Path
 
 from _common import REPO, tcdm_bundle
 
+from task_compiler.constants import TCDM_START_VELOCITIES
+
 TASKS = ("banana-pass1", "duck-lift", "toothpaste-lift", "dmanus-crackerbox", "door-open", "hammer-use1")
 MILESTONES = (500_000, 1_000_000, 2_000_000, 5_000_000, 10_000_000)
 CHUNK = 500_000
@@ -45,10 +47,12 @@ def preset_config(preset: str):
     return ppo_config(name, dict(x.split("=", 1) for x in sets))
 
 
-def run_name(task: str, preset: str = "pgdm", robot: str | None = None, fidelity: str | None = None, wrist_arm: str | None = None) -> str:
+def run_name(task: str, preset: str = "pgdm", robot: str | None = None, fidelity: str | None = None, wrist_arm: str | None = None, tcdm_start: str | None = None) -> str:
     """The run's folder and kept copy's name: the task, then what differs from the learning
-    benchmark's PGDM runs (``fast-banana-pass1-compiler``, ``pgdm-banana-pass1-leap``)."""
+    benchmark's PGDM runs (``fast-banana-pass1-compiler``, ``pgdm-banana-pass1-leap``,
+    ``fast-dmanus-crackerbox-rest-start``)."""
     parts = [task] + ([robot] if robot else []) + ([fidelity] if fidelity == "compiler" else []) + ([f"wrist-{wrist_arm}"] if wrist_arm else [])
+    parts += [f"{tcdm_start}-start"] if tcdm_start not in (None, "as-stored") else []
     if preset == "pgdm" and len(parts) == 1:
         return task
     return "-".join([preset, *parts])
@@ -116,6 +120,7 @@ def run(
     robot: str | None = None,
     fidelity: str | None = None,
     wrist_arm: str | None = None,
+    tcdm_start: str | None = None,
 ) -> None:
     from _common import write_json
 
@@ -125,10 +130,10 @@ def run(
     from task_compiler.train.evaluate import evaluate
     from task_compiler.train.ppo import TrainConfig, checkpoint_steps, default_pregrasp, train
 
-    bundle = tcdm_bundle(task, work, robot, fidelity, wrist_arm=wrist_arm)
+    bundle = tcdm_bundle(task, work, robot, fidelity, wrist_arm=wrist_arm, tcdm_start=tcdm_start)
     pregrasp = default_pregrasp(read_bundle(bundle))
     paper = catalog.get(task).paper
-    name = run_name(task, preset, robot, fidelity, wrist_arm)
+    name = run_name(task, preset, robot, fidelity, wrist_arm, tcdm_start)
     out = work / "runs" / name
     if keep is not None and restore_run(keep / name, out):
         print(f"{task}: run folder {out} seeded from the kept copy {keep / name}", flush=True)
@@ -165,15 +170,15 @@ def run(
             print(window_line(task, done, rows), flush=True)
     if done < steps:
         print(f"{task}: stopped at {done / 1e6:.2f}M steps by {why}", flush=True)
-    record = curve(task, out, bundle, pregrasp, episodes, paper, preset)
+    record = curve(task, out, bundle, pregrasp, episodes, paper, preset, tcdm_start)
     if keep is not None:
         write_json(keep / f"{name}.json", section_record(record))
     print(f"{task}: steps to 90 % of Table 4's success: {record['steps_to_90pct_of_table4'] or 'not reached'}", flush=True)
     from task_compiler.train.plot import plot_learning_curves
 
-    title = f"{task} ({profile_of(read_bundle(bundle).manifest)} profile, {preset}, seed 0)"
+    title = f"{task} ({profile_of(read_bundle(bundle).manifest)} profile{', start at rest' if tcdm_start == 'rest' else ''}, {preset}, seed 0)"
     base = REPO / "bench" / "results" / "learn" / task / "tb"  # the PGDM run of the same task, kept
-    if preset != "pgdm" and robot is None and fidelity != "compiler" and base.is_dir():
+    if preset != "pgdm" and robot is None and fidelity != "compiler" and tcdm_start in (None, "as-stored") and base.is_dir():
         from task_compiler.train.plot import plot_compare
 
         png = plot_compare({f"{preset} (this run)": out / "tb", "pgdm (the learning benchmark's run)": base}, REPO / "docs" / "img" / f"learn-{name}.png", title=title, upto=done)
@@ -190,7 +195,7 @@ def run(
         print(f"{task}: traced episode {strip}", flush=True)
 
 
-def curve(task: str, out: Path, bundle: Path, pregrasp: str, episodes: int, paper, preset: str) -> dict:
+def curve(task: str, out: Path, bundle: Path, pregrasp: str, episodes: int, paper, preset: str, tcdm_start: str | None = None) -> dict:
     """Every checkpoint of the run evaluated (deterministic, ``episodes``), the first step whose
     checkpoint reaches 90 % of Table 4's success, and the mean of the last five checkpoints."""
     from _common import header
@@ -213,7 +218,7 @@ def curve(task: str, out: Path, bundle: Path, pregrasp: str, episodes: int, pape
     return {
         "task": task,
         "preset": preset,
-        "profile": f"{profile_of(b.manifest)} profile on {b.robot}",
+        "profile": f"{profile_of(b.manifest)} profile on {b.robot}" + (f", motion_planned start {tcdm_start}" if tcdm_start not in (None, "as-stored") else ""),
         "ppo": asdict(preset_config(preset)),
         "seed": 0,
         "table4": {"success_pct": paper[0], "error_mm": paper[1] * 1000},
@@ -344,6 +349,7 @@ def main() -> None:
     ap.add_argument("--robot", help="compile onto this robot (default: the task's own)")
     ap.add_argument("--fidelity", choices=("tcdm", "compiler"), help="the profile (default: TCDM's on the task's own robot); compiler-profile bundles are planned")
     ap.add_argument("--wrist-arm", help="the compiler profile's wrist limits (compile --wrist-arm: franka, ur5, none); default the task's")
+    ap.add_argument("--tcdm-start-velocity", choices=TCDM_START_VELOCITIES, help="the TCDM profile's motion_planned start velocity (compile --tcdm-start-velocity); default TCDM's")
     ap.add_argument("--chunk", type=int, default=CHUNK, help="steps between checkpoints (and kept copies)")
     ap.add_argument("--work", help="folder for bundles and runs (default: a temporary one)")
     ap.add_argument("--keep", help="copy each run's newest checkpoint and logs to KEEP/<task>, and start a run without checkpoints from there")
@@ -354,7 +360,8 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(args.work) if args.work else Path(tmp)
         for task in args.tasks.split(","):
-            run(task, args.steps, args.minutes, work, args.episodes, Path(args.keep) if args.keep else None, args.window, args.preset, args.chunk, args.robot, args.fidelity, args.wrist_arm)
+            keep = Path(args.keep) if args.keep else None
+            run(task, args.steps, args.minutes, work, args.episodes, keep, args.window, args.preset, args.chunk, args.robot, args.fidelity, args.wrist_arm, args.tcdm_start_velocity)
 
 
 if __name__ == "__main__":

@@ -44,7 +44,16 @@ def cmd_compile(args) -> int:
 
         task = grabnet.with_grasps(task, args.grasp, args.mano_dir, args.grasp_index)
     res = compile_task(
-        task, args.robot, output_dir(args.out), _cache(args), allow_warnings=not args.strict, tcdm_root=args.tcdm_root, fidelity=args.fidelity, hand_spec=args.hand_spec, wrist_arm=args.wrist_arm
+        task,
+        args.robot,
+        output_dir(args.out),
+        _cache(args),
+        allow_warnings=not args.strict,
+        tcdm_root=args.tcdm_root,
+        fidelity=args.fidelity,
+        hand_spec=args.hand_spec,
+        wrist_arm=args.wrist_arm,
+        tcdm_start=args.tcdm_start_velocity,
     )
     hits = ", ".join(f"{k} {'cached' if v else 'ran'}" for k, v in res.hits.items())
     if res.report_table:

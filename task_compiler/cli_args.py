@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from task_compiler import __version__
-from task_compiler.constants import ADAPTER_LENGTHS, BASELINES, FIDELITIES, IK_BACKENDS, LAUNCHERS, PREGRASP_CHOICES, SUITES, VEC_ENVS
+from task_compiler.constants import ADAPTER_LENGTHS, BASELINES, FIDELITIES, IK_BACKENDS, LAUNCHERS, PREGRASP_CHOICES, SUITES, TCDM_START_VELOCITIES, VEC_ENVS
 from task_compiler.robots.wrist import WRIST_ARM_CHOICES
 from task_compiler.types import PREGRASP_CLEARANCE
 
@@ -126,6 +126,11 @@ def _add_compile(sub) -> None:
     )
     sp.add_argument(
         "--wrist-arm", choices=WRIST_ARM_CHOICES, help="the arm the wrist servos stand for: their force and torque limits (default: the task file's [control] wrist_arm, else franka; none: unlimited)"
+    )
+    sp.add_argument(
+        "--tcdm-start-velocity",
+        choices=TCDM_START_VELOCITIES,
+        help="the TCDM profile's motion_planned start: the file's velocity (default; TCDM's env, which stores the planned positions there too) or at rest",
     )
     sp.add_argument("--tcdm-decompose", choices=("as-is", "coacd"), default="as-is", help="a TCDM object's collision: its convex pieces as TCDM simulated them (default), or coacd on its visual mesh")
     sp.add_argument("--grasp", help="GrabNet predictions (.npz, format in sources/grabnet.py): the pre-grasp comes from them (Learned)")

@@ -29,6 +29,10 @@ PREGRASP_CHOICES = ("auto", *PREGRASP_MODES)
 BASELINES = ("pgdm", "deepmimic", "graff", "curriculum")
 #: A TCDM task's profile: the compiler's models and repaired pre-grasp, or TCDM's own env.
 FIDELITIES = ("compiler", "tcdm")
+#: A TCDM-profile bundle's motion_planned start velocity: the file's (TCDM's env, parity), or at
+#: rest. Every released file stores its planned joint positions in the velocity field too, so
+#: TCDM's env starts each episode with qvel = qpos (bench/bench_tcdm_starts.py measures it).
+TCDM_START_VELOCITIES = ("as-stored", "rest")
 #: Where compile-all and sweep jobs run (slurm-local: submitit's LocalExecutor, for a test run).
 LAUNCHERS = ("local", "ray", "slurm", "slurm-local")
 #: The task suites compile-all and sweep know (catalog.py holds their tasks).

@@ -66,6 +66,7 @@ def compile_task(
     fidelity: str | None = None,
     hand_spec: Path | None = None,
     wrist_arm: str | None = None,
+    tcdm_start: str | None = None,
 ) -> CompileResult:
     """Compile one task (a TOML file, a TCDM task .npz, or a TaskSpec, e.g. ADROIT's) onto one
     robot; returns where the bundle is and what was cached.
@@ -74,7 +75,8 @@ def compile_task(
     physics and s_0, see ``bundle/tcdm_profile.py``) or "compiler" (our models, repaired
     pre-grasp; the only choice onto another robot). hand_spec: with robot ``urdf:PATH``, the
     hand's spec (robots/urdf.py). wrist_arm: the arm class the wrist stands for, in place of the
-    task's (``robots/wrist.py``; compiler profile only)."""
+    task's (``robots/wrist.py``; compiler profile only). tcdm_start: the TCDM profile's
+    motion_planned start velocity, "as-stored" (TCDM's) or "rest" (``constants.TCDM_START_VELOCITIES``)."""
     t0 = time.perf_counter()
     spec = load_spec(task_file, tcdm_root)
     profile = resolve_fidelity(spec, robot_name, fidelity)
@@ -86,6 +88,8 @@ def compile_task(
         if profile == "tcdm":
             raise TaskFileError("--wrist-arm applies to the compiler profile; the TCDM profile keeps TCDM's unlimited wrist", where=spec.path, fix="add --fidelity compiler, or drop --wrist-arm")
         spec = replace(spec, wrist_arm=check_wrist_arm(wrist_arm, spec.path, "--wrist-arm"))
+    if tcdm_start is not None:
+        spec = _with_tcdm_start(spec, profile, tcdm_start)
     if profile == "tcdm":
         from task_compiler.bundle import tcdm_profile
 
@@ -98,6 +102,22 @@ def compile_task(
     home = bundle_home(out_root, str(spec.task_id), robot.name)
     with lock(home):  # one writer per task/robot at a time: a concurrent compile finds this one's bundle
         return assemble.assemble(ctx, home, cache, allow_warnings, t0)
+
+
+def _with_tcdm_start(spec: TaskSpec, profile: str, start: str) -> TaskSpec:
+    """The spec with the TCDM profile's start velocity set (``compile --tcdm-start-velocity``)."""
+    from dataclasses import replace
+
+    from task_compiler.constants import TCDM_START_VELOCITIES
+
+    if start not in TCDM_START_VELOCITIES:
+        raise TaskFileError(f"start velocity '{start}' unknown", where=spec.path, fix=f"known: {', '.join(TCDM_START_VELOCITIES)}")
+    if profile != "tcdm":
+        if start == "as-stored":
+            return spec
+        why = "--tcdm-start-velocity applies to the TCDM profile; the compiler profile starts at rest after its planned approach"
+        raise TaskFileError(why, where=spec.path, fix="add --fidelity tcdm, or drop --tcdm-start-velocity")
+    return replace(spec, config=replace(spec.config, start_velocity=start))
 
 
 def resolve_fidelity(spec: TaskSpec, robot_name: str | None, fidelity: str | None) -> str:

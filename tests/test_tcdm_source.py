@@ -136,3 +136,31 @@ def test_malformed_tcdm_arrays_are_named(tcdm_tree, tmp_path, what, change, says
         load_tcdm_task(bad)
     msg = str(e.value)
     assert says in msg and "duck_lift.npz" in msg and "\n" not in msg, (what, msg)
+
+
+def test_tcdm_profile_start_velocity_as_stored_or_at_rest(tcdm_tree, tmp_path):
+    """TCDM's released motion_planned states repeat the planned positions in their velocity field,
+    and TCDM's env starts there moving: the TCDM profile keeps that start by default (its key
+    unchanged), ``rest`` zeroes it as a new build, and the compiler profile refuses the option."""
+    from task_compiler.runtime.env import TaskEnv
+    from task_compiler.sources.tcdm import load_tcdm_task
+
+    f = tcdm_tree / "trajectories" / "dmanus_crackerbox.npz"
+    t = load_tcdm_task(f)
+    assert np.array_equal(t.motion_planned_qvel, t.motion_planned_qpos) and np.abs(t.motion_planned_qvel).max() > 1.0
+    cache = Cache(tmp_path / "cache")
+    stored = read_bundle(compile_task(f, None, tmp_path / "out", cache).bundle)
+    same = read_bundle(compile_task(f, None, tmp_path / "out", cache, tcdm_start="as-stored").bundle)
+    rest = read_bundle(compile_task(f, None, tmp_path / "out", cache, tcdm_start="rest").bundle)
+    assert same.path == stored.path and rest.path != stored.path
+    assert rest.manifest["build_key"] != stored.manifest["build_key"]
+    assert any("at rest" in n for n in rest.manifest["provenance"]["notes"])
+    moving, still = TaskEnv(stored, pregrasp="motion_planned"), TaskEnv(rest, pregrasp="motion_planned")
+    moving.reset(seed=0)
+    still.reset(seed=0)
+    assert np.array_equal(moving.data.qvel, t.motion_planned_qvel) and not still.data.qvel.any()
+    assert np.array_equal(moving.data.qpos, still.data.qpos)
+    with pytest.raises(TaskFileError, match="--fidelity tcdm"):
+        compile_task(f, None, tmp_path / "out", cache, fidelity="compiler", tcdm_start="rest")
+    with pytest.raises(TaskFileError, match="as-stored, rest"):
+        compile_task(f, None, tmp_path / "out", cache, tcdm_start="still")

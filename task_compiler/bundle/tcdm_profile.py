@@ -42,10 +42,24 @@ def profile_key(spec, root: Path):
     scene = tcdm_scene.build(root, t.robot, t.object_name, t.name.partition("_")[2])
     files = {str(p.relative_to(root)) if p.is_relative_to(root) else str(p): sha256_file(p) for p in scene.files}
     config = {"fidelity": "tcdm", "task_id": str(spec.task_id), "robot": t.robot, "file": spec.sha256, "reward": spec.reward.to_dict()}
+    if _start_velocity(spec) != "as-stored":  # TCDM's own start keeps its key
+        config["start_velocity"] = _start_velocity(spec)
     key = StageKey("bundle", PROFILE_STAGE_VERSION, config, {"tcdm_models": sha256_json(files)}, tool_versions("task-compiler", "mujoco"))
     task_rel = spec.path.resolve().relative_to(root) if spec.path.resolve().is_relative_to(root) else None
     read = {**files, **({task_rel.as_posix(): spec.sha256} if task_rel else {})}
     return key, t, scene, read
+
+
+def _start_velocity(spec) -> str:
+    return getattr(spec.config, "start_velocity", "as-stored")
+
+
+def _planned_qvel(spec, t, nv: int) -> np.ndarray:
+    """The motion_planned start velocity: the file's (every released file repeats its planned
+    positions there, so TCDM's env starts moving at qvel = qpos), or zero for ``rest``."""
+    if t.motion_planned_qvel is None or _start_velocity(spec) == "rest":
+        return np.zeros(nv)
+    return t.motion_planned_qvel
 
 
 def _joint_values(quat_base: np.ndarray, pos_base: np.ndarray, com_local: np.ndarray, com: np.ndarray, quat: np.ndarray) -> np.ndarray:
@@ -147,7 +161,7 @@ def _write(spec, t, scene, key, home: Path, root: Path, allow_warnings: bool, t0
         "start_qpos": qpos0,
         "start_qvel": qvel0,
         "planned_qpos": t.motion_planned_qpos,
-        "planned_qvel": t.motion_planned_qvel if t.motion_planned_qvel is not None else np.zeros(model.nv),
+        "planned_qvel": _planned_qvel(spec, t, model.nv),
     }
     if t.motion_planned_actions is not None:
         arrays["tcdm_approach_actions"] = t.motion_planned_actions
@@ -180,10 +194,14 @@ def _write(spec, t, scene, key, home: Path, root: Path, allow_warnings: bool, t0
     diag, off = _full_inertia(model, tm)
     nu = int(model.nu)
     version = next_version(home)
-    notes = [
-        f"TCDM profile: TCDM's {t.robot} model, table, object and physics options from the TCDM clone at {root}",
-        f"s_0 as stored (no IK repair); episode length {length} of {n} frames (the file's length)",
-    ] + scene.notes
+    notes = (
+        [
+            f"TCDM profile: TCDM's {t.robot} model, table, object and physics options from the TCDM clone at {root}",
+            f"s_0 as stored (no IK repair); episode length {length} of {n} frames (the file's length)",
+        ]
+        + (["motion_planned starts at rest (--tcdm-start-velocity rest): the file's planned velocity, a copy of its positions, set to zero"] if _start_velocity(spec) == "rest" else [])
+        + scene.notes
+    )
     manifest = {
         **manifest_identity(spec, version, key.digest, ("mujoco", "numpy", "scipy")),
         "fidelity": "tcdm",

@@ -318,6 +318,8 @@ class TcdmConfig:
     file: str
     object: str
     robot: str
+    #: the TCDM profile's motion_planned start velocity (``constants.TCDM_START_VELOCITIES``)
+    start_velocity: str = "as-stored"
 
 
 def _key_config(spec, obj) -> dict:
