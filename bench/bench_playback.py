@@ -27,7 +27,7 @@ RESULTS = REPO / "bench" / "results" / "playback.json"
 
 #: case -> (task file stem, robot (None: its own), fidelity, plan, kept policy folder under bench/results/learn)
 CASES = {
-    "dmanus-crackerbox": ("dmanus_crackerbox", None, None, False, "fast-fixedlr-dmanus-crackerbox"),
+    "dmanus-crackerbox": ("dmanus_crackerbox", None, None, False, "fast-dmanus-crackerbox"),
     "dmanus-crackerbox-compiler": ("dmanus_crackerbox", None, "compiler", True, None),
     "duck-lift": ("duck_lift", None, None, False, "fast-fixedlr-duck-lift"),
     "banana-pass1-leap": ("banana_pass1", "leap", None, True, None),
@@ -113,12 +113,13 @@ def main() -> None:
                     from task_compiler.playback.render import render_replay
 
                     print(f"  frames: {render_replay(pb, REPO / 'docs' / 'img' / f'playback-{case}.png')}", flush=True)
-    # the rows run here (case, arm, policy) replace their old ones; the others stay, each with its date
-    ran = {(r["case"], r["arm"], r["policy"]) for r in rows}
+    # the rows run here replace every old row of their (case, arm), whichever policy it had; the
+    # others stay, each with its date
+    ran = {(r["case"], r["arm"]) for r in rows}
     kept = json.loads(RESULTS.read_text())["rows"] if RESULTS.is_file() else []
     for r in rows:
         r["date"] = time.strftime("%Y-%m-%d")
-    rows = [r for r in kept if (r["case"], r["arm"], r["policy"]) not in ran] + rows
+    rows = [r for r in kept if (r["case"], r["arm"]) not in ran] + rows
     write(rows, args.track)
 
 

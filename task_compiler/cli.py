@@ -375,7 +375,7 @@ def cmd_playback(args) -> int:
     b = read_bundle(args.bundle)
     for k in range(args.episodes):
         out = Path(args.out) if args.episodes == 1 else Path(args.out) / f"episode{k}"
-        pb = playback(b, None if args.policy == "hold" else args.policy, args.arm, base, args.track, args.pregrasp, args.seed + k, adapter=args.adapter)
+        pb = playback(b, None if args.policy == "hold" else args.policy, args.arm, base, args.track, args.pregrasp, args.seed + k, adapter=args.adapter, mount=args.mount)
         s = write(pb, out, b)
         _say_playback(s, base, out)
         if args.png:
@@ -388,7 +388,7 @@ def cmd_playback(args) -> int:
 
 def _say_playback(s: dict, base, out: Path) -> None:
     r = s["replay"]
-    mounted = f"a {1000 * s['adapter_m']:.0f} mm spacer" if s.get("adapter_m") else "the flange"
+    mounted = (f"a {1000 * s['adapter_m']:.0f} mm spacer" if s.get("adapter_m") else "the flange") + (", on the back of its palm" if s.get("mount") == "palm-back" else "")
     drew = f"; the box drawn: half-width {1000 * s['task_draw']['half_width']:.1f} mm, friction {s['task_draw']['friction'][0]:.2f}" if s.get("task_draw") else ""
     print(
         f"{s['arm']} at base {', '.join(f'{v:.3f}' for v in s['base'])} ({'given' if base else 'placed'}), the hand on {mounted}, "

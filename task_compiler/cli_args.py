@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from task_compiler import __version__
-from task_compiler.constants import ADAPTER_LENGTHS, BASELINES, FIDELITIES, IK_BACKENDS, LAUNCHERS, PREGRASP_CHOICES, SUITES, TCDM_START_VELOCITIES, VEC_ENVS
+from task_compiler.constants import ADAPTER_LENGTHS, BASELINES, FIDELITIES, IK_BACKENDS, LAUNCHERS, MOUNTS, PREGRASP_CHOICES, SUITES, TCDM_START_VELOCITIES, VEC_ENVS
 from task_compiler.robots.wrist import WRIST_ARM_CHOICES
 from task_compiler.types import PREGRASP_CLEARANCE
 
@@ -298,6 +298,7 @@ def _add_playback(sub) -> None:
     sp.add_argument(
         "--adapter", type=millimetres, help=f"length of the spacer between flange and hand [mm] (default: the shortest of {_ADAPTERS_MM} mm with which no arm link touches the hand, table or object)"
     )
+    sp.add_argument("--mount", choices=MOUNTS, help="how the hand is bolted on: axially, or on the back of its palm (default: the bundle's robot.mount, its hand spec's)")
     sp.add_argument("--track", default="reached", choices=["reached", "commanded"], help="the wrist poses the arm follows: where the floating wrist went, or its servo targets (docs/playback.md)")
     sp.add_argument("--pregrasp", default="auto", choices=PREGRASP_CHOICES, help="the episode start; auto: the one the policy was trained from")
     sp.add_argument("--seed", type=int, default=0)

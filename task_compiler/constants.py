@@ -42,5 +42,9 @@ VEC_ENVS = ("batched", "subproc")
 #: Inverse-kinematics backends for keypoint retargeting.
 IK_BACKENDS = ("mink", "pink", "placo")
 
+#: How a hand bolts onto an arm's flange, in the order ``playback`` tries them: along the line from
+#: its first body with geometry to the fingertips (a forearm, a stand), or on the back of its palm
+#: (the palm's normal along the flange's axis: LEAP, Allegro, as their makers mount them)
+MOUNTS = ("axial", "palm-back")
 #: the spacer lengths between flange and hand ``playback`` tries, shortest first, when none is given [m]
 ADAPTER_LENGTHS = (0.0, 0.03, 0.06, 0.09)

@@ -87,7 +87,7 @@ def test_cli_writes_the_trajectory(dmanus_bundle, tmp_path, capsys):
     text = capsys.readouterr().out
     assert "wrist tracking:" in text and "limits exceeded:" in text
     doc = json.loads((out / "trajectory.json").read_text())
-    assert doc["format"] == "task-compiler-playback" and doc["format_version"] == 2 and doc["arm"]["adapter_m"] == 0.0
+    assert doc["format"] == "task-compiler-playback" and doc["format_version"] == 3 and doc["arm"]["adapter_m"] == 0.0 and doc["arm"]["mount"] == "axial"
     assert doc["arm"]["joints"] == [f"panda_joint{i}" for i in range(1, 8)]
     times = [p["time"] for p in doc["points"]]
     assert times[0] == 0.0 and np.allclose(np.diff(times), doc["control_dt"])
@@ -146,6 +146,45 @@ def test_mount_puts_the_hand_base_at_the_flange_and_the_fingertips_along_its_axi
     assert np.allclose(T[:3, :3].T @ T[:3, :3], np.eye(3), atol=1e-12)
     # the hand's first body with geometry sits at the flange's origin
     assert np.allclose(T[:3, :3] @ (R.T @ (d.xpos[base] - d.xpos[rid])) + T[:3, 3], 0.0, atol=1e-12)
+
+
+def test_palm_back_mount_bolts_the_flange_on_the_back_of_the_palm():
+    """A slab palm 1 cm thick (normal along the root's y, turned 30 degrees about x), fingers along
+    its length, the object on its front: the flange's z is the palm's normal toward the object,
+    its origin on the back face under the palm's centre, its x along the fingers."""
+    from task_compiler.playback.scene import palm_back_transform
+
+    xml = """<mujoco><worldbody><body name="root" pos="0.1 0.2 0.3"><joint type="slide" axis="1 0 0"/>
+      <body name="palm" pos="0 0.01 0.02" euler="30 0 0"><geom type="box" size="0.04 0.005 0.05" pos="0 0 0.05"/>
+        <body name="finger" pos="0 0 0.1"><geom type="capsule" size="0.008 0.02" pos="0 0 0.02"/><site name="tip" pos="0 0 0.05"/></body>
+      </body></body></worldbody></mujoco>"""
+    m = mujoco.MjModel.from_xml_string(xml)
+    rid, palm = m.body("root").id, m.body("palm").id
+    d = mujoco.MjData(m)
+    mujoco.mj_kinematics(m, d)
+    Rp = d.xmat[palm].reshape(3, 3)  # the palm's frame (root unrotated)
+    normal, length = Rp[:, 1], Rp[:, 2]
+    centre = (d.xpos[palm] - d.xpos[rid]) + 0.05 * length
+    for side in (1, -1):  # the object in front of either face: the normal turns toward it
+        T = palm_back_transform(m, rid, [m.site("tip").id], centre + side * 0.08 * normal)
+        Rm = T[:3, :3]
+        assert np.allclose(Rm @ Rm.T, np.eye(3), atol=1e-12)
+        assert np.allclose(Rm @ (side * normal), [0, 0, 1], atol=1e-9)
+        assert np.allclose(Rm @ length, [1, 0, 0], atol=1e-9)
+        back = centre - side * 0.005 * normal  # the face away from the object
+        assert np.allclose(Rm @ back + T[:3, 3], 0.0, atol=1e-9)
+
+
+def test_the_bundle_names_its_mount_and_playback_takes_it(dmanus_bundle):
+    """A v8 bundle records its hand's mount (D'Manus: axial); a v7 one, without it, reads as
+    axial; an unknown one is refused naming the key."""
+    from task_compiler.bundle.schema import mount
+    from task_compiler.errors import BundleError
+
+    assert dmanus_bundle.manifest["robot"]["mount"] == "axial" == mount(dmanus_bundle.manifest)
+    assert mount({"robot": {}}) == "axial"
+    with pytest.raises(BundleError, match="robot.mount"):
+        mount({"robot": {"mount": "sideways"}})
 
 
 def test_missing_texture_image_is_dropped(tmp_path):

@@ -34,6 +34,7 @@ def test_builtin_hands_load_on_our_wrist(hands, name, nu, neq, fixed):
     m = r.build().compile()
     assert (m.nu, m.neq) == (nu, neq) and r.wrist_joints == ("ARTx", "ARTy", "ARTz", "ARRx", "ARRy", "ARRz")
     assert len(r.finger_joints) == nu - 6 and r.nq == nu
+    assert r.mount == ("palm-back" if name == "leap" else "axial")  # from the hand spec
     if fixed:
         assert fixed in r.source.description
     d = mujoco.MjData(m)
@@ -72,6 +73,9 @@ def test_bad_urdfs_and_specs_are_one_line_errors(hands, tmp_path):
     bad_kp = tmp_path / "bad_kp.toml"
     bad_kp.write_text(spec.read_text().replace('index_knuckle = "pip"', 'index_knuckle = "knuckle_of_nothing"'))
     cases.append((urdf, bad_kp, "keypoint index_knuckle: link 'knuckle_of_nothing' not in the URDF", "name a link"))
+    bad_mount = tmp_path / "bad_mount.toml"
+    bad_mount.write_text(spec.read_text().replace('mount = "palm-back"', 'mount = "on-the-elbow"'))
+    cases.append((urdf, bad_mount, "mount 'on-the-elbow' unknown", "axial, palm-back"))
     for u, s, says, fix in cases:
         with pytest.raises(RobotError) as e:
             get_robot(f"urdf:{u}", hand_spec=s)
@@ -113,6 +117,7 @@ def test_banana_pass1_onto_leap_plans_checks_and_trains(hands, reference_data, t
     res = compile_task(reference_data / "tcdm" / "trajectories" / "banana_pass1.npz", "leap", tmp_path / "out", Cache(shared_cache), tcdm_root=reference_data / "tcdm")
     b = read_bundle(res.bundle)
     assert b.robot == "leap" and "URDF hand leap_hand_right.urdf" in b.manifest["provenance"]["robot_model"]
+    assert b.manifest["robot"]["mount"] == "palm-back"  # the spec's, for playback
     plan = plan_bundle(res.bundle)
     assert plan.verification.ok, plan.verification.line()
     with warnings.catch_warnings():

@@ -46,7 +46,7 @@ def test_the_compiled_wrist_saturates_at_the_limits_and_the_manifest_says_so(sph
     m = mujoco.MjModel.from_xml_path(str(sphere_bundle / "scene.xml"))
     manifest = json.loads((sphere_bundle / "manifest.json").read_text())
     lim = manifest["robot"]["wrist_limits"]
-    assert lim["arm"] == "franka" and manifest["schema_version"] == 7
+    assert lim["arm"] == "franka" and manifest["schema_version"] >= 7
     wrist = {m.joint(n).id for n in manifest["robot"]["wrist_joints"]}
     acts = [i for i in range(m.nu) if m.actuator_trnid[i, 0] in wrist]
     assert len(acts) == 6

@@ -49,6 +49,8 @@ def key(ctx: StageContext) -> StageKey:
     limits = wrist_limits(spec.wrist_arm)
     if limits is not None:  # absent for an unlimited wrist, so such a bundle keeps its schema-6 key
         config["wrist_limits"] = limits.to_dict()
+    if robot.mount != "axial":  # absent for the axial mount, so such a bundle keeps its schema-7 key
+        config["mount"] = robot.mount
     inputs = {"source": src.digest, "objects": obj.digest, "robot_model": robot_model_hash(robot)}
     if rt is not None:
         inputs["retarget"] = rt.digest
@@ -192,6 +194,7 @@ def build_manifest(ctx: StageContext, version: str, inp: Inputs, model: Any) -> 
             "nq": robot.nq,
             "nu": int(model.nu),
             "wrist_limits": None if (limits := wrist_limits(spec.wrist_arm)) is None else limits.to_dict(),
+            "mount": robot.mount,
         },
         "object": {
             "name": obj["name"],

@@ -22,6 +22,9 @@ v6: adds ``episode.randomization`` where the task draws its object anew at every
 v7: adds ``robot.wrist_limits`` to compiler-profile bundles: the arm class the wrist stands for and
     its servos' limits (``{"arm", "force_n", "torque_nm", "source"}``, ``robots/wrist.py``; null:
     unlimited). v1-v6 bundles read unchanged (absent: the wrist servos as the scene has them).
+v8: adds ``robot.mount``: how the hand bolts onto an arm's flange ("axial" | "palm-back",
+    ``constants.MOUNTS``; the robot spec's, read by ``playback``). v1-v7 bundles read unchanged
+    (absent: "axial").
 """
 
 from __future__ import annotations
@@ -32,8 +35,8 @@ from task_compiler.constants import FIDELITIES  # noqa: F401 - named once there,
 from task_compiler.errors import BundleError
 
 #: The one schema version constant. Readers accept SUPPORTED_SCHEMAS.
-SCHEMA_VERSION = 7
-SUPPORTED_SCHEMAS = (1, 2, 3, 4, 5, 6, 7)
+SCHEMA_VERSION = 8
+SUPPORTED_SCHEMAS = (1, 2, 3, 4, 5, 6, 7, 8)
 OBJECT_KINDS = ("free", "articulated")
 
 MANIFEST = "manifest.json"
@@ -71,6 +74,16 @@ OPTIONAL_ARRAYS = {
 def fidelity(manifest: dict) -> str:
     """The bundle's profile: "tcdm" (TCDM's own task, step for step) or "compiler" (v1/v2 bundles)."""
     return manifest.get("fidelity") or "compiler"
+
+
+def mount(manifest: dict, where=None) -> str:
+    """How the bundle's hand bolts onto an arm's flange ("axial" for v1-v7 bundles)."""
+    from task_compiler.constants import MOUNTS
+
+    value = manifest["robot"].get("mount") or "axial"
+    if value not in MOUNTS:
+        raise BundleError(f"manifest robot.mount = {value!r} unknown", where=where, fix=f"known: {', '.join(MOUNTS)}; recompile the task")
+    return value
 
 
 def episode(manifest: dict, n_frames: int) -> dict:

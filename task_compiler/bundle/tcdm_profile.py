@@ -241,6 +241,7 @@ def _write(spec, t, scene, key, home: Path, root: Path, allow_warnings: bool, t0
             "root_body": scene.robot_prefix,
             "nq": nq_robot,
             "nu": nu,
+            "mount": "axial",
         },
         "object": {
             "name": t.object_name,

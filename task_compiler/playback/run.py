@@ -12,16 +12,17 @@ from pathlib import Path
 import numpy as np
 
 from task_compiler.bundle.index import SceneIndex
-from task_compiler.constants import ADAPTER_LENGTHS
+from task_compiler.bundle.schema import mount as mount_of
+from task_compiler.constants import ADAPTER_LENGTHS, MOUNTS
 from task_compiler.errors import TaskCompilerError
 from task_compiler.playback.arms import arm_spec
 from task_compiler.playback.ik import Solved, place_base, solve_track
 from task_compiler.playback.replay import ReplayReport, replay
 from task_compiler.playback.rollout import Rollout, roll_out
-from task_compiler.playback.scene import Base, Composed, arm_contacts, arm_ik_model, compose, hand_load, hand_root, mount_transform, with_adapter
+from task_compiler.playback.scene import Base, Composed, arm_contacts, arm_ik_model, compose, hand_load, hand_mount, hand_root, with_adapter
 
 FORMAT = "task-compiler-playback"
-FORMAT_VERSION = 2  # 2: arm.adapter_m (the spacer between flange and hand)
+FORMAT_VERSION = 3  # 2: arm.adapter_m (the spacer between flange and hand); 3: arm.mount
 TRACKS = ("reached", "commanded")
 
 
@@ -60,6 +61,7 @@ class Playback:
             "arm": arm.name,
             "base": self.composed.base.as_list(),
             "adapter_m": self.composed.adapter,
+            "mount": self.composed.mount_kind,
             "track": self.track,
             "steps": int(len(self.solved.q)),
             "control_dt": self.rollout.dt,
@@ -81,12 +83,23 @@ class Playback:
 
 
 def playback(
-    bundle, policy: str | Path | None, arm: str = "franka", base: Base | None = None, track: str = "reached", pregrasp: str = "auto", seed: int = 0, randomization=None, adapter: float | None = None
+    bundle,
+    policy: str | Path | None,
+    arm: str = "franka",
+    base: Base | None = None,
+    track: str = "reached",
+    pregrasp: str = "auto",
+    seed: int = 0,
+    randomization=None,
+    adapter: float | None = None,
+    mount: str | None = None,
 ) -> Playback:
     """Roll ``policy`` out (None: hold the start), solve the hand root's track into ``arm``'s
-    joints (the base placed automatically where ``base`` is None), and replay it. ``adapter``:
-    the spacer between flange and hand [m]; None: the shortest of ``ADAPTER_LENGTHS`` with which some
-    base reaches the whole track with no arm link touching the table, the hand or the object."""
+    joints (the base placed automatically where ``base`` is None), and replay it. ``mount``: how
+    the hand is bolted on (``MOUNTS``; None: as the bundle's robot says, ``robot.mount``);
+    ``adapter``: the spacer between flange and hand [m]; None: the shortest of
+    ``ADAPTER_LENGTHS`` with which some base reaches the whole track with no arm link touching
+    the table, the hand or the object (else the one with the fewest such contacts)."""
     import mujoco
 
     if track not in TRACKS:
@@ -95,8 +108,9 @@ def playback(
     ro = roll_out(bundle, policy, pregrasp, seed, randomization)
     bm = mujoco.MjModel.from_xml_path(str(bundle.scene_path))
     hr = hand_root(bm, bundle.manifest, bundle.path)
-    tips = [bm.site(v[0]).id for v in bundle.manifest["robot"]["fingertips"].values()]
-    mount0 = mount_transform(bm, bm.body(hr.body).id, tips)
+    if mount is not None and mount not in MOUNTS:
+        raise TaskCompilerError(f"mount '{mount}' unknown", fix=f"known: {', '.join(MOUNTS)}")
+    kind = mount or mount_of(bundle.manifest, bundle.path)
     load = hand_load(bm, bm.body(hr.body).id)
     targets = ro.commanded if track == "commanded" else ro.reached[1:]
     start = ro.reached[0]
@@ -104,17 +118,17 @@ def playback(
     rows: list[dict] = []
     fewest = None
     for length in ADAPTER_LENGTHS if adapter is None else (adapter,):
-        mount = with_adapter(mount0, length)
-        ik_model = arm_ik_model(spec, mount, load, length)
-        probe = compose(bundle, arm, Base(0.0, 0.0, 0.0, 0.0), length)  # one model, its arm's base moved per candidate
+        at = with_adapter(hand_mount(bm, bundle.manifest, bm.body(hr.body).id, kind), length)
+        ik_model = arm_ik_model(spec, at, load, length)
+        probe = compose(bundle, arm, Base(0.0, 0.0, 0.0, 0.0), length, kind)  # one model, its arm's base moved per candidate
         contacts = arm_contacts(probe, _composed_start(probe, ro, bm))
         if base is None:
-            chosen, tried = place_base(ik_model, spec, poses, mount, ro.dt, contacts=contacts)
+            chosen, tried = place_base(ik_model, spec, poses, at, ro.dt, contacts=contacts)
             best = next(r for r in tried if r["base"] == chosen.as_list())
         else:
             chosen, tried = base, []
             best = {"arm_contacts": contacts(base, solve_track(ik_model, spec, base, poses[::4], ro.dt * 4, iters=6).q)}
-        rows += [{**r, "adapter_m": length} for r in tried]
+        rows += [{**r, "mount": kind, "adapter_m": length} for r in tried]
         if fewest is None or best["arm_contacts"] < fewest[0]:
             fewest = (best["arm_contacts"], length, chosen, ik_model)
         if best["arm_contacts"] == 0:
@@ -122,7 +136,7 @@ def playback(
     _, length, base, ik_model = fewest
     solved = solve_track(ik_model, spec, base, poses, ro.dt)
     q_start, q = solved.q[0], solved.q[1:]
-    c = compose(bundle, arm, base, length)
+    c = compose(bundle, arm, base, length, kind)
     if ro.task_draw is not None:  # the box this episode drew (dmanus-sim2real), in the composed scene too
         ro.task_draws.apply(c.model, ro.task_draw, c.model.geom(ro.task_draw["geom"]).id)
     rep = replay(c, ro, q, q_start, targets, bm, SceneIndex.of(bm, bundle.manifest), int(bundle.manifest["control"]["substeps"]), ro.ref_com)
@@ -179,6 +193,7 @@ def write(pb: Playback, out: Path, bundle) -> dict:
             "flange": arm.flange,
             "base": {"xyz": pb.composed.base.as_list()[:3], "yaw": pb.composed.base.yaw},
             "hand_mount": pb.composed.mount.round(9).tolist(),
+            "mount": pb.composed.mount_kind,
             "adapter_m": pb.composed.adapter,
             "limits": {"velocity": list(arm.velocity), "effort": list(arm.effort), "acceleration": list(arm.acceleration) if arm.acceleration else None},
             "sources": arm.sources,

@@ -4,10 +4,12 @@ at the arm's flange in place of the 6-dof wrist.
 The hand's root body is the one that carries the bundle's six wrist joints (3 slides and 3
 hinges, TCDM's "free base"). Those joints and their servos are removed and the body, with every
 finger, servo, tendon and equality under it, is attached at the flange (``MjSpec`` attach, its
-names under ``hand/``). The mount puts the hand's first body with geometry (Adroit's forearm,
-D'Manus's stand, a URDF hand's palm) at the flange, turned so that the direction from it to the
-fingertips at rest runs along the flange's z axis (``mount_transform``): a hand bolted on
-axially, measured from the hand's own model.
+names under ``hand/``). The axial mount puts the hand's first body with geometry (Adroit's
+forearm, D'Manus's stand, a URDF hand's palm) at the flange, turned so that the direction from it
+to the fingertips at rest runs along the flange's z axis (``mount_transform``): a hand bolted on
+axially. The palm-back mount bolts the flange to the back of the palm, the palm's normal along
+the flange's z (``palm_back_transform``), as LEAP and Allegro hands are mounted. Both are
+measured from the hand's own model (``hand_mount``).
 
 The arm gets position servos with the real arm's stiffness, damping and torque limits
 (``arms.ArmSpec``), its joints the real rotor inertia. Gravity is compensated on the arm's joints
@@ -24,7 +26,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from task_compiler.errors import BundleError
+from task_compiler.errors import BundleError, TaskCompilerError
 from task_compiler.mjutil import is_under
 from task_compiler.playback.arms import ArmSpec, arm_mjspec, arm_spec
 
@@ -122,10 +124,21 @@ def hand_base(model: mujoco.MjModel, root_id: int) -> int:
     return root_id
 
 
+def hand_mount(model: mujoco.MjModel, manifest: dict, root_id: int, kind: str = "axial") -> np.ndarray:
+    """The root body's frame in the flange's frame (4x4) for a mount ``kind`` (``constants.MOUNTS``)."""
+    from task_compiler.constants import MOUNTS
+
+    tips = [model.site(v[0]).id for v in manifest["robot"]["fingertips"].values()]
+    if kind == "axial":
+        return mount_transform(model, root_id, tips)
+    if kind == "palm-back":
+        return palm_back_transform(model, root_id, tips, _object_at_pregrasp(model, manifest, root_id))
+    raise TaskCompilerError(f"mount '{kind}' unknown", fix=f"known: {', '.join(MOUNTS)}")
+
+
 def mount_transform(model: mujoco.MjModel, root_id: int, tip_sites: list[int]) -> np.ndarray:
-    """The root body's frame in the flange's frame (4x4): the hand's first body with geometry
-    (``hand_base``) at the flange, the direction from it to the fingertips' mean (at the model's
-    rest pose) along the flange's z."""
+    """The axial mount: the hand's first body with geometry (``hand_base``) at the flange, the
+    direction from it to the fingertips' mean (at the model's rest pose) along the flange's z."""
     data = mujoco.MjData(model)
     mujoco.mj_kinematics(model, data)
     R = data.xmat[root_id].reshape(3, 3)
@@ -146,6 +159,66 @@ def mount_transform(model: mujoco.MjModel, root_id: int, tip_sites: list[int]) -
     T[:3, :3] = Rm
     T[:3, 3] = -Rm @ p_base
     return T
+
+
+def palm_back_transform(model: mujoco.MjModel, root_id: int, tip_sites: list[int], toward: np.ndarray) -> np.ndarray:
+    """The palm-back mount: the flange on the back of the palm (the hand's first body with
+    geometry), its z along the palm's normal and its x along the fingers.
+
+    The palm's normal is the axis along which its geometry is thinnest (the smallest principal
+    axis of its geoms' points), turned toward ``toward`` (the object at the pre-grasp, in the root
+    frame: a hand closes on the palm's front). The flange sits on the palm's back face under the
+    centre of those points; the fingers' direction (palm to the fingertips' mean, at rest) is
+    the flange's x, made normal to z."""
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    R, p = data.xmat[root_id].reshape(3, 3), data.xpos[root_id]
+    palm = hand_base(model, root_id)
+    pts = R.T @ (_body_points(model, data, palm) - p).T  # (3, n) in the root frame
+    centre = pts.mean(axis=1)
+    _, vecs = np.linalg.eigh(np.cov(pts))
+    n = vecs[:, 0]  # the thinnest direction
+    if n @ (toward - centre) < 0:
+        n = -n
+    tips = R.T @ (np.mean([data.site_xpos[s] for s in tip_sites], axis=0) - p)
+    x = (tips - centre) - n * float(n @ (tips - centre))
+    x /= np.linalg.norm(x)
+    Rm = np.vstack([x, np.cross(n, x), n])  # rows: the flange's axes in the root frame
+    back = centre + n * float(np.min(n @ (pts - centre[:, None])))
+    T = np.eye(4)
+    T[:3, :3] = Rm
+    T[:3, 3] = -Rm @ back
+    return T
+
+
+def _body_points(model: mujoco.MjModel, data: mujoco.MjData, body: int) -> np.ndarray:
+    """(n, 3) world points on a body's geoms: a mesh's vertices, a primitive's bounding-box corners."""
+    out = []
+    corners = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)], dtype=float)
+    for g in range(model.ngeom):
+        if model.geom_bodyid[g] != body:
+            continue
+        Rg, pg = data.geom_xmat[g].reshape(3, 3), data.geom_xpos[g]
+        mid = int(model.geom_dataid[g])
+        if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH and mid >= 0:
+            local = model.mesh_vert[model.mesh_vertadr[mid] : model.mesh_vertadr[mid] + model.mesh_vertnum[mid]]
+        else:
+            local = corners * model.geom_aabb[g, 3:] + model.geom_aabb[g, :3]
+        out.append(local @ Rg.T + pg)
+    return np.concatenate(out)
+
+
+def _object_at_pregrasp(model: mujoco.MjModel, manifest: dict, root_id: int) -> np.ndarray:
+    """The tracked object's position in the hand root's frame at the pre-grasp (the scene's key)."""
+    from task_compiler.bundle.index import SceneIndex
+
+    ix = SceneIndex.of(model, manifest)
+    data = mujoco.MjData(model)
+    if ix.pregrasp_key is not None:
+        mujoco.mj_resetDataKeyframe(model, data, ix.pregrasp_key)
+    mujoco.mj_kinematics(model, data)
+    R = data.xmat[root_id].reshape(3, 3)
+    return R.T @ (data.xpos[ix.object_body] - data.xpos[root_id])
 
 
 def _mat_quat(R: np.ndarray) -> np.ndarray:
@@ -209,18 +282,18 @@ class Composed:
     mount: np.ndarray
     xml: str
     adapter: float = 0.0  # the spacer's length between flange and hand [m]
+    mount_kind: str = "axial"  # how the hand is bolted on (constants.MOUNTS)
 
 
-def compose(bundle, arm_name: str, base: Base, adapter: float = 0.0) -> Composed:
+def compose(bundle, arm_name: str, base: Base, adapter: float = 0.0, mount: str = "axial") -> Composed:
     """The composed scene for ``bundle`` (a read Bundle) with ``arm_name`` at ``base``, the hand
-    on a spacer ``adapter`` m long (0: on the flange itself)."""
+    mounted ``mount`` (``constants.MOUNTS``) on a spacer ``adapter`` m long (0: on the flange itself)."""
     arm = arm_spec(arm_name)
     scene_xml = bundle.scene_path
     m0 = mujoco.MjModel.from_xml_path(str(scene_xml))
     manifest = bundle.manifest
     hr = hand_root(m0, manifest, bundle.path)
-    tips = [m0.site(v[0]).id for v in manifest["robot"]["fingertips"].values()]
-    mount = with_adapter(mount_transform(m0, m0.body(hr.body).id, tips), adapter)
+    mount_kind, mount = mount, with_adapter(hand_mount(m0, manifest, m0.body(hr.body).id, mount), adapter)
     bolted = sorted({hr.body, m0.body(hand_base(m0, m0.body(hr.body).id)).name})  # the bodies at the flange
     finger_names = [m0.actuator(a).name for a in hr.hand_actuators]
 
@@ -306,7 +379,7 @@ def compose(bundle, arm_name: str, base: Base, adapter: float = 0.0) -> Composed
     hand_dofs = [d for d in range(model.nv) if is_under(model, int(model.dof_bodyid[d]), root_id)]
     gc = manifest["control"].get("gravity_compensation")
     comp = list(arm_dof) + (hand_dofs if isinstance(gc, dict) and gc.get("kind") == "qfrc_bias" else [])
-    return Composed(model, arm, base, arm_qpos, arm_dof, arm_act, hand_act, root_id, np.array(sorted(comp), dtype=int), mount, scene.to_xml(), adapter)
+    return Composed(model, arm, base, arm_qpos, arm_dof, arm_act, hand_act, root_id, np.array(sorted(comp), dtype=int), mount, scene.to_xml(), adapter, mount_kind)
 
 
 def _subtree_names(spec: mujoco.MjSpec, root) -> set[str]:

@@ -56,6 +56,10 @@ class RobotSpec:
     #: robot hand length / human hand length (0.18 m, wrist to middle fingertip); scales human
     #: keypoints about the wrist before retargeting. None: measured from the model at rest.
     hand_scale: float | None = None
+    #: how the hand bolts onto an arm's flange (``constants.MOUNTS``): axially, from its first body
+    #: with geometry toward the fingertips, or on the back of its palm; the bundle records it and
+    #: ``playback`` composes the arm with it
+    mount: str = "axial"
 
     def __post_init__(self) -> None:
         if len(self.wrist_joints) != 6:
@@ -66,6 +70,10 @@ class RobotSpec:
         missing = set(self.finger_map.values()) - set(self.fingertips)
         if missing:
             raise RobotError(f"robot '{self.name}' maps onto fingers without tips {sorted(missing)}")
+        from task_compiler.constants import MOUNTS
+
+        if self.mount not in MOUNTS:
+            raise RobotError(f"robot '{self.name}' mount '{self.mount}' unknown", fix=f"known: {', '.join(MOUNTS)}")
         bad = [k for k in self.keypoints if len(k) != 3 or k[1] not in ("body", "site", "geom")]
         if bad:
             raise RobotError(f"robot '{self.name}' keypoint {bad[0]} is not (name, 'body' | 'site' | 'geom', element)")

@@ -13,6 +13,7 @@ A spec (TOML, ours; every number in it read from the URDF) names::
     kp = 5.0                                   # finger servo gain [N m / rad]
     armature = 0.001                           # finger joints' rotor inertia [kg m^2] and damping
     damping = 0.1                              # [N m s / rad] where the URDF gives none (see build)
+    mount = "palm-back"                        # optional: how it bolts onto an arm (default axial)
     [fingertips]                               # robot finger = the link at its tip
     th = "thumb_tip_head"
     [finger_map]                               # MANO finger -> robot finger
@@ -74,6 +75,7 @@ class HandSpec:
     damping: float = 0.1
     licence: str = "unknown"
     path: Path | None = None
+    mount: str = "axial"  # how it bolts onto an arm's flange (constants.MOUNTS)
 
 
 def hands_root() -> Path | None:
@@ -107,6 +109,11 @@ def read_hand_spec(path: str | Path, urdf: str | Path | None = None) -> HandSpec
     bad = sorted(set(raw.get("keypoints", {})) - set(MANO_KEYPOINTS))
     if bad:
         raise RobotError(f"keypoint '{bad[0]}' is not one of MANO's", where=path, fix=f"known: {', '.join(MANO_KEYPOINTS)}")
+    from task_compiler.constants import MOUNTS
+
+    mount = str(raw.get("mount", "axial"))
+    if mount not in MOUNTS:
+        raise RobotError(f"mount '{mount}' unknown", where=path, fix=f"known: {', '.join(MOUNTS)}")
     return HandSpec(
         str(raw["name"]),
         u,
@@ -118,6 +125,7 @@ def read_hand_spec(path: str | Path, urdf: str | Path | None = None) -> HandSpec
         float(raw.get("damping", 0.1)),
         str(raw.get("licence", "unknown")),
         path,
+        mount,
     )
 
 
@@ -358,6 +366,7 @@ def urdf_robot(hs: HandSpec) -> RobotSpec:
         finger_map=dict(hs.finger_map),
         keypoints=tuple(kps),
         root_body="mount",
+        mount=hs.mount,
         source=ModelSource(
             description=f"URDF hand {hs.urdf.name} through MuJoCo's URDF import"
             + (f"; fixed: {'; '.join(fixes)}" if fixes else "")

@@ -86,5 +86,15 @@ def load_robot_spec(path: str | Path) -> RobotSpec:
         keypoints=kps,
         root_body=root,
         hand_scale=raw.get("hand_scale"),
+        mount=_mount(raw, path),
         source=ModelSource(description=f"user robot spec {path}", licence=str(raw.get("licence", "unknown")), files=lambda: (path, model)),
     )
+
+
+def _mount(raw: dict, path: Path) -> str:
+    from task_compiler.constants import MOUNTS
+
+    mount = str(raw.get("mount", "axial"))
+    if mount not in MOUNTS:
+        raise RobotError(f"mount '{mount}' unknown", where=path, fix=f"known: {', '.join(MOUNTS)}")
+    return mount
