@@ -234,7 +234,8 @@ def cmd_show(args) -> int:
     print(f"  motion     start {pos[0].round(3).tolist()} -> end {pos[-1].round(3).tolist()}, max height {pos[:, 2].max():.3f} m")
     if "wrist_limits" in m["robot"]:
         w = m["robot"]["wrist_limits"]
-        print(f"  wrist      as {w['arm']}: slides <= {w['force_n']:g} N, hinges <= {w['torque_nm']:g} N m" if w else "  wrist      unlimited servos (wrist_arm none)")
+        speed = f"; targets <= {w['speed_m_s']:g} m/s, {w['turn_rad_s']:g} rad/s" if w and w.get("speed_m_s") is not None else ""
+        print(f"  wrist      as {w['arm']}: slides <= {w['force_n']:g} N, hinges <= {w['torque_nm']:g} N m{speed}" if w else "  wrist      unlimited servos (wrist_arm none)")
     print("  arrays     " + ", ".join(f"{k} {list(v.shape)}" for k, v in b.arrays.items()))
     for s in m["sources"]:
         print(f"  source     {s['role']}: {s['path']} ({s['licence']}) {s['sha256'][:12]}")

@@ -40,6 +40,13 @@ def test_the_limits_are_the_arms_flange_wrench_at_its_ready_posture(arm):
     lim = WRIST_ARMS[arm]
     assert lim.force == pytest.approx(min(best[:3]), abs=0.051)
     assert lim.torque == pytest.approx(min(best[3:]), abs=0.051)
+    # the flange's speed over every direction: min_j qd_max_j / |row j of J^+| (translation, rotation)
+    pinv = np.linalg.pinv(jac)
+    qd = np.array(a.velocity)
+    assert lim.speed == pytest.approx(np.min(qd / np.linalg.norm(pinv[:, :3], axis=1)), abs=0.00051)
+    assert lim.turn == pytest.approx(np.min(qd / np.linalg.norm(pinv[:, 3:], axis=1)), abs=0.00051)
+    for e in np.eye(3):  # no single axis is slower than the bound over every direction
+        assert np.all(np.abs(pinv[:, :3] @ e) * lim.speed <= qd * 1.001)
 
 
 def test_the_compiled_wrist_saturates_at_the_limits_and_the_manifest_says_so(sphere_bundle, capsys):
@@ -68,7 +75,39 @@ def test_the_compiled_wrist_saturates_at_the_limits_and_the_manifest_says_so(sph
     from task_compiler.cli import main
 
     assert main(["show", str(sphere_bundle)]) == 0
-    assert "wrist      as franka: slides <= 96.3 N, hinges <= 10.3 N m" in capsys.readouterr().out
+    assert "wrist      as franka: slides <= 96.3 N, hinges <= 10.3 N m; targets <= 0.623 m/s, 2.465 rad/s" in capsys.readouterr().out
+
+
+def test_the_wrist_targets_move_no_faster_than_the_arm(sphere_bundle):
+    """Every wrist action at the far end of its range: each step the slide targets move exactly
+    speed x dt (the step's length over the three) and the hinge targets turn x dt, in the
+    commanded direction, until they arrive; the finger targets jump as commanded. A bundle with an
+    unlimited wrist has no rate limit."""
+    from task_compiler.runtime.env import TaskEnv
+    from task_compiler.runtime.kernels import wrist_rate_groups
+
+    env = TaskEnv(sphere_bundle)
+    env.reset(seed=0)
+    m, dt = env.model, env.model.opt.timestep * env.substeps
+    lim = env.bundle.manifest["robot"]["wrist_limits"]
+    (slides, ds), (hinges, dh) = env.wrist_rate
+    assert ds == pytest.approx(lim["speed_m_s"] * dt) and dh == pytest.approx(lim["turn_rad_s"] * dt) and len(slides) == len(hinges) == 3
+    a = np.ones(m.nu, dtype=np.float32)
+    goal = env.ctrl_mid + env.ctrl_half
+    prev = env.data.ctrl.copy()
+    for _ in range(5):
+        env.step(a)
+        now = env.data.ctrl.copy()
+        for idx, step in ((slides, ds), (hinges, dh)):
+            moved = now[idx] - prev[idx]
+            left = np.linalg.norm(goal[idx] - prev[idx])
+            assert np.linalg.norm(moved) == pytest.approx(min(step, left), rel=1e-9)
+            assert np.allclose(moved / np.linalg.norm(moved), (goal[idx] - prev[idx]) / left, atol=1e-9)
+        fingers = np.setdiff1d(np.arange(m.nu), np.concatenate([slides, hinges]))
+        assert np.array_equal(now[fingers], goal[fingers])
+        prev = now
+    manifest = {**env.bundle.manifest, "robot": {**env.bundle.manifest["robot"], "wrist_limits": None}}
+    assert wrist_rate_groups(m, manifest, dt) == []
 
 
 def test_wrist_arm_none_keeps_the_servos_unlimited_and_a_tighter_limit_is_kept():

@@ -23,8 +23,10 @@ v7: adds ``robot.wrist_limits`` to compiler-profile bundles: the arm class the w
     its servos' limits (``{"arm", "force_n", "torque_nm", "source"}``, ``robots/wrist.py``; null:
     unlimited). v1-v6 bundles read unchanged (absent: the wrist servos as the scene has them).
 v8: adds ``robot.mount``: how the hand bolts onto an arm's flange ("axial" | "palm-back",
-    ``constants.MOUNTS``; the robot spec's, read by ``playback``). v1-v7 bundles read unchanged
-    (absent: "axial").
+    ``constants.MOUNTS``; the robot spec's, read by ``playback``), and ``speed_m_s`` and
+    ``turn_rad_s`` to ``robot.wrist_limits``: the wrist's servo targets move no faster than the
+    arm's flange (``runtime/kernels.rate_limit``). v1-v7 bundles read unchanged (absent: "axial",
+    no rate limit).
 """
 
 from __future__ import annotations

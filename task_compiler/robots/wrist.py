@@ -1,5 +1,5 @@
-"""The wrist's force and torque limits: the 6-dof wrist stands for an arm, and its servos push no
-harder than that arm can.
+"""The wrist's force, torque and speed limits: the 6-dof wrist stands for an arm, and its servos
+push no harder, and move it no faster, than that arm can.
 
 In the compiler profile each wrist servo is force-limited to what the arm it stands for delivers
 at its flange: every slide to ``force`` [N], every hinge to ``torque`` [N m]. The figures are
@@ -8,6 +8,14 @@ along every axis: for a wrench w along one world axis the joints need tau = J^T 
 largest |w| is min_j (effort_j - |gravity_j|) / |(J^T e)_j| (the arm's URDF effort limits, less
 the torque that holds the arm up at that posture), and the smallest over the three axes is kept.
 ``tests/test_wrist.py`` recomputes them from the arm's URDF.
+
+The wrist's servo targets move no faster than the same arm's flange at that posture: each control
+step the three slide targets move at most ``speed`` [m/s] and the three hinge targets at most
+``turn`` [rad/s] (each as the length of the step over the three, ``runtime/kernels.rate_limit``).
+A flange twist t needs the joint speeds J^+ t (the least-norm solution, the Panda being
+redundant), so the largest |t| along a unit direction e is min_j qd_max_j / |(J^+ e)_j|, and over
+every direction min_j qd_max_j / |row j of J^+| (a row's own direction is the worst for that
+joint): for a translation the rows of J^+'s first three columns, for a rotation its last three.
 
 Without limits (``wrist_arm = "none"``, TCDM's own model, bundles of schema 6 and older) a wrist
 hinge servo reaches 236-280 N m under exploring actions and levers the palm 62-64 mm into the
@@ -34,21 +42,26 @@ class WristLimits:
     force: float  # N, each slide servo
     torque: float  # N m, each hinge servo
     source: str
+    speed: float | None = None  # m/s, the slide targets' step over a control step (None: unlimited)
+    turn: float | None = None  # rad/s, the hinge targets' step
 
     def cap(self, slide: bool) -> float:
         """A wrist servo's limit: ``force`` for a slide, ``torque`` for a hinge."""
         return self.force if slide else self.torque
 
     def to_dict(self) -> dict[str, Any]:
-        return {"arm": self.arm, "force_n": self.force, "torque_nm": self.torque, "source": self.source}
+        return {"arm": self.arm, "force_n": self.force, "torque_nm": self.torque, "speed_m_s": self.speed, "turn_rad_s": self.turn, "source": self.source}
 
 
-_DERIVED = "static flange wrench at the ready posture from the URDF's effort limits less gravity (example-robot-data 6.0.0), smallest over the world axes"
+_DERIVED = (
+    "static flange wrench at the ready posture from the URDF's effort limits less gravity, smallest over the world axes; "
+    "flange speed at the ready posture from the URDF's velocity limits, smallest over every direction (example-robot-data 6.0.0)"
+)
 
 #: by arm class (the arms of task-compiler playback); "none" leaves the wrist servos unlimited
 WRIST_ARMS: dict[str, WristLimits] = {
-    "franka": WristLimits("franka", 96.3, 10.3, f"Franka Panda: {_DERIVED}"),
-    "ur5": WristLimits("ur5", 275.5, 27.8, f"UR5: {_DERIVED}"),
+    "franka": WristLimits("franka", 96.3, 10.3, f"Franka Panda: {_DERIVED}", speed=0.623, turn=2.465),
+    "ur5": WristLimits("ur5", 275.5, 27.8, f"UR5: {_DERIVED}", speed=0.898, turn=2.578),
 }
 DEFAULT_WRIST_ARM = "franka"  # the arm of the paper's real-world playback (App. E)
 WRIST_ARM_CHOICES = (*WRIST_ARMS, "none")

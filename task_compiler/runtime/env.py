@@ -52,7 +52,7 @@ from task_compiler.constants import BASELINES, PREGRASP_MODES  # noqa: F401 - na
 from task_compiler.errors import BundleError, EnvStateError, TaskCompilerError
 from task_compiler.mjutil import apply_couplings, joint_couplings, qpos_adr
 from task_compiler.quat import rotation as quat_rotation
-from task_compiler.runtime.kernels import GOAL_OFFSETS, TIME_FREQS, control_step, goal_time_table, point_velocity  # noqa: F401 - the env's API
+from task_compiler.runtime.kernels import GOAL_OFFSETS, TIME_FREQS, control_step, goal_time_table, point_velocity, rate_limit, wrist_rate_groups  # noqa: F401 - the env's API
 from task_compiler.runtime.randomize import Randomization, load_models, task_draws
 from task_compiler.runtime.reward import ErrorTracker, RewardConstants, mimic_reward
 
@@ -178,6 +178,8 @@ class TaskEnv(gym.Env):
         lo, hi = model.actuator_ctrlrange[:, 0].copy(), model.actuator_ctrlrange[:, 1].copy()
         self.ctrl_mid, self.ctrl_half = (hi + lo) / 2.0, (hi - lo) / 2.0
         self._act_joint_qpos = np.array([model.jnt_qposadr[j] for j in model.actuator_trnid[:, 0]])
+        #: the wrist targets' rate limit (the arm the wrist stands for; [] for none)
+        self.wrist_rate = wrist_rate_groups(model, m, model.opt.timestep * self.substeps)
 
         nq, k = len(self.robot_qpos_idx), len(kps)
         sizes = [("robot_qpos", nq), ("robot_qvel", nq), ("keypoints", 3 * k), ("object_pos", 3), ("object_quat", 4), ("object_vel", 6), ("goal", 7 * len(GOAL_OFFSETS)), ("time", 8)]
@@ -424,8 +426,11 @@ class TaskEnv(gym.Env):
             i = int(np.flatnonzero(~np.isfinite(a))[0])
             raise EnvStateError(f"action[{i}] is {a[i]}: not a finite number", fix="the policy produced NaN or Inf (check its weights and inputs); MuJoCo would zero every control")
         np.clip(a, -1.0, 1.0, out=self._act)
+        prev = self.data.ctrl.copy() if self.wrist_rate else None
         np.multiply(self._act, self.ctrl_half, out=self.data.ctrl)
         self.data.ctrl += self.ctrl_mid
+        if prev is not None:  # the wrist's targets move no faster than its arm
+            rate_limit(self.data.ctrl, prev, self.wrist_rate)
         self._physics()
         self.t += 1
         self._total_steps += 1

@@ -1,5 +1,6 @@
 """The per-step pieces both envs (``TaskEnv``, ``BatchedTaskEnv``) share: one control step of
-physics, the goal/time rows of the observation, and dm_control's point velocities."""
+physics, the wrist targets' rate limit, the goal/time rows of the observation, and dm_control's
+point velocities."""
 
 from __future__ import annotations
 
@@ -54,3 +55,31 @@ def control_step(m: mujoco.MjModel, d: mujoco.MjData, substeps: int, bias_dofs: 
         mujoco.mj_step(m, d, nstep=substeps)
         if dm_control:
             mujoco.mj_step1(m, d)
+
+
+def wrist_rate_groups(model: mujoco.MjModel, manifest: dict, control_dt: float) -> list[tuple[np.ndarray, float]]:
+    """The wrist's rate limit from the manifest's ``robot.wrist_limits`` (v8: ``speed_m_s``,
+    ``turn_rad_s``): (slide actuator indices, largest step [m]) and (hinge actuator indices,
+    largest step [rad]) per control step; [] where the bundle sets none (TCDM's profile, an
+    unlimited wrist, bundles of schema 7 and older)."""
+    lim = manifest["robot"].get("wrist_limits") or {}
+    wrist = {model.joint(j).id for j in manifest["robot"].get("wrist_joints", [])}
+    groups = []
+    for key, kind in (("speed_m_s", mujoco.mjtJoint.mjJNT_SLIDE), ("turn_rad_s", mujoco.mjtJoint.mjJNT_HINGE)):
+        if lim.get(key) is None:
+            continue
+        acts = [a for a in range(model.nu) if model.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT and model.actuator_trnid[a, 0] in wrist and model.jnt_type[model.actuator_trnid[a, 0]] == kind]
+        if acts:
+            groups.append((np.array(acts, dtype=int), float(lim[key]) * control_dt))
+    return groups
+
+
+def rate_limit(ctrl: np.ndarray, prev: np.ndarray, groups: list[tuple[np.ndarray, float]]) -> None:
+    """In place: each group of targets in ``ctrl`` ((nu,) or (N, nu)) moves at most its step from
+    ``prev`` (the step's length over the group); a target within it is left as it is."""
+    for idx, step in groups:
+        d = ctrl[..., idx] - prev[..., idx]
+        n = np.sqrt(np.sum(d * d, axis=-1, keepdims=True))
+        over = n > step
+        if np.any(over):
+            ctrl[..., idx] = np.where(over, prev[..., idx] + d * (step / np.where(over, n, 1.0)), ctrl[..., idx])

@@ -42,7 +42,7 @@ from task_compiler.bundle.reader import Bundle, read_bundle
 from task_compiler.bundle.validate import PHYSICS_WARNINGS
 from task_compiler.errors import EnvStateError, TaskCompilerError
 from task_compiler.runtime.env import TaskEnv
-from task_compiler.runtime.kernels import control_step, point_velocity
+from task_compiler.runtime.kernels import control_step, point_velocity, rate_limit
 from task_compiler.runtime.reward import BatchedErrorTracker, mimic_reward_batch
 
 STATE = mujoco.mjtState.mjSTATE_INTEGRATION
@@ -76,6 +76,7 @@ class BatchedTaskEnv(gym.vector.VectorEnv):
         mujoco.mj_getState(self.model, r.data, self._start, STATE)
         self._start_z = r.start_z
         self._start_obs = r._observation()
+        self._start_ctrl = r.data.ctrl.copy()  # the servo targets the start holds (the wrist's rate limit starts there)
         n, m = self.num_envs, self.model
         self.nthread = max(1, min(nthread or os.cpu_count() or 1, n))
         self._pool = ThreadPoolExecutor(self.nthread) if self.nthread > 1 else None
@@ -155,6 +156,7 @@ class BatchedTaskEnv(gym.vector.VectorEnv):
                 self._gather(i)
 
         self._run([int(i) for i in idx], restore)
+        self._ctrl[idx] = self._start_ctrl
         self.t[idx] = 0
         self.start_z[idx] = self._start_z
         self.tracker.reset(idx)
@@ -219,8 +221,11 @@ class BatchedTaskEnv(gym.vector.VectorEnv):
             e, i = (int(x[0]) for x in np.nonzero(~np.isfinite(a)))
             raise EnvStateError(f"actions[{e}, {i}] is {a[e, i]}: not a finite number", fix="the policy produced NaN or Inf (check its weights and inputs); MuJoCo would zero every control")
         a = np.clip(a, -1.0, 1.0)
+        prev = self._ctrl.copy() if r.wrist_rate else None
         np.multiply(a, r.ctrl_half, out=self._ctrl)
         self._ctrl += r.ctrl_mid
+        if prev is not None:  # the wrist's targets move no faster than its arm (as TaskEnv)
+            rate_limit(self._ctrl, prev, r.wrist_rate)
         last_obs = self._obs
         self._run(list(range(self.num_envs)), self._physics_chunk)
         self.t += 1
