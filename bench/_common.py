@@ -162,6 +162,36 @@ def tcdm_tree() -> Path:
     return tcdm_root(required=False) or tcdm_data.find().path
 
 
+#: ``grab-<task>``: the task compiled from a SYNTHETIC GRAB-format file along TCDM's track of <task>
+GRAB_PREFIX = "grab-"
+
+
+def synthetic_grab_spec(task: str, work: Path):
+    """``grab-flute-pass1``: a GRAB task spec read from SYNTHETIC files in ``work/grab`` (a synthetic
+    MANO model, and a GRAB-format sequence whose object follows TCDM's flute_pass1 track while a
+    MANO hand hovers, reaches and holds it: ``task_compiler/synthetic/grab.py``, as the GRAB tests
+    build it). GRAB and MANO are licence-gated: these files stand in for them, labelled synthetic."""
+    from task_compiler.objects import mjcf_object
+    from task_compiler.sources import grab, tcdm, tcdm_data
+    from task_compiler.synthetic.grab import synthetic_grab, synthetic_mano
+
+    stem = task.removeprefix(GRAB_PREFIX)
+    root = work / "grab" / stem
+    spec = tcdm.task_spec(tcdm_data.task_file(f"{stem.replace('-', '_')}.npz"))
+    d = tcdm.load(spec)
+    mesh = mjcf_object.extract(Path(spec.object.params["xml"]))[0]
+    mano = root / "mano"
+    if not (mano / "mano" / "MANO_RIGHT.pkl").is_file():
+        synthetic_mano(mano)
+    from task_compiler import catalog
+
+    sequence = catalog.get(stem).grab_sequence
+    if sequence is None:
+        raise SystemExit(f"{task}: {stem} is not a GRAB task of the catalog (task-compiler list --catalog)")
+    synthetic_grab(root / "GRAB", mano, spec.object.name, mesh, d.trajectory.position, d.trajectory.quaternion, sequence=sequence, hover=0.02)
+    return grab.task_spec(stem, root / "GRAB", mano)
+
+
 def tcdm_bundle(task: str, work: Path, robot: str | None = None, fidelity: str | None = None, plan: bool | None = None, wrist_arm: str | None = None, tcdm_start: str | None = None) -> Path:
     """A TCDM task (``duck-lift`` or ``duck_lift``; ``door-open``: the DAPG door demos) compiled
     into ``work`` onto ``robot`` (None: its own) in ``fidelity`` (None: the TCDM profile on its
@@ -173,7 +203,10 @@ def tcdm_bundle(task: str, work: Path, robot: str | None = None, fidelity: str |
     from task_compiler.plan.run import plan_bundle
 
     cache = Cache(work / "cache")
-    if task == "door-open":
+    if task.startswith(GRAB_PREFIX):
+        b = compile_task(synthetic_grab_spec(task, work), robot or "adroit", work / "out", cache, wrist_arm=wrist_arm).bundle
+        plan = True if plan is None else plan
+    elif task == "door-open":
         from task_compiler.sources import adroit
 
         demos = reference("dapg/door-v0_demos.pickle", adroit.ENV_ADROIT_DATA)

@@ -19,6 +19,8 @@ step), replacing the previous copy (one checkpoint per task in git), and a run f
 checkpoints starts from that copy: a 10M-step run outlives the session's machine (a session is
 shorter than 10M steps on 2 cores), and the next session continues it where the last one stopped.
 Default tasks: banana-pass1, duck-lift, toothpaste-lift, dmanus-crackerbox, door-open, hammer-use1.
+``grab-<task>`` (grab-flute-pass1) compiles <task> from a SYNTHETIC GRAB-format file along TCDM's
+track of it (GRAB and MANO are licence-gated; ``_common.synthetic_grab_spec``), onto Adroit.
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from _common import REPO, tcdm_bundle
+from _common import GRAB_PREFIX, REPO, tcdm_bundle
 
 from task_compiler.constants import TCDM_START_VELOCITIES
 
@@ -132,7 +134,7 @@ def run(
 
     bundle = tcdm_bundle(task, work, robot, fidelity, wrist_arm=wrist_arm, tcdm_start=tcdm_start)
     pregrasp = default_pregrasp(read_bundle(bundle))
-    paper = catalog.get(task).paper
+    paper = catalog.get(task.removeprefix(GRAB_PREFIX)).paper
     name = run_name(task, preset, robot, fidelity, wrist_arm, tcdm_start)
     out = work / "runs" / name
     if keep is not None and restore_run(keep / name, out):
@@ -218,7 +220,9 @@ def curve(task: str, out: Path, bundle: Path, pregrasp: str, episodes: int, pape
     return {
         "task": task,
         "preset": preset,
-        "profile": f"{profile_of(b.manifest)} profile on {b.robot}" + (f", motion_planned start {tcdm_start}" if tcdm_start not in (None, "as-stored") else ""),
+        "profile": f"{profile_of(b.manifest)} profile on {b.robot}"
+        + (f", motion_planned start {tcdm_start}" if tcdm_start not in (None, "as-stored") else "")
+        + (f", from a SYNTHETIC GRAB-format file along TCDM's {task.removeprefix(GRAB_PREFIX)} track (task_compiler/synthetic/grab.py)" if task.startswith(GRAB_PREFIX) else ""),
         "ppo": asdict(preset_config(preset)),
         "seed": 0,
         "table4": {"success_pct": paper[0], "error_mm": paper[1] * 1000},
@@ -294,7 +298,7 @@ def refigure(results: Path) -> None:
             if ln and not ln.startswith("#"):
                 steps, succ, err = ln.split()[:3]
                 rows.append({"steps": int(steps), "success_pct": round(100 * float(succ), 2), "error_mm": round(1000 * float(err), 3)})
-        paper = catalog.get(task).paper
+        paper = catalog.get(task.removeprefix(GRAB_PREFIX)).paper
         hit = next((r["steps"] for r in rows if r["success_pct"] >= 0.9 * paper[0]), None)
         command = next((n.split("printed by: ", 1)[1].split(" (", 1)[0] for n in notes if n.startswith("printed by: ")), "task-compiler eval")
         date = time.strftime("%Y-%m-%d", time.gmtime(txt.stat().st_mtime))
