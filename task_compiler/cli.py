@@ -307,7 +307,7 @@ def cmd_eval(args) -> int:
     if args.png and not args.diagnose:
         raise TaskCompilerError("--png draws the traced episode", fix="add --diagnose")
     policy = None if args.policy == "hold" else args.policy
-    res = evaluate(args.bundle, policy, episodes=args.episodes, seed=args.seed, video=args.video, pregrasp=args.pregrasp)
+    res = evaluate(args.bundle, policy, episodes=args.episodes, seed=args.seed, video=args.video, pregrasp=args.pregrasp, box=args.box)
     print(res.line())
     from task_compiler import catalog
     from task_compiler.bundle.reader import read_manifest, resolve_bundle

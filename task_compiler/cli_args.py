@@ -245,6 +245,15 @@ def _add_train(sub) -> None:
     sp.add_argument("--plot", action="store_true", help="write learning_curves.png at the end")
 
 
+def _box(text: str) -> tuple[float, float]:
+    """``--box 24,0.5``: (half-width [m], sliding friction)."""
+    try:
+        w, f = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: give HALF_WIDTH_MM,FRICTION (e.g. 24,0.5)") from None
+    return w / 1000.0, f
+
+
 def _add_eval(sub) -> None:
     sp = sub.add_parser("eval", help="evaluate a policy: TCDM success and error")
     sp.add_argument("bundle")
@@ -253,6 +262,7 @@ def _add_eval(sub) -> None:
     sp.add_argument("--seed", type=int, default=0)
     sp.add_argument("--pregrasp", default="auto", choices=PREGRASP_CHOICES, help="the episode start; auto: the one the policy was trained from")
     sp.add_argument("--video", help="record the first episode to this .mp4 or .gif")
+    sp.add_argument("--box", type=_box, help="HALF_WIDTH_MM,FRICTION: one box of a task that draws its box at every reset (dmanus-sim2real), held at every episode")
     sp.add_argument("--diagnose", action="store_true", help="trace one episode: where the object leaves the track and how, the start state, the reward terms")
     sp.add_argument("--png", help="with --diagnose: frames of the traced episode, the reference as a green ball")
 

@@ -83,3 +83,19 @@ def test_playback_replays_the_box_each_episode_drew(sim2real_bundle, tmp_path, c
     said = [line for line in capsys.readouterr().out.splitlines() if "the box drawn" in line]
     assert len(said) == 2 and said[0] != said[1]
     assert (tmp_path / "pb" / "episode1" / "trajectory.json").is_file()
+
+
+def test_eval_holds_one_box_of_the_range(sim2real_bundle, sphere_bundle):
+    """``evaluate(box=...)``: one box at every episode, whatever the seed (no draw), a narrow and a
+    wide box ending apart; a box outside the range, or on a task without draws, is refused."""
+    from task_compiler.errors import TaskCompilerError
+    from task_compiler.train.evaluate import evaluate
+
+    narrow = evaluate(sim2real_bundle, None, episodes=1, seed=0, box=(0.015, 0.5))
+    again = evaluate(sim2real_bundle, None, episodes=1, seed=7, box=(0.015, 0.5))
+    wide = evaluate(sim2real_bundle, None, episodes=1, seed=0, box=(0.033, 0.5))
+    assert narrow.err_mean == again.err_mean and narrow.err_mean != wide.err_mean
+    with pytest.raises(TaskCompilerError, match="outside the task's range 0.015..0.033"):
+        evaluate(sim2real_bundle, None, episodes=1, box=(0.05, 0.5))
+    with pytest.raises(TaskCompilerError, match="draws its box at every reset"):
+        evaluate(sphere_bundle, None, episodes=1, box=(0.02, 0.5))

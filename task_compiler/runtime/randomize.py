@@ -73,6 +73,17 @@ class TaskDraws:
         self.apply(model, sample)
         return sample
 
+    def fixed(self, half_width: float, sliding: float) -> dict:
+        """One box of the range, held at every reset: its half-width [m] and sliding friction, the
+        torsional and rolling friction at their ranges' middles (``draw``'s sample layout); a value
+        outside the drawn range is refused."""
+        from task_compiler.errors import TaskCompilerError
+
+        for name, v, (lo, hi) in (("half-width", half_width, self.half_width), ("sliding friction", sliding, self.friction[0])):
+            if not lo <= v <= hi:
+                raise TaskCompilerError(f"box {name} {v:g} is outside the task's range {lo:g}..{hi:g}", fix="give a box within the range the task trains on")
+        return {"friction": [float(sliding), *(float((lo + hi) / 2) for lo, hi in self.friction[1:])], "half_width": float(half_width)}
+
     def apply(self, model: mujoco.MjModel, sample: dict, geom: int | None = None) -> None:
         """A drawn box (``draw``'s sample) written into ``model`` (``geom``: its id there, where
         that model is another, e.g. playback's composed scene)."""

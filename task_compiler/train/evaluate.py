@@ -73,12 +73,22 @@ def _check_task(policy: Path, env) -> None:
         )
 
 
-def evaluate(bundle, policy: str | Path | None, episodes: int = 10, seed: int = 0, deterministic: bool = True, video: str | Path | None = None, pregrasp: str = "auto") -> EvalResult:
+def evaluate(
+    bundle, policy: str | Path | None, episodes: int = 10, seed: int = 0, deterministic: bool = True, video: str | Path | None = None, pregrasp: str = "auto", box: tuple[float, float] | None = None
+) -> EvalResult:
     """policy: a stable-baselines3 PPO zip, or None for the hold-the-pre-grasp policy (zero action).
-    pregrasp: the episode start (``start_mode``; auto: the policy's own)."""
+    pregrasp: the episode start (``start_mode``; auto: the policy's own). box: for a task that
+    draws its box at every reset (dmanus-sim2real), one box held instead: (half-width [m],
+    sliding friction), ``TaskDraws.fixed``."""
     from task_compiler.runtime.env import TaskEnv
+    from task_compiler.runtime.randomize import task_draws
 
-    env = TaskEnv(bundle, pregrasp=start_mode(bundle, policy, pregrasp), render_mode="rgb_array" if video else None)
+    env = TaskEnv(bundle, pregrasp=start_mode(bundle, policy, pregrasp), render_mode="rgb_array" if video else None, task_randomization=box is None)
+    if box is not None:
+        draws = task_draws(env.model, env.bundle.manifest, env.bundle.path)
+        if draws is None:
+            raise TaskCompilerError("--box is for a task that draws its box at every reset (dmanus-sim2real)", where=env.bundle.path, fix="drop --box")
+        draws.apply(env.model, draws.fixed(*box))
     model = load_policy(policy, env)
     succ, errs, rets, lens, frames = [], [], [], [], []
     for ep in range(episodes):
