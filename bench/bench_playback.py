@@ -7,6 +7,8 @@ Cases (each with the hold action, and with a kept policy where bench/results/lea
 - dmanus-crackerbox in the TCDM profile (TCDM's stored start, the hand already moving);
 - dmanus-crackerbox in the compiler profile, planned (the approach played from rest);
 - duck-lift on Adroit (TCDM profile);
+- dmanus-crackerbox in the compiler profile, planned, its wrist as a UR5 (``compile --wrist-arm ur5``:
+  the UR5's force, torque and speed limits), with the policy trained on it, played on the UR5;
 - banana-pass1 onto LEAP (compiler profile, planned; needs HANDS_ROOT, e.g. ../shared/data/urdf_hands).
 Every figure is the replay's own: TCDM's success and error on the arm beside the floating wrist's,
 the wrist's tracking error against its target track, and the peak joint velocity and torque
@@ -25,18 +27,20 @@ from _common import REPO, tcdm_bundle
 
 RESULTS = REPO / "bench" / "results" / "playback.json"
 
-#: case -> (task file stem, robot (None: its own), fidelity, plan, kept policy folder under bench/results/learn)
+#: case -> (task file stem, robot (None: its own), fidelity, plan, kept policy folder under
+#: bench/results/learn, the compiler profile's wrist arm (None: the task's), the arms it plays on (None: all))
 CASES = {
-    "dmanus-crackerbox": ("dmanus_crackerbox", None, None, False, "fast-dmanus-crackerbox"),
-    "dmanus-crackerbox-compiler": ("dmanus_crackerbox", None, "compiler", True, None),
-    "duck-lift": ("duck_lift", None, None, False, "fast-fixedlr-duck-lift"),
-    "banana-pass1-leap": ("banana_pass1", "leap", None, True, None),
+    "dmanus-crackerbox": ("dmanus_crackerbox", None, None, False, "fast-dmanus-crackerbox", None, None),
+    "dmanus-crackerbox-compiler": ("dmanus_crackerbox", None, "compiler", True, None, None, None),
+    "dmanus-crackerbox-compiler-ur5": ("dmanus_crackerbox", None, "compiler", True, "fast-dmanus-crackerbox-compiler-wrist-ur5", "ur5", ("ur5",)),
+    "duck-lift": ("duck_lift", None, None, False, "fast-fixedlr-duck-lift", None, None),
+    "banana-pass1-leap": ("banana_pass1", "leap", None, True, None, None, None),
 }
 
 
 def _bundle(case: str, work: Path):
-    stem, robot, fidelity, plan, _ = CASES[case]
-    return tcdm_bundle(stem, work, robot, fidelity, plan)
+    stem, robot, fidelity, plan, _, wrist, _ = CASES[case]
+    return tcdm_bundle(stem, work, robot, fidelity, plan, wrist_arm=wrist)
 
 
 def _policy(case: str) -> Path | None:
@@ -92,8 +96,9 @@ def main() -> None:
             print(f"{case}: skipped (set HANDS_ROOT to the URDF hands, e.g. ../shared/data/urdf_hands)", flush=True)
             continue
         b = read_bundle(_bundle(case, Path(args.work)))
+        arms = [a for a in args.arms.split(",") if CASES[case][6] is None or a in CASES[case][6]]
         for policy in [None] + ([p] if (p := _policy(case)) else []):
-            for arm in args.arms.split(","):
+            for arm in arms:
                 t0 = time.perf_counter()
                 pb = playback(b, policy, arm, track=args.track)
                 s = pb.summary()
@@ -109,7 +114,7 @@ def main() -> None:
                     f"exceeded: {', '.join(s['limits_exceeded']) or 'none'}",
                     flush=True,
                 )
-                if args.png and arm == "franka" and (policy is not None or _policy(case) is None):
+                if args.png and arm == arms[0] and (policy is not None or _policy(case) is None):
                     from task_compiler.playback.render import render_replay
 
                     print(f"  frames: {render_replay(pb, REPO / 'docs' / 'img' / f'playback-{case}.png')}", flush=True)
