@@ -1,6 +1,6 @@
 """Training throughput side by side on one bundle: env steps/s with PPO updates included.
 
-    python bench/bench_train.py [BUNDLE] [--steps 100000] [--n-envs 32]
+    python bench/bench_train.py [BUNDLE] [--steps 100000] [--n-envs 32] [--preset pgdm|fast]
 
 (a) the previous trainer: SB3 PPO over a SubprocVecEnv of 2 TaskEnvs;
 (b) the default trainer: SB3 PPO over the batched env (--n-envs simulations in this process);
@@ -86,21 +86,23 @@ def _update_seconds(model, threads: int, repeats: int = 3) -> float:
     import torch
 
     before = torch.get_num_threads()  # the trainer's (train.ppo._torch_threads), restored after
-    torch.set_num_threads(threads)
+    model.update_threads = threads  # train.ppo.update_threads: the update's own thread count
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
         model.train()
         times.append(time.perf_counter() - t0)
+    model.update_threads = None
     torch.set_num_threads(before)
     return float(np.median(times))
 
 
-def _train_rate(bundle: str, steps: int, n_envs: int, vec_env: str, out: Path, split: _Split | None = None, threads: dict | None = None) -> tuple[float, str]:
+def _train_rate(bundle: str, steps: int, n_envs: int, vec_env: str, out: Path, split: _Split | None = None, threads: dict | None = None, preset: str = "pgdm") -> tuple[float, str]:
     from task_compiler.runtime.env import TaskEnv
-    from task_compiler.train.ppo import PPOConfig, TrainConfig, _torch_threads, apply_warm_start, build_model, make_vec_env, warm_start_action
+    from task_compiler.train.ppo import TrainConfig, _torch_threads, apply_warm_start, build_model, make_vec_env, ppo_config, warm_start_action
 
-    cfg = TrainConfig(bundle=bundle, steps=steps, out=str(out), n_envs=n_envs, vec_env=vec_env, pregrasp="initialized", eval_every=10**9, checkpoint_every=10**9, progress=False, ppo=PPOConfig())
+    ppo = ppo_config(preset)
+    cfg = TrainConfig(bundle=bundle, steps=steps, out=str(out), n_envs=n_envs, vec_env=vec_env, pregrasp="initialized", eval_every=10**9, checkpoint_every=10**9, progress=False, ppo=ppo)
     _torch_threads()
     env = make_vec_env(bundle, n_envs, 0, "pgdm", "initialized", vec_env)
     model = build_model(cfg, env, None)
@@ -178,9 +180,13 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("bundle", nargs="?")
     ap.add_argument("--steps", type=int, default=100_000)
-    ap.add_argument("--n-envs", type=int, default=32)
+    ap.add_argument("--n-envs", type=int, help="batched envs (default: the preset's, pgdm 32, fast 20)")
+    ap.add_argument("--preset", default="pgdm", help="PPO preset (train --preset): its networks, batch and update")
     args = ap.parse_args()
     args.bundle_given = args.bundle
+    from task_compiler.train.ppo import ppo_config
+
+    args.n_envs = args.n_envs or ppo_config(args.preset).n_envs
     with tempfile.TemporaryDirectory() as tmp:
         if args.bundle is None:
             from task_compiler.pipeline import Cache, compile_task
@@ -188,8 +194,8 @@ def main() -> None:
             args.bundle = str(compile_task(REPO / "raw_data" / "tasks" / "crackerbox-lift.toml", None, Path(tmp) / "out", Cache(Path(tmp) / "cache")).bundle)
         (env_rate, env_cores), phys_rate, (noisy_rate, noisy_cores), ro_rate = _ceiling(args.bundle, args.n_envs, min(args.steps, 32_768))
         split, threads = _Split(), {}
-        b, b_use = _train_rate(args.bundle, args.steps, args.n_envs, "batched", Path(tmp) / "b", split, threads)
-        a, a_use = _train_rate(args.bundle, args.steps, 2, "subproc", Path(tmp) / "a")
+        b, b_use = _train_rate(args.bundle, args.steps, args.n_envs, "batched", Path(tmp) / "b", split, threads, args.preset)
+        a, a_use = _train_rate(args.bundle, args.steps, 2, "subproc", Path(tmp) / "a", preset=args.preset)
     print(f"bundle {args.bundle}, {args.steps} env steps each, PPO updates included")
     print(f"  (a) previous trainer, SubprocVecEnv x 2 TaskEnvs:    {a:8.0f} env steps/s   ({a_use})")
     print(f"  (b) default trainer, batched env x {args.n_envs}:          {b:8.0f} env steps/s   ({b / a:.2f}x (a), {100 * b / env_rate:.1f} % of (c); {b_use})")
@@ -200,9 +206,9 @@ def main() -> None:
     r, u = split.sums["rollout"][0], split.sums["update"][0]
     print(f"  (b)'s wall time: rollouts {r:.1f} s ({args.steps / r:.0f} env steps/s while collecting, {_usage(split.sums['rollout'])}),", end="")
     print(f" PPO updates {u:.1f} s ({100 * u / (r + u):.1f} %, {_usage(split.sums['update'])})")
-    print(f"  one PPO update (4096 steps, 5 epochs): {threads[1]:.3f} s at 1 torch thread, {threads[2]:.3f} s at 2")
-    name = "train" if args.bundle_given is None else f"train-{Path(args.bundle).parent.parent.name}-{Path(args.bundle).parent.name}"
-    title = f"Training throughput, {args.steps} env steps, PPO updates included ({Path(args.bundle).parent.parent.name} on {Path(args.bundle).parent.name})"
+    print(f"  one PPO update ({args.preset}): {threads[1]:.3f} s at 1 torch thread, {threads[2]:.3f} s at 2")
+    name = ("train" if args.bundle_given is None else f"train-{Path(args.bundle).parent.parent.name}-{Path(args.bundle).parent.name}") + ("" if args.preset == "pgdm" else f"-{args.preset}")
+    title = f"Training throughput, {args.steps} env steps, PPO updates included ({Path(args.bundle).parent.parent.name} on {Path(args.bundle).parent.name}, `{args.preset}`)"
     res = Results(name, "Runtime and training throughput", title)
     res.add("(a) PPO over 2 TaskEnvs in subprocesses", a, "env steps/s", a_use)
     res.add(f"(b) the default trainer, {args.n_envs} batched envs", b, "env steps/s", f"{b / a:.2f}x (a); {b_use}")

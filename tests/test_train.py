@@ -467,3 +467,53 @@ def test_adaptive_kl_moves_the_rate_per_update_and_a_resume_keeps_it(bundle, tmp
     resumed = policy_file.load(out / "policy.zip", TaskEnv(bundle), ppo=ppo, n_envs=1)
     assert resumed.policy.optimizer.param_groups[0]["lr"] == pytest.approx(np.clip(1e-4 * factor**3, *ADAPT_BOUNDS))
     assert (out / CHECKPOINTS).is_dir()
+
+
+def _torch_in_a_child(q) -> None:
+    """torch in a forked child, first as it is, then inside an update's thread block."""
+    import torch
+
+    from task_compiler.train.ppo import update_threads
+
+    a = torch.randn(256, 256)
+    (a @ a).tanh().sum()
+    with update_threads():
+        inside = torch.get_num_threads()
+        (a @ a).tanh().sum()
+    q.put(inside)
+
+
+def test_the_update_takes_every_core_and_a_later_fork_runs_torch(bundle, monkeypatch):
+    """The PPO update runs on every core, the rollouts and everything after it on one torch
+    thread, so a process forked after training (the local launcher's workers, the planner's
+    pool) runs torch, and its own updates on one thread, instead of hanging or dying in libgomp."""
+    import multiprocessing
+
+    import torch
+    from stable_baselines3 import PPO
+
+    seen = []
+    original = PPO.train
+
+    def spy(self):
+        seen.append(torch.get_num_threads())
+        original(self)
+
+    monkeypatch.setattr(PPO, "train", spy)
+    env = make_vec_env(str(bundle), 2, 0, pregrasp="initialized")
+    try:
+        model = build_model(TrainConfig(bundle=str(bundle), steps=64, n_envs=2, ppo=PPOConfig(steps_per_iteration=64, batch_size=64, n_epochs=1)), env, None)
+        torch.set_num_threads(1)
+        model.learn(total_timesteps=64)
+    finally:
+        env.close()
+    assert seen == [max(1, os.cpu_count() or 1)] and torch.get_num_threads() == 1
+    ctx = multiprocessing.get_context("fork")
+    q = ctx.Queue()
+    p = ctx.Process(target=_torch_in_a_child, args=(q,))
+    p.start()
+    p.join(60)
+    hung = p.is_alive()
+    if hung:
+        p.kill()
+    assert not hung and p.exitcode == 0 and q.get(timeout=5) == 1

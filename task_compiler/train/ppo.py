@@ -5,6 +5,7 @@ Needs the ``train`` extra (torch CPU 2.13.0, stable-baselines3, tensorboard).
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
 import os
@@ -184,13 +185,58 @@ def make_vec_env(bundle: str, n_envs: int, seed: int, baseline: str = "pgdm", pr
 
 
 def _torch_threads() -> None:
-    """One torch thread: the physics threads have the cores while rollouts are collected. The update
-    would gain from all cores (one update 0.79-0.94 s fused at 2 threads, 1.04-1.14 at 1; README,
-    training throughput), but once torch's OpenMP pool has more than one thread, a process forked
-    after it (the local launcher's sweep workers) hangs in libgomp on its first parallel kernel."""
+    """One torch thread: the physics threads have the cores while rollouts are collected; each PPO
+    update takes every core for its span alone (``update_threads``)."""
     import torch
 
     torch.set_num_threads(1)
+
+
+#: the process whose torch OpenMP pool grew past one thread (``update_threads``); a process forked
+#: from it inherits the number and keeps to one thread
+_POOL_GROWN_IN: int | None = None
+
+
+@contextlib.contextmanager
+def update_threads(n: int | None = None):
+    """Torch on ``n`` threads (None: every core) inside the block, one again after it.
+
+    GNU OpenMP is not fork-safe: a process forked while torch's pool is set to more than one
+    thread hangs on its first parallel kernel, and one forked after the pool grew that then grows
+    it again dies (the local launcher's sweep workers, the planner's pool). So the pool grows only
+    for the update (no fork happens within one), is set back to one thread after it, and a process
+    forked from one whose pool grew stays on one thread (tests/test_train.py forks both). The
+    update then takes the cores the physics threads leave idle: one update of `fast` 0.55 s at 1
+    thread, 0.33 s at 2 (bench/bench_train.py --preset fast)."""
+    global _POOL_GROWN_IN
+    import torch
+
+    want = max(1, n or os.cpu_count() or 1)
+    if _POOL_GROWN_IN is not None and _POOL_GROWN_IN != os.getpid():
+        want = 1  # forked from a process whose pool grew: its threads are not here
+    if want > 1:
+        _POOL_GROWN_IN = os.getpid()
+    torch.set_num_threads(want)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(1)
+
+
+@functools.lru_cache(maxsize=1)
+def threaded_ppo():
+    """SB3's PPO whose update runs on every core (``update_threads``; ``update_threads`` on the
+    model: how many, None for all), the rollouts on the physics threads."""
+    from stable_baselines3 import PPO
+
+    class ThreadedUpdatePPO(PPO):
+        update_threads: int | None = None
+
+        def train(self) -> None:
+            with update_threads(self.update_threads):
+                super().train()
+
+    return ThreadedUpdatePPO
 
 
 def default_pregrasp(bundle) -> str:
@@ -410,9 +456,8 @@ def adaptive_kl_ppo():
     and, as a guard within an update, its epochs stop once a minibatch's KL passes 3x the target
     (SB3's ``target_kl`` set to 2x). The rate lives in the optimiser's state, so a resumed run
     continues at the rate it had reached."""
-    from stable_baselines3 import PPO
 
-    class AdaptiveKLPPO(PPO):
+    class AdaptiveKLPPO(threaded_ppo()):
         def __init__(self, *args, adaptive_kl: float, **kwargs):
             super().__init__(*args, **kwargs)
             self.adaptive_kl = adaptive_kl
@@ -444,7 +489,6 @@ def adaptive_kl_ppo():
 
 def build_model(cfg: TrainConfig, env, tb_dir: Path | None):
     import torch
-    from stable_baselines3 import PPO
 
     from task_compiler.train.policies import RunningObsNorm, StateStdPolicy
 
@@ -452,7 +496,7 @@ def build_model(cfg: TrainConfig, env, tb_dir: Path | None):
     if p.steps_per_iteration % cfg.n_envs:
         raise TaskCompilerError(f"steps per iteration {p.steps_per_iteration} not divisible by n_envs {cfg.n_envs}", fix=f"use an n_envs that divides {p.steps_per_iteration} (32, 16, 8, ...)")
     extra = dict(features_extractor_class=RunningObsNorm) if p.normalize_obs else {}
-    algo, adaptive = (adaptive_kl_ppo(), dict(adaptive_kl=p.adaptive_kl)) if p.adaptive_kl > 0 else (PPO, {})
+    algo, adaptive = (adaptive_kl_ppo(), dict(adaptive_kl=p.adaptive_kl)) if p.adaptive_kl > 0 else (threaded_ppo(), {})
     target_kl = p.target_kl if p.target_kl > 0 else (2.0 * p.adaptive_kl if p.adaptive_kl > 0 else None)
     model = algo(
         StateStdPolicy if p.state_dependent_std else "MlpPolicy",
