@@ -54,6 +54,7 @@ def cmd_compile(args) -> int:
         hand_spec=args.hand_spec,
         wrist_arm=args.wrist_arm,
         tcdm_start=args.tcdm_start_velocity,
+        retime=args.retime,
     )
     hits = ", ".join(f"{k} {'cached' if v else 'ran'}" for k, v in res.hits.items())
     if res.report_table:

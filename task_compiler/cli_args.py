@@ -127,6 +127,7 @@ def _add_compile(sub) -> None:
     sp.add_argument(
         "--wrist-arm", choices=WRIST_ARM_CHOICES, help="the arm the wrist servos stand for: their force and torque limits (default: the task file's [control] wrist_arm, else franka; none: unlimited)"
     )
+    sp.add_argument("--retime", action="store_true", help="compiler profile: the reference retimed within the wrist's arm's speed, from rest (default: the task file's [control] retime)")
     sp.add_argument(
         "--tcdm-start-velocity",
         choices=TCDM_START_VELOCITIES,

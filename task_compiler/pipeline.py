@@ -67,6 +67,7 @@ def compile_task(
     hand_spec: Path | None = None,
     wrist_arm: str | None = None,
     tcdm_start: str | None = None,
+    retime: bool = False,
 ) -> CompileResult:
     """Compile one task (a TOML file, a TCDM task .npz, or a TaskSpec, e.g. ADROIT's) onto one
     robot; returns where the bundle is and what was cached.
@@ -76,7 +77,9 @@ def compile_task(
     pre-grasp; the only choice onto another robot). hand_spec: with robot ``urdf:PATH``, the
     hand's spec (robots/urdf.py). wrist_arm: the arm class the wrist stands for, in place of the
     task's (``robots/wrist.py``; compiler profile only). tcdm_start: the TCDM profile's
-    motion_planned start velocity, "as-stored" (TCDM's) or "rest" (``constants.TCDM_START_VELOCITIES``)."""
+    motion_planned start velocity, "as-stored" (TCDM's) or "rest" (``constants.TCDM_START_VELOCITIES``).
+    retime: the reference retimed within the wrist's arm's speed, from rest, in place of the
+    task's ``[control] retime`` (``bundle/retime.py``; compiler profile only)."""
     t0 = time.perf_counter()
     spec = load_spec(task_file, tcdm_root)
     profile = resolve_fidelity(spec, robot_name, fidelity)
@@ -90,6 +93,14 @@ def compile_task(
         spec = replace(spec, wrist_arm=check_wrist_arm(wrist_arm, spec.path, "--wrist-arm"))
     if tcdm_start is not None:
         spec = _with_tcdm_start(spec, profile, tcdm_start)
+    if retime:
+        from dataclasses import replace
+
+        if profile == "tcdm":
+            raise TaskFileError("--retime applies to the compiler profile; the TCDM profile keeps TCDM's reference", where=spec.path, fix="add --fidelity compiler, or drop --retime")
+        spec = replace(spec, retime=True)
+    if spec.retime and spec.wrist_arm == "none":
+        raise TaskFileError("retiming follows the arm the wrist stands for; wrist_arm is none", where=spec.path, fix="give the wrist an arm (--wrist-arm franka or ur5), or drop retime")
     if profile == "tcdm":
         from task_compiler.bundle import tcdm_profile
 

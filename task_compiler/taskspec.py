@@ -131,7 +131,16 @@ def load_task_file(path: str | Path, allow_outside: bool = False) -> TaskSpec:
         config=source.from_file(raw, path),
         pregrasp=raw.get("pregrasp"),
         wrist_arm=_wrist_arm(control_sec, path),
+        retime=_retime(control_sec, path),
     )
+
+
+def _retime(control: dict[str, Any], path: Path) -> bool:
+    """``[control] retime``: the reference retimed within the wrist's arm's speed, from rest."""
+    value = control.get("retime", False)
+    if not isinstance(value, bool):
+        raise TaskFileError(f"control.retime {value!r} is not true or false", where=path, fix="write retime = true (or leave it out)")
+    return value
 
 
 def _wrist_arm(control: dict[str, Any], path: Path) -> str:

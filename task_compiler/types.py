@@ -314,6 +314,8 @@ class TaskSpec:
     #: the arm class the wrist stands for: its servos' force and torque limits in the compiler
     #: profile (``robots/wrist.WRIST_ARMS``; "none": unlimited)
     wrist_arm: str = "franka"
+    #: the reference retimed within that arm's speed, from rest (``bundle/retime.py``; compiler profile)
+    retime: bool = False
 
 
 @dataclass

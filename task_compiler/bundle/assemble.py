@@ -23,7 +23,7 @@ from task_compiler.errors import ValidationError
 from task_compiler.hashing import sha256_file
 from task_compiler.robots import RobotSpec, pregrasp_vector
 from task_compiler.robots import model_hash as robot_model_hash
-from task_compiler.robots.wrist import wrist_limits
+from task_compiler.robots.wrist import WristLimits, wrist_limits
 from task_compiler.sources import get_source
 from task_compiler.sources import stage as source_stage
 from task_compiler.tools import tool_versions
@@ -51,6 +51,10 @@ def key(ctx: StageContext) -> StageKey:
         config["wrist_limits"] = limits.to_dict()
     if robot.mount != "axial":  # absent for the axial mount, so such a bundle keeps its schema-7 key
         config["mount"] = robot.mount
+    if spec.retime:
+        from task_compiler.bundle import retime
+
+        config["retime"] = {"speed_share": retime.SPEED_SHARE, "start_accel": retime.START_ACCEL, "substeps": retime.SUBSTEPS}
     inputs = {"source": src.digest, "objects": obj.digest, "robot_model": robot_model_hash(robot)}
     if rt is not None:
         inputs["retarget"] = rt.digest
@@ -137,13 +141,51 @@ def load_inputs(ctx: StageContext) -> Inputs:
     return Inputs(demo, obj, rt, pre, tr, offset, resting_tol, notes)
 
 
-def build_arrays(inp: Inputs, robot: RobotSpec) -> dict[str, Any]:
+def build_arrays(inp: Inputs, robot: RobotSpec, spec_retime: tuple[WristLimits, float] | None = None) -> dict[str, Any]:
     """reference.npz: the object's track, the pre-grasp, and what the source adds (the object's
-    joints, the hand's motion, human keypoints, contact targets); a note for a retargeted hand."""
+    joints, the hand's motion, human keypoints, contact targets); a note for a retargeted hand.
+    ``spec_retime`` (the wrist's limits, the control step): the reference retimed for that arm."""
+
+    tr = inp.trajectory
+    arrays = {"time": tr.time, "object_pos": tr.position, "object_quat": tr.quaternion, "pregrasp_qpos": inp.pregrasp}
+    arrays.update(_per_frame(inp, robot))
+    if spec_retime is not None:
+        _retime(inp, arrays, *spec_retime)
+    return arrays
+
+
+#: the reference's per-frame arrays a retiming samples anew (object_quat by slerp, time rebuilt)
+PER_FRAME = ("object_pos", "object_joint_qpos", "hand_qpos", "human_keypoints", "contact_targets")
+
+
+def _retime(inp: Inputs, arrays: dict[str, Any], limits: WristLimits, dt: float) -> None:
+    """Every per-frame array sampled along the reference's retimed frames (``bundle/retime.py``),
+    ``inp.trajectory`` replaced, a note added; nothing changes for a track within the limits."""
     import numpy as np
 
-    demo, rt, tr = inp.demo, inp.retargeted, inp.trajectory
-    arrays = {"time": tr.time, "object_pos": tr.position, "object_quat": tr.quaternion, "pregrasp_qpos": inp.pregrasp}
+    from task_compiler.bundle import retime
+
+    tr = inp.trajectory
+    plan = retime.plan(tr.position, tr.quaternion, dt, limits.speed, limits.turn)
+    if not plan.changed:
+        inp.notes.append(f"reference within {limits.arm}'s speed: not retimed")
+        return
+    for name in PER_FRAME:
+        if name in arrays:
+            arrays[name] = retime.sample(arrays[name], plan.index)
+    arrays["object_quat"] = retime.sample_quaternions(tr.quaternion, plan.index)
+    arrays["time"] = np.arange(len(plan.index)) * dt
+    inp.trajectory = ObjectTrajectory(time=arrays["time"], position=arrays["object_pos"], quaternion=arrays["object_quat"])
+    inp.notes.append(f"{plan.note()} ({limits.arm})")
+
+
+def _per_frame(inp: Inputs, robot: RobotSpec) -> dict[str, Any]:
+    """What the source adds per frame: the object's joints, the hand's motion, human keypoints,
+    contact targets (a note for a retargeted hand)."""
+    import numpy as np
+
+    demo, rt = inp.demo, inp.retargeted
+    arrays: dict[str, Any] = {}
     if inp.articulated:
         arrays["object_joint_qpos"] = np.asarray(demo.object_joint_qpos, dtype=float)
     if demo.hand_qpos is not None and demo.robot == robot.name:
@@ -245,7 +287,8 @@ def assemble(ctx: StageContext, home: Path, cache: Cache, allow_warnings: bool, 
     bundle_files: dict[str, Any] = {bundle_schema.SCENE: scene_xml(scene_spec, files)}
     for rel, src in files.values():
         bundle_files[f"meshes/{rel}"] = Path(src)
-    arrays = build_arrays(inp, robot)  # before the manifest: it may add a note
+    retimed = (wrist_limits(spec.wrist_arm), spec.control.control_dt) if spec.retime else None
+    arrays = build_arrays(inp, robot, retimed)  # before the manifest: it may add a note (and retime the reference)
     version = next_version(home)
     manifest = build_manifest(ctx, version, inp, model)
     report_holder: dict[str, Any] = {}
