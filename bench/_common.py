@@ -192,29 +192,34 @@ def synthetic_grab_spec(task: str, work: Path):
     return grab.task_spec(stem, root / "GRAB", mano)
 
 
-def tcdm_bundle(task: str, work: Path, robot: str | None = None, fidelity: str | None = None, plan: bool | None = None, wrist_arm: str | None = None, tcdm_start: str | None = None) -> Path:
+def tcdm_bundle(
+    task: str, work: Path, robot: str | None = None, fidelity: str | None = None, plan: bool | None = None, wrist_arm: str | None = None, tcdm_start: str | None = None, retime: bool = False
+) -> Path:
     """A TCDM task (``duck-lift`` or ``duck_lift``; ``door-open``: the DAPG door demos) compiled
     into ``work`` onto ``robot`` (None: its own) in ``fidelity`` (None: the TCDM profile on its
     own robot). ``plan`` (None: for a compiler-profile bundle) plans its approach to the
     pre-grasp, as ``compile --plan`` does, and returns the planned bundle. ``wrist_arm``: the
     compiler profile's wrist limits (``compile --wrist-arm``); ``tcdm_start``: the TCDM profile's
-    motion_planned start velocity (``compile --tcdm-start-velocity``)."""
+    motion_planned start velocity (``compile --tcdm-start-velocity``); ``retime``: the reference
+    retimed within the wrist's arm's speed (``compile --retime``)."""
     from task_compiler.pipeline import Cache, compile_task
     from task_compiler.plan.run import plan_bundle
 
     cache = Cache(work / "cache")
     if task.startswith(GRAB_PREFIX):
-        b = compile_task(synthetic_grab_spec(task, work), robot or "adroit", work / "out", cache, wrist_arm=wrist_arm).bundle
+        b = compile_task(synthetic_grab_spec(task, work), robot or "adroit", work / "out", cache, wrist_arm=wrist_arm, retime=retime).bundle
         plan = True if plan is None else plan
     elif task == "door-open":
         from task_compiler.sources import adroit
 
         demos = reference("dapg/door-v0_demos.pickle", adroit.ENV_ADROIT_DATA)
-        b = compile_task(adroit.task_spec("door-open", demos, None, None, None), robot, work / "out", cache, wrist_arm=wrist_arm).bundle
+        b = compile_task(adroit.task_spec("door-open", demos, None, None, None), robot, work / "out", cache, wrist_arm=wrist_arm, retime=retime).bundle
         plan = True if plan is None else plan
     else:
         root = tcdm_tree()
-        b = compile_task(root / "trajectories" / f"{task.replace('-', '_')}.npz", robot, work / "out", cache, tcdm_root=root, fidelity=fidelity, wrist_arm=wrist_arm, tcdm_start=tcdm_start).bundle
+        b = compile_task(
+            root / "trajectories" / f"{task.replace('-', '_')}.npz", robot, work / "out", cache, tcdm_root=root, fidelity=fidelity, wrist_arm=wrist_arm, tcdm_start=tcdm_start, retime=retime
+        ).bundle
         plan = (fidelity == "compiler" or robot is not None) if plan is None else plan
     if plan:
         b = plan_bundle(b).bundle or b

@@ -49,12 +49,12 @@ def preset_config(preset: str):
     return ppo_config(name, dict(x.split("=", 1) for x in sets))
 
 
-def run_name(task: str, preset: str = "pgdm", robot: str | None = None, fidelity: str | None = None, wrist_arm: str | None = None, tcdm_start: str | None = None) -> str:
+def run_name(task: str, preset: str = "pgdm", robot: str | None = None, fidelity: str | None = None, wrist_arm: str | None = None, tcdm_start: str | None = None, retime: bool = False) -> str:
     """The run's folder and kept copy's name: the task, then what differs from the learning
     benchmark's PGDM runs (``fast-banana-pass1-compiler``, ``pgdm-banana-pass1-leap``,
     ``fast-dmanus-crackerbox-rest-start``)."""
     parts = [task] + ([robot] if robot else []) + ([fidelity] if fidelity == "compiler" else []) + ([f"wrist-{wrist_arm}"] if wrist_arm else [])
-    parts += [f"{tcdm_start}-start"] if tcdm_start not in (None, "as-stored") else []
+    parts += ([f"{tcdm_start}-start"] if tcdm_start not in (None, "as-stored") else []) + (["retimed"] if retime else [])
     if preset == "pgdm" and len(parts) == 1:
         return task
     return "-".join([preset, *parts])
@@ -123,6 +123,7 @@ def run(
     fidelity: str | None = None,
     wrist_arm: str | None = None,
     tcdm_start: str | None = None,
+    retime: bool = False,
 ) -> None:
     from _common import write_json
 
@@ -132,10 +133,10 @@ def run(
     from task_compiler.train.evaluate import evaluate
     from task_compiler.train.ppo import TrainConfig, checkpoint_steps, default_pregrasp, train
 
-    bundle = tcdm_bundle(task, work, robot, fidelity, wrist_arm=wrist_arm, tcdm_start=tcdm_start)
+    bundle = tcdm_bundle(task, work, robot, fidelity, wrist_arm=wrist_arm, tcdm_start=tcdm_start, retime=retime)
     pregrasp = default_pregrasp(read_bundle(bundle))
     paper = catalog.get(task.removeprefix(GRAB_PREFIX)).paper
-    name = run_name(task, preset, robot, fidelity, wrist_arm, tcdm_start)
+    name = run_name(task, preset, robot, fidelity, wrist_arm, tcdm_start, retime)
     out = work / "runs" / name
     if keep is not None and restore_run(keep / name, out):
         print(f"{task}: run folder {out} seeded from the kept copy {keep / name}", flush=True)
@@ -172,7 +173,7 @@ def run(
             print(window_line(task, done, rows), flush=True)
     if done < steps:
         print(f"{task}: stopped at {done / 1e6:.2f}M steps by {why}", flush=True)
-    record = curve(task, out, bundle, pregrasp, episodes, paper, preset, tcdm_start)
+    record = curve(task, out, bundle, pregrasp, episodes, paper, preset, tcdm_start, retime)
     if keep is not None:
         write_json(keep / f"{name}.json", section_record(record))
     print(f"{task}: steps to 90 % of Table 4's success: {record['steps_to_90pct_of_table4'] or 'not reached'}", flush=True)
@@ -180,7 +181,7 @@ def run(
 
     title = f"{task} ({profile_of(read_bundle(bundle).manifest)} profile{', start at rest' if tcdm_start == 'rest' else ''}, {preset}, seed 0)"
     base = REPO / "bench" / "results" / "learn" / task / "tb"  # the PGDM run of the same task, kept
-    if preset != "pgdm" and robot is None and fidelity != "compiler" and tcdm_start in (None, "as-stored") and base.is_dir():
+    if preset != "pgdm" and robot is None and fidelity != "compiler" and tcdm_start in (None, "as-stored") and not retime and base.is_dir():
         from task_compiler.train.plot import plot_compare
 
         png = plot_compare({f"{preset} (this run)": out / "tb", "pgdm (the learning benchmark's run)": base}, REPO / "docs" / "img" / f"learn-{name}.png", title=title, upto=done)
@@ -197,7 +198,7 @@ def run(
         print(f"{task}: traced episode {strip}", flush=True)
 
 
-def curve(task: str, out: Path, bundle: Path, pregrasp: str, episodes: int, paper, preset: str, tcdm_start: str | None = None) -> dict:
+def curve(task: str, out: Path, bundle: Path, pregrasp: str, episodes: int, paper, preset: str, tcdm_start: str | None = None, retime: bool = False) -> dict:
     """Every checkpoint of the run evaluated (deterministic, ``episodes``), the first step whose
     checkpoint reaches 90 % of Table 4's success, and the mean of the last five checkpoints."""
     from _common import header
@@ -222,6 +223,7 @@ def curve(task: str, out: Path, bundle: Path, pregrasp: str, episodes: int, pape
         "preset": preset,
         "profile": f"{profile_of(b.manifest)} profile on {b.robot}"
         + (f", motion_planned start {tcdm_start}" if tcdm_start not in (None, "as-stored") else "")
+        + (f", the reference retimed for the {b.manifest['robot']['wrist_limits']['arm']} ({len(b.arrays['time'])} frames)" if retime else "")
         + (f", from a SYNTHETIC GRAB-format file along TCDM's {task.removeprefix(GRAB_PREFIX)} track (task_compiler/synthetic/grab.py)" if task.startswith(GRAB_PREFIX) else ""),
         "ppo": asdict(preset_config(preset)),
         "seed": 0,
@@ -354,6 +356,7 @@ def main() -> None:
     ap.add_argument("--fidelity", choices=("tcdm", "compiler"), help="the profile (default: TCDM's on the task's own robot); compiler-profile bundles are planned")
     ap.add_argument("--wrist-arm", help="the compiler profile's wrist limits (compile --wrist-arm: franka, ur5, none); default the task's")
     ap.add_argument("--tcdm-start-velocity", choices=TCDM_START_VELOCITIES, help="the TCDM profile's motion_planned start velocity (compile --tcdm-start-velocity); default TCDM's")
+    ap.add_argument("--retime", action="store_true", help="compile --retime: the reference retimed within the wrist's arm's speed (compiler profile)")
     ap.add_argument("--chunk", type=int, default=CHUNK, help="steps between checkpoints (and kept copies)")
     ap.add_argument("--work", help="folder for bundles and runs (default: a temporary one)")
     ap.add_argument("--keep", help="copy each run's newest checkpoint and logs to KEEP/<task>, and start a run without checkpoints from there")
@@ -365,7 +368,7 @@ def main() -> None:
         work = Path(args.work) if args.work else Path(tmp)
         for task in args.tasks.split(","):
             keep = Path(args.keep) if args.keep else None
-            run(task, args.steps, args.minutes, work, args.episodes, keep, args.window, args.preset, args.chunk, args.robot, args.fidelity, args.wrist_arm, args.tcdm_start_velocity)
+            run(task, args.steps, args.minutes, work, args.episodes, keep, args.window, args.preset, args.chunk, args.robot, args.fidelity, args.wrist_arm, args.tcdm_start_velocity, args.retime)
 
 
 if __name__ == "__main__":
