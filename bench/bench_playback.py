@@ -8,7 +8,8 @@ Cases (each with the hold action, and with a kept policy where bench/results/lea
 - dmanus-crackerbox in the compiler profile, planned (the approach played from rest);
 - duck-lift on Adroit (TCDM profile);
 - dmanus-crackerbox in the compiler profile, planned, its wrist as a UR5 (``compile --wrist-arm ur5``:
-  the UR5's force, torque and speed limits), with the policy trained on it, played on the UR5;
+  the UR5's force, torque and speed limits), with the policy trained on it, played on the UR5; and
+  the same with its reference retimed for the UR5 (``compile --retime``);
 - banana-pass1 onto LEAP (compiler profile, planned; needs HANDS_ROOT, e.g. ../shared/data/urdf_hands).
 Every figure is the replay's own: TCDM's success and error on the arm beside the floating wrist's,
 the wrist's tracking error against its target track, and the peak joint velocity and torque
@@ -22,29 +23,43 @@ import json
 import os
 import time
 from pathlib import Path
+from typing import NamedTuple
 
 from _common import REPO, tcdm_bundle
 
 RESULTS = REPO / "bench" / "results" / "playback.json"
 
-#: case -> (task file stem, robot (None: its own), fidelity, plan, kept policy folder under
-#: bench/results/learn, the compiler profile's wrist arm (None: the task's), the arms it plays on (None: all))
+
+class Case(NamedTuple):
+    stem: str  # the TCDM task file
+    robot: str | None = None  # None: its own
+    fidelity: str | None = None
+    plan: bool = False
+    kept: str | None = None  # the kept policy's folder under bench/results/learn
+    wrist_arm: str | None = None  # the compiler profile's wrist arm (None: the task's)
+    arms: tuple[str, ...] | None = None  # the arms it plays on (None: all)
+    retime: bool = False  # the reference retimed for the wrist's arm (compile --retime)
+
+
 CASES = {
-    "dmanus-crackerbox": ("dmanus_crackerbox", None, None, False, "fast-dmanus-crackerbox", None, None),
-    "dmanus-crackerbox-compiler": ("dmanus_crackerbox", None, "compiler", True, None, None, None),
-    "dmanus-crackerbox-compiler-ur5": ("dmanus_crackerbox", None, "compiler", True, "fast-dmanus-crackerbox-compiler-wrist-ur5", "ur5", ("ur5",)),
-    "duck-lift": ("duck_lift", None, None, False, "fast-fixedlr-duck-lift", None, None),
-    "banana-pass1-leap": ("banana_pass1", "leap", None, True, None, None, None),
+    "dmanus-crackerbox": Case("dmanus_crackerbox", kept="fast-dmanus-crackerbox"),
+    "dmanus-crackerbox-compiler": Case("dmanus_crackerbox", fidelity="compiler", plan=True),
+    "dmanus-crackerbox-compiler-ur5": Case("dmanus_crackerbox", fidelity="compiler", plan=True, kept="fast-dmanus-crackerbox-compiler-wrist-ur5", wrist_arm="ur5", arms=("ur5",)),
+    "dmanus-crackerbox-compiler-ur5-retimed": Case(
+        "dmanus_crackerbox", fidelity="compiler", plan=True, kept="fast-dmanus-crackerbox-compiler-wrist-ur5-retimed", wrist_arm="ur5", arms=("ur5",), retime=True
+    ),
+    "duck-lift": Case("duck_lift", kept="fast-fixedlr-duck-lift"),
+    "banana-pass1-leap": Case("banana_pass1", robot="leap", plan=True),
 }
 
 
 def _bundle(case: str, work: Path):
-    stem, robot, fidelity, plan, _, wrist, _ = CASES[case]
-    return tcdm_bundle(stem, work, robot, fidelity, plan, wrist_arm=wrist)
+    c = CASES[case]
+    return tcdm_bundle(c.stem, work, c.robot, c.fidelity, c.plan, wrist_arm=c.wrist_arm, retime=c.retime)
 
 
 def _policy(case: str) -> Path | None:
-    kept = CASES[case][4]
+    kept = CASES[case].kept
     if kept is None:
         return None
     from task_compiler.train.ppo import checkpoint_steps
@@ -92,11 +107,11 @@ def main() -> None:
 
     rows = []
     for case in args.cases.split(","):
-        if CASES[case][1] in ("leap", "allegro", "inspire") and not os.environ.get("HANDS_ROOT"):
+        if CASES[case].robot in ("leap", "allegro", "inspire") and not os.environ.get("HANDS_ROOT"):
             print(f"{case}: skipped (set HANDS_ROOT to the URDF hands, e.g. ../shared/data/urdf_hands)", flush=True)
             continue
         b = read_bundle(_bundle(case, Path(args.work)))
-        arms = [a for a in args.arms.split(",") if CASES[case][6] is None or a in CASES[case][6]]
+        arms = [a for a in args.arms.split(",") if CASES[case].arms is None or a in CASES[case].arms]
         for policy in [None] + ([p] if (p := _policy(case)) else []):
             for arm in arms:
                 t0 = time.perf_counter()
