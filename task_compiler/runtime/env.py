@@ -19,7 +19,9 @@ quaternions, the object's centre of mass and quaternion, qvel, the keypoints' an
 (linear, angular) velocities, the goals, the time phases.
 
 Action: (nu,) float32 in [-1, 1] -> ctrl = mid + a * half_range of each actuator's ctrlrange
-(joint-position targets). One env step = ``substeps`` physics steps of ``timestep``.
+(joint-position targets); where the manifest's ``robot.wrist_limits`` gives speeds (v8, the
+compiler profile), the wrist's targets move at most that far from the last step's
+(``kernels.rate_limit``). One env step = ``substeps`` physics steps of ``timestep``.
 
 The object error (reward, lift bonus, termination, success) is measured at the object's centre of
 mass against the reference's (``object_com``, or ``object_pos`` + R(q) com for v1/v2 bundles). An
