@@ -13,13 +13,14 @@ import numpy as np
 
 from task_compiler.bundle.index import SceneIndex
 from task_compiler.bundle.schema import mount as mount_of
-from task_compiler.constants import ADAPTER_LENGTHS, MOUNTS
+from task_compiler.constants import ADAPTER_LENGTHS
 from task_compiler.errors import TaskCompilerError
 from task_compiler.playback.arms import arm_spec
 from task_compiler.playback.ik import Solved, place_base, solve_track
 from task_compiler.playback.replay import ReplayReport, replay
 from task_compiler.playback.rollout import Rollout, roll_out
-from task_compiler.playback.scene import Base, Composed, arm_contacts, arm_ik_model, compose, hand_load, hand_mount, hand_root, with_adapter
+from task_compiler.playback.scene import Base, Composed, arm_contacts, arm_ik_model, compose, hand_load, hand_root
+from task_compiler.robots.spec import check_mount
 
 FORMAT = "task-compiler-playback"
 FORMAT_VERSION = 3  # 2: arm.adapter_m (the spacer between flange and hand); 3: arm.mount
@@ -108,9 +109,7 @@ def playback(
     ro = roll_out(bundle, policy, pregrasp, seed, randomization)
     bm = mujoco.MjModel.from_xml_path(str(bundle.scene_path))
     hr = hand_root(bm, bundle.manifest, bundle.path)
-    if mount is not None and mount not in MOUNTS:
-        raise TaskCompilerError(f"mount '{mount}' unknown", fix=f"known: {', '.join(MOUNTS)}")
-    kind = mount or mount_of(bundle.manifest, bundle.path)
+    kind = check_mount(mount, asked="--mount") if mount is not None else mount_of(bundle.manifest, bundle.path)
     load = hand_load(bm, bm.body(hr.body).id)
     targets = ro.commanded if track == "commanded" else ro.reached[1:]
     start = ro.reached[0]
@@ -118,9 +117,9 @@ def playback(
     rows: list[dict] = []
     fewest = None
     for length in ADAPTER_LENGTHS if adapter is None else (adapter,):
-        at = with_adapter(hand_mount(bm, bundle.manifest, bm.body(hr.body).id, kind), length)
-        ik_model = arm_ik_model(spec, at, load, length)
         probe = compose(bundle, arm, Base(0.0, 0.0, 0.0, 0.0), length, kind)  # one model, its arm's base moved per candidate
+        at = probe.mount  # the hand's place on the flange, the spacer included
+        ik_model = arm_ik_model(spec, at, load, length)
         contacts = arm_contacts(probe, _composed_start(probe, ro, bm))
         if base is None:
             chosen, tried = place_base(ik_model, spec, poses, at, ro.dt, contacts=contacts)

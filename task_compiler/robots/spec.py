@@ -19,6 +19,15 @@ PARTS = ("knuckle", "middle", "distal", "tip")
 MANO_KEYPOINTS = ("wrist",) + tuple(f"{f}_{p}" for f in MANO_FINGERS for p in PARTS)
 
 
+def check_mount(value: object, where: Path | None = None, asked: str = "mount") -> str:
+    """``value`` if it names a mount (``constants.MOUNTS``), else a one-line error naming ``where``."""
+    from task_compiler.constants import MOUNTS
+
+    if value not in MOUNTS:
+        raise RobotError(f"{asked} {value!r} unknown", where=where, fix=f"known: {', '.join(MOUNTS)}")
+    return str(value)
+
+
 @dataclass(frozen=True)
 class ModelSource:
     """Where a robot model's files come from (recorded in bundle provenance).
@@ -70,10 +79,7 @@ class RobotSpec:
         missing = set(self.finger_map.values()) - set(self.fingertips)
         if missing:
             raise RobotError(f"robot '{self.name}' maps onto fingers without tips {sorted(missing)}")
-        from task_compiler.constants import MOUNTS
-
-        if self.mount not in MOUNTS:
-            raise RobotError(f"robot '{self.name}' mount '{self.mount}' unknown", fix=f"known: {', '.join(MOUNTS)}")
+        check_mount(self.mount, asked=f"robot '{self.name}' mount")
         bad = [k for k in self.keypoints if len(k) != 3 or k[1] not in ("body", "site", "geom")]
         if bad:
             raise RobotError(f"robot '{self.name}' keypoint {bad[0]} is not (name, 'body' | 'site' | 'geom', element)")

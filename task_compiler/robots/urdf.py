@@ -109,11 +109,9 @@ def read_hand_spec(path: str | Path, urdf: str | Path | None = None) -> HandSpec
     bad = sorted(set(raw.get("keypoints", {})) - set(MANO_KEYPOINTS))
     if bad:
         raise RobotError(f"keypoint '{bad[0]}' is not one of MANO's", where=path, fix=f"known: {', '.join(MANO_KEYPOINTS)}")
-    from task_compiler.constants import MOUNTS
+    from task_compiler.robots.spec import check_mount
 
-    mount = str(raw.get("mount", "axial"))
-    if mount not in MOUNTS:
-        raise RobotError(f"mount '{mount}' unknown", where=path, fix=f"known: {', '.join(MOUNTS)}")
+    mount = check_mount(raw.get("mount", "axial"), path)
     return HandSpec(
         str(raw["name"]),
         u,

@@ -31,7 +31,7 @@ from pathlib import Path
 
 from task_compiler.errors import RobotError
 from task_compiler.robots.mjcf import load_mjcf
-from task_compiler.robots.spec import ModelSource, RobotSpec, read_spec_toml
+from task_compiler.robots.spec import ModelSource, RobotSpec, check_mount, read_spec_toml
 
 
 def _build(model: Path, root: str, radians: bool, kp: float | None):
@@ -86,15 +86,6 @@ def load_robot_spec(path: str | Path) -> RobotSpec:
         keypoints=kps,
         root_body=root,
         hand_scale=raw.get("hand_scale"),
-        mount=_mount(raw, path),
+        mount=check_mount(raw.get("mount", "axial"), path),
         source=ModelSource(description=f"user robot spec {path}", licence=str(raw.get("licence", "unknown")), files=lambda: (path, model)),
     )
-
-
-def _mount(raw: dict, path: Path) -> str:
-    from task_compiler.constants import MOUNTS
-
-    mount = str(raw.get("mount", "axial"))
-    if mount not in MOUNTS:
-        raise RobotError(f"mount '{mount}' unknown", where=path, fix=f"known: {', '.join(MOUNTS)}")
-    return mount
