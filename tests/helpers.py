@@ -63,3 +63,38 @@ def rewrite_manifest(bundle: Path, manifest: dict) -> None:
 
     (bundle / "manifest.json").write_text(json.dumps(manifest))
     (bundle / "manifest.sha256").write_text(f"{sha256_file(bundle / 'manifest.json')}  manifest.json\n")
+
+
+def compare_batched(bundle, n: int, steps: int, pregrasp: str = "initialized", seed: int = 0, **kw) -> int:
+    """``BatchedTaskEnv(bundle, n)`` against n TaskEnvs (seeds seed..seed+n-1), stepped with the same
+    random actions, compared to 1e-9 at every step; returns how many episodes ended."""
+    import numpy as np
+
+    from task_compiler.runtime.env import TaskEnv
+    from task_compiler.runtime.vector import BatchedTaskEnv
+
+    vec = BatchedTaskEnv(bundle, n, pregrasp=pregrasp, nthread=2, **kw)
+    refs = [TaskEnv(bundle, pregrasp=pregrasp, **kw) for _ in range(n)]
+    obs, _ = vec.reset(seed=seed)
+    ref_obs = np.stack([e.reset(seed=seed + i)[0] for i, e in enumerate(refs)])
+    np.testing.assert_allclose(obs, ref_obs, atol=1e-9, rtol=0)
+    rng = np.random.default_rng(seed)
+    ends = 0
+    for t in range(steps):
+        a = rng.uniform(-1, 1, (n,) + refs[0].action_space.shape).astype(np.float32)
+        obs, rew, term, trunc, info = vec.step(a)
+        for i, e in enumerate(refs):
+            o, r, te, tr, inf = e.step(a[i])
+            assert (te, tr) == (bool(term[i]), bool(trunc[i])), (t, i)
+            assert abs(r - rew[i]) <= 1e-9, (t, i, r, rew[i])
+            if te or tr:
+                ends += 1
+                np.testing.assert_allclose(info["final_obs"][i], o, atol=1e-9, rtol=0)
+                fi = info["final_info"][i]
+                assert abs(fi["obj_err"] - inf["obj_err"]) <= 1e-9 and abs(fi["obj_success"] - inf["obj_success"]) <= 1e-9
+                o, _ = e.reset()
+            else:
+                assert abs(info["obj_err"][i] - inf["obj_err"]) <= 1e-9 and abs(info["obj_success"][i] - inf["obj_success"]) <= 1e-9
+            np.testing.assert_allclose(obs[i], o, atol=1e-9, rtol=0, err_msg=f"step {t}, env {i}")
+    vec.close()
+    return ends

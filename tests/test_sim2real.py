@@ -52,18 +52,26 @@ def test_draws_over_1000_resets(sim2real_bundle):
     assert "task_randomization" not in fixed.reset(seed=0)[1]
 
 
-def test_batched_env_refuses_and_training_uses_taskenvs(sim2real_bundle):
-    from task_compiler.errors import TaskCompilerError
+def test_batched_env_draws_each_envs_box_as_taskenvs_do(sim2real_bundle):
+    """Each batched env draws its box into its own model copy from its own RandomState: the same
+    boxes, rewards and observations as N TaskEnvs seeded seed..seed+N-1, through resets; and the
+    trainer runs the task on the batched env."""
     from task_compiler.runtime.vector import BatchedTaskEnv
+    from tests.helpers import compare_batched
 
-    with pytest.raises(TaskCompilerError, match="every reset") as e:
-        BatchedTaskEnv(sim2real_bundle, 2)
-    assert "subproc" in e.value.fix
+    assert compare_batched(sim2real_bundle, 3, 120, pregrasp="motion_planned", seed=4) >= 3
+    vec = BatchedTaskEnv(sim2real_bundle, 3)
+    vec.reset(seed=4)
+    drawn = [s["half_width"] for s in vec.task_samples]
+    assert len(set(drawn)) == 3  # three boxes, one per env
+    g = vec.ref.task_rand.geom
+    assert [float(m.geom_size[g, 0]) for m in vec.models] == drawn
+    vec.close()
     pytest.importorskip("stable_baselines3")
     from task_compiler.train.ppo import make_vec_env
 
-    venv = make_vec_env(str(sim2real_bundle), 1, 0, pregrasp="initialized")
-    assert type(venv).__name__ == "DummyVecEnv"
+    venv = make_vec_env(str(sim2real_bundle), 2, 0, pregrasp="motion_planned")
+    assert type(venv.venv).__name__ == "BatchedVecEnv"
     venv.close()
 
 

@@ -4,7 +4,10 @@
 same task for N simulations at once, equal to N ``TaskEnv`` s with the same seeds and actions
 to 1e-9 (tests/test_vector.py):
 
-- one ``MjModel`` shared by N ``MjData``;
+- one ``MjModel`` shared by N ``MjData``; a task that draws its object anew at every reset
+  (TCDM's dmanus_sim2real, ``randomize.TaskDraws``) gives each env a copy of the model, its draw
+  written into that copy at the env's reset from the env's own RandomState (seeded ``seed + i``,
+  as N TaskEnvs reset with ``seed + i`` draw);
 - the physics of each control step (the bundle's gravity compensation and stepping, as
   ``TaskEnv._physics``) runs in a thread pool: MuJoCo's stepping releases the GIL, so the
   threads step the envs in parallel, each taking the next as it finishes one (measured against
@@ -22,12 +25,15 @@ reward, terminated and truncated, the observation of the env already reset, and
 ``info["final_obs"]`` / ``info["final_info"]`` (masked by ``info["_final_obs"]``) with the last
 observation and info of the finished episode, as SB3 expects (``runtime/sb3.py``).
 
-Supported: the pgdm baseline, both pre-grasp modes, both observation layouts. Domain
-randomisation and the DeepMimic / GRAFF* / curriculum baselines run on ``TaskEnv``.
+Supported: the pgdm baseline, both pre-grasp modes, both observation layouts, the task's own
+per-reset draws where its start is a stored state (a draw then changes no start). The compiler's
+domain randomisation (``randomize.Randomization``), draws under a replayed approach, and the
+DeepMimic / GRAFF* / curriculum baselines run on ``TaskEnv``.
 """
 
 from __future__ import annotations
 
+import copy
 import os
 from collections.abc import Callable, Iterable
 from concurrent.futures import ThreadPoolExecutor
@@ -61,11 +67,17 @@ class BatchedTaskEnv(gym.vector.VectorEnv):
         if num_envs < 1:
             raise TaskCompilerError(f"num_envs = {num_envs}", fix="use 1 or more")
         b = bundle if isinstance(bundle, Bundle) else read_bundle(bundle)
-        if (b.manifest.get("episode") or {}).get("randomization") is not None:
-            raise TaskCompilerError("the batched env shares one model across its envs; this task draws its object anew at every reset", where=b.path, fix="run it on TaskEnv (train --vec-env subproc)")
         self.ref = TaskEnv(b, pregrasp=pregrasp, obs_layout=obs_layout)  # the constants, index tables and start state
         r = self.ref
+        if r.task_rand is not None and r.pregrasp_mode == "motion_planned" and "planned_qpos" not in b.arrays:
+            raise TaskCompilerError(
+                "this task draws its object anew at every reset and starts from a replayed approach, whose end depends on the draw", where=b.path, fix="run it on TaskEnv (train --vec-env subproc)"
+            )
         self.bundle, self.num_envs, self.model = b, int(num_envs), r.model
+        #: each env's model: one shared, or a copy per env where the task draws its object at every reset
+        self.models = [copy.copy(r.model) for _ in range(self.num_envs)] if r.task_rand is not None else [r.model] * self.num_envs
+        self._task_rs: list[np.random.RandomState] | None = None
+        self.task_samples: list[dict | None] = [None] * self.num_envs  # each env's draw (TaskEnv's info["task_randomization"])
         self.single_observation_space, self.single_action_space = r.observation_space, r.action_space
         self.observation_space = gym.vector.utils.batch_space(r.observation_space, self.num_envs)
         self.action_space = gym.vector.utils.batch_space(r.action_space, self.num_envs)
@@ -105,11 +117,11 @@ class BatchedTaskEnv(gym.vector.VectorEnv):
     # ------------------------------------------------------------------ physics, in threads
 
     def _physics_chunk(self, idx: Iterable[int]) -> None:
-        r, m = self.ref, self.model
+        r = self.ref
         for i in idx:
             d = self.datas[i]
             d.ctrl[:] = self._ctrl[i]
-            control_step(m, d, r.substeps, r._bias_dofs, r._dmc_stepping)
+            control_step(self.models[i], d, r.substeps, r._bias_dofs, r._dmc_stepping)
             self._gather(i)
 
     def _gather(self, i: int) -> None:
@@ -130,7 +142,7 @@ class BatchedTaskEnv(gym.vector.VectorEnv):
             kp[r._kp_site_slot] = d.site_xpos[r._kp_site]
             if r.obj_qvel_idx is None:
                 self.xmat[i] = d.xmat[r.obj_body]
-                mujoco.mj_objectVelocity(self.model, d, mujoco.mjtObj.mjOBJ_BODY, r.obj_body, self.bvel[i], 1)
+                mujoco.mj_objectVelocity(self.models[i], d, mujoco.mjtObj.mjOBJ_BODY, r.obj_body, self.bvel[i], 1)
 
     def _run(self, idx: list[int], fn: Callable[[Iterable[int]], None]) -> None:
         """``fn`` over the envs ``idx`` on the pool's threads, each taking the next env as it finishes
@@ -147,12 +159,19 @@ class BatchedTaskEnv(gym.vector.VectorEnv):
     # ------------------------------------------------------------------ the task, vectorised
 
     def _reset_envs(self, idx: np.ndarray) -> None:
+        draws = self.ref.task_rand
+        if draws is not None:  # each env's next box, in its own model, from its own RandomState (as TaskEnv.reset)
+            if self._task_rs is None:
+                self._seed_draws(int(np.random.SeedSequence().generate_state(1)[0] >> 1))
+            for i in idx:
+                self.task_samples[int(i)] = draws.draw(self.models[int(i)], self._task_rs[int(i)])
+
         def restore(js: Iterable[int]) -> None:
             for i in js:
-                d = self.datas[i]
-                mujoco.mj_resetData(self.model, d)
-                mujoco.mj_setState(self.model, d, self._start, STATE)
-                mujoco.mj_forward(self.model, d)
+                d, m = self.datas[i], self.models[i]
+                mujoco.mj_resetData(m, d)
+                mujoco.mj_setState(m, d, self._start, STATE)
+                mujoco.mj_forward(m, d)
                 self._gather(i)
 
         self._run([int(i) for i in idx], restore)
@@ -204,8 +223,15 @@ class BatchedTaskEnv(gym.vector.VectorEnv):
 
     # ------------------------------------------------------------------ gymnasium VectorEnv
 
+    def _seed_draws(self, seed: int | list[int]) -> None:
+        """Each env's RandomState for its draws: ``seed + i`` (or the i-th of a list of seeds)."""
+        seeds = list(seed) if isinstance(seed, list | tuple) else [int(seed) + i for i in range(self.num_envs)]
+        self._task_rs = [np.random.RandomState(s) for s in seeds]
+
     def reset(self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
+        if seed is not None and self.ref.task_rand is not None:
+            self._seed_draws(seed)
         idx = np.arange(self.num_envs)
         self._reset_envs(idx)
         self._obs = self._observation(idx)

@@ -157,10 +157,13 @@ def _env_factory(bundle: str, rank: int, seed: int, n_envs: int, baseline: str, 
 VEC_ENVS = ("batched", "subproc")
 
 
-def _draws_per_reset(bundle: str) -> bool:
-    from task_compiler.bundle.reader import read_manifest, resolve_bundle
+def _draws_under_replayed_approach(bundle: str, pregrasp: str) -> bool:
+    """The task draws its object at every reset and its episodes start from a replayed approach
+    (whose end depends on the draw): the batched env cannot share that start (runtime/vector.py)."""
+    from task_compiler.bundle.reader import read_bundle, resolve_bundle
 
-    return (read_manifest(resolve_bundle(bundle)).get("episode") or {}).get("randomization") is not None
+    b = read_bundle(resolve_bundle(bundle))
+    return (b.manifest.get("episode") or {}).get("randomization") is not None and pregrasp == "motion_planned" and "planned_qpos" not in b.arrays
 
 
 def make_vec_env(bundle: str, n_envs: int, seed: int, baseline: str = "pgdm", pregrasp: str = "initialized", vec_env: str = "batched"):
@@ -170,8 +173,8 @@ def make_vec_env(bundle: str, n_envs: int, seed: int, baseline: str = "pgdm", pr
 
     if vec_env not in VEC_ENVS:
         raise TaskCompilerError(f"vec env '{vec_env}' unknown", fix=f"known: {', '.join(VEC_ENVS)}")
-    if vec_env == "batched" and baseline == "pgdm" and _draws_per_reset(bundle):
-        print(f"note: {bundle}: the task draws its object anew at every reset (TCDM's sim2real): its envs run as TaskEnvs in subprocesses", file=sys.stderr)
+    if vec_env == "batched" and baseline == "pgdm" and _draws_under_replayed_approach(bundle, pregrasp):
+        print(f"note: {bundle}: the task draws its object anew at every reset and starts from a replayed approach: its envs run as TaskEnvs in subprocesses", file=sys.stderr)
         vec_env = "subproc"
     if vec_env == "batched" and baseline == "pgdm":
         from task_compiler.runtime.vector import BatchedTaskEnv
