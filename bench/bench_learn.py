@@ -21,6 +21,9 @@ shorter than 10M steps on 2 cores), and the next session continues it where the 
 Default tasks: banana-pass1, duck-lift, toothpaste-lift, dmanus-crackerbox, door-open, hammer-use1.
 ``grab-<task>`` (grab-flute-pass1) compiles <task> from a SYNTHETIC GRAB-format file along TCDM's
 track of it (GRAB and MANO are licence-gated; ``_common.synthetic_grab_spec``), onto Adroit.
+A TCDM task that Table 4 does not list (dmanus-sim2real, whose box is drawn anew at every reset:
+give it ``--episodes 10``, a box each) is trained and evaluated alike, its record without Table 4's
+figures, and diagnosed below 80 % success.
 """
 
 from __future__ import annotations
@@ -39,6 +42,7 @@ from task_compiler.constants import TCDM_START_VELOCITIES
 TASKS = ("banana-pass1", "duck-lift", "toothpaste-lift", "dmanus-crackerbox", "door-open", "hammer-use1")
 MILESTONES = (500_000, 1_000_000, 2_000_000, 5_000_000, 10_000_000)
 CHUNK = 500_000
+DIAGNOSE_BELOW = 80.0  # % success under which a task outside Table 4 is diagnosed (the compiled-tasks benchmark's line)
 
 
 def preset_config(preset: str):
@@ -130,7 +134,6 @@ def run(
 ) -> None:
     from _common import write_json
 
-    from task_compiler import catalog
     from task_compiler.bundle.reader import read_bundle
     from task_compiler.bundle.schema import fidelity as profile_of
     from task_compiler.train.evaluate import evaluate
@@ -138,7 +141,7 @@ def run(
 
     bundle = tcdm_bundle(task, work, robot, fidelity, wrist_arm=wrist_arm, tcdm_start=tcdm_start, retime=retime)
     pregrasp = default_pregrasp(read_bundle(bundle))
-    paper = catalog.get(task.removeprefix(GRAB_PREFIX)).paper
+    paper = table4(task)
     name = run_name(task, preset, robot, fidelity, wrist_arm, tcdm_start, retime, seed)
     out = work / "runs" / name
     if keep is not None and restore_run(keep / name, out):
@@ -148,7 +151,7 @@ def run(
     start = checkpoint_steps(newest[0]) if (newest := window(out, 1)) else 0
     done, why, res = start, "the step budget", None
     marks = [m for m in MILESTONES if m <= steps] or [steps]
-    print(f"{task} ({preset}): bundle {bundle}, pregrasp {pregrasp}; Table 4: success {paper[0]:g} %, error {paper[1] * 1000:.2f} mm", flush=True)
+    print(f"{task} ({preset}): bundle {bundle}, pregrasp {pregrasp}; " + (f"Table 4: success {paper[0]:g} %, error {paper[1] * 1000:.2f} mm" if paper else "not in Table 4"), flush=True)
     if start:
         print(f"{task}: continuing {out} from its checkpoint at {start} steps (minutes and steps/s below count this run)", flush=True)
     while done < steps:
@@ -163,7 +166,9 @@ def run(
         rate = (done - start) / (time.perf_counter() - t0)
         print(
             f"{task} {done / 1e6:5.2f}M steps ({(time.perf_counter() - t0) / 60:5.1f} min, {rate:.0f} steps/s): success {100 * res.success_mean:5.1f} % "
-            f"(paper {paper[0]:g} %, {100 * 100 * res.success_mean / paper[0]:.0f} % of it), error {res.err_mean * 1000:6.2f} mm (paper {paper[1] * 1000:.2f})",
+            + (f"(paper {paper[0]:g} %, {100 * 100 * res.success_mean / paper[0]:.0f} % of it), " if paper else "")
+            + f"error {res.err_mean * 1000:6.2f} mm"
+            + (f" (paper {paper[1] * 1000:.2f})" if paper else ""),
             flush=True,
         )
         if keep is not None and (done in marks or done == steps):  # the kept (committed) copy moves at milestones only
@@ -193,7 +198,7 @@ def run(
     else:
         png = plot_learning_curves(out, REPO / "docs" / "img" / f"learn-{name}.png", title=title)
     print(f"{task}: curves {png}", flush=True)
-    if res is not None and 100 * res.success_mean < 0.9 * paper[0]:  # far below the paper: why (eval --diagnose)
+    if res is not None and 100 * res.success_mean < (0.9 * paper[0] if paper else DIAGNOSE_BELOW):  # far below the paper (or 80 %): why (eval --diagnose)
         from task_compiler.train.diagnose import render_strip, trace_episode
 
         tr = trace_episode(bundle, out / "policy.zip", pregrasp=pregrasp)
@@ -201,6 +206,18 @@ def run(
             print(f"{task} diagnosis: {line}", flush=True)
         strip = render_strip(bundle, tr, REPO / "docs" / "img" / f"diagnose-{name}.png")
         print(f"{task}: traced episode {strip}", flush=True)
+
+
+def table4(task: str) -> tuple[float, float] | None:
+    """Table 4's (success %, error [m]) for a TCDM task, or None for a task the paper does not list
+    (dmanus-sim2real: App. E reports its real-world trials, not a success in simulation)."""
+    from task_compiler import catalog
+    from task_compiler.errors import TaskCompilerError
+
+    try:
+        return catalog.get(task.removeprefix(GRAB_PREFIX)).paper
+    except TaskCompilerError:
+        return None
 
 
 def curve(task: str, out: Path, bundle: Path, pregrasp: str, episodes: int, paper, preset: str, tcdm_start: str | None = None, retime: bool = False, seed: int = 0) -> dict:
@@ -215,7 +232,7 @@ def curve(task: str, out: Path, bundle: Path, pregrasp: str, episodes: int, pape
     for z in window(out, 10**6):
         r = evaluate(bundle, z, episodes=episodes, pregrasp=pregrasp)
         rows.append({"steps": checkpoint_steps(z), "success_pct": round(100 * r.success_mean, 2), "error_mm": round(1000 * r.err_mean, 3)})
-    hit = next((r["steps"] for r in rows if r["success_pct"] >= 0.9 * paper[0]), None)
+    hit = next((r["steps"] for r in rows if r["success_pct"] >= 0.9 * paper[0]), None) if paper else None
     last = rows[-5:]
     from dataclasses import asdict
 
@@ -232,7 +249,7 @@ def curve(task: str, out: Path, bundle: Path, pregrasp: str, episodes: int, pape
         + (f", from a SYNTHETIC GRAB-format file along TCDM's {task.removeprefix(GRAB_PREFIX)} track (task_compiler/synthetic/grab.py)" if task.startswith(GRAB_PREFIX) else ""),
         "ppo": asdict(preset_config(preset)),
         "seed": seed,
-        "table4": {"success_pct": paper[0], "error_mm": paper[1] * 1000},
+        "table4": {"success_pct": paper[0], "error_mm": paper[1] * 1000} if paper else None,
         "checkpoints": rows,
         "steps_to_90pct_of_table4": hit,
         "last5_mean_success_pct": round(sum(r["success_pct"] for r in last) / len(last), 2) if last else None,
@@ -251,10 +268,11 @@ def figures_of(record: dict) -> list[dict]:
     """A learning record's figures for docs/benchmarks.md, derived from its checkpoints."""
     from _common import figure
 
-    rows, paper = record["checkpoints"], record["table4"]["success_pct"]
-    out = []
-    hit = record.get("steps_to_90pct_of_table4")
-    out.append(figure("steps to 90 % of Table 4's success", f"{hit / 1e6:.2f}M" if hit else f"not within {rows[-1]['steps'] / 1e6:.2f}M", "", f"Table 4: {paper:g} %, 50M steps x 3 seeds"))
+    rows, out = record["checkpoints"], []
+    if record.get("table4"):
+        hit = record.get("steps_to_90pct_of_table4")
+        paper = record["table4"]["success_pct"]
+        out.append(figure("steps to 90 % of Table 4's success", f"{hit / 1e6:.2f}M" if hit else f"not within {rows[-1]['steps'] / 1e6:.2f}M", "", f"Table 4: {paper:g} %, 50M steps x 3 seeds"))
     for mark in (500_000, 1_000_000, 2_000_000, 5_000_000, 10_000_000):
         r = _at(rows, mark)
         if r is not None and rows[-1]["steps"] >= mark * 0.98:
@@ -304,6 +322,8 @@ def seeds_summary(learn: Path, preset: str) -> None:
         if len(runs) < 2:
             continue
         recs = [json.loads(p.read_text()) for p in runs]
+        if not recs[0].get("table4"):  # a task outside Table 4: no steps to its success
+            continue
         grid = [c["steps"] for c in min((r["checkpoints"] for r in recs), key=len)]
 
         def near(rows: list[dict], g: int) -> dict | None:

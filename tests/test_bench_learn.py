@@ -83,3 +83,22 @@ def test_seeds_summary_averages_the_seeds_on_their_shared_checkpoints(tmp_path):
     assert fig["steps to 90 % of Table 4's success, mean over the seeds"]["value"] == "0.75M"
     assert fig["mean of the last 5 shared checkpoints (0.25-1.25M), mean over the seeds"]["value"] == 76.0  # (86 + 66) / 2
     assert rec["seeds"] == [0, 1]
+
+
+def test_a_task_outside_table4_gets_its_figures_without_the_papers(tmp_path):
+    """dmanus-sim2real is not in Table 4: its record has no Table 4 figure and no steps to it, and
+    keeps its checkpoints' figures; the seeds summary passes it over."""
+    import bench_learn as bl
+
+    assert bl.table4("dmanus-sim2real") is None and bl.table4("duck-lift") == (97.2, 0.0003)
+    rows = [{"steps": s, "success_pct": p, "error_mm": 3.0} for s, p in ((500_000, 10.0), (1_000_000, 40.0))]
+    rec = bl.section_record({"task": "dmanus-sim2real", "preset": "fast", "seed": 0, "table4": None, "checkpoints": rows, "steps_to_90pct_of_table4": None})
+    names = [f["figure"] for f in rec["figures"]]
+    assert not any("Table 4" in n for n in names)
+    assert "success at 1M (checkpoint 1000000)" in names
+    learn = tmp_path / "learn"
+    learn.mkdir()
+    for seed in (0, 1):
+        (learn / f"fast-dmanus-sim2real{'-seed1' if seed else ''}.json").write_text(json.dumps({**rec, "seed": seed}))
+    bl.seeds_summary(learn, "fast")
+    assert not list(learn.glob("seeds-*"))
