@@ -228,6 +228,48 @@ def test_observation_normalisation_lives_in_the_policy(bundle, tmp_path):
     vec.close()
 
 
+def test_reward_scaling_is_sb3s_vecnormalize_and_lives_in_the_policy(bundle, tmp_path):
+    """normalize_reward: the rewards PPO sees are SB3's VecNormalize(norm_obs=False,
+    norm_reward=True) rewards on the same stream, episode ends included; the logged step reward
+    stays the env's; the return statistics are the policy's buffers, saved in its checkpoints and
+    continued by a resume; the policy file knows the setting from its weights."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from task_compiler.train import policy_file
+    from task_compiler.train.policies import ReturnScale, RunningReturnVar
+
+    gamma = 0.95
+    a, b = make_vec_env(str(bundle), 3, 0), make_vec_env(str(bundle), 3, 0)
+    ours, sb3 = ReturnScale(a, gamma), VecNormalize(b, norm_obs=False, norm_reward=True, gamma=gamma)
+    ours.bind(RunningReturnVar())
+    ours.reset(), sb3.reset()
+    rng = np.random.default_rng(0)
+    ends = 0
+    for _ in range(150):
+        act = rng.uniform(-1, 1, (3,) + a.action_space.shape).astype(np.float32)
+        _, r1, d1, i1 = ours.step(act)
+        _, r2, d2, _ = sb3.step(act)
+        assert np.array_equal(d1, d2)
+        np.testing.assert_allclose(r1, r2, rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose([i["raw_reward"] for i in i1], sb3.get_original_reward(), rtol=1e-6)
+        ends += int(d1.sum())
+    assert ends >= 1 and abs(float(ours.stats.var) - float(sb3.ret_rms.var)) <= 1e-6 * float(sb3.ret_rms.var)
+    assert not np.allclose(r1, sb3.get_original_reward())  # the scale is not 1
+    ours.close(), sb3.close()
+
+    ppo = PPOConfig(steps_per_iteration=64, batch_size=64, n_epochs=1, normalize_reward=True)
+    out = tmp_path / "run"
+    train(TrainConfig(bundle=str(bundle), steps=128, n_envs=2, ppo=ppo, out=str(out), progress=False, checkpoint_every=64))
+    state = policy_file.read(out / "policy.zip")[2]
+    count = float(state["return_scale.count"])
+    assert count > 100 and float(state["return_scale.var"]) != 1.0  # 128 steps of 2 envs' returns
+    assert policy_file.ppo_settings(state).normalize_reward and not policy_file.ppo_settings({}).normalize_reward
+    train(TrainConfig(bundle=str(bundle), steps=256, n_envs=2, ppo=ppo, out=str(out), progress=False, checkpoint_every=64, resume=True))
+    after = policy_file.read(out / "policy.zip")[2]
+    assert float(after["return_scale.count"]) > count + 100  # continued, not started anew
+    assert evaluate(bundle, out / "policy.zip", episodes=1).episodes == 1
+
+
 def test_state_dependent_std_starts_at_pgdms_noise_and_the_warm_start(bundle):
     """state_dependent_std: the action layer outputs mean and log std; at initialisation the std is
     exp(log_std_init) (the layer's 0.01 gain keeps its output near 0) and the mean is the warm start."""

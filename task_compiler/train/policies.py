@@ -9,6 +9,12 @@
 - ``StateStdPolicy``: a state-dependent diagonal Gaussian: the action layer outputs the mean and
   the log standard deviation, offset by ``log_std_init`` (the exploration the jamesheald/TCDM
   fork's "standard PPO" runs use: ``state_dependent_std.diagonal`` in its OBJEX agent config).
+- ``ReturnScale``: the rewards PPO learns from (its value targets and advantages) divided by the
+  running standard deviation of each env's discounted return and clipped to +-10, as SB3's
+  ``VecNormalize`` with ``norm_obs=False, norm_reward=True`` (the "reward scaling" of Engstrom et
+  al., "Implementation Matters in Deep Policy Gradients", ICLR 2020). Its statistics
+  (``RunningReturnVar``) are a module of the policy, saved with the weights, so a resumed run
+  continues them; the logged returns and ``env/step_reward`` stay the env's.
 """
 
 from __future__ import annotations
@@ -20,6 +26,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.distributions import DiagGaussianDistribution
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from torch import nn
 
 CLIP = 10.0
@@ -104,3 +111,71 @@ def action_mean_bias(policy: ActorCriticPolicy) -> torch.Tensor:
     half for a state-dependent std)."""
     bias = policy.action_net.bias
     return bias[: bias.numel() // 2] if isinstance(policy, StateStdPolicy) else bias
+
+
+class RunningReturnVar(nn.Module):
+    """The running variance of the discounted return (buffers: saved with the policy's weights)."""
+
+    def __init__(self):
+        super().__init__()
+        self.register_buffer("mean", torch.zeros((), dtype=torch.float64))
+        self.register_buffer("var", torch.ones((), dtype=torch.float64))
+        self.register_buffer("count", torch.tensor(1e-4, dtype=torch.float64))
+
+    @torch.no_grad()
+    def update(self, batch: np.ndarray) -> None:
+        """Chan's parallel update with a batch of returns (SB3's ``RunningMeanStd``)."""
+        b = torch.as_tensor(np.asarray(batch, dtype=np.float64).ravel())
+        n_b = b.numel()
+        if n_b == 0:
+            return
+        m_b, v_b = b.mean(), b.var(unbiased=False)
+        n_a = self.count.clone()
+        total = n_a + n_b
+        delta = m_b - self.mean
+        self.mean.add_(delta * n_b / total)
+        self.var.copy_((self.var * n_a + v_b * n_b + delta.square() * n_a * n_b / total) / total)
+        self.count.copy_(total)
+
+
+#: where a policy holds its return statistics (``policy.<RETURN_SCALE>``; its state dict keys say so)
+RETURN_SCALE = "return_scale"
+
+
+def add_return_scale(policy: ActorCriticPolicy) -> RunningReturnVar:
+    """The policy's return statistics, added as its module ``return_scale`` where it has none."""
+    if not hasattr(policy, RETURN_SCALE):
+        policy.add_module(RETURN_SCALE, RunningReturnVar())
+    return getattr(policy, RETURN_SCALE)
+
+
+class ReturnScale(VecEnvWrapper):
+    """Rewards divided by the running std of each env's discounted return, clipped (SB3's
+    ``VecNormalize`` reward path: the return is accumulated, the statistics updated with it, the
+    reward scaled, and an ended episode's return zeroed). ``bind`` the policy's statistics before
+    stepping. Each info carries the env's own reward as ``raw_reward``."""
+
+    def __init__(self, venv: VecEnv, gamma: float):
+        super().__init__(venv)
+        self.gamma = float(gamma)
+        self.ret = np.zeros(self.num_envs)
+        self.stats: RunningReturnVar | None = None
+
+    def bind(self, stats: RunningReturnVar) -> None:
+        self.stats = stats
+
+    def reset(self):
+        self.ret[:] = 0.0
+        return self.venv.reset()
+
+    def step_wait(self):
+        obs, rew, dones, infos = self.venv.step_wait()
+        if self.stats is None:
+            raise RuntimeError("ReturnScale stepped before bind(): the policy's return statistics are not known")
+        self.ret = self.ret * self.gamma + rew
+        self.stats.update(self.ret)
+        scaled = np.clip(rew / np.sqrt(float(self.stats.var) + EPS), -CLIP, CLIP).astype(np.float32)
+        for info, r in zip(infos, rew):
+            info["raw_reward"] = float(r)
+        self.ret[dones] = 0.0
+        return obs, scaled, dones, infos

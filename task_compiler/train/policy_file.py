@@ -79,7 +79,8 @@ def read(path: str | Path) -> tuple[dict[str, Any], list[str], dict, dict | None
 
 def ppo_settings(state: dict, base=None):
     """A PPOConfig whose network matches the weights: widths of the policy MLP, a state-dependent
-    std (its log std a scalar offset), observation normalisation (its buffers)."""
+    std (its log std a scalar offset), observation normalisation and return statistics (their
+    buffers)."""
     from task_compiler.train.ppo import PPOConfig
 
     base = base or PPOConfig()
@@ -93,6 +94,7 @@ def ppo_settings(state: dict, base=None):
         net_arch=tuple(widths) or base.net_arch,
         state_dependent_std=log_std is not None and log_std.ndim == 0,
         normalize_obs="features_extractor.mean" in state,
+        normalize_reward="return_scale.var" in state,
         log_std_init=float(log_std.mean()) if log_std is not None else base.log_std_init,
     )
 

@@ -45,6 +45,7 @@ class PPOConfig:
     warm_start: bool = True
     normalize_obs: bool = False  # running mean / variance inside the policy (policies.RunningObsNorm)
     state_dependent_std: bool = False  # the action layer outputs the log std too (policies.StateStdPolicy)
+    normalize_reward: bool = False  # rewards scaled by the running std of the discounted return, its statistics in the policy (policies.ReturnScale)
     n_envs: int = 32  # envs the iteration's steps are spread over (TCDM's 32); a run's --n-envs overrides it
     target_kl: float = 0.0  # > 0: an update's epochs stop once the approximate KL passes 1.5x this (SB3); 0: off (PGDM)
     adaptive_kl: float = 0.0  # > 0: the learning rate adapts per update to hold its mean approximate KL near this (AdaptiveKLPPO); 0: fixed (PGDM)
@@ -295,7 +296,9 @@ def _callbacks(cfg: TrainConfig, out: Path, bundle_info: dict[str, Any]):
                     terms["step_obj_err"].append(info["step_obj_err"])
                     terms["step_rot_err"].append(info.get("step_rot_err", 0.0))
                     terms["lift_frac"].append(float(info.get("lifted", False)))
-            if terms is not None and "rewards" in self.locals:
+            if terms is not None and infos and "raw_reward" in infos[0]:  # the env's reward, under ReturnScale
+                terms["step_reward"].append(float(np.mean([i["raw_reward"] for i in infos])))
+            elif terms is not None and "rewards" in self.locals:
                 terms["step_reward"].append(float(np.mean(self.locals["rewards"])))
             return True
 
@@ -530,6 +533,10 @@ def build_model(cfg: TrainConfig, env, tb_dir: Path | None):
         verbose=0,
         **adaptive,
     )
+    if p.normalize_reward:
+        from task_compiler.train.policies import add_return_scale
+
+        add_return_scale(model.policy)
     if tb_dir is None:  # SB3 would otherwise make an empty /tmp/SB3-<date> folder at each learn()
         from stable_baselines3.common.logger import Logger
 
@@ -635,6 +642,10 @@ def _train_in(cfg: TrainConfig, b, out: Path, bundle_info: dict[str, Any]) -> Pa
     from task_compiler.runtime.env import TaskEnv
 
     env = make_vec_env(cfg.bundle, cfg.n_envs, cfg.seed, cfg.baseline, cfg.pregrasp, cfg.vec_env)
+    if cfg.ppo.normalize_reward:
+        from task_compiler.train.policies import ReturnScale
+
+        env = ReturnScale(env, cfg.ppo.gamma)
     try:
         model = load_checkpoint(out / CHECKPOINTS, env, bundle_info, cfg) if cfg.resume else None
         if cfg.resume and model is None:
@@ -646,6 +657,10 @@ def _train_in(cfg: TrainConfig, b, out: Path, bundle_info: dict[str, Any]) -> Pa
             if cfg.ppo.warm_start:
                 apply_warm_start(model, warm_start_action(TaskEnv(b, pregrasp=cfg.pregrasp)))
             reset = True
+        if cfg.ppo.normalize_reward:  # the wrapper updates the statistics the policy saves
+            from task_compiler.train.policies import add_return_scale
+
+            env.bind(add_return_scale(model.policy))
         callbacks, eval_env = _callbacks(cfg, out, bundle_info)
         remaining = cfg.steps - (0 if reset else model.num_timesteps)
         if remaining > 0:
