@@ -58,12 +58,13 @@ def run_name(
 ) -> str:
     """The run's folder and kept copy's name: the task, then what differs from the learning
     benchmark's PGDM runs (``fast-banana-pass1-compiler``, ``pgdm-banana-pass1-leap``,
-    ``fast-dmanus-crackerbox-rest-start``, ``fast-duck-lift-seed1``)."""
+    ``fast-dmanus-crackerbox-rest-start``, ``fast-duck-lift-seed1``; a preset's overrides in the
+    name: ``fast-normalize_reward-true-duck-lift``)."""
     parts = [task] + ([robot] if robot else []) + ([fidelity] if fidelity == "compiler" else []) + ([f"wrist-{wrist_arm}"] if wrist_arm else [])
     parts += ([f"{tcdm_start}-start"] if tcdm_start not in (None, "as-stored") else []) + (["retimed"] if retime else []) + ([f"seed{seed}"] if seed else [])
     if preset == "pgdm" and len(parts) == 1:
         return task
-    return "-".join([preset, *parts])
+    return "-".join([preset.replace("+", "-").replace("=", "-"), *parts])  # fast+normalize_reward=true: fast-normalize_reward-true-<task>
 
 
 def keep_run(out: Path, kept: Path) -> None:
