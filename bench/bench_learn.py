@@ -187,7 +187,8 @@ def run(
     record = curve(task, out, bundle, pregrasp, episodes, paper, preset, tcdm_start, retime, seed)
     if keep is not None:
         write_json(keep / f"{name}.json", section_record(record))
-    print(f"{task}: steps to 90 % of Table 4's success: {record['steps_to_90pct_of_table4'] or 'not reached'}", flush=True)
+    if paper:
+        print(f"{task}: steps to 90 % of Table 4's success: {record['steps_to_90pct_of_table4'] or 'not reached'}", flush=True)
     from task_compiler.train.plot import plot_learning_curves
 
     title = f"{task} ({profile_of(read_bundle(bundle).manifest)} profile{', start at rest' if tcdm_start == 'rest' else ''}, {preset}, seed {seed})"

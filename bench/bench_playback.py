@@ -6,6 +6,8 @@ in the composed scene; the figures go to bench/results/playback.json, the pictur
 Cases (each with the hold action, and with a kept policy where bench/results/learn has one):
 - dmanus-crackerbox in the TCDM profile (TCDM's stored start, the hand already moving);
 - dmanus-crackerbox in the compiler profile, planned (the approach played from rest);
+- dmanus-sim2real in the TCDM profile (the box its episode drew at seed 0), with the policy
+  trained on it (its box drawn anew at every reset);
 - duck-lift on Adroit (TCDM profile);
 - dmanus-crackerbox in the compiler profile, planned, its wrist as a UR5 (``compile --wrist-arm ur5``:
   the UR5's force, torque and speed limits), with the policy trained on it, played on the UR5; and
@@ -48,6 +50,7 @@ CASES = {
     "dmanus-crackerbox-compiler-ur5-retimed": Case(
         "dmanus_crackerbox", fidelity="compiler", plan=True, kept="fast-dmanus-crackerbox-compiler-wrist-ur5-retimed", wrist_arm="ur5", arms=("ur5",), retime=True
     ),
+    "dmanus-sim2real": Case("dmanus_sim2real", kept="fast-dmanus-sim2real"),
     "duck-lift": Case("duck_lift", kept="fast-fixedlr-duck-lift"),
     "banana-pass1-leap": Case("banana_pass1", robot="leap", plan=True),
 }
