@@ -199,7 +199,7 @@ def tcdm_bundle(
     into ``work`` onto ``robot`` (None: its own) in ``fidelity`` (None: the TCDM profile on its
     own robot). ``plan`` (None: for a compiler-profile bundle) plans its approach to the
     pre-grasp, as ``compile --plan`` does, and returns the planned bundle. ``wrist_arm``: the
-    compiler profile's wrist limits (``compile --wrist-arm``); ``tcdm_start``: the TCDM profile's
+    wrist's limits (``compile --wrist-arm``; the TCDM profile: TCDM's model with them); ``tcdm_start``: the TCDM profile's
     motion_planned start velocity (``compile --tcdm-start-velocity``); ``retime``: the reference
     retimed within the wrist's arm's speed (``compile --retime``)."""
     from task_compiler.pipeline import Cache, compile_task

@@ -125,7 +125,10 @@ def _add_compile(sub) -> None:
         help="a TCDM task file: tcdm (default on its own robot: TCDM's models, physics and s_0, step for step) or compiler (our models, repaired pre-grasp)",
     )
     sp.add_argument(
-        "--wrist-arm", choices=WRIST_ARM_CHOICES, help="the arm the wrist servos stand for: their force and torque limits (default: the task file's [control] wrist_arm, else franka; none: unlimited)"
+        "--wrist-arm",
+        choices=WRIST_ARM_CHOICES,
+        help="the arm the wrist servos stand for: their force, torque and speed limits (default: the task file's [control] wrist_arm, else franka; none: unlimited; "
+        "the TCDM profile keeps TCDM's unlimited wrist unless this names an arm)",
     )
     sp.add_argument("--retime", action="store_true", help="compiler profile: the reference retimed within the wrist's arm's speed, from rest (default: the task file's [control] retime)")
     sp.add_argument(

@@ -76,7 +76,7 @@ def compile_task(
     physics and s_0, see ``bundle/tcdm_profile.py``) or "compiler" (our models, repaired
     pre-grasp; the only choice onto another robot). hand_spec: with robot ``urdf:PATH``, the
     hand's spec (robots/urdf.py). wrist_arm: the arm class the wrist stands for, in place of the
-    task's (``robots/wrist.py``; compiler profile only). tcdm_start: the TCDM profile's
+    task's (``robots/wrist.py``); in the TCDM profile, TCDM's model with that arm's wrist limits. tcdm_start: the TCDM profile's
     motion_planned start velocity, "as-stored" (TCDM's) or "rest" (``constants.TCDM_START_VELOCITIES``).
     retime: the reference retimed within the wrist's arm's speed, from rest, in place of the
     task's ``[control] retime`` (``bundle/retime.py``; compiler profile only)."""
@@ -86,8 +86,6 @@ def compile_task(
     if wrist_arm is not None:
         from task_compiler.robots.wrist import check_wrist_arm
 
-        if profile == "tcdm":
-            raise TaskFileError("--wrist-arm applies to the compiler profile; the TCDM profile keeps TCDM's unlimited wrist", where=spec.path, fix="add --fidelity compiler, or drop --wrist-arm")
         spec = replace(spec, wrist_arm=check_wrist_arm(wrist_arm, spec.path, "--wrist-arm"))
     if tcdm_start is not None:
         spec = _with_tcdm_start(spec, profile, tcdm_start)
@@ -100,7 +98,8 @@ def compile_task(
     if profile == "tcdm":
         from task_compiler.bundle import tcdm_profile
 
-        return tcdm_profile.compile_profile(spec, out_root, tcdm_root, allow_warnings=allow_warnings)
+        # TCDM's unlimited wrist unless --wrist-arm names an arm (a task file's default does not apply)
+        return tcdm_profile.compile_profile(spec, out_root, tcdm_root, allow_warnings=allow_warnings, wrist_arm=wrist_arm)
     robot = get_robot(robot_name or spec.robot, hand_spec=hand_spec)
     ctx = context(spec, robot)
     for name, stage in STAGES:  # each stage from the cache, or run into it

@@ -113,14 +113,14 @@ def test_the_wrist_targets_move_no_faster_than_the_arm(sphere_bundle):
 def test_wrist_arm_none_keeps_the_servos_unlimited_and_a_tighter_limit_is_kept():
     robot = get_robot("adroit")
     spec = robot.build()
-    limit_wrist(spec, robot, wrist_limits("none"))
+    limit_wrist(spec, robot.wrist_joints, wrist_limits("none"))
     m = spec.compile()
     assert not m.actuator_forcelimited[:6].any()
     spec = robot.build()
     tight = spec.actuators[3]  # A_ARRx
     tight.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
     tight.forcerange = [-2.0, 5.0]
-    limit_wrist(spec, robot, wrist_limits("ur5"))
+    limit_wrist(spec, robot.wrist_joints, wrist_limits("ur5"))
     m = spec.compile()
     assert m.actuator_forcerange[3].tolist() == [-2.0, 5.0]
     assert m.actuator_forcerange[0].tolist() == [-275.5, 275.5] and m.actuator_forcerange[4].tolist() == [-27.8, 27.8]
@@ -145,8 +145,13 @@ def test_the_task_file_chooses_the_arm_and_the_choice_enters_the_build_key(tmp_p
     assert "kuka.toml" in str(e.value) and "franka, ur5, none" in str(e.value) and "\n" not in str(e.value)
 
 
-def test_compile_wrist_arm_overrides_the_task_and_the_tcdm_profile_refuses_it(tmp_path, tcdm_tree):
+def test_compile_wrist_arm_overrides_the_task_and_limits_the_tcdm_profiles_wrist(tmp_path, tcdm_tree):
+    """--wrist-arm names a known arm; in the TCDM profile it gives TCDM's model with that arm's
+    wrist limits (its own build key, the manifest's wrist_limits, force-limited wrist servos, the
+    targets rate-limited in the env), while "none" and the default keep TCDM's bundle as it is."""
+    from task_compiler.bundle.reader import read_bundle
     from task_compiler.pipeline import Cache, compile_task
+    from task_compiler.runtime.env import TaskEnv
 
     p = tmp_path / "ball.toml"
     p.write_text(sphere_task_text("test-sphere", ""))
@@ -154,6 +159,19 @@ def test_compile_wrist_arm_overrides_the_task_and_the_tcdm_profile_refuses_it(tm
         compile_task(p, None, tmp_path / "out", Cache(tmp_path / "cache"), wrist_arm="kuka")
     assert "franka, ur5, none" in e.value.fix
     npz = tcdm_tree / "trajectories" / "dmanus_crackerbox.npz"
-    with pytest.raises(TaskFileError) as e:
-        compile_task(npz, None, tmp_path / "out", Cache(tmp_path / "cache"), tcdm_root=tcdm_tree, wrist_arm="none")
-    assert "--fidelity compiler" in e.value.fix and "dmanus_crackerbox.npz" in str(e.value)
+    args = (npz, None, tmp_path / "out", Cache(tmp_path / "cache"))
+    plain = read_bundle(compile_task(*args, tcdm_root=tcdm_tree).bundle)
+    assert read_bundle(compile_task(*args, tcdm_root=tcdm_tree, wrist_arm="none").bundle).manifest["build_key"] == plain.manifest["build_key"]
+    ur5 = read_bundle(compile_task(*args, tcdm_root=tcdm_tree, wrist_arm="ur5").bundle)
+    assert ur5.manifest["build_key"] != plain.manifest["build_key"] and ur5.manifest["fidelity"] == "tcdm"
+    assert "wrist_limits" not in plain.manifest["robot"] and ur5.manifest["robot"]["wrist_limits"]["arm"] == "ur5"
+    free, limited = TaskEnv(plain.path), TaskEnv(ur5.path)
+    assert not free.model.actuator_forcelimited[:6].any() and free.wrist_rate == []
+    assert limited.model.actuator_forcerange[:3].tolist() == [[-275.5, 275.5]] * 3 and limited.model.actuator_forcerange[3:6].tolist() == [[-27.8, 27.8]] * 3
+    (slides, ds), (hinges, dh) = limited.wrist_rate
+    dt = limited.model.opt.timestep * limited.substeps
+    assert ds == pytest.approx(0.898 * dt) and dh == pytest.approx(2.578 * dt)
+    limited.reset(seed=0)
+    before = limited.data.ctrl.copy()
+    limited.step(np.ones(limited.model.nu, dtype=np.float32))
+    assert np.linalg.norm(limited.data.ctrl[slides] - before[slides]) == pytest.approx(ds, rel=1e-9)

@@ -139,7 +139,7 @@ def build_scene(
     joint values by scene joint name; offset: where an articulated object is placed for this robot [m];
     wrist: the wrist servos' force and torque limits (None: as the robot model has them)."""
     spec = robot.build()
-    limit_wrist(spec, robot, wrist)
+    limit_wrist(spec, robot.wrist_joints, wrist)
     spec.modelname = f"task-compiler:{robot.name}"
     mesh_root = Path(spec.meshdir)
     files: dict[str, tuple[str, Path]] = {}

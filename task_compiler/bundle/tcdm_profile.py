@@ -31,8 +31,9 @@ PROFILE_STAGE_VERSION = 1
 SCENE_MJB = "scene.mjb"
 
 
-def profile_key(spec, root: Path):
-    """The bundle key of a TCDM-profile compile: the task file and every TCDM model file read."""
+def profile_key(spec, root: Path, wrist_arm: str | None = None):
+    """The bundle key of a TCDM-profile compile: the task file and every TCDM model file read (and
+    the arm whose wrist limits it takes, where one is asked for)."""
     from task_compiler.cache import StageKey
     from task_compiler.hashing import sha256_file, sha256_json
     from task_compiler.sources import tcdm, tcdm_scene
@@ -44,6 +45,8 @@ def profile_key(spec, root: Path):
     config = {"fidelity": "tcdm", "task_id": str(spec.task_id), "robot": t.robot, "file": spec.sha256, "reward": spec.reward.to_dict()}
     if _start_velocity(spec) != "as-stored":  # TCDM's own start keeps its key
         config["start_velocity"] = _start_velocity(spec)
+    if wrist_arm not in (None, "none"):  # TCDM's unlimited wrist keeps its key
+        config["wrist_arm"] = wrist_arm
     key = StageKey("bundle", PROFILE_STAGE_VERSION, config, {"tcdm_models": sha256_json(files)}, tool_versions("task-compiler", "mujoco"))
     task_rel = spec.path.resolve().relative_to(root) if spec.path.resolve().is_relative_to(root) else None
     read = {**files, **({task_rel.as_posix(): spec.sha256} if task_rel else {})}
@@ -74,8 +77,10 @@ def _joint_values(quat_base: np.ndarray, pos_base: np.ndarray, com_local: np.nda
     return np.concatenate([slides, hinges], axis=1)
 
 
-def compile_profile(spec, out_root: Path, root: Path | None = None, allow_warnings: bool = True):
-    """Compile a TCDM task file (a TaskSpec from ``tcdm.task_spec``) in the TCDM profile."""
+def compile_profile(spec, out_root: Path, root: Path | None = None, allow_warnings: bool = True, wrist_arm: str | None = None):
+    """Compile a TCDM task file (a TaskSpec from ``tcdm.task_spec``) in the TCDM profile.
+    ``wrist_arm``: TCDM's model with that arm's wrist force, torque and speed limits
+    (``robots/wrist.py``); None or "none": TCDM's unlimited wrist."""
     from task_compiler.bundle.assemble import CompileResult
     from task_compiler.bundle.store import bundle_home, find_up_to_date, lock, set_latest
     from task_compiler.sources import tcdm_data
@@ -83,7 +88,7 @@ def compile_profile(spec, out_root: Path, root: Path | None = None, allow_warnin
     t0 = time.perf_counter()
     tree = tcdm_data.find(root, spec.path)
     root = tree.path
-    key, t, scene, read = profile_key(spec, root)
+    key, t, scene, read = profile_key(spec, root, wrist_arm)
     tcdm_data.check_shipped(read, tree)
     home = bundle_home(out_root, str(spec.task_id), t.robot)
     with lock(home):  # one writer per task/robot at a time
@@ -91,10 +96,10 @@ def compile_profile(spec, out_root: Path, root: Path | None = None, allow_warnin
         if existing is not None:
             set_latest(home, existing.name)
             return CompileResult(existing, "up to date", {"bundle": True}, time.perf_counter() - t0)
-        return _write(spec, t, scene, key, home, root, allow_warnings, t0, tcdm_data.provenance(read, tree))
+        return _write(spec, t, scene, key, home, root, allow_warnings, t0, tcdm_data.provenance(read, tree), wrist_arm)
 
 
-def _write(spec, t, scene, key, home: Path, root: Path, allow_warnings: bool, t0: float, data_provenance: dict):
+def _write(spec, t, scene, key, home: Path, root: Path, allow_warnings: bool, t0: float, data_provenance: dict, wrist_arm: str | None = None):
     """The TCDM-profile bundle, written as a new version (under the store's lock)."""
     import mujoco
 
@@ -104,9 +109,12 @@ def _write(spec, t, scene, key, home: Path, root: Path, allow_warnings: bool, t0
     from task_compiler.bundle.writer import write_bundle
     from task_compiler.errors import TaskFileError
     from task_compiler.hashing import sha256_file
+    from task_compiler.robots.wrist import limit_wrist, wrist_limits
     from task_compiler.sources import tcdm
 
     sp = scene.spec
+    limits = wrist_limits(wrist_arm) if wrist_arm else None
+    limit_wrist(sp, scene.robot_joints[:6], limits)
     model0 = sp.compile()
     nq_robot = len(scene.robot_joints)
     qpos0 = t.initialized_qpos
@@ -233,6 +241,7 @@ def _write(spec, t, scene, key, home: Path, root: Path, allow_warnings: bool, t0
             "name": t.robot,
             "joints": scene.robot_joints,
             "wrist_joints": scene.robot_joints[:6],
+            **({"wrist_limits": limits.to_dict()} if limits else {}),
             "actuators": [model.actuator(i).name for i in range(nu)],
             "fingertips": {f: [f"{scene.robot_prefix}tc_{f}_tip", g] for f, (_, g) in scene.fingertips.items()},
             "keypoints": [[b[len(scene.robot_prefix) :], "body", b] for b in scene.bodies],

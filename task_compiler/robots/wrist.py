@@ -17,6 +17,10 @@ redundant), so the largest |t| along a unit direction e is min_j qd_max_j / |(J^
 every direction min_j qd_max_j / |row j of J^+| (a row's own direction is the worst for that
 joint): for a translation the rows of J^+'s first three columns, for a rotation its last three.
 
+The TCDM profile keeps TCDM's unlimited wrist; ``compile --fidelity tcdm --wrist-arm ARM`` gives
+TCDM's model with these limits on its wrist servos (a variant for training within an arm's limits,
+its own build key; parity holds for the default only).
+
 Without limits (``wrist_arm = "none"``, TCDM's own model, bundles of schema 6 and older) a wrist
 hinge servo reaches 236-280 N m under exploring actions and levers the palm 62-64 mm into the
 table (bench/bench_penetration.py).
@@ -24,14 +28,13 @@ table (bench/bench_penetration.py).
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     import mujoco
-
-    from task_compiler.robots.spec import RobotSpec
 
 
 @dataclass(frozen=True)
@@ -81,14 +84,14 @@ def wrist_limits(arm: str) -> WristLimits | None:
     return None if arm == "none" else WRIST_ARMS[arm]
 
 
-def limit_wrist(spec: mujoco.MjSpec, robot: RobotSpec, limits: WristLimits | None) -> None:
-    """Force-limit the actuators driving the robot's wrist joints in ``spec`` (a tighter limit the
+def limit_wrist(spec: mujoco.MjSpec, wrist_joints: Iterable[str], limits: WristLimits | None) -> None:
+    """Force-limit the actuators driving the wrist joints (by name) in ``spec`` (a tighter limit the
     model already has is kept)."""
     import mujoco
 
     if limits is None:
         return
-    wrist = set(robot.wrist_joints)
+    wrist = set(wrist_joints)
     for act in spec.actuators:
         if act.target not in wrist:
             continue
