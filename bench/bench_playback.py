@@ -7,7 +7,9 @@ Cases (each with the hold action, and with a kept policy where bench/results/lea
 - dmanus-crackerbox in the TCDM profile (TCDM's stored start, the hand already moving);
 - dmanus-crackerbox in the compiler profile, planned (the approach played from rest);
 - dmanus-sim2real in the TCDM profile (the box its episode drew at seed 0), with the policy
-  trained on it (its box drawn anew at every reset);
+  trained on it (its box drawn anew at every reset); and the same with the UR5's wrist limits on
+  TCDM's model (``compile --fidelity tcdm --wrist-arm ur5``), with the policy trained on that,
+  played on the UR5;
 - duck-lift on Adroit (TCDM profile);
 - dmanus-crackerbox in the compiler profile, planned, its wrist as a UR5 (``compile --wrist-arm ur5``:
   the UR5's force, torque and speed limits), with the policy trained on it, played on the UR5; and
@@ -51,6 +53,7 @@ CASES = {
         "dmanus_crackerbox", fidelity="compiler", plan=True, kept="fast-dmanus-crackerbox-compiler-wrist-ur5-retimed", wrist_arm="ur5", arms=("ur5",), retime=True
     ),
     "dmanus-sim2real": Case("dmanus_sim2real", kept="fast-dmanus-sim2real"),
+    "dmanus-sim2real-ur5": Case("dmanus_sim2real", kept="fast-dmanus-sim2real-wrist-ur5", wrist_arm="ur5", arms=("ur5",)),
     "duck-lift": Case("duck_lift", kept="fast-fixedlr-duck-lift"),
     "banana-pass1-leap": Case("banana_pass1", robot="leap", plan=True),
 }
