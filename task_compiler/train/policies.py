@@ -171,7 +171,9 @@ class ReturnScale(VecEnvWrapper):
     def step_wait(self):
         obs, rew, dones, infos = self.venv.step_wait()
         if self.stats is None:
-            raise RuntimeError("ReturnScale stepped before bind(): the policy's return statistics are not known")
+            from task_compiler.errors import TaskCompilerError
+
+            raise TaskCompilerError("ReturnScale stepped before bind(): the policy's return statistics are not known", fix="bind(add_return_scale(model.policy)) once the model is built or loaded")
         self.ret = self.ret * self.gamma + rew
         self.stats.update(self.ret)
         scaled = np.clip(rew / np.sqrt(float(self.stats.var) + EPS), -CLIP, CLIP).astype(np.float32)
