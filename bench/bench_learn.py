@@ -362,8 +362,6 @@ def refigure(results: Path) -> None:
 
     from _common import write_json
 
-    from task_compiler import catalog
-
     for txt in sorted(results.glob("learn-sweep-*.txt")):
         task = txt.stem.removeprefix("learn-sweep-")
         lines = txt.read_text().splitlines()
@@ -373,7 +371,7 @@ def refigure(results: Path) -> None:
             if ln and not ln.startswith("#"):
                 steps, succ, err = ln.split()[:3]
                 rows.append({"steps": int(steps), "success_pct": round(100 * float(succ), 2), "error_mm": round(1000 * float(err), 3)})
-        paper = catalog.get(task.removeprefix(GRAB_PREFIX)).paper
+        paper = table4(task)
         hit = next((r["steps"] for r in rows if r["success_pct"] >= 0.9 * paper[0]), None)
         command = next((n.split("printed by: ", 1)[1].split(" (", 1)[0] for n in notes if n.startswith("printed by: ")), "task-compiler eval")
         date = time.strftime("%Y-%m-%d", time.gmtime(txt.stat().st_mtime))
@@ -403,7 +401,7 @@ def refigure(results: Path) -> None:
                 from task_compiler.bundle.reader import read_bundle
                 from task_compiler.train.ppo import default_pregrasp
 
-                rec = curve(task, folder, bundle, default_pregrasp(read_bundle(bundle)), 1, catalog.get(task).paper, "pgdm")
+                rec = curve(task, folder, bundle, default_pregrasp(read_bundle(bundle)), 1, table4(task), "pgdm")
             rec["kept"] = f"{folder.relative_to(REPO)}: the run's last checkpoint only"
             write_json(results / "learn" / f"pgdm-{task}.json", section_record(rec))
             print(f"{folder.name}: its kept checkpoint evaluated -> learn/pgdm-{task}.json")

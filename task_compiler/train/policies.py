@@ -47,22 +47,28 @@ class RunningObsNorm(BaseFeaturesExtractor):
         x = obs.flatten(1)
         return torch.clamp((x - self.mean) / torch.sqrt(self.var + EPS), -CLIP, CLIP)
 
-    @torch.no_grad()
     def update(self, batch: np.ndarray) -> None:
-        """Chan's parallel update of mean and variance with a batch (B, n) of raw observations."""
-        b = torch.as_tensor(batch.reshape(-1, self.mean.numel()), dtype=torch.float64)
-        n_b = b.shape[0]
-        if n_b == 0:
-            return
-        m_b, v_b = b.mean(0), b.var(0, unbiased=False)
-        n_a = self.count
-        total = n_a + n_b
-        delta = m_b - self.mean.double()
-        mean = self.mean.double() + delta * n_b / total
-        m2 = self.var.double() * n_a + v_b * n_b + delta.square() * n_a * n_b / total
-        self.mean.copy_(mean.float())
-        self.var.copy_((m2 / total).float())
-        self.count.copy_(total)
+        """The statistics take in a batch (B, n) of raw observations (``merge_moments``)."""
+        merge_moments(self, torch.as_tensor(batch.reshape(-1, self.mean.numel()), dtype=torch.float64))
+
+
+@torch.no_grad()
+def merge_moments(stats: nn.Module, b: torch.Tensor) -> None:
+    """Chan's parallel update of a module's ``mean``, ``var`` and ``count`` buffers with a batch
+    ``b`` (B, ...) of float64 samples, computed in float64 and stored in the buffers' dtypes (as
+    SB3's ``RunningMeanStd``)."""
+    n_b = b.shape[0]
+    if n_b == 0:
+        return
+    m_b, v_b = b.mean(0), b.var(0, unbiased=False)
+    n_a = stats.count.clone()
+    total = n_a + n_b
+    delta = m_b - stats.mean.double()
+    mean = stats.mean.double() + delta * n_b / total
+    m2 = stats.var.double() * n_a + v_b * n_b + delta.square() * n_a * n_b / total
+    stats.mean.copy_(mean)
+    stats.var.copy_(m2 / total)
+    stats.count.copy_(total)
 
 
 class ObsNormUpdate(BaseCallback):
@@ -122,20 +128,9 @@ class RunningReturnVar(nn.Module):
         self.register_buffer("var", torch.ones((), dtype=torch.float64))
         self.register_buffer("count", torch.tensor(1e-4, dtype=torch.float64))
 
-    @torch.no_grad()
     def update(self, batch: np.ndarray) -> None:
-        """Chan's parallel update with a batch of returns (SB3's ``RunningMeanStd``)."""
-        b = torch.as_tensor(np.asarray(batch, dtype=np.float64).ravel())
-        n_b = b.numel()
-        if n_b == 0:
-            return
-        m_b, v_b = b.mean(), b.var(unbiased=False)
-        n_a = self.count.clone()
-        total = n_a + n_b
-        delta = m_b - self.mean
-        self.mean.add_(delta * n_b / total)
-        self.var.copy_((self.var * n_a + v_b * n_b + delta.square() * n_a * n_b / total) / total)
-        self.count.copy_(total)
+        """The statistics take in a batch of returns (``merge_moments``)."""
+        merge_moments(self, torch.as_tensor(np.asarray(batch, dtype=np.float64).ravel()))
 
 
 #: where a policy holds its return statistics (``policy.<RETURN_SCALE>``; its state dict keys say so)
