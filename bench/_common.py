@@ -195,18 +195,24 @@ def synthetic_grab_spec(task: str, work: Path):
 def tcdm_bundle(
     task: str, work: Path, robot: str | None = None, fidelity: str | None = None, plan: bool | None = None, wrist_arm: str | None = None, tcdm_start: str | None = None, retime: bool = False
 ) -> Path:
-    """A TCDM task (``duck-lift`` or ``duck_lift``; ``door-open``: the DAPG door demos) compiled
+    """A TCDM task (``duck-lift`` or ``duck_lift``; ``door-open``: the DAPG door demos; an embedded
+    task such as ``crackerbox-lift``: its TOML under ``raw_data/tasks``) compiled
     into ``work`` onto ``robot`` (None: its own) in ``fidelity`` (None: the TCDM profile on its
     own robot). ``plan`` (None: for a compiler-profile bundle) plans its approach to the
     pre-grasp, as ``compile --plan`` does, and returns the planned bundle. ``wrist_arm``: the
     wrist's limits (``compile --wrist-arm``; the TCDM profile: TCDM's model with them); ``tcdm_start``: the TCDM profile's
     motion_planned start velocity (``compile --tcdm-start-velocity``); ``retime``: the reference
     retimed within the wrist's arm's speed (``compile --retime``)."""
+    from task_compiler.paths import raw_data_dir
     from task_compiler.pipeline import Cache, compile_task
     from task_compiler.plan.run import plan_bundle
 
     cache = Cache(work / "cache")
-    if task.startswith(GRAB_PREFIX):
+    embedded = raw_data_dir() / "tasks" / f"{task}.toml"
+    if embedded.is_file():  # an embedded task (crackerbox-lift): the compiler profile, planned as ``make compile`` does
+        b = compile_task(embedded, robot, work / "out", cache, wrist_arm=wrist_arm, retime=retime).bundle
+        plan = True if plan is None else plan
+    elif task.startswith(GRAB_PREFIX):
         b = compile_task(synthetic_grab_spec(task, work), robot or "adroit", work / "out", cache, wrist_arm=wrist_arm, retime=retime).bundle
         plan = True if plan is None else plan
     elif task == "door-open":

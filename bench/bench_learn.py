@@ -21,6 +21,8 @@ shorter than 10M steps on 2 cores), and the next session continues it where the 
 Default tasks: banana-pass1, duck-lift, toothpaste-lift, dmanus-crackerbox, door-open, hammer-use1.
 ``grab-<task>`` (grab-flute-pass1) compiles <task> from a SYNTHETIC GRAB-format file along TCDM's
 track of it (GRAB and MANO are licence-gated; ``_common.synthetic_grab_spec``), onto Adroit.
+An embedded task (crackerbox-lift, ``raw_data/tasks/*.toml``) compiles as ``make compile`` does:
+the compiler profile on its own robot (or ``--robot``), its approach planned.
 A TCDM task that Table 4 does not list (dmanus-sim2real, whose box is drawn anew at every reset:
 give it ``--episodes 10``, a box each) is trained and evaluated alike, its record without Table 4's
 figures, and diagnosed below 80 % success.
