@@ -45,6 +45,7 @@ TASKS = ("banana-pass1", "duck-lift", "toothpaste-lift", "dmanus-crackerbox", "d
 MILESTONES = (500_000, 1_000_000, 2_000_000, 5_000_000, 10_000_000)
 CHUNK = 500_000
 DIAGNOSE_BELOW = 80.0  # % success under which a task outside Table 4 is diagnosed (the compiled-tasks benchmark's line)
+HOLD_LINE = 90.0  # % success a task outside Table 4 holds for --hold (inside it: 90 % of Table 4's)
 
 
 def preset_config(preset: str):
@@ -118,6 +119,19 @@ def window_line(task: str, done: int, rows: list[tuple[int, float, float]]) -> s
     )
 
 
+def held(rows: list[tuple[int, float]], hold: int, line: float) -> bool:
+    """True when the newest checkpoints spanning ``hold`` steps (``rows``: (steps, success %),
+    oldest first) all reach ``line``: the run has held its success that long."""
+    span = []
+    for steps, pct in reversed(rows):
+        if pct < line:
+            return False
+        span.append(steps)
+        if span[0] - steps >= 0.98 * hold:
+            return True
+    return False
+
+
 def run(
     task: str,
     steps: int,
@@ -134,6 +148,7 @@ def run(
     tcdm_start: str | None = None,
     retime: bool = False,
     seed: int = 0,
+    hold: int = 0,
 ) -> None:
     from _common import write_json
 
@@ -152,8 +167,10 @@ def run(
     t0 = time.perf_counter()
     # a run left in --work (stopped by its budget or the session) continues from its newest checkpoint
     start = checkpoint_steps(newest[0]) if (newest := window(out, 1)) else 0
-    done, why, res = start, "the step budget", None
+    done, why, res, is_held = start, "the step budget", None, False
     marks = [m for m in MILESTONES if m <= steps] or [steps]
+    line = 0.9 * paper[0] if paper else HOLD_LINE
+    scored: dict[int, float] = {}  # checkpoint steps -> deterministic success %, for --hold
     print(f"{task} ({preset}): bundle {bundle}, pregrasp {pregrasp}; " + (f"Table 4: success {paper[0]:g} %, error {paper[1] * 1000:.2f} mm" if paper else "not in Table 4"), flush=True)
     if start:
         print(f"{task}: continuing {out} from its checkpoint at {start} steps (minutes and steps/s below count this run)", flush=True)
@@ -174,6 +191,15 @@ def run(
             + (f" (paper {paper[1] * 1000:.2f})" if paper else ""),
             flush=True,
         )
+        if hold:
+            for z in window(out, 10**6):
+                if (s := checkpoint_steps(z)) not in scored and s >= done - 2 * hold:
+                    scored[s] = 100 * evaluate(bundle, z, episodes=episodes, pregrasp=pregrasp).success_mean
+            if is_held := held(sorted(scored.items()), hold, line):
+                why = f"{line:.1f} % success held over {hold / 1e6:g}M steps"
+                if keep is not None and done not in marks:
+                    keep_run(out, keep / name)
+                break
         if keep is not None and (done in marks or done == steps):  # the kept (committed) copy moves at milestones only
             keep_run(out, keep / name)
         if done in marks and k > 1 and len(zips := window(out, k)) > 1:
@@ -182,7 +208,9 @@ def run(
                 r = evaluate(bundle, z, episodes=episodes, pregrasp=pregrasp)
                 rows.append((checkpoint_steps(z), 100 * r.success_mean, r.err_mean))
             print(window_line(task, done, rows), flush=True)
-    if done < steps:
+    if is_held:
+        print(f"{task}: stopped at {done / 1e6:.2f}M steps: {why}", flush=True)
+    elif done < steps:
         print(f"{task}: stopped at {done / 1e6:.2f}M steps by {why}", flush=True)
         if keep is not None and done > start:  # the run's last step is kept too: the next machine continues from it
             keep_run(out, keep / name)
@@ -434,6 +462,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0, help="the run's seed (0: the benchmark's runs; another: a run named <...>-seed<N>)")
     ap.add_argument("--seeds", action="store_true", help="write each task's mean over its seeds' kept records (bench/results/learn/seeds-<preset>-<task>.json), training nothing")
     ap.add_argument("--chunk", type=int, default=CHUNK, help="steps between checkpoints (and kept copies)")
+    ap.add_argument("--hold", type=int, default=0, help="stop once the success has held the line (90 %% of Table 4's, else 90 %%) at every checkpoint over this many steps (0: train to --steps)")
     ap.add_argument("--work", help="folder for bundles and runs (default: a temporary one)")
     ap.add_argument("--keep", help="copy each run's newest checkpoint and logs to KEEP/<task>, and start a run without checkpoints from there")
     args = ap.parse_args()
@@ -446,7 +475,7 @@ def main() -> None:
         work = Path(args.work) if args.work else Path(tmp)
         for task in args.tasks.split(","):
             keep = Path(args.keep) if args.keep else None
-            opts = (args.robot, args.fidelity, args.wrist_arm, args.tcdm_start_velocity, args.retime, args.seed)
+            opts = (args.robot, args.fidelity, args.wrist_arm, args.tcdm_start_velocity, args.retime, args.seed, args.hold)
             run(task, args.steps, args.minutes, work, args.episodes, keep, args.window, args.preset, args.chunk, *opts)
 
 

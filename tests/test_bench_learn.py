@@ -108,3 +108,14 @@ def test_a_task_outside_table4_gets_its_figures_without_the_papers(tmp_path):
         (learn / f"fast-dmanus-sim2real{'-seed1' if seed else ''}.json").write_text(json.dumps({**rec, "seed": seed}))
     bl.seeds_summary(learn, "fast")
     assert not list(learn.glob("seeds-*"))
+
+
+def test_held_needs_every_checkpoint_over_the_span_at_the_line():
+    from bench_learn import held
+
+    rows = [(252960, 40.0), (501840, 95.0), (750720, 92.0), (1003680, 91.0), (1252560, 96.0)]
+    assert not held(rows[:4], 1_000_000, 90.0)  # 0.50-1.00M: 0.5M of span, not 1M
+    assert held(rows[1:], 750_000, 90.0)  # 0.50-1.25M, every one at the line
+    assert not held(rows, 1_000_000, 90.0)  # 0.25-1.25M spans 1M but starts at 40 %
+    assert not held(rows[1:] + [(1501440, 89.9)], 250_000, 90.0)  # the newest below the line
+    assert held(rows, 1_000_000, 40.0)
