@@ -193,7 +193,15 @@ def synthetic_grab_spec(task: str, work: Path):
 
 
 def tcdm_bundle(
-    task: str, work: Path, robot: str | None = None, fidelity: str | None = None, plan: bool | None = None, wrist_arm: str | None = None, tcdm_start: str | None = None, retime: bool = False
+    task: str,
+    work: Path,
+    robot: str | None = None,
+    fidelity: str | None = None,
+    plan: bool | None = None,
+    wrist_arm: str | None = None,
+    tcdm_start: str | None = None,
+    retime: bool = False,
+    pregrasp_clearance: float | None = None,
 ) -> Path:
     """A TCDM task (``duck-lift`` or ``duck_lift``; ``door-open``: the DAPG door demos; an embedded
     task such as ``crackerbox-lift``: its TOML under ``raw_data/tasks``) compiled
@@ -202,7 +210,8 @@ def tcdm_bundle(
     pre-grasp, as ``compile --plan`` does, and returns the planned bundle. ``wrist_arm``: the
     wrist's limits (``compile --wrist-arm``; the TCDM profile: TCDM's model with them); ``tcdm_start``: the TCDM profile's
     motion_planned start velocity (``compile --tcdm-start-velocity``); ``retime``: the reference
-    retimed within the wrist's arm's speed (``compile --retime``)."""
+    retimed within the wrist's arm's speed (``compile --retime``); ``pregrasp_clearance``: a solved
+    pre-grasp's hand-object gap [m] (``compile --pregrasp-clearance``)."""
     from task_compiler.paths import raw_data_dir
     from task_compiler.pipeline import Cache, compile_task
     from task_compiler.plan.run import plan_bundle
@@ -210,21 +219,30 @@ def tcdm_bundle(
     cache = Cache(work / "cache")
     embedded = raw_data_dir() / "tasks" / f"{task}.toml"
     if embedded.is_file():  # an embedded task (crackerbox-lift): the compiler profile, planned as ``make compile`` does
-        b = compile_task(embedded, robot, work / "out", cache, wrist_arm=wrist_arm, retime=retime).bundle
+        b = compile_task(embedded, robot, work / "out", cache, wrist_arm=wrist_arm, retime=retime, pregrasp_clearance=pregrasp_clearance).bundle
         plan = True if plan is None else plan
     elif task.startswith(GRAB_PREFIX):
-        b = compile_task(synthetic_grab_spec(task, work), robot or "adroit", work / "out", cache, wrist_arm=wrist_arm, retime=retime).bundle
+        b = compile_task(synthetic_grab_spec(task, work), robot or "adroit", work / "out", cache, wrist_arm=wrist_arm, retime=retime, pregrasp_clearance=pregrasp_clearance).bundle
         plan = True if plan is None else plan
     elif task == "door-open":
         from task_compiler.sources import adroit
 
         demos = reference("dapg/door-v0_demos.pickle", adroit.ENV_ADROIT_DATA)
-        b = compile_task(adroit.task_spec("door-open", demos, None, None, None), robot, work / "out", cache, wrist_arm=wrist_arm, retime=retime).bundle
+        b = compile_task(adroit.task_spec("door-open", demos, None, None, None), robot, work / "out", cache, wrist_arm=wrist_arm, retime=retime, pregrasp_clearance=pregrasp_clearance).bundle
         plan = True if plan is None else plan
     else:
         root = tcdm_tree()
         b = compile_task(
-            root / "trajectories" / f"{task.replace('-', '_')}.npz", robot, work / "out", cache, tcdm_root=root, fidelity=fidelity, wrist_arm=wrist_arm, tcdm_start=tcdm_start, retime=retime
+            root / "trajectories" / f"{task.replace('-', '_')}.npz",
+            robot,
+            work / "out",
+            cache,
+            tcdm_root=root,
+            fidelity=fidelity,
+            wrist_arm=wrist_arm,
+            tcdm_start=tcdm_start,
+            retime=retime,
+            pregrasp_clearance=pregrasp_clearance,
         ).bundle
         plan = (fidelity == "compiler" or robot is not None) if plan is None else plan
     if plan:

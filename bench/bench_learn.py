@@ -57,14 +57,23 @@ def preset_config(preset: str):
 
 
 def run_name(
-    task: str, preset: str = "pgdm", robot: str | None = None, fidelity: str | None = None, wrist_arm: str | None = None, tcdm_start: str | None = None, retime: bool = False, seed: int = 0
+    task: str,
+    preset: str = "pgdm",
+    robot: str | None = None,
+    fidelity: str | None = None,
+    wrist_arm: str | None = None,
+    tcdm_start: str | None = None,
+    retime: bool = False,
+    seed: int = 0,
+    clearance: float | None = None,
 ) -> str:
     """The run's folder and kept copy's name: the task, then what differs from the learning
     benchmark's PGDM runs (``fast-banana-pass1-compiler``, ``pgdm-banana-pass1-leap``,
-    ``fast-dmanus-crackerbox-rest-start``, ``fast-duck-lift-seed1``; a preset's overrides in the
-    name: ``fast-normalize_reward-true-duck-lift``)."""
+    ``fast-dmanus-crackerbox-rest-start``, ``fast-duck-lift-compiler-clearance-1mm``,
+    ``fast-duck-lift-seed1``; a preset's overrides in the name: ``fast-normalize_reward-true-duck-lift``)."""
     parts = [task] + ([robot] if robot else []) + ([fidelity] if fidelity == "compiler" else []) + ([f"wrist-{wrist_arm}"] if wrist_arm else [])
-    parts += ([f"{tcdm_start}-start"] if tcdm_start not in (None, "as-stored") else []) + (["retimed"] if retime else []) + ([f"seed{seed}"] if seed else [])
+    parts += ([f"{tcdm_start}-start"] if tcdm_start not in (None, "as-stored") else []) + (["retimed"] if retime else [])
+    parts += ([f"clearance-{clearance * 1000:g}mm"] if clearance is not None else []) + ([f"seed{seed}"] if seed else [])
     if preset == "pgdm" and len(parts) == 1:
         return task
     return "-".join([preset.replace("+", "-").replace("=", "-"), *parts])  # fast+normalize_reward=true: fast-normalize_reward-true-<task>
@@ -149,6 +158,7 @@ def run(
     retime: bool = False,
     seed: int = 0,
     hold: int = 0,
+    clearance: float | None = None,
 ) -> None:
     from _common import write_json
 
@@ -157,10 +167,10 @@ def run(
     from task_compiler.train.evaluate import evaluate
     from task_compiler.train.ppo import TrainConfig, checkpoint_steps, default_pregrasp, train
 
-    bundle = tcdm_bundle(task, work, robot, fidelity, wrist_arm=wrist_arm, tcdm_start=tcdm_start, retime=retime)
+    bundle = tcdm_bundle(task, work, robot, fidelity, wrist_arm=wrist_arm, tcdm_start=tcdm_start, retime=retime, pregrasp_clearance=clearance)
     pregrasp = default_pregrasp(read_bundle(bundle))
     paper = table4(task)
-    name = run_name(task, preset, robot, fidelity, wrist_arm, tcdm_start, retime, seed)
+    name = run_name(task, preset, robot, fidelity, wrist_arm, tcdm_start, retime, seed, clearance)
     out = work / "runs" / name
     if keep is not None and restore_run(keep / name, out):
         print(f"{task}: run folder {out} seeded from the kept copy {keep / name}", flush=True)
@@ -459,6 +469,7 @@ def main() -> None:
     ap.add_argument("--wrist-arm", help="the wrist's limits (compile --wrist-arm: franka, ur5, none; in the TCDM profile, TCDM's model with them); default the task's")
     ap.add_argument("--tcdm-start-velocity", choices=TCDM_START_VELOCITIES, help="the TCDM profile's motion_planned start velocity (compile --tcdm-start-velocity); default TCDM's")
     ap.add_argument("--retime", action="store_true", help="compile --retime: the reference retimed within the wrist's arm's speed (in the TCDM profile with --wrist-arm)")
+    ap.add_argument("--pregrasp-clearance", type=float, help="compile --pregrasp-clearance: a solved pre-grasp's hand-object gap [m] (a run named <...>-clearance-<mm>mm)")
     ap.add_argument("--seed", type=int, default=0, help="the run's seed (0: the benchmark's runs; another: a run named <...>-seed<N>)")
     ap.add_argument("--seeds", action="store_true", help="write each task's mean over its seeds' kept records (bench/results/learn/seeds-<preset>-<task>.json), training nothing")
     ap.add_argument("--chunk", type=int, default=CHUNK, help="steps between checkpoints (and kept copies)")
@@ -475,7 +486,7 @@ def main() -> None:
         work = Path(args.work) if args.work else Path(tmp)
         for task in args.tasks.split(","):
             keep = Path(args.keep) if args.keep else None
-            opts = (args.robot, args.fidelity, args.wrist_arm, args.tcdm_start_velocity, args.retime, args.seed, args.hold)
+            opts = (args.robot, args.fidelity, args.wrist_arm, args.tcdm_start_velocity, args.retime, args.seed, args.hold, args.pregrasp_clearance)
             run(task, args.steps, args.minutes, work, args.episodes, keep, args.window, args.preset, args.chunk, *opts)
 
 

@@ -55,6 +55,7 @@ def cmd_compile(args) -> int:
         wrist_arm=args.wrist_arm,
         tcdm_start=args.tcdm_start_velocity,
         retime=args.retime,
+        pregrasp_clearance=args.pregrasp_clearance,
     )
     hits = ", ".join(f"{k} {'cached' if v else 'ran'}" for k, v in res.hits.items())
     if res.report_table:

@@ -132,6 +132,12 @@ def _add_compile(sub) -> None:
     )
     sp.add_argument("--retime", action="store_true", help="the reference retimed within the wrist's arm's speed, from rest (default: [control] retime); in the TCDM profile with --wrist-arm")
     sp.add_argument(
+        "--pregrasp-clearance",
+        type=float,
+        metavar="M",
+        help=f"the least hand-object distance a solved pre-grasp keeps [m] (default: the task file's [pregrasp] clearance, else {PREGRASP_CLEARANCE:g}); compiler profile",
+    )
+    sp.add_argument(
         "--tcdm-start-velocity",
         choices=TCDM_START_VELOCITIES,
         help="the TCDM profile's motion_planned start: the file's velocity (default; TCDM's env, which stores the planned positions there too) or at rest",

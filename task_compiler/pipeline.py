@@ -68,6 +68,7 @@ def compile_task(
     wrist_arm: str | None = None,
     tcdm_start: str | None = None,
     retime: bool = False,
+    pregrasp_clearance: float | None = None,
 ) -> CompileResult:
     """Compile one task (a TOML file, a TCDM task .npz, or a TaskSpec, e.g. ADROIT's) onto one
     robot; returns where the bundle is and what was cached.
@@ -80,7 +81,9 @@ def compile_task(
     motion_planned start velocity, "as-stored" (TCDM's) or "rest" (``constants.TCDM_START_VELOCITIES``).
     retime: the reference retimed within the wrist's arm's speed, from rest, in place of the
     task's ``[control] retime`` (``bundle/retime.py``); in the TCDM profile only with a
-    ``wrist_arm``, TCDM's reference retimed for it."""
+    ``wrist_arm``, TCDM's reference retimed for it. pregrasp_clearance: the least hand-object
+    distance a solved pre-grasp keeps [m], in place of the task's ``[pregrasp] clearance``
+    (compiler profile; the TCDM profile keeps TCDM's pre-grasp)."""
     t0 = time.perf_counter()
     spec = load_spec(task_file, tcdm_root)
     profile = resolve_fidelity(spec, robot_name, fidelity)
@@ -97,6 +100,13 @@ def compile_task(
         spec = replace(spec, retime=True)
     if spec.retime and spec.wrist_arm == "none":
         raise TaskFileError("retiming follows the arm the wrist stands for; wrist_arm is none", where=spec.path, fix="give the wrist an arm (--wrist-arm franka or ur5), or drop retime")
+    if pregrasp_clearance is not None:
+        if profile == "tcdm":
+            why = "--pregrasp-clearance sets a solved pre-grasp's gap; the TCDM profile keeps TCDM's pre-grasp"
+            raise TaskFileError(why, where=spec.path, fix="add --fidelity compiler, or drop --pregrasp-clearance")
+        from task_compiler.taskspec import check_clearance
+
+        spec = replace(spec, pregrasp_clearance=check_clearance(pregrasp_clearance, spec.path, "--pregrasp-clearance"))
     if profile == "tcdm":
         from task_compiler.bundle import tcdm_profile
 

@@ -129,10 +129,40 @@ def load_task_file(path: str | Path, allow_outside: bool = False) -> TaskSpec:
         reward=reward,
         object=object_spec,
         config=source.from_file(raw, path),
-        pregrasp=raw.get("pregrasp"),
+        pregrasp=_pregrasp_label(raw.get("pregrasp")),
         wrist_arm=_wrist_arm(control_sec, path),
         retime=_retime(control_sec, path),
+        pregrasp_clearance=_pregrasp_clearance(raw.get("pregrasp"), path),
     )
+
+
+def _pregrasp_label(pre: Any) -> Any:
+    """``[pregrasp]`` without its ``clearance``: the label the source reads (None if nothing else)."""
+    if not isinstance(pre, dict) or "clearance" not in pre:
+        return pre
+    return {k: v for k, v in pre.items() if k != "clearance"} or None
+
+
+def _pregrasp_clearance(pre: Any, path: Path) -> float:
+    """``[pregrasp] clearance``: the least hand-object distance a solved pre-grasp keeps [m]."""
+    from task_compiler.types import PREGRASP_CLEARANCE
+
+    if not isinstance(pre, dict) or "clearance" not in pre:
+        return PREGRASP_CLEARANCE
+    return check_clearance(_number(pre, "clearance", PREGRASP_CLEARANCE, path, "pregrasp"), path, "pregrasp.clearance")
+
+
+#: the largest pre-grasp clearance a task may ask for [m]: beyond it the fingertips are no longer near the object
+MAX_PREGRASP_CLEARANCE = 0.02
+
+
+def check_clearance(value: float, path: Path | None, where: str) -> float:
+    """A pre-grasp clearance [m] in [0, MAX_PREGRASP_CLEARANCE], else a one-line error."""
+    from task_compiler.types import PREGRASP_CLEARANCE
+
+    if not 0.0 <= value <= MAX_PREGRASP_CLEARANCE:
+        raise TaskFileError(f"{where} = {value:g} m is outside [0, {MAX_PREGRASP_CLEARANCE:g}] m", where=path, fix=f"give the hand-object gap in metres, e.g. 0.001 (default {PREGRASP_CLEARANCE:g})")
+    return value
 
 
 def _retime(control: dict[str, Any], path: Path) -> bool:

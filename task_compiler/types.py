@@ -316,6 +316,9 @@ class TaskSpec:
     wrist_arm: str = "franka"
     #: the reference retimed within that arm's speed, from rest (``bundle/retime.py``; compiler profile)
     retime: bool = False
+    #: the least hand-object distance a solved pre-grasp keeps [m] (``[pregrasp] clearance``,
+    #: ``compile --pregrasp-clearance``; every pre-grasp the retarget stage solves)
+    pregrasp_clearance: float = PREGRASP_CLEARANCE
 
 
 @dataclass

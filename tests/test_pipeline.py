@@ -204,3 +204,34 @@ def test_stages_import_only_what_comes_before_them():
                 names = [node.module or ""] if isinstance(node, ast.ImportFrom) else [a.name for a in node.names] if isinstance(node, ast.Import) else []
                 found += [f"{f.relative_to(pkg)}: {n}" for n in names if n.split(".")[:2] in ([["task_compiler", s] for s in later])]
     assert not found, found
+
+
+def test_pregrasp_clearance_brings_a_solved_pregrasp_closer(tmp_path, shared_cache, out_dir):
+    """``[pregrasp] clearance`` (and ``--pregrasp-clearance``) sets the gap the IK keeps: at 1 mm
+    the closest hand-object distance falls from the default 5 mm to about 1 mm, the retarget stage
+    runs anew (its key holds the clearance) and the gate accepts the bundle; out of range, or in
+    the TCDM profile, it is refused."""
+    from task_compiler.bundle.validate import validate
+
+    def closest(res) -> float:
+        b = read_bundle(res.bundle)
+        assert validate(b.path, b.manifest, dict(b.arrays)).ok
+        line = next(n for n in b.manifest["provenance"]["notes"] if n.startswith("pre-grasp solved by IK"))
+        return float(line.split("closest hand-object ")[1].split(" mm")[0])
+
+    task = tmp_path / "ball-tips.toml"
+    task.write_text(FINGERTIP_TASK)
+    default = compile_task(task, "dmanus", out_dir, Cache(shared_cache))
+    task.write_text(FINGERTIP_TASK.replace("[pregrasp.fingertips]", "[pregrasp]\nclearance = 0.001\n\n[pregrasp.fingertips]"))
+    near = compile_task(task, "dmanus", out_dir, Cache(shared_cache))
+    assert near.hits["retarget"] is False and near.hits["objects"] is True
+    assert closest(default) >= 4.0 and closest(near) <= 2.0, (closest(default), closest(near))
+    assert "pre-grasp clearance 1 mm (the default 5 mm)" in read_bundle(near.bundle).manifest["provenance"]["notes"]
+    task.write_text(FINGERTIP_TASK)
+    flag = compile_task(task, "dmanus", out_dir, Cache(shared_cache), pregrasp_clearance=0.001)
+    assert flag.hits["retarget"] is True  # the same key as the task file's clearance: cached
+    with pytest.raises(TaskFileError, match=r"--pregrasp-clearance = 0.05 m is outside \[0, 0.02\] m"):
+        compile_task(task, "dmanus", out_dir, Cache(shared_cache), pregrasp_clearance=0.05)
+    task.write_text(FINGERTIP_TASK.replace("[pregrasp.fingertips]", "[pregrasp]\nclearance = -0.001\n\n[pregrasp.fingertips]"))
+    with pytest.raises(TaskFileError, match=r"pregrasp.clearance = -0.001 m is outside"):
+        compile_task(task, "dmanus", out_dir, Cache(shared_cache))

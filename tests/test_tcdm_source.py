@@ -164,3 +164,9 @@ def test_tcdm_profile_start_velocity_as_stored_or_at_rest(tcdm_tree, tmp_path):
         compile_task(f, None, tmp_path / "out", cache, fidelity="compiler", tcdm_start="rest")
     with pytest.raises(TaskFileError, match="as-stored, rest"):
         compile_task(f, None, tmp_path / "out", cache, tcdm_start="still")
+
+
+def test_the_tcdm_profile_refuses_a_pregrasp_clearance(tcdm_tree, tmp_path):
+    """TCDM's own pre-grasp is kept in the TCDM profile: a clearance for a solved one is refused, naming the fix."""
+    with pytest.raises(TaskFileError, match="the TCDM profile keeps TCDM's pre-grasp.*--fidelity compiler"):
+        compile_task(tcdm_tree / "trajectories" / "duck_lift.npz", None, tmp_path / "out", Cache(tmp_path / "c"), pregrasp_clearance=0.001)

@@ -27,7 +27,7 @@ from task_compiler.robots.wrist import WristLimits, wrist_limits
 from task_compiler.sources import get_source
 from task_compiler.sources import stage as source_stage
 from task_compiler.tools import tool_versions
-from task_compiler.types import RESTING_TOLERANCE, ObjectTrajectory, StageContext, TaskSpec
+from task_compiler.types import PREGRASP_CLEARANCE, RESTING_TOLERANCE, ObjectTrajectory, StageContext, TaskSpec
 
 STAGE_VERSION = 3
 
@@ -125,6 +125,8 @@ def load_inputs(ctx: StageContext) -> Inputs:
     if rt is not None:
         pre = rt.pregrasp_qpos
         notes.append(f"pre-grasp solved by IK from {rt.report['from']}: {rt.report['line']}")
+        if spec.pregrasp_clearance != PREGRASP_CLEARANCE:
+            notes.append(f"pre-grasp clearance {spec.pregrasp_clearance * 1000:g} mm (the default {PREGRASP_CLEARANCE * 1000:g} mm)")
     else:
         robot_model = robot.build().compile()
         ranges = {n: tuple(map(float, robot_model.joint(n).range)) for n in robot.joints}

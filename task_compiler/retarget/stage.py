@@ -60,7 +60,7 @@ def key(ctx: StageContext) -> StageKey | None:
         return None
     else:
         mode = "fingertips" if by_tips else ("repair" if robot.name == spec.robot else "transfer")
-    config = {"mode": mode, "to": robot.name, "clearance": PREGRASP_CLEARANCE}
+    config = {"mode": mode, "to": robot.name, "clearance": spec.pregrasp_clearance}
     inputs = {"source": src.digest, "objects": obj.digest, "to_model": robot_model_hash(robot)}
     if gn:
         config.update(grasps=gn.grasps_sha256, grasp_index=gn.index, mano=gn.mano_sha256)
@@ -131,11 +131,11 @@ def run(ctx: StageContext, out: Path) -> None:
     obj = objects_stage.load(obj_dir)
     ob = _obstacles(demo, obj, obj_dir)
     if spec.grabnet is not None:
-        res, origin, extra = from_grabnet(robot, demo, obj, obj_dir, ob, spec.grabnet)
+        res, origin, extra = from_grabnet(robot, demo, obj, obj_dir, ob, spec.grabnet, spec.pregrasp_clearance)
     elif demo.human_keypoints is not None:
-        res, origin, extra = from_mocap(robot, demo, ob)
+        res, origin, extra = from_mocap(robot, demo, ob, spec.pregrasp_clearance)
     elif demo.pregrasp_fingertips:
-        res, origin, extra = from_fingertips(robot, demo, ob)
+        res, origin, extra = from_fingertips(robot, demo, ob, spec.pregrasp_clearance)
     else:
         res, origin, extra = from_label(spec, robot, demo, obj, obj_dir, ob)
     if demo.human_keypoints is not None:  # the MoCap hand's whole motion (DeepMimic's reference)
@@ -176,34 +176,34 @@ def _keypoint_ik(robot: RobotSpec, ob: _Obstacles):
     return Retargeter(robot, source=None, config=RetargetConfig(wrist_weight=1.0, other_weight=0.05, tolerance=1e-3, max_iters=200), obstacles=ob.add, avoid=ob.names, require_all_tips=False)
 
 
-def from_grabnet(robot: RobotSpec, demo: Demonstration, obj: dict[str, Any], obj_dir: Path, ob: _Obstacles, grabnet: GrabNetConfig) -> Solved:
+def from_grabnet(robot: RobotSpec, demo: Demonstration, obj: dict[str, Any], obj_dir: Path, ob: _Obstacles, grabnet: GrabNetConfig, clearance: float) -> Solved:
     """Learned: GrabNet's predicted MANO hands, each solved onto the robot, the best by the pre-grasp score."""
     from task_compiler.retarget.pregrasp import best_of_starts
     from task_compiler.robots.spec import MANO_KEYPOINTS
 
     tr, rt = demo.trajectory, _keypoint_ik(robot, ob)
-    candidates = grabnet_candidates(grabnet, obj, obj_dir, tr.position[0], tr.quaternion[0])
+    candidates = grabnet_candidates(grabnet, obj, obj_dir, tr.position[0], tr.quaternion[0], clearance)
     ranked = []
     for i, cand in candidates:
-        r = best_of_starts(rt, cand.keypoints, MANO_KEYPOINTS, ob.names, rt.rest.copy(), PREGRASP_CLEARANCE)
-        ranked.append((r.score(clearance=PREGRASP_CLEARANCE), i, r, cand))
+        r = best_of_starts(rt, cand.keypoints, MANO_KEYPOINTS, ob.names, rt.rest.copy(), clearance)
+        ranked.append((r.score(clearance=clearance), i, r, cand))
     ranked.sort(key=lambda x: x[0])
     _, best_i, res, cand = ranked[0]
     origin = f"GrabNet prediction {best_i} of {len(candidates)} (opened {cand.opened:.0%}, backed off {cand.backoff * 1000:.0f} mm)"
     return res, origin, {"grabnet_ranking": [{"index": i, "score": sc, "line": r.line()} for sc, i, r, _ in ranked]}
 
 
-def from_mocap(robot: RobotSpec, demo: Demonstration, ob: _Obstacles) -> Solved:
+def from_mocap(robot: RobotSpec, demo: Demonstration, ob: _Obstacles, clearance: float) -> Solved:
     """MoCap: the recorded MANO hand at the pre-grasp frame, solved onto the robot."""
     from task_compiler.retarget.pregrasp import best_of_starts
     from task_compiler.robots.spec import MANO_KEYPOINTS
 
     rt = _keypoint_ik(robot, ob)
-    res = best_of_starts(rt, demo.human_keypoints[0], MANO_KEYPOINTS, ob.names, rt.rest.copy(), PREGRASP_CLEARANCE)
+    res = best_of_starts(rt, demo.human_keypoints[0], MANO_KEYPOINTS, ob.names, rt.rest.copy(), clearance)
     return res, "the MoCap hand (MANO keypoints at the pre-grasp frame)", {}
 
 
-def from_fingertips(robot: RobotSpec, demo: Demonstration, ob: _Obstacles) -> Solved:
+def from_fingertips(robot: RobotSpec, demo: Demonstration, ob: _Obstacles, clearance: float) -> Solved:
     """Fingertip targets in the object's frame -> the robot's pre-grasp."""
     import numpy as np
 
@@ -213,7 +213,7 @@ def from_fingertips(robot: RobotSpec, demo: Demonstration, ob: _Obstacles) -> So
     q0 = tr.quaternion[0]
     rot = quat_rotation(q0)
     targets = {f: tr.position[0] + rot.apply(np.asarray(v)) for f, v in demo.pregrasp_fingertips.items()}
-    return pregrasp_from_fingertips(robot, targets, ob.add, ob.names, clearance=PREGRASP_CLEARANCE), "fingertip targets", {}
+    return pregrasp_from_fingertips(robot, targets, ob.add, ob.names, clearance=clearance), "fingertip targets", {}
 
 
 def from_label(spec: TaskSpec, robot: RobotSpec, demo: Demonstration, obj: dict[str, Any], obj_dir: Path, ob: _Obstacles) -> Solved:
@@ -230,12 +230,12 @@ def from_label(spec: TaskSpec, robot: RobotSpec, demo: Demonstration, obj: dict[
         q = robot_pregrasp_vector(source, demo.pregrasp_joints, {n: tuple(map(float, m.joint(n).range)) for n in source.joints}, spec.path)
     else:  # recorded states may exceed soft joint limits: their keypoints are what the hand did
         q = np.array([float(demo.pregrasp_joints.get(n, 0.0)) for n in source.joints])
-    res = transfer_pregrasp(source, q, robot, ob.add, ob.names, clearance=PREGRASP_CLEARANCE)
+    res = transfer_pregrasp(source, q, robot, ob.add, ob.names, clearance=spec.pregrasp_clearance)
     extra: dict[str, Any] = {}
     offset = task_offset(robot, demo, obj, res.qpos)
     if np.any(offset):  # out of this hand's reach where it was recorded: place the task for it and solve again
         add = suite.frozen_obstacle(obj_dir / obj["fragment"], ob.start, offset)
-        res = transfer_pregrasp(source, q, robot, add, ob.names, clearance=PREGRASP_CLEARANCE, offset=offset)
+        res = transfer_pregrasp(source, q, robot, add, ob.names, clearance=spec.pregrasp_clearance, offset=offset)
         extra["offset"] = [float(x) for x in offset]
     origin = f"the {source.name} label" + (" (repaired: clearance, tendon limits)" if source.name == robot.name else "")
     return res, origin, extra
@@ -271,8 +271,9 @@ def task_offset(robot: RobotSpec, demo: Demonstration, obj: dict[str, Any], qpos
     return shift
 
 
-def grabnet_candidates(pre_cfg: GrabNetConfig, obj: dict[str, Any], obj_dir: Path, pos: np.ndarray, quat: np.ndarray) -> list[tuple[int, Pregrasp]]:
-    """GrabNet pre-grasps (index, Pregrasp) with keypoints moved to the object's start pose."""
+def grabnet_candidates(pre_cfg: GrabNetConfig, obj: dict[str, Any], obj_dir: Path, pos: np.ndarray, quat: np.ndarray, clearance: float = PREGRASP_CLEARANCE) -> list[tuple[int, Pregrasp]]:
+    """GrabNet pre-grasps (index, Pregrasp) with keypoints moved to the object's start pose, each
+    backed off to ``clearance``."""
     import dataclasses
 
     import numpy as np
@@ -286,6 +287,6 @@ def grabnet_candidates(pre_cfg: GrabNetConfig, obj: dict[str, Any], obj_dir: Pat
     grasps = grabnet.read_grasps(pre_cfg.grasps)
     rot = quat_rotation(quat)
     out = []
-    for i, p in grabnet.pregrasps(grasps, pre_cfg.mano, mesh, PREGRASP_CLEARANCE, pre_cfg.index):
+    for i, p in grabnet.pregrasps(grasps, pre_cfg.mano, mesh, clearance, pre_cfg.index):
         out.append((i, dataclasses.replace(p, keypoints=rot.apply(p.keypoints) + np.asarray(pos))))
     return out
