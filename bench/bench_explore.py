@@ -1,0 +1,118 @@
+"""How often the first policy lifts the object by chance: what PPO has to build on before it learns anything.
+
+    python bench/bench_explore.py [--cases duck-lift,duck-lift-compiler,...] [--episodes 20] [--work DIR]
+
+PGDM's first policy is TCDM's warm start (the action holding the start pose, +0.2 on the second
+wrist coordinate and on every finger actuator: ``train.ppo.warm_start_action``) with Gaussian noise
+of std 0.2 redrawn every control step (``log_std_init`` -1.6). This bench runs that policy for
+``--episodes`` episodes on each case's bundle (compiled into ``--work``, planned where the learning
+benchmark plans it) and reports the share of steps on which the lift bonus is paid, the object's
+highest rise per episode, and the floating wrist's speeds and servo forces (95th percentile).
+A task whose first policy never lifts its object gives PPO no lift bonus to climb: its training
+``env/lift_frac`` stays at 0 (bench_learn). Cases ending in ``-no-rate-limit`` or
+``-no-force-limit`` run the same bundle with the wrist's target-rate limit or its servos' force
+and torque limits switched off in memory, to say which limit keeps the object down.
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+from pathlib import Path
+
+import numpy as np
+from _common import Results, tcdm_bundle
+
+#: case -> (task, bench_learn's compile options)
+CASES = {
+    "duck-lift": ("duck-lift", {}),
+    "duck-lift-rest-start": ("duck-lift", {"tcdm_start": "rest"}),
+    "duck-lift-compiler": ("duck-lift", {"fidelity": "compiler"}),
+    "duck-lift-compiler-no-rate-limit": ("duck-lift", {"fidelity": "compiler"}),
+    "duck-lift-compiler-no-force-limit": ("duck-lift", {"fidelity": "compiler"}),
+    "duck-lift-compiler-clearance-1mm": ("duck-lift", {"fidelity": "compiler", "pregrasp_clearance": 0.001}),
+    "duck-lift-compiler-wrist-none": ("duck-lift", {"fidelity": "compiler", "wrist_arm": "none"}),
+    "duck-lift-dhand": ("duck-lift", {"robot": "dhand"}),
+    "duck-lift-dhand-wrist-none": ("duck-lift", {"robot": "dhand", "wrist_arm": "none"}),
+    "dmanus-crackerbox": ("dmanus-crackerbox", {}),
+    "dmanus-crackerbox-compiler": ("dmanus-crackerbox", {"fidelity": "compiler"}),
+    "dmanus-crackerbox-compiler-wrist-none": ("dmanus-crackerbox", {"fidelity": "compiler", "wrist_arm": "none"}),
+    "crackerbox-lift": ("crackerbox-lift", {}),
+    "crackerbox-lift-wrist-none": ("crackerbox-lift", {"wrist_arm": "none"}),
+}
+NOISE = 0.2  # the first policy's std: exp(-1.6), PGDM's log_std_init
+
+
+def first_policy(bundle: Path, episodes: int, rate_limit: bool = True, force_limit: bool = True) -> dict:
+    """The warm start plus noise for ``episodes`` episodes (seeds 0..): the lift bonus's share of
+    steps, the highest rise per episode [m], and the wrist's joint speeds and servo forces."""
+    from task_compiler.runtime.env import TaskEnv
+    from task_compiler.train.ppo import warm_start_action
+
+    env = TaskEnv(bundle, pregrasp="motion_planned")
+    if not rate_limit:
+        env.wrist_rate = []
+    if not force_limit:
+        env.model.actuator_forcelimited[:6] = 0
+    m = env.model
+    dofs = [int(m.jnt_dofadr[m.actuator_trnid[i, 0]]) for i in range(6)]  # the floating wrist's 6 servos come first
+    a0 = warm_start_action(env)
+    rng = np.random.default_rng(0)
+    lifted = steps = 0
+    rise, speed, force = [], [], []
+    for ep in range(episodes):
+        env.reset(seed=ep)
+        z0, hi = env.start_z, 0.0
+        while True:
+            _, _, term, trunc, info = env.step(np.clip(a0 + rng.normal(0.0, NOISE, a0.shape), -1.0, 1.0))
+            lifted += bool(info["lifted"])
+            steps += 1
+            hi = max(hi, float(env.data.xipos[env.obj_body][2]) - z0)
+            speed.append(np.abs(env.data.qvel[dofs]))
+            force.append(np.abs(env.data.actuator_force[:6]))
+            if term or trunc:
+                break
+        rise.append(hi)
+    v, f = np.percentile(speed, 95, axis=0), np.percentile(force, 95, axis=0)
+    return {
+        "lift_share": lifted / steps,
+        "steps": steps,
+        "rise_mean_m": float(np.mean(rise)),
+        "rise_max_m": float(np.max(rise)),
+        "slide_speed_p95_m_s": float(v[:3].max()),
+        "hinge_speed_p95_rad_s": float(v[3:].max()),
+        "slide_force_p95_n": float(f[:3].max()),
+        "hinge_torque_p95_nm": float(f[3:].max()),
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--cases", default=",".join(CASES), help=f"comma-separated; known: {', '.join(CASES)}")
+    ap.add_argument("--episodes", type=int, default=20)
+    ap.add_argument("--work", help="folder for the compiled bundles (default: a temporary one)")
+    args = ap.parse_args()
+    unknown = [c for c in args.cases.split(",") if c not in CASES]
+    if unknown:
+        raise SystemExit(f"bench_explore: case(s) {', '.join(unknown)} unknown; known: {', '.join(CASES)}")
+    res = Results("explore", "Learning", "How often the first policy lifts the object by chance (PGDM's warm start, noise std 0.2)")
+    rows = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        work = Path(args.work) if args.work else Path(tmp)
+        for case in args.cases.split(","):
+            task, opts = CASES[case]
+            bundle = tcdm_bundle(task, work, **opts)
+            r = first_policy(bundle, args.episodes, rate_limit=not case.endswith("-no-rate-limit"), force_limit=not case.endswith("-no-force-limit"))
+            rows[case] = r
+            print(
+                f"{case:40s} lift bonus on {100 * r['lift_share']:5.1f} % of {r['steps']} steps; highest rise {r['rise_mean_m'] * 1000:5.1f} mm mean, {r['rise_max_m'] * 1000:5.1f} max; "
+                f"wrist p95 {r['slide_speed_p95_m_s']:.2f} m/s, {r['hinge_speed_p95_rad_s']:.2f} rad/s, {r['slide_force_p95_n']:.1f} N, {r['hinge_torque_p95_nm']:.1f} N m",
+                flush=True,
+            )
+            res.add(f"{case}: steps with the lift bonus", round(100 * r["lift_share"], 1), "%", f"{args.episodes} episodes, {r['steps']} steps")
+            res.add(f"{case}: the object's highest rise, mean over episodes", round(r["rise_mean_m"] * 1000, 1), "mm")
+    res.write(cases=rows, episodes=args.episodes, noise_std=NOISE)
+
+
+if __name__ == "__main__":
+    main()
