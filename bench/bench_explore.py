@@ -6,7 +6,8 @@ PGDM's first policy is TCDM's warm start (the action holding the start pose, +0.
 wrist coordinate and on every finger actuator: ``train.ppo.warm_start_action``) with Gaussian noise
 of std 0.2 redrawn every control step (``log_std_init`` -1.6). This bench runs that policy for
 ``--episodes`` episodes on each case's bundle (compiled into ``--work``, planned where the learning
-benchmark plans it) and reports the share of steps on which the lift bonus is paid, the object's
+benchmark plans it; ``-compiler`` the compiler profile, ``-wrist-ARM`` the wrist as that arm's,
+``compile --wrist-arm``) and reports the share of steps on which the lift bonus is paid, the object's
 highest rise per episode, and the floating wrist's speeds and servo forces (95th percentile).
 A task whose first policy never lifts its object gives PPO no lift bonus to climb: its training
 ``env/lift_frac`` stays at 0 (bench_learn). Cases ending in ``-no-rate-limit`` or
@@ -28,17 +29,18 @@ CASES = {
     "duck-lift": ("duck-lift", {}),
     "duck-lift-rest-start": ("duck-lift", {"tcdm_start": "rest"}),
     "duck-lift-compiler": ("duck-lift", {"fidelity": "compiler"}),
-    "duck-lift-compiler-no-rate-limit": ("duck-lift", {"fidelity": "compiler"}),
-    "duck-lift-compiler-no-force-limit": ("duck-lift", {"fidelity": "compiler"}),
-    "duck-lift-compiler-clearance-1mm": ("duck-lift", {"fidelity": "compiler", "pregrasp_clearance": 0.001}),
-    "duck-lift-compiler-wrist-none": ("duck-lift", {"fidelity": "compiler", "wrist_arm": "none"}),
+    "duck-lift-compiler-wrist-franka": ("duck-lift", {"fidelity": "compiler", "wrist_arm": "franka"}),
+    "duck-lift-compiler-wrist-franka-no-rate-limit": ("duck-lift", {"fidelity": "compiler", "wrist_arm": "franka"}),
+    "duck-lift-compiler-wrist-franka-no-force-limit": ("duck-lift", {"fidelity": "compiler", "wrist_arm": "franka"}),
+    "duck-lift-compiler-wrist-franka-clearance-1mm": ("duck-lift", {"fidelity": "compiler", "wrist_arm": "franka", "pregrasp_clearance": 0.001}),
+    "duck-lift-compiler-wrist-ur5": ("duck-lift", {"fidelity": "compiler", "wrist_arm": "ur5"}),
     "duck-lift-dhand": ("duck-lift", {"robot": "dhand"}),
-    "duck-lift-dhand-wrist-none": ("duck-lift", {"robot": "dhand", "wrist_arm": "none"}),
+    "duck-lift-dhand-wrist-franka": ("duck-lift", {"robot": "dhand", "wrist_arm": "franka"}),
     "dmanus-crackerbox": ("dmanus-crackerbox", {}),
     "dmanus-crackerbox-compiler": ("dmanus-crackerbox", {"fidelity": "compiler"}),
-    "dmanus-crackerbox-compiler-wrist-none": ("dmanus-crackerbox", {"fidelity": "compiler", "wrist_arm": "none"}),
+    "dmanus-crackerbox-compiler-wrist-franka": ("dmanus-crackerbox", {"fidelity": "compiler", "wrist_arm": "franka"}),
     "crackerbox-lift": ("crackerbox-lift", {}),
-    "crackerbox-lift-wrist-none": ("crackerbox-lift", {"wrist_arm": "none"}),
+    "crackerbox-lift-wrist-franka": ("crackerbox-lift", {"wrist_arm": "franka"}),
 }
 NOISE = 0.2  # the first policy's std: exp(-1.6), PGDM's log_std_init
 

@@ -5,8 +5,8 @@
 The stress benchmark's smooth random actions (bang-bang stretches, a restart from the pre-grasp
 every 100 steps) on one bundle (default: sphere-pass onto Adroit, compiled into a temporary
 folder), with the wrist servos' limits set in memory: unlimited (``wrist_arm = "none"``, the
-model of schema 6 and before); each arm class of ``robots/wrist.WRIST_ARMS`` (franka is the
-compiled default), its targets' rate limit applied as ``TaskEnv.step`` does; franka's force and
+compiled default, TCDM's wrist); each arm class of ``robots/wrist.WRIST_ARMS`` (``compile
+--wrist-arm``), its targets' rate limit applied as ``TaskEnv.step`` does; franka's force and
 torque limits alone (targets that jump: the model of schema 7); franka's and a stiffer table contact (solref time constant); franka's with the
 hand's own wrist servos (joints between the mount and the palm: D'Hand's, Adroit's) limited to its
 torque too. For each: the

@@ -40,14 +40,14 @@ class Case(NamedTuple):
     fidelity: str | None = None
     plan: bool = False
     kept: str | None = None  # the kept policy's folder under bench/results/learn
-    wrist_arm: str | None = None  # the compiler profile's wrist arm (None: the task's)
+    wrist_arm: str | None = None  # the compiler profile's wrist arm (None: the task's, else TCDM's unlimited wrist)
     arms: tuple[str, ...] | None = None  # the arms it plays on (None: all)
     retime: bool = False  # the reference retimed for the wrist's arm (compile --retime)
 
 
 CASES = {
     "dmanus-crackerbox": Case("dmanus_crackerbox", kept="fast-dmanus-crackerbox"),
-    "dmanus-crackerbox-compiler": Case("dmanus_crackerbox", fidelity="compiler", plan=True),
+    "dmanus-crackerbox-compiler": Case("dmanus_crackerbox", fidelity="compiler", plan=True, wrist_arm="franka"),
     "dmanus-crackerbox-compiler-ur5": Case("dmanus_crackerbox", fidelity="compiler", plan=True, kept="fast-dmanus-crackerbox-compiler-wrist-ur5", wrist_arm="ur5", arms=("ur5",)),
     "dmanus-crackerbox-compiler-ur5-retimed": Case(
         "dmanus_crackerbox", fidelity="compiler", plan=True, kept="fast-dmanus-crackerbox-compiler-wrist-ur5-retimed", wrist_arm="ur5", arms=("ur5",), retime=True
@@ -57,7 +57,7 @@ CASES = {
     "dmanus-sim2real-ur5-retimed": Case("dmanus_sim2real", kept="fast-dmanus-sim2real-wrist-ur5-retimed", wrist_arm="ur5", arms=("ur5",), retime=True),
     "dmanus-crackerbox-ur5-retimed": Case("dmanus_crackerbox", kept="fast-dmanus-crackerbox-wrist-ur5-retimed", wrist_arm="ur5", arms=("ur5",), retime=True),
     "duck-lift": Case("duck_lift", kept="fast-fixedlr-duck-lift"),
-    "banana-pass1-leap": Case("banana_pass1", robot="leap", plan=True),
+    "banana-pass1-leap": Case("banana_pass1", robot="leap", plan=True, wrist_arm="franka"),
 }
 
 

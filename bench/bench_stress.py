@@ -1,7 +1,7 @@
 """Stress: bundles under an exploring policy. Counts MuJoCo warnings, energy blow-ups and deep penetration.
 
     python bench/bench_stress.py [--steps 200000] [--embedded] [--tcdm banana_pass1,...|all] [--fidelity tcdm,compiler] [-j 2]
-                                 [--results bench/results/stress.jsonl] [--minutes 50] [--work DIR] [--unlimited-wrist | --no-rate-limit]
+                                 [--results bench/results/stress.jsonl] [--minutes 50] [--work DIR] [--wrist-arm franka] [--unlimited-wrist | --no-rate-limit]
 
 For every bundle (the embedded tasks on Adroit, D'Hand and D'Manus; TCDM task files on their own
 robot, in each profile asked for) it drives the runtime's own physics (``TaskEnv._physics``:
@@ -14,9 +14,10 @@ the count of new MuJoCo warnings (bad qacc / qvel / qpos, buffer overflows) with
 step, kind, body and dof, the steps where the object moved faster than 10 m/s, the deepest
 contact penetration past 5 mm, and the steps/s.
 
-``--unlimited-wrist`` lifts the wrist servos' force limits in memory (the compiler profile's model
-with ``wrist_arm = "none"``, as every bundle before schema 7 had it): the same bundles before and
-after ``robots/wrist.py``. The palm column is the deepest penetration of a hand geom that no
+``--wrist-arm ARM`` compiles the compiler-profile bundles with the wrist as that arm's
+(``compile --wrist-arm``; default the compiler's, ``none``: TCDM's unlimited wrist).
+``--unlimited-wrist`` lifts the wrist servos' force limits in memory (the model of ``wrist_arm =
+"none"``): with ``--wrist-arm franka``, the same bundles with and without ``robots/wrist.py``'s limits. The palm column is the deepest penetration of a hand geom that no
 finger joint moves (palm, wrist, mount) into the table; the finger column the fingers'.
 ``--no-rate-limit`` keeps the force and torque limits but lets the wrist targets jump (the model of
 schema 7): the rate limit's share of the figures.
@@ -104,6 +105,7 @@ def stress(bundle: str, steps: int, segment: int = 100, seed: int = 0, unlimited
     rng = np.random.default_rng(seed)
     out = {"bundle": bundle, "steps": steps, "warnings": 0, "first": "", "blowups": 0, "penetration": 0.0, "pair": "", "palm_table": 0.0, "finger_table": 0.0, "unlimited_wrist": unlimited_wrist}
     out["wrist_rate_limited"] = limited
+    out["wrist_arm"] = (env.bundle.manifest["robot"].get("wrist_limits") or {}).get("arm", "none")
     ob = env.obj_body
     vel = np.zeros(6)
     t0 = time.perf_counter()
@@ -199,7 +201,7 @@ def _compile_all(args, tmp: Path) -> list[tuple[str, str]]:
     if args.embedded:
         for toml in sorted((REPO / "raw_data" / "tasks").glob("*.toml")):
             for robot in ("adroit", "dhand", "dmanus"):
-                found.append((f"{toml.stem}/{robot}", str(compile_task(toml, robot, out_root, cache).bundle)))
+                found.append((f"{toml.stem}/{robot}", str(compile_task(toml, robot, out_root, cache, wrist_arm=args.wrist_arm).bundle)))
     if args.tcdm:
         import tcdm_reference
 
@@ -210,11 +212,18 @@ def _compile_all(args, tmp: Path) -> list[tuple[str, str]]:
         for fid in args.fidelity.split(","):
             for stem in stems:
                 try:
-                    b = compile_task(root / "trajectories" / f"{stem}.npz", None, out_root / fid, cache, tcdm_root=root, fidelity=fid).bundle
+                    arm = args.wrist_arm if fid == "compiler" else None  # the TCDM profile: TCDM's wrist
+                    b = compile_task(root / "trajectories" / f"{stem}.npz", None, out_root / fid, cache, tcdm_root=root, fidelity=fid, wrist_arm=arm).bundle
                     found.append((f"{stem} [{fid}]", str(b)))
                 except Exception as e:  # noqa: BLE001 - a row, not a crash
                     print(f"{stem} [{fid}]: not compiled: {str(e)[:160]}", flush=True)
     return found
+
+
+def row_arm(r: dict) -> str:
+    """The arm a row's wrist was compiled as: TCDM-profile rows TCDM's (none); compiler-profile rows
+    without the key were compiled when franka was the compiler profile's default."""
+    return r.get("wrist_arm", "none" if "[tcdm]" in r["name"] else "franka")
 
 
 def _row(name: str, r: dict) -> str:
@@ -233,6 +242,7 @@ def main() -> None:
     ap.add_argument("--results", help="JSON-lines file of finished rows: printed, not rerun; new rows appended")
     ap.add_argument("--minutes", type=float, help="start no new bundle after this many minutes")
     ap.add_argument("--work", help="folder for the compiled bundles and their stage cache, kept between runs (default: a temporary one)")
+    ap.add_argument("--wrist-arm", help="compile the compiler-profile bundles with the wrist as this arm's (compile --wrist-arm: franka, ur5, none); default the compiler's")
     ap.add_argument("--unlimited-wrist", action="store_true", help='lift the wrist servos\' force limits in memory (wrist_arm = "none", the model before schema 7)')
     ap.add_argument("--no-rate-limit", action="store_true", help="keep the wrist's force and torque limits, lift its targets' rate limit in memory (the model of schema 7)")
     ap.add_argument("--confirm", action="store_true", help="with --results: replay each TCDM-profile bundle's first warning in TCDM's original env")
@@ -244,6 +254,8 @@ def main() -> None:
         if not args.results or not Path(args.results).is_file():
             sys.exit("bench_stress --summary: give --results FILE, the JSON-lines file of a run")
         return summary([json.loads(line) for line in Path(args.results).read_text().splitlines()], args.steps, Path(args.results))
+    from task_compiler.robots.wrist import DEFAULT_WRIST_ARM
+
     if not args.embedded and not args.tcdm:
         args.embedded = True
     done: dict[str, dict] = {}
@@ -252,6 +264,7 @@ def main() -> None:
             r = json.loads(line)
             # rows from before the rate limit (no wrist_rate_limited) ran without it
             same_wrist = r.get("unlimited_wrist", False) == args.unlimited_wrist and r.get("rate_limit_lifted", "wrist_rate_limited" not in r) == args.no_rate_limit
+            same_wrist = same_wrist and row_arm(r) == ("none" if "[tcdm]" in r["name"] else args.wrist_arm or DEFAULT_WRIST_ARM)
             if r["steps"] == args.steps and r.get("segment") == args.segment and same_wrist:
                 done[r["name"]] = r
     with tempfile.TemporaryDirectory() as tmp:

@@ -312,8 +312,8 @@ class TaskSpec:
     #: GrabNet predictions replacing the pre-grasp (``--grasp``)
     grabnet: GrabNetConfig | None = None
     #: the arm class the wrist stands for: its servos' force and torque limits in the compiler
-    #: profile (``robots/wrist.WRIST_ARMS``; "none": unlimited)
-    wrist_arm: str = "franka"
+    #: profile (``robots/wrist.WRIST_ARMS``; "none", the default ``robots/wrist.DEFAULT_WRIST_ARM``: unlimited, as TCDM's)
+    wrist_arm: str = "none"
     #: the reference retimed within that arm's speed, from rest (``bundle/retime.py``; compiler profile)
     retime: bool = False
     #: the least hand-object distance a solved pre-grasp keeps [m] (``[pregrasp] clearance``,

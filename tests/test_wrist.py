@@ -4,6 +4,7 @@ compiled scene, recorded in the manifest, chosen by the task file."""
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -49,9 +50,30 @@ def test_the_limits_are_the_arms_flange_wrench_at_its_ready_posture(arm):
         assert np.all(np.abs(pinv[:, :3] @ e) * lim.speed <= qd * 1.001)
 
 
-def test_the_compiled_wrist_saturates_at_the_limits_and_the_manifest_says_so(sphere_bundle, capsys):
-    m = mujoco.MjModel.from_xml_path(str(sphere_bundle / "scene.xml"))
+def test_the_default_wrist_is_tcdms_unlimited_one(sphere_bundle):
+    """The compiler profile's wrist is TCDM's by default (the wrist PGDM trained on): no servo
+    force limit, no target rate limit, and the manifest records none."""
+    from task_compiler.robots.wrist import DEFAULT_WRIST_ARM
+    from task_compiler.runtime.env import TaskEnv
+
     manifest = json.loads((sphere_bundle / "manifest.json").read_text())
+    assert DEFAULT_WRIST_ARM == "none" and manifest["robot"]["wrist_limits"] is None
+    env = TaskEnv(sphere_bundle)
+    assert not env.model.actuator_forcelimited.any() and not env.wrist_rate
+
+
+@pytest.fixture(scope="module")
+def franka_sphere(tmp_path_factory, shared_cache) -> Path:
+    """The sphere task compiled with the wrist as a Franka's (``compile --wrist-arm franka``)."""
+    from tests.helpers import compiled_sphere
+
+    return compiled_sphere(tmp_path_factory.mktemp("franka"), shared_cache, wrist_arm="franka")
+
+
+def test_the_compiled_wrist_saturates_at_the_limits_and_the_manifest_says_so(franka_sphere, capsys):
+    bundle = franka_sphere
+    m = mujoco.MjModel.from_xml_path(str(bundle / "scene.xml"))
+    manifest = json.loads((bundle / "manifest.json").read_text())
     lim = manifest["robot"]["wrist_limits"]
     assert lim["arm"] == "franka" and manifest["schema_version"] >= 7
     wrist = {m.joint(n).id for n in manifest["robot"]["wrist_joints"]}
@@ -74,11 +96,11 @@ def test_the_compiled_wrist_saturates_at_the_limits_and_the_manifest_says_so(sph
     assert not m.actuator_forcelimited[fingers].any()  # the hand's own servos as the robot model has them
     from task_compiler.cli import main
 
-    assert main(["show", str(sphere_bundle)]) == 0
+    assert main(["show", str(bundle)]) == 0
     assert "wrist      as franka: slides <= 96.3 N, hinges <= 10.3 N m; targets <= 0.623 m/s, 2.465 rad/s" in capsys.readouterr().out
 
 
-def test_the_wrist_targets_move_no_faster_than_the_arm(sphere_bundle):
+def test_the_wrist_targets_move_no_faster_than_the_arm(franka_sphere):
     """Every wrist action at the far end of its range: each step the slide targets move exactly
     speed x dt (the step's length over the three) and the hinge targets turn x dt, in the
     commanded direction, until they arrive; the finger targets jump as commanded. A bundle with an
@@ -86,7 +108,7 @@ def test_the_wrist_targets_move_no_faster_than_the_arm(sphere_bundle):
     from task_compiler.runtime.env import TaskEnv
     from task_compiler.runtime.kernels import wrist_rate_groups
 
-    env = TaskEnv(sphere_bundle)
+    env = TaskEnv(franka_sphere)
     env.reset(seed=0)
     m, dt = env.model, env.model.opt.timestep * env.substeps
     lim = env.bundle.manifest["robot"]["wrist_limits"]

@@ -32,6 +32,17 @@ every D'Hand task (docs/playback.md).
 Without limits (``wrist_arm = "none"``, TCDM's own model, bundles of schema 6 and older) a wrist
 hinge servo reaches 236-280 N m under exploring actions and levers the palm 62-64 mm into the
 table (bench/bench_penetration.py).
+
+The compiler profile's default is that unlimited wrist, the one PGDM trained on and Table 4 is held
+against. Within an arm's limits PGDM's first policy (its warm start plus noise of std 0.2) never
+lifts the object by chance, where on TCDM's wrist it does: duck-lift 0.0 % of steps with the
+Franka's limits against 7.0 % without (TCDM's own env: 7.6 %), dmanus-crackerbox 1.1 % against
+13.4 % (13.3 %); lifting either limit alone, the force and torque or the targets' rate, leaves it at
+0.0 % (bench/bench_explore.py). PPO then never finds the lift bonus: compiled within the Franka's
+limits duck-lift keeps the hold action's score over 2M steps on D'Hand and lifts nothing in 0.5M on
+Adroit, where on the unlimited wrist it reaches 90 % of Table 4 in 0.50M steps (bench_learn,
+docs/learning.md). ``--wrist-arm franka|ur5`` compiles a task within an arm's limits, for a policy
+meant to be played back on it (``compile --retime`` keeps the reference within its speed).
 """
 
 from __future__ import annotations
@@ -74,7 +85,7 @@ WRIST_ARMS: dict[str, WristLimits] = {
     "franka": WristLimits("franka", 96.3, 10.3, f"Franka Panda: {_DERIVED}", speed=0.623, turn=2.465),
     "ur5": WristLimits("ur5", 275.5, 27.8, f"UR5: {_DERIVED}", speed=0.898, turn=2.578),
 }
-DEFAULT_WRIST_ARM = "franka"  # the arm of the paper's real-world playback (App. E)
+DEFAULT_WRIST_ARM = "none"  # TCDM's wrist, as PGDM trained on it: the arms' limits keep PGDM's first policy from lifting (above)
 WRIST_ARM_CHOICES = (*WRIST_ARMS, "none")
 
 
