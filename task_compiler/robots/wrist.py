@@ -34,11 +34,11 @@ hinge servo reaches 236-280 N m under exploring actions and levers the palm 62-6
 table (bench/bench_penetration.py).
 
 The compiler profile's default is that unlimited wrist, the one PGDM trained on and Table 4 is held
-against. Within an arm's limits PGDM's first policy (its warm start plus noise of std 0.2) never
-lifts the object by chance, where on TCDM's wrist it does: duck-lift 0.0 % of steps with the
-Franka's limits against 7.0 % without (TCDM's own env: 7.6 %), dmanus-crackerbox 1.1 % against
-13.4 % (13.3 %); lifting either limit alone, the force and torque or the targets' rate, leaves it at
-0.0 % (bench/bench_explore.py). PPO then never finds the lift bonus: compiled within the Franka's
+against. Within an arm's limits PGDM's first policy (its warm start plus noise of std 0.2) lifts
+the object by chance rarely or never, where on TCDM's wrist it does: duck-lift on 0.0 % of its
+steps with the Franka's limits against 7.0 % without (TCDM's own env: 7.6 %), onto D'Hand 1.8 %
+against 10.9 %, dmanus-crackerbox 1.1 % against 13.4 % (13.3 %); lifting either limit alone, the
+force and torque or the targets' rate, leaves duck-lift at 0.0 % (bench/bench_explore.py). PPO then never finds the lift bonus: compiled within the Franka's
 limits duck-lift keeps the hold action's score over 2M steps on D'Hand and lifts nothing in 0.5M on
 Adroit, where on the unlimited wrist it reaches 90 % of Table 4 in 0.50M steps (bench_learn,
 docs/learning.md). ``--wrist-arm franka|ur5`` compiles a task within an arm's limits, for a policy
