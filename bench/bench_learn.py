@@ -35,6 +35,7 @@ import os
 import shutil
 import tempfile
 import time
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from _common import GRAB_PREFIX, REPO, tcdm_bundle
@@ -56,24 +57,27 @@ def preset_config(preset: str):
     return ppo_config(name, dict(x.split("=", 1) for x in sets))
 
 
-def run_name(
-    task: str,
-    preset: str = "pgdm",
-    robot: str | None = None,
-    fidelity: str | None = None,
-    wrist_arm: str | None = None,
-    tcdm_start: str | None = None,
-    retime: bool = False,
-    seed: int = 0,
-    clearance: float | None = None,
-) -> str:
+@dataclass(frozen=True)
+class Variant:
+    """What a run compiles and trains beyond its task and preset: the flags of the same names."""
+
+    robot: str | None = None  # None: the task's own
+    fidelity: str | None = None  # None: the TCDM profile on the task's own robot
+    wrist_arm: str | None = None  # None: the task's (compile --wrist-arm)
+    tcdm_start: str | None = None  # the TCDM profile's motion_planned start velocity
+    retime: bool = False
+    seed: int = 0
+    clearance: float | None = None  # compile --pregrasp-clearance [m]
+
+
+def run_name(task: str, preset: str = "pgdm", v: Variant = Variant()) -> str:
     """The run's folder and kept copy's name: the task, then what differs from the learning
     benchmark's PGDM runs (``fast-banana-pass1-compiler``, ``pgdm-banana-pass1-leap``,
     ``fast-dmanus-crackerbox-rest-start``, ``fast-duck-lift-compiler-clearance-1mm``,
     ``fast-duck-lift-seed1``; a preset's overrides in the name: ``fast-normalize_reward-true-duck-lift``)."""
-    parts = [task] + ([robot] if robot else []) + ([fidelity] if fidelity == "compiler" else []) + ([f"wrist-{wrist_arm}"] if wrist_arm else [])
-    parts += ([f"{tcdm_start}-start"] if tcdm_start not in (None, "as-stored") else []) + (["retimed"] if retime else [])
-    parts += ([f"clearance-{clearance * 1000:g}mm"] if clearance is not None else []) + ([f"seed{seed}"] if seed else [])
+    parts = [task] + ([v.robot] if v.robot else []) + (["compiler"] if v.fidelity == "compiler" else []) + ([f"wrist-{v.wrist_arm}"] if v.wrist_arm else [])
+    parts += ([f"{v.tcdm_start}-start"] if v.tcdm_start not in (None, "as-stored") else []) + (["retimed"] if v.retime else [])
+    parts += ([f"clearance-{v.clearance * 1000:g}mm"] if v.clearance is not None else []) + ([f"seed{v.seed}"] if v.seed else [])
     if preset == "pgdm" and len(parts) == 1:
         return task
     return "-".join([preset.replace("+", "-").replace("=", "-"), *parts])  # fast+normalize_reward=true: fast-normalize_reward-true-<task>
@@ -151,14 +155,8 @@ def run(
     k: int = 5,
     preset: str = "pgdm",
     chunk: int = CHUNK,
-    robot: str | None = None,
-    fidelity: str | None = None,
-    wrist_arm: str | None = None,
-    tcdm_start: str | None = None,
-    retime: bool = False,
-    seed: int = 0,
+    v: Variant = Variant(),
     hold: int = 0,
-    clearance: float | None = None,
 ) -> None:
     from _common import write_json
 
@@ -167,10 +165,10 @@ def run(
     from task_compiler.train.evaluate import evaluate
     from task_compiler.train.ppo import TrainConfig, checkpoint_steps, default_pregrasp, train
 
-    bundle = tcdm_bundle(task, work, robot, fidelity, wrist_arm=wrist_arm, tcdm_start=tcdm_start, retime=retime, pregrasp_clearance=clearance)
+    bundle = tcdm_bundle(task, work, v.robot, v.fidelity, wrist_arm=v.wrist_arm, tcdm_start=v.tcdm_start, retime=v.retime, pregrasp_clearance=v.clearance)
     pregrasp = default_pregrasp(read_bundle(bundle))
     paper = table4(task)
-    name = run_name(task, preset, robot, fidelity, wrist_arm, tcdm_start, retime, seed, clearance)
+    name = run_name(task, preset, v)
     out = work / "runs" / name
     if keep is not None and restore_run(keep / name, out):
         print(f"{task}: run folder {out} seeded from the kept copy {keep / name}", flush=True)
@@ -189,7 +187,7 @@ def run(
             why = f"{minutes:g} minutes"
             break
         target = min(steps, done + chunk, next(m for m in marks + [steps] if m > done))
-        cfg = TrainConfig(bundle=str(bundle), steps=target, seed=seed, out=str(out), resume=done > 0, progress=False, eval_every=10**9, checkpoint_every=chunk, ppo=preset_config(preset))
+        cfg = TrainConfig(bundle=str(bundle), steps=target, seed=v.seed, out=str(out), resume=done > 0, progress=False, eval_every=10**9, checkpoint_every=chunk, ppo=preset_config(preset))
         policy = train(cfg)
         done = target
         res = evaluate(bundle, policy, episodes=episodes, pregrasp=pregrasp)
@@ -224,16 +222,17 @@ def run(
         print(f"{task}: stopped at {done / 1e6:.2f}M steps by {why}", flush=True)
         if keep is not None and done > start:  # the run's last step is kept too: the next machine continues from it
             keep_run(out, keep / name)
-    record = curve(task, out, bundle, pregrasp, episodes, paper, preset, tcdm_start, retime, seed)
+    record = curve(task, out, bundle, pregrasp, episodes, paper, preset, v.tcdm_start, v.retime, v.seed)
     if keep is not None:
         write_json(keep / f"{name}.json", section_record(record))
     if paper:
         print(f"{task}: steps to 90 % of Table 4's success: {record['steps_to_90pct_of_table4'] or 'not reached'}", flush=True)
     from task_compiler.train.plot import plot_learning_curves
 
-    title = f"{task} ({profile_of(read_bundle(bundle).manifest)} profile{', start at rest' if tcdm_start == 'rest' else ''}, {preset}, seed {seed})"
+    title = f"{task} ({profile_of(read_bundle(bundle).manifest)} profile{', start at rest' if v.tcdm_start == 'rest' else ''}, {preset}, seed {v.seed})"
     base = REPO / "bench" / "results" / "learn" / task / "tb"  # the PGDM run of the same task, kept
-    if preset != "pgdm" and robot is None and fidelity != "compiler" and tcdm_start in (None, "as-stored") and not retime and not seed and base.is_dir():
+    plain = replace(v, fidelity=None if v.fidelity == "tcdm" else v.fidelity, tcdm_start=None if v.tcdm_start == "as-stored" else v.tcdm_start) == Variant()
+    if preset != "pgdm" and plain and base.is_dir():  # the benchmark's own task and robot: beside its PGDM run
         from task_compiler.train.plot import plot_compare
 
         png = plot_compare({f"{preset} (this run)": out / "tb", "pgdm (the learning benchmark's run)": base}, REPO / "docs" / "img" / f"learn-{name}.png", title=title, upto=done)
@@ -486,8 +485,8 @@ def main() -> None:
         work = Path(args.work) if args.work else Path(tmp)
         for task in args.tasks.split(","):
             keep = Path(args.keep) if args.keep else None
-            opts = (args.robot, args.fidelity, args.wrist_arm, args.tcdm_start_velocity, args.retime, args.seed, args.hold, args.pregrasp_clearance)
-            run(task, args.steps, args.minutes, work, args.episodes, keep, args.window, args.preset, args.chunk, *opts)
+            v = Variant(args.robot, args.fidelity, args.wrist_arm, args.tcdm_start_velocity, args.retime, args.seed, args.pregrasp_clearance)
+            run(task, args.steps, args.minutes, work, args.episodes, keep, args.window, args.preset, args.chunk, v, args.hold)
 
 
 if __name__ == "__main__":

@@ -119,3 +119,13 @@ def test_held_needs_every_checkpoint_over_the_span_at_the_line():
     assert not held(rows, 1_000_000, 90.0)  # 0.25-1.25M spans 1M but starts at 40 %
     assert not held(rows[1:] + [(1501440, 89.9)], 250_000, 90.0)  # the newest below the line
     assert held(rows, 1_000_000, 40.0)
+
+
+def test_run_names_say_what_differs_from_the_benchmarks_runs():
+    from bench_learn import Variant, run_name
+
+    assert run_name("duck-lift") == "duck-lift"  # the learning benchmark's PGDM run
+    assert run_name("duck-lift", "fast") == "fast-duck-lift"
+    assert run_name("duck-lift", "fast", Variant(robot="dhand", wrist_arm="franka")) == "fast-duck-lift-dhand-wrist-franka"
+    assert run_name("duck-lift", "fast", Variant(fidelity="compiler", wrist_arm="franka", clearance=0.001, seed=2)) == "fast-duck-lift-compiler-wrist-franka-clearance-1mm-seed2"
+    assert run_name("dmanus-crackerbox", "fast+normalize_reward=true", Variant(tcdm_start="rest")) == "fast-normalize_reward-true-dmanus-crackerbox-rest-start"
