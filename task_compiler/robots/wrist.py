@@ -1,8 +1,8 @@
 """The wrist's force, torque and speed limits: the 6-dof wrist stands for an arm, and its servos
 push no harder, and move it no faster, than that arm can.
 
-In the compiler profile each wrist servo is force-limited to what the arm it stands for delivers
-at its flange: every slide to ``force`` [N], every hinge to ``torque`` [N m]. The figures are
+In the compiler profile compiled for an arm (``--wrist-arm``, ``[control] wrist_arm``) each wrist
+servo is force-limited to what the arm it stands for delivers at its flange: every slide to ``force`` [N], every hinge to ``torque`` [N m]. The figures are
 the arm's static flange wrench at its ready posture (``playback/arms.ArmSpec.ready``), the same
 along every axis: for a wrench w along one world axis the joints need tau = J^T w, so the
 largest |w| is min_j (effort_j - |gravity_j|) / |(J^T e)_j| (the arm's URDF effort limits, less
