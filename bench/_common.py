@@ -192,6 +192,13 @@ def synthetic_grab_spec(task: str, work: Path):
     return grab.task_spec(stem, root / "GRAB", mano)
 
 
+def wrist_actuators(env) -> list[int]:
+    """The actuators of a runtime env's 6 mount (wrist) joints, from its manifest's ``wrist_joints``."""
+    m = env.model
+    mount = {m.joint(n).id for n in env.bundle.manifest["robot"]["wrist_joints"]}
+    return [i for i in range(m.nu) if m.actuator_trnid[i, 0] in mount]
+
+
 def tcdm_bundle(
     task: str,
     work: Path,

@@ -10,8 +10,8 @@ benchmark plans it; ``-compiler`` the compiler profile, ``-wrist-ARM`` the wrist
 ``compile --wrist-arm``) and reports the share of steps on which the lift bonus is paid, the object's
 highest rise per episode, and the floating wrist's speeds and servo forces (95th percentile).
 A task whose first policy never lifts its object gives PPO no lift bonus to climb: its training
-``env/lift_frac`` stays at 0 (bench_learn). Cases ending in ``-no-rate-limit`` or
-``-no-force-limit`` run the same bundle with the wrist's target-rate limit or its servos' force
+``env/lift_frac`` stays at 0 (bench_learn). The ``-no-rate-limit`` and ``-no-force-limit``
+cases run the same bundle with the wrist's target-rate limit or its servos' force
 and torque limits switched off in memory, to say which limit keeps the object down.
 """
 
@@ -22,42 +22,44 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-from _common import Results, tcdm_bundle
+from _common import Results, tcdm_bundle, wrist_actuators
 
-#: case -> (task, bench_learn's compile options)
+#: case -> (task, bench_learn's compile options, the limit lifted in memory: "rate", "force" or None)
 CASES = {
-    "duck-lift": ("duck-lift", {}),
-    "duck-lift-rest-start": ("duck-lift", {"tcdm_start": "rest"}),
-    "duck-lift-compiler": ("duck-lift", {"fidelity": "compiler"}),
-    "duck-lift-compiler-wrist-franka": ("duck-lift", {"fidelity": "compiler", "wrist_arm": "franka"}),
-    "duck-lift-compiler-wrist-franka-no-rate-limit": ("duck-lift", {"fidelity": "compiler", "wrist_arm": "franka"}),
-    "duck-lift-compiler-wrist-franka-no-force-limit": ("duck-lift", {"fidelity": "compiler", "wrist_arm": "franka"}),
-    "duck-lift-compiler-wrist-franka-clearance-1mm": ("duck-lift", {"fidelity": "compiler", "wrist_arm": "franka", "pregrasp_clearance": 0.001}),
-    "duck-lift-compiler-wrist-ur5": ("duck-lift", {"fidelity": "compiler", "wrist_arm": "ur5"}),
-    "duck-lift-dhand": ("duck-lift", {"robot": "dhand"}),
-    "duck-lift-dhand-wrist-franka": ("duck-lift", {"robot": "dhand", "wrist_arm": "franka"}),
-    "dmanus-crackerbox": ("dmanus-crackerbox", {}),
-    "dmanus-crackerbox-compiler": ("dmanus-crackerbox", {"fidelity": "compiler"}),
-    "dmanus-crackerbox-compiler-wrist-franka": ("dmanus-crackerbox", {"fidelity": "compiler", "wrist_arm": "franka"}),
-    "crackerbox-lift": ("crackerbox-lift", {}),
-    "crackerbox-lift-wrist-franka": ("crackerbox-lift", {"wrist_arm": "franka"}),
+    "duck-lift": ("duck-lift", {}, None),
+    "duck-lift-rest-start": ("duck-lift", {"tcdm_start": "rest"}, None),
+    "duck-lift-compiler": ("duck-lift", {"fidelity": "compiler"}, None),
+    "duck-lift-compiler-wrist-franka": ("duck-lift", {"fidelity": "compiler", "wrist_arm": "franka"}, None),
+    "duck-lift-compiler-wrist-franka-no-rate-limit": ("duck-lift", {"fidelity": "compiler", "wrist_arm": "franka"}, "rate"),
+    "duck-lift-compiler-wrist-franka-no-force-limit": ("duck-lift", {"fidelity": "compiler", "wrist_arm": "franka"}, "force"),
+    "duck-lift-compiler-wrist-franka-clearance-1mm": ("duck-lift", {"fidelity": "compiler", "wrist_arm": "franka", "pregrasp_clearance": 0.001}, None),
+    "duck-lift-compiler-wrist-ur5": ("duck-lift", {"fidelity": "compiler", "wrist_arm": "ur5"}, None),
+    "duck-lift-dhand": ("duck-lift", {"robot": "dhand"}, None),
+    "duck-lift-dhand-wrist-franka": ("duck-lift", {"robot": "dhand", "wrist_arm": "franka"}, None),
+    "dmanus-crackerbox": ("dmanus-crackerbox", {}, None),
+    "dmanus-crackerbox-compiler": ("dmanus-crackerbox", {"fidelity": "compiler"}, None),
+    "dmanus-crackerbox-compiler-wrist-franka": ("dmanus-crackerbox", {"fidelity": "compiler", "wrist_arm": "franka"}, None),
+    "crackerbox-lift": ("crackerbox-lift", {}, None),
+    "crackerbox-lift-wrist-franka": ("crackerbox-lift", {"wrist_arm": "franka"}, None),
 }
 NOISE = 0.2  # the first policy's std: exp(-1.6), PGDM's log_std_init
 
 
-def first_policy(bundle: Path, episodes: int, rate_limit: bool = True, force_limit: bool = True) -> dict:
+def first_policy(bundle: Path, episodes: int, lifted_limit: str | None = None) -> dict:
     """The warm start plus noise for ``episodes`` episodes (seeds 0..): the lift bonus's share of
-    steps, the highest rise per episode [m], and the wrist's joint speeds and servo forces."""
+    steps, the highest rise per episode [m], and the wrist's joint speeds and servo forces.
+    ``lifted_limit``: "rate" (the wrist targets' rate limit) or "force" (its servos' force and
+    torque limits) switched off in memory."""
     from task_compiler.runtime.env import TaskEnv
     from task_compiler.train.ppo import warm_start_action
 
     env = TaskEnv(bundle, pregrasp="motion_planned")
-    if not rate_limit:
+    m, acts = env.model, wrist_actuators(env)  # the slides first, then the hinges (robots' mount order)
+    if lifted_limit == "rate":
         env.wrist_rate = []
-    if not force_limit:
-        env.model.actuator_forcelimited[:6] = 0
-    m = env.model
-    dofs = [int(m.jnt_dofadr[m.actuator_trnid[i, 0]]) for i in range(6)]  # the floating wrist's 6 servos come first
+    elif lifted_limit == "force":
+        m.actuator_forcelimited[acts] = 0
+    dofs = [int(m.jnt_dofadr[m.actuator_trnid[i, 0]]) for i in acts]
     a0 = warm_start_action(env)
     rng = np.random.default_rng(0)
     lifted = steps = 0
@@ -71,7 +73,7 @@ def first_policy(bundle: Path, episodes: int, rate_limit: bool = True, force_lim
             steps += 1
             hi = max(hi, float(env.data.xipos[env.obj_body][2]) - z0)
             speed.append(np.abs(env.data.qvel[dofs]))
-            force.append(np.abs(env.data.actuator_force[:6]))
+            force.append(np.abs(env.data.actuator_force[acts]))
             if term or trunc:
                 break
         rise.append(hi)
@@ -102,9 +104,8 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(args.work) if args.work else Path(tmp)
         for case in args.cases.split(","):
-            task, opts = CASES[case]
-            bundle = tcdm_bundle(task, work, **opts)
-            r = first_policy(bundle, args.episodes, rate_limit=not case.endswith("-no-rate-limit"), force_limit=not case.endswith("-no-force-limit"))
+            task, opts, lifted_limit = CASES[case]
+            r = first_policy(tcdm_bundle(task, work, **opts), args.episodes, lifted_limit)
             rows[case] = r
             print(
                 f"{case:40s} lift bonus on {100 * r['lift_share']:5.1f} % of {r['steps']} steps; highest rise {r['rise_mean_m'] * 1000:5.1f} mm mean, {r['rise_max_m'] * 1000:5.1f} max; "

@@ -178,7 +178,14 @@ def run(
     done, why, res, is_held = start, "the step budget", None, False
     marks = [m for m in MILESTONES if m <= steps] or [steps]
     line = 0.9 * paper[0] if paper else HOLD_LINE
-    scored: dict[int, float] = {}  # checkpoint steps -> deterministic success %, for --hold
+    scored: dict[int, tuple[float, float]] = {}  # checkpoint steps -> (success %, error m), each checkpoint evaluated once
+
+    def score(z: Path) -> tuple[float, float]:
+        if (s := checkpoint_steps(z)) not in scored:
+            r = evaluate(bundle, z, episodes=episodes, pregrasp=pregrasp)
+            scored[s] = (100 * r.success_mean, r.err_mean)
+        return scored[s]
+
     print(f"{task} ({preset}): bundle {bundle}, pregrasp {pregrasp}; " + (f"Table 4: success {paper[0]:g} %, error {paper[1] * 1000:.2f} mm" if paper else "not in Table 4"), flush=True)
     if start:
         print(f"{task}: continuing {out} from its checkpoint at {start} steps (minutes and steps/s below count this run)", flush=True)
@@ -200,10 +207,8 @@ def run(
             flush=True,
         )
         if hold:
-            for z in window(out, 10**6):
-                if (s := checkpoint_steps(z)) not in scored and s >= done - 2 * hold:
-                    scored[s] = 100 * evaluate(bundle, z, episodes=episodes, pregrasp=pregrasp).success_mean
-            if is_held := held(sorted(scored.items()), hold, line):
+            recent = [(checkpoint_steps(z), score(z)[0]) for z in window(out, 10**6) if checkpoint_steps(z) >= done - 2 * hold]
+            if is_held := held(recent, hold, line):
                 why = f"{line:.1f} % success held over {hold / 1e6:g}M steps"
                 if keep is not None and done not in marks:
                     keep_run(out, keep / name)
@@ -211,10 +216,7 @@ def run(
         if keep is not None and (done in marks or done == steps):  # the kept (committed) copy moves at milestones only
             keep_run(out, keep / name)
         if done in marks and k > 1 and len(zips := window(out, k)) > 1:
-            rows = []
-            for z in zips:
-                r = evaluate(bundle, z, episodes=episodes, pregrasp=pregrasp)
-                rows.append((checkpoint_steps(z), 100 * r.success_mean, r.err_mean))
+            rows = [(checkpoint_steps(z), *score(z)) for z in zips]
             print(window_line(task, done, rows), flush=True)
     if is_held:
         print(f"{task}: stopped at {done / 1e6:.2f}M steps: {why}", flush=True)
@@ -222,7 +224,7 @@ def run(
         print(f"{task}: stopped at {done / 1e6:.2f}M steps by {why}", flush=True)
         if keep is not None and done > start:  # the run's last step is kept too: the next machine continues from it
             keep_run(out, keep / name)
-    record = curve(task, out, bundle, pregrasp, episodes, paper, preset, v.tcdm_start, v.retime, v.seed)
+    record = curve(task, out, bundle, pregrasp, episodes, paper, preset, v.tcdm_start, v.retime, v.seed, score)
     if keep is not None:
         write_json(keep / f"{name}.json", section_record(record))
     if paper:
@@ -261,18 +263,25 @@ def table4(task: str) -> tuple[float, float] | None:
         return None
 
 
-def curve(task: str, out: Path, bundle: Path, pregrasp: str, episodes: int, paper, preset: str, tcdm_start: str | None = None, retime: bool = False, seed: int = 0) -> dict:
-    """Every checkpoint of the run evaluated (deterministic, ``episodes``), the first step whose
-    checkpoint reaches 90 % of Table 4's success, and the mean of the last five checkpoints."""
+def curve(task: str, out: Path, bundle: Path, pregrasp: str, episodes: int, paper, preset: str, tcdm_start: str | None = None, retime: bool = False, seed: int = 0, score=None) -> dict:
+    """Every checkpoint of the run evaluated (deterministic, ``episodes``; ``score``: a checkpoint's
+    (success %, error m) where the run already has it), the first step whose checkpoint reaches
+    90 % of Table 4's success, and the mean of the last five checkpoints."""
     from _common import header
 
     from task_compiler.train.evaluate import evaluate
     from task_compiler.train.ppo import checkpoint_steps
 
+    if score is None:
+
+        def score(z: Path) -> tuple[float, float]:
+            r = evaluate(bundle, z, episodes=episodes, pregrasp=pregrasp)
+            return 100 * r.success_mean, r.err_mean
+
     rows = []
     for z in window(out, 10**6):
-        r = evaluate(bundle, z, episodes=episodes, pregrasp=pregrasp)
-        rows.append({"steps": checkpoint_steps(z), "success_pct": round(100 * r.success_mean, 2), "error_mm": round(1000 * r.err_mean, 3)})
+        pct, err = score(z)
+        rows.append({"steps": checkpoint_steps(z), "success_pct": round(pct, 2), "error_mm": round(1000 * err, 3)})
     hit = next((r["steps"] for r in rows if r["success_pct"] >= 0.9 * paper[0]), None) if paper else None
     last = rows[-5:]
     from dataclasses import asdict

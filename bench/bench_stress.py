@@ -74,9 +74,7 @@ def palm_and_fingers(env) -> tuple[set[int], set[int]]:
 def unlimit_wrist(env) -> None:
     """Lift the wrist servos' force limits in memory: the model of ``wrist_arm = "none"`` (and of
     every bundle before schema 7), from the same pre-grasp."""
-    m = env.model
-    mount = {m.joint(n).id for n in env.bundle.manifest["robot"]["wrist_joints"]}
-    m.actuator_forcelimited[[i for i in range(m.nu) if m.actuator_trnid[i, 0] in mount]] = 0
+    env.model.actuator_forcelimited[_common.wrist_actuators(env)] = 0
     env.wrist_rate = []
 
 

@@ -11,7 +11,7 @@ from typing import Any
 from task_compiler.constants import ENV_RAW_DATA
 from task_compiler.errors import TaskCompilerError, TaskFileError
 from task_compiler.hashing import sha256_file
-from task_compiler.types import ControlSettings, ObjectSpec, RewardParams, TaskId, TaskSpec  # noqa: F401 - TaskSpec: its home is types.py
+from task_compiler.types import PREGRASP_CLEARANCE, ControlSettings, ObjectSpec, RewardParams, TaskId, TaskSpec  # noqa: F401 - TaskSpec: its home is types.py
 
 TASK_FILE_SCHEMA = 1
 _TOP_LEVEL = {"schema", "task", "control", "object", "trajectory", "pregrasp", "reward"}
@@ -145,8 +145,6 @@ def _pregrasp_label(pre: Any) -> Any:
 
 def _pregrasp_clearance(pre: Any, path: Path) -> float:
     """``[pregrasp] clearance``: the least hand-object distance a solved pre-grasp keeps [m]."""
-    from task_compiler.types import PREGRASP_CLEARANCE
-
     if not isinstance(pre, dict) or "clearance" not in pre:
         return PREGRASP_CLEARANCE
     return check_clearance(_number(pre, "clearance", PREGRASP_CLEARANCE, path, "pregrasp"), path, "pregrasp.clearance")
@@ -158,8 +156,6 @@ MAX_PREGRASP_CLEARANCE = 0.02
 
 def check_clearance(value: float, path: Path | None, where: str) -> float:
     """A pre-grasp clearance [m] in [0, MAX_PREGRASP_CLEARANCE], else a one-line error."""
-    from task_compiler.types import PREGRASP_CLEARANCE
-
     if not 0.0 <= value <= MAX_PREGRASP_CLEARANCE:
         raise TaskFileError(f"{where} = {value:g} m is outside [0, {MAX_PREGRASP_CLEARANCE:g}] m", where=path, fix=f"give the hand-object gap in metres, e.g. 0.001 (default {PREGRASP_CLEARANCE:g})")
     return value
