@@ -68,16 +68,19 @@ class Variant:
     retime: bool = False
     seed: int = 0
     clearance: float | None = None  # compile --pregrasp-clearance [m]
+    init_from: str | None = None  # a run's name: start from its newest checkpoint (train --init-policy)
 
 
 def run_name(task: str, preset: str = "pgdm", v: Variant = Variant()) -> str:
     """The run's folder and kept copy's name: the task, then what differs from the learning
     benchmark's PGDM runs (``fast-banana-pass1-compiler``, ``pgdm-banana-pass1-leap``,
     ``fast-dmanus-crackerbox-rest-start``, ``fast-duck-lift-compiler-clearance-1mm``,
-    ``fast-duck-lift-seed1``; a preset's overrides in the name: ``fast-normalize_reward-true-duck-lift``)."""
+    ``fast-duck-lift-seed1``, ``fast-dmanus-sim2real-wrist-ur5-from-fast-dmanus-sim2real``; a
+    preset's overrides in the name: ``fast-normalize_reward-true-duck-lift``)."""
     parts = [task] + ([v.robot] if v.robot else []) + (["compiler"] if v.fidelity == "compiler" else []) + ([f"wrist-{v.wrist_arm}"] if v.wrist_arm else [])
     parts += ([f"{v.tcdm_start}-start"] if v.tcdm_start not in (None, "as-stored") else []) + (["retimed"] if v.retime else [])
     parts += ([f"clearance-{v.clearance * 1000:g}mm"] if v.clearance is not None else []) + ([f"seed{v.seed}"] if v.seed else [])
+    parts += [f"from-{v.init_from}"] if v.init_from else []
     if preset == "pgdm" and len(parts) == 1:
         return task
     return "-".join([preset.replace("+", "-").replace("=", "-"), *parts])  # fast+normalize_reward=true: fast-normalize_reward-true-<task>
@@ -112,6 +115,17 @@ def restore_run(kept: Path, out: Path) -> bool:
     shutil.rmtree(out, ignore_errors=True)
     shutil.copytree(kept, out)
     return True
+
+
+def init_checkpoint(name: str, work: Path, keep: Path | None) -> Path:
+    """The newest checkpoint of the run ``name`` (its kept copy under ``keep``, else its folder
+    under ``work/runs``), which a run started with ``--init-from`` starts from."""
+    from task_compiler.errors import TaskCompilerError
+
+    for folder in ([keep / name] if keep is not None else []) + [work / "runs" / name]:
+        if zips := window(folder, 1):
+            return zips[-1]
+    raise TaskCompilerError(f"--init-from {name}: the run has no checkpoint", where=work / "runs" / name, fix="train that run first, or name a run kept under --keep")
 
 
 def window(out: Path, k: int) -> list[Path]:
@@ -170,6 +184,7 @@ def run(
     paper = table4(task)
     name = run_name(task, preset, v)
     out = work / "runs" / name
+    init = init_checkpoint(v.init_from, work, keep) if v.init_from else None
     if keep is not None and restore_run(keep / name, out):
         print(f"{task}: run folder {out} seeded from the kept copy {keep / name}", flush=True)
     t0 = time.perf_counter()
@@ -195,6 +210,7 @@ def run(
             break
         target = min(steps, done + chunk, next(m for m in marks + [steps] if m > done))
         cfg = TrainConfig(bundle=str(bundle), steps=target, seed=v.seed, out=str(out), resume=done > 0, progress=False, eval_every=10**9, checkpoint_every=chunk, ppo=preset_config(preset))
+        cfg.init_policy = str(init) if init is not None and done == 0 else None
         policy = train(cfg)
         done = target
         res = evaluate(bundle, policy, episodes=episodes, pregrasp=pregrasp)
@@ -225,6 +241,9 @@ def run(
         if keep is not None and done > start:  # the run's last step is kept too: the next machine continues from it
             keep_run(out, keep / name)
     record = curve(task, out, bundle, pregrasp, episodes, paper, preset, v.tcdm_start, v.retime, v.seed, score)
+    if init is not None:  # the steps count this run's; the policy it started from had trained init's
+        record["init_from"] = {"run": v.init_from, "checkpoint": init.name, "steps": checkpoint_steps(init)}
+        record["profile"] += f", started from {v.init_from}'s policy at {checkpoint_steps(init) / 1e6:.2f}M steps"
     if keep is not None:
         write_json(keep / f"{name}.json", section_record(record))
     if paper:
@@ -480,6 +499,7 @@ def main() -> None:
     ap.add_argument("--pregrasp-clearance", type=float, help="compile --pregrasp-clearance: a solved pre-grasp's hand-object gap [m] (a run named <...>-clearance-<mm>mm)")
     ap.add_argument("--seed", type=int, default=0, help="the run's seed (0: the benchmark's runs; another: a run named <...>-seed<N>)")
     ap.add_argument("--seeds", action="store_true", help="write each task's mean over its seeds' kept records (bench/results/learn/seeds-<preset>-<task>.json), training nothing")
+    ap.add_argument("--init-from", metavar="RUN", help="start from the newest checkpoint of the run RUN (kept under --keep, else in --work/runs): fine-tuning; a run named <...>-from-RUN")
     ap.add_argument("--chunk", type=int, default=CHUNK, help="steps between checkpoints (and kept copies)")
     ap.add_argument("--hold", type=int, default=0, help="stop once the success has held the line (90 %% of Table 4's, else 90 %%) at every checkpoint over this many steps (0: train to --steps)")
     ap.add_argument("--work", help="folder for bundles and runs (default: a temporary one)")
@@ -494,7 +514,7 @@ def main() -> None:
         work = Path(args.work) if args.work else Path(tmp)
         for task in args.tasks.split(","):
             keep = Path(args.keep) if args.keep else None
-            v = Variant(args.robot, args.fidelity, args.wrist_arm, args.tcdm_start_velocity, args.retime, args.seed, args.pregrasp_clearance)
+            v = Variant(args.robot, args.fidelity, args.wrist_arm, args.tcdm_start_velocity, args.retime, args.seed, args.pregrasp_clearance, args.init_from)
             run(task, args.steps, args.minutes, work, args.episodes, keep, args.window, args.preset, args.chunk, v, args.hold)
 
 

@@ -291,6 +291,7 @@ def cmd_train(args) -> int:
         checkpoint_every=args.checkpoint_every,
         resume=args.resume,
         overwrite=args.overwrite,
+        init_policy=args.init_policy,
         vec_env=args.vec_env,
         ppo=ppo,
     )

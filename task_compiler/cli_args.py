@@ -242,6 +242,7 @@ def _add_train(sub) -> None:
     sp.add_argument("--checkpoint-every", type=count, default=20_480)
     sp.add_argument("--resume", action="store_true", help="continue from the run folder's latest checkpoint")
     sp.add_argument("--overwrite", action="store_true", help="start anew in a run folder that holds a run (its policy, checkpoints and logs are removed)")
+    sp.add_argument("--init-policy", metavar="ZIP", help="start from this policy (policy.zip or a checkpoint; same robot): fine-tuning, e.g. within an arm's limits (--wrist-arm)")
     sp.add_argument("--no-warm-start", action="store_true", help="do not start the policy mean at the pre-grasp")
     sp.add_argument("--preset", default="pgdm", help="PPO settings by name (pgdm: the paper's Table 3; fast: the fork's trainer, normalised observations, a KL-adapted rate; docs/learning.md)")
     sp.add_argument(

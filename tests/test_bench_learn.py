@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
+
 REPO = Path(__file__).resolve().parent.parent
 
 
@@ -129,3 +131,21 @@ def test_run_names_say_what_differs_from_the_benchmarks_runs():
     assert run_name("duck-lift", "fast", Variant(robot="dhand", wrist_arm="franka")) == "fast-duck-lift-dhand-wrist-franka"
     assert run_name("duck-lift", "fast", Variant(fidelity="compiler", wrist_arm="franka", clearance=0.001, seed=2)) == "fast-duck-lift-compiler-wrist-franka-clearance-1mm-seed2"
     assert run_name("dmanus-crackerbox", "fast+normalize_reward=true", Variant(tcdm_start="rest")) == "fast-normalize_reward-true-dmanus-crackerbox-rest-start"
+    assert run_name("dmanus-sim2real", "fast", Variant(wrist_arm="ur5", init_from="fast-dmanus-sim2real")) == "fast-dmanus-sim2real-wrist-ur5-from-fast-dmanus-sim2real"
+
+
+def test_init_from_takes_the_runs_newest_checkpoint_kept_first(tmp_path):
+    from bench_learn import init_checkpoint
+
+    from task_compiler.errors import TaskCompilerError
+
+    work, keep = tmp_path / "work", tmp_path / "keep"
+    for folder, steps in ((work / "runs" / "a" / "checkpoints", (250000, 1000000, 500000)), (keep / "b" / "checkpoints", (750000,)), (work / "runs" / "b" / "checkpoints", (2000000,))):
+        folder.mkdir(parents=True)
+        for n in steps:
+            (folder / f"ppo_{n}_steps.zip").write_bytes(b"")
+    assert init_checkpoint("a", work, keep).name == "ppo_1000000_steps.zip"  # by steps, not by name
+    assert init_checkpoint("b", work, keep).name == "ppo_750000_steps.zip"  # the kept copy first
+    assert init_checkpoint("b", work, None).name == "ppo_2000000_steps.zip"
+    with pytest.raises(TaskCompilerError, match="--init-from c: the run has no checkpoint"):
+        init_checkpoint("c", work, keep)

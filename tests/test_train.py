@@ -559,3 +559,38 @@ def test_the_update_takes_every_core_and_a_later_fork_runs_torch(bundle, monkeyp
     if hung:
         p.kill()
     assert not hung and p.exitcode == 0 and q.get(timeout=5) == 1
+
+
+def test_a_run_starts_from_another_policy_and_refuses_one_for_another_robot(bundle, tmp_path):
+    """--init-policy: the new run starts at step 0 from the policy's weights, observation
+    statistics and optimiser state (no warm start over them); a policy for another number of
+    actuators is refused in one line naming the file."""
+    import gymnasium as gym
+    import torch
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from task_compiler.train import policy_file
+    from task_compiler.train.ppo import init_from
+
+    ppo = PPOConfig(steps_per_iteration=64, batch_size=64, n_epochs=1, normalize_obs=True, state_dependent_std=True)
+    common = dict(bundle=str(bundle), n_envs=2, pregrasp="initialized", eval_every=10**6, eval_episodes=1, checkpoint_every=64, progress=False, ppo=ppo)
+    src = train(TrainConfig(steps=128, out=str(tmp_path / "a"), **common))  # the statistics take in the first rollout at the second's start
+    _, _, weights, _ = policy_file.read(src)
+    cfg = TrainConfig(steps=128, out=str(tmp_path / "b"), init_policy=str(src), **common)
+    env = make_vec_env(str(bundle), 2, 0, pregrasp="initialized")
+    model = init_from(cfg, env, None)
+    state = model.policy.state_dict()
+    assert model.num_timesteps == 0 and all(torch.equal(state[k], v) for k, v in weights.items())
+    assert float(weights["features_extractor.count"]) >= 64  # statistics carried, not a fresh normaliser's
+    fresh = build_model(cfg, env, None).policy.state_dict()
+    assert not torch.equal(fresh["action_net.weight"], weights["action_net.weight"])
+    train(cfg)
+    info = json.loads((tmp_path / "b" / "policy.json").read_text())
+    assert info["steps"] == 128 and info["config"]["init_policy"] == str(src)
+
+    class OneMore(gym.Env):
+        observation_space = env.observation_space
+        action_space = gym.spaces.Box(-1, 1, (env.action_space.shape[0] + 1,), np.float32)
+
+    with pytest.raises(TaskCompilerError, match=f"policy drives {env.action_space.shape[0]} actuators, the bundle has {env.action_space.shape[0] + 1}"):
+        policy_file.load(src, DummyVecEnv([OneMore]))

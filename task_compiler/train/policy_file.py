@@ -125,6 +125,11 @@ def load(path: str | Path, env, ppo=None, n_envs: int | None = None, tb_dir: Pat
     have = int(env.observation_space.shape[0])
     if want is not None and want != have:
         raise TaskCompilerError(f"policy expects observations of size {want}, the bundle gives {have}", where=p, fix="evaluate on the bundle it was trained on")
+    acts = state.get("action_net.weight")
+    n_act = int(env.action_space.shape[0])
+    per = 2 if cfg_ppo.state_dependent_std else 1  # a state-dependent std: a mean and a log std per actuator
+    if acts is not None and int(acts.shape[0]) != per * n_act:
+        raise TaskCompilerError(f"policy drives {int(acts.shape[0]) // per} actuators, the bundle has {n_act}", where=p, fix="use a policy trained on a bundle of the same robot")
     try:
         model.policy.load_state_dict(state)
     except RuntimeError as e:

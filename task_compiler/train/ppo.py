@@ -115,6 +115,10 @@ class TrainConfig:
     checkpoint_every: int = 20_480
     resume: bool = False
     overwrite: bool = False  # start anew in a folder that holds a run (its policy, checkpoints and logs go)
+    # a new run starts from this policy's weights, observation statistics and optimiser state (a
+    # policy.zip or checkpoint trained on a bundle with the same observation and action sizes:
+    # fine-tuning, e.g. a policy trained on the unlimited wrist continued within an arm's limits)
+    init_policy: str | None = None
     progress: bool = True
     ppo: PPOConfig = field(default_factory=PPOConfig)
 
@@ -623,6 +627,18 @@ def train(cfg: TrainConfig) -> Path:
         held.close()
 
 
+def init_from(cfg: TrainConfig, env, tb_dir: Path | None):
+    """A new run's model from ``cfg.init_policy``: its weights, observation statistics and
+    optimiser state (the rate an adaptive schedule reached), at step 0 of the new run. The network
+    is the policy's; the run's other settings are ``cfg.ppo``'s. No warm start: the policy's mean
+    is where its training left it."""
+    from task_compiler.train import policy_file
+
+    model = policy_file.load(cfg.init_policy, env, ppo=cfg.ppo, n_envs=cfg.n_envs, tb_dir=tb_dir)
+    model.num_timesteps, model._n_updates, model._episode_num = 0, 0, 0
+    return model
+
+
 def _lock_run(out: Path):
     """An exclusive lock on the run folder (``.lock``, released when the process ends), or a
     one-line error naming the folder when another train or sweep holds it."""
@@ -652,6 +668,9 @@ def _train_in(cfg: TrainConfig, b, out: Path, bundle_info: dict[str, Any]) -> Pa
             raise TaskCompilerError("--resume: no checkpoint to continue from", where=out / CHECKPOINTS, fix="drop --resume to start a new run in this folder")
         if model is not None:
             reset = False
+        elif cfg.init_policy:
+            model = init_from(cfg, env, (out / "tb").resolve())
+            reset = True
         else:
             model = build_model(cfg, env, (out / "tb").resolve())
             if cfg.ppo.warm_start:
