@@ -119,13 +119,14 @@ def restore_run(kept: Path, out: Path) -> bool:
 
 def init_checkpoint(name: str, work: Path, keep: Path | None) -> Path:
     """The newest checkpoint of the run ``name`` (its kept copy under ``keep``, else its folder
-    under ``work/runs``), which a run started with ``--init-from`` starts from."""
+    under ``work/runs``, else the copy committed in bench/results/learn), which a run started with
+    ``--init-from`` starts from."""
     from task_compiler.errors import TaskCompilerError
 
-    for folder in ([keep / name] if keep is not None else []) + [work / "runs" / name]:
+    for folder in ([keep / name] if keep is not None else []) + [work / "runs" / name, REPO / "bench" / "results" / "learn" / name]:
         if zips := window(folder, 1):
             return zips[-1]
-    raise TaskCompilerError(f"--init-from {name}: the run has no checkpoint", where=work / "runs" / name, fix="train that run first, or name a run kept under --keep")
+    raise TaskCompilerError(f"--init-from {name}: the run has no checkpoint", where=work / "runs" / name, fix="train that run first, or name a run kept under --keep or in bench/results/learn")
 
 
 def window(out: Path, k: int) -> list[Path]:
@@ -499,7 +500,7 @@ def main() -> None:
     ap.add_argument("--pregrasp-clearance", type=float, help="compile --pregrasp-clearance: a solved pre-grasp's hand-object gap [m] (a run named <...>-clearance-<mm>mm)")
     ap.add_argument("--seed", type=int, default=0, help="the run's seed (0: the benchmark's runs; another: a run named <...>-seed<N>)")
     ap.add_argument("--seeds", action="store_true", help="write each task's mean over its seeds' kept records (bench/results/learn/seeds-<preset>-<task>.json), training nothing")
-    ap.add_argument("--init-from", metavar="RUN", help="start from the newest checkpoint of the run RUN (kept under --keep, else in --work/runs): fine-tuning; a run named <...>-from-RUN")
+    ap.add_argument("--init-from", metavar="RUN", help="fine-tune: start from the newest checkpoint of the run RUN (under --keep, --work/runs or bench/results/learn); a run named <...>-from-RUN")
     ap.add_argument("--chunk", type=int, default=CHUNK, help="steps between checkpoints (and kept copies)")
     ap.add_argument("--hold", type=int, default=0, help="stop once the success has held the line (90 %% of Table 4's, else 90 %%) at every checkpoint over this many steps (0: train to --steps)")
     ap.add_argument("--work", help="folder for bundles and runs (default: a temporary one)")

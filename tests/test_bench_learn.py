@@ -147,5 +147,6 @@ def test_init_from_takes_the_runs_newest_checkpoint_kept_first(tmp_path):
     assert init_checkpoint("a", work, keep).name == "ppo_1000000_steps.zip"  # by steps, not by name
     assert init_checkpoint("b", work, keep).name == "ppo_750000_steps.zip"  # the kept copy first
     assert init_checkpoint("b", work, None).name == "ppo_2000000_steps.zip"
+    assert init_checkpoint("fast-dmanus-crackerbox", work, keep).parent == REPO / "bench" / "results" / "learn" / "fast-dmanus-crackerbox" / "checkpoints"  # the committed copy
     with pytest.raises(TaskCompilerError, match="--init-from c: the run has no checkpoint"):
         init_checkpoint("c", work, keep)
