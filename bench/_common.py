@@ -194,9 +194,9 @@ def synthetic_grab_spec(task: str, work: Path):
 
 def wrist_actuators(env) -> list[int]:
     """The actuators of a runtime env's 6 mount (wrist) joints, from its manifest's ``wrist_joints``."""
-    m = env.model
-    mount = {m.joint(n).id for n in env.bundle.manifest["robot"]["wrist_joints"]}
-    return [i for i in range(m.nu) if m.actuator_trnid[i, 0] in mount]
+    from task_compiler.runtime.kernels import wrist_actuators as of_model
+
+    return of_model(env.model, env.bundle.manifest)
 
 
 def tcdm_bundle(

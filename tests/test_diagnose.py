@@ -53,6 +53,20 @@ def test_how_the_object_leaves_the_track():
     assert any("leaves the track at step 3" in line for line in carried.summary())
 
 
+def test_the_wrist_line_says_what_the_servos_took_against_the_arms():
+    from task_compiler.robots.wrist import WRIST_ARMS
+
+    tr = _trace([0, 0], [0, 0], [1, 1], [0.001, 0.002])
+    tr.wrist_force = np.array([[10.0, 0, 0, 5.0, 0, 0], [50.0, 0, 20.0, 1.0, 0, 12.0]])
+    tr.wrist_speed = np.array([[0.1, 0, 0, 0.5, 0, 0], [0.7, 0, 0, 0, 0, 3.0]])
+    tr.wrist_slide = np.array([True] * 3 + [False] * 3)
+    line = tr.summary()[-1]
+    assert line.startswith("wrist: peak servo force 50.0 / 0.0 / 20.0 N (slides), torque 5.0 / 0.0 / 12.0 N m (hinges); peak joint speed 0.70 / 0.00 / 0.00 m/s, 0.50 / 0.00 / 3.00 rad/s")
+    assert "servo peak is 1.2x the franka's, 0.4x the ur5's force or torque limit" in line  # 12 / 10.3 N m; 12 / 27.8 N m
+    tr.wrist_limits = WRIST_ARMS["franka"].to_dict()
+    assert tr.summary()[-1].endswith("the franka's limits 96.3 N, 10.3 N m, 0.623 m/s, 2.465 rad/s at the flange (servo peak 1.17x its force or torque limit)")
+
+
 def test_steps_on_the_track_and_the_frames_the_last_step_holds():
     tr = _trace([0] * 5, [0] * 5, [1] * 5, [0.02, 0.001, 0.002, 0.03, 0.001])
     assert tr.on_track() == [(1, 2), (4, 4)]
@@ -94,6 +108,8 @@ def test_trace_of_the_hold_policy_matches_evaluate(bundle, tmp_path):
     assert tr.target_height.max() > 0.09 and tr.height.max() < 0.02
     assert tr.how().startswith("never lifted")
     assert tr.held_frames == 0  # the episode runs the whole reference
+    assert tr.wrist_force.shape == tr.wrist_speed.shape == (tr.steps, 6) and tr.wrist_slide.sum() == 3
+    assert tr.wrist_limits is None and "(the wrist unlimited; its servo peak is" in tr.summary()[-1]  # the default wrist
     png = render_strip(bundle, tr, tmp_path / "strip.png", frames=3, size=(160, 120))
     from PIL import Image
 

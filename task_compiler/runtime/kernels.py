@@ -57,18 +57,24 @@ def control_step(m: mujoco.MjModel, d: mujoco.MjData, substeps: int, bias_dofs: 
             mujoco.mj_step1(m, d)
 
 
+def wrist_actuators(model: mujoco.MjModel, manifest: dict) -> list[int]:
+    """The actuators of the manifest's six wrist joints (``robot.wrist_joints``), in actuator order."""
+    wrist = {model.joint(j).id for j in manifest["robot"].get("wrist_joints", [])}
+    return [a for a in range(model.nu) if model.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT and model.actuator_trnid[a, 0] in wrist]
+
+
 def wrist_rate_groups(model: mujoco.MjModel, manifest: dict, control_dt: float) -> list[tuple[np.ndarray, float]]:
     """The wrist's rate limit from the manifest's ``robot.wrist_limits`` (v8: ``speed_m_s``,
     ``turn_rad_s``): (slide actuator indices, largest step [m]) and (hinge actuator indices,
     largest step [rad]) per control step; [] where the bundle sets none (TCDM's profile, an
     unlimited wrist, bundles of schema 7 and older)."""
     lim = manifest["robot"].get("wrist_limits") or {}
-    wrist = {model.joint(j).id for j in manifest["robot"].get("wrist_joints", [])}
+    wrist = wrist_actuators(model, manifest)
     groups = []
     for key, kind in (("speed_m_s", mujoco.mjtJoint.mjJNT_SLIDE), ("turn_rad_s", mujoco.mjtJoint.mjJNT_HINGE)):
         if lim.get(key) is None:
             continue
-        acts = [a for a in range(model.nu) if model.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT and model.actuator_trnid[a, 0] in wrist and model.jnt_type[model.actuator_trnid[a, 0]] == kind]
+        acts = [a for a in wrist if model.jnt_type[model.actuator_trnid[a, 0]] == kind]
         if acts:
             groups.append((np.array(acts, dtype=int), float(lim[key]) * control_dt))
     return groups

@@ -10,8 +10,10 @@ holds the object (the pre-grasp reached: contacts and fingertip distances at ste
 reward terms' means before and after that step; the steps on the track; and, where TCDM's metric
 counts more reference frames than the episode ran (a task file whose ``length`` is shorter than
 its frames, as duck_lift's 21 of 38, or an episode ended early), how the last step's position,
-which stands for all of those frames, scores against them. ``render_strip`` draws frames of the episode
-with the reference position as a green ball.
+which stands for all of those frames, scores against them; and what the wrist took: its servos'
+peak forces and torques and its joints' peak speeds, beside the limits of the arm it was compiled
+for (``robot.wrist_limits``), which says whether the policy's motion is one an arm can play.
+``render_strip`` draws frames of the episode with the reference position as a green ball.
 """
 
 from __future__ import annotations
@@ -50,6 +52,12 @@ class Trace:
     start_tip_distance: float  # nearest fingertip to the object there [m]
     start_error: float  # the object's distance there from the first tracked frame (frame 1) [m]
     qpos: list[np.ndarray] = field(default_factory=list)  # each step's full qpos (for pictures)
+    # the wrist's six servos, each step: |force| [N for slides, N m for hinges] and |joint speed|
+    # [m/s, rad/s], and the joint kinds (True: a slide); the limits of the arm it was compiled for
+    wrist_force: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    wrist_speed: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    wrist_slide: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    wrist_limits: dict | None = None
     # TCDM's metric counts every reference frame after the first; frames past the episode's last
     # step (a task file whose length is shorter than its frames, or an episode ended early) are
     # held against the last step's object position (``ErrorTracker``)
@@ -116,7 +124,35 @@ class Trace:
                 f"error {self.dx[sl].mean() * 1000:.1f} mm, rotation {np.degrees(self.rot[sl].mean()):.1f} deg, hand contacts {self.hand_contacts[sl].mean():.1f}"
             )
         lines.append(f"lift: object highest {self.height.max() * 1000:.1f} mm, target highest {self.target_height.max() * 1000:.1f} mm")
+        if self.wrist_force.size:
+            lines.append(self.wrist_line())
         return lines
+
+    def wrist_line(self) -> str:
+        """The wrist's peak servo forces and joint speeds, slides then hinges, beside the arm's limits."""
+        f, v, sl = self.wrist_force.max(axis=0), self.wrist_speed.max(axis=0), self.wrist_slide
+
+        def each(x, unit):
+            return " / ".join(f"{a:.1f}" if unit[0] == "N" else f"{a:.2f}" for a in x) + f" {unit}"
+
+        line = f"wrist: peak servo force {each(f[sl], 'N')} (slides), torque {each(f[~sl], 'N m')} (hinges); peak joint speed {each(v[sl], 'm/s')}, {each(v[~sl], 'rad/s')}"
+        lim = self.wrist_limits
+        if lim:
+            line += (
+                f"; the {lim['arm']}'s limits {lim['force_n']:g} N, {lim['torque_nm']:g} N m, {lim['speed_m_s']:g} m/s, {lim['turn_rad_s']:g} rad/s at the flange"
+                f" (servo peak {self.servo_peak_of(lim['force_n'], lim['torque_nm']):.2f}x its force or torque limit)"
+            )
+        else:
+            from task_compiler.robots.wrist import WRIST_ARMS
+
+            ratios = ", ".join(f"{self.servo_peak_of(a.force, a.torque):.1f}x the {name}'s" for name, a in WRIST_ARMS.items())
+            line += f" (the wrist unlimited; its servo peak is {ratios} force or torque limit)"
+        return line
+
+    def servo_peak_of(self, force: float, torque: float) -> float:
+        """The wrist servos' peak as a share of an arm's force (slides) and torque (hinges) limits."""
+        f, sl = self.wrist_force.max(axis=0), self.wrist_slide
+        return float(max(f[sl].max() / force if sl.any() else 0.0, f[~sl].max() / torque if (~sl).any() else 0.0))
 
 
 def trace_episode(bundle, policy: str | Path | None, pregrasp: str = "auto", seed: int = 0) -> Trace:
@@ -137,6 +173,11 @@ def trace_episode(bundle, policy: str | Path | None, pregrasp: str = "auto", see
     rows: dict[str, list] = {k: [] for k in ("dx", "rot", "reward", "object_term", "lifted", "height", "target_height", "hand_contacts", "table_contacts", "tip_distance")}
     tip_geoms = [m.geom(v[1]).id for v in env.bundle.manifest["robot"]["fingertips"].values()]  # (site, geom) per finger
     obj_geoms = np.flatnonzero(obj)
+    from task_compiler.runtime.kernels import wrist_actuators
+
+    wrist = wrist_actuators(m, env.bundle.manifest)
+    wrist_dof = np.array([m.jnt_dofadr[m.actuator_trnid[a, 0]] for a in wrist], dtype=int)
+    wrist_force, wrist_speed = [], []
 
     def contacts_and_tip() -> tuple[int, int, float]:
         g1, g2 = d.contact.geom1[: d.ncon], d.contact.geom2[: d.ncon]
@@ -170,6 +211,8 @@ def trace_episode(bundle, policy: str | Path | None, pregrasp: str = "auto", see
         rows["table_contacts"].append(n_table)
         rows["tip_distance"].append(tip)
         qpos.append(d.qpos.copy())
+        wrist_force.append(np.abs(d.actuator_force[wrist]))
+        wrist_speed.append(np.abs(d.qvel[wrist_dof]))
         if term and not trunc and env.t < env.length - 1:
             end = f"terminated at step {env.t}: object {info['step_obj_err'] * 1000:.0f} mm from the reference"
     held = env.tracker.distances()[len(rows["dx"]) :]  # the frames no step reached
@@ -189,6 +232,10 @@ def trace_episode(bundle, policy: str | Path | None, pregrasp: str = "auto", see
         held_frames=len(held),
         held_hits=int(np.count_nonzero(held <= SUCCESS_THRESH)),
         held_error=float(held.mean()) if len(held) else 0.0,
+        wrist_force=np.asarray(wrist_force).reshape(len(wrist_force), len(wrist)),
+        wrist_speed=np.asarray(wrist_speed).reshape(len(wrist_speed), len(wrist)),
+        wrist_slide=np.array([m.jnt_type[m.actuator_trnid[a, 0]] == mujoco.mjtJoint.mjJNT_SLIDE for a in wrist], dtype=bool),
+        wrist_limits=env.bundle.manifest["robot"].get("wrist_limits") or None,
     )
 
 
