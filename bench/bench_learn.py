@@ -69,6 +69,7 @@ class Variant:
     seed: int = 0
     clearance: float | None = None  # compile --pregrasp-clearance [m]
     init_from: str | None = None  # a run's name: start from its newest checkpoint (train --init-policy)
+    curriculum: tuple[float, int] | None = None  # train --wrist-curriculum K0,STEPS
 
 
 def run_name(task: str, preset: str = "pgdm", v: Variant = Variant()) -> str:
@@ -80,6 +81,7 @@ def run_name(task: str, preset: str = "pgdm", v: Variant = Variant()) -> str:
     parts = [task] + ([v.robot] if v.robot else []) + (["compiler"] if v.fidelity == "compiler" else []) + ([f"wrist-{v.wrist_arm}"] if v.wrist_arm else [])
     parts += ([f"{v.tcdm_start}-start"] if v.tcdm_start not in (None, "as-stored") else []) + (["retimed"] if v.retime else [])
     parts += ([f"clearance-{v.clearance * 1000:g}mm"] if v.clearance is not None else []) + ([f"seed{v.seed}"] if v.seed else [])
+    parts += [f"curriculum-{v.curriculum[0]:g}x-{v.curriculum[1] / 1e6:g}M"] if v.curriculum else []
     parts += [f"from-{v.init_from}"] if v.init_from else []
     if preset == "pgdm" and len(parts) == 1:
         return task
@@ -212,6 +214,7 @@ def run(
         target = min(steps, done + chunk, next(m for m in marks + [steps] if m > done))
         cfg = TrainConfig(bundle=str(bundle), steps=target, seed=v.seed, out=str(out), resume=done > 0, progress=False, eval_every=10**9, checkpoint_every=chunk, ppo=preset_config(preset))
         cfg.init_policy = str(init) if init is not None and done == 0 else None
+        cfg.wrist_curriculum = v.curriculum
         policy = train(cfg)
         done = target
         res = evaluate(bundle, policy, episodes=episodes, pregrasp=pregrasp)
@@ -245,6 +248,9 @@ def run(
     if init is not None:  # the steps count this run's; the policy it started from had trained init's
         record["init_from"] = {"run": v.init_from, "checkpoint": init.name, "steps": checkpoint_steps(init)}
         record["profile"] += f", started from {v.init_from}'s policy at {checkpoint_steps(init) / 1e6:.2f}M steps"
+    if v.curriculum:
+        record["wrist_curriculum"] = {"start_scale": v.curriculum[0], "span_steps": v.curriculum[1]}
+        record["profile"] += f", the wrist's limits {v.curriculum[0]:g}x at first, the arm's own from {v.curriculum[1] / 1e6:g}M"
     if keep is not None:
         write_json(keep / f"{name}.json", section_record(record))
     if paper:
@@ -484,6 +490,8 @@ def refigure(results: Path) -> None:
 
 
 def main() -> None:
+    from task_compiler.cli_args import curriculum
+
     ap = argparse.ArgumentParser()
     ap.add_argument("--refigure", action="store_true", help="redo the kept records' figures from their checkpoints (bench/results), training nothing")
     ap.add_argument("--tasks", default=",".join(TASKS))
@@ -501,6 +509,7 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0, help="the run's seed (0: the benchmark's runs; another: a run named <...>-seed<N>)")
     ap.add_argument("--seeds", action="store_true", help="write each task's mean over its seeds' kept records (bench/results/learn/seeds-<preset>-<task>.json), training nothing")
     ap.add_argument("--init-from", metavar="RUN", help="fine-tune: start from the newest checkpoint of the run RUN (under --keep, --work/runs or bench/results/learn); a run named <...>-from-RUN")
+    ap.add_argument("--wrist-curriculum", type=curriculum, metavar="K0,STEPS", help="train --wrist-curriculum (with --wrist-arm); a run named <...>-curriculum-K0x-<M>M")
     ap.add_argument("--chunk", type=int, default=CHUNK, help="steps between checkpoints (and kept copies)")
     ap.add_argument("--hold", type=int, default=0, help="stop once the success has held the line (90 %% of Table 4's, else 90 %%) at every checkpoint over this many steps (0: train to --steps)")
     ap.add_argument("--work", help="folder for bundles and runs (default: a temporary one)")
@@ -515,7 +524,7 @@ def main() -> None:
         work = Path(args.work) if args.work else Path(tmp)
         for task in args.tasks.split(","):
             keep = Path(args.keep) if args.keep else None
-            v = Variant(args.robot, args.fidelity, args.wrist_arm, args.tcdm_start_velocity, args.retime, args.seed, args.pregrasp_clearance, args.init_from)
+            v = Variant(args.robot, args.fidelity, args.wrist_arm, args.tcdm_start_velocity, args.retime, args.seed, args.pregrasp_clearance, args.init_from, args.wrist_curriculum)
             run(task, args.steps, args.minutes, work, args.episodes, keep, args.window, args.preset, args.chunk, v, args.hold)
 
 

@@ -292,6 +292,7 @@ def cmd_train(args) -> int:
         resume=args.resume,
         overwrite=args.overwrite,
         init_policy=args.init_policy,
+        wrist_curriculum=args.wrist_curriculum,
         vec_env=args.vec_env,
         ppo=ppo,
     )

@@ -243,6 +243,7 @@ def _add_train(sub) -> None:
     sp.add_argument("--resume", action="store_true", help="continue from the run folder's latest checkpoint")
     sp.add_argument("--overwrite", action="store_true", help="start anew in a run folder that holds a run (its policy, checkpoints and logs are removed)")
     sp.add_argument("--init-policy", metavar="ZIP", help="start from this policy (policy.zip or a checkpoint; same robot): fine-tuning, e.g. within an arm's limits (--wrist-arm)")
+    sp.add_argument("--wrist-curriculum", type=curriculum, metavar="K0,STEPS", help="the wrist's arm limits (compile --wrist-arm) times K0 at first, down to the arm's own by STEPS (geometric)")
     sp.add_argument("--no-warm-start", action="store_true", help="do not start the policy mean at the pre-grasp")
     sp.add_argument("--preset", default="pgdm", help="PPO settings by name (pgdm: the paper's Table 3; fast: the fork's trainer, normalised observations, a KL-adapted rate; docs/learning.md)")
     sp.add_argument(
@@ -254,6 +255,15 @@ def _add_train(sub) -> None:
         help="override one PPO setting (repeatable): learning_rate=3e-4, normalize_obs=true, state_dependent_std=true, net_arch=400,300",
     )
     sp.add_argument("--plot", action="store_true", help="write learning_curves.png at the end")
+
+
+def curriculum(text: str) -> tuple[float, int]:
+    """``--wrist-curriculum 20,1000000``: (start scale, span in env steps)."""
+    try:
+        k0, span = text.split(",")
+        return float(k0), int(float(span))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not K0,STEPS (e.g. 20,1000000)") from None
 
 
 def _box(text: str) -> tuple[float, float]:

@@ -132,6 +132,7 @@ def test_run_names_say_what_differs_from_the_benchmarks_runs():
     assert run_name("duck-lift", "fast", Variant(fidelity="compiler", wrist_arm="franka", clearance=0.001, seed=2)) == "fast-duck-lift-compiler-wrist-franka-clearance-1mm-seed2"
     assert run_name("dmanus-crackerbox", "fast+normalize_reward=true", Variant(tcdm_start="rest")) == "fast-normalize_reward-true-dmanus-crackerbox-rest-start"
     assert run_name("dmanus-sim2real", "fast", Variant(wrist_arm="ur5", init_from="fast-dmanus-sim2real")) == "fast-dmanus-sim2real-wrist-ur5-from-fast-dmanus-sim2real"
+    assert run_name("duck-lift", "fast", Variant(fidelity="compiler", wrist_arm="franka", curriculum=(20.0, 1_000_000))) == "fast-duck-lift-compiler-wrist-franka-curriculum-20x-1M"
 
 
 def test_init_from_takes_the_runs_newest_checkpoint_kept_first(tmp_path):

@@ -3,6 +3,7 @@ compiled scene, recorded in the manifest, chosen by the task file."""
 
 from __future__ import annotations
 
+import copy
 import json
 from pathlib import Path
 
@@ -212,3 +213,52 @@ def test_compile_wrist_arm_overrides_the_task_and_limits_the_tcdm_profiles_wrist
     before = limited.data.ctrl.copy()
     limited.step(np.ones(limited.model.nu, dtype=np.float32))
     assert np.linalg.norm(limited.data.ctrl[slides] - before[slides]) == pytest.approx(ds, rel=1e-9)
+
+
+def test_a_wrist_curriculum_scales_the_arms_limits_in_every_env(franka_sphere, sphere_bundle, tmp_path):
+    """``scale_wrist_limits(k)``: the wrist servos' force and torque limits and the targets' rate
+    limit times k, the fingers' untouched, in TaskEnv and in every env of the batched one; 1 gives
+    the bundle's back; an unlimited wrist stays unlimited. The curriculum's schedule runs from k0
+    down to 1 at its span, and train refuses it on an unlimited wrist."""
+    from task_compiler.errors import EnvStateError, TaskCompilerError
+    from task_compiler.runtime.env import TaskEnv
+    from task_compiler.runtime.kernels import wrist_actuators
+    from task_compiler.runtime.vector import BatchedTaskEnv
+    from task_compiler.train.ppo import TrainConfig, train, wrist_scale
+
+    env = TaskEnv(franka_sphere)
+    acts = wrist_actuators(env.model, env.bundle.manifest)
+    base, steps = env.model.actuator_forcerange.copy(), [s for _, s in env.wrist_rate]
+    env.scale_wrist_limits(4.0)
+    assert np.allclose(env.model.actuator_forcerange[acts], 4.0 * base[acts]) and [s for _, s in env.wrist_rate] == pytest.approx([4.0 * s for s in steps])
+    others = np.setdiff1d(np.arange(env.model.nu), acts)
+    assert np.array_equal(env.model.actuator_forcerange[others], base[others])
+    env.scale_wrist_limits(1.0)
+    assert np.array_equal(env.model.actuator_forcerange, base) and [s for _, s in env.wrist_rate] == pytest.approx(steps)
+    with pytest.raises(EnvStateError, match="at least 1"):
+        env.scale_wrist_limits(0.5)
+    batched = BatchedTaskEnv(franka_sphere, 2)
+    batched.models = [batched.model, copy.copy(batched.model)]  # as a task that draws its object: a model per env
+    batched.scale_wrist_limits(3.0)
+    for mm in batched.models:
+        assert np.allclose(mm.actuator_forcerange[acts], 3.0 * base[acts])
+    free = TaskEnv(sphere_bundle)
+    free.scale_wrist_limits(3.0)
+    assert not free.wrist_rate and not free.model.actuator_forcelimited.any()
+    assert wrist_scale((20.0, 1000), 0) == pytest.approx(20.0) and wrist_scale((20.0, 1000), 500) == pytest.approx(20.0**0.5)
+    assert wrist_scale((20.0, 1000), 1000) == wrist_scale((20.0, 1000), 5000) == wrist_scale(None, 0) == 1.0
+    with pytest.raises(TaskCompilerError, match="the bundle's wrist is unlimited"):
+        train(TrainConfig(bundle=str(sphere_bundle), steps=64, out=str(tmp_path / "run"), wrist_curriculum=(20.0, 1000), progress=False))
+
+
+def test_training_under_a_wrist_curriculum_sets_its_scale_at_each_rollout(franka_sphere, tmp_path):
+    pytest.importorskip("stable_baselines3")
+    from task_compiler.train.plot import read_scalars
+    from task_compiler.train.ppo import PPOConfig, TrainConfig, train
+
+    ppo = PPOConfig(steps_per_iteration=64, batch_size=64, n_epochs=1)
+    cfg = TrainConfig(bundle=str(franka_sphere), steps=192, out=str(tmp_path / "run"), n_envs=2, pregrasp="initialized", eval_every=10**6, eval_episodes=1, progress=False, ppo=ppo)
+    cfg.wrist_curriculum = (16.0, 128)
+    train(cfg)
+    steps, scale = read_scalars(tmp_path / "run" / "tb")["train/wrist_limit_scale"]
+    assert scale == pytest.approx([16.0, 4.0, 1.0], rel=1e-6)  # the rollouts from step 0, 64 and 128: 16 ** (1 - t / 128)

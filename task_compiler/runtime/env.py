@@ -54,7 +54,7 @@ from task_compiler.constants import BASELINES, PREGRASP_MODES  # noqa: F401 - na
 from task_compiler.errors import BundleError, EnvStateError, TaskCompilerError
 from task_compiler.mjutil import apply_couplings, joint_couplings, qpos_adr
 from task_compiler.quat import rotation as quat_rotation
-from task_compiler.runtime.kernels import GOAL_OFFSETS, TIME_FREQS, control_step, goal_time_table, point_velocity, rate_limit, wrist_rate_groups  # noqa: F401 - the env's API
+from task_compiler.runtime.kernels import GOAL_OFFSETS, TIME_FREQS, control_step, goal_time_table, point_velocity, rate_limit, wrist_actuators, wrist_rate_groups  # noqa: F401 - the env's API
 from task_compiler.runtime.randomize import Randomization, load_models, task_draws
 from task_compiler.runtime.reward import ErrorTracker, RewardConstants, mimic_reward
 
@@ -182,6 +182,8 @@ class TaskEnv(gym.Env):
         self._act_joint_qpos = np.array([model.jnt_qposadr[j] for j in model.actuator_trnid[:, 0]])
         #: the wrist targets' rate limit (the arm the wrist stands for; [] for none)
         self.wrist_rate = wrist_rate_groups(model, m, model.opt.timestep * self.substeps)
+        self._wrist_base = (self.wrist_rate, [mm.actuator_forcerange.copy() for mm in self._models])  # scale_wrist_limits' 1x
+        self.wrist_limit_scale = 1.0
 
         nq, k = len(self.robot_qpos_idx), len(kps)
         sizes = [("robot_qpos", nq), ("robot_qvel", nq), ("keypoints", 3 * k), ("object_pos", 3), ("object_quat", 4), ("object_vel", 6), ("goal", 7 * len(GOAL_OFFSETS)), ("time", 8)]
@@ -415,6 +417,24 @@ class TaskEnv(gym.Env):
         new = [name for name, i in PHYSICS_WARNINGS.items() if now[i] > self._warn0[i]]
         self._warn0 = now.copy()
         return new
+
+    def scale_wrist_limits(self, k: float, models: list | None = None) -> None:
+        """The wrist's limits (the arm's force and torque at its servos and its targets' rate
+        limit, ``robot.wrist_limits``) times ``k`` (1: the bundle's), for a curriculum from looser
+        limits to the arm's (``train --wrist-curriculum``); ``models``: more model copies to set
+        (the batched env's). A bundle without limits is left unlimited."""
+        if not self.bundle.manifest["robot"].get("wrist_limits"):
+            return
+        if not (k >= 1.0 and np.isfinite(k)):
+            raise EnvStateError(f"wrist limit scale {k}: it must be a finite number of at least 1", fix="pass a scale >= 1 (1: the arm's own limits)")
+        groups, ranges = self._wrist_base
+        self.wrist_rate = [(idx, step * k) for idx, step in groups]
+        acts = wrist_actuators(self.model, self.bundle.manifest)
+        for mm, base in zip(self._models, ranges, strict=True):
+            mm.actuator_forcerange[acts] = base[acts] * k
+        for mm in models or ():
+            mm.actuator_forcerange[acts] = ranges[0][acts] * k
+        self.wrist_limit_scale = float(k)
 
     def step(self, action):
         if not getattr(self, "_live", False):

@@ -238,6 +238,10 @@ class BatchedTaskEnv(gym.vector.VectorEnv):
         self._was_reset = True
         return self._obs.copy(), {"time_frac": np.zeros(self.num_envs)}
 
+    def scale_wrist_limits(self, k: float) -> None:
+        """TaskEnv's ``scale_wrist_limits`` for every env (the shared model or each env's copy)."""
+        self.ref.scale_wrist_limits(k, [mm for mm in self.models if mm is not self.ref.model])
+
     def step(self, actions):
         r = self.ref
         if not self._was_reset:

@@ -119,12 +119,24 @@ class TrainConfig:
     # policy.zip or checkpoint trained on a bundle with the same observation and action sizes:
     # fine-tuning, e.g. a policy trained on the unlimited wrist continued within an arm's limits)
     init_policy: str | None = None
+    # a curriculum on the wrist's arm limits: (k0, span): the limits times k0 at step 0, shrinking
+    # geometrically to the arm's own (1x) at step ``span`` and kept there (``wrist_scale``)
+    wrist_curriculum: tuple[float, int] | None = None
     progress: bool = True
     ppo: PPOConfig = field(default_factory=PPOConfig)
 
     def __post_init__(self):
         if self.n_envs is None:
             self.n_envs = self.ppo.n_envs
+
+
+def wrist_scale(curriculum: tuple[float, int] | None, steps: int) -> float:
+    """The wrist-limit scale at ``steps`` under ``curriculum`` (k0, span): k0 ** (1 - steps / span)
+    before ``span``, 1 from there on (and with no curriculum)."""
+    if curriculum is None:
+        return 1.0
+    k0, span = curriculum
+    return float(k0 ** max(0.0, 1.0 - steps / span)) if span > 0 else 1.0
 
 
 def _require():
@@ -350,6 +362,18 @@ def _callbacks(cfg: TrainConfig, out: Path, bundle_info: dict[str, Any]):
             self.last = n = self.model.num_timesteps
             save_checkpoint(self.model, out / CHECKPOINTS, cfg, bundle_info, n)
 
+    class WristCurriculum(BaseCallback):
+        """At each rollout's start, the training envs' wrist limits at ``wrist_scale``'s (the
+        evaluation env keeps the arm's own); logged as ``train/wrist_limit_scale``."""
+
+        def _on_rollout_start(self) -> None:
+            k = wrist_scale(cfg.wrist_curriculum, self.model.num_timesteps)
+            self.model.get_env().env_method("scale_wrist_limits", k)
+            self.model.logger.record("train/wrist_limit_scale", k)
+
+        def _on_step(self) -> bool:
+            return True
+
     per_env = lambda n: max(1, n // cfg.n_envs)  # noqa: E731
     # evaluation batched too: one env per evaluation episode (at most 8)
     eval_env = make_vec_env(cfg.bundle, max(1, min(cfg.eval_episodes, 8)), cfg.seed + 10_000, cfg.baseline, cfg.pregrasp, cfg.vec_env)
@@ -360,6 +384,7 @@ def _callbacks(cfg: TrainConfig, out: Path, bundle_info: dict[str, Any]):
         InfoCallback(),
         Progress(),
         VersionedCheckpoint(),
+        *([WristCurriculum()] if cfg.wrist_curriculum else []),
         EvalCallback(eval_env, n_eval_episodes=cfg.eval_episodes, eval_freq=per_env(cfg.eval_every), deterministic=True, log_path=str(out / "eval"), verbose=0),
     ]
     return CallbackList(cbs), eval_env
@@ -614,6 +639,12 @@ def train(cfg: TrainConfig) -> Path:
     if cfg.pregrasp == "auto":
         cfg.pregrasp = trained_from or default_pregrasp(b)
     TaskEnv(b, pregrasp=cfg.pregrasp, baseline=cfg.baseline)  # fail fast on a missing array
+    if cfg.wrist_curriculum is not None:
+        k0, span = cfg.wrist_curriculum
+        if not b.manifest["robot"].get("wrist_limits"):
+            raise TaskCompilerError("--wrist-curriculum: the bundle's wrist is unlimited", where=bundle_path, fix="compile the task within an arm's limits (compile --wrist-arm franka|ur5)")
+        if not (k0 >= 1.0 and np.isfinite(k0)) or span < 1:
+            raise TaskCompilerError(f"--wrist-curriculum {k0:g},{span}: the start scale must be at least 1 and the span at least 1 step", fix="e.g. --wrist-curriculum 20,1000000")
     _torch_threads()
     out = Path(cfg.out)
     if out.exists() and not out.is_dir():

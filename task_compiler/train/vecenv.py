@@ -65,6 +65,10 @@ class BatchedVecEnv(VecEnv):
         raise AttributeError("the batched env's simulations share one task: set attributes on the BatchedTaskEnv itself")
 
     def env_method(self, method_name: str, *args, indices=None, **kwargs) -> list[Any]:
+        """A method of the batched env's own (``scale_wrist_limits``: once, for every env), else the
+        shared TaskEnv's, once per index."""
+        if method_name in ("scale_wrist_limits",):
+            return [getattr(self.env, method_name)(*args, **kwargs)] * len(self._indices(indices))
         return [getattr(self.env.ref, method_name)(*args, **kwargs) for _ in self._indices(indices)]
 
     def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
