@@ -56,6 +56,12 @@ CASES = {
     "dmanus-sim2real-ur5": Case("dmanus_sim2real", kept="fast-dmanus-sim2real-wrist-ur5", wrist_arm="ur5", arms=("ur5",)),
     "dmanus-sim2real-ur5-retimed": Case("dmanus_sim2real", kept="fast-dmanus-sim2real-wrist-ur5-retimed", wrist_arm="ur5", arms=("ur5",), retime=True),
     "dmanus-crackerbox-ur5-retimed": Case("dmanus_crackerbox", kept="fast-dmanus-crackerbox-wrist-ur5-retimed", wrist_arm="ur5", arms=("ur5",), retime=True),
+    "dmanus-crackerbox-ur5-retimed-curriculum": Case(
+        "dmanus_crackerbox", kept="fast-dmanus-crackerbox-wrist-ur5-retimed-curriculum-10x-1M-from-fast-dmanus-crackerbox", wrist_arm="ur5", arms=("ur5",), retime=True
+    ),
+    "dmanus-sim2real-ur5-retimed-curriculum": Case(
+        "dmanus_sim2real", kept="fast-dmanus-sim2real-wrist-ur5-retimed-curriculum-10x-1M-from-fast-dmanus-sim2real", wrist_arm="ur5", arms=("ur5",), retime=True
+    ),
     "duck-lift": Case("duck_lift", kept="fast-fixedlr-duck-lift"),
     "banana-pass1-leap": Case("banana_pass1", robot="leap", plan=True, wrist_arm="franka"),
 }
@@ -127,7 +133,7 @@ def main() -> None:
                 s = pb.summary()
                 s.pop("randomization", None)
                 r = s["replay"]
-                row = {"case": case, "bundle": f"{b.task_id}/{b.robot}/{b.version}", "policy": str(policy.relative_to(REPO)) if policy else "hold", "seconds": round(time.perf_counter() - t0, 1), **s}
+                row = {"case": case, "bundle": f"{b.task_id}/{b.robot}/{b.version}", **s, "policy": str(policy.relative_to(REPO)) if policy else "hold", "seconds": round(time.perf_counter() - t0, 1)}
                 rows.append(row)
                 w = r["wrist_error"]
                 print(
