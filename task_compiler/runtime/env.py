@@ -183,7 +183,6 @@ class TaskEnv(gym.Env):
         #: the wrist targets' rate limit (the arm the wrist stands for; [] for none)
         self.wrist_rate = wrist_rate_groups(model, m, model.opt.timestep * self.substeps)
         self._wrist_base = (self.wrist_rate, [mm.actuator_forcerange.copy() for mm in self._models])  # scale_wrist_limits' 1x
-        self.wrist_limit_scale = 1.0
 
         nq, k = len(self.robot_qpos_idx), len(kps)
         sizes = [("robot_qpos", nq), ("robot_qvel", nq), ("keypoints", 3 * k), ("object_pos", 3), ("object_quat", 4), ("object_vel", 6), ("goal", 7 * len(GOAL_OFFSETS)), ("time", 8)]
@@ -434,7 +433,6 @@ class TaskEnv(gym.Env):
             mm.actuator_forcerange[acts] = base[acts] * k
         for mm in models or ():
             mm.actuator_forcerange[acts] = ranges[0][acts] * k
-        self.wrist_limit_scale = float(k)
 
     def step(self, action):
         if not getattr(self, "_live", False):
