@@ -52,12 +52,14 @@ def test_composed_scene_keeps_the_hand(dmanus_bundle, hold_playback):
 
 @pytest.mark.slow
 def test_ik_track_is_continuous_and_within_limits(hold_playback):
-    """The arm's joints reach every wrist pose (the IK's own figure), move at most their
-    velocity limit per control step, and keep off their position limits."""
+    """The arm's joints reach every wrist pose (the IK's own figure), move at most their share
+    of the velocity limit per control step, and keep off their position limits."""
+    from task_compiler.playback.ik import VELOCITY_SHARE
+
     pb = hold_playback
     assert pb.solved.pos_err.max() < 1e-4 and pb.solved.rot_err.max() < np.radians(0.01)
     step = np.abs(np.diff(pb.solved.q, axis=0)).max(axis=0)
-    assert np.all(step <= np.array(pb.composed.arm.velocity) * pb.rollout.dt + 1e-9)
+    assert np.all(step <= VELOCITY_SHARE * np.array(pb.composed.arm.velocity) * pb.rollout.dt + 1e-9)
     rng = pb.composed.model.jnt_range[pb.composed.model.joint("arm/panda_joint1").id :][:7]
     assert np.all(pb.solved.q > rng[:, 0]) and np.all(pb.solved.q < rng[:, 1])
     # the IK model's mount site and the composed scene's hand agree: same kinematics
@@ -87,7 +89,7 @@ def test_cli_writes_the_trajectory(dmanus_bundle, tmp_path, capsys):
     text = capsys.readouterr().out
     assert "wrist tracking:" in text and "limits exceeded:" in text
     doc = json.loads((out / "trajectory.json").read_text())
-    assert doc["format"] == "task-compiler-playback" and doc["format_version"] == 3 and doc["arm"]["adapter_m"] == 0.0 and doc["arm"]["mount"] == "axial"
+    assert doc["format"] == "task-compiler-playback" and doc["format_version"] == 4 and doc["arm"]["adapter_m"] == 0.0 and doc["arm"]["mount"] == "axial"
     assert doc["arm"]["joints"] == [f"panda_joint{i}" for i in range(1, 8)]
     times = [p["time"] for p in doc["points"]]
     assert times[0] == 0.0 and np.allclose(np.diff(times), doc["control_dt"])
@@ -95,6 +97,9 @@ def test_cli_writes_the_trajectory(dmanus_bundle, tmp_path, capsys):
     z = np.load(out / "trajectory.npz")
     assert z["arm_q"].shape == (len(times), 7) and z["hand_targets"].shape == (len(times), 10)
     assert np.allclose(z["arm_q"][0], doc["start"]["arm_q"])
+    # the velocities are the spline's at its points: central differences, at rest at both ends
+    dt = doc["control_dt"]
+    assert np.allclose(z["arm_qd"][1:-1], (z["arm_q"][2:] - z["arm_q"][:-2]) / (2 * dt)) and not z["arm_qd"][[0, -1]].any()
     rep = json.loads((out / "report.json").read_text())
     assert rep["base_search"] and set(rep) >= {"replay", "floating", "ik", "trajectory", "limits_exceeded"}
     assert mujoco.MjModel.from_xml_string((out / "scene.xml").read_text()).nu == 7 + 10
@@ -231,3 +236,44 @@ def test_an_adapter_moves_the_hand_out_along_the_flange_and_weighs_its_aluminium
     assert c.model.body_mass[spacer] == pytest.approx(2700 * np.pi * 0.03**2 * 0.05, rel=1e-6)
     with pytest.raises(SystemExit):
         main(["playback", str(dmanus_bundle.path), "hold", "--adapter", "-5", "--out", "x"])
+
+
+def test_the_arm_follows_a_spline_through_its_points_with_no_corner():
+    """The replay's targets pass through every point, with one velocity on both sides of it (a
+    piecewise-linear target would jump there), starting and ending at rest."""
+    from task_compiler.playback.replay import hermite, knot_velocities, sampled
+
+    rng = np.random.default_rng(0)
+    q, dt = np.cumsum(rng.normal(size=(6, 3)) * 0.02, axis=0), 0.04
+    v = knot_velocities(q, dt)
+    for k in range(len(q) - 1):
+        p0, v0, _ = hermite(q, v, dt, k, 0.0)
+        p1, v1, _ = hermite(q, v, dt, k, 1.0)
+        assert np.allclose(p0, q[k]) and np.allclose(p1, q[k + 1])
+        assert np.allclose(v0, v[k]) and np.allclose(v1, v[k + 1])
+    pos, vel, acc = sampled(q, dt, 10)
+    assert pos.shape == (50, 3) and np.allclose(pos[9::10], q[1:]) and np.allclose(vel[-1], 0.0)
+    # the velocity is continuous: no step between physics steps larger than the acceleration allows
+    assert np.all(np.abs(np.diff(vel, axis=0)) <= np.abs(acc).max() * dt / 10 * 1.01)
+
+
+def test_the_base_search_tries_each_branch_of_the_arms_ik():
+    """The UR5's base search solves each candidate from both wrist branches and keeps the one it
+    reports; the posture it starts from stays on its branch (joint 5's sign)."""
+    from task_compiler.playback.arms import arm_spec, start_postures
+    from task_compiler.playback.ik import place_base, solve_track
+    from task_compiler.playback.scene import Base, arm_ik_model
+
+    spec = arm_spec("ur5")
+    assert len(start_postures(spec)) == 2 and start_postures(spec)[1][4] == -spec.ready[4]
+    model = arm_ik_model(spec, np.eye(4), (0.5, np.zeros(3)))
+    base = Base(0.5, 0.0, 0.0, np.pi)
+    T = np.eye(4)
+    T[:3, :3] = np.diag([1.0, -1.0, -1.0])  # the flange pointing down, 0.3 m over the table
+    T[:3, 3] = [0.1, 0.0, 0.3]
+    poses = np.repeat(T[None], 3, axis=0)
+    for q0 in start_postures(spec):
+        s = solve_track(model, spec, base, poses, 0.04, q0=np.array(q0))
+        assert s.worst[0] < 1e-3 and np.sign(s.q[-1][4]) == np.sign(q0[4])
+    chosen, q0, rows = place_base(model, spec, poses, np.eye(4), 0.04, candidates=[base])
+    assert chosen == base and {r["branch"] for r in rows} == {0, 1} and q0 in start_postures(spec)

@@ -47,6 +47,10 @@ class ArmSpec:
     armature: float  # rotor inertia, kg m^2
     damping: float  # joint damping, N m s/rad
     ready: tuple[float, ...]  # a posture IK starts from
+    #: more start postures the base search tries, each on another branch of the arm's IK (the
+    #: UR5's ready posture with joint 5 negated: its other wrist branch, whose wrist links lie
+    #: on the other side of the flange; IK does not cross the singularity at joint 5 = 0)
+    branches: tuple[tuple[float, ...], ...] = ()
     drop_bodies: tuple[str, ...] = ()  # the arm's own end effector, removed
     licence: str = "BSD-3-Clause (example-robot-data)"
     sources: str = ""
@@ -84,9 +88,15 @@ ARMS: dict[str, ArmSpec] = {
         armature=0.1,
         damping=0.0,
         ready=(0.0, -1.571, 1.571, -1.571, -1.571, 0.0),
+        branches=((0.0, -1.571, 1.571, -1.571, 1.571, 0.0),),
         sources="URDF: example-robot-data 6.0.0; gains, armature: MuJoCo Menagerie ur5e.xml",
     ),
 }
+
+
+def start_postures(arm: ArmSpec) -> tuple[tuple[float, ...], ...]:
+    """The postures IK starts from: the ready one, then one per further branch."""
+    return (arm.ready, *arm.branches)
 
 
 def arm_spec(name: str) -> ArmSpec:

@@ -4,9 +4,10 @@ mink on the arm's MuJoCo model, not pink or placo on its URDF: the model is the 
 simulates (MuJoCo's import of the same URDF), so the IK's forward kinematics and the replay's
 agree to the last digit, and mink's limits are the ones we need. Each control step is a
 differential-IK solve from the previous step's solution (continuous by construction: no branch
-can flip between frames) with the joints' position ranges (a margin kept) and their velocity
-limits over the control period as hard limits, and a small posture cost that takes up the
-Panda's redundancy. The first frame is solved from the arm's ready posture without the velocity
+can flip between frames) with the joints' position ranges (a margin kept) and ``VELOCITY_SHARE``
+of their velocity limits over the control period as hard limits, and a small posture cost toward the start
+posture that takes up the Panda's redundancy. The first frame is solved from a start posture (the
+arm's ready one, or one on another branch of its IK, ``ArmSpec.branches``) without the velocity
 limit: the robot moves there before the playback starts.
 """
 
@@ -17,11 +18,15 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from task_compiler.playback.arms import ArmSpec
+from task_compiler.playback.arms import ArmSpec, start_postures
 from task_compiler.playback.scene import MOUNT_SITE, Base
 
 #: the position margin kept from each joint's range [rad]
 JOINT_MARGIN = 0.05
+#: the share of each joint's velocity limit a step between two frames may take: the spline the
+#: replay (and a robot's trajectory controller) runs through the frames overshoots a step's
+#: speed where its neighbours are slower, by up to half of it
+VELOCITY_SHARE = 0.75
 ITERS = 10  # solves per control step
 #: the share of each joint's torque limit that holding the hand up may take at a chosen base
 GRAVITY_SHARE = 0.6
@@ -60,13 +65,14 @@ def solve_track(model: mujoco.MjModel, arm: ArmSpec, base: Base, targets: np.nda
 
     Tb_inv = np.linalg.inv(base.matrix())
     local = np.einsum("ij,tjk->tik", Tb_inv, targets)
+    start = np.array(arm.ready if q0 is None else q0, dtype=float)
     conf = mink.Configuration(model)
-    conf.update(np.array(arm.ready if q0 is None else q0, dtype=float))
+    conf.update(start)
     frame = mink.FrameTask(MOUNT_SITE, "site", position_cost=1.0, orientation_cost=0.5, lm_damping=1e-3)
     posture = mink.PostureTask(model, cost=1e-3)
-    posture.set_target(np.array(arm.ready, dtype=float))
+    posture.set_target(start)
     limits_pos = [mink.ConfigurationLimit(model, gain=0.5, min_distance_from_limits=JOINT_MARGIN)]
-    vel = mink.VelocityLimit(model, dict(zip(arm.joints, arm.velocity)))
+    vel = mink.VelocityLimit(model, {j: VELOCITY_SHARE * v for j, v in zip(arm.joints, arm.velocity)})
     site = model.site(MOUNT_SITE).id
     qs, pe, re = [], [], []
     for t, T in enumerate(local):
@@ -91,41 +97,50 @@ def solve_track(model: mujoco.MjModel, arm: ArmSpec, base: Base, targets: np.nda
     return Solved(q, np.array(pe), np.array(re), margin)
 
 
-def place_base(model: mujoco.MjModel, arm: ArmSpec, targets: np.ndarray, mount: np.ndarray, dt: float, candidates: list[Base] | None = None, every: int = 4, contacts=None) -> tuple[Base, list[dict]]:
-    """The base placement from which the whole track is reached with the most joint margin:
-    each candidate solves every ``every``-th frame (the velocity limit scaled to match); of those
-    that reach every frame (below 1 mm and 1 degree) with no arm link touching the table or the
-    hand (``contacts(base, postures)`` counts them), the one that holds the hand up within
+def place_base(
+    model: mujoco.MjModel, arm: ArmSpec, targets: np.ndarray, mount: np.ndarray, dt: float, candidates: list[Base] | None = None, every: int = 4, contacts=None
+) -> tuple[Base, tuple[float, ...], list[dict]]:
+    """The base placement and start posture from which the whole track is reached with the most
+    joint margin: each candidate base solves every ``every``-th frame (the velocity limit scaled
+    to match) from each of the arm's start postures (``start_postures``: one per IK branch); of
+    those that reach every frame (below 1 mm and 1 degree) with no arm link touching the table or
+    the hand (``contacts(base, postures)`` counts them), the one that holds the hand up within
     ``GRAVITY_SHARE`` of each joint's torque, then with the largest joint margin, then the
-    slowest joints, wins (where none does: the smallest error). Returns it and every candidate's
-    figures."""
+    slowest joints, wins. Where none does: of those that reach every frame, the one with the
+    fewest such postures, else the smallest error. Returns the base, the start posture and every
+    try's figures."""
     cands = candidates or default_candidates(targets, mount)
+    postures = start_postures(arm)
     sub = targets[::every]
     rows = []
     for b in cands:
-        s = solve_track(model, arm, b, sub, dt * every, iters=6)
-        pe, re = s.worst
-        speed = float(np.abs(np.diff(s.q, axis=0)).max() / (dt * every)) if len(s.q) > 1 else 0.0
-        rows.append(
-            {
-                "base": b.as_list(),
-                "pos_err_mm": 1000 * pe,
-                "rot_err_deg": float(np.degrees(re)),
-                "margin_rad": s.margin,
-                "peak_speed_rad_s": speed,
-                "gravity_torque_of_limit": gravity_torque(model, arm, s.q),
-                "arm_contacts": contacts(b, s.q) if contacts is not None else 0,
-            }
-        )
-    ok = [r for r in rows if r["pos_err_mm"] < 1.0 and r["rot_err_deg"] < 1.0 and r["arm_contacts"] == 0]
+        for branch, q0 in enumerate(postures):
+            s = solve_track(model, arm, b, sub, dt * every, q0=np.array(q0), iters=6)
+            pe, re = s.worst
+            speed = float(np.abs(np.diff(s.q, axis=0)).max() / (dt * every)) if len(s.q) > 1 else 0.0
+            rows.append(
+                {
+                    "base": b.as_list(),
+                    "branch": branch,
+                    "pos_err_mm": 1000 * pe,
+                    "rot_err_deg": float(np.degrees(re)),
+                    "margin_rad": s.margin,
+                    "peak_speed_rad_s": speed,
+                    "gravity_torque_of_limit": gravity_torque(model, arm, s.q),
+                    "arm_contacts": contacts(b, s.q) if contacts is not None else 0,
+                }
+            )
+    reach = [r for r in rows if r["pos_err_mm"] < 1.0 and r["rot_err_deg"] < 1.0]
+    ok = [r for r in reach if r["arm_contacts"] == 0]
     # holding the hand up within 60 % of every joint's torque first, then the most joint margin,
     # then the slowest joints (the smallest accelerations follow)
-    best = (
-        max(ok, key=lambda r: (r["gravity_torque_of_limit"] < GRAVITY_SHARE, round(r["margin_rad"], 2), -r["peak_speed_rad_s"]))
-        if ok
-        else min(rows, key=lambda r: r["pos_err_mm"] + 10 * r["rot_err_deg"])
-    )
-    return Base(*best["base"]), rows
+    if ok:
+        best = max(ok, key=lambda r: (r["gravity_torque_of_limit"] < GRAVITY_SHARE, round(r["margin_rad"], 2), -r["peak_speed_rad_s"]))
+    elif reach:
+        best = min(reach, key=lambda r: (r["arm_contacts"], -round(r["margin_rad"], 2)))
+    else:
+        best = min(rows, key=lambda r: r["pos_err_mm"] + 10 * r["rot_err_deg"])
+    return Base(*best["base"]), postures[best["branch"]], rows
 
 
 def gravity_torque(model: mujoco.MjModel, arm: ArmSpec, q: np.ndarray) -> float:

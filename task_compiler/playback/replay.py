@@ -47,6 +47,37 @@ class ReplayReport:
         }
 
 
+def knot_velocities(q: np.ndarray, dt: float) -> np.ndarray:
+    """(T, n) joint velocities at the trajectory's points ``q`` (T, n), ``dt`` apart: central
+    differences, zero at the first and last point (the arm starts and ends at rest)."""
+    v = np.zeros_like(q)
+    if len(q) > 2:
+        v[1:-1] = (q[2:] - q[:-2]) / (2 * dt)
+    return v
+
+
+def hermite(q: np.ndarray, v: np.ndarray, dt: float, k: int, s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Position, velocity and acceleration at time (k + s) dt of the cubic Hermite spline through
+    the points ``q`` with the velocities ``v`` (what a robot's joint trajectory controller
+    interpolates: continuous in position and velocity, no corner at the points)."""
+    p0, p1, m0, m1 = q[k], q[k + 1], v[k] * dt, v[k + 1] * dt
+    pos = (2 * s**3 - 3 * s**2 + 1) * p0 + (s**3 - 2 * s**2 + s) * m0 + (-2 * s**3 + 3 * s**2) * p1 + (s**3 - s**2) * m1
+    vel = ((6 * s**2 - 6 * s) * p0 + (3 * s**2 - 4 * s + 1) * m0 + (-6 * s**2 + 6 * s) * p1 + (3 * s**2 - 2 * s) * m1) / dt
+    acc = ((12 * s - 6) * p0 + (6 * s - 4) * m0 + (-12 * s + 6) * p1 + (6 * s - 2) * m1) / dt**2
+    return pos, vel, acc
+
+
+def sampled(q: np.ndarray, dt: float, substeps: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The spline through ``q`` (``knot_velocities``) at every physics step of each control
+    period: (T - 1) * substeps positions, velocities and accelerations, each (.., n)."""
+    v = knot_velocities(q, dt)
+    out = [hermite(q, v, dt, k, (i + 1) / substeps) for k in range(len(q) - 1) for i in range(substeps)]
+    if not out:
+        z = np.zeros((0, q.shape[1]))
+        return z, z, z
+    return tuple(np.array(x) for x in zip(*out))
+
+
 def _rot_deg(Ra: np.ndarray, Rb: np.ndarray) -> float:
     from task_compiler.quat import matrix_angle
 
@@ -57,7 +88,10 @@ def replay(c: Composed, ro: Rollout, q: np.ndarray, q_start: np.ndarray, targets
     """Drive ``c`` with the arm's joint targets ``q`` (T, n) from ``q_start`` and the hand's
     servo targets of the rollout, from the rollout's start state (the arm at ``q_start``, at
     rest). ``targets``: the root body's target poses (T, 4, 4); ``index``: the bundle model's
-    SceneIndex, whose object body and table geom the composed scene keeps by name."""
+    SceneIndex, whose object body and table geom the composed scene keeps by name. The arm's
+    targets follow the spline through the points (``sampled``) at every physics step, its
+    velocity fed forward through the servo's damping, as a joint impedance controller does
+    (tau = kp (q_d - q) + kv (qd_d - qd): ctrl = q_d + kv/kp qd_d)."""
     from task_compiler.runtime.reward import ErrorTracker
 
     m = c.model
@@ -77,17 +111,14 @@ def replay(c: Composed, ro: Rollout, q: np.ndarray, q_start: np.ndarray, targets
     table = m.geom(bundle_model.geom(index.table_geom).name).id
     hand_geoms = {g for g in range(m.ngeom) if is_under(m, int(m.geom_bodyid[g]), c.root_body)}
     pen = 0.0
-    prev = q_start
     lead = -m.actuator_biasprm[c.arm_act, 2] / m.actuator_gainprm[c.arm_act, 0]  # kv / kp [s]
+    qd, vd, _ = sampled(np.vstack([q_start[None], q]), substeps * m.opt.timestep, substeps)
     for k in range(len(q)):
-        # the hand's targets held over the control step, the arm's moved linearly from the last
-        # step's (a robot interpolates at its servo rate)
-        # with the target's velocity fed forward through the servo's damping, as a joint
-        # impedance controller does (tau = kp (q_d - q) + kv (qd_d - qd)): ctrl = q_d + kv/kp qd_d
+        # the hand's targets held over the control step, the arm's along the spline
         d.ctrl[c.hand_act] = ro.ctrl[k, fingers]
-        ff = lead * (q[k] - prev) / (substeps * m.opt.timestep)
         for i in range(substeps):
-            d.ctrl[c.arm_act] = prev + (q[k] - prev) * ((i + 1) / substeps) + ff
+            j = k * substeps + i
+            d.ctrl[c.arm_act] = qd[j] + lead * vd[j]
             # gravity (and the velocity terms) compensated where MuJoCo's own body gravcomp
             # (a compiler-profile hand's) does not already
             d.qfrc_applied[c.compensated] = d.qfrc_bias[c.compensated] - d.qfrc_gravcomp[c.compensated]
@@ -98,7 +129,6 @@ def replay(c: Composed, ro: Rollout, q: np.ndarray, q_start: np.ndarray, targets
             np.maximum(peak_t, np.abs(tau), out=peak_t)
             over += bool(np.any(np.abs(tau) > effort))
             pen = max(pen, _penetration(m, d, table, hand_geoms))
-        prev = q[k]
         R, p = d.xmat[c.root_body].reshape(3, 3), d.xpos[c.root_body]
         pe.append(1000 * float(np.linalg.norm(p - targets[k, :3, 3])))
         re.append(_rot_deg(R, targets[k, :3, :3]))

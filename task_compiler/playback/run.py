@@ -15,15 +15,15 @@ from task_compiler.bundle.index import SceneIndex
 from task_compiler.bundle.schema import mount as mount_of
 from task_compiler.constants import ADAPTER_LENGTHS
 from task_compiler.errors import TaskCompilerError
-from task_compiler.playback.arms import arm_spec
+from task_compiler.playback.arms import arm_spec, start_postures
 from task_compiler.playback.ik import Solved, place_base, solve_track
-from task_compiler.playback.replay import ReplayReport, replay
+from task_compiler.playback.replay import ReplayReport, knot_velocities, replay, sampled
 from task_compiler.playback.rollout import Rollout, roll_out
 from task_compiler.playback.scene import Base, Composed, arm_contacts, arm_ik_model, compose, hand_load, hand_root
 from task_compiler.robots.spec import check_mount
 
 FORMAT = "task-compiler-playback"
-FORMAT_VERSION = 3  # 2: arm.adapter_m (the spacer between flange and hand); 3: arm.mount
+FORMAT_VERSION = 4  # 2: arm.adapter_m (the spacer between flange and hand); 3: arm.mount; 4: arm_qd the spline's point velocities (central differences), arm.interpolation
 TRACKS = ("reached", "commanded")
 
 
@@ -35,8 +35,10 @@ class Playback:
     report: ReplayReport
     base_search: list[dict]
     track: str
-    velocity: np.ndarray  # (T, n) rad/s of the exported trajectory (finite differences)
-    acceleration: np.ndarray
+    velocity: np.ndarray  # (.., n) rad/s of the exported trajectory's spline at every physics step
+    acceleration: np.ndarray  # (.., n) rad/s^2, the same
+    knot_velocity: np.ndarray  # (T, n) rad/s at its points (``replay.knot_velocities``)
+    branch: int = 0  # the start posture's index in ``start_postures(arm)``: its IK branch
 
     def summary(self) -> dict:
         arm = self.composed.arm
@@ -63,6 +65,7 @@ class Playback:
             "base": self.composed.base.as_list(),
             "adapter_m": self.composed.adapter,
             "mount": self.composed.mount_kind,
+            "ik_branch": self.branch,
             "track": self.track,
             "steps": int(len(self.solved.q)),
             "control_dt": self.rollout.dt,
@@ -121,27 +124,23 @@ def playback(
         at = probe.mount  # the hand's place on the flange, the spacer included
         ik_model = arm_ik_model(spec, at, load, length)
         contacts = arm_contacts(probe, _composed_start(probe, ro, bm))
-        if base is None:
-            chosen, tried = place_base(ik_model, spec, poses, at, ro.dt, contacts=contacts)
-            best = next(r for r in tried if r["base"] == chosen.as_list())
-        else:
-            chosen, tried = base, []
-            best = {"arm_contacts": contacts(base, solve_track(ik_model, spec, base, poses[::4], ro.dt * 4, iters=6).q)}
+        # a given base: only its start posture (the IK branch) is chosen
+        chosen, q0, tried = place_base(ik_model, spec, poses, at, ro.dt, candidates=None if base is None else [base], contacts=contacts)
+        best = next(r for r in tried if r["base"] == chosen.as_list() and start_postures(spec)[r["branch"]] == q0)
         rows += [{**r, "mount": kind, "adapter_m": length} for r in tried]
         if fewest is None or best["arm_contacts"] < fewest[0]:
-            fewest = (best["arm_contacts"], length, chosen, ik_model)
+            fewest = (best["arm_contacts"], length, chosen, q0, ik_model)
         if best["arm_contacts"] == 0:
             break
-    _, length, base, ik_model = fewest
-    solved = solve_track(ik_model, spec, base, poses, ro.dt)
+    _, length, base, q0, ik_model = fewest
+    solved = solve_track(ik_model, spec, base, poses, ro.dt, q0=np.array(q0))
     q_start, q = solved.q[0], solved.q[1:]
     c = compose(bundle, arm, base, length, kind)
     if ro.task_draw is not None:  # the box this episode drew (dmanus-sim2real), in the composed scene too
         ro.task_draws.apply(c.model, ro.task_draw, c.model.geom(ro.task_draw["geom"]).id)
     rep = replay(c, ro, q, q_start, targets, bm, SceneIndex.of(bm, bundle.manifest), int(bundle.manifest["control"]["substeps"]), ro.ref_com)
-    vel = np.diff(solved.q, axis=0) / ro.dt
-    acc = np.diff(vel, axis=0) / ro.dt
-    return Playback(ro, solved, c, rep, rows, track, vel, acc)
+    _, vel, acc = sampled(solved.q, ro.dt, int(bundle.manifest["control"]["substeps"]))
+    return Playback(ro, solved, c, rep, rows, track, vel, acc, knot_velocities(solved.q, ro.dt), start_postures(spec).index(q0))
 
 
 def _composed_start(c: Composed, ro: Rollout, bm) -> np.ndarray:
@@ -165,7 +164,7 @@ def write(pb: Playback, out: Path, bundle) -> dict:
     arm = pb.composed.arm
     T = len(pb.solved.q)
     times = np.arange(T) * pb.rollout.dt
-    vel = np.vstack([pb.velocity, np.zeros((1, pb.velocity.shape[1]))]) if T > 1 else np.zeros_like(pb.solved.q)
+    vel = pb.knot_velocity
     m = pb.composed.model
     hand_names = [bundle.manifest["robot"]["actuators"][a] for a in pb.rollout.hand.hand_actuators]
     hand_joints = [_actuated_joint(m, a) for a in pb.composed.hand_act]
@@ -194,6 +193,7 @@ def write(pb: Playback, out: Path, bundle) -> dict:
             "hand_mount": pb.composed.mount.round(9).tolist(),
             "mount": pb.composed.mount_kind,
             "adapter_m": pb.composed.adapter,
+            "interpolation": "cubic Hermite between points, through arm_q with the velocities arm_qd",
             "limits": {"velocity": list(arm.velocity), "effort": list(arm.effort), "acceleration": list(arm.acceleration) if arm.acceleration else None},
             "sources": arm.sources,
         },
