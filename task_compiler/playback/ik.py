@@ -104,7 +104,8 @@ def place_base(
     joint margin: each candidate base solves every ``every``-th frame (the velocity limit scaled
     to match) from each of the arm's start postures (``start_postures``: one per IK branch); of
     those that reach every frame (below 1 mm and 1 degree) with no arm link touching the table or
-    the hand (``contacts(base, postures)`` counts them), the one that holds the hand up within
+    the hand (``contacts(base, postures)`` counts them), from the ready posture where one is (else
+    from another), the one that holds the hand up within
     ``GRAVITY_SHARE`` of each joint's torque, then with the largest joint margin, then the
     slowest joints, wins. Where none does: of those that reach every frame, the one with the
     fewest such postures, else the smallest error. Returns the base, the start posture and every
@@ -132,6 +133,8 @@ def place_base(
             )
     reach = [r for r in rows if r["pos_err_mm"] < 1.0 and r["rot_err_deg"] < 1.0]
     ok = [r for r in reach if r["arm_contacts"] == 0]
+    # the ready posture's branch first: another branch only where it clears what the first cannot
+    ok = [r for r in ok if r["branch"] == 0] or ok
     # holding the hand up within 60 % of every joint's torque first, then the most joint margin,
     # then the slowest joints (the smallest accelerations follow)
     if ok:
