@@ -129,6 +129,7 @@ def replay(c: Composed, ro: Rollout, q: np.ndarray, q_start: np.ndarray, targets
             np.maximum(peak_t, np.abs(tau), out=peak_t)
             over += bool(np.any(np.abs(tau) > effort))
             pen = max(pen, _penetration(m, d, table, hand_geoms))
+        mujoco.mj_kinematics(m, d)  # mj_step leaves the poses of the state before its last step
         R, p = d.xmat[c.root_body].reshape(3, 3), d.xpos[c.root_body]
         pe.append(1000 * float(np.linalg.norm(p - targets[k, :3, 3])))
         re.append(_rot_deg(R, targets[k, :3, :3]))
