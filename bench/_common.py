@@ -209,6 +209,7 @@ def tcdm_bundle(
     tcdm_start: str | None = None,
     retime: bool = False,
     pregrasp_clearance: float | None = None,
+    wrist_servo: str | None = None,
 ) -> Path:
     """A TCDM task (``duck-lift`` or ``duck_lift``; ``door-open``: the DAPG door demos; an embedded
     task such as ``crackerbox-lift``: its TOML under ``raw_data/tasks``) compiled
@@ -218,24 +219,26 @@ def tcdm_bundle(
     wrist's limits (``compile --wrist-arm``; the TCDM profile: TCDM's model with them); ``tcdm_start``: the TCDM profile's
     motion_planned start velocity (``compile --tcdm-start-velocity``); ``retime``: the reference
     retimed within the wrist's arm's speed (``compile --retime``); ``pregrasp_clearance``: a solved
-    pre-grasp's hand-object gap [m] (``compile --pregrasp-clearance``)."""
+    pre-grasp's hand-object gap [m] (``compile --pregrasp-clearance``); ``wrist_servo``: the
+    wrist servos' stiffness (``compile --wrist-servo``)."""
     from task_compiler.paths import raw_data_dir
     from task_compiler.pipeline import Cache, compile_task
     from task_compiler.plan.run import plan_bundle
 
     cache = Cache(work / "cache")
+    opts = {"wrist_arm": wrist_arm, "retime": retime, "pregrasp_clearance": pregrasp_clearance, "wrist_servo": wrist_servo}
     embedded = raw_data_dir() / "tasks" / f"{task}.toml"
     if embedded.is_file():  # an embedded task (crackerbox-lift): the compiler profile, planned as ``make compile`` does
-        b = compile_task(embedded, robot, work / "out", cache, wrist_arm=wrist_arm, retime=retime, pregrasp_clearance=pregrasp_clearance).bundle
+        b = compile_task(embedded, robot, work / "out", cache, **opts).bundle
         plan = True if plan is None else plan
     elif task.startswith(GRAB_PREFIX):
-        b = compile_task(synthetic_grab_spec(task, work), robot or "adroit", work / "out", cache, wrist_arm=wrist_arm, retime=retime, pregrasp_clearance=pregrasp_clearance).bundle
+        b = compile_task(synthetic_grab_spec(task, work), robot or "adroit", work / "out", cache, **opts).bundle
         plan = True if plan is None else plan
     elif task == "door-open":
         from task_compiler.sources import adroit
 
         demos = reference("dapg/door-v0_demos.pickle", adroit.ENV_ADROIT_DATA)
-        b = compile_task(adroit.task_spec("door-open", demos, None, None, None), robot, work / "out", cache, wrist_arm=wrist_arm, retime=retime, pregrasp_clearance=pregrasp_clearance).bundle
+        b = compile_task(adroit.task_spec("door-open", demos, None, None, None), robot, work / "out", cache, **opts).bundle
         plan = True if plan is None else plan
     else:
         root = tcdm_tree()
@@ -250,6 +253,7 @@ def tcdm_bundle(
             tcdm_start=tcdm_start,
             retime=retime,
             pregrasp_clearance=pregrasp_clearance,
+            wrist_servo=wrist_servo,
         ).bundle
         plan = (fidelity == "compiler" or robot is not None) if plan is None else plan
     if plan:

@@ -70,6 +70,7 @@ class Variant:
     clearance: float | None = None  # compile --pregrasp-clearance [m]
     init_from: str | None = None  # a run's name: start from its newest checkpoint (train --init-policy)
     curriculum: tuple[float, int] | None = None  # train --wrist-curriculum K0,STEPS
+    wrist_servo: str | None = None  # compile --wrist-servo (None: the task's)
 
 
 def run_name(task: str, preset: str = "pgdm", v: Variant = Variant()) -> str:
@@ -79,6 +80,7 @@ def run_name(task: str, preset: str = "pgdm", v: Variant = Variant()) -> str:
     ``fast-duck-lift-seed1``, ``fast-dmanus-sim2real-wrist-ur5-from-fast-dmanus-sim2real``; a
     preset's overrides in the name: ``fast-normalize_reward-true-duck-lift``)."""
     parts = [task] + ([v.robot] if v.robot else []) + (["compiler"] if v.fidelity == "compiler" else []) + ([f"wrist-{v.wrist_arm}"] if v.wrist_arm else [])
+    parts += ["arm-servo"] if v.wrist_servo == "arm" else []
     parts += ([f"{v.tcdm_start}-start"] if v.tcdm_start not in (None, "as-stored") else []) + (["retimed"] if v.retime else [])
     parts += ([f"clearance-{v.clearance * 1000:g}mm"] if v.clearance is not None else []) + ([f"seed{v.seed}"] if v.seed else [])
     parts += [f"curriculum-{v.curriculum[0]:g}x-{v.curriculum[1] / 1e6:g}M"] if v.curriculum else []
@@ -182,7 +184,7 @@ def run(
     from task_compiler.train.evaluate import evaluate
     from task_compiler.train.ppo import TrainConfig, checkpoint_steps, default_pregrasp, train
 
-    bundle = tcdm_bundle(task, work, v.robot, v.fidelity, wrist_arm=v.wrist_arm, tcdm_start=v.tcdm_start, retime=v.retime, pregrasp_clearance=v.clearance)
+    bundle = tcdm_bundle(task, work, v.robot, v.fidelity, wrist_arm=v.wrist_arm, tcdm_start=v.tcdm_start, retime=v.retime, pregrasp_clearance=v.clearance, wrist_servo=v.wrist_servo)
     pregrasp = default_pregrasp(read_bundle(bundle))
     paper = table4(task)
     name = run_name(task, preset, v)
@@ -322,6 +324,7 @@ def curve(task: str, out: Path, bundle: Path, pregrasp: str, episodes: int, pape
         "profile": f"{profile_of(b.manifest)} profile on {b.robot}"
         + (f", motion_planned start {tcdm_start}" if tcdm_start not in (None, "as-stored") else "")
         + (f", the reference retimed for the {b.manifest['robot']['wrist_limits']['arm']} ({len(b.arrays['time'])} frames)" if retime else "")
+        + (f", the wrist servos as stiff as the {b.manifest['robot']['wrist_servo']['arm']}'s flange" if "wrist_servo" in b.manifest["robot"] else "")
         + (f", from a SYNTHETIC GRAB-format file along TCDM's {task.removeprefix(GRAB_PREFIX)} track (task_compiler/synthetic/grab.py)" if task.startswith(GRAB_PREFIX) else ""),
         "ppo": asdict(preset_config(preset)),
         "seed": seed,
@@ -505,6 +508,7 @@ def main() -> None:
     ap.add_argument("--wrist-arm", help="the wrist's limits (compile --wrist-arm: franka, ur5, none; in the TCDM profile, TCDM's model with them); default the task's")
     ap.add_argument("--tcdm-start-velocity", choices=TCDM_START_VELOCITIES, help="the TCDM profile's motion_planned start velocity (compile --tcdm-start-velocity); default TCDM's")
     ap.add_argument("--retime", action="store_true", help="compile --retime: the reference retimed within the wrist's arm's speed (in the TCDM profile with --wrist-arm)")
+    ap.add_argument("--wrist-servo", choices=("model", "arm"), help="compile --wrist-servo: the wrist servos' stiffness (arm: its flange's; a run named <...>-arm-servo); default the task's")
     ap.add_argument("--pregrasp-clearance", type=float, help="compile --pregrasp-clearance: a solved pre-grasp's hand-object gap [m] (a run named <...>-clearance-<mm>mm)")
     ap.add_argument("--seed", type=int, default=0, help="the run's seed (0: the benchmark's runs; another: a run named <...>-seed<N>)")
     ap.add_argument("--seeds", action="store_true", help="write each task's mean over its seeds' kept records (bench/results/learn/seeds-<preset>-<task>.json), training nothing")
@@ -524,7 +528,7 @@ def main() -> None:
         work = Path(args.work) if args.work else Path(tmp)
         for task in args.tasks.split(","):
             keep = Path(args.keep) if args.keep else None
-            v = Variant(args.robot, args.fidelity, args.wrist_arm, args.tcdm_start_velocity, args.retime, args.seed, args.pregrasp_clearance, args.init_from, args.wrist_curriculum)
+            v = Variant(args.robot, args.fidelity, args.wrist_arm, args.tcdm_start_velocity, args.retime, args.seed, args.pregrasp_clearance, args.init_from, args.wrist_curriculum, args.wrist_servo)
             run(task, args.steps, args.minutes, work, args.episodes, keep, args.window, args.preset, args.chunk, v, args.hold)
 
 

@@ -56,6 +56,7 @@ def cmd_compile(args) -> int:
         tcdm_start=args.tcdm_start_velocity,
         retime=args.retime,
         pregrasp_clearance=args.pregrasp_clearance,
+        wrist_servo=args.wrist_servo,
     )
     hits = ", ".join(f"{k} {'cached' if v else 'ran'}" for k, v in res.hits.items())
     if res.report_table:
@@ -238,6 +239,9 @@ def cmd_show(args) -> int:
         w = m["robot"]["wrist_limits"]
         speed = f"; targets <= {w['speed_m_s']:g} m/s, {w['turn_rad_s']:g} rad/s" if w and w.get("speed_m_s") is not None else ""
         print(f"  wrist      as {w['arm']}: slides <= {w['force_n']:g} N, hinges <= {w['torque_nm']:g} N m{speed}" if w else "  wrist      unlimited servos (wrist_arm none)")
+    if "wrist_servo" in m["robot"]:
+        s = m["robot"]["wrist_servo"]
+        print(f"  wrist      servos as the {s['arm']}'s flange: slides {s['kp_slide_n_m']:g} N/m, hinges {s['kp_hinge_nm_rad']:g} N m/rad, critically damped")
     print("  arrays     " + ", ".join(f"{k} {list(v.shape)}" for k, v in b.arrays.items()))
     for s in m["sources"]:
         print(f"  source     {s['role']}: {s['path']} ({s['licence']}) {s['sha256'][:12]}")

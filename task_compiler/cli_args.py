@@ -6,7 +6,7 @@ import argparse
 
 from task_compiler import __version__
 from task_compiler.constants import ADAPTER_LENGTHS, BASELINES, FIDELITIES, IK_BACKENDS, LAUNCHERS, MOUNTS, PREGRASP_CHOICES, SUITES, TCDM_START_VELOCITIES, VEC_ENVS
-from task_compiler.robots.wrist import WRIST_ARM_CHOICES
+from task_compiler.robots.wrist import WRIST_ARM_CHOICES, WRIST_SERVO_CHOICES
 from task_compiler.types import PREGRASP_CLEARANCE
 
 
@@ -131,6 +131,11 @@ def _add_compile(sub) -> None:
         "the TCDM profile keeps TCDM's unlimited wrist unless this names an arm)",
     )
     sp.add_argument("--retime", action="store_true", help="the reference retimed within the wrist's arm's speed, from rest (default: [control] retime); in the TCDM profile with --wrist-arm")
+    sp.add_argument(
+        "--wrist-servo",
+        choices=WRIST_SERVO_CHOICES,
+        help="the wrist servos' stiffness: the model's (default: [control] wrist_servo, else model) or arm, the flange stiffness of the arm --wrist-arm names, each wrist joint critically damped",
+    )
     sp.add_argument(
         "--pregrasp-clearance",
         type=float,

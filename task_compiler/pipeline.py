@@ -69,6 +69,7 @@ def compile_task(
     tcdm_start: str | None = None,
     retime: bool = False,
     pregrasp_clearance: float | None = None,
+    wrist_servo: str | None = None,
 ) -> CompileResult:
     """Compile one task (a TOML file, a TCDM task .npz, or a TaskSpec, e.g. ADROIT's) onto one
     robot; returns where the bundle is and what was cached.
@@ -83,7 +84,9 @@ def compile_task(
     task's ``[control] retime`` (``bundle/retime.py``); in the TCDM profile only with a
     ``wrist_arm``, TCDM's reference retimed for it. pregrasp_clearance: the least hand-object
     distance a solved pre-grasp keeps [m], in place of the task's ``[pregrasp] clearance``
-    (compiler profile; the TCDM profile keeps TCDM's pre-grasp)."""
+    (compiler profile; the TCDM profile keeps TCDM's pre-grasp). wrist_servo: the wrist servos'
+    stiffness, "model" or "arm" (the wrist's arm's flange stiffness, ``robots/wrist.py``), in
+    place of the task's ``[control] wrist_servo``; in the TCDM profile only with a ``wrist_arm``."""
     t0 = time.perf_counter()
     spec = load_spec(task_file, tcdm_root)
     profile = resolve_fidelity(spec, robot_name, fidelity)
@@ -91,6 +94,13 @@ def compile_task(
         from task_compiler.robots.wrist import check_wrist_arm
 
         spec = replace(spec, wrist_arm=check_wrist_arm(wrist_arm, spec.path, "--wrist-arm"))
+    if wrist_servo is not None:
+        spec = replace(spec, wrist_servo=wrist_servo)
+    if spec.wrist_servo != "model":
+        from task_compiler.robots.wrist import check_wrist_servo
+
+        arm = spec.wrist_arm if profile != "tcdm" else (wrist_arm or "none")
+        check_wrist_servo(spec.wrist_servo, arm, spec.path, "--wrist-servo")
     if tcdm_start is not None:
         spec = _with_tcdm_start(spec, profile, tcdm_start)
     if retime:
@@ -111,7 +121,7 @@ def compile_task(
         from task_compiler.bundle import tcdm_profile
 
         # TCDM's unlimited wrist unless --wrist-arm names an arm (a task file's default does not apply)
-        return tcdm_profile.compile_profile(spec, out_root, tcdm_root, allow_warnings=allow_warnings, wrist_arm=wrist_arm)
+        return tcdm_profile.compile_profile(spec, out_root, tcdm_root, allow_warnings=allow_warnings, wrist_arm=wrist_arm, wrist_servo=spec.wrist_servo)
     robot = get_robot(robot_name or spec.robot, hand_spec=hand_spec)
     ctx = context(spec, robot)
     for name, stage in STAGES:  # each stage from the cache, or run into it

@@ -130,7 +130,8 @@ def load_task_file(path: str | Path, allow_outside: bool = False) -> TaskSpec:
         object=object_spec,
         config=source.from_file(raw, path),
         pregrasp=_pregrasp_label(raw.get("pregrasp")),
-        wrist_arm=_wrist_arm(control_sec, path),
+        wrist_arm=(arm := _wrist_arm(control_sec, path)),
+        wrist_servo=_wrist_servo(control_sec, arm, path),
         retime=_retime(control_sec, path),
         pregrasp_clearance=_pregrasp_clearance(raw.get("pregrasp"), path),
     )
@@ -174,6 +175,13 @@ def _wrist_arm(control: dict[str, Any], path: Path) -> str:
     from task_compiler.robots.wrist import DEFAULT_WRIST_ARM, check_wrist_arm
 
     return check_wrist_arm(control.get("wrist_arm", DEFAULT_WRIST_ARM), path, "control.wrist_arm")
+
+
+def _wrist_servo(control: dict[str, Any], arm: str, path: Path) -> str:
+    """``[control] wrist_servo``: the wrist servos' stiffness, the model's or the arm's."""
+    from task_compiler.robots.wrist import check_wrist_servo
+
+    return check_wrist_servo(control.get("wrist_servo", "model"), arm, path, "control.wrist_servo")
 
 
 _OBJECT_KEYS = {"name", "shape", "mass", "density", "mass_from", "decomposition", "friction", "rgba"}

@@ -314,6 +314,9 @@ class TaskSpec:
     #: the arm class the wrist stands for: its servos' force and torque limits in the compiler
     #: profile (``robots/wrist.WRIST_ARMS``; "none", the default ``robots/wrist.DEFAULT_WRIST_ARM``: unlimited, as TCDM's)
     wrist_arm: str = "none"
+    #: the wrist servos' stiffness: the model's ("model") or that arm's flange's ("arm",
+    #: ``robots/wrist.WRIST_SERVOS``; needs a wrist_arm)
+    wrist_servo: str = "model"
     #: the reference retimed within that arm's speed, from rest (``bundle/retime.py``; compiler profile)
     retime: bool = False
     #: the least hand-object distance a solved pre-grasp keeps [m] (``[pregrasp] clearance``,

@@ -46,12 +46,13 @@ def sphere_task_with_pregrasp(tmp: Path, threshold: float = 0.05, task_id: str =
     return p
 
 
-def compiled_sphere(tmp_root: Path, cache_root: Path, wrist_arm: str | None = None) -> Path:
-    """Compile the short sphere task (``wrist_arm``: compile --wrist-arm); returns the bundle folder."""
+def compiled_sphere(tmp_root: Path, cache_root: Path, wrist_arm: str | None = None, wrist_servo: str | None = None) -> Path:
+    """Compile the short sphere task (``wrist_arm``, ``wrist_servo``: compile --wrist-arm,
+    --wrist-servo); returns the bundle folder."""
     from task_compiler.pipeline import Cache, compile_task
 
     tmp_root.mkdir(parents=True, exist_ok=True)
-    return compile_task(sphere_task_with_pregrasp(tmp_root), None, tmp_root / "out", Cache(cache_root), wrist_arm=wrist_arm).bundle
+    return compile_task(sphere_task_with_pregrasp(tmp_root), None, tmp_root / "out", Cache(cache_root), wrist_arm=wrist_arm, wrist_servo=wrist_servo).bundle
 
 
 def rewrite_manifest(bundle: Path, manifest: dict) -> None:

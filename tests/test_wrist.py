@@ -13,7 +13,7 @@ import pytest
 
 from task_compiler.errors import TaskFileError
 from task_compiler.robots import get_robot
-from task_compiler.robots.wrist import WRIST_ARMS, limit_wrist, wrist_limits
+from task_compiler.robots.wrist import WRIST_ARMS, WRIST_SERVOS, limit_wrist, wrist_limits
 from task_compiler.taskspec import load_task_file
 from tests.helpers import sphere_task_text
 
@@ -262,3 +262,90 @@ def test_training_under_a_wrist_curriculum_sets_its_scale_at_each_rollout(franka
     train(cfg)
     steps, scale = read_scalars(tmp_path / "run" / "tb")["train/wrist_limit_scale"]
     assert scale == pytest.approx([16.0, 4.0, 1.0], rel=1e-6)  # the rollouts from step 0, 64 and 128: 16 ** (1 - t / 128)
+
+
+@pytest.mark.parametrize("arm", sorted(WRIST_SERVOS))
+def test_the_arm_servo_is_the_arms_flange_stiffness(arm):
+    """Recomputed from the arm's model: its joint servos hold the flange with the compliance
+    C = J diag(kp)^-1 J^T; along one world axis, the rest free, it gives 1 / C_ii; the softest
+    translation and the softest rotation, to 1 in the last place quoted."""
+    from task_compiler.playback.arms import arm_mjspec, arm_spec
+
+    a = arm_spec(arm)
+    m = arm_mjspec(arm).compile()
+    d = mujoco.MjData(m)
+    for j, v in zip(a.joints, a.ready):
+        d.qpos[m.joint(j).qposadr[0]] = v
+    mujoco.mj_forward(m, d)
+    jp, jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+    mujoco.mj_jacBody(m, d, jp, jr, m.body(a.flange).id)
+    dofs = [m.joint(j).dofadr[0] for j in a.joints]
+    jac = np.vstack([jp[:, dofs], jr[:, dofs]])
+    k = 1.0 / np.diag(jac @ np.diag(1.0 / np.array(a.kp)) @ jac.T)
+    assert WRIST_SERVOS[arm].kp_slide == pytest.approx(k[:3].min(), abs=0.51)
+    assert WRIST_SERVOS[arm].kp_hinge == pytest.approx(k[3:].min(), abs=0.051)
+
+
+@pytest.fixture(scope="module")
+def stiff_sphere(tmp_path_factory, shared_cache) -> Path:
+    """The sphere task with the wrist as a Franka's, its servos as stiff as the Franka's flange."""
+    from tests.helpers import compiled_sphere
+
+    return compiled_sphere(tmp_path_factory.mktemp("stiff"), shared_cache, wrist_arm="franka", wrist_servo="arm")
+
+
+def test_an_arm_servo_holds_the_hand_as_stiffly_as_the_arm_and_settles(stiff_sphere, franka_sphere, capsys):
+    """With --wrist-servo arm each wrist servo has the arm's stiffness and its joint the critical
+    damping for what it carries (the manifest says so, and its own build key); pushed along x by
+    10 N, the hand gives 10 N / kp and comes to rest, where on the model's servo it gives 10 N over
+    the model's stiffness (Adroit's: 40x as far)."""
+    from task_compiler.cli import main
+
+    manifest = json.loads((stiff_sphere / "manifest.json").read_text())
+    servo = manifest["robot"]["wrist_servo"]
+    assert servo["arm"] == "franka" and servo["kp_slide_n_m"] == WRIST_SERVOS["franka"].kp_slide and manifest["schema_version"] >= 9
+    plain = json.loads((franka_sphere / "manifest.json").read_text())
+    assert "wrist_servo" not in plain["robot"] and plain["build_key"] != manifest["build_key"]
+
+    def push(bundle: Path) -> tuple[float, float]:
+        m = mujoco.MjModel.from_xml_path(str(bundle / "scene.xml"))
+        man = json.loads((bundle / "manifest.json").read_text())
+        m.opt.gravity[:] = 0.0
+        m.geom_contype[:] = 0  # the hand in free space
+        m.geom_conaffinity[:] = 0
+        d = mujoco.MjData(m)
+        mujoco.mj_resetDataKeyframe(m, d, 0)
+        d.ctrl[:] = m.key_ctrl[0]
+        tx = m.joint(man["robot"]["wrist_joints"][0])  # the x slide
+        root = int(m.jnt_bodyid[tx.id])
+        x0 = float(d.qpos[tx.qposadr[0]])
+        d.ctrl[[a for a in range(m.nu) if m.actuator_trnid[a, 0] == tx.id]] = x0
+        d.xfrc_applied[root, 0] = 10.0
+        for _ in range(2500):  # 10 s
+            mujoco.mj_step(m, d)
+        return abs(float(d.qpos[tx.qposadr[0]]) - x0), float(abs(d.qvel[tx.dofadr[0]]))  # the slide's axis may point along -x
+
+    stiff, rest = push(stiff_sphere)
+    soft, _ = push(franka_sphere)
+    assert stiff == pytest.approx(10.0 / WRIST_SERVOS["franka"].kp_slide, rel=0.05) and rest < 1e-4
+    soft_model = mujoco.MjModel.from_xml_path(str(franka_sphere / "scene.xml"))
+    kp_model = soft_model.actuator_gainprm[[a for a in range(soft_model.nu) if soft_model.actuator_trnid[a, 0] == soft_model.joint(plain["robot"]["wrist_joints"][0]).id][0], 0]
+    assert soft == pytest.approx(10.0 / kp_model, rel=0.05) and soft > 40 * stiff
+    for name, g in servo["joints"].items():
+        m = mujoco.MjModel.from_xml_path(str(stiff_sphere / "scene.xml"))
+        assert m.dof_damping[m.joint(name).dofadr[0]] == pytest.approx(g["damping"], rel=1e-5) and g["damping"] > 0
+    assert main(["show", str(stiff_sphere)]) == 0
+    assert "servos as the franka's flange: slides 8038 N/m, hinges 810.8 N m/rad" in capsys.readouterr().out
+
+
+def test_an_arm_servo_needs_an_arm(tmp_path):
+    from task_compiler.pipeline import Cache, compile_task
+
+    p = tmp_path / "ball.toml"
+    p.write_text(sphere_task_text("test-sphere", ""))
+    with pytest.raises(TaskFileError) as e:
+        compile_task(p, None, tmp_path / "out", Cache(tmp_path / "cache"), wrist_servo="arm")
+    assert "--wrist-arm franka or ur5" in e.value.fix
+    p.write_text(sphere_task_text("test-sphere", "") + '\n[control]\nwrist_servo = "stiff"\n')  # the fixture has no [control]
+    with pytest.raises(TaskFileError, match="control.wrist_servo 'stiff' unknown"):
+        load_task_file(p)

@@ -23,7 +23,7 @@ from task_compiler.errors import ValidationError
 from task_compiler.hashing import sha256_file
 from task_compiler.robots import RobotSpec, pregrasp_vector
 from task_compiler.robots import model_hash as robot_model_hash
-from task_compiler.robots.wrist import WristLimits, wrist_limits
+from task_compiler.robots.wrist import WristLimits, servo_record, wrist_limits, wrist_servo
 from task_compiler.sources import get_source
 from task_compiler.sources import stage as source_stage
 from task_compiler.tools import tool_versions
@@ -49,6 +49,9 @@ def key(ctx: StageContext) -> StageKey:
     limits = wrist_limits(spec.wrist_arm)
     if limits is not None:  # absent for an unlimited wrist, so such a bundle keeps its schema-6 key
         config["wrist_limits"] = limits.to_dict()
+    servo = wrist_servo(spec.wrist_arm, spec.wrist_servo)
+    if servo is not None:  # absent for the model's servo, so such a bundle keeps its schema-8 key
+        config["wrist_servo"] = servo.to_dict()
     if robot.mount != "axial":  # absent for the axial mount, so such a bundle keeps its schema-7 key
         config["mount"] = robot.mount
     if spec.retime:
@@ -232,6 +235,7 @@ def build_manifest(ctx: StageContext, version: str, inp: Inputs, model: Any) -> 
             "nq": robot.nq,
             "nu": int(model.nu),
             "wrist_limits": None if (limits := wrist_limits(spec.wrist_arm)) is None else limits.to_dict(),
+            **({"wrist_servo": {**servo.to_dict(), "joints": servo_record(model, robot.wrist_joints)}} if (servo := wrist_servo(spec.wrist_arm, spec.wrist_servo)) else {}),
             "mount": robot.mount,
         },
         "object": {
@@ -277,7 +281,16 @@ def assemble(ctx: StageContext, home: Path, cache: Cache, allow_warnings: bool, 
     inp = load_inputs(ctx)
     tr = inp.trajectory
     scene_spec, files = build_scene(
-        robot, inp.obj, ctx.dirs["objects"], spec.control, inp.pregrasp, inp.object_start(), focus=tr.position[0] if inp.articulated else None, offset=inp.offset, wrist=wrist_limits(spec.wrist_arm)
+        robot,
+        inp.obj,
+        ctx.dirs["objects"],
+        spec.control,
+        inp.pregrasp,
+        inp.object_start(),
+        focus=tr.position[0] if inp.articulated else None,
+        offset=inp.offset,
+        wrist=wrist_limits(spec.wrist_arm),
+        wrist_servo=wrist_servo(spec.wrist_arm, spec.wrist_servo),
     )
     model = scene_spec.compile()
     bundle_files: dict[str, Any] = {bundle_schema.SCENE: scene_xml(scene_spec, files)}

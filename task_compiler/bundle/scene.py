@@ -16,7 +16,7 @@ import numpy as np
 from task_compiler.errors import BundleError
 from task_compiler.mjutil import apply_couplings, joint_couplings
 from task_compiler.robots.spec import RobotSpec
-from task_compiler.robots.wrist import WristLimits, limit_wrist
+from task_compiler.robots.wrist import WristLimits, WristServo, limit_wrist, stiffen_wrist
 from task_compiler.types import ControlSettings
 from task_compiler.world import OBJECT_BODY, OBJECT_JOINT, PREGRASP_KEY, TABLE_GEOM, TABLE_HALF  # noqa: F401 - the scene's names; their home is world.py
 
@@ -132,14 +132,17 @@ def build_scene(
     focus: np.ndarray | None = None,
     offset: np.ndarray | None = None,
     wrist: WristLimits | None = None,
+    wrist_servo: WristServo | None = None,
 ) -> tuple[mujoco.MjSpec, dict[str, tuple[str, Path]]]:
     """The whole task scene; returns the spec (absolute mesh paths) and mesh name -> (bundle path, source).
 
     object_start: a free object's pose (x, y, z, qw, qx, qy, qz), or an articulated object's
     joint values by scene joint name; offset: where an articulated object is placed for this robot [m];
-    wrist: the wrist servos' force and torque limits (None: as the robot model has them)."""
+    wrist: the wrist servos' force and torque limits (None: as the robot model has them);
+    wrist_servo: their stiffness as that arm's flange's (None: the model's)."""
     spec = robot.build()
     limit_wrist(spec, robot.wrist_joints, wrist)
+    stiffen_wrist(spec, robot.wrist_joints, wrist_servo)
     spec.modelname = f"task-compiler:{robot.name}"
     mesh_root = Path(spec.meshdir)
     files: dict[str, tuple[str, Path]] = {}

@@ -27,6 +27,10 @@ v8: adds ``robot.mount``: how the hand bolts onto an arm's flange ("axial" | "pa
     ``turn_rad_s`` to ``robot.wrist_limits``: the wrist's servo targets move no faster than the
     arm's flange (``runtime/kernels.rate_limit``). v1-v7 bundles read unchanged (absent: "axial",
     no rate limit).
+v9: adds ``robot.wrist_servo`` where the wrist servos take the stiffness of the arm the wrist
+    stands for (``compile --wrist-servo arm``): ``{"arm", "kp_slide_n_m", "kp_hinge_nm_rad",
+    "source", "joints": {joint: {"kp", "damping"}}}`` (``robots/wrist.py``). v1-v8 bundles read
+    unchanged (absent: the model's servos).
 """
 
 from __future__ import annotations
@@ -37,8 +41,8 @@ from task_compiler.constants import FIDELITIES  # noqa: F401 - named once there,
 from task_compiler.errors import BundleError
 
 #: The one schema version constant. Readers accept SUPPORTED_SCHEMAS.
-SCHEMA_VERSION = 8
-SUPPORTED_SCHEMAS = (1, 2, 3, 4, 5, 6, 7, 8)
+SCHEMA_VERSION = 9
+SUPPORTED_SCHEMAS = (1, 2, 3, 4, 5, 6, 7, 8, 9)
 OBJECT_KINDS = ("free", "articulated")
 
 MANIFEST = "manifest.json"

@@ -31,7 +31,7 @@ PROFILE_STAGE_VERSION = 1
 SCENE_MJB = "scene.mjb"
 
 
-def profile_key(spec, root: Path, wrist_arm: str | None = None):
+def profile_key(spec, root: Path, wrist_arm: str | None = None, wrist_servo: str = "model"):
     """The bundle key of a TCDM-profile compile: the task file and every TCDM model file read (and
     the arm whose wrist limits it takes, where one is asked for)."""
     from task_compiler.cache import StageKey
@@ -47,6 +47,8 @@ def profile_key(spec, root: Path, wrist_arm: str | None = None):
         config["start_velocity"] = _start_velocity(spec)
     if wrist_arm not in (None, "none"):  # TCDM's unlimited wrist keeps its key
         config["wrist_arm"] = wrist_arm
+        if wrist_servo != "model":  # the model's servo keeps its key
+            config["wrist_servo"] = wrist_servo
         if spec.retime:
             from task_compiler.bundle import retime
 
@@ -81,11 +83,12 @@ def _joint_values(quat_base: np.ndarray, pos_base: np.ndarray, com_local: np.nda
     return np.concatenate([slides, hinges], axis=1)
 
 
-def compile_profile(spec, out_root: Path, root: Path | None = None, allow_warnings: bool = True, wrist_arm: str | None = None):
+def compile_profile(spec, out_root: Path, root: Path | None = None, allow_warnings: bool = True, wrist_arm: str | None = None, wrist_servo: str = "model"):
     """Compile a TCDM task file (a TaskSpec from ``tcdm.task_spec``) in the TCDM profile.
     ``wrist_arm``: TCDM's model with that arm's wrist force, torque and speed limits
     (``robots/wrist.py``), and with ``spec.retime`` TCDM's reference retimed within that arm's
-    speed (``bundle/retime.py``); None or "none": TCDM's unlimited wrist."""
+    speed (``bundle/retime.py``); None or "none": TCDM's unlimited wrist. ``wrist_servo`` "arm":
+    the wrist servos with that arm's flange stiffness (``robots/wrist.stiffen_wrist``)."""
     from task_compiler.bundle.assemble import CompileResult
     from task_compiler.bundle.store import bundle_home, find_up_to_date, lock, set_latest
     from task_compiler.sources import tcdm_data
@@ -93,7 +96,7 @@ def compile_profile(spec, out_root: Path, root: Path | None = None, allow_warnin
     t0 = time.perf_counter()
     tree = tcdm_data.find(root, spec.path)
     root = tree.path
-    key, t, scene, read = profile_key(spec, root, wrist_arm)
+    key, t, scene, read = profile_key(spec, root, wrist_arm, wrist_servo)
     tcdm_data.check_shipped(read, tree)
     home = bundle_home(out_root, str(spec.task_id), t.robot)
     with lock(home):  # one writer per task/robot at a time
@@ -101,10 +104,10 @@ def compile_profile(spec, out_root: Path, root: Path | None = None, allow_warnin
         if existing is not None:
             set_latest(home, existing.name)
             return CompileResult(existing, "up to date", {"bundle": True}, time.perf_counter() - t0)
-        return _write(spec, t, scene, key, home, root, allow_warnings, t0, tcdm_data.provenance(read, tree), wrist_arm)
+        return _write(spec, t, scene, key, home, root, allow_warnings, t0, tcdm_data.provenance(read, tree), wrist_arm, wrist_servo)
 
 
-def _write(spec, t, scene, key, home: Path, root: Path, allow_warnings: bool, t0: float, data_provenance: dict, wrist_arm: str | None = None):
+def _write(spec, t, scene, key, home: Path, root: Path, allow_warnings: bool, t0: float, data_provenance: dict, wrist_arm: str | None = None, wrist_servo: str = "model"):
     """The TCDM-profile bundle, written as a new version (under the store's lock)."""
     import mujoco
 
@@ -114,12 +117,15 @@ def _write(spec, t, scene, key, home: Path, root: Path, allow_warnings: bool, t0
     from task_compiler.bundle.writer import write_bundle
     from task_compiler.errors import TaskFileError
     from task_compiler.hashing import sha256_file
-    from task_compiler.robots.wrist import limit_wrist, wrist_limits
+    from task_compiler.robots.wrist import limit_wrist, servo_record, stiffen_wrist, wrist_limits
+    from task_compiler.robots.wrist import wrist_servo as servo_of
     from task_compiler.sources import tcdm
 
     sp = scene.spec
     limits = wrist_limits(wrist_arm) if wrist_arm else None
     limit_wrist(sp, scene.robot_joints[:6], limits)
+    servo = servo_of(wrist_arm, wrist_servo) if wrist_arm else None
+    stiffen_wrist(sp, scene.robot_joints[:6], servo, spec.path)
     model0 = sp.compile()
     nq_robot = len(scene.robot_joints)
     qpos0 = t.initialized_qpos
@@ -251,6 +257,7 @@ def _write(spec, t, scene, key, home: Path, root: Path, allow_warnings: bool, t0
             "joints": scene.robot_joints,
             "wrist_joints": scene.robot_joints[:6],
             **({"wrist_limits": limits.to_dict()} if limits else {}),
+            **({"wrist_servo": {**servo.to_dict(), "joints": servo_record(model, scene.robot_joints[:6])}} if servo else {}),
             "actuators": [model.actuator(i).name for i in range(nu)],
             "fingertips": {f: [f"{scene.robot_prefix}tc_{f}_tip", g] for f, (_, g) in scene.fingertips.items()},
             "keypoints": [[b[len(scene.robot_prefix) :], "body", b] for b in scene.bodies],

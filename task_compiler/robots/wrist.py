@@ -17,6 +17,19 @@ redundant), so the largest |t| along a unit direction e is min_j qd_max_j / |(J^
 every direction min_j qd_max_j / |row j of J^+| (a row's own direction is the worst for that
 joint): for a translation the rows of J^+'s first three columns, for a rotation its last three.
 
+The servos' stiffness can stand for the arm too (``--wrist-servo arm``, ``[control] wrist_servo``):
+each slide servo gets ``WristServo.kp_slide`` [N/m] and each hinge ``kp_hinge`` [N m/rad], the
+arm's flange stiffness at its ready posture, and each wrist joint the damping that makes it
+critical for the hand it carries (2 sqrt(kp M_ii), the joint's diagonal of the mass matrix at the
+model's rest posture; joint damping, which MuJoCo's Euler integrates implicitly, in place of the
+model's). The arm's joint servos (``playback/arms.ArmSpec.kp``) hold the flange with the compliance
+C = J diag(kp)^-1 J^T; along one world axis, the other five directions free, the flange gives
+1 / C_ii, and the softest of the three axes is kept for the slides, the softest of the three
+rotations for the hinges (``tests/test_wrist.py`` recomputes them). TCDM's wrist servos are 50 N/m
+and 25 N m/rad (D'Manus, Adroit): 80-160x softer in translation and 13-32x in rotation than either
+arm, so a policy trained on them leans on a wrist that yields to every contact, which no arm does
+(docs/playback.md). The default, ``model``, keeps the model's gains.
+
 The TCDM profile keeps TCDM's unlimited wrist; ``compile --fidelity tcdm --wrist-arm ARM`` gives
 TCDM's model with these limits on its wrist servos (a variant for training within an arm's limits,
 its own build key; parity holds for the default only).
@@ -52,6 +65,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
 if TYPE_CHECKING:
     import mujoco
 
@@ -85,6 +100,30 @@ WRIST_ARMS: dict[str, WristLimits] = {
     "franka": WristLimits("franka", 96.3, 10.3, f"Franka Panda: {_DERIVED}", speed=0.623, turn=2.465),
     "ur5": WristLimits("ur5", 275.5, 27.8, f"UR5: {_DERIVED}", speed=0.898, turn=2.578),
 }
+
+
+@dataclass(frozen=True)
+class WristServo:
+    """The wrist servos' stiffness as the arm's flange has it (``--wrist-servo arm``)."""
+
+    arm: str
+    kp_slide: float  # N/m, each slide servo
+    kp_hinge: float  # N m/rad, each hinge servo
+    source: str
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"arm": self.arm, "kp_slide_n_m": self.kp_slide, "kp_hinge_nm_rad": self.kp_hinge, "source": self.source}
+
+
+_STIFFNESS = "flange stiffness at the ready posture from the arm's joint servo stiffness (playback/arms.ArmSpec.kp), softest world axis with the other directions free"
+WRIST_SERVOS: dict[str, WristServo] = {
+    "franka": WristServo("franka", 8038.0, 810.8, f"Franka Panda: {_STIFFNESS} (libfranka setDefaultBehavior)"),
+    "ur5": WristServo("ur5", 3922.0, 333.3, f"UR5: {_STIFFNESS} (MuJoCo Menagerie ur5e.xml)"),
+}
+WRIST_SERVO_CHOICES = ("model", "arm")
+#: the largest sqrt(kp / M_ii) x timestep an arm-stiff wrist joint may have (explicit spring, implicit damping)
+STABLE_OMEGA_DT = 1.0
+
 DEFAULT_WRIST_ARM = "none"  # TCDM's wrist, as PGDM trained on it: the arms' limits keep PGDM's first policy from lifting (above)
 WRIST_ARM_CHOICES = (*WRIST_ARMS, "none")
 
@@ -96,6 +135,73 @@ def check_wrist_arm(arm: object, where: Path | None, asked: str = "wrist_arm") -
     if arm not in WRIST_ARM_CHOICES:
         raise TaskFileError(f"{asked} {arm!r} unknown", where=where, fix=f"use one of {', '.join(WRIST_ARM_CHOICES)}")
     return str(arm)
+
+
+def check_wrist_servo(value: object, arm: str, where: Path | None, asked: str = "wrist_servo") -> str:
+    """``value`` if it is a servo choice that the wrist's arm allows, else a one-line error."""
+    from task_compiler.errors import TaskFileError
+
+    if value not in WRIST_SERVO_CHOICES:
+        raise TaskFileError(f"{asked} {value!r} unknown", where=where, fix=f"use one of {', '.join(WRIST_SERVO_CHOICES)}")
+    if value == "arm" and arm == "none":
+        why = f"{asked} arm takes the stiffness of the arm the wrist stands for; wrist_arm is none"
+        raise TaskFileError(why, where=where, fix="give the wrist an arm (--wrist-arm franka or ur5), or drop the arm servo")
+    return str(value)
+
+
+def wrist_servo(arm: str, servo: str) -> WristServo | None:
+    """The arm's wrist servo gains where ``servo`` is "arm"; None keeps the model's."""
+    return WRIST_SERVOS[arm] if servo == "arm" and arm != "none" else None
+
+
+def stiffen_wrist(spec: mujoco.MjSpec, wrist_joints: Iterable[str], servo: WristServo | None, where: Path | None = None) -> None:
+    """Give the position servos of the wrist joints (by name) in ``spec`` the arm's stiffness and
+    each wrist joint critical damping for what it carries (``WristServo``; None: the model's
+    kept). A joint too light for the stiffness at the model's timestep is refused."""
+    import mujoco
+
+    from task_compiler.errors import BundleError
+
+    if servo is None:
+        return
+    wrist = list(wrist_joints)
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    M = np.zeros((model.nv, model.nv))
+    mujoco.mj_fullM(model, data, M)
+    for act in spec.actuators:
+        if act.target not in wrist:
+            continue
+        jt = spec.joint(act.target)
+        kp = servo.kp_slide if jt.type == mujoco.mjtJoint.mjJNT_SLIDE else servo.kp_hinge
+        dof = int(model.jnt_dofadr[model.joint(act.target).id])
+        inertia = float(M[dof, dof] + model.dof_armature[dof])
+        omega_dt = float(np.sqrt(kp / inertia) * model.opt.timestep)
+        if omega_dt > STABLE_OMEGA_DT:
+            raise BundleError(
+                f"wrist joint {act.target} carries {inertia:.3g} (kg or kg m^2): at the {servo.arm}'s stiffness {kp:g} its servo rings at {omega_dt:.2f} rad per physics step",
+                where=where,
+                fix="keep the model's wrist servo (--wrist-servo model), or shorten the control timestep",
+            )
+        kv = 2.0 * float(np.sqrt(kp * inertia))
+        act.gainprm[0] = kp
+        act.biasprm[1] = -kp
+        act.biasprm[2] = 0.0
+        jt.damping = [kv, 0.0, 0.0]  # MuJoCo 4: linear, then higher-order terms
+
+
+def servo_record(model: mujoco.MjModel, wrist_joints: Iterable[str]) -> dict[str, dict[str, float]]:
+    """Each wrist joint's servo stiffness and joint damping in a compiled model (the manifest's
+    ``robot.wrist_servo.joints``)."""
+    import mujoco
+
+    out = {}
+    for name in wrist_joints:
+        j = model.joint(name).id
+        act = next(a for a in range(model.nu) if model.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT and model.actuator_trnid[a, 0] == j)
+        out[name] = {"kp": float(model.actuator_gainprm[act, 0]), "damping": round(float(model.dof_damping[model.jnt_dofadr[j]]), 6)}
+    return out
 
 
 def wrist_limits(arm: str) -> WristLimits | None:
