@@ -135,6 +135,12 @@ def test_ppo_4096_steps_on_the_batched_env(bundle, tmp_path, capsys):
     assert cfg.vec_env == "batched" and cfg.pregrasp == "auto"
     venv = make_vec_env(str(bundle), 8, 0)
     assert isinstance(venv, VecMonitor) and isinstance(venv.venv, BatchedVecEnv)
+    # a method the batched env defines runs once there for every env; another is the shared env's
+    calls = []
+    venv.venv.env.scale_wrist_limits = lambda k: calls.append(k)
+    assert venv.env_method("scale_wrist_limits", 2.0) == [None] * 8 and calls == [2.0]
+    venv.venv.env.ref.zero_action = lambda: calls.append("ref")
+    assert len(venv.env_method("zero_action", indices=[0, 1])) == 2 and calls == [2.0, "ref", "ref"]
     venv.close()
     policy = train(cfg)
     info = json.loads((out / "policy.json").read_text())

@@ -65,9 +65,11 @@ class BatchedVecEnv(VecEnv):
         raise AttributeError("the batched env's simulations share one task: set attributes on the BatchedTaskEnv itself")
 
     def env_method(self, method_name: str, *args, indices=None, **kwargs) -> list[Any]:
-        """A method of the batched env's own (``scale_wrist_limits``: once, for every env), else the
-        shared TaskEnv's, once per index."""
-        if method_name in ("scale_wrist_limits",):
+        """A public method the batched env defines acts on every env at once (``scale_wrist_limits``),
+        so it runs once, there, for all the indices; any other is the shared TaskEnv's, run once
+        per index."""
+        own = None if method_name.startswith("_") else getattr(type(self.env), method_name, None)
+        if callable(own):
             return [getattr(self.env, method_name)(*args, **kwargs)] * len(self._indices(indices))
         return [getattr(self.env.ref, method_name)(*args, **kwargs) for _ in self._indices(indices)]
 
