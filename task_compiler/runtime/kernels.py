@@ -43,7 +43,9 @@ def control_step(m: mujoco.MjModel, d: mujoco.MjData, substeps: int, bias_dofs: 
     """One control step of physics: TCDM's gravity compensation (``qfrc_applied = qfrc_bias`` on the
     first ``bias_dofs`` dofs, once) and dm_control's stepping (``mj_step2``, ``mj_step`` x (n - 1),
     ``mj_step1``) where the bundle asks for them, else ``mj_step`` x substeps (gravity compensated
-    in the model)."""
+    in the model) and the poses and velocities brought to the state it ends in (``mj_step``
+    leaves those of the state before its last physics step; what the observation and the reward
+    read: body and site poses, centres of mass, ``cvel``)."""
     if bias_dofs:
         d.qfrc_applied[:bias_dofs] = d.qfrc_bias[:bias_dofs]
     if dm_control and m.opt.integrator != mujoco.mjtIntegrator.mjINT_RK4:
@@ -55,6 +57,10 @@ def control_step(m: mujoco.MjModel, d: mujoco.MjData, substeps: int, bias_dofs: 
         mujoco.mj_step(m, d, nstep=substeps)
         if dm_control:
             mujoco.mj_step1(m, d)
+        else:
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_comPos(m, d)
+            mujoco.mj_comVel(m, d)
 
 
 def wrist_actuators(model: mujoco.MjModel, manifest: dict) -> list[int]:
