@@ -13,7 +13,8 @@ Cases (each with the hold action, and with a kept policy where bench/results/lea
 - duck-lift on Adroit (TCDM profile);
 - dmanus-crackerbox in the compiler profile, planned, its wrist as a UR5 (``compile --wrist-arm ur5``:
   the UR5's force, torque and speed limits), with the policy trained on it, played on the UR5; and
-  the same with its reference retimed for the UR5 (``compile --retime``);
+  the same with its reference retimed for the UR5 (``compile --retime``); and the same at rest
+  with the wrist servos as stiff as the UR5's flange (``compile --wrist-servo arm``);
 - banana-pass1 onto LEAP (compiler profile, planned; needs HANDS_ROOT, e.g. ../shared/data/urdf_hands).
 Every figure is the replay's own: TCDM's success and error on the arm beside the floating wrist's,
 the wrist's tracking error against its target track, and the peak joint velocity and torque
@@ -43,6 +44,8 @@ class Case(NamedTuple):
     wrist_arm: str | None = None  # the compiler profile's wrist arm (None: the task's, else TCDM's unlimited wrist)
     arms: tuple[str, ...] | None = None  # the arms it plays on (None: all)
     retime: bool = False  # the reference retimed for the wrist's arm (compile --retime)
+    tcdm_start: str | None = None  # the TCDM profile's start velocity (compile --tcdm-start-velocity)
+    wrist_servo: str | None = None  # compile --wrist-servo (arm: the wrist servos as stiff as its flange)
 
 
 CASES = {
@@ -62,6 +65,15 @@ CASES = {
     "dmanus-sim2real-ur5-retimed-curriculum": Case(
         "dmanus_sim2real", kept="fast-dmanus-sim2real-wrist-ur5-retimed-curriculum-10x-1M-from-fast-dmanus-sim2real", wrist_arm="ur5", arms=("ur5",), retime=True
     ),
+    "dmanus-crackerbox-ur5-stiff-curriculum": Case(
+        "dmanus_crackerbox",
+        kept="fast-dmanus-crackerbox-wrist-ur5-arm-servo-rest-start-retimed-curriculum-10x-1M-from-fast-dmanus-crackerbox",
+        wrist_arm="ur5",
+        arms=("ur5",),
+        retime=True,
+        tcdm_start="rest",
+        wrist_servo="arm",
+    ),
     "duck-lift": Case("duck_lift", kept="fast-fixedlr-duck-lift"),
     "banana-pass1-leap": Case("banana_pass1", robot="leap", plan=True, wrist_arm="franka"),
 }
@@ -69,7 +81,7 @@ CASES = {
 
 def _bundle(case: str, work: Path):
     c = CASES[case]
-    return tcdm_bundle(c.stem, work, c.robot, c.fidelity, c.plan, wrist_arm=c.wrist_arm, retime=c.retime)
+    return tcdm_bundle(c.stem, work, c.robot, c.fidelity, c.plan, wrist_arm=c.wrist_arm, tcdm_start=c.tcdm_start, retime=c.retime, wrist_servo=c.wrist_servo)
 
 
 def _policy(case: str) -> Path | None:
