@@ -18,10 +18,9 @@ from task_compiler.taskspec import load_task_file
 from tests.helpers import sphere_task_text
 
 
-@pytest.mark.parametrize("arm", sorted(WRIST_ARMS))
-def test_the_limits_are_the_arms_flange_wrench_at_its_ready_posture(arm):
-    """Recomputed from the arm's URDF: for a wrench along one world axis tau = J^T w, so the largest
-    is min_j (effort_j - |gravity_j|) / |(J^T e)_j|; the smallest over the axes, to 0.1."""
+def _flange_jacobian(arm: str):
+    """The arm's spec, its flange's 6 x n Jacobian (translation, rotation) at the ready posture
+    from its URDF, and the joints' gravity torques there."""
     from task_compiler.playback.arms import arm_mjspec, arm_spec
 
     a = arm_spec(arm)
@@ -33,8 +32,15 @@ def test_the_limits_are_the_arms_flange_wrench_at_its_ready_posture(arm):
     jp, jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
     mujoco.mj_jacBody(m, d, jp, jr, m.body(a.flange).id)
     dofs = [m.joint(j).dofadr[0] for j in a.joints]
-    free = np.array(a.effort) - np.abs(d.qfrc_bias[dofs])
-    jac = np.vstack([jp[:, dofs], jr[:, dofs]])
+    return a, np.vstack([jp[:, dofs], jr[:, dofs]]), d.qfrc_bias[dofs]
+
+
+@pytest.mark.parametrize("arm", sorted(WRIST_ARMS))
+def test_the_limits_are_the_arms_flange_wrench_at_its_ready_posture(arm):
+    """Recomputed from the arm's URDF: for a wrench along one world axis tau = J^T w, so the largest
+    is min_j (effort_j - |gravity_j|) / |(J^T e)_j|; the smallest over the axes, to 0.1."""
+    a, jac, bias = _flange_jacobian(arm)
+    free = np.array(a.effort) - np.abs(bias)
     best = []
     for row in np.abs(jac):
         moved = row > 1e-9
@@ -269,18 +275,7 @@ def test_the_arm_servo_is_the_arms_flange_stiffness(arm):
     """Recomputed from the arm's model: its joint servos hold the flange with the compliance
     C = J diag(kp)^-1 J^T; along one world axis, the rest free, it gives 1 / C_ii; the softest
     translation and the softest rotation, to 1 in the last place quoted."""
-    from task_compiler.playback.arms import arm_mjspec, arm_spec
-
-    a = arm_spec(arm)
-    m = arm_mjspec(arm).compile()
-    d = mujoco.MjData(m)
-    for j, v in zip(a.joints, a.ready):
-        d.qpos[m.joint(j).qposadr[0]] = v
-    mujoco.mj_forward(m, d)
-    jp, jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
-    mujoco.mj_jacBody(m, d, jp, jr, m.body(a.flange).id)
-    dofs = [m.joint(j).dofadr[0] for j in a.joints]
-    jac = np.vstack([jp[:, dofs], jr[:, dofs]])
+    a, jac, _ = _flange_jacobian(arm)
     k = 1.0 / np.diag(jac @ np.diag(1.0 / np.array(a.kp)) @ jac.T)
     assert WRIST_SERVOS[arm].kp_slide == pytest.approx(k[:3].min(), abs=0.51)
     assert WRIST_SERVOS[arm].kp_hinge == pytest.approx(k[3:].min(), abs=0.051)
