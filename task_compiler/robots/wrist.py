@@ -26,9 +26,9 @@ model's). The arm's joint servos (``playback/arms.ArmSpec.kp``) hold the flange 
 C = J diag(kp)^-1 J^T; along one world axis, the other five directions free, the flange gives
 1 / C_ii, and the softest of the three axes is kept for the slides, the softest of the three
 rotations for the hinges (``tests/test_wrist.py`` recomputes them). TCDM's wrist servos are 50 N/m
-and 25 N m/rad (D'Manus, Adroit): 80-160x softer in translation and 13-32x in rotation than either
-arm, so a policy trained on them leans on a wrist that yields to every contact, which no arm does
-(docs/playback.md). The default, ``model``, keeps the model's gains.
+and 25 N m/rad on D'Manus, 175 N/m and 150 N m/rad on Adroit: 22-160x softer in translation and
+2.2-32x in rotation than either arm, so a policy trained on them leans on a wrist that yields to
+every contact, which no arm does (docs/playback.md). The default, ``model``, keeps the model's gains.
 
 The TCDM profile keeps TCDM's unlimited wrist; ``compile --fidelity tcdm --wrist-arm ARM`` gives
 TCDM's model with these limits on its wrist servos (a variant for training within an arm's limits,
