@@ -38,9 +38,13 @@ import time
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from _common import GRAB_PREFIX, REPO, tcdm_bundle
+from _common import GRAB_PREFIX, REPO, commit, tcdm_bundle
 
 from task_compiler.constants import TCDM_START_VELOCITIES
+
+#: the commit this process started at: the code that trains its steps (``commit`` in a record is
+#: the checkout's when the record is written, which a long run may outlive)
+PROCESS_COMMIT = commit()
 
 TASKS = ("banana-pass1", "duck-lift", "toothpaste-lift", "dmanus-crackerbox", "door-open", "hammer-use1")
 MILESTONES = (500_000, 1_000_000, 2_000_000, 5_000_000, 10_000_000)
@@ -333,6 +337,7 @@ def curve(task: str, out: Path, bundle: Path, pregrasp: str, episodes: int, pape
         "steps_to_90pct_of_table4": hit,
         "last5_mean_success_pct": round(sum(r["success_pct"] for r in last) / len(last), 2) if last else None,
         **header(),
+        "process_commit": PROCESS_COMMIT,
     }
 
 
