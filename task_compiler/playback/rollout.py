@@ -34,14 +34,6 @@ class Rollout:
     ref_com: np.ndarray | None = None  # the reference's centre-of-mass track (the env's)
 
 
-def _now(model: mujoco.MjModel, scratch: mujoco.MjData, data: mujoco.MjData, body: int, obj: int) -> tuple[np.ndarray, np.ndarray]:
-    """``body``'s pose and ``obj``'s centre of mass at ``data``'s state (its own poses, after
-    ``mj_step``, are the state's before the last physics step), through ``scratch``."""
-    scratch.qpos[:] = data.qpos
-    mujoco.mj_kinematics(model, scratch)
-    return _pose(scratch, body), scratch.xipos[obj].copy()
-
-
 def _pose(data: mujoco.MjData, body: int) -> np.ndarray:
     T = np.eye(4)
     T[:3, :3] = data.xmat[body].reshape(3, 3)
@@ -78,11 +70,11 @@ def roll_out(bundle, policy: str | Path | None, pregrasp: str = "auto", seed: in
         for a in np.asarray(arrays["approach_actions"], dtype=float):
             env.data.ctrl[:] = a
             mujoco.mj_step(model, env.data, nstep=env.substeps)
+            mujoco.mj_kinematics(model, env.data)  # mj_step leaves the poses of the state before its last step
             ctrl.append(a.copy())
             commanded.append(root_pose_from_wrist(model, scratch, root, wrist_adr, a[list(hr.wrist_actuators)]))
-            pose, at = _now(model, scratch, env.data, root, env.obj_body)
-            reached.append(pose)
-            com.append(at)
+            reached.append(_pose(env.data, root))
+            com.append(env.data.xipos[env.obj_body].copy())
         after = env.data.qpos.copy()
     obs, info = env.reset(seed=seed)
     if approach:
@@ -101,9 +93,8 @@ def roll_out(bundle, policy: str | Path | None, pregrasp: str = "auto", seed: in
         c = env.data.ctrl.copy()
         ctrl.append(c)
         commanded.append(root_pose_from_wrist(model, scratch, root, wrist_adr, c[list(hr.wrist_actuators)]))
-        pose, at = _now(model, scratch, env.data, root, env.obj_body)
-        reached.append(pose)
-        com.append(at)
+        reached.append(_pose(env.data, root))  # env.step leaves the poses of the state it ends in
+        com.append(env.data.xipos[env.obj_body].copy())
     err, succ = env.tracker.stats()
     return Rollout(
         dt=float(bundle.manifest["control"]["control_dt"]) if "control_dt" in bundle.manifest["control"] else model.opt.timestep * env.substeps,
