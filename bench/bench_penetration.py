@@ -86,7 +86,7 @@ def probe(bundle: str, steps: int, arm: str | None, timeconst: float | None, han
         d.ctrl[:] = env.ctrl_mid + a * env.ctrl_half
         if groups:
             rate_limit(d.ctrl, prev, groups)
-        env._physics()
+        env._physics(prev)
         mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, env.obj_body, vel, 0)
         out["fast"] += bool(np.linalg.norm(vel[3:]) > SPEED_MAX)
         for i in range(d.ncon):

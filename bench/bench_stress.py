@@ -119,7 +119,7 @@ def stress(bundle: str, steps: int, segment: int = 100, seed: int = 0, unlimited
         d.ctrl[:] = env.ctrl_mid + a * env.ctrl_half
         if limited:
             limit_rate(d.ctrl, prev, env.wrist_rate)
-        env._physics()
+        env._physics(prev)
         now = d.warning.number
         new = [(n, i) for n, i in PHYSICS_WARNINGS.items() if now[i] > before[i]]
         if new:

@@ -241,7 +241,8 @@ def cmd_show(args) -> int:
         print(f"  wrist      as {w['arm']}: slides <= {w['force_n']:g} N, hinges <= {w['torque_nm']:g} N m{speed}" if w else "  wrist      unlimited servos (wrist_arm none)")
     if "wrist_servo" in m["robot"]:
         s = m["robot"]["wrist_servo"]
-        print(f"  wrist      servos as the {s['arm']}'s flange: slides {s['kp_slide_n_m']:g} N/m, hinges {s['kp_hinge_nm_rad']:g} N m/rad, critically damped")
+        ramp = ", targets ramped over each step" if s.get("targets") == "ramp" else ""
+        print(f"  wrist      servos as the {s['arm']}'s flange: slides {s['kp_slide_n_m']:g} N/m, hinges {s['kp_hinge_nm_rad']:g} N m/rad, critically damped{ramp}")
     print("  arrays     " + ", ".join(f"{k} {list(v.shape)}" for k, v in b.arrays.items()))
     for s in m["sources"]:
         print(f"  source     {s['role']}: {s['path']} ({s['licence']}) {s['sha256'][:12]}")

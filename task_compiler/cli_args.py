@@ -134,7 +134,8 @@ def _add_compile(sub) -> None:
     sp.add_argument(
         "--wrist-servo",
         choices=WRIST_SERVO_CHOICES,
-        help="the wrist servos' stiffness: the model's (default: [control] wrist_servo, else model) or arm, the flange stiffness of the arm --wrist-arm names, each wrist joint critically damped",
+        help="the wrist servos' stiffness: the model's (default: [control] wrist_servo, else model) or arm, "
+        "the flange stiffness of the arm --wrist-arm names, critically damped, its set-points ramped over each step",
     )
     sp.add_argument(
         "--pregrasp-clearance",

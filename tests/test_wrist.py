@@ -196,6 +196,7 @@ def test_compile_wrist_arm_overrides_the_task_and_limits_the_tcdm_profiles_wrist
     from task_compiler.bundle.reader import read_bundle
     from task_compiler.pipeline import Cache, compile_task
     from task_compiler.runtime.env import TaskEnv
+    from task_compiler.runtime.vector import BatchedTaskEnv
 
     p = tmp_path / "ball.toml"
     p.write_text(sphere_task_text("test-sphere", ""))
@@ -217,6 +218,10 @@ def test_compile_wrist_arm_overrides_the_task_and_limits_the_tcdm_profiles_wrist
     assert ds == pytest.approx(0.898 * dt) and dh == pytest.approx(2.578 * dt)
     limited.reset(seed=0)
     before = limited.data.ctrl.copy()
+    # TCDM's stored start holds ctrl 0; the rate limit starts where the wrist is, not at the origin
+    wrist_q = limited.data.qpos[limited._act_joint_qpos[:6]]
+    assert np.allclose(before[:6], wrist_q) and np.abs(wrist_q[:3]).max() > 0.1
+    assert np.allclose(BatchedTaskEnv(ur5.path, 2, nthread=1)._start_ctrl[:6], wrist_q)
     limited.step(np.ones(limited.model.nu, dtype=np.float32))
     assert np.linalg.norm(limited.data.ctrl[slides] - before[slides]) == pytest.approx(ds, rel=1e-9)
 
@@ -283,22 +288,23 @@ def test_the_arm_servo_is_the_arms_flange_stiffness(arm):
 
 @pytest.fixture(scope="module")
 def stiff_sphere(tmp_path_factory, shared_cache) -> Path:
-    """The sphere task with the wrist as a Franka's, its servos as stiff as the Franka's flange."""
+    """The sphere task with the wrist as a UR5's, its servos as stiff as the UR5's flange (Adroit's
+    wrist roll is too light for the Franka's at the scene's 4 ms: the test below)."""
     from tests.helpers import compiled_sphere
 
-    return compiled_sphere(tmp_path_factory.mktemp("stiff"), shared_cache, wrist_arm="franka", wrist_servo="arm")
+    return compiled_sphere(tmp_path_factory.mktemp("stiff"), shared_cache, wrist_arm="ur5", wrist_servo="arm")
 
 
 def test_an_arm_servo_holds_the_hand_as_stiffly_as_the_arm_and_settles(stiff_sphere, franka_sphere, capsys):
     """With --wrist-servo arm each wrist servo has the arm's stiffness and its joint the critical
     damping for what it carries (the manifest says so, and its own build key); pushed along x by
     10 N, the hand gives 10 N / kp and comes to rest, where on the model's servo it gives 10 N over
-    the model's stiffness (Adroit's: 40x as far)."""
+    the model's stiffness (Adroit's: 22x as far as on the UR5's)."""
     from task_compiler.cli import main
 
     manifest = json.loads((stiff_sphere / "manifest.json").read_text())
     servo = manifest["robot"]["wrist_servo"]
-    assert servo["arm"] == "franka" and servo["kp_slide_n_m"] == WRIST_SERVOS["franka"].kp_slide and manifest["schema_version"] >= 9
+    assert servo["arm"] == "ur5" and servo["kp_slide_n_m"] == WRIST_SERVOS["ur5"].kp_slide and servo["targets"] == "ramp" and manifest["schema_version"] >= 10
     plain = json.loads((franka_sphere / "manifest.json").read_text())
     assert "wrist_servo" not in plain["robot"] and plain["build_key"] != manifest["build_key"]
 
@@ -322,19 +328,61 @@ def test_an_arm_servo_holds_the_hand_as_stiffly_as_the_arm_and_settles(stiff_sph
 
     stiff, rest = push(stiff_sphere)
     soft, _ = push(franka_sphere)
-    assert stiff == pytest.approx(10.0 / WRIST_SERVOS["franka"].kp_slide, rel=0.05) and rest < 1e-4
+    assert stiff == pytest.approx(10.0 / WRIST_SERVOS["ur5"].kp_slide, rel=0.05) and rest < 1e-4
     soft_model = mujoco.MjModel.from_xml_path(str(franka_sphere / "scene.xml"))
     kp_model = soft_model.actuator_gainprm[[a for a in range(soft_model.nu) if soft_model.actuator_trnid[a, 0] == soft_model.joint(plain["robot"]["wrist_joints"][0]).id][0], 0]
-    assert soft == pytest.approx(10.0 / kp_model, rel=0.05) and soft > 40 * stiff
+    assert soft == pytest.approx(10.0 / kp_model, rel=0.05) and soft / stiff == pytest.approx(WRIST_SERVOS["ur5"].kp_slide / kp_model, rel=0.1)
+    m = mujoco.MjModel.from_xml_path(str(stiff_sphere / "scene.xml"))
     for name, g in servo["joints"].items():
-        m = mujoco.MjModel.from_xml_path(str(stiff_sphere / "scene.xml"))
-        assert m.dof_damping[m.joint(name).dofadr[0]] == pytest.approx(g["damping"], rel=1e-5) and g["damping"] > 0
+        act = next(a for a in range(m.nu) if m.actuator_trnid[a, 0] == m.joint(name).id)
+        assert -m.actuator_biasprm[act, 2] == pytest.approx(g["kv"], rel=1e-5) and g["kv"] > 0 and m.dof_damping[m.joint(name).dofadr[0]] == 0.0
     assert main(["show", str(stiff_sphere)]) == 0
-    assert "servos as the franka's flange: slides 8038 N/m, hinges 810.8 N m/rad" in capsys.readouterr().out
+    assert "servos as the ur5's flange: slides 3922 N/m, hinges 333.3 N m/rad, critically damped, targets ramped over each step" in capsys.readouterr().out
 
 
-def test_an_arm_servo_needs_an_arm(tmp_path):
+def test_an_arm_servo_tracks_its_ramped_set_points_as_an_arm_does(stiff_sphere):
+    """An arm-stiff wrist's set-points ramp over each control step with their velocity fed forward
+    (``control_step``'s ramp): driven along its x slide at 0.4 m/s, the hand keeps within 4 mm of
+    its targets at the end of each step, 2 mm once under way. Held at each step's target, the same
+    servo lags 15 mm and more (its damping brakes the motion); the batched env ramps as TaskEnv
+    does."""
+    from task_compiler.runtime.env import TaskEnv
+    from task_compiler.runtime.kernels import control_step
+    from tests.helpers import compare_batched
+
+    env = TaskEnv(stiff_sphere)
+    env.reset(seed=0)
+    idx, lead = env.wrist_ramp
+    m, x = env.model, int(env.wrist_ramp[0][0])
+    qx = int(m.jnt_qposadr[m.actuator_trnid[x, 0]])
+    assert lead[0] == pytest.approx(-m.actuator_biasprm[x, 2] / m.actuator_gainprm[x, 0]) and (lead > 0).all()
+
+    def lags(ramped: bool) -> list[float]:
+        d = mujoco.MjData(m)
+        mujoco.mj_copyData(d, m, env.data)
+        prev, out = d.ctrl.copy(), []
+        for _ in range(8):
+            goal = prev.copy()
+            goal[x] += 0.4 * env.substeps * m.opt.timestep
+            d.ctrl[:] = goal
+            control_step(m, d, env.substeps, ramp=(idx, prev[idx], lead) if ramped else None)
+            assert d.ctrl[x] == goal[x]  # the step ends on its target
+            out.append(abs(goal[x] - d.qpos[qx]))
+            prev = goal
+        return out
+
+    ramped, held = lags(True), lags(False)
+    assert max(ramped) < 0.004 and max(ramped[2:]) < 0.002 and min(held[2:]) > 0.015
+    compare_batched(stiff_sphere, 2, 60)  # asserts equality at every step
+
+
+def test_an_arm_servo_needs_an_arm_and_a_joint_heavy_enough_for_it(tmp_path, shared_cache):
+    from task_compiler.errors import BundleError
     from task_compiler.pipeline import Cache, compile_task
+    from tests.helpers import compiled_sphere
+
+    with pytest.raises(BundleError, match=r"wrist joint ARRz carries 0.0122 .* rings at 1.03 rad per physics step \(at most 1\)"):
+        compiled_sphere(tmp_path / "franka", shared_cache, wrist_arm="franka", wrist_servo="arm")  # Adroit's roll at the Franka's 810.8 N m/rad, 4 ms
 
     p = tmp_path / "ball.toml"
     p.write_text(sphere_task_text("test-sphere", ""))

@@ -142,7 +142,6 @@ def build_scene(
     wrist_servo: their stiffness as that arm's flange's (None: the model's)."""
     spec = robot.build()
     limit_wrist(spec, robot.wrist_joints, wrist)
-    stiffen_wrist(spec, robot.wrist_joints, wrist_servo)
     spec.modelname = f"task-compiler:{robot.name}"
     mesh_root = Path(spec.meshdir)
     files: dict[str, tuple[str, Path]] = {}
@@ -157,6 +156,7 @@ def build_scene(
     spec.meshdir = ""
     spec.texturedir = ""
     _add_environment(spec, control, focus)
+    stiffen_wrist(spec, robot.wrist_joints, wrist_servo)  # at the scene's timestep and integrator
     if obj.get("kind") == "articulated":
         from task_compiler.objects.suite import attach
 

@@ -31,6 +31,11 @@ v9: adds ``robot.wrist_servo`` where the wrist servos take the stiffness of the 
     stands for (``compile --wrist-servo arm``): ``{"arm", "kp_slide_n_m", "kp_hinge_nm_rad",
     "source", "joints": {joint: {"kp", "damping"}}}`` (``robots/wrist.py``). v1-v8 bundles read
     unchanged (absent: the model's servos).
+v10: adds ``targets`` to ``robot.wrist_servo``: ``"ramp"``, the wrist's servo set-points move in
+    a straight line from the step before's over each control step's physics steps, their velocity
+    fed forward (``runtime/kernels.control_step``), or ``"step"``, held for the whole step; the
+    servo's damping is its actuator's, and ``joints`` gives ``{joint: {"kp", "kv"}}``. v9 bundles
+    read as "step", their damping the joint's (``{"kp", "damping"}``).
 """
 
 from __future__ import annotations
@@ -41,8 +46,8 @@ from task_compiler.constants import FIDELITIES  # noqa: F401 - named once there,
 from task_compiler.errors import BundleError
 
 #: The one schema version constant. Readers accept SUPPORTED_SCHEMAS.
-SCHEMA_VERSION = 9
-SUPPORTED_SCHEMAS = (1, 2, 3, 4, 5, 6, 7, 8, 9)
+SCHEMA_VERSION = 10
+SUPPORTED_SCHEMAS = (1, 2, 3, 4, 5, 6, 7, 8, 9, 10)
 OBJECT_KINDS = ("free", "articulated")
 
 MANIFEST = "manifest.json"

@@ -48,7 +48,9 @@ def profile_key(spec, root: Path, wrist_arm: str | None = None, wrist_servo: str
     if wrist_arm not in (None, "none"):  # TCDM's unlimited wrist keeps its key
         config["wrist_arm"] = wrist_arm
         if wrist_servo != "model":  # the model's servo keeps its key
-            config["wrist_servo"] = wrist_servo
+            from task_compiler.robots.wrist import wrist_servo as servo_of
+
+            config["wrist_servo"] = servo_of(wrist_arm, wrist_servo).to_dict()
         if spec.retime:
             from task_compiler.bundle import retime
 
@@ -125,6 +127,8 @@ def _write(spec, t, scene, key, home: Path, root: Path, allow_warnings: bool, t0
     limits = wrist_limits(wrist_arm) if wrist_arm else None
     limit_wrist(sp, scene.robot_joints[:6], limits)
     servo = servo_of(wrist_arm, wrist_servo) if wrist_arm else None
+    if servo is not None:  # the arm-stiff servo's damping is implicit only under implicitfast (robots/wrist.py)
+        sp.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     stiffen_wrist(sp, scene.robot_joints[:6], servo, spec.path)
     model0 = sp.compile()
     nq_robot = len(scene.robot_joints)
@@ -248,7 +252,7 @@ def _write(spec, t, scene, key, home: Path, root: Path, allow_warnings: bool, t0
             "control_dt": control_dt,
             "gravity_compensation": {"kind": "qfrc_bias", "dofs": nu},
             "stepping": "dm_control",
-            "integrator": "euler",
+            "integrator": "implicitfast" if servo is not None else "euler",
         },
         "episode": {"length": length, "data_substeps": 1, "end": "terminate", **_task_randomization(t, model)},
         "reward": spec.reward.to_dict(),

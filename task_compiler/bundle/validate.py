@@ -152,8 +152,11 @@ def scene_files_outside(bundle_dir: Path, scene: str) -> list[str]:
 
 def stress_check(rep: Report, model: mujoco.MjModel, manifest: dict[str, Any], seed: int = 0) -> None:
     """STRESS_STEPS physics steps of low-pass random servo targets over the whole control range
-    (with bang-bang stretches) from the pre-grasp, stepped as the runtime steps: a new MuJoCo
-    warning fails the gate, naming the body and dof."""
+    (with bang-bang stretches) from the pre-grasp, stepped as the runtime steps (``stepping``: its
+    gravity compensation and stepping, the wrist's rate limit and ramp): a new MuJoCo warning fails
+    the gate, naming the body and dof."""
+    from task_compiler.stepping import control_step, rate_limit, wrist_actuators, wrist_ramp, wrist_rate_groups
+
     data = mujoco.MjData(model)
     mujoco.mj_resetDataKeyframe(model, data, model.key(PREGRASP_KEY).id)
     mujoco.mj_forward(model, data)
@@ -161,8 +164,14 @@ def stress_check(rep: Report, model: mujoco.MjModel, manifest: dict[str, Any], s
     n = int(control["substeps"])
     gc = control.get("gravity_compensation")
     dofs = int(gc["dofs"]) if isinstance(gc, dict) and gc.get("kind") == "qfrc_bias" else 0
+    dmc = control.get("stepping") == "dm_control"
+    rate = wrist_rate_groups(model, manifest, model.opt.timestep * n)
+    ramp = wrist_ramp(model, manifest)
     lo, hi = model.actuator_ctrlrange.T
     mid, half = (hi + lo) / 2, (hi - lo) / 2
+    if rate or ramp is not None:  # the wrist's targets start where it is (as the runtime's reset)
+        w = np.array(wrist_actuators(model, manifest), dtype=int)
+        data.ctrl[w] = np.clip(data.qpos[model.jnt_qposadr[model.actuator_trnid[w, 0]]], lo[w], hi[w])
     rng = np.random.default_rng(seed)
     x = rng.uniform(-1, 1, model.nu)
     before = data.warning.number.copy()
@@ -170,12 +179,11 @@ def stress_check(rep: Report, model: mujoco.MjModel, manifest: dict[str, Any], s
     for k in range(max(1, STRESS_STEPS // n)):
         x = 0.85 * x + 0.15 * rng.normal(0, 1.5, model.nu)
         a = np.sign(x) if (k // 10) % 4 == 3 else np.clip(x, -1, 1)
+        prev = data.ctrl.copy()
         data.ctrl[:] = mid + a * half
-        if dofs:
-            data.qfrc_applied[:dofs] = data.qfrc_bias[:dofs]
-        mujoco.mj_step(model, data, nstep=n)
-        if dofs:
-            mujoco.mj_step1(model, data)
+        if rate:
+            rate_limit(data.ctrl, prev, rate)
+        control_step(model, data, n, dofs, dmc, (ramp[0], prev[ramp[0]], ramp[1]) if ramp is not None else None)
         new = [(name, i) for name, i in PHYSICS_WARNINGS.items() if data.warning.number[i] > before[i]]
         if new:
             name, i = new[0]

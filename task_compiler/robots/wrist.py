@@ -19,16 +19,32 @@ joint): for a translation the rows of J^+'s first three columns, for a rotation 
 
 The servos' stiffness can stand for the arm too (``--wrist-servo arm``, ``[control] wrist_servo``):
 each slide servo gets ``WristServo.kp_slide`` [N/m] and each hinge ``kp_hinge`` [N m/rad], the
-arm's flange stiffness at its ready posture, and each wrist joint the damping that makes it
-critical for the hand it carries (2 sqrt(kp M_ii), the joint's diagonal of the mass matrix at the
-model's rest posture; joint damping, which MuJoCo's Euler integrates implicitly, in place of the
-model's). The arm's joint servos (``playback/arms.ArmSpec.kp``) hold the flange with the compliance
+arm's flange stiffness at its ready posture, and the damping that makes it critical for the hand
+it carries (kv = 2 sqrt(kp M_ii), the joint's diagonal of the mass matrix at the model's rest
+posture). The arm's joint servos (``playback/arms.ArmSpec.kp``) hold the flange with the compliance
 C = J diag(kp)^-1 J^T; along one world axis, the other five directions free, the flange gives
 1 / C_ii, and the softest of the three axes is kept for the slides, the softest of the three
 rotations for the hinges (``tests/test_wrist.py`` recomputes them). TCDM's wrist servos are 50 N/m
 and 25 N m/rad on D'Manus, 175 N/m and 150 N m/rad on Adroit: 22-160x softer in translation and
 2.2-32x in rotation than either arm, so a policy trained on them leans on a wrist that yields to
 every contact, which no arm does (docs/playback.md). The default, ``model``, keeps the model's gains.
+
+An arm-stiff servo tracks as an arm's joint controller does (``targets = "ramp"``,
+``runtime/kernels.control_step``): its set-points move in a straight line from the step before's
+to the new ones over the physics steps, with their velocity v fed forward, so that it pushes
+kp (p - q) + kv (v - qd), within the arm's force and torque limit. Its damping is the actuator's
+(kv), acting on the tracking error and counted in that limit as a motor's is, and the joint's own
+damping is 0. A damping on the joint's motion (the model's way, and this servo's in bundles of
+schema 9) brakes every motion: at the UR5's stiffness D'Manus's slides carry kv = 239 N s/m, so
+moving at 1 m/s took 239 of the 275.5 N the servo may push, and on the Franka's stiffness the
+sphere task's Adroit hand could move no faster than 0.24 m/s. A servo held at each step's target,
+in turn, reaches it within part of the step and waits (up to 1.95x the targets' rate on the
+UR5's), a motion that an arm following a spline through the same points never makes. An
+actuator's damping is integrated implicitly under implicitfast (the compiler profile's
+integrator) and explicitly under Euler, where the hand's coupled joints ring: TCDM's D'Manus at
+the UR5's stiffness raised a bad-acceleration warning on a hinge within 31 random control steps.
+So an arm-stiff wrist needs implicitfast (the TCDM profile's ``--wrist-servo arm`` variant steps
+with it), and each joint keeps omega dt <= ``STABLE_OMEGA_DT``.
 
 The TCDM profile keeps TCDM's unlimited wrist; ``compile --fidelity tcdm --wrist-arm ARM`` gives
 TCDM's model with these limits on its wrist servos (a variant for training within an arm's limits,
@@ -111,8 +127,10 @@ class WristServo:
     kp_hinge: float  # N m/rad, each hinge servo
     source: str
 
+    targets: str = "ramp"  # how the servo targets move within a control step ("ramp": as an arm's controller interpolates its set-points)
+
     def to_dict(self) -> dict[str, Any]:
-        return {"arm": self.arm, "kp_slide_n_m": self.kp_slide, "kp_hinge_nm_rad": self.kp_hinge, "source": self.source}
+        return {"arm": self.arm, "kp_slide_n_m": self.kp_slide, "kp_hinge_nm_rad": self.kp_hinge, "targets": self.targets, "source": self.source}
 
 
 _STIFFNESS = "flange stiffness at the ready posture from the arm's joint servo stiffness (playback/arms.ArmSpec.kp), softest world axis with the other directions free"
@@ -121,7 +139,7 @@ WRIST_SERVOS: dict[str, WristServo] = {
     "ur5": WristServo("ur5", 3922.0, 333.3, f"UR5: {_STIFFNESS} (MuJoCo Menagerie ur5e.xml)"),
 }
 WRIST_SERVO_CHOICES = ("model", "arm")
-#: the largest sqrt(kp / M_ii) x timestep an arm-stiff wrist joint may have (explicit spring, implicit damping)
+#: the largest sqrt(kp / M_ii) x timestep an arm-stiff wrist joint may have (implicitfast: explicit spring, implicit damping)
 STABLE_OMEGA_DT = 1.0
 
 DEFAULT_WRIST_ARM = "none"  # TCDM's wrist, as PGDM trained on it: the arms' limits keep PGDM's first policy from lifting (above)
@@ -156,8 +174,9 @@ def wrist_servo(arm: str, servo: str) -> WristServo | None:
 
 def stiffen_wrist(spec: mujoco.MjSpec, wrist_joints: Iterable[str], servo: WristServo | None, where: Path | None = None) -> None:
     """Give the position servos of the wrist joints (by name) in ``spec`` the arm's stiffness and
-    each wrist joint critical damping for what it carries (``WristServo``; None: the model's
-    kept). A joint too light for the stiffness at the model's timestep is refused."""
+    critical damping on the actuator for what each joint carries (``WristServo``; the joint's own
+    damping 0; None: the model's kept). The model must integrate with implicitfast (an actuator's
+    damping is explicit under Euler); a joint too light for the stiffness at its timestep is refused."""
     import mujoco
 
     from task_compiler.errors import BundleError
@@ -165,11 +184,16 @@ def stiffen_wrist(spec: mujoco.MjSpec, wrist_joints: Iterable[str], servo: Wrist
     if servo is None:
         return
     wrist = list(wrist_joints)
+    if spec.option.integrator != mujoco.mjtIntegrator.mjINT_IMPLICITFAST:
+        name = mujoco.mjtIntegrator(spec.option.integrator).name
+        why = f"an arm-stiff wrist's damping needs the implicitfast integrator; the model steps with {name}"
+        raise BundleError(why, where=where, fix="set the model's integrator to implicitfast, or keep the model's wrist servo (--wrist-servo model)")
     model = spec.compile()
     data = mujoco.MjData(model)
     mujoco.mj_forward(model, data)
     M = np.zeros((model.nv, model.nv))
     mujoco.mj_fullM(model, data, M)
+    bound = STABLE_OMEGA_DT
     for act in spec.actuators:
         if act.target not in wrist:
             continue
@@ -178,29 +202,29 @@ def stiffen_wrist(spec: mujoco.MjSpec, wrist_joints: Iterable[str], servo: Wrist
         dof = int(model.jnt_dofadr[model.joint(act.target).id])
         inertia = float(M[dof, dof] + model.dof_armature[dof])
         omega_dt = float(np.sqrt(kp / inertia) * model.opt.timestep)
-        if omega_dt > STABLE_OMEGA_DT:
+        if omega_dt > bound:
             raise BundleError(
-                f"wrist joint {act.target} carries {inertia:.3g} (kg or kg m^2): at the {servo.arm}'s stiffness {kp:g} its servo rings at {omega_dt:.2f} rad per physics step",
+                f"wrist joint {act.target} carries {inertia:.3g} (kg or kg m^2): at the {servo.arm}'s stiffness {kp:g} its servo rings at {omega_dt:.2f} rad per physics step (at most {bound:g})",
                 where=where,
                 fix="keep the model's wrist servo (--wrist-servo model), or shorten the control timestep",
             )
         kv = 2.0 * float(np.sqrt(kp * inertia))
         act.gainprm[0] = kp
         act.biasprm[1] = -kp
-        act.biasprm[2] = 0.0
-        jt.damping = [kv, 0.0, 0.0]  # MuJoCo 4: linear, then higher-order terms
+        act.biasprm[2] = -kv
+        jt.damping = [0.0, 0.0, 0.0]  # MuJoCo 4: linear, then higher-order terms; the servo's damping is the actuator's
 
 
 def servo_record(model: mujoco.MjModel, wrist_joints: Iterable[str]) -> dict[str, dict[str, float]]:
-    """Each wrist joint's servo stiffness and joint damping in a compiled model (the manifest's
-    ``robot.wrist_servo.joints``)."""
+    """Each wrist joint's servo stiffness and damping (the actuator's kv) in a compiled model (the
+    manifest's ``robot.wrist_servo.joints``)."""
     import mujoco
 
     out = {}
     for name in wrist_joints:
         j = model.joint(name).id
         act = next(a for a in range(model.nu) if model.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT and model.actuator_trnid[a, 0] == j)
-        out[name] = {"kp": float(model.actuator_gainprm[act, 0]), "damping": round(float(model.dof_damping[model.jnt_dofadr[j]]), 6)}
+        out[name] = {"kp": float(model.actuator_gainprm[act, 0]), "kv": round(float(-model.actuator_biasprm[act, 2]), 6)}
     return out
 
 

@@ -54,7 +54,7 @@ from task_compiler.constants import BASELINES, PREGRASP_MODES  # noqa: F401 - na
 from task_compiler.errors import BundleError, EnvStateError, TaskCompilerError
 from task_compiler.mjutil import apply_couplings, joint_couplings, qpos_adr
 from task_compiler.quat import rotation as quat_rotation
-from task_compiler.runtime.kernels import GOAL_OFFSETS, TIME_FREQS, control_step, goal_time_table, point_velocity, rate_limit, wrist_actuators, wrist_rate_groups  # noqa: F401 - the env's API
+from task_compiler.runtime.kernels import GOAL_OFFSETS, TIME_FREQS, control_step, goal_time_table, point_velocity, rate_limit, wrist_actuators, wrist_ramp, wrist_rate_groups  # noqa: F401 - the env's API
 from task_compiler.runtime.randomize import Randomization, load_models, task_draws
 from task_compiler.runtime.reward import ErrorTracker, RewardConstants, mimic_reward
 
@@ -183,6 +183,9 @@ class TaskEnv(gym.Env):
         #: the wrist targets' rate limit (the arm the wrist stands for; [] for none)
         self.wrist_rate = wrist_rate_groups(model, m, model.opt.timestep * self.substeps)
         self._wrist_base = (self.wrist_rate, [mm.actuator_forcerange.copy() for mm in self._models])  # scale_wrist_limits' 1x
+        #: (the wrist actuators whose set-points ramp over each control step, their lead [s]); None: held
+        self.wrist_ramp = wrist_ramp(model, m)
+        self._wrist_acts = np.array(wrist_actuators(model, m), dtype=int)
 
         nq, k = len(self.robot_qpos_idx), len(kps)
         sizes = [("robot_qpos", nq), ("robot_qvel", nq), ("keypoints", 3 * k), ("object_pos", 3), ("object_quat", 4), ("object_vel", 6), ("goal", 7 * len(GOAL_OFFSETS)), ("time", 8)]
@@ -394,6 +397,9 @@ class TaskEnv(gym.Env):
             self._set_full_state(arrays["start_qpos"], arrays["start_qvel"])
         else:
             self._set_state(self.pre_qpos)
+        if self._wrist_targets_matter:  # the first step's rate limit and ramp start where the wrist is (a stored state holds ctrl 0)
+            lo, hi = self.model.actuator_ctrlrange[self._wrist_acts].T
+            self.data.ctrl[self._wrist_acts] = np.clip(self.data.qpos[self._act_joint_qpos[self._wrist_acts]], lo, hi)
         if self._fixed_model:
             self._start_data = mujoco.MjData(self.model)
             mujoco.mj_copyData(self._start_data, self.model, self.data)
@@ -404,9 +410,17 @@ class TaskEnv(gym.Env):
         frac = min(1.0, self._total_steps * self.n_envs / float(self.bp.ramp_steps))
         return self.constants.lambda1 * frac
 
-    def _physics(self) -> None:
-        """One control step of physics (``control_step``) with the bundle's settings."""
-        control_step(self.model, self.data, self.substeps, self._bias_dofs, self._dmc_stepping)
+    def _physics(self, prev: np.ndarray | None = None) -> None:
+        """One control step of physics (``control_step``) with the bundle's settings, toward the
+        targets in ``data.ctrl``; ``prev``: the step before's targets, from which the wrist's ramp
+        where the bundle asks for one (``wrist_ramp``; None: held from the start of the step)."""
+        ramp = (self.wrist_ramp[0], prev[self.wrist_ramp[0]], self.wrist_ramp[1]) if self.wrist_ramp is not None and prev is not None else None
+        control_step(self.model, self.data, self.substeps, self._bias_dofs, self._dmc_stepping, ramp)
+
+    @property
+    def _wrist_targets_matter(self) -> bool:
+        """The wrist's targets of the step before shape the next step (a rate limit or a ramp)."""
+        return bool(self.wrist_rate) or self.wrist_ramp is not None
 
     def new_physics_warnings(self) -> list[str]:
         """Names of the MuJoCo warnings raised since the last check (and remembers the counts)."""
@@ -446,12 +460,12 @@ class TaskEnv(gym.Env):
             i = int(np.flatnonzero(~np.isfinite(a))[0])
             raise EnvStateError(f"action[{i}] is {a[i]}: not a finite number", fix="the policy produced NaN or Inf (check its weights and inputs); MuJoCo would zero every control")
         np.clip(a, -1.0, 1.0, out=self._act)
-        prev = self.data.ctrl.copy() if self.wrist_rate else None
+        prev = self.data.ctrl.copy() if self._wrist_targets_matter else None
         np.multiply(self._act, self.ctrl_half, out=self.data.ctrl)
         self.data.ctrl += self.ctrl_mid
-        if prev is not None:  # the wrist's targets move no faster than its arm
+        if self.wrist_rate:  # the wrist's targets move no faster than its arm
             rate_limit(self.data.ctrl, prev, self.wrist_rate)
-        self._physics()
+        self._physics(prev)
         self.t += 1
         self._total_steps += 1
         bad = self.new_physics_warnings()

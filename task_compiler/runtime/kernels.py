@@ -1,11 +1,12 @@
 """The per-step pieces both envs (``TaskEnv``, ``BatchedTaskEnv``) share: one control step of
-physics, the wrist targets' rate limit, the goal/time rows of the observation, and dm_control's
-point velocities."""
+physics and the wrist targets' rate limit (``task_compiler.stepping``, re-exported), the goal/time
+rows of the observation, and dm_control's point velocities."""
 
 from __future__ import annotations
 
-import mujoco
 import numpy as np
+
+from task_compiler.stepping import control_step, rate_limit, wrist_actuators, wrist_ramp, wrist_rate_groups  # noqa: F401 - the envs' API
 
 GOAL_OFFSETS = (1, 5, 10)
 TIME_FREQS = np.array([1.0, 4.0, 6.0, 8.0])
@@ -37,61 +38,3 @@ def point_velocity(cvel: np.ndarray, off: np.ndarray, out: np.ndarray) -> None:
     p = np.take(off, _CROSS_A, axis=-1) * np.take(w, _CROSS_B, axis=-1)
     np.subtract(cvel[..., 3:], p[..., :3] - p[..., 3:], out=out[..., :3])
     out[..., 3:] = w
-
-
-def control_step(m: mujoco.MjModel, d: mujoco.MjData, substeps: int, bias_dofs: int = 0, dm_control: bool = False) -> None:
-    """One control step of physics: TCDM's gravity compensation (``qfrc_applied = qfrc_bias`` on the
-    first ``bias_dofs`` dofs, once) and dm_control's stepping (``mj_step2``, ``mj_step`` x (n - 1),
-    ``mj_step1``) where the bundle asks for them, else ``mj_step`` x substeps (gravity compensated
-    in the model) and the poses and velocities brought to the state it ends in (``mj_step``
-    leaves those of the state before its last physics step; what the observation and the reward
-    read: body and site poses, centres of mass, ``cvel``)."""
-    if bias_dofs:
-        d.qfrc_applied[:bias_dofs] = d.qfrc_bias[:bias_dofs]
-    if dm_control and m.opt.integrator != mujoco.mjtIntegrator.mjINT_RK4:
-        mujoco.mj_step2(m, d)
-        if substeps > 1:
-            mujoco.mj_step(m, d, nstep=substeps - 1)
-        mujoco.mj_step1(m, d)
-    else:
-        mujoco.mj_step(m, d, nstep=substeps)
-        if dm_control:
-            mujoco.mj_step1(m, d)
-        else:
-            mujoco.mj_kinematics(m, d)
-            mujoco.mj_comPos(m, d)
-            mujoco.mj_comVel(m, d)
-
-
-def wrist_actuators(model: mujoco.MjModel, manifest: dict) -> list[int]:
-    """The actuators of the manifest's six wrist joints (``robot.wrist_joints``), in actuator order."""
-    wrist = {model.joint(j).id for j in manifest["robot"].get("wrist_joints", [])}
-    return [a for a in range(model.nu) if model.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT and model.actuator_trnid[a, 0] in wrist]
-
-
-def wrist_rate_groups(model: mujoco.MjModel, manifest: dict, control_dt: float) -> list[tuple[np.ndarray, float]]:
-    """The wrist's rate limit from the manifest's ``robot.wrist_limits`` (v8: ``speed_m_s``,
-    ``turn_rad_s``): (slide actuator indices, largest step [m]) and (hinge actuator indices,
-    largest step [rad]) per control step; [] where the bundle sets none (TCDM's profile, an
-    unlimited wrist, bundles of schema 7 and older)."""
-    lim = manifest["robot"].get("wrist_limits") or {}
-    wrist = wrist_actuators(model, manifest)
-    groups = []
-    for key, kind in (("speed_m_s", mujoco.mjtJoint.mjJNT_SLIDE), ("turn_rad_s", mujoco.mjtJoint.mjJNT_HINGE)):
-        if lim.get(key) is None:
-            continue
-        acts = [a for a in wrist if model.jnt_type[model.actuator_trnid[a, 0]] == kind]
-        if acts:
-            groups.append((np.array(acts, dtype=int), float(lim[key]) * control_dt))
-    return groups
-
-
-def rate_limit(ctrl: np.ndarray, prev: np.ndarray, groups: list[tuple[np.ndarray, float]]) -> None:
-    """In place: each group of targets in ``ctrl`` ((nu,) or (N, nu)) moves at most its step from
-    ``prev`` (the step's length over the group); a target within it is left as it is."""
-    for idx, step in groups:
-        d = ctrl[..., idx] - prev[..., idx]
-        n = np.sqrt(np.sum(d * d, axis=-1, keepdims=True))
-        over = n > step
-        if np.any(over):
-            ctrl[..., idx] = np.where(over, prev[..., idx] + d * (step / np.where(over, n, 1.0)), ctrl[..., idx])

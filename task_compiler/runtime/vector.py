@@ -106,6 +106,7 @@ class BatchedTaskEnv(gym.vector.VectorEnv):
             self.xmat = np.zeros((n, 9))
             self.bvel = np.zeros((n, 6))
         self._ctrl = np.zeros((n, m.nu))
+        self._prev = np.zeros((n, m.nu))
         self.t = np.zeros(n, dtype=np.int64)
         self._was_reset = False
         self.start_z = np.full(n, self._start_z)
@@ -121,7 +122,8 @@ class BatchedTaskEnv(gym.vector.VectorEnv):
         for i in idx:
             d = self.datas[i]
             d.ctrl[:] = self._ctrl[i]
-            control_step(self.models[i], d, r.substeps, r._bias_dofs, r._dmc_stepping)
+            ramp = (r.wrist_ramp[0], self._prev[i, r.wrist_ramp[0]], r.wrist_ramp[1]) if r.wrist_ramp is not None else None
+            control_step(self.models[i], d, r.substeps, r._bias_dofs, r._dmc_stepping, ramp)
             self._gather(i)
 
     def _gather(self, i: int) -> None:
@@ -251,11 +253,12 @@ class BatchedTaskEnv(gym.vector.VectorEnv):
             e, i = (int(x[0]) for x in np.nonzero(~np.isfinite(a)))
             raise EnvStateError(f"actions[{e}, {i}] is {a[e, i]}: not a finite number", fix="the policy produced NaN or Inf (check its weights and inputs); MuJoCo would zero every control")
         a = np.clip(a, -1.0, 1.0)
-        prev = self._ctrl.copy() if r.wrist_rate else None
+        if r._wrist_targets_matter:
+            np.copyto(self._prev, self._ctrl)  # the step before's targets (the rate limit's and the ramp's start)
         np.multiply(a, r.ctrl_half, out=self._ctrl)
         self._ctrl += r.ctrl_mid
-        if prev is not None:  # the wrist's targets move no faster than its arm (as TaskEnv)
-            rate_limit(self._ctrl, prev, r.wrist_rate)
+        if r.wrist_rate:  # the wrist's targets move no faster than its arm (as TaskEnv)
+            rate_limit(self._ctrl, self._prev, r.wrist_rate)
         last_obs = self._obs
         self._run(list(range(self.num_envs)), self._physics_chunk)
         self.t += 1

@@ -1,0 +1,102 @@
+"""How a control step drives the physics, as the runtime steps it and the compiler's gate checks
+it: the step itself (gravity compensation, dm_control's split stepping, the wrist's ramped
+set-points) and the wrist targets' rate limit, read from a bundle's manifest. Below both the
+bundle stage and the runtime, so that each steps the same way."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+
+def control_step(m: mujoco.MjModel, d: mujoco.MjData, substeps: int, bias_dofs: int = 0, dm_control: bool = False, ramp: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> None:
+    """One control step of physics: TCDM's gravity compensation (``qfrc_applied = qfrc_bias`` on the
+    first ``bias_dofs`` dofs, once) and dm_control's stepping (``mj_step2``, ``mj_step`` x (n - 1),
+    ``mj_step1``) where the bundle asks for them, else ``mj_step`` x substeps (gravity compensated
+    in the model) and the poses and velocities brought to the state it ends in (``mj_step``
+    leaves those of the state before its last physics step; what the observation and the reward
+    read: body and site poses, centres of mass, ``cvel``).
+
+    ``ramp`` = (actuator indices, their targets of the step before, their lead [s]): those set-points
+    move in a straight line from there to ``d.ctrl``'s over the step's physics steps, reaching it at
+    the last, with their velocity v fed forward (each target ahead by lead x v, lead = the servo's
+    kv over its kp, so it pushes kp (p - q) + kv (v - qd), damping the error and not the motion),
+    as an arm's joint controller tracks the set-points it is streamed (``wrist_ramp``,
+    ``robots/wrist.py``); None: every target held for the whole step."""
+    if bias_dofs:
+        d.qfrc_applied[:bias_dofs] = d.qfrc_bias[:bias_dofs]
+    split = dm_control and m.opt.integrator != mujoco.mjtIntegrator.mjINT_RK4  # dm_control's mj_step2 first
+    if ramp is not None:
+        _ramped_physics(m, d, substeps, split, *ramp)
+    elif split:
+        mujoco.mj_step2(m, d)
+        if substeps > 1:
+            mujoco.mj_step(m, d, nstep=substeps - 1)
+    else:
+        mujoco.mj_step(m, d, nstep=substeps)
+    if dm_control:
+        mujoco.mj_step1(m, d)
+    else:
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_comVel(m, d)
+
+
+def _ramped_physics(m: mujoco.MjModel, d: mujoco.MjData, substeps: int, split: bool, idx: np.ndarray, start: np.ndarray, lead: np.ndarray) -> None:
+    """``control_step``'s physics steps with the set-points ``idx`` ramped from ``start`` to ``d.ctrl``'s."""
+    goal = d.ctrl[idx].copy()
+    span = goal - start
+    ahead = lead * span / (substeps * m.opt.timestep)  # lead x the ramp's velocity
+    for k in range(1, substeps + 1):
+        d.ctrl[idx] = start + span * (k / substeps) + ahead
+        if split and k == 1:
+            mujoco.mj_step2(m, d)
+        else:
+            mujoco.mj_step(m, d)
+    d.ctrl[idx] = goal
+
+
+def wrist_actuators(model: mujoco.MjModel, manifest: dict) -> list[int]:
+    """The actuators of the manifest's six wrist joints (``robot.wrist_joints``), in actuator order."""
+    wrist = {model.joint(j).id for j in manifest["robot"].get("wrist_joints", [])}
+    return [a for a in range(model.nu) if model.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT and model.actuator_trnid[a, 0] in wrist]
+
+
+def wrist_rate_groups(model: mujoco.MjModel, manifest: dict, control_dt: float) -> list[tuple[np.ndarray, float]]:
+    """The wrist's rate limit from the manifest's ``robot.wrist_limits`` (v8: ``speed_m_s``,
+    ``turn_rad_s``): (slide actuator indices, largest step [m]) and (hinge actuator indices,
+    largest step [rad]) per control step; [] where the bundle sets none (TCDM's profile, an
+    unlimited wrist, bundles of schema 7 and older)."""
+    lim = manifest["robot"].get("wrist_limits") or {}
+    wrist = wrist_actuators(model, manifest)
+    groups = []
+    for key, kind in (("speed_m_s", mujoco.mjtJoint.mjJNT_SLIDE), ("turn_rad_s", mujoco.mjtJoint.mjJNT_HINGE)):
+        if lim.get(key) is None:
+            continue
+        acts = [a for a in wrist if model.jnt_type[model.actuator_trnid[a, 0]] == kind]
+        if acts:
+            groups.append((np.array(acts, dtype=int), float(lim[key]) * control_dt))
+    return groups
+
+
+def wrist_ramp(model: mujoco.MjModel, manifest: dict) -> tuple[np.ndarray, np.ndarray] | None:
+    """The wrist actuators whose set-points ramp over each control step, and each one's lead [s]
+    (its kv over its kp; ``control_step``'s ``ramp``): those of a bundle whose
+    ``robot.wrist_servo`` says ``"targets": "ramp"`` (v10, the arm-stiff wrist of ``compile
+    --wrist-servo arm``); None: targets held (a model's own servos, v9 and older)."""
+    servo = manifest["robot"].get("wrist_servo") or {}
+    if servo.get("targets", "step") != "ramp":
+        return None
+    idx = np.array(wrist_actuators(model, manifest), dtype=int)
+    return idx, -model.actuator_biasprm[idx, 2] / model.actuator_gainprm[idx, 0]
+
+
+def rate_limit(ctrl: np.ndarray, prev: np.ndarray, groups: list[tuple[np.ndarray, float]]) -> None:
+    """In place: each group of targets in ``ctrl`` ((nu,) or (N, nu)) moves at most its step from
+    ``prev`` (the step's length over the group); a target within it is left as it is."""
+    for idx, step in groups:
+        d = ctrl[..., idx] - prev[..., idx]
+        n = np.sqrt(np.sum(d * d, axis=-1, keepdims=True))
+        over = n > step
+        if np.any(over):
+            ctrl[..., idx] = np.where(over, prev[..., idx] + d * (step / np.where(over, n, 1.0)), ctrl[..., idx])
