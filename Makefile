@@ -57,11 +57,11 @@ lint: setup-test
 
 # the whole suite on all cores (pytest-xdist), the 15 slowest tests listed at the end
 test: lint
-	$(BIN)/python -m pytest -q -n auto --durations=15
+	$(BIN)/python -m pytest -q -n auto --dist worksteal --durations=15
 
 # the edit loop: everything but the tests marked slow, on all cores (56-81 s on the 2-core machine)
 test-fast: setup-test
-	$(BIN)/python -m pytest -q -m "not slow" -n auto
+	$(BIN)/python -m pytest -q -m "not slow" -n auto --dist worksteal
 
 bench: setup-test
 	$(BIN)/python bench/bench_cache.py
