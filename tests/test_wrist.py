@@ -13,7 +13,7 @@ import pytest
 
 from task_compiler.errors import TaskFileError
 from task_compiler.robots import get_robot
-from task_compiler.robots.wrist import WRIST_ARMS, WRIST_SERVOS, limit_wrist, wrist_limits
+from task_compiler.robots.wrist import WRIST_ARMS, WRIST_SERVOS, limit_wrist, stiffen_wrist, wrist_limits
 from task_compiler.taskspec import load_task_file
 from tests.helpers import sphere_task_text
 
@@ -284,6 +284,7 @@ def test_the_arm_servo_is_the_arms_flange_stiffness(arm):
     k = 1.0 / np.diag(jac @ np.diag(1.0 / np.array(a.kp)) @ jac.T)
     assert WRIST_SERVOS[arm].kp_slide == pytest.approx(k[:3].min(), abs=0.51)
     assert WRIST_SERVOS[arm].kp_hinge == pytest.approx(k[3:].min(), abs=0.051)
+    assert WRIST_SERVOS[arm].rotor_inertia == a.armature  # the hinges turn the arm's rotors
 
 
 @pytest.fixture(scope="module")
@@ -304,7 +305,7 @@ def test_an_arm_servo_holds_the_hand_as_stiffly_as_the_arm_and_settles(stiff_sph
 
     manifest = json.loads((stiff_sphere / "manifest.json").read_text())
     servo = manifest["robot"]["wrist_servo"]
-    assert servo["arm"] == "ur5" and servo["kp_slide_n_m"] == WRIST_SERVOS["ur5"].kp_slide and servo["targets"] == "ramp" and manifest["schema_version"] >= 10
+    assert servo["arm"] == "ur5" and servo["kp_slide_n_m"] == WRIST_SERVOS["ur5"].kp_slide and servo["targets"] == "ramp" and manifest["schema_version"] >= 11
     plain = json.loads((franka_sphere / "manifest.json").read_text())
     assert "wrist_servo" not in plain["robot"] and plain["build_key"] != manifest["build_key"]
 
@@ -336,6 +337,10 @@ def test_an_arm_servo_holds_the_hand_as_stiffly_as_the_arm_and_settles(stiff_sph
     for name, g in servo["joints"].items():
         act = next(a for a in range(m.nu) if m.actuator_trnid[a, 0] == m.joint(name).id)
         assert -m.actuator_biasprm[act, 2] == pytest.approx(g["kv"], rel=1e-5) and g["kv"] > 0 and m.dof_damping[m.joint(name).dofadr[0]] == 0.0
+        hinge = m.jnt_type[m.joint(name).id] == mujoco.mjtJoint.mjJNT_HINGE
+        assert m.dof_armature[m.joint(name).dofadr[0]] == g["armature"]
+        if hinge:  # the arm's rotor inertia: what keeps the three hinges stable near gimbal lock (robots/wrist.py)
+            assert g["armature"] >= servo["rotor_inertia_kg_m2"] == WRIST_SERVOS["ur5"].rotor_inertia
     assert main(["show", str(stiff_sphere)]) == 0
     assert "servos as the ur5's flange: slides 3922 N/m, hinges 333.3 N m/rad, critically damped, targets ramped over each step" in capsys.readouterr().out
 
@@ -376,13 +381,56 @@ def test_an_arm_servo_tracks_its_ramped_set_points_as_an_arm_does(stiff_sphere):
     compare_batched(stiff_sphere, 2, 60)  # asserts equality at every step
 
 
+def test_an_arm_servo_stays_stable_at_its_torque_limit_by_the_arms_rotor_inertia(stiff_sphere):
+    """Random wrist actions at 10x the UR5's limits (a wrist curriculum's start) drive the three
+    hinges to their torque limit and through gimbal lock: with the arm's rotor inertia on them
+    (as built) no episode raises a bad-acceleration warning; the same servos without it (armature
+    0, kv critical for the bare hinge) blow up in some (robots/wrist.py)."""
+    from task_compiler.runtime.env import TaskEnv
+
+    env = TaskEnv(stiff_sphere)
+    m = env.model
+    idx = env.wrist_ramp[0]
+    hinges = [int(m.jnt_dofadr[m.actuator_trnid[a, 0]]) for a in idx[3:]]
+
+    def blown_up(seeds: range) -> int:
+        bad = 0
+        for seed in seeds:
+            env.reset(seed=0)
+            env.scale_wrist_limits(10.0)
+            rng, w0 = np.random.default_rng(seed), env.data.warning.number.copy()
+            for _ in range(40):
+                _, _, term, trunc, info = env.step(rng.uniform(-1.0, 1.0, env.action_space.shape))
+                if term or trunc or "physics_error" in info:
+                    break
+            bad += int("physics_error" in info or (env.data.warning.number > w0).any())
+        return bad
+
+    assert (m.dof_armature[hinges] >= WRIST_SERVOS["ur5"].rotor_inertia).all() and blown_up(range(20)) == 0
+    env.reset(seed=0)
+    M = np.zeros((m.nv, m.nv))
+    mujoco.mj_fullM(m, env.data, M)
+    for a, dof in zip(idx[3:], hinges, strict=True):
+        m.dof_armature[dof] = 0.0
+        m.actuator_biasprm[a, 2] = -2.0 * np.sqrt(m.actuator_gainprm[a, 0] * M[dof, dof])
+    env.wrist_ramp = (idx, -m.actuator_biasprm[idx, 2] / m.actuator_gainprm[idx, 0])
+    assert blown_up(range(20)) > 0
+
+
 def test_an_arm_servo_needs_an_arm_and_a_joint_heavy_enough_for_it(tmp_path, shared_cache):
     from task_compiler.errors import BundleError
     from task_compiler.pipeline import Cache, compile_task
-    from tests.helpers import compiled_sphere
 
-    with pytest.raises(BundleError, match=r"wrist joint ARRz carries 0.0122 .* rings at 1.03 rad per physics step \(at most 1\)"):
-        compiled_sphere(tmp_path / "franka", shared_cache, wrist_arm="franka", wrist_servo="arm")  # Adroit's roll at the Franka's 810.8 N m/rad, 4 ms
+    light = mujoco.MjSpec.from_string(
+        '<mujoco><option timestep="0.004" integrator="implicitfast"/><worldbody><body name="b"><joint name="x" type="slide" axis="1 0 0"/>'
+        '<geom size="0.02" mass="0.05"/></body></worldbody><actuator><position joint="x" kp="10"/></actuator></mujoco>'
+    )
+    with pytest.raises(BundleError, match=r"wrist joint x carries 0.05 .* rings at 1.60 rad per physics step \(at most 1\)"):
+        stiffen_wrist(light, ["x"], WRIST_SERVOS["franka"])  # 50 g on a slide at the Franka's 8038 N/m, 4 ms
+    euler = mujoco.MjSpec.from_string(light.to_xml())
+    euler.option.integrator = mujoco.mjtIntegrator.mjINT_EULER
+    with pytest.raises(BundleError, match="needs the implicitfast integrator"):
+        stiffen_wrist(euler, ["x"], WRIST_SERVOS["ur5"])
 
     p = tmp_path / "ball.toml"
     p.write_text(sphere_task_text("test-sphere", ""))

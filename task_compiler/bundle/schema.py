@@ -36,6 +36,9 @@ v10: adds ``targets`` to ``robot.wrist_servo``: ``"ramp"``, the wrist's servo se
     fed forward (``runtime/kernels.control_step``), or ``"step"``, held for the whole step; the
     servo's damping is its actuator's, and ``joints`` gives ``{joint: {"kp", "kv"}}``. v9 bundles
     read as "step", their damping the joint's (``{"kp", "damping"}``).
+v11: adds ``rotor_inertia_kg_m2`` to ``robot.wrist_servo`` and ``armature`` to each of its
+    ``joints``: the wrist's hinges carry the arm's rotor inertia (``robots/wrist.py``). v9 and v10
+    bundles read unchanged (absent: the model's armature, as their scene has it).
 """
 
 from __future__ import annotations
@@ -46,8 +49,8 @@ from task_compiler.constants import FIDELITIES  # noqa: F401 - named once there,
 from task_compiler.errors import BundleError
 
 #: The one schema version constant. Readers accept SUPPORTED_SCHEMAS.
-SCHEMA_VERSION = 10
-SUPPORTED_SCHEMAS = (1, 2, 3, 4, 5, 6, 7, 8, 9, 10)
+SCHEMA_VERSION = 11
+SUPPORTED_SCHEMAS = (1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11)
 OBJECT_KINDS = ("free", "articulated")
 
 MANIFEST = "manifest.json"

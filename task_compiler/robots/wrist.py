@@ -46,6 +46,15 @@ the UR5's stiffness raised a bad-acceleration warning on a hinge within 31 rando
 So an arm-stiff wrist needs implicitfast (the TCDM profile's ``--wrist-servo arm`` variant steps
 with it), and each joint keeps omega dt <= ``STABLE_OMEGA_DT``.
 
+Its three hinges also carry the arm's rotor inertia (``WristServo.rotor_inertia``, the arm's joint
+armature: 0.1 kg m^2 on both arms, MuJoCo Menagerie), as the arm's own wrist joints do. Without
+it, the chain of three hinges nears gimbal lock as the middle one nears +-90 deg, and one
+combination of the outer two then carries almost nothing (0.0039 kg m^2 on D'Manus at ARRy =
+-1.27 rad, against 0.03-0.12 on the diagonal). A servo at its torque limit pushes a constant
+torque, its damping out of the implicit step, so that mode swung from limit to limit each physics
+step (+-63 rad/s) until the step diverged: 311 bad-acceleration resets in the first 81,600 steps
+of PPO on dmanus-crackerbox at the UR5's stiffness, its limits 10x (a wrist curriculum's start).
+
 The TCDM profile keeps TCDM's unlimited wrist; ``compile --fidelity tcdm --wrist-arm ARM`` gives
 TCDM's model with these limits on its wrist servos (a variant for training within an arm's limits,
 its own build key; parity holds for the default only).
@@ -125,18 +134,20 @@ class WristServo:
     arm: str
     kp_slide: float  # N/m, each slide servo
     kp_hinge: float  # N m/rad, each hinge servo
+    rotor_inertia: float  # kg m^2, each hinge: the arm's joints' reflected rotor inertia (playback/arms.ArmSpec.armature)
     source: str
 
     targets: str = "ramp"  # how the servo targets move within a control step ("ramp": as an arm's controller interpolates its set-points)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"arm": self.arm, "kp_slide_n_m": self.kp_slide, "kp_hinge_nm_rad": self.kp_hinge, "targets": self.targets, "source": self.source}
+        return {"arm": self.arm, "kp_slide_n_m": self.kp_slide, "kp_hinge_nm_rad": self.kp_hinge, "rotor_inertia_kg_m2": self.rotor_inertia, "targets": self.targets, "source": self.source}
 
 
 _STIFFNESS = "flange stiffness at the ready posture from the arm's joint servo stiffness (playback/arms.ArmSpec.kp), softest world axis with the other directions free"
+_ROTOR = "hinge rotor inertia: the arm's joint armature (playback/arms.ArmSpec.armature)"
 WRIST_SERVOS: dict[str, WristServo] = {
-    "franka": WristServo("franka", 8038.0, 810.8, f"Franka Panda: {_STIFFNESS} (libfranka setDefaultBehavior)"),
-    "ur5": WristServo("ur5", 3922.0, 333.3, f"UR5: {_STIFFNESS} (MuJoCo Menagerie ur5e.xml)"),
+    "franka": WristServo("franka", 8038.0, 810.8, 0.1, f"Franka Panda: {_STIFFNESS} (libfranka setDefaultBehavior); {_ROTOR} (MuJoCo Menagerie panda.xml)"),
+    "ur5": WristServo("ur5", 3922.0, 333.3, 0.1, f"UR5: {_STIFFNESS} (MuJoCo Menagerie ur5e.xml); {_ROTOR} (MuJoCo Menagerie ur5e.xml)"),
 }
 WRIST_SERVO_CHOICES = ("model", "arm")
 #: the largest sqrt(kp / M_ii) x timestep an arm-stiff wrist joint may have (implicitfast: explicit spring, implicit damping)
@@ -175,8 +186,9 @@ def wrist_servo(arm: str, servo: str) -> WristServo | None:
 def stiffen_wrist(spec: mujoco.MjSpec, wrist_joints: Iterable[str], servo: WristServo | None, where: Path | None = None) -> None:
     """Give the position servos of the wrist joints (by name) in ``spec`` the arm's stiffness and
     critical damping on the actuator for what each joint carries (``WristServo``; the joint's own
-    damping 0; None: the model's kept). The model must integrate with implicitfast (an actuator's
-    damping is explicit under Euler); a joint too light for the stiffness at its timestep is refused."""
+    damping 0; None: the model's kept), and each hinge at least the arm's rotor inertia as its
+    armature. The model must integrate with implicitfast (an actuator's damping is explicit under
+    Euler); a joint too light for the stiffness at its timestep is refused."""
     import mujoco
 
     from task_compiler.errors import BundleError
@@ -200,7 +212,12 @@ def stiffen_wrist(spec: mujoco.MjSpec, wrist_joints: Iterable[str], servo: Wrist
         jt = spec.joint(act.target)
         kp = servo.kp_slide if jt.type == mujoco.mjtJoint.mjJNT_SLIDE else servo.kp_hinge
         dof = int(model.jnt_dofadr[model.joint(act.target).id])
-        inertia = float(M[dof, dof] + model.dof_armature[dof])
+        if jt.type == mujoco.mjtJoint.mjJNT_HINGE:  # the arm's wrist joints turn their rotors too
+            armature = max(float(model.dof_armature[dof]), servo.rotor_inertia)
+            jt.armature = armature
+        else:
+            armature = float(model.dof_armature[dof])
+        inertia = float(M[dof, dof] + armature)
         omega_dt = float(np.sqrt(kp / inertia) * model.opt.timestep)
         if omega_dt > bound:
             raise BundleError(
@@ -216,15 +233,15 @@ def stiffen_wrist(spec: mujoco.MjSpec, wrist_joints: Iterable[str], servo: Wrist
 
 
 def servo_record(model: mujoco.MjModel, wrist_joints: Iterable[str]) -> dict[str, dict[str, float]]:
-    """Each wrist joint's servo stiffness and damping (the actuator's kv) in a compiled model (the
-    manifest's ``robot.wrist_servo.joints``)."""
+    """Each wrist joint's servo stiffness and damping (the actuator's kv) and the joint's armature
+    in a compiled model (the manifest's ``robot.wrist_servo.joints``)."""
     import mujoco
 
     out = {}
     for name in wrist_joints:
         j = model.joint(name).id
         act = next(a for a in range(model.nu) if model.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT and model.actuator_trnid[a, 0] == j)
-        out[name] = {"kp": float(model.actuator_gainprm[act, 0]), "kv": round(float(-model.actuator_biasprm[act, 2]), 6)}
+        out[name] = {"kp": float(model.actuator_gainprm[act, 0]), "kv": round(float(-model.actuator_biasprm[act, 2]), 6), "armature": float(model.dof_armature[model.jnt_dofadr[j]])}
     return out
 
 
