@@ -74,6 +74,15 @@ CASES = {
         tcdm_start="rest",
         wrist_servo="arm",
     ),
+    "dmanus-sim2real-ur5-stiff-curriculum": Case(
+        "dmanus_sim2real",
+        kept="fast-dmanus-sim2real-wrist-ur5-arm-servo-rest-start-retimed-curriculum-10x-1M-from-fast-dmanus-sim2real",
+        wrist_arm="ur5",
+        arms=("ur5",),
+        retime=True,
+        tcdm_start="rest",
+        wrist_servo="arm",
+    ),
     "duck-lift": Case("duck_lift", kept="fast-fixedlr-duck-lift"),
     "banana-pass1-leap": Case("banana_pass1", robot="leap", plan=True, wrist_arm="franka"),
 }
