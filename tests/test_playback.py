@@ -266,7 +266,7 @@ def test_the_base_search_tries_each_branch_of_the_arms_ik():
 
     spec = arm_spec("ur5")
     assert len(start_postures(spec)) == 2 and start_postures(spec)[1][4] == -spec.ready[4]
-    model = arm_ik_model(spec, np.eye(4), (0.5, np.zeros(3)))
+    model = arm_ik_model(spec, np.eye(4), (0.5, np.zeros(3), 1e-3 * np.eye(3)))
     base = Base(0.5, 0.0, 0.0, np.pi)
     T = np.eye(4)
     T[:3, :3] = np.diag([1.0, -1.0, -1.0])  # the flange pointing down, 0.3 m over the table
@@ -277,3 +277,30 @@ def test_the_base_search_tries_each_branch_of_the_arms_ik():
         assert s.worst[0] < 1e-3 and np.sign(s.q[-1][4]) == np.sign(q0[4])
     chosen, q0, rows = place_base(model, spec, poses, np.eye(4), 0.04, candidates=[base])
     assert chosen == base and {r["branch"] for r in rows} == {0, 1} and q0 in start_postures(spec)
+
+
+def test_the_base_search_counts_the_torque_of_moving_the_hand_and_prefers_an_arm_clear_of_it():
+    """``torque_demand`` is the arm's inverse dynamics along the replay's spline: at rest it is the
+    gravity share, and a hand swung fast asks for more than the joints have; ``choose`` takes a
+    base that reaches clear of contact, else one that touches nothing over one that reaches
+    through the hand."""
+    from task_compiler.playback.arms import arm_spec
+    from task_compiler.playback.ik import choose, gravity_torque, torque_demand
+    from task_compiler.playback.scene import arm_ik_model
+
+    spec = arm_spec("ur5")
+    model = arm_ik_model(spec, np.eye(4), (3.6, np.array([0.0, 0.0, 0.1]), 0.05 * np.eye(3)))
+    rest = np.repeat(np.array(spec.ready)[None], 5, axis=0)
+    assert torque_demand(model, spec, rest, 0.04) == pytest.approx(gravity_torque(model, spec, rest), rel=1e-6)
+    swing = rest.copy()
+    swing[:, 0] += 0.4 * np.sin(np.linspace(0.0, 2 * np.pi, 5))  # the base joint +-0.4 rad in 0.16 s
+    assert torque_demand(model, spec, swing, 0.04) > 1.0 > gravity_torque(model, spec, swing)
+
+    def row(err: float, contacts: int, torque: float = 0.5, branch: int = 0) -> dict:
+        fixed = {"rot_err_deg": 0.0, "margin_rad": 1.0, "peak_speed_rad_s": 1.0, "gravity_torque_of_limit": 0.3}
+        return {"base": [err, contacts, 0.0, 0.0], "branch": branch, "pos_err_mm": err, "torque_of_limit": torque, "arm_contacts": contacts, **fixed}
+
+    through, lagging = row(0.1, 40), row(8.0, 0)
+    assert choose([through, lagging]) is lagging
+    heavy, light = row(0.2, 0, torque=2.5), row(0.5, 0, torque=0.8)
+    assert choose([through, lagging, heavy, light]) is light and choose([heavy, lagging]) is heavy

@@ -279,12 +279,27 @@ def test_training_under_a_wrist_curriculum_sets_its_scale_at_each_rollout(franka
 def test_the_arm_servo_is_the_arms_flange_stiffness(arm):
     """Recomputed from the arm's model: its joint servos hold the flange with the compliance
     C = J diag(kp)^-1 J^T; along one world axis, the rest free, it gives 1 / C_ii; the softest
-    translation and the softest rotation, to 1 in the last place quoted."""
+    translation and the softest rotation, to 1 in the last place quoted. Its inertia there, the
+    same way: 1 / (J M^-1 J^T)_ii, the lightest translation and rotation."""
     a, jac, _ = _flange_jacobian(arm)
     k = 1.0 / np.diag(jac @ np.diag(1.0 / np.array(a.kp)) @ jac.T)
     assert WRIST_SERVOS[arm].kp_slide == pytest.approx(k[:3].min(), abs=0.51)
     assert WRIST_SERVOS[arm].kp_hinge == pytest.approx(k[3:].min(), abs=0.051)
-    assert WRIST_SERVOS[arm].rotor_inertia == a.armature  # the hinges turn the arm's rotors
+    # the arm's own inertia at the flange along one axis, the rest free: 1 / (J M^-1 J^T)_ii, to 1 in the last place
+    from task_compiler.playback.arms import arm_mjspec
+
+    m = arm_mjspec(arm).compile()
+    d = mujoco.MjData(m)
+    for j, v in zip(a.joints, a.ready):
+        d.qpos[m.joint(j).qposadr[0]] = v
+    mujoco.mj_forward(m, d)
+    M = np.zeros((m.nv, m.nv))
+    mujoco.mj_fullM(m, d, M)
+    dofs = [m.joint(j).dofadr[0] for j in a.joints]
+    felt = 1.0 / np.diag(jac @ np.linalg.solve(M[np.ix_(dofs, dofs)], jac.T))
+    assert (m.dof_armature[dofs] == a.armature).all() and m.nv == len(dofs)
+    assert WRIST_SERVOS[arm].flange_mass == pytest.approx(felt[:3].min(), abs=0.0051)
+    assert WRIST_SERVOS[arm].flange_inertia == pytest.approx(felt[3:].min(), abs=0.00051)
 
 
 @pytest.fixture(scope="module")
@@ -339,18 +354,19 @@ def test_an_arm_servo_holds_the_hand_as_stiffly_as_the_arm_and_settles(stiff_sph
         assert -m.actuator_biasprm[act, 2] == pytest.approx(g["kv"], rel=1e-5) and g["kv"] > 0 and m.dof_damping[m.joint(name).dofadr[0]] == 0.0
         hinge = m.jnt_type[m.joint(name).id] == mujoco.mjtJoint.mjJNT_HINGE
         assert m.dof_armature[m.joint(name).dofadr[0]] == g["armature"]
-        if hinge:  # the arm's rotor inertia: what keeps the three hinges stable near gimbal lock (robots/wrist.py)
-            assert g["armature"] >= servo["rotor_inertia_kg_m2"] == WRIST_SERVOS["ur5"].rotor_inertia
+        # the arm's own inertia at the flange (robots/wrist.py): what the servo's force accelerates with the hand
+        assert g["armature"] >= (servo["flange_inertia_kg_m2"] if hinge else servo["flange_mass_kg"]) > 0
     assert main(["show", str(stiff_sphere)]) == 0
     assert "servos as the ur5's flange: slides 3922 N/m, hinges 333.3 N m/rad, critically damped, targets ramped over each step" in capsys.readouterr().out
 
 
 def test_an_arm_servo_tracks_its_ramped_set_points_as_an_arm_does(stiff_sphere):
     """An arm-stiff wrist's set-points ramp over each control step with their velocity fed forward
-    (``control_step``'s ramp): driven along its x slide at 0.4 m/s, the hand keeps within 4 mm of
-    its targets at the end of each step, 2 mm once under way. Held at each step's target, the same
-    servo lags 15 mm and more (its damping brakes the motion); the batched env ramps as TaskEnv
-    does."""
+    (``control_step``'s ramp): driven along its x slide at 0.4 m/s from rest, the hand lags its
+    targets at the end of each step by no more than a critically damped servo's peak lag, v / (e
+    omega) (omega = sqrt(kp / m), m the hand with the arm's flange mass), and by 2 mm from the
+    fourth step on. Held at each step's target, the same servo lags 15 mm and more (its damping
+    brakes the motion); the batched env ramps as TaskEnv does."""
     from task_compiler.runtime.env import TaskEnv
     from task_compiler.runtime.kernels import control_step
     from tests.helpers import compare_batched
@@ -377,21 +393,25 @@ def test_an_arm_servo_tracks_its_ramped_set_points_as_an_arm_does(stiff_sphere):
         return out
 
     ramped, held = lags(True), lags(False)
-    assert max(ramped) < 0.004 and max(ramped[2:]) < 0.002 and min(held[2:]) > 0.015
+    M = np.zeros((m.nv, m.nv))
+    mujoco.mj_fullM(m, env.data, M)
+    dof = int(m.jnt_dofadr[m.actuator_trnid[x, 0]])
+    omega = np.sqrt(m.actuator_gainprm[x, 0] / (M[dof, dof] + m.dof_armature[dof]))
+    assert max(ramped) < 1.05 * 0.4 / (np.e * omega) and max(ramped[3:]) < 0.002 and min(held[2:]) > 0.015
     compare_batched(stiff_sphere, 2, 60)  # asserts equality at every step
 
 
-def test_an_arm_servo_stays_stable_at_its_torque_limit_by_the_arms_rotor_inertia(stiff_sphere):
+def test_an_arm_servo_stays_stable_at_its_torque_limit_by_the_arms_inertia(stiff_sphere):
     """Random wrist actions at 10x the UR5's limits (a wrist curriculum's start) drive the three
-    hinges to their torque limit and through gimbal lock: with the arm's rotor inertia on them
+    hinges to their torque limit and through gimbal lock: with the arm's flange inertia on them
     (as built) no episode raises a bad-acceleration warning; the same servos without it (armature
-    0, kv critical for the bare hinge) blow up in some (robots/wrist.py)."""
+    0, kv critical for the bare joint) blow up in some (robots/wrist.py)."""
     from task_compiler.runtime.env import TaskEnv
 
     env = TaskEnv(stiff_sphere)
     m = env.model
     idx = env.wrist_ramp[0]
-    hinges = [int(m.jnt_dofadr[m.actuator_trnid[a, 0]]) for a in idx[3:]]
+    dofs = [int(m.jnt_dofadr[m.actuator_trnid[a, 0]]) for a in idx]
 
     def blown_up(seeds: range) -> int:
         bad = 0
@@ -406,11 +426,11 @@ def test_an_arm_servo_stays_stable_at_its_torque_limit_by_the_arms_rotor_inertia
             bad += int("physics_error" in info or (env.data.warning.number > w0).any())
         return bad
 
-    assert (m.dof_armature[hinges] >= WRIST_SERVOS["ur5"].rotor_inertia).all() and blown_up(range(20)) == 0
+    assert (m.dof_armature[dofs[3:]] >= WRIST_SERVOS["ur5"].flange_inertia).all() and blown_up(range(20)) == 0
     env.reset(seed=0)
     M = np.zeros((m.nv, m.nv))
     mujoco.mj_fullM(m, env.data, M)
-    for a, dof in zip(idx[3:], hinges, strict=True):
+    for a, dof in zip(idx, dofs, strict=True):
         m.dof_armature[dof] = 0.0
         m.actuator_biasprm[a, 2] = -2.0 * np.sqrt(m.actuator_gainprm[a, 0] * M[dof, dof])
     env.wrist_ramp = (idx, -m.actuator_biasprm[idx, 2] / m.actuator_gainprm[idx, 0])
@@ -422,11 +442,11 @@ def test_an_arm_servo_needs_an_arm_and_a_joint_heavy_enough_for_it(tmp_path, sha
     from task_compiler.pipeline import Cache, compile_task
 
     light = mujoco.MjSpec.from_string(
-        '<mujoco><option timestep="0.004" integrator="implicitfast"/><worldbody><body name="b"><joint name="x" type="slide" axis="1 0 0"/>'
+        '<mujoco><option timestep="0.02" integrator="implicitfast"/><worldbody><body name="b"><joint name="x" type="hinge" axis="1 0 0"/>'
         '<geom size="0.02" mass="0.05"/></body></worldbody><actuator><position joint="x" kp="10"/></actuator></mujoco>'
     )
-    with pytest.raises(BundleError, match=r"wrist joint x carries 0.05 .* rings at 1.60 rad per physics step \(at most 1\)"):
-        stiffen_wrist(light, ["x"], WRIST_SERVOS["franka"])  # 50 g on a slide at the Franka's 8038 N/m, 4 ms
+    with pytest.raises(BundleError, match=r"wrist joint x carries 0.0901 .* rings at 1.90 rad per physics step \(at most 1\)"):
+        stiffen_wrist(light, ["x"], WRIST_SERVOS["franka"])  # a bare hinge with the Panda's flange inertia at its 810.8 N m/rad, 20 ms
     euler = mujoco.MjSpec.from_string(light.to_xml())
     euler.option.integrator = mujoco.mjtIntegrator.mjINT_EULER
     with pytest.raises(BundleError, match="needs the implicitfast integrator"):

@@ -36,9 +36,10 @@ v10: adds ``targets`` to ``robot.wrist_servo``: ``"ramp"``, the wrist's servo se
     fed forward (``runtime/kernels.control_step``), or ``"step"``, held for the whole step; the
     servo's damping is its actuator's, and ``joints`` gives ``{joint: {"kp", "kv"}}``. v9 bundles
     read as "step", their damping the joint's (``{"kp", "damping"}``).
-v11: adds ``rotor_inertia_kg_m2`` to ``robot.wrist_servo`` and ``armature`` to each of its
-    ``joints``: the wrist's hinges carry the arm's rotor inertia (``robots/wrist.py``). v9 and v10
-    bundles read unchanged (absent: the model's armature, as their scene has it).
+v11: adds ``flange_mass_kg`` and ``flange_inertia_kg_m2`` to ``robot.wrist_servo`` and
+    ``armature`` to each of its ``joints``: the wrist's slides and hinges carry the arm's own
+    inertia at its flange (``robots/wrist.py``). v9 and v10 bundles read unchanged (absent: the
+    model's armature, as their scene has it).
 """
 
 from __future__ import annotations

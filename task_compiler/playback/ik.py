@@ -99,27 +99,25 @@ def solve_track(model: mujoco.MjModel, arm: ArmSpec, base: Base, targets: np.nda
 
 
 def place_base(
-    model: mujoco.MjModel, arm: ArmSpec, targets: np.ndarray, mount: np.ndarray, dt: float, candidates: list[Base] | None = None, every: int = 4, contacts=None
+    model: mujoco.MjModel, arm: ArmSpec, targets: np.ndarray, mount: np.ndarray, dt: float, candidates: list[Base] | None = None, contacts=None
 ) -> tuple[Base, tuple[float, ...], list[dict]]:
     """The base placement and start posture from which the whole track is reached with the most
-    joint margin: each candidate base solves every ``every``-th frame (the velocity limit scaled
-    to match) from each of the arm's start postures (``start_postures``: one per IK branch); of
+    joint margin: each candidate base solves the whole track at the control rate, as the replay
+    runs it, from each of the arm's start postures (``start_postures``: one per IK branch; a track
+    sub-sampled under a velocity limit averaged over its longer steps reaches where the full one
+    lags: docs/playback.md); of
     those that reach every frame (below 1 mm and 1 degree) with no arm link touching the table or
-    the hand (``contacts(base, postures)`` counts them), from the ready posture where one is (else
-    from another), the one that holds the hand up within
-    ``GRAVITY_SHARE`` of each joint's torque, then with the largest joint margin, then the
-    slowest joints, wins. Where none does: of those that reach every frame, the one with the
-    fewest such postures, else the smallest error. Returns the base, the start posture and every
-    try's figures."""
+    the hand (``contacts(base, postures)`` counts them), the one ``choose`` ranks first (the
+    torque of moving the hand along the track, ``torque_demand``, first). Returns the base, the
+    start posture and every try's figures."""
     cands = candidates or default_candidates(targets, mount)
     postures = start_postures(arm)
-    sub = targets[::every]
     rows = []
     for b in cands:
         for branch, q0 in enumerate(postures):
-            s = solve_track(model, arm, b, sub, dt * every, q0=np.array(q0), iters=6)
+            s = solve_track(model, arm, b, targets, dt, q0=np.array(q0))
             pe, re = s.worst
-            speed = float(np.abs(np.diff(s.q, axis=0)).max() / (dt * every)) if len(s.q) > 1 else 0.0
+            speed = float(np.abs(np.diff(s.q, axis=0)).max() / dt) if len(s.q) > 1 else 0.0
             rows.append(
                 {
                     "base": b.as_list(),
@@ -129,22 +127,39 @@ def place_base(
                     "margin_rad": s.margin,
                     "peak_speed_rad_s": speed,
                     "gravity_torque_of_limit": gravity_torque(model, arm, s.q),
+                    "torque_of_limit": torque_demand(model, arm, s.q, dt),
                     "arm_contacts": contacts(b, s.q) if contacts is not None else 0,
                 }
             )
-    reach = [r for r in rows if r["pos_err_mm"] < 1.0 and r["rot_err_deg"] < 1.0]
-    ok = [r for r in reach if r["arm_contacts"] == 0]
-    # the ready posture's branch first: another branch only where it clears what the first cannot
-    ok = [r for r in ok if r["branch"] == 0] or ok
-    # holding the hand up within 60 % of every joint's torque first, then the most joint margin,
-    # then the slowest joints (the smallest accelerations follow)
-    if ok:
-        best = max(ok, key=lambda r: (r["gravity_torque_of_limit"] < GRAVITY_SHARE, round(r["margin_rad"], 2), -r["peak_speed_rad_s"]))
-    elif reach:
-        best = min(reach, key=lambda r: (r["arm_contacts"], -round(r["margin_rad"], 2)))
-    else:
-        best = min(rows, key=lambda r: r["pos_err_mm"] + 10 * r["rot_err_deg"])
+    best = choose(rows)
     return Base(*best["base"]), postures[best["branch"]], rows
+
+
+def reaches(row: dict) -> bool:
+    """A base search row whose track is reached at every frame (below 1 mm and 1 degree)."""
+    return row["pos_err_mm"] < 1.0 and row["rot_err_deg"] < 1.0
+
+
+def choose(rows: list[dict]) -> dict:
+    """``place_base``'s pick among its rows: of those that reach every frame with no arm link in
+    contact (from the ready posture's branch where one is), the one that moves the hand within
+    every joint's torque (else the least over it), then holds it up within ``GRAVITY_SHARE``, then
+    with the most joint margin, then the slowest joints. Where none does: the one with the fewest
+    postures in contact, then the least error (an arm that lags its track rather than one that
+    runs through the hand or the object)."""
+    ok = [r for r in rows if reaches(r) and r["arm_contacts"] == 0]
+    ok = [r for r in ok if r["branch"] == 0] or ok  # another branch only where it clears what the first cannot
+
+    def rank(r: dict) -> tuple:
+        over = round(max(r["torque_of_limit"], 1.0), 1)
+        return (over <= 1.0, -over, r["gravity_torque_of_limit"] < GRAVITY_SHARE, round(r["margin_rad"], 2), -r["peak_speed_rad_s"])
+
+    def error(r: dict) -> float:
+        return r["pos_err_mm"] + 10 * r["rot_err_deg"]
+
+    if ok:
+        return max(ok, key=rank)
+    return min(rows, key=lambda r: (r["arm_contacts"], error(r)))
 
 
 def gravity_torque(model: mujoco.MjModel, arm: ArmSpec, q: np.ndarray) -> float:
@@ -158,6 +173,27 @@ def gravity_torque(model: mujoco.MjModel, arm: ArmSpec, q: np.ndarray) -> float:
         d.qvel[:] = 0.0
         mujoco.mj_forward(model, d)
         worst = max(worst, float(np.max(np.abs(d.qfrc_bias[: len(qi)]) / eff)))
+    return worst
+
+
+def torque_demand(model: mujoco.MjModel, arm: ArmSpec, q: np.ndarray, dt: float, per_step: int = 4) -> float:
+    """The largest share of a joint's torque limit that moving along ``q`` (T, n), a frame each
+    ``dt``, takes: the arm's inverse dynamics (gravity, inertia and Coriolis, the hand carried as
+    ``arm_ik_model``'s load) along the spline the replay runs through the frames (``sampled``),
+    ``per_step`` points per control step. No contact is counted."""
+    from task_compiler.playback.replay import sampled
+
+    if len(q) < 2:
+        return gravity_torque(model, arm, q)
+    pos, vel, acc = sampled(q, dt, per_step)
+    d = mujoco.MjData(model)
+    eff = np.array(arm.effort)
+    n = len(eff)
+    worst = 0.0
+    for p, v, a in zip(pos, vel, acc, strict=True):
+        d.qpos[:n], d.qvel[:n], d.qacc[:n] = p, v, a
+        mujoco.mj_inverse(model, d)
+        worst = max(worst, float(np.max(np.abs(d.qfrc_inverse[:n]) / eff)))
     return worst
 
 

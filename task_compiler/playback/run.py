@@ -16,7 +16,7 @@ from task_compiler.bundle.schema import mount as mount_of
 from task_compiler.constants import ADAPTER_LENGTHS
 from task_compiler.errors import TaskCompilerError
 from task_compiler.playback.arms import arm_spec, start_postures
-from task_compiler.playback.ik import Solved, place_base, solve_track
+from task_compiler.playback.ik import Solved, choose, place_base, reaches, solve_track
 from task_compiler.playback.replay import ReplayReport, knot_velocities, replay, sampled
 from task_compiler.playback.rollout import Rollout, roll_out
 from task_compiler.playback.scene import Base, Composed, arm_contacts, arm_ik_model, compose, hand_load, hand_root
@@ -103,7 +103,8 @@ def playback(
     the hand is bolted on (``MOUNTS``; None: as the bundle's robot says, ``robot.mount``);
     ``adapter``: the spacer between flange and hand [m]; None: the shortest of
     ``ADAPTER_LENGTHS`` with which some base reaches the whole track with no arm link touching
-    the table, the hand or the object (else the one with the fewest such contacts)."""
+    the table, the hand or the object (else the base and spacer ``ik.choose`` ranks first over
+    every try)."""
     import mujoco
 
     if track not in TRACKS:
@@ -118,21 +119,20 @@ def playback(
     start = ro.reached[0]
     poses = np.concatenate([start[None], targets])
     rows: list[dict] = []
-    fewest = None
+    ik_models = {}
     for length in ADAPTER_LENGTHS if adapter is None else (adapter,):
         probe = compose(bundle, arm, Base(0.0, 0.0, 0.0, 0.0), length, kind)  # one model, its arm's base moved per candidate
         at = probe.mount  # the hand's place on the flange, the spacer included
-        ik_model = arm_ik_model(spec, at, load, length)
+        ik_models[length] = arm_ik_model(spec, at, load, length)
         contacts = arm_contacts(probe, _composed_start(probe, ro, bm))
         # a given base: only its start posture (the IK branch) is chosen
-        chosen, q0, tried = place_base(ik_model, spec, poses, at, ro.dt, candidates=None if base is None else [base], contacts=contacts)
-        best = next(r for r in tried if r["base"] == chosen.as_list() and start_postures(spec)[r["branch"]] == q0)
+        _, _, tried = place_base(ik_models[length], spec, poses, at, ro.dt, candidates=None if base is None else [base], contacts=contacts)
         rows += [{**r, "mount": kind, "adapter_m": length} for r in tried]
-        if fewest is None or best["arm_contacts"] < fewest[0]:
-            fewest = (best["arm_contacts"], length, chosen, q0, ik_model)
-        if best["arm_contacts"] == 0:
+        if any(reaches(r) and r["arm_contacts"] == 0 for r in tried):  # the shortest spacer with which some base reaches, clear
             break
-    _, length, base, q0, ik_model = fewest
+    pick = choose([r for r in rows if r["adapter_m"] == length] if any(reaches(r) and r["arm_contacts"] == 0 for r in rows) else rows)
+    length, base, q0 = pick["adapter_m"], Base(*pick["base"]), start_postures(spec)[pick["branch"]]
+    ik_model = ik_models[length]
     solved = solve_track(ik_model, spec, base, poses, ro.dt, q0=np.array(q0))
     q_start, q = solved.q[0], solved.q[1:]
     c = compose(bundle, arm, base, length, kind)

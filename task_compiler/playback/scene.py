@@ -227,13 +227,21 @@ def _mat_quat(R: np.ndarray) -> np.ndarray:
     return q
 
 
-def hand_load(model: mujoco.MjModel, root_id: int) -> tuple[float, np.ndarray]:
-    """The hand's mass [kg] and centre of mass in its root body's frame, at the model's rest."""
+def hand_load(model: mujoco.MjModel, root_id: int) -> tuple[float, np.ndarray, np.ndarray]:
+    """The hand's mass [kg], centre of mass and inertia about it [kg m^2, 3 x 3], both in its
+    root body's frame, at the model's rest."""
     data = mujoco.MjData(model)
     mujoco.mj_kinematics(model, data)
     mujoco.mj_comPos(model, data)
     R, p = data.xmat[root_id].reshape(3, 3), data.xpos[root_id]
-    return float(model.body_subtreemass[root_id]), R.T @ (data.subtree_com[root_id] - p)
+    com = data.subtree_com[root_id]
+    inertia = np.zeros((3, 3))
+    for b in range(model.nbody):
+        if not is_under(model, b, root_id):
+            continue
+        Rb, r = data.ximat[b].reshape(3, 3), data.xipos[b] - com
+        inertia += Rb @ np.diag(model.body_inertia[b]) @ Rb.T + model.body_mass[b] * (r @ r * np.eye(3) - np.outer(r, r))
+    return float(model.body_subtreemass[root_id]), R.T @ (com - p), R.T @ inertia @ R
 
 
 def with_adapter(mount: np.ndarray, length: float) -> np.ndarray:
@@ -253,18 +261,21 @@ def add_adapter(flange, length: float, prefix: str = ""):
     return body
 
 
-def arm_ik_model(arm: ArmSpec, mount: np.ndarray, load: tuple[float, np.ndarray] | None = None, adapter: float = 0.0) -> mujoco.MjModel:
+def arm_ik_model(arm: ArmSpec, mount: np.ndarray, load: tuple[float, np.ndarray, np.ndarray] | None = None, adapter: float = 0.0) -> mujoco.MjModel:
     """The arm alone, its base at the origin, with a site where the hand's root body sits and,
-    given ``load`` (``hand_load``), the hand's mass there as a point (for the gravity torques);
-    ``mount`` is the hand's place on the flange (``with_adapter`` for a spacer of ``adapter`` m,
-    whose body is added)."""
+    given ``load`` (``hand_load``), the hand there as one rigid body of its mass and inertia (for
+    the torques that hold it up and move it); ``mount`` is the hand's place on the flange
+    (``with_adapter`` for a spacer of ``adapter`` m, whose body is added)."""
     s = arm_mjspec(arm.name)
     fl = s.body(arm.flange)
     add_adapter(fl, adapter)
     fl.add_site(name=MOUNT_SITE, pos=mount[:3, 3], quat=_mat_quat(mount[:3, :3]))
     if load is not None and load[0] > 0:
-        com = mount[:3, :3] @ load[1] + mount[:3, 3]
-        fl.add_body(name="hand_load", pos=com, mass=load[0], inertia=[1e-6, 1e-6, 1e-6])
+        R = mount[:3, :3]
+        moments, axes = np.linalg.eigh(R @ load[2] @ R.T)  # principal axes in the flange frame
+        if np.linalg.det(axes) < 0:
+            axes[:, 0] *= -1.0
+        fl.add_body(name="hand_load", pos=R @ load[1] + mount[:3, 3], mass=load[0], inertia=np.maximum(moments, 1e-6), quat=_mat_quat(axes))
     return s.compile()
 
 

@@ -46,14 +46,23 @@ the UR5's stiffness raised a bad-acceleration warning on a hinge within 31 rando
 So an arm-stiff wrist needs implicitfast (the TCDM profile's ``--wrist-servo arm`` variant steps
 with it), and each joint keeps omega dt <= ``STABLE_OMEGA_DT``.
 
-Its three hinges also carry the arm's rotor inertia (``WristServo.rotor_inertia``, the arm's joint
-armature: 0.1 kg m^2 on both arms, MuJoCo Menagerie), as the arm's own wrist joints do. Without
-it, the chain of three hinges nears gimbal lock as the middle one nears +-90 deg, and one
-combination of the outer two then carries almost nothing (0.0039 kg m^2 on D'Manus at ARRy =
--1.27 rad, against 0.03-0.12 on the diagonal). A servo at its torque limit pushes a constant
-torque, its damping out of the implicit step, so that mode swung from limit to limit each physics
-step (+-63 rad/s) until the step diverged: 311 bad-acceleration resets in the first 81,600 steps
-of PPO on dmanus-crackerbox at the UR5's stiffness, its limits 10x (a wrist curriculum's start).
+An arm-stiff wrist also carries the arm's own inertia: an arm's joint torques accelerate its
+links and rotors with the hand, so that its flange pushed along one axis, the other directions
+free, moves as a mass 1 / (J M^-1 J^T)_ii (M the arm's mass matrix, its joints' armature
+included, at the ready posture). Each slide gets the lightest of the three translations as its
+armature (``WristServo.flange_mass``: the UR5's 3.925 kg, the Panda's 3.47 kg) and each hinge the
+lightest of the three rotations (``flange_inertia``: 0.1084 and 0.0901 kg m^2;
+``tests/test_wrist.py`` recomputes them). The servo's force limit then accelerates the hand as
+the arm's torques would, to first order: with the slides bare, D'Manus's 3.63 kg hand at the
+UR5's 275.5 N reached accelerations that asked the UR5's joints for 2.9-3.4x their torque
+limits along the policy's track (inverse dynamics over the IK spline, the best bases of a
+playback search; docs/playback.md). The hinges' share also keeps them stable: without an
+armature, the three hinges near gimbal lock (the middle one near +-90 deg) have a mode that
+carries almost nothing (0.0039 kg m^2 on D'Manus at ARRy = -1.27 rad, against 0.03-0.12 on the
+diagonal), and a servo at its torque limit, its damping no longer implicit, swung it from limit
+to limit each physics step (+-63 rad/s) until the step diverged: 311 bad-acceleration resets in
+the first 81,600 steps of PPO on dmanus-crackerbox at the UR5's stiffness, its limits 10x (a
+wrist curriculum's start).
 
 The TCDM profile keeps TCDM's unlimited wrist; ``compile --fidelity tcdm --wrist-arm ARM`` gives
 TCDM's model with these limits on its wrist servos (a variant for training within an arm's limits,
@@ -134,20 +143,29 @@ class WristServo:
     arm: str
     kp_slide: float  # N/m, each slide servo
     kp_hinge: float  # N m/rad, each hinge servo
-    rotor_inertia: float  # kg m^2, each hinge: the arm's joints' reflected rotor inertia (playback/arms.ArmSpec.armature)
+    flange_mass: float  # kg, each slide's armature: the arm's own inertia felt at its flange along one axis
+    flange_inertia: float  # kg m^2, each hinge's armature: the same about one axis
     source: str
 
     targets: str = "ramp"  # how the servo targets move within a control step ("ramp": as an arm's controller interpolates its set-points)
 
     def to_dict(self) -> dict[str, Any]:
-        return {"arm": self.arm, "kp_slide_n_m": self.kp_slide, "kp_hinge_nm_rad": self.kp_hinge, "rotor_inertia_kg_m2": self.rotor_inertia, "targets": self.targets, "source": self.source}
+        return {
+            "arm": self.arm,
+            "kp_slide_n_m": self.kp_slide,
+            "kp_hinge_nm_rad": self.kp_hinge,
+            "flange_mass_kg": self.flange_mass,
+            "flange_inertia_kg_m2": self.flange_inertia,
+            "targets": self.targets,
+            "source": self.source,
+        }
 
 
 _STIFFNESS = "flange stiffness at the ready posture from the arm's joint servo stiffness (playback/arms.ArmSpec.kp), softest world axis with the other directions free"
-_ROTOR = "hinge rotor inertia: the arm's joint armature (playback/arms.ArmSpec.armature)"
+_INERTIA = "flange inertia at the ready posture, 1 / (J M^-1 J^T)_ii, the lightest world axis and rotation, the joints' armature included (playback/arms.ArmSpec)"
 WRIST_SERVOS: dict[str, WristServo] = {
-    "franka": WristServo("franka", 8038.0, 810.8, 0.1, f"Franka Panda: {_STIFFNESS} (libfranka setDefaultBehavior); {_ROTOR} (MuJoCo Menagerie panda.xml)"),
-    "ur5": WristServo("ur5", 3922.0, 333.3, 0.1, f"UR5: {_STIFFNESS} (MuJoCo Menagerie ur5e.xml); {_ROTOR} (MuJoCo Menagerie ur5e.xml)"),
+    "franka": WristServo("franka", 8038.0, 810.8, 3.47, 0.0901, f"Franka Panda: {_STIFFNESS} (libfranka setDefaultBehavior); {_INERTIA} (example-robot-data 6.0.0, MuJoCo Menagerie panda.xml)"),
+    "ur5": WristServo("ur5", 3922.0, 333.3, 3.925, 0.1084, f"UR5: {_STIFFNESS} (MuJoCo Menagerie ur5e.xml); {_INERTIA} (example-robot-data 6.0.0, MuJoCo Menagerie ur5e.xml)"),
 }
 WRIST_SERVO_CHOICES = ("model", "arm")
 #: the largest sqrt(kp / M_ii) x timestep an arm-stiff wrist joint may have (implicitfast: explicit spring, implicit damping)
@@ -186,8 +204,8 @@ def wrist_servo(arm: str, servo: str) -> WristServo | None:
 def stiffen_wrist(spec: mujoco.MjSpec, wrist_joints: Iterable[str], servo: WristServo | None, where: Path | None = None) -> None:
     """Give the position servos of the wrist joints (by name) in ``spec`` the arm's stiffness and
     critical damping on the actuator for what each joint carries (``WristServo``; the joint's own
-    damping 0; None: the model's kept), and each hinge at least the arm's rotor inertia as its
-    armature. The model must integrate with implicitfast (an actuator's damping is explicit under
+    damping 0; None: the model's kept), and each joint at least the arm's own inertia at its flange
+    as its armature. The model must integrate with implicitfast (an actuator's damping is explicit under
     Euler); a joint too light for the stiffness at its timestep is refused."""
     import mujoco
 
@@ -212,11 +230,9 @@ def stiffen_wrist(spec: mujoco.MjSpec, wrist_joints: Iterable[str], servo: Wrist
         jt = spec.joint(act.target)
         kp = servo.kp_slide if jt.type == mujoco.mjtJoint.mjJNT_SLIDE else servo.kp_hinge
         dof = int(model.jnt_dofadr[model.joint(act.target).id])
-        if jt.type == mujoco.mjtJoint.mjJNT_HINGE:  # the arm's wrist joints turn their rotors too
-            armature = max(float(model.dof_armature[dof]), servo.rotor_inertia)
-            jt.armature = armature
-        else:
-            armature = float(model.dof_armature[dof])
+        slide = jt.type == mujoco.mjtJoint.mjJNT_SLIDE
+        armature = max(float(model.dof_armature[dof]), servo.flange_mass if slide else servo.flange_inertia)  # the arm moves with the hand
+        jt.armature = armature
         inertia = float(M[dof, dof] + armature)
         omega_dt = float(np.sqrt(kp / inertia) * model.opt.timestep)
         if omega_dt > bound:
