@@ -124,6 +124,42 @@ def write(rows: list[dict], track: str) -> None:
     res.write(track=track, rows=rows)
 
 
+LABELS = {
+    "dmanus-crackerbox": "dmanus-crackerbox (TCDM profile)",
+    "dmanus-crackerbox-compiler": "dmanus-crackerbox (compiler profile, planned, wrist as franka)",
+    "dmanus-crackerbox-compiler-ur5": "dmanus-crackerbox (compiler profile, planned, the wrist as `ur5`)",
+    "dmanus-crackerbox-compiler-ur5-retimed": "dmanus-crackerbox (compiler profile, planned, the wrist as `ur5`, the reference retimed for it)",
+    "dmanus-sim2real": "dmanus-sim2real (TCDM profile, the box drawn at seed 0)",
+    "dmanus-sim2real-ur5": "dmanus-sim2real (TCDM's model, the wrist within the UR5's limits)",
+    "dmanus-sim2real-ur5-retimed": "dmanus-sim2real (TCDM's model, the wrist within the UR5's limits, the reference retimed)",
+    "dmanus-crackerbox-ur5-retimed": "dmanus-crackerbox (TCDM's model, the wrist within the UR5's limits, the reference retimed)",
+    "dmanus-crackerbox-ur5-retimed-curriculum": "the same, its policy trained under a curriculum",
+    "dmanus-sim2real-ur5-retimed-curriculum": "dmanus-sim2real (the same, under a curriculum)",
+    "dmanus-crackerbox-ur5-stiff-curriculum": "dmanus-crackerbox (TCDM's model at rest, the wrist within the UR5's limits, as stiff and heavy as its flange, retimed, curriculum)",
+    "dmanus-sim2real-ur5-stiff-curriculum": "dmanus-sim2real (the same)",
+    "duck-lift": "duck-lift (Adroit)",
+    "banana-pass1-leap": "banana-pass1 onto LEAP (compiler profile, planned, palm-back)",
+}
+
+
+def table(rows: list[dict]) -> str:
+    """docs/playback.md's table of the rows (bench/results/playback.json), in CASES order."""
+    from task_compiler.train.ppo import checkpoint_steps
+
+    order = {c: i for i, c in enumerate(CASES)}
+    out = ["| case | arm | policy | floating | on the arm | wrist error | velocity | torque | limits exceeded |", "|---|---|---|---|---|---|---|---|---|"]
+    for r in sorted(rows, key=lambda r: (order.get(r["case"], len(order)), r["policy"] != "hold", r["arm"] != "franka")):
+        rp, w, f = r["replay"], r["replay"]["wrist_error"], r["floating"]
+        pol = "hold" if r["policy"] == "hold" else f"`{Path(r['policy']).parts[-3]}` at {checkpoint_steps(Path(r['policy'])) / 1e6:.2f}M"
+        vel = max(max(rp["peak_velocity_of_limit"]), max(r["trajectory"]["velocity_of_limit"]))
+        out.append(
+            f"| {LABELS.get(r['case'], r['case'])} | {r['arm']} | {pol} | {100 * f['success']:.1f} % / {f['error_mm']:.1f} mm | {100 * rp['success']:.1f} % / {rp['error_mm']:.1f} mm "
+            f"| {w['max_mm']:.1f} mm / {w['max_deg']:.1f} deg ({w['mean_mm']:.1f} / {w['mean_deg']:.1f}) | {vel:.2f} | {max(rp['peak_torque_of_limit']):.2f} ({rp['torque_over_limit_s']:.2f} s) "
+            f"| {', '.join(r['limits_exceeded']) or 'none'} |"
+        )
+    return "\n".join(out)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--cases", default=",".join(CASES))
@@ -131,10 +167,13 @@ def main() -> None:
     ap.add_argument("--work", default="/tmp/bench-playback")
     ap.add_argument("--track", default="reached", choices=["reached", "commanded"])
     ap.add_argument("--refigure", action="store_true", help="redo the figures of bench/results/playback.json from its rows, running nothing")
+    ap.add_argument("--table", action="store_true", help="print docs/playback.md's table from bench/results/playback.json, running nothing")
     ap.add_argument("--png", action="store_true", help="draw each case's Franka replay (the policy's where there is one) to docs/img/playback-<case>.png")
     args = ap.parse_args()
     if args.refigure:
         return write(json.loads(RESULTS.read_text())["rows"], args.track)
+    if args.table:
+        return print(table(json.loads(RESULTS.read_text())["rows"]))
     os.environ.setdefault("MUJOCO_GL", "egl")
 
     from task_compiler.bundle.reader import read_bundle
