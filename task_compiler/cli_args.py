@@ -135,7 +135,7 @@ def _add_compile(sub) -> None:
         "--wrist-servo",
         choices=WRIST_SERVO_CHOICES,
         help="the wrist servos' stiffness: the model's (default: [control] wrist_servo, else model) or arm, "
-        "the flange stiffness of the arm --wrist-arm names, critically damped, its set-points ramped over each step",
+        "the flange stiffness and inertia of the arm --wrist-arm names, critically damped, its set-points ramped over each step",
     )
     sp.add_argument(
         "--pregrasp-clearance",
