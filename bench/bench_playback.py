@@ -48,6 +48,14 @@ class Case(NamedTuple):
     wrist_servo: str | None = None  # compile --wrist-servo (arm: the wrist servos as stiff as its flange)
 
 
+def _ur5_stiff(stem: str) -> Case:
+    """TCDM's model at rest within the UR5's limits, its wrist servos as stiff and heavy as the
+    UR5's flange, retimed, its policy trained under the curriculum from the task's unlimited one."""
+    task = stem.replace("_", "-")
+    run = f"fast-{task}-wrist-ur5-arm-servo-rest-start-retimed-curriculum-10x-1M-from-fast-{task}"
+    return Case(stem, kept=run, wrist_arm="ur5", arms=("ur5",), retime=True, tcdm_start="rest", wrist_servo="arm")
+
+
 CASES = {
     "dmanus-crackerbox": Case("dmanus_crackerbox", kept="fast-dmanus-crackerbox"),
     "dmanus-crackerbox-compiler": Case("dmanus_crackerbox", fidelity="compiler", plan=True, wrist_arm="franka"),
@@ -65,24 +73,8 @@ CASES = {
     "dmanus-sim2real-ur5-retimed-curriculum": Case(
         "dmanus_sim2real", kept="fast-dmanus-sim2real-wrist-ur5-retimed-curriculum-10x-1M-from-fast-dmanus-sim2real", wrist_arm="ur5", arms=("ur5",), retime=True
     ),
-    "dmanus-crackerbox-ur5-stiff-curriculum": Case(
-        "dmanus_crackerbox",
-        kept="fast-dmanus-crackerbox-wrist-ur5-arm-servo-rest-start-retimed-curriculum-10x-1M-from-fast-dmanus-crackerbox",
-        wrist_arm="ur5",
-        arms=("ur5",),
-        retime=True,
-        tcdm_start="rest",
-        wrist_servo="arm",
-    ),
-    "dmanus-sim2real-ur5-stiff-curriculum": Case(
-        "dmanus_sim2real",
-        kept="fast-dmanus-sim2real-wrist-ur5-arm-servo-rest-start-retimed-curriculum-10x-1M-from-fast-dmanus-sim2real",
-        wrist_arm="ur5",
-        arms=("ur5",),
-        retime=True,
-        tcdm_start="rest",
-        wrist_servo="arm",
-    ),
+    "dmanus-crackerbox-ur5-stiff-curriculum": _ur5_stiff("dmanus_crackerbox"),
+    "dmanus-sim2real-ur5-stiff-curriculum": _ur5_stiff("dmanus_sim2real"),
     "duck-lift": Case("duck_lift", kept="fast-fixedlr-duck-lift"),
     "banana-pass1-leap": Case("banana_pass1", robot="leap", plan=True, wrist_arm="franka"),
 }
