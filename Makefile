@@ -59,7 +59,7 @@ lint: setup-test
 test: lint
 	$(BIN)/python -m pytest -q -n auto --dist worksteal --durations=15
 
-# the edit loop: everything but the tests marked slow, on all cores (56-81 s on the 2-core machine)
+# the edit loop: everything but the tests marked slow, on all cores (273 tests, 53-60 s on the 2-core machine)
 test-fast: setup-test
 	$(BIN)/python -m pytest -q -m "not slow" -n auto --dist worksteal
 

@@ -61,6 +61,7 @@ def test_kinematic_urdf_has_mujocos_kinematics(name):
     assert _fk_agrees(get_robot(name)) < 1e-12
 
 
+@pytest.mark.slow
 def test_kinematic_urdf_of_urdf_hands(hands):
     for name in ("leap", "allegro", "inspire"):
         assert _fk_agrees(get_robot(name)) < 1e-12, name
@@ -101,6 +102,7 @@ def test_backends_agree_on_dmanus():
     _check_backends(get_robot("dmanus"))
 
 
+@pytest.mark.slow
 def test_backends_agree_and_hold_couplings_on_inspire(hands):
     robot = get_robot("inspire")
     _check_backends(robot)

@@ -10,6 +10,7 @@ from task_compiler.errors import TaskFileError
 from task_compiler.pipeline import Cache, compile_task
 
 
+@pytest.mark.slow
 def test_bundle_trajectory_is_the_tcdm_trajectory(tcdm_tree, tmp_path, shared_cache):
     """TCDM tracks the object's COM; the bundle its body origin. Converting back gives TCDM's
     file to 1e-6 m; quaternions equal up to sign."""
@@ -84,6 +85,7 @@ def test_tcdm_tasks_onto_three_robots_keep_the_trajectory(task, tcdm_tree, tmp_p
     assert np.median(pregrasp_roundtrip(f)) <= 0.001
 
 
+@pytest.mark.slow
 def test_compiler_profile_keeps_the_files_length(tcdm_tree, tmp_path, shared_cache):
     """duck_lift stores 38 frames for a 21-frame episode: the bundle holds 21 (20 steps, as TCDM)."""
     from task_compiler.runtime.env import TaskEnv

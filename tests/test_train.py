@@ -24,6 +24,7 @@ def bundle(sphere_bundle):
     return sphere_bundle
 
 
+@pytest.mark.slow
 def test_fused_adam(bundle, tmp_path):
     cfg = TrainConfig(bundle=str(bundle), steps=128, out=str(tmp_path), n_envs=2, vec_env="batched", progress=False)
     opt = build_model(cfg, make_vec_env(str(bundle), 2, 0), None).policy.optimizer
@@ -234,6 +235,7 @@ def test_observation_normalisation_lives_in_the_policy(bundle, tmp_path):
     vec.close()
 
 
+@pytest.mark.slow
 def test_reward_scaling_is_sb3s_vecnormalize_and_lives_in_the_policy(bundle, tmp_path):
     """normalize_reward: the rewards PPO sees are SB3's VecNormalize(norm_obs=False,
     norm_reward=True) rewards on the same stream, episode ends included; the logged step reward

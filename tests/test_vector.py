@@ -13,6 +13,7 @@ def sphere(sphere_bundle):
     return sphere_bundle
 
 
+@pytest.mark.slow
 def test_batched_equals_taskenvs_over_300_steps_with_resets(sphere):
     assert compare_batched(sphere, 4, 300) >= 4  # episodes ended and were reset along the way
 

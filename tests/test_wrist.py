@@ -189,6 +189,7 @@ def test_the_task_file_chooses_the_arm_and_the_choice_enters_the_build_key(tmp_p
     assert "kuka.toml" in str(e.value) and "franka, ur5, none" in str(e.value) and "\n" not in str(e.value)
 
 
+@pytest.mark.slow
 def test_compile_wrist_arm_overrides_the_task_and_limits_the_tcdm_profiles_wrist(tmp_path, tcdm_tree):
     """--wrist-arm names a known arm; in the TCDM profile it gives TCDM's model with that arm's
     wrist limits (its own build key, the manifest's wrist_limits, force-limited wrist servos, the
@@ -262,6 +263,7 @@ def test_a_wrist_curriculum_scales_the_arms_limits_in_every_env(franka_sphere, s
         train(TrainConfig(bundle=str(sphere_bundle), steps=64, out=str(tmp_path / "run"), wrist_curriculum=(20.0, 1000), progress=False))
 
 
+@pytest.mark.slow
 def test_training_under_a_wrist_curriculum_sets_its_scale_at_each_rollout(franka_sphere, tmp_path):
     pytest.importorskip("stable_baselines3")
     from task_compiler.train.plot import read_scalars
