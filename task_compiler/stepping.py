@@ -62,6 +62,13 @@ def wrist_actuators(model: mujoco.MjModel, manifest: dict) -> list[int]:
     return [a for a in range(model.nu) if model.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT and model.actuator_trnid[a, 0] in wrist]
 
 
+def targets_at_joints(model: mujoco.MjModel, data: mujoco.MjData, acts: np.ndarray) -> None:
+    """In place: the targets of the joint actuators ``acts`` at their joints' positions (within
+    their control range): where a rate-limited or ramped wrist starts (a stored state holds ctrl 0)."""
+    lo, hi = model.actuator_ctrlrange[acts].T
+    data.ctrl[acts] = np.clip(data.qpos[model.jnt_qposadr[model.actuator_trnid[acts, 0]]], lo, hi)
+
+
 def wrist_rate_groups(model: mujoco.MjModel, manifest: dict, control_dt: float) -> list[tuple[np.ndarray, float]]:
     """The wrist's rate limit from the manifest's ``robot.wrist_limits`` (v8: ``speed_m_s``,
     ``turn_rad_s``): (slide actuator indices, largest step [m]) and (hinge actuator indices,

@@ -155,7 +155,7 @@ def stress_check(rep: Report, model: mujoco.MjModel, manifest: dict[str, Any], s
     (with bang-bang stretches) from the pre-grasp, stepped as the runtime steps (``stepping``: its
     gravity compensation and stepping, the wrist's rate limit and ramp): a new MuJoCo warning fails
     the gate, naming the body and dof."""
-    from task_compiler.stepping import control_step, rate_limit, wrist_actuators, wrist_ramp, wrist_rate_groups
+    from task_compiler.stepping import control_step, rate_limit, targets_at_joints, wrist_actuators, wrist_ramp, wrist_rate_groups
 
     data = mujoco.MjData(model)
     mujoco.mj_resetDataKeyframe(model, data, model.key(PREGRASP_KEY).id)
@@ -170,8 +170,7 @@ def stress_check(rep: Report, model: mujoco.MjModel, manifest: dict[str, Any], s
     lo, hi = model.actuator_ctrlrange.T
     mid, half = (hi + lo) / 2, (hi - lo) / 2
     if rate or ramp is not None:  # the wrist's targets start where it is (as the runtime's reset)
-        w = np.array(wrist_actuators(model, manifest), dtype=int)
-        data.ctrl[w] = np.clip(data.qpos[model.jnt_qposadr[model.actuator_trnid[w, 0]]], lo[w], hi[w])
+        targets_at_joints(model, data, np.array(wrist_actuators(model, manifest), dtype=int))
     rng = np.random.default_rng(seed)
     x = rng.uniform(-1, 1, model.nu)
     before = data.warning.number.copy()

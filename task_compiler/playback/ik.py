@@ -19,6 +19,7 @@ import mujoco
 import numpy as np
 
 from task_compiler.playback.arms import ArmSpec, start_postures
+from task_compiler.playback.replay import sampled
 from task_compiler.playback.scene import MOUNT_SITE, Base
 
 #: the position margin kept from each joint's range [rad]
@@ -140,6 +141,11 @@ def reaches(row: dict) -> bool:
     return row["pos_err_mm"] < 1.0 and row["rot_err_deg"] < 1.0
 
 
+def reaches_clear(row: dict) -> bool:
+    """A base search row that reaches every frame with no arm link in contact."""
+    return reaches(row) and row["arm_contacts"] == 0
+
+
 def choose(rows: list[dict]) -> dict:
     """``place_base``'s pick among its rows: of those that reach every frame with no arm link in
     contact (from the ready posture's branch where one is), the one that moves the hand within
@@ -147,7 +153,7 @@ def choose(rows: list[dict]) -> dict:
     with the most joint margin, then the slowest joints. Where none does: the one with the fewest
     postures in contact, then the least error (an arm that lags its track rather than one that
     runs through the hand or the object)."""
-    ok = [r for r in rows if reaches(r) and r["arm_contacts"] == 0]
+    ok = [r for r in rows if reaches_clear(r)]
     ok = [r for r in ok if r["branch"] == 0] or ok  # another branch only where it clears what the first cannot
 
     def rank(r: dict) -> tuple:
@@ -181,8 +187,6 @@ def torque_demand(model: mujoco.MjModel, arm: ArmSpec, q: np.ndarray, dt: float,
     ``dt``, takes: the arm's inverse dynamics (gravity, inertia and Coriolis, the hand carried as
     ``arm_ik_model``'s load) along the spline the replay runs through the frames (``sampled``),
     ``per_step`` points per control step. No contact is counted."""
-    from task_compiler.playback.replay import sampled
-
     if len(q) < 2:
         return gravity_torque(model, arm, q)
     pos, vel, acc = sampled(q, dt, per_step)

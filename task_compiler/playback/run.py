@@ -16,7 +16,7 @@ from task_compiler.bundle.schema import mount as mount_of
 from task_compiler.constants import ADAPTER_LENGTHS
 from task_compiler.errors import TaskCompilerError
 from task_compiler.playback.arms import arm_spec, start_postures
-from task_compiler.playback.ik import Solved, choose, place_base, reaches, solve_track
+from task_compiler.playback.ik import Solved, choose, place_base, reaches_clear, solve_track
 from task_compiler.playback.replay import ReplayReport, knot_velocities, replay, sampled
 from task_compiler.playback.rollout import Rollout, roll_out
 from task_compiler.playback.scene import Base, Composed, arm_contacts, arm_ik_model, compose, hand_load, hand_root
@@ -128,9 +128,9 @@ def playback(
         # a given base: only its start posture (the IK branch) is chosen
         _, _, tried = place_base(ik_models[length], spec, poses, at, ro.dt, candidates=None if base is None else [base], contacts=contacts)
         rows += [{**r, "mount": kind, "adapter_m": length} for r in tried]
-        if any(reaches(r) and r["arm_contacts"] == 0 for r in tried):  # the shortest spacer with which some base reaches, clear
+        if clear := any(reaches_clear(r) for r in tried):  # the shortest spacer with which some base reaches, clear
             break
-    pick = choose([r for r in rows if r["adapter_m"] == length] if any(reaches(r) and r["arm_contacts"] == 0 for r in rows) else rows)
+    pick = choose([r for r in rows if r["adapter_m"] == length] if clear else rows)
     length, base, q0 = pick["adapter_m"], Base(*pick["base"]), start_postures(spec)[pick["branch"]]
     ik_model = ik_models[length]
     solved = solve_track(ik_model, spec, base, poses, ro.dt, q0=np.array(q0))

@@ -54,7 +54,7 @@ from task_compiler.constants import BASELINES, PREGRASP_MODES  # noqa: F401 - na
 from task_compiler.errors import BundleError, EnvStateError, TaskCompilerError
 from task_compiler.mjutil import apply_couplings, joint_couplings, qpos_adr
 from task_compiler.quat import rotation as quat_rotation
-from task_compiler.runtime.kernels import GOAL_OFFSETS, TIME_FREQS, control_step, goal_time_table, point_velocity, rate_limit, wrist_actuators, wrist_ramp, wrist_rate_groups  # noqa: F401 - the env's API
+from task_compiler.runtime.kernels import GOAL_OFFSETS, TIME_FREQS, control_step, goal_time_table, point_velocity, rate_limit, targets_at_joints, wrist_actuators, wrist_ramp, wrist_rate_groups  # noqa: F401 - the env's API
 from task_compiler.runtime.randomize import Randomization, load_models, task_draws
 from task_compiler.runtime.reward import ErrorTracker, RewardConstants, mimic_reward
 
@@ -398,8 +398,7 @@ class TaskEnv(gym.Env):
         else:
             self._set_state(self.pre_qpos)
         if self._wrist_targets_matter:  # the first step's rate limit and ramp start where the wrist is (a stored state holds ctrl 0)
-            lo, hi = self.model.actuator_ctrlrange[self._wrist_acts].T
-            self.data.ctrl[self._wrist_acts] = np.clip(self.data.qpos[self._act_joint_qpos[self._wrist_acts]], lo, hi)
+            targets_at_joints(self.model, self.data, self._wrist_acts)
         if self._fixed_model:
             self._start_data = mujoco.MjData(self.model)
             mujoco.mj_copyData(self._start_data, self.model, self.data)

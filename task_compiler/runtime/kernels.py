@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from task_compiler.stepping import control_step, rate_limit, wrist_actuators, wrist_ramp, wrist_rate_groups  # noqa: F401 - the envs' API
+from task_compiler.stepping import control_step, rate_limit, targets_at_joints, wrist_actuators, wrist_ramp, wrist_rate_groups  # noqa: F401 - the envs' API
 
 GOAL_OFFSETS = (1, 5, 10)
 TIME_FREQS = np.array([1.0, 4.0, 6.0, 8.0])
