@@ -304,3 +304,33 @@ def test_the_base_search_counts_the_torque_of_moving_the_hand_and_prefers_an_arm
     assert choose([through, lagging]) is lagging
     heavy, light = row(0.2, 0, torque=2.5), row(0.5, 0, torque=0.8)
     assert choose([through, lagging, heavy, light]) is light and choose([heavy, lagging]) is heavy
+
+
+@pytest.mark.slow
+def test_the_arm_contact_check_follows_the_object_through_the_rollout(dmanus_bundle, hold_playback):
+    """The base search's contact check sees the fingers and the object where the rollout had them
+    at each frame: an object moved into an arm link at one frame counts at that frame only, and
+    the same object held there counts at every frame."""
+    from task_compiler.playback.replay import composed_states, state_map
+    from task_compiler.playback.scene import ARM_PREFIX, arm_contacts
+
+    pb = hold_playback
+    c, ro = pb.composed, pb.rollout
+    bm = mujoco.MjModel.from_xml_path(str(dmanus_bundle.scene_path))
+    states = composed_states(c, ro, bm)
+    cq, bq, _, _ = state_map(c, bm, set(ro.hand.wrist_joints))
+    assert states.shape == (len(ro.reached), c.model.nq) == (len(pb.solved.q), c.model.nq)
+    assert np.array_equal(states[:, cq], ro.qpos[:, bq]) and not np.allclose(ro.qpos[0], ro.qpos[-1])
+    q = pb.solved.q
+    assert arm_contacts(c, states)(c.base, q) == 0
+    slides = [c.model.joint(f"crackerbox/OBJT{x}").id for x in "xyz"]  # TCDM's object slides
+    obj = c.model.jnt_bodyid[slides[0]]
+    d = mujoco.MjData(c.model)
+    d.qpos[:] = states[2]
+    d.qpos[c.arm_qpos] = q[2]
+    mujoco.mj_kinematics(c.model, d)
+    link = c.model.jnt_bodyid[c.model.joint(ARM_PREFIX + c.arm.joints[3]).id]
+    moved = states.copy()
+    moved[2, c.model.jnt_qposadr[slides]] += d.xpos[link] - d.xpos[obj]  # the box on the elbow at frame 2
+    assert arm_contacts(c, moved)(c.base, q) == 1
+    assert arm_contacts(c, moved[2])(c.base, q) == len(q)

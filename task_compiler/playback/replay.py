@@ -158,12 +158,13 @@ def replay(c: Composed, ro: Rollout, q: np.ndarray, q_start: np.ndarray, targets
     )
 
 
-def _copy_start(c: Composed, d: mujoco.MjData, ro: Rollout, bm: mujoco.MjModel) -> None:
-    """The rollout's start state in the composed scene: every joint but the wrist's, by name."""
+def state_map(c: Composed, bm: mujoco.MjModel, wrist: set[str]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Every joint of the bundle model ``bm`` but the wrist's, by name in the composed scene:
+    (composed qpos indices, bundle qpos indices, composed dof indices, bundle dof indices)."""
     from task_compiler.playback.scene import HAND_PREFIX
 
-    wrist = set(ro.hand.wrist_joints)
     m = c.model
+    cq, bq, cv, bv = [], [], [], []
     for j in range(bm.njnt):
         name = bm.joint(j).name
         if name in wrist:
@@ -173,8 +174,29 @@ def _copy_start(c: Composed, d: mujoco.MjData, ro: Rollout, bm: mujoco.MjModel) 
             continue
         nq = {mujoco.mjtJoint.mjJNT_FREE: 7, mujoco.mjtJoint.mjJNT_BALL: 4}.get(bm.jnt_type[j], 1)
         nv = {7: 6, 4: 3}.get(nq, 1)
-        d.qpos[m.jnt_qposadr[cj] : m.jnt_qposadr[cj] + nq] = ro.start_qpos[bm.jnt_qposadr[j] : bm.jnt_qposadr[j] + nq]
-        d.qvel[m.jnt_dofadr[cj] : m.jnt_dofadr[cj] + nv] = ro.start_qvel[bm.jnt_dofadr[j] : bm.jnt_dofadr[j] + nv]
+        cq += range(m.jnt_qposadr[cj], m.jnt_qposadr[cj] + nq)
+        bq += range(bm.jnt_qposadr[j], bm.jnt_qposadr[j] + nq)
+        cv += range(m.jnt_dofadr[cj], m.jnt_dofadr[cj] + nv)
+        bv += range(bm.jnt_dofadr[j], bm.jnt_dofadr[j] + nv)
+    return tuple(np.array(x, dtype=int) for x in (cq, bq, cv, bv))
+
+
+def _copy_start(c: Composed, d: mujoco.MjData, ro: Rollout, bm: mujoco.MjModel) -> None:
+    """The rollout's start state in the composed scene: every joint but the wrist's, by name."""
+    cq, bq, cv, bv = state_map(c, bm, set(ro.hand.wrist_joints))
+    d.qpos[cq] = ro.start_qpos[bq]
+    d.qvel[cv] = ro.start_qvel[bv]
+
+
+def composed_states(c: Composed, ro: Rollout, bm: mujoco.MjModel) -> np.ndarray:
+    """(T + 1, nq) the rollout's states (its start and after each step: the fingers, the object)
+    in the composed scene's qpos, the arm's part at zero; a rollout without its states holds its
+    start throughout."""
+    cq, bq, _, _ = state_map(c, bm, set(ro.hand.wrist_joints))
+    track = ro.qpos if ro.qpos is not None else ro.start_qpos[None]
+    out = np.tile(c.model.qpos0, (len(track), 1))
+    out[:, cq] = track[:, bq]
+    return out
 
 
 def _find_joint(m: mujoco.MjModel, name: str, prefix: str) -> int | None:

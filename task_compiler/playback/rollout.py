@@ -32,6 +32,7 @@ class Rollout:
     task_draw: dict | None = None  # the task's own per-reset draw (dmanus-sim2real's box) and its geom's name
     task_draws: object = None  # the env's ``TaskDraws`` that made it (runtime/randomize.py)
     ref_com: np.ndarray | None = None  # the reference's centre-of-mass track (the env's)
+    qpos: np.ndarray | None = None  # (T + 1, nq) the bundle model's qpos at the start and after each step
 
 
 def _pose(data: mujoco.MjData, body: int) -> np.ndarray:
@@ -59,7 +60,7 @@ def roll_out(bundle, policy: str | Path | None, pregrasp: str = "auto", seed: in
     scratch = mujoco.MjData(model)
     pol = load_policy(policy, env)
     arrays = bundle.arrays
-    ctrl, commanded, reached, com = [], [], [], []
+    ctrl, commanded, reached, com, qpos = [], [], [], [], []
     approach = mode == "motion_planned" and "planned_qpos" not in arrays and "approach_actions" in arrays
     if approach:  # the approach from rest, as the env's reset plays it, recorded step by step
         env.reset(seed=seed)
@@ -67,6 +68,7 @@ def roll_out(bundle, policy: str | Path | None, pregrasp: str = "auto", seed: in
         start_qpos, start_qvel, start_ctrl = env.data.qpos.copy(), env.data.qvel.copy(), env.data.ctrl.copy()
         reached.append(_pose(env.data, root))
         com.append(env.data.xipos[env.obj_body].copy())
+        qpos.append(env.data.qpos.copy())
         for a in np.asarray(arrays["approach_actions"], dtype=float):
             env.data.ctrl[:] = a
             mujoco.mj_step(model, env.data, nstep=env.substeps)
@@ -75,6 +77,7 @@ def roll_out(bundle, policy: str | Path | None, pregrasp: str = "auto", seed: in
             commanded.append(root_pose_from_wrist(model, scratch, root, wrist_adr, a[list(hr.wrist_actuators)]))
             reached.append(_pose(env.data, root))
             com.append(env.data.xipos[env.obj_body].copy())
+            qpos.append(env.data.qpos.copy())
         after = env.data.qpos.copy()
     obs, info = env.reset(seed=seed)
     if approach:
@@ -84,6 +87,7 @@ def roll_out(bundle, policy: str | Path | None, pregrasp: str = "auto", seed: in
         start_qpos, start_qvel, start_ctrl = env.data.qpos.copy(), env.data.qvel.copy(), env.data.ctrl.copy()
         reached.append(_pose(env.data, root))
         com.append(env.data.xipos[env.obj_body].copy())
+        qpos.append(env.data.qpos.copy())
     n_approach = len(ctrl)
     done = False
     while not done:
@@ -95,6 +99,7 @@ def roll_out(bundle, policy: str | Path | None, pregrasp: str = "auto", seed: in
         commanded.append(root_pose_from_wrist(model, scratch, root, wrist_adr, c[list(hr.wrist_actuators)]))
         reached.append(_pose(env.data, root))  # env.step leaves the poses of the state it ends in
         com.append(env.data.xipos[env.obj_body].copy())
+        qpos.append(env.data.qpos.copy())
     err, succ = env.tracker.stats()
     return Rollout(
         dt=float(bundle.manifest["control"]["control_dt"]) if "control_dt" in bundle.manifest["control"] else model.opt.timestep * env.substeps,
@@ -115,4 +120,5 @@ def roll_out(bundle, policy: str | Path | None, pregrasp: str = "auto", seed: in
         task_draw={**info["task_randomization"], "geom": model.geom(env.task_rand.geom).name} if "task_randomization" in info else None,
         task_draws=env.task_rand,
         ref_com=env.ref_com,
+        qpos=np.array(qpos),
     )

@@ -17,7 +17,7 @@ from task_compiler.constants import ADAPTER_LENGTHS
 from task_compiler.errors import TaskCompilerError
 from task_compiler.playback.arms import arm_spec, start_postures
 from task_compiler.playback.ik import Solved, choose, place_base, reaches_clear, solve_track
-from task_compiler.playback.replay import ReplayReport, knot_velocities, replay, sampled
+from task_compiler.playback.replay import ReplayReport, composed_states, knot_velocities, replay, sampled
 from task_compiler.playback.rollout import Rollout, roll_out
 from task_compiler.playback.scene import Base, Composed, arm_contacts, arm_ik_model, compose, hand_load, hand_root
 from task_compiler.robots.spec import check_mount
@@ -124,7 +124,7 @@ def playback(
         probe = compose(bundle, arm, Base(0.0, 0.0, 0.0, 0.0), length, kind)  # one model, its arm's base moved per candidate
         at = probe.mount  # the hand's place on the flange, the spacer included
         ik_models[length] = arm_ik_model(spec, at, load, length)
-        contacts = arm_contacts(probe, _composed_start(probe, ro, bm))
+        contacts = arm_contacts(probe, composed_states(probe, ro, bm))  # the fingers and the object as the rollout moved them
         # a given base: only its start posture (the IK branch) is chosen
         _, _, tried = place_base(ik_models[length], spec, poses, at, ro.dt, candidates=None if base is None else [base], contacts=contacts)
         rows += [{**r, "mount": kind, "adapter_m": length} for r in tried]
@@ -141,17 +141,6 @@ def playback(
     rep = replay(c, ro, q, q_start, targets, bm, SceneIndex.of(bm, bundle.manifest), int(bundle.manifest["control"]["substeps"]), ro.ref_com)
     _, vel, acc = sampled(solved.q, ro.dt, int(bundle.manifest["control"]["substeps"]))
     return Playback(ro, solved, c, rep, rows, track, vel, acc, knot_velocities(solved.q, ro.dt), start_postures(spec).index(q0))
-
-
-def _composed_start(c: Composed, ro: Rollout, bm) -> np.ndarray:
-    """The rollout's start state in the composed scene's qpos (the arm's part left at zero)."""
-    import mujoco
-
-    from task_compiler.playback.replay import _copy_start
-
-    d = mujoco.MjData(c.model)
-    _copy_start(c, d, ro, bm)
-    return d.qpos.copy()
 
 
 def write(pb: Playback, out: Path, bundle) -> dict:

@@ -421,22 +421,24 @@ def _refers(el, names: set[str]) -> bool:
     return False
 
 
-def arm_contacts(c: Composed, start_qpos: np.ndarray | None = None):
+def arm_contacts(c: Composed, states: np.ndarray | None = None):
     """A function (base, postures) -> how many of the postures put an arm link into the table,
     the hand or the object (a penetrating contact), with the arm's base moved to ``base`` on
-    ``c``'s own model (its other joints at ``start_qpos``, the composed scene's order)."""
+    ``c``'s own model. ``states``: the rest of the scene in the composed scene's qpos, one row
+    per posture (the fingers and the object where the rollout had them at that frame; the last
+    row stands for any posture after it), or one row for all; None: the model's qpos0."""
     m = c.model
     link0 = m.body(ARM_PREFIX + c.arm.base).id
     arm_bodies = {b for b in range(m.nbody) if m.body(b).name.startswith(ARM_PREFIX)}
     d = mujoco.MjData(m)
+    rows = np.atleast_2d(m.qpos0 if states is None else states)
 
     def count(base: Base, postures: np.ndarray) -> int:
         m.body_pos[link0] = [base.x, base.y, base.z]
         m.body_quat[link0] = base.quat()
         n = 0
-        for q in postures:
-            if start_qpos is not None:
-                d.qpos[:] = start_qpos
+        for k, q in enumerate(postures):
+            d.qpos[:] = rows[min(k, len(rows) - 1)]
             d.qpos[c.arm_qpos] = q
             mujoco.mj_fwdPosition(m, d)
             for i in range(d.ncon):
