@@ -238,6 +238,8 @@ def cmd_show(args) -> int:
     if "wrist_limits" in m["robot"]:
         w = m["robot"]["wrist_limits"]
         speed = f"; targets <= {w['speed_m_s']:g} m/s, {w['turn_rad_s']:g} rad/s" if w and w.get("speed_m_s") is not None else ""
+        if w and w.get("twist") == "shared":
+            speed = f"; targets within {w['velocity_share']:g} of {w['speed_m_s']:g} m/s and {w['turn_rad_s']:g} rad/s, one budget for both"
         print(f"  wrist      as {w['arm']}: slides <= {w['force_n']:g} N, hinges <= {w['torque_nm']:g} N m{speed}" if w else "  wrist      unlimited servos (wrist_arm none)")
     if "wrist_servo" in m["robot"]:
         s = m["robot"]["wrist_servo"]

@@ -46,5 +46,12 @@ IK_BACKENDS = ("mink", "pink", "placo")
 #: its first body with geometry to the fingertips (a forearm, a stand), or on the back of its palm
 #: (the palm's normal along the flange's axis: LEAP, Allegro, as their makers mount them)
 MOUNTS = ("axial", "palm-back")
+#: the share of an arm's joint velocity limits a trajectory's step between two frames may take: the
+#: spline a robot's trajectory controller runs through the frames overshoots a step's speed where
+#: its neighbours are slower (1.5x where both are at rest; with the steps at the full limit a UR5
+#: track's spline ran at 1.27x, at 0.75 within it: docs/playback.md). Playback's IK moves the arm's
+#: joints within it, and a wrist that stands for an arm moves within it of the arm's flange speed
+#: (``robots/wrist.WristLimits``)
+VELOCITY_SHARE = 0.75
 #: the spacer lengths between flange and hand ``playback`` tries, shortest first, when none is given [m]
 ADAPTER_LENGTHS = (0.0, 0.03, 0.06, 0.09)

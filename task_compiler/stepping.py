@@ -5,6 +5,8 @@ bundle stage and the runtime, so that each steps the same way."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import mujoco
 import numpy as np
 
@@ -69,21 +71,42 @@ def targets_at_joints(model: mujoco.MjModel, data: mujoco.MjData, acts: np.ndarr
     data.ctrl[acts] = np.clip(data.qpos[model.jnt_qposadr[model.actuator_trnid[acts, 0]]], lo, hi)
 
 
-def wrist_rate_groups(model: mujoco.MjModel, manifest: dict, control_dt: float) -> list[tuple[np.ndarray, float]]:
+@dataclass(frozen=True, eq=False)
+class WristRate:
+    """The wrist targets' rate limit: groups of actuators, each with its largest step per control
+    step (its length over the group), and whether the groups share one budget (the sum of each
+    group's step over its largest stays within 1; schema 12) or are bounded apart (schema 8-11)."""
+
+    groups: tuple[tuple[np.ndarray, float], ...] = ()
+    shared: bool = False
+
+    def __bool__(self) -> bool:
+        return bool(self.groups)
+
+    def __iter__(self):
+        return iter(self.groups)
+
+    def scaled(self, k: float) -> WristRate:
+        """Every group's step times ``k`` (a curriculum's looser limits)."""
+        return WristRate(tuple((idx, step * k) for idx, step in self.groups), self.shared)
+
+
+def wrist_rate_groups(model: mujoco.MjModel, manifest: dict, control_dt: float) -> WristRate:
     """The wrist's rate limit from the manifest's ``robot.wrist_limits`` (v8: ``speed_m_s``,
-    ``turn_rad_s``): (slide actuator indices, largest step [m]) and (hinge actuator indices,
-    largest step [rad]) per control step; [] where the bundle sets none (TCDM's profile, an
-    unlimited wrist, bundles of schema 7 and older)."""
+    ``turn_rad_s``; v12: ``velocity_share`` of them, ``twist`` "shared"): the slide actuators and
+    their largest step [m], the hinge actuators and theirs [rad], per control step; empty where
+    the bundle sets none (TCDM's profile, an unlimited wrist, bundles of schema 7 and older)."""
     lim = manifest["robot"].get("wrist_limits") or {}
     wrist = wrist_actuators(model, manifest)
+    share = float(lim.get("velocity_share", 1.0))
     groups = []
     for key, kind in (("speed_m_s", mujoco.mjtJoint.mjJNT_SLIDE), ("turn_rad_s", mujoco.mjtJoint.mjJNT_HINGE)):
         if lim.get(key) is None:
             continue
         acts = [a for a in wrist if model.jnt_type[model.actuator_trnid[a, 0]] == kind]
         if acts:
-            groups.append((np.array(acts, dtype=int), float(lim[key]) * control_dt))
-    return groups
+            groups.append((np.array(acts, dtype=int), share * float(lim[key]) * control_dt))
+    return WristRate(tuple(groups), lim.get("twist") == "shared")
 
 
 def wrist_ramp(model: mujoco.MjModel, manifest: dict) -> tuple[np.ndarray, np.ndarray] | None:
@@ -98,12 +121,25 @@ def wrist_ramp(model: mujoco.MjModel, manifest: dict) -> tuple[np.ndarray, np.nd
     return idx, -model.actuator_biasprm[idx, 2] / model.actuator_gainprm[idx, 0]
 
 
-def rate_limit(ctrl: np.ndarray, prev: np.ndarray, groups: list[tuple[np.ndarray, float]]) -> None:
-    """In place: each group of targets in ``ctrl`` ((nu,) or (N, nu)) moves at most its step from
-    ``prev`` (the step's length over the group); a target within it is left as it is."""
-    for idx, step in groups:
-        d = ctrl[..., idx] - prev[..., idx]
-        n = np.sqrt(np.sum(d * d, axis=-1, keepdims=True))
-        over = n > step
-        if np.any(over):
-            ctrl[..., idx] = np.where(over, prev[..., idx] + d * (step / np.where(over, n, 1.0)), ctrl[..., idx])
+def rate_limit(ctrl: np.ndarray, prev: np.ndarray, rate: WristRate | list[tuple[np.ndarray, float]]) -> None:
+    """In place: the targets in ``ctrl`` ((nu,) or (N, nu)) move from ``prev`` within ``rate``:
+    each group at most its step (the step's length over the group), or, where the groups share
+    one budget, all of them scaled by one factor so that the sum of each group's step over its
+    largest is at most 1; targets within it are left as they are. A list of groups is bounded
+    apart."""
+    groups = rate.groups if isinstance(rate, WristRate) else tuple(rate)
+    if not (isinstance(rate, WristRate) and rate.shared):
+        for idx, step in groups:
+            d = ctrl[..., idx] - prev[..., idx]
+            n = np.sqrt(np.sum(d * d, axis=-1, keepdims=True))
+            over = n > step
+            if np.any(over):
+                ctrl[..., idx] = np.where(over, prev[..., idx] + d * (step / np.where(over, n, 1.0)), ctrl[..., idx])
+        return
+    diffs = [(idx, ctrl[..., idx] - prev[..., idx]) for idx, _ in groups]
+    used = sum(np.sqrt(np.sum(d * d, axis=-1, keepdims=True)) / step for (_, d), (_, step) in zip(diffs, groups, strict=True))
+    over = used > 1.0
+    if np.any(over):
+        k = 1.0 / np.where(over, used, 1.0)
+        for idx, d in diffs:
+            ctrl[..., idx] = np.where(over, prev[..., idx] + d * k, ctrl[..., idx])

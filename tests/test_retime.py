@@ -27,6 +27,10 @@ def test_a_fast_track_keeps_its_path_within_the_arms_speed_from_rest():
     step = np.linalg.norm(np.diff(new, axis=0), axis=1) / dt
     assert plan.changed and plan.frames[0] == 30 and plan.frames[1] > 30
     assert step.max() <= retime.SPEED_SHARE * speed * (1 + 1e-6) and plan.peak_speed == (pytest.approx(1.0), pytest.approx(step.max()))
+    # the speed and the turning rate share one budget: v / speed + w / turn within the share at every step
+    q = retime.sample_quaternions(quat, plan.index)
+    w = 2 * np.arccos(np.clip(np.abs(np.sum(q[1:] * q[:-1], axis=1)), 0, 1)) / dt
+    assert np.max(step / speed + w / turn) <= retime.SPEED_SHARE * (1 + 1e-3) and np.max(step / speed + w / turn) > 0.9 * retime.SPEED_SHARE
     # from rest at 1 g: after the first control step the box has moved about g dt^2 / 2, not 40 mm
     assert np.linalg.norm(new[1] - new[0]) <= retime.START_ACCEL * dt**2 * 1.5
     # the same path (x, y untouched, z through the old values in order) and the same end
@@ -59,7 +63,7 @@ def test_compile_retimes_the_reference_and_refuses_it_without_an_arm(tcdm_tree, 
     assert fitted.manifest["build_key"] != plain.manifest["build_key"] and m > n == plain.manifest["length"] and fitted.manifest["length"] == m
     dt = fitted.manifest["control"]["control_dt"]
     speed = np.linalg.norm(np.diff(fitted.arrays["object_pos"], axis=0), axis=1) / dt
-    assert speed.max() <= retime.SPEED_SHARE * WRIST_ARMS["ur5"].speed * 1.001 < np.linalg.norm(np.diff(plain.arrays["object_pos"], axis=0), axis=1).max() / dt
+    assert speed.max() <= retime.SPEED_SHARE * WRIST_ARMS["ur5"].rates()[0] * 1.001 < np.linalg.norm(np.diff(plain.arrays["object_pos"], axis=0), axis=1).max() / dt
     assert np.array_equal(fitted.arrays["object_pos"][[0, -1]], plain.arrays["object_pos"][[0, -1]])
     assert all(len(v) == m for k, v in fitted.arrays.items() if k in ("time", "object_pos", "object_quat", "object_com"))
     assert any("retimed for the arm: 50 -> " in s for s in fitted.manifest["provenance"]["notes"])
@@ -101,10 +105,10 @@ def test_the_tcdm_profile_retimes_tcdms_reference_for_the_named_arm(tcdm_tree, t
     assert m > n == plain.manifest["length"] and fitted.manifest["length"] == m == fitted.manifest["episode"]["length"]
     dt = fitted.manifest["control"]["control_dt"]
     com, com0 = fitted.arrays["object_com"], plain.arrays["object_com"]
-    assert np.linalg.norm(np.diff(com, axis=0), axis=1).max() / dt <= retime.SPEED_SHARE * WRIST_ARMS["ur5"].speed * 1.001 < np.linalg.norm(np.diff(com0, axis=0), axis=1).max() / dt
+    assert np.linalg.norm(np.diff(com, axis=0), axis=1).max() / dt <= retime.SPEED_SHARE * WRIST_ARMS["ur5"].rates()[0] * 1.001 < np.linalg.norm(np.diff(com0, axis=0), axis=1).max() / dt
     assert np.array_equal(com[[0, -1]], com0[[0, -1]]) and np.allclose(fitted.arrays["object_quat"][[0, -1]], plain.arrays["object_quat"][[0, -1]])
     assert all(len(fitted.arrays[k]) == m for k in ("object_pos", "object_quat", "object_joint_qpos"))
     assert np.array_equal(fitted.arrays["start_qpos"], plain.arrays["start_qpos"])  # TCDM's s_0
-    assert any("retimed for the arm: 50 -> 61 frames" in s and "(ur5); episode length 50 -> 61" in s for s in fitted.manifest["provenance"]["notes"])
+    assert any(f"retimed for the arm: 50 -> {m} frames" in s and f"(ur5); episode length 50 -> {m}" in s for s in fitted.manifest["provenance"]["notes"])
     env = TaskEnv(fitted.path)
     assert env.length == m and env.wrist_rate  # the episode runs over the new frames, the wrist within the arm's speed

@@ -104,39 +104,53 @@ def test_the_compiled_wrist_saturates_at_the_limits_and_the_manifest_says_so(fra
     from task_compiler.cli import main
 
     assert main(["show", str(bundle)]) == 0
-    assert "wrist      as franka: slides <= 96.3 N, hinges <= 10.3 N m; targets <= 0.623 m/s, 2.465 rad/s" in capsys.readouterr().out
+    assert "wrist      as franka: slides <= 96.3 N, hinges <= 10.3 N m; targets within 0.75 of 0.623 m/s and 2.465 rad/s, one budget for both" in capsys.readouterr().out
 
 
 def test_the_wrist_targets_move_no_faster_than_the_arm(franka_sphere):
-    """Every wrist action at the far end of its range: each step the slide targets move exactly
-    speed x dt (the step's length over the three) and the hinge targets turn x dt, in the
-    commanded direction, until they arrive; the finger targets jump as commanded. A bundle with an
-    unlimited wrist has no rate limit."""
+    """Every wrist action at the far end of its range: each step the slide targets and the hinge
+    targets move in the commanded directions by one factor, so that the slides' step over
+    share x speed x dt plus the hinges' over share x turn x dt is exactly 1 (one budget: the
+    arm's joints, each within its speed for either alone, are within it for both), until they
+    arrive; the finger targets jump as commanded. A bundle of schema 8-11 (no ``twist``) bounds
+    each apart at the whole flange speed; one with an unlimited wrist has no rate limit."""
+    from task_compiler.constants import VELOCITY_SHARE
     from task_compiler.runtime.env import TaskEnv
-    from task_compiler.runtime.kernels import wrist_rate_groups
+    from task_compiler.runtime.kernels import rate_limit, wrist_rate_groups
 
     env = TaskEnv(franka_sphere)
     env.reset(seed=0)
     m, dt = env.model, env.model.opt.timestep * env.substeps
     lim = env.bundle.manifest["robot"]["wrist_limits"]
+    assert lim["twist"] == "shared" and lim["velocity_share"] == VELOCITY_SHARE == 0.75 and env.wrist_rate.shared
     (slides, ds), (hinges, dh) = env.wrist_rate
-    assert ds == pytest.approx(lim["speed_m_s"] * dt) and dh == pytest.approx(lim["turn_rad_s"] * dt) and len(slides) == len(hinges) == 3
+    assert ds == pytest.approx(0.75 * lim["speed_m_s"] * dt) and dh == pytest.approx(0.75 * lim["turn_rad_s"] * dt) and len(slides) == len(hinges) == 3
     a = np.ones(m.nu, dtype=np.float32)
     goal = env.ctrl_mid + env.ctrl_half
     prev = env.data.ctrl.copy()
-    for _ in range(5):
+    for _ in range(3):
         env.step(a)
         now = env.data.ctrl.copy()
-        for idx, step in ((slides, ds), (hinges, dh)):
-            moved = now[idx] - prev[idx]
-            left = np.linalg.norm(goal[idx] - prev[idx])
-            assert np.linalg.norm(moved) == pytest.approx(min(step, left), rel=1e-9)
-            assert np.allclose(moved / np.linalg.norm(moved), (goal[idx] - prev[idx]) / left, atol=1e-9)
+        used = sum(np.linalg.norm(now[idx] - prev[idx]) / step for idx, step in ((slides, ds), (hinges, dh)))
+        assert used == pytest.approx(1.0, rel=1e-9)
+        k = np.linalg.norm(now[slides] - prev[slides]) / np.linalg.norm(goal[slides] - prev[slides])
+        assert np.allclose(now[hinges] - prev[hinges], k * (goal[hinges] - prev[hinges]), atol=1e-12)  # one factor, the commanded direction
         fingers = np.setdiff1d(np.arange(m.nu), np.concatenate([slides, hinges]))
         assert np.array_equal(now[fingers], goal[fingers])
         prev = now
+    old = {k: v for k, v in lim.items() if k not in ("twist", "velocity_share")}  # a schema-11 bundle's
+    apart = wrist_rate_groups(m, {**env.bundle.manifest, "robot": {**env.bundle.manifest["robot"], "wrist_limits": old}}, dt)
+    assert not apart.shared and [s for _, s in apart] == pytest.approx([lim["speed_m_s"] * dt, lim["turn_rad_s"] * dt])
+    ctrl = goal.copy()
+    rate_limit(ctrl, prev, apart)
+    assert np.linalg.norm(ctrl[slides] - prev[slides]) == pytest.approx(lim["speed_m_s"] * dt) and np.linalg.norm(ctrl[hinges] - prev[hinges]) == pytest.approx(lim["turn_rad_s"] * dt)
+    near = prev.copy()
+    near[slides] += 0.1 * ds  # a step well within the budget is left as it is
+    kept = near.copy()
+    rate_limit(kept, prev, env.wrist_rate)
+    assert np.array_equal(kept, near)
     manifest = {**env.bundle.manifest, "robot": {**env.bundle.manifest["robot"], "wrist_limits": None}}
-    assert wrist_rate_groups(m, manifest, dt) == []
+    assert not wrist_rate_groups(m, manifest, dt)
 
 
 def test_wrist_arm_none_keeps_the_servos_unlimited_and_a_tighter_limit_is_kept():
@@ -212,11 +226,11 @@ def test_compile_wrist_arm_overrides_the_task_and_limits_the_tcdm_profiles_wrist
     assert ur5.manifest["build_key"] != plain.manifest["build_key"] and ur5.manifest["fidelity"] == "tcdm"
     assert "wrist_limits" not in plain.manifest["robot"] and ur5.manifest["robot"]["wrist_limits"]["arm"] == "ur5"
     free, limited = TaskEnv(plain.path), TaskEnv(ur5.path)
-    assert not free.model.actuator_forcelimited[:6].any() and free.wrist_rate == []
+    assert not free.model.actuator_forcelimited[:6].any() and not free.wrist_rate
     assert limited.model.actuator_forcerange[:3].tolist() == [[-275.5, 275.5]] * 3 and limited.model.actuator_forcerange[3:6].tolist() == [[-27.8, 27.8]] * 3
     (slides, ds), (hinges, dh) = limited.wrist_rate
     dt = limited.model.opt.timestep * limited.substeps
-    assert ds == pytest.approx(0.898 * dt) and dh == pytest.approx(2.578 * dt)
+    assert ds == pytest.approx(0.75 * 0.898 * dt) and dh == pytest.approx(0.75 * 2.578 * dt)
     limited.reset(seed=0)
     before = limited.data.ctrl.copy()
     # TCDM's stored start holds ctrl 0; the rate limit starts where the wrist is, not at the origin
@@ -224,7 +238,8 @@ def test_compile_wrist_arm_overrides_the_task_and_limits_the_tcdm_profiles_wrist
     assert np.allclose(before[:6], wrist_q) and np.abs(wrist_q[:3]).max() > 0.1
     assert np.allclose(BatchedTaskEnv(ur5.path, 2, nthread=1)._start_ctrl[:6], wrist_q)
     limited.step(np.ones(limited.model.nu, dtype=np.float32))
-    assert np.linalg.norm(limited.data.ctrl[slides] - before[slides]) == pytest.approx(ds, rel=1e-9)
+    used = np.linalg.norm(limited.data.ctrl[slides] - before[slides]) / ds + np.linalg.norm(limited.data.ctrl[hinges] - before[hinges]) / dh
+    assert used == pytest.approx(1.0, rel=1e-9)
 
 
 def test_a_wrist_curriculum_scales_the_arms_limits_in_every_env(franka_sphere, sphere_bundle, tmp_path):
@@ -404,10 +419,11 @@ def test_an_arm_servo_tracks_its_ramped_set_points_as_an_arm_does(stiff_sphere):
 
 
 def test_an_arm_servo_stays_stable_at_its_torque_limit_by_the_arms_inertia(stiff_sphere):
-    """Random wrist actions at 10x the UR5's limits (a wrist curriculum's start) drive the three
-    hinges to their torque limit and through gimbal lock: with the arm's flange inertia on them
-    (as built) no episode raises a bad-acceleration warning; the same servos without it (armature
-    0, kv critical for the bare joint) blow up in some (robots/wrist.py)."""
+    """Random hinge actions at 15x the UR5's limits (past a 10x wrist curriculum's start; the
+    slides hold, so the wrist's whole budget goes to the hinges) drive the three hinges to their
+    torque limit and through gimbal lock: with the arm's flange inertia on them (as built) no
+    episode raises a bad-acceleration warning; the same servos without it (armature 0, kv critical
+    for the bare joint) blow up in some (robots/wrist.py)."""
     from task_compiler.runtime.env import TaskEnv
 
     env = TaskEnv(stiff_sphere)
@@ -419,10 +435,12 @@ def test_an_arm_servo_stays_stable_at_its_torque_limit_by_the_arms_inertia(stiff
         bad = 0
         for seed in seeds:
             env.reset(seed=0)
-            env.scale_wrist_limits(10.0)
+            env.scale_wrist_limits(15.0)
             rng, w0 = np.random.default_rng(seed), env.data.warning.number.copy()
             for _ in range(40):
-                _, _, term, trunc, info = env.step(rng.uniform(-1.0, 1.0, env.action_space.shape))
+                a = rng.uniform(-1.0, 1.0, env.action_space.shape)
+                a[idx[:3]] = (env.data.ctrl[idx[:3]] - env.ctrl_mid[idx[:3]]) / env.ctrl_half[idx[:3]]  # the slides' targets stay
+                _, _, term, trunc, info = env.step(a)
                 if term or trunc or "physics_error" in info:
                     break
             bad += int("physics_error" in info or (env.data.warning.number > w0).any())

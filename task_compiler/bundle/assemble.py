@@ -169,7 +169,7 @@ def _retime(inp: Inputs, arrays: dict[str, Any], limits: WristLimits, dt: float)
     from task_compiler.bundle import retime
 
     tr = inp.trajectory
-    plan = retime.plan(tr.position, tr.quaternion, dt, limits.speed, limits.turn)
+    plan = retime.plan(tr.position, tr.quaternion, dt, *limits.rates())
     if not plan.changed:
         inp.notes.append(f"reference within {limits.arm}'s speed: not retimed")
         return

@@ -8,15 +8,16 @@ than the arm (``playback``), and one trained within the arm's speed falls behind
 the first step. Retimed, the object follows the same path and the same orientations, only slower
 where it has to be:
 
-- its speed along the path at most ``SPEED_SHARE`` of the arm's flange speed (``speed``), its
-  turning rate at most that share of the flange's (``turn``): the rest is the hand's lag behind
-  its servo targets;
+- its speed along the path over the wrist's speed (``speed``) plus its turning rate over the
+  wrist's turning rate (``turn``) at most ``SPEED_SHARE``: the two share the wrist's budget
+  (``robots/wrist.WristLimits.rates``), the rest is the hand's lag behind its servo targets;
 - from rest, its speed at most sqrt(2 g s) after a path length s: an acceleration of 1 g, the
   most a grasp that holds the object's weight with a safety factor of 2 can give it by friction;
 - never faster than the track itself: a frame the limits do not touch keeps its time.
 
-Each segment between two frames gets the longest of its own duration, its length over the speed
-allowed along it (integrated over ``SUBSTEPS`` pieces) and its rotation over the turning rate;
+Each segment between two frames gets the longer of its own duration and its length over the
+speed allowed along it (integrated over ``SUBSTEPS`` pieces) plus its rotation over the turning
+rate;
 every per-frame array is then sampled at the control rate along the new times (positions and
 joint values linearly, orientations by slerp). A track within the limits is returned unchanged.
 """
@@ -27,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-#: the share of the arm's flange speed and turning rate the object may use
+#: the share of the wrist's budget (its speed and turning rate together) the object may use
 SPEED_SHARE = 0.8
 #: the acceleration from rest [m/s^2]: 1 g
 START_ACCEL = 9.81
@@ -37,7 +38,7 @@ SUBSTEPS = 16
 
 def key_config() -> dict[str, float]:
     """The retiming's constants, as a bundle's build key records them."""
-    return {"speed_share": SPEED_SHARE, "start_accel": START_ACCEL, "substeps": SUBSTEPS}
+    return {"speed_share": SPEED_SHARE, "start_accel": START_ACCEL, "substeps": SUBSTEPS, "twist": "shared"}
 
 
 @dataclass(frozen=True)
@@ -52,12 +53,13 @@ class Retimed:
     def note(self) -> str:
         old, new = self.frames
         speeds = f"the object's peak speed {self.peak_speed[0]:.2f} -> {self.peak_speed[1]:.2f} m/s"
-        return f"reference retimed for the arm: {old} -> {new} frames, {speeds} (at most {SPEED_SHARE:g} of the arm's flange speed, from rest at 1 g)"
+        return f"reference retimed for the arm: {old} -> {new} frames, {speeds} (its speed and turning together at most {SPEED_SHARE:g} of the wrist's budget, from rest at 1 g)"
 
 
 def plan(position: np.ndarray, quaternion: np.ndarray, dt: float, speed: float, turn: float) -> Retimed:
     """The retiming of a track (positions (N, 3) [m], unit quaternions (N, 4) wxyz, one per control
-    step ``dt``) for an arm whose flange moves at ``speed`` [m/s] and turns at ``turn`` [rad/s]."""
+    step ``dt``) for a wrist that moves at ``speed`` [m/s] or turns at ``turn`` [rad/s], the two
+    from one budget (``WristLimits.rates``)."""
     from task_compiler.quat import angle as quat_angle
 
     pos = np.asarray(position, dtype=float)
@@ -66,16 +68,15 @@ def plan(position: np.ndarray, quaternion: np.ndarray, dt: float, speed: float, 
     rot = np.asarray(quat_angle(np.asarray(quaternion[:-1], dtype=float), np.asarray(quaternion[1:], dtype=float)), dtype=float).reshape(-1)
     start = np.concatenate([[0.0], np.cumsum(seg)])[:-1]  # path length at each segment's start
     v_cap, w_cap = SPEED_SHARE * speed, SPEED_SHARE * turn
-    # each segment in SUBSTEPS pieces: a piece's time is the longest of its share of the segment's
-    # own duration, its length over the speed allowed there, and its rotation over the turning rate
+    # each segment in SUBSTEPS pieces: a piece's time is the longer of its share of the segment's
+    # own duration and its length over the speed allowed there plus its rotation over the turning
+    # rate (one budget: v / v_cap + w / w_cap <= 1 over the piece)
     piece = np.full((n - 1, SUBSTEPS), dt / SUBSTEPS)
     for k in range(n - 1):
         s = start[k] + (np.arange(SUBSTEPS) + 0.5) * seg[k] / SUBSTEPS
         v = np.minimum(v_cap, np.sqrt(2.0 * START_ACCEL * s))
-        if seg[k] > 0:
-            piece[k] = np.maximum(piece[k], seg[k] / SUBSTEPS / v)
-        if rot[k] > 0:
-            piece[k] = np.maximum(piece[k], rot[k] / SUBSTEPS / w_cap)
+        need = (seg[k] / SUBSTEPS / v if seg[k] > 0 else 0.0) + rot[k] / SUBSTEPS / w_cap
+        piece[k] = np.maximum(piece[k], need)
     old_peak = float(seg.max() / dt) if n > 1 else 0.0
     if np.allclose(piece, dt / SUBSTEPS, rtol=0, atol=1e-15):
         return Retimed(np.arange(n, dtype=float), (n, n), (old_peak, old_peak), False)

@@ -40,6 +40,11 @@ v11: adds ``flange_mass_kg`` and ``flange_inertia_kg_m2`` to ``robot.wrist_servo
     ``armature`` to each of its ``joints``: the wrist's slides and hinges carry the arm's own
     inertia at its flange (``robots/wrist.py``). v9 and v10 bundles read unchanged (absent: the
     model's armature, as their scene has it).
+v12: adds ``velocity_share`` and ``twist`` to ``robot.wrist_limits``: the wrist's targets move
+    within ``velocity_share`` of the arm's flange speed and turning rate, the two from one budget
+    (``twist`` "shared": the slide targets' step over ``speed_m_s`` dt plus the hinge targets' over
+    ``turn_rad_s`` dt at most ``velocity_share``; ``stepping.WristRate``, ``robots/wrist.py``).
+    v8-v11 bundles read unchanged (absent: each at the whole flange speed, bounded apart).
 """
 
 from __future__ import annotations
@@ -50,8 +55,8 @@ from task_compiler.constants import FIDELITIES  # noqa: F401 - named once there,
 from task_compiler.errors import BundleError
 
 #: The one schema version constant. Readers accept SUPPORTED_SCHEMAS.
-SCHEMA_VERSION = 11
-SUPPORTED_SCHEMAS = (1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11)
+SCHEMA_VERSION = 12
+SUPPORTED_SCHEMAS = (1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12)
 OBJECT_KINDS = ("free", "articulated")
 
 MANIFEST = "manifest.json"

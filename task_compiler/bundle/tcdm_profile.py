@@ -325,7 +325,7 @@ def _retime(arrays: dict[str, np.ndarray], limits, dt: float, length: int) -> tu
     (the new frames up to the file's last scored one), or None for a track within the limits."""
     from task_compiler.bundle import retime
 
-    plan = retime.plan(arrays["object_com"], arrays["object_quat"], dt, limits.speed, limits.turn)
+    plan = retime.plan(arrays["object_com"], arrays["object_quat"], dt, *limits.rates())
     if not plan.changed:
         return None
     retime.resample(arrays, plan, PER_FRAME, dt)

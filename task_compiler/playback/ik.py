@@ -18,17 +18,13 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from task_compiler.constants import VELOCITY_SHARE
 from task_compiler.playback.arms import ArmSpec, start_postures
 from task_compiler.playback.replay import sampled
 from task_compiler.playback.scene import MOUNT_SITE, Base
 
 #: the position margin kept from each joint's range [rad]
 JOINT_MARGIN = 0.05
-#: the share of each joint's velocity limit a step between two frames may take: the spline the
-#: replay (and a robot's trajectory controller) runs through the frames overshoots a step's
-#: speed where its neighbours are slower (1.5x where both are at rest; with the steps at the full
-#: limit a UR5 track's spline ran at 1.27x, at 0.75 within it: docs/playback.md)
-VELOCITY_SHARE = 0.75
 ITERS = 10  # solves per control step
 #: the share of each joint's torque limit that holding the hand up may take at a chosen base
 GRAVITY_SHARE = 0.6

@@ -9,13 +9,20 @@ largest |w| is min_j (effort_j - |gravity_j|) / |(J^T e)_j| (the arm's URDF effo
 the torque that holds the arm up at that posture), and the smallest over the three axes is kept.
 ``tests/test_wrist.py`` recomputes them from the arm's URDF.
 
-The wrist's servo targets move no faster than the same arm's flange at that posture: each control
-step the three slide targets move at most ``speed`` [m/s] and the three hinge targets at most
-``turn`` [rad/s] (each as the length of the step over the three, ``runtime/kernels.rate_limit``).
-A flange twist t needs the joint speeds J^+ t (the least-norm solution, the Panda being
-redundant), so the largest |t| along a unit direction e is min_j qd_max_j / |(J^+ e)_j|, and over
-every direction min_j qd_max_j / |row j of J^+| (a row's own direction is the worst for that
-joint): for a translation the rows of J^+'s first three columns, for a rotation its last three.
+The wrist's servo targets move no faster than the same arm's flange at that posture. A flange
+twist t needs the joint speeds J^+ t (the least-norm solution, the Panda being redundant), so
+the largest |t| along a unit direction e is min_j qd_max_j / |(J^+ e)_j|, and over every
+direction min_j qd_max_j / |row j of J^+| (a row's own direction is the worst for that joint):
+for a translation the rows of J^+'s first three columns (``speed`` [m/s]), for a rotation its
+last three (``turn`` [rad/s]). A twist that both translates at v and turns at w asks joint j for
+at most |row_j^v| v + |row_j^w| w <= qd_max_j (v / speed + w / turn), so the two share one budget:
+each control step the slide targets' step (its length over the three) over ``speed`` dt plus the
+hinge targets' over ``turn`` dt stays within ``share`` (``VELOCITY_SHARE``, 0.75: the share of
+each joint's speed that playback's IK gives a step, for the spline through the steps;
+``stepping.WristRate``, bundles of schema 12). Bundles of schema 8-11 bound the two apart at the
+whole flange speed each: a policy trained on one (dmanus-crackerbox on the UR5's stiffness)
+pressed both bounds at every step and its wrist asked the arm for 1.99x of that budget along
+its track (2.14x its targets), and no base of playback's search reached the whole track.
 
 The servos' stiffness can stand for the arm too (``--wrist-servo arm``, ``[control] wrist_servo``):
 each slide servo gets ``WristServo.kp_slide`` [N/m] and each hinge ``kp_hinge`` [N m/rad], the
@@ -101,6 +108,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from task_compiler.constants import VELOCITY_SHARE
+
 if TYPE_CHECKING:
     import mujoco
 
@@ -113,15 +122,30 @@ class WristLimits:
     force: float  # N, each slide servo
     torque: float  # N m, each hinge servo
     source: str
-    speed: float | None = None  # m/s, the slide targets' step over a control step (None: unlimited)
-    turn: float | None = None  # rad/s, the hinge targets' step
+    speed: float | None = None  # m/s, the arm's flange speed (None: unlimited)
+    turn: float | None = None  # rad/s, the arm's flange turning rate
+    share: float = VELOCITY_SHARE  # the share of them the wrist's targets may use (the arm's joints' share in playback)
 
     def cap(self, slide: bool) -> float:
         """A wrist servo's limit: ``force`` for a slide, ``torque`` for a hinge."""
         return self.force if slide else self.torque
 
+    def rates(self) -> tuple[float, float]:
+        """The wrist targets' budget: (``share`` of ``speed`` [m/s], of ``turn`` [rad/s]), one
+        budget for both (a translation at a fraction f of the first leaves 1 - f of the second)."""
+        return self.share * self.speed, self.share * self.turn
+
     def to_dict(self) -> dict[str, Any]:
-        return {"arm": self.arm, "force_n": self.force, "torque_nm": self.torque, "speed_m_s": self.speed, "turn_rad_s": self.turn, "source": self.source}
+        return {
+            "arm": self.arm,
+            "force_n": self.force,
+            "torque_nm": self.torque,
+            "speed_m_s": self.speed,
+            "turn_rad_s": self.turn,
+            "velocity_share": self.share,
+            "twist": "shared",
+            "source": self.source,
+        }
 
 
 _DERIVED = (

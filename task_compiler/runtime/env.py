@@ -440,7 +440,7 @@ class TaskEnv(gym.Env):
         if not (k >= 1.0 and np.isfinite(k)):
             raise EnvStateError(f"wrist limit scale {k}: it must be a finite number of at least 1", fix="pass a scale >= 1 (1: the arm's own limits)")
         groups, ranges = self._wrist_base
-        self.wrist_rate = [(idx, step * k) for idx, step in groups]
+        self.wrist_rate = groups.scaled(k)
         acts = wrist_actuators(self.model, self.bundle.manifest)
         for mm, base in zip(self._models, ranges, strict=True):
             mm.actuator_forcerange[acts] = base[acts] * k
