@@ -50,9 +50,12 @@ class Case(NamedTuple):
 
 def _ur5_stiff(stem: str) -> Case:
     """TCDM's model at rest within the UR5's limits, its wrist servos as stiff and heavy as the
-    UR5's flange, retimed, its policy trained under the curriculum from the task's unlimited one."""
+    UR5's flange, retimed, its policy trained under a curriculum from the task's unlimited one
+    (10x to 1x over 1M steps, the wrist's speed and turning bounded apart: bundle schema 11), then
+    fine-tuned on the wrist's one budget (schema 12; 2x to 1x over 0.5M)."""
     task = stem.replace("_", "-")
-    run = f"fast-{task}-wrist-ur5-arm-servo-rest-start-retimed-curriculum-10x-1M-from-fast-{task}"
+    stiff = f"fast-{task}-wrist-ur5-arm-servo-rest-start-retimed-curriculum"
+    run = f"{stiff}-2x-0.5M-from-{stiff}-10x-1M-from-fast-{task}"
     return Case(stem, kept=run, wrist_arm="ur5", arms=("ur5",), retime=True, tcdm_start="rest", wrist_servo="arm")
 
 
@@ -99,7 +102,8 @@ def write(rows: list[dict], track: str) -> None:
     """The rows with their figures (one per case, arm and policy) to bench/results/playback.json."""
     from _common import Results
 
-    title = f"Playback on an arm: the floating-wrist rollout tracked by the arm (mink IK, the {track} track) and replayed in the composed scene"
+    which = "each row's track: the servo targets where the wrist servos are the arm's, else where the wrist went" if track == "auto" else f"the {track} track"
+    title = f"Playback on an arm: the floating-wrist rollout tracked by the arm (mink IK, {which}) and replayed in the composed scene"
     res = Results("playback", "Playback on an arm", title)
     for r in rows:
         rp, w = r["replay"], r["replay"]["wrist_error"]
@@ -127,7 +131,9 @@ LABELS = {
     "dmanus-crackerbox-ur5-retimed": "dmanus-crackerbox (TCDM's model, the wrist within the UR5's limits, the reference retimed)",
     "dmanus-crackerbox-ur5-retimed-curriculum": "the same, its policy trained under a curriculum",
     "dmanus-sim2real-ur5-retimed-curriculum": "dmanus-sim2real (the same, under a curriculum)",
-    "dmanus-crackerbox-ur5-stiff-curriculum": "dmanus-crackerbox (TCDM's model at rest, the wrist within the UR5's limits, as stiff and heavy as its flange, retimed, curriculum)",
+    "dmanus-crackerbox-ur5-stiff-curriculum": (
+        "dmanus-crackerbox (TCDM's model at rest, the wrist within the UR5's limits, its speed and turning from one budget, as stiff and heavy as its flange, retimed, curriculum)"
+    ),
     "dmanus-sim2real-ur5-stiff-curriculum": "dmanus-sim2real (the same)",
     "duck-lift": "duck-lift (Adroit)",
     "banana-pass1-leap": "banana-pass1 onto LEAP (compiler profile, planned, palm-back)",
@@ -145,7 +151,8 @@ def table(rows: list[dict]) -> str:
         pol = "hold" if r["policy"] == "hold" else f"`{Path(r['policy']).parts[-3]}` at {checkpoint_steps(Path(r['policy'])) / 1e6:.2f}M"
         vel = max(max(rp["peak_velocity_of_limit"]), max(r["trajectory"]["velocity_of_limit"]))
         out.append(
-            f"| {LABELS.get(r['case'], r['case'])} | {r['arm']} | {pol} | {100 * f['success']:.1f} % / {f['error_mm']:.1f} mm | {100 * rp['success']:.1f} % / {rp['error_mm']:.1f} mm "
+            f"| {LABELS.get(r['case'], r['case'])} | {r['arm']}{' (commanded track)' if r.get('track') == 'commanded' else ''} "
+            f"| {pol} | {100 * f['success']:.1f} % / {f['error_mm']:.1f} mm | {100 * rp['success']:.1f} % / {rp['error_mm']:.1f} mm "
             f"| {w['max_mm']:.1f} mm / {w['max_deg']:.1f} deg ({w['mean_mm']:.1f} / {w['mean_deg']:.1f}) | {vel:.2f} | {max(rp['peak_torque_of_limit']):.2f} ({rp['torque_over_limit_s']:.2f} s) "
             f"| {', '.join(r['limits_exceeded']) or 'none'} |"
         )
@@ -157,7 +164,7 @@ def main() -> None:
     ap.add_argument("--cases", default=",".join(CASES))
     ap.add_argument("--arms", default="franka,ur5")
     ap.add_argument("--work", default="/tmp/bench-playback")
-    ap.add_argument("--track", default="reached", choices=["reached", "commanded"])
+    ap.add_argument("--track", default="auto", choices=["auto", "reached", "commanded"])
     ap.add_argument("--refigure", action="store_true", help="redo the figures of bench/results/playback.json from its rows, running nothing")
     ap.add_argument("--table", action="store_true", help="print docs/playback.md's table from bench/results/playback.json, running nothing")
     ap.add_argument("--png", action="store_true", help="draw each case's Franka replay (the policy's where there is one) to docs/img/playback-<case>.png")

@@ -336,7 +336,13 @@ def _add_playback(sub) -> None:
         "--adapter", type=millimetres, help=f"length of the spacer between flange and hand [mm] (default: the shortest of {_ADAPTERS_MM} mm with which no arm link touches the hand, table or object)"
     )
     sp.add_argument("--mount", choices=MOUNTS, help="how the hand is bolted on: axially, or on the back of its palm (default: the bundle's robot.mount, its hand spec's)")
-    sp.add_argument("--track", default="reached", choices=["reached", "commanded"], help="the wrist poses the arm follows: where the floating wrist went, or its servo targets (docs/playback.md)")
+    sp.add_argument(
+        "--track",
+        default="auto",
+        choices=["auto", "reached", "commanded"],
+        help="the wrist poses the arm follows: where the floating wrist went, or its servo targets; "
+        "auto: the targets where the wrist servos are the arm's (compile --wrist-servo arm), else where it went (docs/playback.md)",
+    )
     sp.add_argument("--pregrasp", default="auto", choices=PREGRASP_CHOICES, help="the episode start; auto: the one the policy was trained from")
     sp.add_argument("--seed", type=int, default=0)
     sp.add_argument("--episodes", type=count, default=1, help="episodes from seeds SEED, SEED+1, ... (dmanus-sim2real draws a box for each); OUT/episode<k> each")

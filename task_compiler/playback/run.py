@@ -24,7 +24,21 @@ from task_compiler.robots.spec import check_mount
 
 FORMAT = "task-compiler-playback"
 FORMAT_VERSION = 4  # 2: arm.adapter_m (the spacer between flange and hand); 3: arm.mount; 4: arm_qd the spline's point velocities (central differences), arm.interpolation
-TRACKS = ("reached", "commanded")
+TRACKS = ("auto", "reached", "commanded")
+
+
+def track_for(manifest: dict, track: str = "auto") -> str:
+    """The wrist track the arm follows: ``track`` unless it is "auto", which is "commanded" where
+    the bundle's wrist servos are as stiff as the arm's flange (``robot.wrist_servo``, ``compile
+    --wrist-servo arm``: the arm's own servos, held at the same targets, push the hand as the
+    policy's did; on the UR5 stiff dmanus-crackerbox policy 76.5 % replayed against 53.1 % on the
+    reached track, docs/playback.md), else "reached" (the model's soft servos lead the wrist by up
+    to 0.3 m, a track no arm follows)."""
+    if track not in TRACKS:
+        raise TaskCompilerError(f"track '{track}' unknown", fix=f"known: {', '.join(TRACKS)}")
+    if track != "auto":
+        return track
+    return "commanded" if manifest["robot"].get("wrist_servo") else "reached"
 
 
 @dataclass
@@ -91,7 +105,7 @@ def playback(
     policy: str | Path | None,
     arm: str = "franka",
     base: Base | None = None,
-    track: str = "reached",
+    track: str = "auto",
     pregrasp: str = "auto",
     seed: int = 0,
     randomization=None,
@@ -107,8 +121,7 @@ def playback(
     every try)."""
     import mujoco
 
-    if track not in TRACKS:
-        raise TaskCompilerError(f"track '{track}' unknown", fix=f"known: {', '.join(TRACKS)}")
+    track = track_for(bundle.manifest, track)
     spec = arm_spec(arm)
     ro = roll_out(bundle, policy, pregrasp, seed, randomization)
     bm = mujoco.MjModel.from_xml_path(str(bundle.scene_path))
