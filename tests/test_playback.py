@@ -336,15 +336,15 @@ def test_the_arm_contact_check_follows_the_object_through_the_rollout(dmanus_bun
     assert arm_contacts(c, moved[2])(c.base, q) == len(q)
 
 
-def test_the_arm_follows_the_servo_targets_where_the_wrist_servos_are_the_arms(dmanus_bundle):
+def test_the_arm_follows_the_servo_targets_where_the_wrist_servos_are_the_arms():
     """``--track auto``: the commanded track where the bundle's wrist servos are as stiff as the
     arm's flange (the arm's servos at the same targets push as the policy's did), else the
     reached track (soft servos lead the wrist far ahead); an unknown track names the known."""
     from task_compiler.errors import TaskCompilerError
     from task_compiler.playback.run import track_for
 
-    soft = dmanus_bundle.manifest
-    stiff = {**soft, "robot": {**soft["robot"], "wrist_servo": {"arm": "ur5", "targets": "ramp"}}}
+    soft = {"robot": {"name": "dmanus", "wrist_servo": None}}  # the model's servos (no robot.wrist_servo)
+    stiff = {"robot": {"name": "dmanus", "wrist_servo": {"arm": "ur5", "targets": "ramp"}}}
     assert track_for(soft) == "reached" and track_for(stiff) == "commanded"
     assert track_for(stiff, "reached") == "reached" and track_for(soft, "commanded") == "commanded"
     with pytest.raises(TaskCompilerError, match="known: auto, reached, commanded"):
