@@ -349,3 +349,24 @@ def test_the_arm_follows_the_servo_targets_where_the_wrist_servos_are_the_arms()
     assert track_for(stiff, "reached") == "reached" and track_for(soft, "commanded") == "commanded"
     with pytest.raises(TaskCompilerError, match="known: auto, reached, commanded"):
         track_for(soft, "planned")
+
+
+@pytest.mark.slow
+def test_the_replay_holds_each_joints_whole_torque_within_its_limit(dmanus_bundle, hold_playback):
+    """The gravity compensation counts in a joint's torque limit, as a drive limits the sum: an arm
+    whose joints may give a tenth of the Panda's torques cannot hold the hand up and falls off its
+    track, where the Panda's own follow it; each reports what its joints asked for."""
+    import dataclasses
+
+    from task_compiler.bundle.index import SceneIndex
+    from task_compiler.playback.replay import replay
+
+    pb, c = hold_playback, hold_playback.composed
+    bm = mujoco.MjModel.from_xml_path(str(dmanus_bundle.scene_path))
+    args = (pb.rollout, pb.solved.q[1:], pb.solved.q[0], pb.rollout.reached[1:], bm, SceneIndex.of(bm, dmanus_bundle.manifest), int(dmanus_bundle.manifest["control"]["substeps"]), pb.rollout.ref_com)
+    weak = dataclasses.replace(c, arm=dataclasses.replace(c.arm, effort=tuple(0.1 * e for e in c.arm.effort)))
+    low = replay(weak, *args)
+    full = replay(c, *args)  # last: the composed model keeps the Panda's limits
+    assert full.wrist_pos_mm < 10.0 and low.wrist_pos_mm > 25.0
+    assert (low.peak_torque > 0.1 * np.array(c.arm.effort)).any() and low.torque_over_s > full.torque_over_s
+    assert c.model.actuator_forcerange[c.arm_act, 1].tolist() == list(c.arm.effort)

@@ -91,7 +91,10 @@ def replay(c: Composed, ro: Rollout, q: np.ndarray, q_start: np.ndarray, targets
     SceneIndex, whose object body and table geom the composed scene keeps by name. The arm's
     targets follow the spline through the points (``sampled``) at every physics step, its
     velocity fed forward through the servo's damping, as a joint impedance controller does
-    (tau = kp (q_d - q) + kv (qd_d - qd): ctrl = q_d + kv/kp qd_d)."""
+    (tau = kp (q_d - q) + kv (qd_d - qd): ctrl = q_d + kv/kp qd_d). Each joint's whole torque,
+    its servo's and the gravity and velocity compensation's, stays within the arm's effort limit
+    (the servo gets what the compensation leaves, as a robot's drive limits the sum); the peak
+    torque reported is what the servo asked for plus the compensation."""
     from task_compiler.runtime.reward import ErrorTracker
 
     m = c.model
@@ -107,6 +110,7 @@ def replay(c: Composed, ro: Rollout, q: np.ndarray, q_start: np.ndarray, targets
     n = len(c.arm_act)
     peak_v, peak_t = np.zeros(n), np.zeros(n)
     effort, over = np.array(c.arm.effort), 0
+    gain, bias = m.actuator_gainprm[c.arm_act, 0], m.actuator_biasprm[c.arm_act, :3]
     pe, re, vs, qs, com, full = [], [], [], [d.qpos[c.arm_qpos].copy()], [d.xipos[obj].copy()], [d.qpos.copy()]
     table = m.geom(bundle_model.geom(index.table_geom).name).id
     hand_geoms = {g for g in range(m.ngeom) if is_under(m, int(m.geom_bodyid[g]), c.root_body)}
@@ -122,10 +126,14 @@ def replay(c: Composed, ro: Rollout, q: np.ndarray, q_start: np.ndarray, targets
             # gravity (and the velocity terms) compensated where MuJoCo's own body gravcomp
             # (a compiler-profile hand's) does not already
             d.qfrc_applied[c.compensated] = d.qfrc_bias[c.compensated] - d.qfrc_gravcomp[c.compensated]
+            comp = d.qfrc_applied[c.arm_dof] + d.qfrc_gravcomp[c.arm_dof]  # the compensation's share of each joint's torque
+            m.actuator_forcerange[c.arm_act, 0] = -effort - comp
+            m.actuator_forcerange[c.arm_act, 1] = effort - comp
             mujoco.mj_step(m, d)
             np.maximum(peak_v, np.abs(d.qvel[c.arm_dof]), out=peak_v)
-            # the arm's joint torque: its servo's and what compensates the load
-            tau = d.actuator_force[c.arm_act] + d.qfrc_applied[c.arm_dof] + d.qfrc_gravcomp[c.arm_dof]
+            # the arm's joint torque asked for: its servo's, unclamped, and what compensates the load
+            asked = gain * d.ctrl[c.arm_act] + bias[:, 0] + bias[:, 1] * d.actuator_length[c.arm_act] + bias[:, 2] * d.actuator_velocity[c.arm_act]
+            tau = asked + comp
             np.maximum(peak_t, np.abs(tau), out=peak_t)
             over += bool(np.any(np.abs(tau) > effort))
             pen = max(pen, _penetration(m, d, table, hand_geoms))
@@ -139,6 +147,7 @@ def replay(c: Composed, ro: Rollout, q: np.ndarray, q_start: np.ndarray, targets
         qs.append(d.qpos[c.arm_qpos].copy())
         com.append(d.xipos[obj].copy())
         full.append(d.qpos.copy())
+    m.actuator_forcerange[c.arm_act] = np.stack([-effort, effort], axis=1)  # the model as composed
     err, succ = tracker.stats()
     return ReplayReport(
         float(succ),
