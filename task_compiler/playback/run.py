@@ -31,7 +31,7 @@ def track_for(manifest: dict, track: str = "auto") -> str:
     """The wrist track the arm follows: ``track`` unless it is "auto", which is "commanded" where
     the bundle's wrist servos are as stiff as the arm's flange (``robot.wrist_servo``, ``compile
     --wrist-servo arm``: the arm's own servos, held at the same targets, push the hand as the
-    policy's did; on the UR5 stiff dmanus-crackerbox policy 76.5 % replayed against 53.1 % on the
+    policy's did; on the UR5 stiff dmanus-crackerbox policy 28.4 % replayed against 21.0 % on the
     reached track, docs/playback.md), else "reached" (the model's soft servos lead the wrist by up
     to 0.3 m, a track no arm follows)."""
     if track not in TRACKS:
