@@ -51,12 +51,13 @@ def first_policy(bundle: Path, episodes: int, lifted_limit: str | None = None) -
     ``lifted_limit``: "rate" (the wrist targets' rate limit) or "force" (its servos' force and
     torque limits) switched off in memory."""
     from task_compiler.runtime.env import TaskEnv
+    from task_compiler.stepping import WristRate
     from task_compiler.train.ppo import warm_start_action
 
     env = TaskEnv(bundle, pregrasp="motion_planned")
     m, acts = env.model, wrist_actuators(env)  # the slides first, then the hinges (robots' mount order)
     if lifted_limit == "rate":
-        env.wrist_rate = []
+        env.wrist_rate = WristRate()
     elif lifted_limit == "force":
         m.actuator_forcelimited[acts] = 0
     dofs = [int(m.jnt_dofadr[m.actuator_trnid[i, 0]]) for i in acts]

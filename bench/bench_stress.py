@@ -74,15 +74,19 @@ def palm_and_fingers(env) -> tuple[set[int], set[int]]:
 def unlimit_wrist(env) -> None:
     """Lift the wrist servos' force limits in memory: the model of ``wrist_arm = "none"`` (and of
     every bundle before schema 7), from the same pre-grasp."""
+    from task_compiler.stepping import WristRate
+
     env.model.actuator_forcelimited[_common.wrist_actuators(env)] = 0
-    env.wrist_rate = []
+    env.wrist_rate = WristRate()
 
 
 def wrist_rate_limited(env, rate_limit: bool = True) -> bool:
     """Whether the wrist targets move within the bundle's rate limit (``TaskEnv.step``'s);
     ``rate_limit=False`` lifts it in memory."""
+    from task_compiler.stepping import WristRate
+
     if not rate_limit:
-        env.wrist_rate = []
+        env.wrist_rate = WristRate()
     return bool(env.wrist_rate)
 
 

@@ -121,14 +121,13 @@ def wrist_ramp(model: mujoco.MjModel, manifest: dict) -> tuple[np.ndarray, np.nd
     return idx, -model.actuator_biasprm[idx, 2] / model.actuator_gainprm[idx, 0]
 
 
-def rate_limit(ctrl: np.ndarray, prev: np.ndarray, rate: WristRate | list[tuple[np.ndarray, float]]) -> None:
+def rate_limit(ctrl: np.ndarray, prev: np.ndarray, rate: WristRate) -> None:
     """In place: the targets in ``ctrl`` ((nu,) or (N, nu)) move from ``prev`` within ``rate``:
     each group at most its step (the step's length over the group), or, where the groups share
     one budget, all of them scaled by one factor so that the sum of each group's step over its
-    largest is at most 1; targets within it are left as they are. A list of groups is bounded
-    apart."""
-    groups = rate.groups if isinstance(rate, WristRate) else tuple(rate)
-    if not (isinstance(rate, WristRate) and rate.shared):
+    largest is at most 1; targets within it are left as they are."""
+    groups = rate.groups
+    if not rate.shared:
         for idx, step in groups:
             d = ctrl[..., idx] - prev[..., idx]
             n = np.sqrt(np.sum(d * d, axis=-1, keepdims=True))

@@ -117,37 +117,39 @@ def replay(c: Composed, ro: Rollout, q: np.ndarray, q_start: np.ndarray, targets
     pen = 0.0
     lead = -m.actuator_biasprm[c.arm_act, 2] / m.actuator_gainprm[c.arm_act, 0]  # kv / kp [s]
     qd, vd, _ = sampled(np.vstack([q_start[None], q]), substeps * m.opt.timestep, substeps)
-    for k in range(len(q)):
-        # the hand's targets held over the control step, the arm's along the spline
-        d.ctrl[c.hand_act] = ro.ctrl[k, fingers]
-        for i in range(substeps):
-            j = k * substeps + i
-            d.ctrl[c.arm_act] = qd[j] + lead * vd[j]
-            # gravity (and the velocity terms) compensated where MuJoCo's own body gravcomp
-            # (a compiler-profile hand's) does not already
-            d.qfrc_applied[c.compensated] = d.qfrc_bias[c.compensated] - d.qfrc_gravcomp[c.compensated]
-            comp = d.qfrc_applied[c.arm_dof] + d.qfrc_gravcomp[c.arm_dof]  # the compensation's share of each joint's torque
-            m.actuator_forcerange[c.arm_act, 0] = -effort - comp
-            m.actuator_forcerange[c.arm_act, 1] = effort - comp
-            mujoco.mj_step(m, d)
-            np.maximum(peak_v, np.abs(d.qvel[c.arm_dof]), out=peak_v)
-            # the arm's joint torque asked for: its servo's, unclamped, and what compensates the load
-            asked = gain * d.ctrl[c.arm_act] + bias[:, 0] + bias[:, 1] * d.actuator_length[c.arm_act] + bias[:, 2] * d.actuator_velocity[c.arm_act]
-            tau = asked + comp
-            np.maximum(peak_t, np.abs(tau), out=peak_t)
-            over += bool(np.any(np.abs(tau) > effort))
-            pen = max(pen, _penetration(m, d, table, hand_geoms))
-        mujoco.mj_kinematics(m, d)  # mj_step leaves the poses of the state before its last step
-        R, p = d.xmat[c.root_body].reshape(3, 3), d.xpos[c.root_body]
-        pe.append(1000 * float(np.linalg.norm(p - targets[k, :3, 3])))
-        re.append(_rot_deg(R, targets[k, :3, :3]))
-        vs.append(1000 * float(np.linalg.norm(p - ro.reached[k + 1, :3, 3])))
-        if k >= ro.approach_steps:  # TCDM's metric counts the episode, not the approach
-            tracker.append(d.xipos[obj].copy())
-        qs.append(d.qpos[c.arm_qpos].copy())
-        com.append(d.xipos[obj].copy())
-        full.append(d.qpos.copy())
-    m.actuator_forcerange[c.arm_act] = np.stack([-effort, effort], axis=1)  # the model as composed
+    try:
+        for k in range(len(q)):
+            # the hand's targets held over the control step, the arm's along the spline
+            d.ctrl[c.hand_act] = ro.ctrl[k, fingers]
+            for i in range(substeps):
+                j = k * substeps + i
+                d.ctrl[c.arm_act] = qd[j] + lead * vd[j]
+                # gravity (and the velocity terms) compensated where MuJoCo's own body gravcomp
+                # (a compiler-profile hand's) does not already
+                d.qfrc_applied[c.compensated] = d.qfrc_bias[c.compensated] - d.qfrc_gravcomp[c.compensated]
+                comp = d.qfrc_applied[c.arm_dof] + d.qfrc_gravcomp[c.arm_dof]  # the compensation's share of each joint's torque
+                m.actuator_forcerange[c.arm_act, 0] = -effort - comp
+                m.actuator_forcerange[c.arm_act, 1] = effort - comp
+                mujoco.mj_step(m, d)
+                np.maximum(peak_v, np.abs(d.qvel[c.arm_dof]), out=peak_v)
+                # the arm's joint torque asked for: its servo's, unclamped, and what compensates the load
+                asked = gain * d.ctrl[c.arm_act] + bias[:, 0] + bias[:, 1] * d.actuator_length[c.arm_act] + bias[:, 2] * d.actuator_velocity[c.arm_act]
+                tau = asked + comp
+                np.maximum(peak_t, np.abs(tau), out=peak_t)
+                over += bool(np.any(np.abs(tau) > effort))
+                pen = max(pen, _penetration(m, d, table, hand_geoms))
+            mujoco.mj_kinematics(m, d)  # mj_step leaves the poses of the state before its last step
+            R, p = d.xmat[c.root_body].reshape(3, 3), d.xpos[c.root_body]
+            pe.append(1000 * float(np.linalg.norm(p - targets[k, :3, 3])))
+            re.append(_rot_deg(R, targets[k, :3, :3]))
+            vs.append(1000 * float(np.linalg.norm(p - ro.reached[k + 1, :3, 3])))
+            if k >= ro.approach_steps:  # TCDM's metric counts the episode, not the approach
+                tracker.append(d.xipos[obj].copy())
+            qs.append(d.qpos[c.arm_qpos].copy())
+            com.append(d.xipos[obj].copy())
+            full.append(d.qpos.copy())
+    finally:
+        m.actuator_forcerange[c.arm_act] = np.stack([-effort, effort], axis=1)  # the model as composed
     err, succ = tracker.stats()
     return ReplayReport(
         float(succ),

@@ -61,23 +61,25 @@ def roll_out(bundle, policy: str | Path | None, pregrasp: str = "auto", seed: in
     pol = load_policy(policy, env)
     arrays = bundle.arrays
     ctrl, commanded, reached, com, qpos = [], [], [], [], []
+
+    def record() -> None:  # the state the env is in: the root's pose, the object, the whole qpos
+        reached.append(_pose(env.data, root))
+        com.append(env.data.xipos[env.obj_body].copy())
+        qpos.append(env.data.qpos.copy())
+
     approach = mode == "motion_planned" and "planned_qpos" not in arrays and "approach_actions" in arrays
     if approach:  # the approach from rest, as the env's reset plays it, recorded step by step
         env.reset(seed=seed)
         env._set_state(np.asarray(arrays["approach_start_qpos"], dtype=float))
         start_qpos, start_qvel, start_ctrl = env.data.qpos.copy(), env.data.qvel.copy(), env.data.ctrl.copy()
-        reached.append(_pose(env.data, root))
-        com.append(env.data.xipos[env.obj_body].copy())
-        qpos.append(env.data.qpos.copy())
+        record()
         for a in np.asarray(arrays["approach_actions"], dtype=float):
             env.data.ctrl[:] = a
             mujoco.mj_step(model, env.data, nstep=env.substeps)
             mujoco.mj_kinematics(model, env.data)  # mj_step leaves the poses of the state before its last step
             ctrl.append(a.copy())
             commanded.append(root_pose_from_wrist(model, scratch, root, wrist_adr, a[list(hr.wrist_actuators)]))
-            reached.append(_pose(env.data, root))
-            com.append(env.data.xipos[env.obj_body].copy())
-            qpos.append(env.data.qpos.copy())
+            record()
         after = env.data.qpos.copy()
     obs, info = env.reset(seed=seed)
     if approach:
@@ -85,9 +87,7 @@ def roll_out(bundle, policy: str | Path | None, pregrasp: str = "auto", seed: in
             raise RuntimeError("the recorded approach does not end in the env's start state")
     else:
         start_qpos, start_qvel, start_ctrl = env.data.qpos.copy(), env.data.qvel.copy(), env.data.ctrl.copy()
-        reached.append(_pose(env.data, root))
-        com.append(env.data.xipos[env.obj_body].copy())
-        qpos.append(env.data.qpos.copy())
+        record()
     n_approach = len(ctrl)
     done = False
     while not done:
@@ -97,9 +97,7 @@ def roll_out(bundle, policy: str | Path | None, pregrasp: str = "auto", seed: in
         c = env.data.ctrl.copy()
         ctrl.append(c)
         commanded.append(root_pose_from_wrist(model, scratch, root, wrist_adr, c[list(hr.wrist_actuators)]))
-        reached.append(_pose(env.data, root))  # env.step leaves the poses of the state it ends in
-        com.append(env.data.xipos[env.obj_body].copy())
-        qpos.append(env.data.qpos.copy())
+        record()  # env.step leaves the poses of the state it ends in
     err, succ = env.tracker.stats()
     return Rollout(
         dt=float(bundle.manifest["control"]["control_dt"]) if "control_dt" in bundle.manifest["control"] else model.opt.timestep * env.substeps,
