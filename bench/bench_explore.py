@@ -24,6 +24,8 @@ from pathlib import Path
 import numpy as np
 from _common import Results, tcdm_bundle, wrist_actuators
 
+from task_compiler.errors import BundleError
+
 #: case -> (task, bench_learn's compile options, the limit lifted in memory: "rate", "force" or None)
 CASES = {
     "duck-lift": ("duck-lift", {}, None),
@@ -106,7 +108,13 @@ def main() -> None:
         work = Path(args.work) if args.work else Path(tmp)
         for case in args.cases.split(","):
             task, opts, lifted_limit = CASES[case]
-            r = first_policy(tcdm_bundle(task, work, **opts), args.episodes, lifted_limit)
+            try:
+                bundle = tcdm_bundle(task, work, **opts)
+            except BundleError as e:  # an arm that cannot hold the hand (the Panda under Adroit's forearm) is refused at compile
+                print(f"{case:40s} refused at compile: {e}", flush=True)
+                rows[case] = {"refused": str(e)}
+                continue
+            r = first_policy(bundle, args.episodes, lifted_limit)
             rows[case] = r
             print(
                 f"{case:40s} lift bonus on {100 * r['lift_share']:5.1f} % of {r['steps']} steps; highest rise {r['rise_mean_m'] * 1000:5.1f} mm mean, {r['rise_max_m'] * 1000:5.1f} max; "

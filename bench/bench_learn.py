@@ -31,6 +31,7 @@ figures, and diagnosed below 80 % success.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import os
 import shutil
 import tempfile
@@ -77,6 +78,10 @@ class Variant:
     wrist_servo: str | None = None  # compile --wrist-servo (None: the task's)
 
 
+#: the longest run name kept whole (a folder name may have 255 bytes; a checkpoint's path adds to it)
+NAME_MAX = 200
+
+
 def run_name(task: str, preset: str = "pgdm", v: Variant = Variant()) -> str:
     """The run's folder and kept copy's name: the task, then what differs from the learning
     benchmark's PGDM runs (``fast-banana-pass1-compiler``, ``pgdm-banana-pass1-leap``,
@@ -91,7 +96,11 @@ def run_name(task: str, preset: str = "pgdm", v: Variant = Variant()) -> str:
     parts += [f"from-{v.init_from}"] if v.init_from else []
     if preset == "pgdm" and len(parts) == 1:
         return task
-    return "-".join([preset.replace("+", "-").replace("=", "-"), *parts])  # fast+normalize_reward=true: fast-normalize_reward-true-<task>
+    name = "-".join([preset.replace("+", "-").replace("=", "-"), *parts])  # fast+normalize_reward=true: fast-normalize_reward-true-<task>
+    if len(name) > NAME_MAX and v.init_from and "-from-" in v.init_from:  # a fine-tune of a fine-tune: the parent's own parents as a digest
+        head = v.init_from.split("-from-", 1)[0]
+        name = name[: -len(v.init_from)] + f"{head}-etc-{hashlib.sha256(v.init_from.encode()).hexdigest()[:8]}"
+    return name
 
 
 def keep_run(out: Path, kept: Path) -> None:

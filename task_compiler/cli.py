@@ -240,6 +240,8 @@ def cmd_show(args) -> int:
         speed = f"; targets <= {w['speed_m_s']:g} m/s, {w['turn_rad_s']:g} rad/s" if w and w.get("speed_m_s") is not None else ""
         if w and w.get("twist") == "shared":
             speed = f"; targets within {w['velocity_share']:g} of {w['speed_m_s']:g} m/s and {w['turn_rad_s']:g} rad/s, one budget for both"
+        if w and w.get("accel_m_s2") is not None:
+            speed += f", speeding up within {w['accel_share']:g} of {w['accel_m_s2']:g} m/s^2 and {w['angular_accel_rad_s2']:g} rad/s^2"
         print(f"  wrist      as {w['arm']}: slides <= {w['force_n']:g} N, hinges <= {w['torque_nm']:g} N m{speed}" if w else "  wrist      unlimited servos (wrist_arm none)")
     if "wrist_servo" in m["robot"]:
         s = m["robot"]["wrist_servo"]

@@ -53,5 +53,10 @@ MOUNTS = ("axial", "palm-back")
 #: joints within it, and a wrist that stands for an arm moves within it of the arm's flange speed
 #: (``robots/wrist.WristLimits``)
 VELOCITY_SHARE = 0.75
+#: the share of an arm's flange acceleration (its joints' torques over its own and the hand's
+#: inertia) that a wrist standing for the arm may use each control step, the rest left to hold and
+#: push (the servos' force limit is the arm's static wrench) and to the spline playback draws
+#: through the steps (``robots/wrist.WristLimits``)
+ACCEL_SHARE = 0.5
 #: the spacer lengths between flange and hand ``playback`` tries, shortest first, when none is given [m]
 ADAPTER_LENGTHS = (0.0, 0.03, 0.06, 0.09)

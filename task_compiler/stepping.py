@@ -75,10 +75,14 @@ def targets_at_joints(model: mujoco.MjModel, data: mujoco.MjData, acts: np.ndarr
 class WristRate:
     """The wrist targets' rate limit: groups of actuators, each with its largest step per control
     step (its length over the group), and whether the groups share one budget (the sum of each
-    group's step over its largest stays within 1; schema 12) or are bounded apart (schema 8-11)."""
+    group's step over its largest stays within 1; schema 12) or are bounded apart (schema 8-11);
+    ``accel``: each group's largest change of step from the step before (its length over the
+    group), the groups sharing one budget as well (schema 13; empty: no acceleration limit)."""
 
     groups: tuple[tuple[np.ndarray, float], ...] = ()
     shared: bool = False
+    accel: tuple[float, ...] = ()
+    bounds: tuple[tuple[np.ndarray, np.ndarray], ...] = ()  # each group's control range (lo, hi), where ``accel`` is set
 
     def __bool__(self) -> bool:
         return bool(self.groups)
@@ -87,26 +91,33 @@ class WristRate:
         return iter(self.groups)
 
     def scaled(self, k: float) -> WristRate:
-        """Every group's step times ``k`` (a curriculum's looser limits)."""
-        return WristRate(tuple((idx, step * k) for idx, step in self.groups), self.shared)
+        """Every group's step and change of step times ``k`` (a curriculum's looser limits)."""
+        return WristRate(tuple((idx, step * k) for idx, step in self.groups), self.shared, tuple(a * k for a in self.accel), self.bounds)
 
 
 def wrist_rate_groups(model: mujoco.MjModel, manifest: dict, control_dt: float) -> WristRate:
     """The wrist's rate limit from the manifest's ``robot.wrist_limits`` (v8: ``speed_m_s``,
-    ``turn_rad_s``; v12: ``velocity_share`` of them, ``twist`` "shared"): the slide actuators and
-    their largest step [m], the hinge actuators and theirs [rad], per control step; empty where
-    the bundle sets none (TCDM's profile, an unlimited wrist, bundles of schema 7 and older)."""
+    ``turn_rad_s``; v12: ``velocity_share`` of them, ``twist`` "shared"; v13: ``accel_share`` of
+    ``accel_m_s2`` and ``angular_accel_rad_s2``): the slide actuators and their largest step [m],
+    the hinge actuators and theirs [rad], per control step, and each one's largest change of step
+    (the acceleration times dt^2); empty where the bundle sets none (TCDM's profile, an unlimited
+    wrist, bundles of schema 7 and older)."""
     lim = manifest["robot"].get("wrist_limits") or {}
     wrist = wrist_actuators(model, manifest)
     share = float(lim.get("velocity_share", 1.0))
-    groups = []
-    for key, kind in (("speed_m_s", mujoco.mjtJoint.mjJNT_SLIDE), ("turn_rad_s", mujoco.mjtJoint.mjJNT_HINGE)):
+    a_share = float(lim.get("accel_share", 1.0))
+    groups, accel, bounds = [], [], []
+    for key, a_key, kind in (("speed_m_s", "accel_m_s2", mujoco.mjtJoint.mjJNT_SLIDE), ("turn_rad_s", "angular_accel_rad_s2", mujoco.mjtJoint.mjJNT_HINGE)):
         if lim.get(key) is None:
             continue
         acts = [a for a in wrist if model.jnt_type[model.actuator_trnid[a, 0]] == kind]
         if acts:
             groups.append((np.array(acts, dtype=int), share * float(lim[key]) * control_dt))
-    return WristRate(tuple(groups), lim.get("twist") == "shared")
+            if lim.get(a_key) is not None:
+                accel.append(a_share * float(lim[a_key]) * control_dt**2)
+                bounds.append(tuple(model.actuator_ctrlrange[acts].T.copy()))
+    whole = len(accel) == len(groups)
+    return WristRate(tuple(groups), lim.get("twist") == "shared", tuple(accel) if whole else (), tuple(bounds) if whole else ())
 
 
 def wrist_ramp(model: mujoco.MjModel, manifest: dict) -> tuple[np.ndarray, np.ndarray] | None:
@@ -121,24 +132,38 @@ def wrist_ramp(model: mujoco.MjModel, manifest: dict) -> tuple[np.ndarray, np.nd
     return idx, -model.actuator_biasprm[idx, 2] / model.actuator_gainprm[idx, 0]
 
 
-def rate_limit(ctrl: np.ndarray, prev: np.ndarray, rate: WristRate) -> None:
+def rate_limit(ctrl: np.ndarray, prev: np.ndarray, rate: WristRate, step: np.ndarray | None = None) -> None:
     """In place: the targets in ``ctrl`` ((nu,) or (N, nu)) move from ``prev`` within ``rate``:
     each group at most its step (the step's length over the group), or, where the groups share
     one budget, all of them scaled by one factor so that the sum of each group's step over its
-    largest is at most 1; targets within it are left as they are."""
+    largest is at most 1; targets within it are left as they are. Where ``rate`` bounds the
+    acceleration and ``step`` gives the step before (``ctrl`` - ``prev`` of the last control step,
+    like ``ctrl``'s shape; zero from rest), the new step then moves from ``step`` toward the one
+    found, as far as the change's budget allows (the sum of each group's change over its largest
+    at most 1): a mix of two steps within the speed limit, so within it too, held within each
+    group's control range (the step before carried on may leave it)."""
     groups = rate.groups
     if not rate.shared:
-        for idx, step in groups:
+        for idx, size in groups:
             d = ctrl[..., idx] - prev[..., idx]
             n = np.sqrt(np.sum(d * d, axis=-1, keepdims=True))
-            over = n > step
+            over = n > size
             if np.any(over):
-                ctrl[..., idx] = np.where(over, prev[..., idx] + d * (step / np.where(over, n, 1.0)), ctrl[..., idx])
+                ctrl[..., idx] = np.where(over, prev[..., idx] + d * (size / np.where(over, n, 1.0)), ctrl[..., idx])
+    else:
+        diffs = [(idx, ctrl[..., idx] - prev[..., idx]) for idx, _ in groups]
+        used = sum(np.sqrt(np.sum(d * d, axis=-1, keepdims=True)) / size for (_, d), (_, size) in zip(diffs, groups, strict=True))
+        over = used > 1.0
+        if np.any(over):
+            k = 1.0 / np.where(over, used, 1.0)
+            for idx, d in diffs:
+                ctrl[..., idx] = np.where(over, prev[..., idx] + d * k, ctrl[..., idx])
+    if not rate.accel or step is None:
         return
-    diffs = [(idx, ctrl[..., idx] - prev[..., idx]) for idx, _ in groups]
-    used = sum(np.sqrt(np.sum(d * d, axis=-1, keepdims=True)) / step for (_, d), (_, step) in zip(diffs, groups, strict=True))
+    changes = [(idx, ctrl[..., idx] - prev[..., idx] - step[..., idx]) for idx, _ in groups]
+    used = sum(np.sqrt(np.sum(c * c, axis=-1, keepdims=True)) / a for (_, c), a in zip(changes, rate.accel, strict=True))
     over = used > 1.0
     if np.any(over):
-        k = 1.0 / np.where(over, used, 1.0)
-        for idx, d in diffs:
-            ctrl[..., idx] = np.where(over, prev[..., idx] + d * k, ctrl[..., idx])
+        t = 1.0 / np.where(over, used, 1.0)
+        for (idx, c), (lo, hi) in zip(changes, rate.bounds, strict=True):
+            ctrl[..., idx] = np.clip(np.where(over, prev[..., idx] + step[..., idx] + c * t, ctrl[..., idx]), lo, hi)

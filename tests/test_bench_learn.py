@@ -133,6 +133,16 @@ def test_run_names_say_what_differs_from_the_benchmarks_runs():
     assert run_name("dmanus-crackerbox", "fast+normalize_reward=true", Variant(tcdm_start="rest")) == "fast-normalize_reward-true-dmanus-crackerbox-rest-start"
     assert run_name("dmanus-sim2real", "fast", Variant(wrist_arm="ur5", init_from="fast-dmanus-sim2real")) == "fast-dmanus-sim2real-wrist-ur5-from-fast-dmanus-sim2real"
     assert run_name("duck-lift", "fast", Variant(fidelity="compiler", wrist_arm="franka", curriculum=(20.0, 1_000_000))) == "fast-duck-lift-compiler-wrist-franka-curriculum-20x-1M"
+    # a fine-tune of a fine-tune of a fine-tune: the parent's own parents as a digest, so that the name stays a folder name
+    import hashlib
+
+    from bench_learn import NAME_MAX
+
+    stiff = "fast-dmanus-crackerbox-wrist-ur5-arm-servo-rest-start-retimed-curriculum"
+    parent = f"{stiff}-2x-0.5M-from-{stiff}-10x-1M-from-fast-dmanus-crackerbox"
+    v = Variant(wrist_arm="ur5", tcdm_start="rest", retime=True, init_from=parent, curriculum=(2.0, 500_000), wrist_servo="arm")
+    assert run_name("dmanus-crackerbox", "fast", v) == f"{stiff}-2x-0.5M-from-{stiff}-2x-0.5M-etc-{hashlib.sha256(parent.encode()).hexdigest()[:8]}"
+    assert len(run_name("dmanus-crackerbox", "fast", v)) <= NAME_MAX < len(f"{stiff}-2x-0.5M-from-{parent}")
 
 
 def test_init_from_takes_the_runs_newest_checkpoint_kept_first(tmp_path):

@@ -70,19 +70,20 @@ def test_the_default_wrist_is_tcdms_unlimited_one(sphere_bundle):
 
 
 @pytest.fixture(scope="module")
-def franka_sphere(tmp_path_factory, shared_cache) -> Path:
-    """The sphere task compiled with the wrist as a Franka's (``compile --wrist-arm franka``)."""
+def arm_sphere(tmp_path_factory, shared_cache) -> Path:
+    """The sphere task compiled with the wrist as a UR5's (``compile --wrist-arm ur5``; the Panda
+    cannot hold Adroit's hand and forearm: ``test_an_arm_that_cannot_hold_the_hand_is_refused``)."""
     from tests.helpers import compiled_sphere
 
-    return compiled_sphere(tmp_path_factory.mktemp("franka"), shared_cache, wrist_arm="franka")
+    return compiled_sphere(tmp_path_factory.mktemp("ur5"), shared_cache, wrist_arm="ur5")
 
 
-def test_the_compiled_wrist_saturates_at_the_limits_and_the_manifest_says_so(franka_sphere, capsys):
-    bundle = franka_sphere
+def test_the_compiled_wrist_saturates_at_the_limits_and_the_manifest_says_so(arm_sphere, capsys):
+    bundle = arm_sphere
     m = mujoco.MjModel.from_xml_path(str(bundle / "scene.xml"))
     manifest = json.loads((bundle / "manifest.json").read_text())
     lim = manifest["robot"]["wrist_limits"]
-    assert lim["arm"] == "franka" and manifest["schema_version"] >= 7
+    assert lim["arm"] == "ur5" and manifest["schema_version"] >= 7
     wrist = {m.joint(n).id for n in manifest["robot"]["wrist_joints"]}
     acts = [i for i in range(m.nu) if m.actuator_trnid[i, 0] in wrist]
     assert len(acts) == 6
@@ -104,10 +105,25 @@ def test_the_compiled_wrist_saturates_at_the_limits_and_the_manifest_says_so(fra
     from task_compiler.cli import main
 
     assert main(["show", str(bundle)]) == 0
-    assert "wrist      as franka: slides <= 96.3 N, hinges <= 10.3 N m; targets within 0.75 of 0.623 m/s and 2.465 rad/s, one budget for both" in capsys.readouterr().out
+    speed_up = f"speeding up within 0.5 of {lim['accel_m_s2']:g} m/s^2 and {lim['angular_accel_rad_s2']:g} rad/s^2"
+    assert f"wrist      as ur5: slides <= 275.5 N, hinges <= 27.8 N m; targets within 0.75 of 0.898 m/s and 2.578 rad/s, one budget for both, {speed_up}" in capsys.readouterr().out
 
 
-def test_the_wrist_targets_move_no_faster_than_the_arm(franka_sphere):
+def test_an_arm_that_cannot_hold_the_hand_is_refused(tmp_path, shared_cache):
+    """Adroit's hand with its forearm (4.9 kg, its centre of mass 0.32 m out) on the Panda's flange
+    at its ready posture asks its wrist joints for more than their 12 N m just to hold it: a
+    compile for that arm stops with one line naming the joint and the fix, and writes nothing."""
+    from task_compiler.errors import BundleError
+    from tests.helpers import compiled_sphere
+
+    with pytest.raises(BundleError) as e:
+        compiled_sphere(tmp_path, shared_cache, wrist_arm="franka")
+    msg = str(e.value)
+    assert "the franka cannot hold this adroit hand" in msg and "panda_joint6 needs 15.7 of its 12 N m" in msg and "--wrist-arm ur5" in msg and "\n" not in msg
+    assert not list((tmp_path / "out").rglob("manifest.json"))
+
+
+def test_the_wrist_targets_move_no_faster_than_the_arm(arm_sphere):
     """Every wrist action at the far end of its range: each step the slide targets and the hinge
     targets move in the commanded directions by one factor, so that the slides' step over
     share x speed x dt plus the hinges' over share x turn x dt is exactly 1 (one budget: the
@@ -118,10 +134,13 @@ def test_the_wrist_targets_move_no_faster_than_the_arm(franka_sphere):
     from task_compiler.runtime.env import TaskEnv
     from task_compiler.runtime.kernels import rate_limit, wrist_rate_groups
 
-    env = TaskEnv(franka_sphere)
+    env = TaskEnv(arm_sphere)
     env.reset(seed=0)
     m, dt = env.model, env.model.opt.timestep * env.substeps
     lim = env.bundle.manifest["robot"]["wrist_limits"]
+    speed_only = {k: v for k, v in lim.items() if k not in ("accel_m_s2", "angular_accel_rad_s2", "accel_share", "accel_from")}  # a schema-12 bundle's
+    env.wrist_rate = wrist_rate_groups(m, {**env.bundle.manifest, "robot": {**env.bundle.manifest["robot"], "wrist_limits": speed_only}}, dt)
+    assert not env.wrist_rate.accel
     assert lim["twist"] == "shared" and lim["velocity_share"] == VELOCITY_SHARE == 0.75 and env.wrist_rate.shared
     (slides, ds), (hinges, dh) = env.wrist_rate
     assert ds == pytest.approx(0.75 * lim["speed_m_s"] * dt) and dh == pytest.approx(0.75 * lim["turn_rad_s"] * dt) and len(slides) == len(hinges) == 3
@@ -151,6 +170,105 @@ def test_the_wrist_targets_move_no_faster_than_the_arm(franka_sphere):
     assert np.array_equal(kept, near)
     manifest = {**env.bundle.manifest, "robot": {**env.bundle.manifest["robot"], "wrist_limits": None}}
     assert not wrist_rate_groups(m, manifest, dt)
+
+
+def test_the_wrist_targets_speed_up_no_faster_than_the_arm(arm_sphere):
+    """From rest, every wrist action at the far end of its range: each step the targets' step
+    changes from the one before by exactly the acceleration budget (the slides' change over
+    share x accel x dt^2 plus the hinges' over share x angular accel x dt^2 is 1) until the speed
+    budget holds them; turned around, the step turns within the same budget, never at once. A
+    step within both budgets is left as it is, and the targets stay within their control range."""
+    from task_compiler.constants import ACCEL_SHARE
+    from task_compiler.runtime.env import TaskEnv
+    from task_compiler.runtime.kernels import rate_limit
+
+    env = TaskEnv(arm_sphere)
+    env.reset(seed=0)
+    m, dt = env.model, env.model.opt.timestep * env.substeps
+    lim = env.bundle.manifest["robot"]["wrist_limits"]
+    assert env.bundle.manifest["schema_version"] >= 13 and lim["accel_share"] == ACCEL_SHARE
+    rate = env.wrist_rate
+    (slides, ds), (hinges, dh) = rate
+    da, dw = rate.accel
+    assert da == pytest.approx(ACCEL_SHARE * lim["accel_m_s2"] * dt**2) and dw == pytest.approx(ACCEL_SHARE * lim["angular_accel_rad_s2"] * dt**2)
+    lo, hi = m.actuator_ctrlrange.T
+
+    def budgets(step, before):
+        accel = np.linalg.norm((step - before)[slides]) / da + np.linalg.norm((step - before)[hinges]) / dw
+        speed = np.linalg.norm(step[slides]) / ds + np.linalg.norm(step[hinges]) / dh
+        return accel, speed
+
+    prev, before = env.data.ctrl.copy(), np.zeros(m.nu)
+    accels, speeds, turn = [], [], None
+    for k in range(60):
+        env.step(np.ones(m.nu, dtype=np.float32) * (1 if turn is None else -1))
+        now = env.data.ctrl.copy()
+        step = now - prev
+        a, v = budgets(step, before)
+        accels.append(a)
+        speeds.append(v)
+        assert v <= 1 + 1e-9 and a <= 1 + 1e-9 and np.all((now >= lo - 1e-12) & (now <= hi + 1e-12))
+        if turn is None and v > 1 - 1e-9:
+            turn = k + 1  # at speed: turn around
+        prev, before = now, step
+        if turn is not None and k > turn:
+            break
+    assert accels[0] == pytest.approx(1.0) and speeds[0] < 0.99  # from rest: not yet at speed
+    assert turn is not None and turn > 1 and all(x == pytest.approx(1.0) for x in accels[: turn - 1])  # speeding up as fast as allowed
+    assert accels[turn] == pytest.approx(1.0) and speeds[turn] > 0.5  # turned around: slowing, not reversed at once
+    step = np.zeros(m.nu)
+    step[slides] = 0.5 * ds
+    ctrl = prev + step * 1.05
+    rate_limit(ctrl, prev, rate, step)  # within both budgets: left as it is
+    assert np.allclose(ctrl, prev + step * 1.05, atol=0)
+
+
+def test_the_wrist_acceleration_is_the_arms_with_the_hand(arm_sphere):
+    """Recomputed from the arm's URDF with the bundle's hand on its flange: at the recorded
+    accelerations along the worst direction one joint's torque, less gravity's, is its effort
+    exactly, and along the axes and random directions no joint is past it (inverse dynamics,
+    from rest, the joints' accelerations J^+ alpha)."""
+    from task_compiler.playback.arms import arm_spec
+    from task_compiler.playback.scene import MOUNT_SITE, arm_ik_model, hand_load, hand_mount, hand_root
+
+    manifest = json.loads((arm_sphere / "manifest.json").read_text())
+    lim = manifest["robot"]["wrist_limits"]
+    bm = mujoco.MjModel.from_xml_path(str(arm_sphere / "scene.xml"))
+    root = bm.body(hand_root(bm, manifest).body).id
+    arm = arm_spec(lim["arm"])
+    m = arm_ik_model(arm, hand_mount(bm, manifest, root, manifest["robot"]["mount"]), hand_load(bm, root))
+    d = mujoco.MjData(m)
+    n = len(arm.joints)
+    d.qpos[:n] = arm.ready
+    mujoco.mj_forward(m, d)
+    jp, jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+    mujoco.mj_jacSite(m, d, jp, jr, m.site(MOUNT_SITE).id)
+    pinv = np.linalg.pinv(np.vstack([jp, jr])[:, :n])
+    room = np.array(arm.effort) - np.abs(d.qfrc_bias[:n])
+
+    def torque_share(alpha):
+        d.qacc[:n] = pinv @ alpha
+        mujoco.mj_inverse(m, d)
+        return np.max(np.abs(d.qfrc_inverse[:n] - d.qfrc_bias[:n]) / room)
+
+    rng = np.random.default_rng(0)
+    for i, cap in ((slice(0, 3), lim["accel_m_s2"]), (slice(3, 6), lim["angular_accel_rad_s2"])):
+        A = np.zeros((n, 6))
+        for c in range(6):
+            e = np.zeros(6)
+            e[c] = 1.0
+            d.qacc[:n] = pinv @ e
+            mujoco.mj_inverse(m, d)
+            A[:, c] = d.qfrc_inverse[:n] - d.qfrc_bias[:n]
+        j = int(np.argmin(room / np.linalg.norm(A[:, i], axis=1)))
+        worst = np.zeros(6)
+        worst[i] = A[j, i] / np.linalg.norm(A[j, i])
+        assert torque_share(cap * worst) == pytest.approx(1.0, abs=1e-3)
+        for e in [*np.eye(3), *rng.normal(size=(20, 3))]:
+            alpha = np.zeros(6)
+            alpha[i] = cap * e / np.linalg.norm(e)
+            assert torque_share(alpha) <= 1.0 + 1e-3
+    assert 1.0 < lim["accel_m_s2"] < 100.0 and 1.0 < lim["angular_accel_rad_s2"] < 500.0
 
 
 def test_wrist_arm_none_keeps_the_servos_unlimited_and_a_tighter_limit_is_kept():
@@ -239,10 +357,12 @@ def test_compile_wrist_arm_overrides_the_task_and_limits_the_tcdm_profiles_wrist
     assert np.allclose(BatchedTaskEnv(ur5.path, 2, nthread=1)._start_ctrl[:6], wrist_q)
     limited.step(np.ones(limited.model.nu, dtype=np.float32))
     used = np.linalg.norm(limited.data.ctrl[slides] - before[slides]) / ds + np.linalg.norm(limited.data.ctrl[hinges] - before[hinges]) / dh
-    assert used == pytest.approx(1.0, rel=1e-9)
+    da, dw = limited.wrist_rate.accel  # from rest the first step is the acceleration budget's
+    speeding = np.linalg.norm(limited.data.ctrl[slides] - before[slides]) / da + np.linalg.norm(limited.data.ctrl[hinges] - before[hinges]) / dw
+    assert speeding == pytest.approx(1.0, rel=1e-9) and used < 1.0
 
 
-def test_a_wrist_curriculum_scales_the_arms_limits_in_every_env(franka_sphere, sphere_bundle, tmp_path):
+def test_a_wrist_curriculum_scales_the_arms_limits_in_every_env(arm_sphere, sphere_bundle, tmp_path):
     """``scale_wrist_limits(k)``: the wrist servos' force and torque limits and the targets' rate
     limit times k, the fingers' untouched, in TaskEnv and in every env of the batched one; 1 gives
     the bundle's back; an unlimited wrist stays unlimited. The curriculum's schedule runs from k0
@@ -253,7 +373,7 @@ def test_a_wrist_curriculum_scales_the_arms_limits_in_every_env(franka_sphere, s
     from task_compiler.runtime.vector import BatchedTaskEnv
     from task_compiler.train.ppo import TrainConfig, train, wrist_scale
 
-    env = TaskEnv(franka_sphere)
+    env = TaskEnv(arm_sphere)
     acts = wrist_actuators(env.model, env.bundle.manifest)
     base, steps = env.model.actuator_forcerange.copy(), [s for _, s in env.wrist_rate]
     env.scale_wrist_limits(4.0)
@@ -264,7 +384,7 @@ def test_a_wrist_curriculum_scales_the_arms_limits_in_every_env(franka_sphere, s
     assert np.array_equal(env.model.actuator_forcerange, base) and [s for _, s in env.wrist_rate] == pytest.approx(steps)
     with pytest.raises(EnvStateError, match="at least 1"):
         env.scale_wrist_limits(0.5)
-    batched = BatchedTaskEnv(franka_sphere, 2)
+    batched = BatchedTaskEnv(arm_sphere, 2)
     batched.models = [batched.model, copy.copy(batched.model)]  # as a task that draws its object: a model per env
     batched.scale_wrist_limits(3.0)
     for mm in batched.models:
@@ -279,13 +399,13 @@ def test_a_wrist_curriculum_scales_the_arms_limits_in_every_env(franka_sphere, s
 
 
 @pytest.mark.slow
-def test_training_under_a_wrist_curriculum_sets_its_scale_at_each_rollout(franka_sphere, tmp_path):
+def test_training_under_a_wrist_curriculum_sets_its_scale_at_each_rollout(arm_sphere, tmp_path):
     pytest.importorskip("stable_baselines3")
     from task_compiler.train.plot import read_scalars
     from task_compiler.train.ppo import PPOConfig, TrainConfig, train
 
     ppo = PPOConfig(steps_per_iteration=64, batch_size=64, n_epochs=1)
-    cfg = TrainConfig(bundle=str(franka_sphere), steps=192, out=str(tmp_path / "run"), n_envs=2, pregrasp="initialized", eval_every=10**6, eval_episodes=1, progress=False, ppo=ppo)
+    cfg = TrainConfig(bundle=str(arm_sphere), steps=192, out=str(tmp_path / "run"), n_envs=2, pregrasp="initialized", eval_every=10**6, eval_episodes=1, progress=False, ppo=ppo)
     cfg.wrist_curriculum = (16.0, 128)
     train(cfg)
     steps, scale = read_scalars(tmp_path / "run" / "tb")["train/wrist_limit_scale"]
@@ -328,7 +448,7 @@ def stiff_sphere(tmp_path_factory, shared_cache) -> Path:
     return compiled_sphere(tmp_path_factory.mktemp("stiff"), shared_cache, wrist_arm="ur5", wrist_servo="arm")
 
 
-def test_an_arm_servo_holds_the_hand_as_stiffly_as_the_arm_and_settles(stiff_sphere, franka_sphere, capsys):
+def test_an_arm_servo_holds_the_hand_as_stiffly_as_the_arm_and_settles(stiff_sphere, arm_sphere, capsys):
     """With --wrist-servo arm each wrist servo has the arm's stiffness and its joint the critical
     damping for what it carries (the manifest says so, and its own build key); pushed along x by
     10 N, the hand gives 10 N / kp and comes to rest, where on the model's servo it gives 10 N over
@@ -338,7 +458,7 @@ def test_an_arm_servo_holds_the_hand_as_stiffly_as_the_arm_and_settles(stiff_sph
     manifest = json.loads((stiff_sphere / "manifest.json").read_text())
     servo = manifest["robot"]["wrist_servo"]
     assert servo["arm"] == "ur5" and servo["kp_slide_n_m"] == WRIST_SERVOS["ur5"].kp_slide and servo["targets"] == "ramp" and manifest["schema_version"] >= 11
-    plain = json.loads((franka_sphere / "manifest.json").read_text())
+    plain = json.loads((arm_sphere / "manifest.json").read_text())
     assert "wrist_servo" not in plain["robot"] and plain["build_key"] != manifest["build_key"]
 
     def push(bundle: Path) -> tuple[float, float]:
@@ -360,9 +480,9 @@ def test_an_arm_servo_holds_the_hand_as_stiffly_as_the_arm_and_settles(stiff_sph
         return abs(float(d.qpos[tx.qposadr[0]]) - x0), float(abs(d.qvel[tx.dofadr[0]]))  # the slide's axis may point along -x
 
     stiff, rest = push(stiff_sphere)
-    soft, _ = push(franka_sphere)
+    soft, _ = push(arm_sphere)
     assert stiff == pytest.approx(10.0 / WRIST_SERVOS["ur5"].kp_slide, rel=0.05) and rest < 1e-4
-    soft_model = mujoco.MjModel.from_xml_path(str(franka_sphere / "scene.xml"))
+    soft_model = mujoco.MjModel.from_xml_path(str(arm_sphere / "scene.xml"))
     kp_model = soft_model.actuator_gainprm[[a for a in range(soft_model.nu) if soft_model.actuator_trnid[a, 0] == soft_model.joint(plain["robot"]["wrist_joints"][0]).id][0], 0]
     assert soft == pytest.approx(10.0 / kp_model, rel=0.05) and soft / stiff == pytest.approx(WRIST_SERVOS["ur5"].kp_slide / kp_model, rel=0.1)
     m = mujoco.MjModel.from_xml_path(str(stiff_sphere / "scene.xml"))
@@ -421,9 +541,13 @@ def test_an_arm_servo_tracks_its_ramped_set_points_as_an_arm_does(stiff_sphere):
 def test_an_arm_servo_stays_stable_at_its_torque_limit_by_the_arms_inertia(stiff_sphere):
     """Random hinge actions at 15x the UR5's limits (past a 10x wrist curriculum's start; the
     slides hold, so the wrist's whole budget goes to the hinges) drive the three hinges to their
-    torque limit and through gimbal lock: with the arm's flange inertia on them (as built) no
-    episode raises a bad-acceleration warning; the same servos without it (armature 0, kv critical
-    for the bare joint) blow up in some (robots/wrist.py)."""
+    torque limit and through gimbal lock, the targets' acceleration limit lifted: with the arm's
+    flange inertia on them (as built) no episode raises a bad-acceleration warning; the same
+    servos without it (armature 0, kv critical for the bare joint) blow up in some
+    (robots/wrist.py). With the acceleration limit (Adroit's forearm on the UR5: 4.4 rad/s^2) the
+    targets turn too gently to reach the torque limit, and none blows up either way."""
+    from dataclasses import replace
+
     from task_compiler.runtime.env import TaskEnv
 
     env = TaskEnv(stiff_sphere)
@@ -431,11 +555,13 @@ def test_an_arm_servo_stays_stable_at_its_torque_limit_by_the_arms_inertia(stiff
     idx = env.wrist_ramp[0]
     dofs = [int(m.jnt_dofadr[m.actuator_trnid[a, 0]]) for a in idx]
 
-    def blown_up(seeds: range) -> int:
+    def blown_up(seeds: range, accel: bool = False) -> int:
         bad = 0
         for seed in seeds:
             env.reset(seed=0)
             env.scale_wrist_limits(15.0)
+            if not accel:
+                env.wrist_rate = replace(env.wrist_rate, accel=(), bounds=())
             rng, w0 = np.random.default_rng(seed), env.data.warning.number.copy()
             for _ in range(40):
                 a = rng.uniform(-1.0, 1.0, env.action_space.shape)
@@ -454,7 +580,7 @@ def test_an_arm_servo_stays_stable_at_its_torque_limit_by_the_arms_inertia(stiff
         m.dof_armature[dof] = 0.0
         m.actuator_biasprm[a, 2] = -2.0 * np.sqrt(m.actuator_gainprm[a, 0] * M[dof, dof])
     env.wrist_ramp = (idx, -m.actuator_biasprm[idx, 2] / m.actuator_gainprm[idx, 0])
-    assert blown_up(range(20)) > 0
+    assert blown_up(range(20)) > 0 and blown_up(range(20), accel=True) == 0
 
 
 def test_an_arm_servo_needs_an_arm_and_a_joint_heavy_enough_for_it(tmp_path, shared_cache):

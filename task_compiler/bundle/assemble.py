@@ -300,6 +300,8 @@ def assemble(ctx: StageContext, home: Path, cache: Cache, allow_warnings: bool, 
     arrays = build_arrays(inp, robot, retimed)  # before the manifest: it may add a note (and retime the reference)
     version = next_version(home)
     manifest = build_manifest(ctx, version, inp, model)
+    if (limits := wrist_limits(spec.wrist_arm)) is not None:  # the arm's flange acceleration with this hand (schema 13)
+        manifest["robot"]["wrist_limits"] = limits.with_acceleration(model, manifest, spec.path).to_dict()
     report_holder: dict[str, Any] = {}
     gate = make_gate(
         manifest, arrays, spec.path, allow_warnings, report_holder, fix="fix the task file (run task-compiler validate on a bundle for the full table)", strict_fix="fix it or drop --strict"

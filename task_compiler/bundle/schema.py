@@ -45,6 +45,13 @@ v12: adds ``velocity_share`` and ``twist`` to ``robot.wrist_limits``: the wrist'
     (``twist`` "shared": the slide targets' step over ``speed_m_s`` dt plus the hinge targets' over
     ``turn_rad_s`` dt at most ``velocity_share``; ``stepping.WristRate``, ``robots/wrist.py``).
     v8-v11 bundles read unchanged (absent: each at the whole flange speed, bounded apart).
+v13: adds ``accel_m_s2``, ``angular_accel_rad_s2``, ``accel_share`` and ``accel_from`` to
+    ``robot.wrist_limits``: the arm's flange accelerations carrying the bundle's hand (its joints'
+    torques over its mass matrix at the ready posture, ``playback/scene.flange_acceleration``), of
+    which the wrist targets' change of step from one control step to the next uses at most
+    ``accel_share`` (the slides' change over ``accel_m_s2`` dt^2 plus the hinges' over
+    ``angular_accel_rad_s2`` dt^2; ``stepping.rate_limit``). v8-v12 bundles read unchanged
+    (absent: no acceleration limit).
 """
 
 from __future__ import annotations
@@ -55,8 +62,8 @@ from task_compiler.constants import FIDELITIES  # noqa: F401 - named once there,
 from task_compiler.errors import BundleError
 
 #: The one schema version constant. Readers accept SUPPORTED_SCHEMAS.
-SCHEMA_VERSION = 12
-SUPPORTED_SCHEMAS = (1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12)
+SCHEMA_VERSION = 13
+SUPPORTED_SCHEMAS = (1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13)
 OBJECT_KINDS = ("free", "articulated")
 
 MANIFEST = "manifest.json"

@@ -298,6 +298,8 @@ def _write(spec, t, scene, key, home: Path, root: Path, allow_warnings: bool, t0
         "length": n,
         "validation": {"profile": "tcdm", "resting_tolerance": 0.005},
     }
+    if limits is not None:  # the arm's flange acceleration with this hand (schema 13)
+        manifest["robot"]["wrist_limits"] = limits.with_acceleration(model, manifest, spec.path).to_dict()
     report_holder: dict[str, Any] = {}
     gate = make_gate(
         manifest,

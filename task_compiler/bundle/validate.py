@@ -175,13 +175,15 @@ def stress_check(rep: Report, model: mujoco.MjModel, manifest: dict[str, Any], s
     x = rng.uniform(-1, 1, model.nu)
     before = data.warning.number.copy()
     found = None
+    step = np.zeros(model.nu)
     for k in range(max(1, STRESS_STEPS // n)):
         x = 0.85 * x + 0.15 * rng.normal(0, 1.5, model.nu)
         a = np.sign(x) if (k // 10) % 4 == 3 else np.clip(x, -1, 1)
         prev = data.ctrl.copy()
         data.ctrl[:] = mid + a * half
         if rate:
-            rate_limit(data.ctrl, prev, rate)
+            rate_limit(data.ctrl, prev, rate, step)
+            step = data.ctrl - prev
         control_step(model, data, n, dofs, dmc, (ramp[0], prev[ramp[0]], ramp[1]) if ramp is not None else None)
         new = [(name, i) for name, i in PHYSICS_WARNINGS.items() if data.warning.number[i] > before[i]]
         if new:

@@ -279,6 +279,39 @@ def arm_ik_model(arm: ArmSpec, mount: np.ndarray, load: tuple[float, np.ndarray,
     return s.compile()
 
 
+def flange_acceleration(arm_name: str, model: mujoco.MjModel, manifest: dict, where: Path | None = None) -> tuple[float, float]:
+    """The arm's largest flange accelerations carrying the bundle's hand (translation [m/s^2],
+    rotation [rad/s^2]) at its ready posture (``ArmSpec.ready``), the hand on the flange itself as
+    the bundle's robot mounts it (``hand_mount``), rigid (``hand_load``). From rest a flange
+    acceleration alpha (6: linear, angular) needs the joint accelerations J^+ alpha and the torques
+    tau = M J^+ alpha (M the arm's mass matrix with the hand, its joints' armature included), which
+    must stay within each joint's effort less the torque that holds the arm and hand up there.
+    Along a unit direction e the largest |alpha| is min_j room_j / |(M J^+ e)_j|, and over every
+    direction min_j room_j / |row j| (a row's own direction is the worst for that joint): for a
+    translation the rows of M J^+'s first three columns, for a rotation its last three."""
+    arm = arm_spec(arm_name)
+    hr = hand_root(model, manifest, where)
+    root = model.body(hr.body).id
+    m = arm_ik_model(arm, hand_mount(model, manifest, root, manifest["robot"].get("mount", "axial")), hand_load(model, root))
+    d = mujoco.MjData(m)
+    n = len(arm.joints)
+    d.qpos[:n] = arm.ready
+    mujoco.mj_forward(m, d)
+    jp, jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+    mujoco.mj_jacSite(m, d, jp, jr, m.site(MOUNT_SITE).id)
+    J = np.vstack([jp, jr])[:, :n]
+    M = np.zeros((m.nv, m.nv))
+    mujoco.mj_fullM(m, d, M)
+    A = M[:n, :n] @ np.linalg.pinv(J)
+    room = np.array(arm.effort) - np.abs(d.qfrc_bias[:n])
+    if np.any(room <= 0):
+        j = int(np.argmin(room))
+        hand = f"this {manifest['robot']['name']} hand ({hand_load(model, root)[0]:.2f} kg)"
+        why = f"the {arm.name} cannot hold {hand} at its ready posture: {arm.joints[j]} needs {abs(d.qfrc_bias[j]):.1f} of its {arm.effort[j]:g} N m"
+        raise BundleError(why, where=where, fix="compile for a stronger arm (--wrist-arm ur5), or the wrist unlimited (--wrist-arm none)")
+    return float(np.min(room / np.linalg.norm(A[:, :3], axis=1))), float(np.min(room / np.linalg.norm(A[:, 3:], axis=1)))
+
+
 @dataclass
 class Composed:
     model: mujoco.MjModel

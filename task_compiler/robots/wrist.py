@@ -24,6 +24,13 @@ whole flange speed each: a policy trained on one (dmanus-crackerbox on the UR5's
 pressed both bounds at every step and its wrist asked the arm for 1.99x of that budget along
 its track (2.14x its targets), and no base of playback's search reached the whole track.
 
+The targets speed up no faster than the same arm can accelerate the bundle's hand
+(``WristLimits.with_acceleration``, computed at compile from the arm's URDF and the compiled
+hand: ``playback/scene.flange_acceleration``): each control step the slide targets' change of
+step over ``accel`` dt^2 plus the hinge targets' over ``angular_accel`` dt^2 stays within
+``accel_share`` (``ACCEL_SHARE``, 0.5; bundles of schema 13). An arm that cannot even hold the
+hand at its ready posture (the Panda under Adroit's hand and forearm) is refused at compile.
+
 The servos' stiffness can stand for the arm too (``--wrist-servo arm``, ``[control] wrist_servo``):
 each slide servo gets ``WristServo.kp_slide`` [N/m] and each hinge ``kp_hinge`` [N m/rad], the
 arm's flange stiffness at its ready posture, and the damping that makes it critical for the hand
@@ -90,7 +97,8 @@ table (bench/bench_penetration.py).
 The compiler profile's default is that unlimited wrist, the one PGDM trained on and Table 4 is held
 against. Within an arm's limits PGDM's first policy (its warm start plus noise of std 0.2) lifts
 the object by chance rarely or never, where on TCDM's wrist it does: duck-lift on 0.0 % of its
-steps with the Franka's limits against 7.0 % without (TCDM's own env: 7.6 %), onto D'Hand 1.8 %
+steps with the Franka's limits (bundle schema 12; from schema 13 the Panda is refused under
+Adroit's hand and forearm, above) against 7.0 % without (TCDM's own env: 7.6 %), onto D'Hand 1.8 %
 against 10.9 %, dmanus-crackerbox 1.1 % against 13.4 % (13.3 %); lifting either limit alone, the
 force and torque or the targets' rate, leaves duck-lift at 0.0 % (bench/bench_explore.py). PPO then never finds the lift bonus: compiled within the Franka's
 limits duck-lift keeps the hold action's score over 2M steps on D'Hand and lifts nothing in 0.5M on
@@ -102,13 +110,13 @@ meant to be played back on it (``compile --retime`` keeps the reference within i
 from __future__ import annotations
 
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from task_compiler.constants import VELOCITY_SHARE
+from task_compiler.constants import ACCEL_SHARE, VELOCITY_SHARE
 
 if TYPE_CHECKING:
     import mujoco
@@ -125,6 +133,9 @@ class WristLimits:
     speed: float | None = None  # m/s, the arm's flange speed (None: unlimited)
     turn: float | None = None  # rad/s, the arm's flange turning rate
     share: float = VELOCITY_SHARE  # the share of them the wrist's targets may use (the arm's joints' share in playback)
+    accel: float | None = None  # m/s^2, the arm's flange acceleration with the bundle's hand (``with_acceleration``; None: not limited)
+    angular_accel: float | None = None  # rad/s^2, the same for a rotation
+    accel_share: float = ACCEL_SHARE  # the share of them the wrist's targets may use
 
     def cap(self, slide: bool) -> float:
         """A wrist servo's limit: ``force`` for a slide, ``torque`` for a hinge."""
@@ -144,8 +155,24 @@ class WristLimits:
             "turn_rad_s": self.turn,
             "velocity_share": self.share,
             "twist": "shared",
+            "accel_m_s2": self.accel,
+            "angular_accel_rad_s2": self.angular_accel,
+            "accel_share": self.accel_share,
+            "accel_from": _ACCEL_FROM,
             "source": self.source,
         }
+
+    def with_acceleration(self, model: mujoco.MjModel, manifest: dict, where: Path | None = None) -> WristLimits:
+        """These limits with the arm's flange accelerations carrying the hand of ``model`` (a
+        bundle's compiled scene, ``manifest`` its robot table): ``playback/scene.flange_acceleration``
+        (needs example-robot-data, the arm's URDF)."""
+        from task_compiler.playback.scene import flange_acceleration
+
+        a, w = flange_acceleration(self.arm, model, manifest, where)
+        return replace(self, accel=round(a, 4), angular_accel=round(w, 4))
+
+
+_ACCEL_FROM = "the arm's joint torques (URDF effort less gravity) over its mass matrix with the bundle's hand, at the ready posture, smallest over every direction"
 
 
 _DERIVED = (

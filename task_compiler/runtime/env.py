@@ -358,6 +358,7 @@ class TaskEnv(gym.Env):
             mujoco.mj_copyData(self.data, self.model, self._start_data)
         else:
             self._start_state()
+        self._step_before = np.zeros(self.model.nu)  # the targets' last step (the acceleration limit's), from rest
         self.t = 0
         self.start_z = float(self.data.xipos[self.obj_body][2])
         if getattr(self, "tracker", None) is None:
@@ -462,8 +463,9 @@ class TaskEnv(gym.Env):
         prev = self.data.ctrl.copy() if self._wrist_targets_matter else None
         np.multiply(self._act, self.ctrl_half, out=self.data.ctrl)
         self.data.ctrl += self.ctrl_mid
-        if self.wrist_rate:  # the wrist's targets move no faster than its arm
-            rate_limit(self.data.ctrl, prev, self.wrist_rate)
+        if self.wrist_rate:  # the wrist's targets move and speed up no faster than its arm
+            rate_limit(self.data.ctrl, prev, self.wrist_rate, self._step_before)
+            np.subtract(self.data.ctrl, prev, out=self._step_before)
         self._physics(prev)
         self.t += 1
         self._total_steps += 1

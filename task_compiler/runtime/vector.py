@@ -107,6 +107,7 @@ class BatchedTaskEnv(gym.vector.VectorEnv):
             self.bvel = np.zeros((n, 6))
         self._ctrl = np.zeros((n, m.nu))
         self._prev = np.zeros((n, m.nu))
+        self._step_before = np.zeros((n, m.nu))  # the targets' last step (the acceleration limit's)
         self.t = np.zeros(n, dtype=np.int64)
         self._was_reset = False
         self.start_z = np.full(n, self._start_z)
@@ -178,6 +179,7 @@ class BatchedTaskEnv(gym.vector.VectorEnv):
 
         self._run([int(i) for i in idx], restore)
         self._ctrl[idx] = self._start_ctrl
+        self._step_before[idx] = 0.0  # from rest
         self.t[idx] = 0
         self.start_z[idx] = self._start_z
         self.tracker.reset(idx)
@@ -257,8 +259,9 @@ class BatchedTaskEnv(gym.vector.VectorEnv):
             np.copyto(self._prev, self._ctrl)  # the step before's targets (the rate limit's and the ramp's start)
         np.multiply(a, r.ctrl_half, out=self._ctrl)
         self._ctrl += r.ctrl_mid
-        if r.wrist_rate:  # the wrist's targets move no faster than its arm (as TaskEnv)
-            rate_limit(self._ctrl, self._prev, r.wrist_rate)
+        if r.wrist_rate:  # the wrist's targets move and speed up no faster than its arm (as TaskEnv)
+            rate_limit(self._ctrl, self._prev, r.wrist_rate, self._step_before)
+            np.subtract(self._ctrl, self._prev, out=self._step_before)
         last_obs = self._obs
         self._run(list(range(self.num_envs)), self._physics_chunk)
         self.t += 1
