@@ -27,6 +27,7 @@ import argparse
 import json
 import os
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import NamedTuple
 
@@ -51,11 +52,16 @@ class Case(NamedTuple):
 def _ur5_stiff(stem: str) -> Case:
     """TCDM's model at rest within the UR5's limits, its wrist servos as stiff and heavy as the
     UR5's flange, retimed, its policy trained under a curriculum from the task's unlimited one
-    (10x to 1x over 1M steps, the wrist's speed and turning bounded apart: bundle schema 11), then
-    fine-tuned on the wrist's one budget (schema 12; 2x to 1x over 0.5M)."""
+    (10x to 1x over 1M steps, the wrist's speed and turning bounded apart: bundle schema 11),
+    fine-tuned on the wrist's one budget (schema 12; 2x to 1x over 0.5M), then on its
+    acceleration limit (schema 13; 2x to 1x over 0.5M, 1M steps)."""
+    from bench_learn import Variant, run_name
+
     task = stem.replace("_", "-")
-    stiff = f"fast-{task}-wrist-ur5-arm-servo-rest-start-retimed-curriculum"
-    run = f"{stiff}-2x-0.5M-from-{stiff}-10x-1M-from-fast-{task}"
+    v = Variant(wrist_arm="ur5", tcdm_start="rest", retime=True, wrist_servo="arm", curriculum=(10.0, 1_000_000), init_from=f"fast-{task}")
+    for _ in range(2):  # the schema-12, then the schema-13 fine-tune, each from the one before
+        v = replace(v, curriculum=(2.0, 500_000), init_from=run_name(task, "fast", v))
+    run = run_name(task, "fast", v)
     return Case(stem, kept=run, wrist_arm="ur5", arms=("ur5",), retime=True, tcdm_start="rest", wrist_servo="arm")
 
 
@@ -132,7 +138,8 @@ LABELS = {
     "dmanus-crackerbox-ur5-retimed-curriculum": "the same, its policy trained under a curriculum",
     "dmanus-sim2real-ur5-retimed-curriculum": "dmanus-sim2real (the same, under a curriculum)",
     "dmanus-crackerbox-ur5-stiff-curriculum": (
-        "dmanus-crackerbox (TCDM's model at rest, the wrist within the UR5's limits, its speed and turning from one budget, as stiff and heavy as its flange, retimed, curriculum)"
+        "dmanus-crackerbox (TCDM's model at rest, the wrist within the UR5's limits, its speed and turning from one budget, "
+        "speeding up within what the UR5 gives the hand, as stiff and heavy as its flange, retimed, curriculum)"
     ),
     "dmanus-sim2real-ur5-stiff-curriculum": "dmanus-sim2real (the same)",
     "duck-lift": "duck-lift (Adroit)",

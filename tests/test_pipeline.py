@@ -235,3 +235,41 @@ def test_pregrasp_clearance_brings_a_solved_pregrasp_closer(tmp_path, shared_cac
     task.write_text(FINGERTIP_TASK.replace("[pregrasp.fingertips]", "[pregrasp]\nclearance = -0.001\n\n[pregrasp.fingertips]"))
     with pytest.raises(TaskFileError, match=r"pregrasp.clearance = -0.001 m is outside"):
         compile_task(task, "dmanus", out_dir, Cache(shared_cache))
+
+
+def test_a_bundle_of_an_older_schema_is_rebuilt_not_reused(tmp_path, shared_cache, out_dir):
+    """A version written by an older bundle schema, its build key the same, is read but not taken
+    as up to date: the next compile writes a new version (what a key leaves out, such as how a
+    limit applies, may have changed with the schema)."""
+    import json
+
+    from tests.helpers import rewrite_manifest
+
+    task = sphere_task_with_pregrasp(tmp_path)
+    cache = Cache(shared_cache)
+    first = compile_task(task, None, out_dir, cache).bundle
+    m = json.loads((first / "manifest.json").read_text())
+    m["schema_version"] = SCHEMA_VERSION - 1
+    rewrite_manifest(first, m)
+    again = compile_task(task, None, out_dir, cache)
+    assert again.status == "written" and again.bundle != first
+    assert read_bundle(first).manifest["schema_version"] == SCHEMA_VERSION - 1 and read_bundle(again.bundle).manifest["schema_version"] == SCHEMA_VERSION
+    assert compile_task(task, None, out_dir, cache).status == "up to date"
+
+
+@pytest.mark.slow
+def test_a_changed_wrist_limit_rebuilds_a_tcdm_profile_bundle(tcdm_tree, tmp_path, monkeypatch):
+    """The TCDM profile's key for a wrist within an arm's limits holds those limits' record, as
+    the compiler profile's does: a change in them (here the acceleration's share) writes a new
+    version rather than finding the old one up to date."""
+    from dataclasses import replace
+
+    from task_compiler.robots.wrist import WRIST_ARMS
+
+    args = (tcdm_tree / "trajectories" / "dmanus_crackerbox.npz", None, tmp_path / "out", Cache(tmp_path / "cache"))
+    first = compile_task(*args, tcdm_root=tcdm_tree, wrist_arm="ur5")
+    assert compile_task(*args, tcdm_root=tcdm_tree, wrist_arm="ur5").status == "up to date"
+    monkeypatch.setitem(WRIST_ARMS, "ur5", replace(WRIST_ARMS["ur5"], accel_share=0.25))
+    second = compile_task(*args, tcdm_root=tcdm_tree, wrist_arm="ur5")
+    assert second.status == "written" and second.bundle != first.bundle
+    assert read_bundle(second.bundle).manifest["robot"]["wrist_limits"]["accel_share"] == 0.25

@@ -58,13 +58,17 @@ def set_latest(home: Path, version: str) -> None:
 
 
 def find_up_to_date(home: Path, build_key: str) -> Path | None:
-    """The newest version built from ``build_key`` whose files verify, or None."""
+    """The newest version built from ``build_key`` in this compiler's bundle schema whose files
+    verify, or None (a bundle of an older schema is read, never taken as up to date: what a key
+    leaves out, such as how a limit applies, may have changed with the schema)."""
+    from task_compiler.bundle.schema import SCHEMA_VERSION
+
     for v in reversed(list_versions(home)):
         try:
             m = read_manifest(v)
         except BundleError:
             continue
-        if m.get("build_key") == build_key:
+        if m.get("build_key") == build_key and m.get("schema_version") == SCHEMA_VERSION:
             try:
                 verify_files(v, m)
             except BundleError:

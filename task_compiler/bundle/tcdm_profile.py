@@ -46,7 +46,10 @@ def profile_key(spec, root: Path, wrist_arm: str | None = None, wrist_servo: str
     if _start_velocity(spec) != "as-stored":  # TCDM's own start keeps its key
         config["start_velocity"] = _start_velocity(spec)
     if wrist_arm not in (None, "none"):  # TCDM's unlimited wrist keeps its key
+        from task_compiler.robots.wrist import wrist_limits
+
         config["wrist_arm"] = wrist_arm
+        config["wrist_limits"] = wrist_limits(wrist_arm).to_dict()  # what the limits are and how they apply, as the compiler profile's key
         if wrist_servo != "model":  # the model's servo keeps its key
             from task_compiler.robots.wrist import wrist_servo as servo_of
 
