@@ -147,6 +147,12 @@ LABELS = {
 }
 
 
+def _stop(rp: dict) -> str:
+    """The torque cell's note on the stop after the episode (replays that have one)."""
+    st = rp.get("stop")
+    return f"; stop {max(st['peak_torque_of_limit']):.2f} ({st['torque_over_limit_s']:.2f} s)" if st else ""
+
+
 def table(rows: list[dict]) -> str:
     """docs/playback.md's table of the rows (bench/results/playback.json), in CASES order."""
     from task_compiler.train.ppo import checkpoint_steps
@@ -160,7 +166,8 @@ def table(rows: list[dict]) -> str:
         out.append(
             f"| {LABELS.get(r['case'], r['case'])} | {r['arm']}{' (commanded track)' if r.get('track') == 'commanded' else ''} "
             f"| {pol} | {100 * f['success']:.1f} % / {f['error_mm']:.1f} mm | {100 * rp['success']:.1f} % / {rp['error_mm']:.1f} mm "
-            f"| {w['max_mm']:.1f} mm / {w['max_deg']:.1f} deg ({w['mean_mm']:.1f} / {w['mean_deg']:.1f}) | {vel:.2f} | {max(rp['peak_torque_of_limit']):.2f} ({rp['torque_over_limit_s']:.2f} s) "
+            f"| {w['max_mm']:.1f} mm / {w['max_deg']:.1f} deg ({w['mean_mm']:.1f} / {w['mean_deg']:.1f}) | {vel:.2f} "
+            f"| {max(rp['peak_torque_of_limit']):.2f} ({rp['torque_over_limit_s']:.2f} s){_stop(rp)} "
             f"| {', '.join(r['limits_exceeded']) or 'none'} |"
         )
     return "\n".join(out)
@@ -205,7 +212,7 @@ def main() -> None:
                 print(
                     f"{case:28s} {arm:6s} {row['policy'][-40:]:40s} floating {100 * s['floating']['success']:5.1f} % / {s['floating']['error_mm']:6.2f} mm, "
                     f"arm {100 * r['success']:5.1f} % / {r['error_mm']:6.2f} mm, wrist {w['max_mm']:6.2f} mm {w['max_deg']:5.2f} deg (mean {w['mean_mm']:5.2f} mm), "
-                    f"velocity {max(r['peak_velocity_of_limit']):.2f}, torque {max(r['peak_torque_of_limit']):.2f} ({r['torque_over_limit_s']:.2f} s over) of the limits; "
+                    f"velocity {max(r['peak_velocity_of_limit']):.2f}, torque {max(r['peak_torque_of_limit']):.2f} ({r['torque_over_limit_s']:.2f} s over){_stop(r)} of the limits; "
                     f"exceeded: {', '.join(s['limits_exceeded']) or 'none'}",
                     flush=True,
                 )

@@ -417,6 +417,7 @@ def _say_playback(s: dict, base, out: Path) -> None:
     print(
         f"peak share of the arm's limits: velocity {max(r['peak_velocity_of_limit']):.2f}, torque {max(r['peak_torque_of_limit']):.2f}"
         + (f", trajectory acceleration {max(s['trajectory']['acceleration_of_limit']):.2f}" if s["trajectory"]["acceleration_of_limit"] else "")
+        + (f"; the stop after the episode ({s['stop_steps']} steps): velocity {max(st['peak_velocity_of_limit']):.2f}, torque {max(st['peak_torque_of_limit']):.2f}" if (st := r.get("stop")) else "")
     )
     print("limits exceeded: " + (", ".join(s["limits_exceeded"]) if s["limits_exceeded"] else "none"))
     print(f"wrote {out}: trajectory.npz, trajectory.json, report.json, scene.xml")

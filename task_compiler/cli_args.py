@@ -127,7 +127,8 @@ def _add_compile(sub) -> None:
     sp.add_argument(
         "--wrist-arm",
         choices=WRIST_ARM_CHOICES,
-        help="the arm the wrist servos stand for: their force, torque, speed and acceleration limits, the last with this hand (needs example-robot-data; default: the task file's [control] wrist_arm, else none: unlimited, as TCDM's wrist; "
+        help="the arm the wrist servos stand for: their force, torque, speed and acceleration limits, the last with this hand (needs example-robot-data; "
+        "default: the task file's [control] wrist_arm, else none: unlimited, as TCDM's wrist; "
         "the TCDM profile keeps TCDM's unlimited wrist unless this names an arm)",
     )
     sp.add_argument("--retime", action="store_true", help="the reference retimed within the wrist's arm's speed, from rest (default: [control] retime); in the TCDM profile with --wrist-arm")

@@ -89,13 +89,15 @@ def test_cli_writes_the_trajectory(dmanus_bundle, tmp_path, capsys):
     text = capsys.readouterr().out
     assert "wrist tracking:" in text and "limits exceeded:" in text
     doc = json.loads((out / "trajectory.json").read_text())
-    assert doc["format"] == "task-compiler-playback" and doc["format_version"] == 4 and doc["arm"]["adapter_m"] == 0.0 and doc["arm"]["mount"] == "axial"
+    assert doc["format"] == "task-compiler-playback" and doc["format_version"] == 5 and doc["arm"]["adapter_m"] == 0.0 and doc["arm"]["mount"] == "axial"
     assert doc["arm"]["joints"] == [f"panda_joint{i}" for i in range(1, 8)]
     times = [p["time"] for p in doc["points"]]
     assert times[0] == 0.0 and np.allclose(np.diff(times), doc["control_dt"])
     assert len(doc["points"][0]["hand_targets"]) == len(doc["hand"]["actuators"]) == 10  # D'Manus's finger servos (TCDM's model)
     z = np.load(out / "trajectory.npz")
     assert z["arm_q"].shape == (len(times), 7) and z["hand_targets"].shape == (len(times), 10)
+    assert doc["episode_points"] + doc["stop_points"] == len(times) and doc["episode_points"] == len(z["wrist_target"])
+    assert np.array_equal(z["hand_targets"][doc["episode_points"] :], np.repeat(z["hand_targets"][doc["episode_points"] - 1 : doc["episode_points"]], doc["stop_points"], axis=0))
     assert np.allclose(z["arm_q"][0], doc["start"]["arm_q"])
     # the velocities are the spline's at its points: central differences, at rest at both ends
     dt = doc["control_dt"]
@@ -103,6 +105,43 @@ def test_cli_writes_the_trajectory(dmanus_bundle, tmp_path, capsys):
     rep = json.loads((out / "report.json").read_text())
     assert rep["base_search"] and set(rep) >= {"replay", "floating", "ik", "trajectory", "limits_exceeded"}
     assert mujoco.MjModel.from_xml_string((out / "scene.xml").read_text()).nu == 7 + 10
+
+
+def test_the_arm_stops_after_the_episode_within_its_torque():
+    """A track that ends moving gets stop points after its last: the spline through them runs
+    on along the track's last velocity and comes to rest, its torques (inverse dynamics, the hand
+    as one rigid body on the UR5's flange) within half of each joint's room at the end; brought
+    to rest at the last point itself, the spline's last segment decelerates at 4 v / dt, at
+    least 3x harder. A track that ends at rest gets none."""
+    from task_compiler.playback.arms import arm_spec
+    from task_compiler.playback.replay import sampled, stop_points
+    from task_compiler.playback.scene import arm_ik_model
+
+    arm = arm_spec("ur5")
+    m = arm_ik_model(arm, np.eye(4), (3.6, np.array([0.0, 0.0, 0.15]), np.diag([0.03, 0.06, 0.03])))
+    d = mujoco.MjData(m)
+    dt, n, effort = 0.04, 6, np.array(arm.effort)
+    v = np.array([0.2, -0.5, 0.8, 1.5, -1.1, 1.4])  # rad/s
+    q = np.array(arm.ready) + np.arange(-5, 1)[:, None] * dt * v  # moving at v up to the ready posture
+    tail = stop_points(m, effort, q, dt, 0.5)
+    assert len(tail) >= 2 and np.all(np.sign(tail[-1] - q[-1]) == np.sign(v))
+    pos, vel, acc = sampled(np.vstack([q, tail]), dt, 10)
+    # at rest at the end; at the episode's last point still moving on (the central difference across it: v (1 - 1 / 4S))
+    assert np.allclose(vel[-1], 0.0) and np.allclose(vel[(len(q) - 1) * 10 - 1], v * (1 - 1 / (4 * len(tail))), rtol=1e-6)
+    d.qpos[:n] = q[-1]
+    mujoco.mj_forward(m, d)
+    room = effort - np.abs(d.qfrc_bias[:n])
+    M = np.zeros((n, n))
+    shares = []
+    for p, a in zip(pos[(len(q) - 1) * 10 :], acc[(len(q) - 1) * 10 :], strict=True):
+        d.qpos[:n] = p
+        mujoco.mj_forward(m, d)
+        mujoco.mj_fullM(m, d, M)
+        shares.append(np.max(np.abs(M @ a) / room))
+    assert max(shares) <= 0.5 * 1.05 and max(shares) > 0.3  # within half, and not needlessly gentle
+    _, _, abrupt = sampled(q, dt, 10)  # at rest at the last point
+    assert np.abs(abrupt[-1]) == pytest.approx(4 * np.abs(v) / dt) and np.abs(abrupt).max() > 3 * np.abs(acc[(len(q) - 1) * 10 :]).max()
+    assert len(stop_points(m, effort, np.vstack([q, q[-1:]]), dt, 0.5)) == 0
 
 
 @pytest.mark.slow

@@ -24,11 +24,14 @@ class ReplayReport:
     vs_floating_pos_mm: float  # the largest distance from the floating-wrist rollout's root
     peak_velocity: np.ndarray  # (n,) rad/s, measured in the replay
     peak_torque: np.ndarray  # (n,) N m, the joint torque: the servo's and the compensation's
-    torque_over_s: float  # seconds of the replay with some joint's torque past its limit
+    torque_over_s: float  # seconds of the replay's episode with some joint's torque past its limit
     palm_table_penetration_mm: float
     object_com: np.ndarray
-    arm_qpos: np.ndarray  # (T + 1, n) measured
-    qpos: np.ndarray  # (T + 1, nq) the composed scene's state at the start and after each step
+    arm_qpos: np.ndarray  # (T + 1 + S, n) measured
+    qpos: np.ndarray  # (T + 1 + S, nq) the composed scene's state at the start and after each step
+    stop_peak_velocity: np.ndarray | None = None  # (n,) rad/s over the stop after the episode (``stop_points``)
+    stop_peak_torque: np.ndarray | None = None  # (n,) N m, the same
+    stop_torque_over_s: float = 0.0
 
     def as_dict(self, arm) -> dict:
         v = self.peak_velocity / np.array(arm.velocity)
@@ -43,7 +46,18 @@ class ReplayReport:
             "peak_torque_nm": self.peak_torque.round(3).tolist(),
             "peak_torque_of_limit": t.round(4).tolist(),
             "torque_over_limit_s": self.torque_over_s,
+            **({"stop": self._stop(arm)} if self.stop_peak_torque is not None else {}),
             "palm_table_penetration_mm": self.palm_table_penetration_mm,
+        }
+
+    def _stop(self, arm) -> dict:
+        """The stop's figures: its peak velocities and torques and their share of the limits."""
+        return {
+            "peak_velocity_rad_s": self.stop_peak_velocity.round(4).tolist(),
+            "peak_velocity_of_limit": (self.stop_peak_velocity / np.array(arm.velocity)).round(4).tolist(),
+            "peak_torque_nm": self.stop_peak_torque.round(3).tolist(),
+            "peak_torque_of_limit": (self.stop_peak_torque / np.array(arm.effort)).round(4).tolist(),
+            "torque_over_limit_s": self.stop_torque_over_s,
         }
 
 
@@ -54,6 +68,42 @@ def knot_velocities(q: np.ndarray, dt: float) -> np.ndarray:
     if len(q) > 2:
         v[1:-1] = (q[2:] - q[:-2]) / (2 * dt)
     return v
+
+
+#: the spline's deceleration at a stop's first point over the stop's own: with the points at
+#: constant velocity v up to the track's last and at constant deceleration a after it, the
+#: central-difference Hermite spline (``knot_velocities``) reaches -1.5 a there (and 0 at the
+#: track's last point: the segment between eases into the stop)
+SPLINE_STOP_OVERSHOOT = 1.5
+
+
+def stop_points(model: mujoco.MjModel, effort: np.ndarray, q: np.ndarray, dt: float, share: float) -> np.ndarray:
+    """(S, n) points after the trajectory ``q``'s last, ``dt`` apart, that bring the arm from the
+    track's last velocity (its last step over dt) to rest at a constant deceleration, so that the
+    spline through them ends at rest with no more than ``share`` of each joint's torque spent on
+    it: the stop's torques M a (``model`` the arm with the hand, ``arm_ik_model``, at the last
+    point) within ``share`` of each joint's ``effort`` less the torque that holds it up there.
+    Empty where the track ends at rest (the arm's IK leaves it there, or it held still); never
+    longer than the track."""
+    n = q.shape[1]
+    if len(q) < 2:
+        return np.zeros((0, n))
+    v = (q[-1] - q[-2]) / dt
+    d = mujoco.MjData(model)
+    d.qpos[:n] = q[-1]
+    mujoco.mj_forward(model, d)
+    M = np.zeros((model.nv, model.nv))
+    mujoco.mj_fullM(model, d, M)
+    room = share * (effort - np.abs(d.qfrc_bias[:n]))
+    held = room > 0  # a joint that cannot hold the arm there is past its limit whatever the stop (the report says so)
+    # the stop's length [s] at the deceleration v / span, the spline's 1.5x at the stop's first point included
+    span = SPLINE_STOP_OVERSHOOT * float(np.max(np.abs(M[:n, :n] @ v)[held] / room[held], initial=0.0))
+    steps = min(int(np.ceil(span / dt - 1e-9)), len(q))  # never longer than the track itself
+    if steps == 0:
+        return np.zeros((0, n))
+    T = steps * dt
+    t = dt * np.arange(1, steps + 1)[:, None]
+    return q[-1] + v * (t - t**2 / (2 * T))
 
 
 def hermite(q: np.ndarray, v: np.ndarray, dt: float, k: int, s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -85,9 +135,11 @@ def _rot_deg(Ra: np.ndarray, Rb: np.ndarray) -> float:
 
 
 def replay(c: Composed, ro: Rollout, q: np.ndarray, q_start: np.ndarray, targets: np.ndarray, bundle_model: mujoco.MjModel, index: SceneIndex, substeps: int, ref_com: np.ndarray) -> ReplayReport:
-    """Drive ``c`` with the arm's joint targets ``q`` (T, n) from ``q_start`` and the hand's
-    servo targets of the rollout, from the rollout's start state (the arm at ``q_start``, at
-    rest). ``targets``: the root body's target poses (T, 4, 4); ``index``: the bundle model's
+    """Drive ``c`` with the arm's joint targets ``q`` (T + S, n: the episode's T, then its S stop
+    points, ``stop_points``) from ``q_start`` and the hand's servo targets of the rollout (its last
+    held through the stop), from the rollout's start state (the arm at ``q_start``, at rest).
+    ``targets``: the root body's target poses (T, 4, 4), whose steps alone are tracked and scored
+    (the stop's torques and speeds are measured too); ``index``: the bundle model's
     SceneIndex, whose object body and table geom the composed scene keeps by name. The arm's
     targets follow the spline through the points (``sampled``) at every physics step, its
     velocity fed forward through the servo's damping, as a joint impedance controller does
@@ -108,8 +160,9 @@ def replay(c: Composed, ro: Rollout, q: np.ndarray, q_start: np.ndarray, targets
     obj = m.body(bundle_model.body(index.object_body).name).id
     tracker = ErrorTracker(ref_com[1:])
     n = len(c.arm_act)
-    peak_v, peak_t = np.zeros(n), np.zeros(n)
-    effort, over = np.array(c.arm.effort), 0
+    peaks = np.zeros((2, 2, n))  # (episode, stop) x (velocity, torque)
+    over = [0, 0]
+    effort = np.array(c.arm.effort)
     gain, bias = m.actuator_gainprm[c.arm_act, 0], m.actuator_biasprm[c.arm_act, :3]
     pe, re, vs, qs, com, full = [], [], [], [d.qpos[c.arm_qpos].copy()], [d.xipos[obj].copy()], [d.qpos.copy()]
     table = m.geom(bundle_model.geom(index.table_geom).name).id
@@ -119,8 +172,9 @@ def replay(c: Composed, ro: Rollout, q: np.ndarray, q_start: np.ndarray, targets
     qd, vd, _ = sampled(np.vstack([q_start[None], q]), substeps * m.opt.timestep, substeps)
     try:
         for k in range(len(q)):
-            # the hand's targets held over the control step, the arm's along the spline
-            d.ctrl[c.hand_act] = ro.ctrl[k, fingers]
+            # the hand's targets held over the control step (its last after the episode, while the
+            # arm stops), the arm's along the spline
+            d.ctrl[c.hand_act] = ro.ctrl[min(k, len(ro.ctrl) - 1), fingers]
             for i in range(substeps):
                 j = k * substeps + i
                 d.ctrl[c.arm_act] = qd[j] + lead * vd[j]
@@ -131,23 +185,26 @@ def replay(c: Composed, ro: Rollout, q: np.ndarray, q_start: np.ndarray, targets
                 m.actuator_forcerange[c.arm_act, 0] = -effort - comp
                 m.actuator_forcerange[c.arm_act, 1] = effort - comp
                 mujoco.mj_step(m, d)
-                np.maximum(peak_v, np.abs(d.qvel[c.arm_dof]), out=peak_v)
+                part = int(k >= len(targets))  # the episode, or the stop after it
+                np.maximum(peaks[part, 0], np.abs(d.qvel[c.arm_dof]), out=peaks[part, 0])
                 # the arm's joint torque asked for: its servo's, unclamped, and what compensates the load
                 asked = gain * d.ctrl[c.arm_act] + bias[:, 0] + bias[:, 1] * d.actuator_length[c.arm_act] + bias[:, 2] * d.actuator_velocity[c.arm_act]
                 tau = asked + comp
-                np.maximum(peak_t, np.abs(tau), out=peak_t)
-                over += bool(np.any(np.abs(tau) > effort))
+                np.maximum(peaks[part, 1], np.abs(tau), out=peaks[part, 1])
+                over[part] += bool(np.any(np.abs(tau) > effort))
                 pen = max(pen, _penetration(m, d, table, hand_geoms))
             mujoco.mj_kinematics(m, d)  # mj_step leaves the poses of the state before its last step
+            qs.append(d.qpos[c.arm_qpos].copy())
+            com.append(d.xipos[obj].copy())
+            full.append(d.qpos.copy())
+            if k >= len(targets):  # the stop after the episode: its torques and speeds count, not its tracking
+                continue
             R, p = d.xmat[c.root_body].reshape(3, 3), d.xpos[c.root_body]
             pe.append(1000 * float(np.linalg.norm(p - targets[k, :3, 3])))
             re.append(_rot_deg(R, targets[k, :3, :3]))
             vs.append(1000 * float(np.linalg.norm(p - ro.reached[k + 1, :3, 3])))
             if k >= ro.approach_steps:  # TCDM's metric counts the episode, not the approach
                 tracker.append(d.xipos[obj].copy())
-            qs.append(d.qpos[c.arm_qpos].copy())
-            com.append(d.xipos[obj].copy())
-            full.append(d.qpos.copy())
     finally:
         m.actuator_forcerange[c.arm_act] = np.stack([-effort, effort], axis=1)  # the model as composed
     err, succ = tracker.stats()
@@ -159,13 +216,14 @@ def replay(c: Composed, ro: Rollout, q: np.ndarray, q_start: np.ndarray, targets
         float(np.mean(pe)) if pe else 0.0,
         float(np.mean(re)) if re else 0.0,
         max(vs, default=0.0),
-        peak_v,
-        peak_t,
-        over * m.opt.timestep,
+        peaks[0, 0],
+        peaks[0, 1],
+        over[0] * m.opt.timestep,
         1000 * pen,
         np.array(com),
         np.array(qs),
         np.array(full),
+        *((peaks[1, 0], peaks[1, 1], over[1] * m.opt.timestep) if len(q) > len(targets) else ()),
     )
 
 

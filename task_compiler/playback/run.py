@@ -13,17 +13,20 @@ import numpy as np
 
 from task_compiler.bundle.index import SceneIndex
 from task_compiler.bundle.schema import mount as mount_of
-from task_compiler.constants import ADAPTER_LENGTHS
+from task_compiler.constants import ACCEL_SHARE, ADAPTER_LENGTHS
 from task_compiler.errors import TaskCompilerError
 from task_compiler.playback.arms import arm_spec, start_postures
 from task_compiler.playback.ik import Solved, choose, place_base, reaches_clear, solve_track
-from task_compiler.playback.replay import ReplayReport, composed_states, knot_velocities, replay, sampled
+from task_compiler.playback.replay import ReplayReport, composed_states, knot_velocities, replay, sampled, stop_points
 from task_compiler.playback.rollout import Rollout, roll_out
 from task_compiler.playback.scene import Base, Composed, arm_contacts, arm_ik_model, compose, hand_load, hand_root
 from task_compiler.robots.spec import check_mount
 
 FORMAT = "task-compiler-playback"
-FORMAT_VERSION = 4  # 2: arm.adapter_m (the spacer between flange and hand); 3: arm.mount; 4: arm_qd the spline's point velocities (central differences), arm.interpolation
+#: 2: arm.adapter_m (the spacer between flange and hand); 3: arm.mount; 4: arm_qd the spline's point
+#: velocities (central differences), arm.interpolation; 5: the stop points after the episode
+#: (stop_points, episode_points)
+FORMAT_VERSION = 5
 TRACKS = ("auto", "reached", "commanded")
 
 
@@ -51,8 +54,14 @@ class Playback:
     track: str
     velocity: np.ndarray  # (.., n) rad/s of the exported trajectory's spline at every physics step
     acceleration: np.ndarray  # (.., n) rad/s^2, the same
-    knot_velocity: np.ndarray  # (T, n) rad/s at its points (``replay.knot_velocities``)
+    knot_velocity: np.ndarray  # (T + 1 + S, n) rad/s at its points (``replay.knot_velocities``)
     branch: int = 0  # the start posture's index in ``start_postures(arm)``: its IK branch
+    arm_q: np.ndarray | None = None  # (T + 1 + S, n) the exported points: the IK's (``solved.q``), then the S stop points (``replay.stop_points``)
+
+    @property
+    def stop_steps(self) -> int:
+        """The points after the episode that bring the arm to rest."""
+        return 0 if self.arm_q is None else len(self.arm_q) - len(self.solved.q)
 
     def summary(self) -> dict:
         arm = self.composed.arm
@@ -70,6 +79,8 @@ class Playback:
                 ("trajectory acceleration", lim["acceleration_of_limit"] or []),
                 ("replay velocity", rep["peak_velocity_of_limit"]),
                 ("replay torque", rep["peak_torque_of_limit"]),
+                ("stop velocity", rep.get("stop", {}).get("peak_velocity_of_limit", [])),
+                ("stop torque", rep.get("stop", {}).get("peak_torque_of_limit", [])),
             )
             if any(v > 1.0 - 1e-6 for v in values)
         ]
@@ -82,6 +93,7 @@ class Playback:
             "ik_branch": self.branch,
             "track": self.track,
             "steps": int(len(self.solved.q)),
+            "stop_steps": self.stop_steps,
             "control_dt": self.rollout.dt,
             "floating": {"success": fl, "error_mm": 1000 * self.rollout.error},
             "replay": rep,
@@ -147,13 +159,15 @@ def playback(
     length, base, q0 = pick["adapter_m"], Base(*pick["base"]), start_postures(spec)[pick["branch"]]
     ik_model = ik_models[length]
     solved = solve_track(ik_model, spec, base, poses, ro.dt, q0=np.array(q0))
-    q_start, q = solved.q[0], solved.q[1:]
+    stop = stop_points(ik_model, np.array(spec.effort), solved.q, ro.dt, ACCEL_SHARE)  # to rest after the episode
+    arm_q = np.vstack([solved.q, stop])
+    q_start, q = arm_q[0], arm_q[1:]
     c = compose(bundle, arm, base, length, kind)
     if ro.task_draw is not None:  # the box this episode drew (dmanus-sim2real), in the composed scene too
         ro.task_draws.apply(c.model, ro.task_draw, c.model.geom(ro.task_draw["geom"]).id)
     rep = replay(c, ro, q, q_start, targets, bm, SceneIndex.of(bm, bundle.manifest), int(bundle.manifest["control"]["substeps"]), ro.ref_com)
-    _, vel, acc = sampled(solved.q, ro.dt, int(bundle.manifest["control"]["substeps"]))
-    return Playback(ro, solved, c, rep, rows, track, vel, acc, knot_velocities(solved.q, ro.dt), start_postures(spec).index(q0))
+    _, vel, acc = sampled(arm_q, ro.dt, int(bundle.manifest["control"]["substeps"]))
+    return Playback(ro, solved, c, rep, rows, track, vel, acc, knot_velocities(arm_q, ro.dt), start_postures(spec).index(q0), arm_q)
 
 
 def write(pb: Playback, out: Path, bundle) -> dict:
@@ -164,7 +178,8 @@ def write(pb: Playback, out: Path, bundle) -> dict:
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
     arm = pb.composed.arm
-    T = len(pb.solved.q)
+    points = pb.solved.q if pb.arm_q is None else pb.arm_q
+    T = len(points)
     times = np.arange(T) * pb.rollout.dt
     vel = pb.knot_velocity
     m = pb.composed.model
@@ -172,10 +187,11 @@ def write(pb: Playback, out: Path, bundle) -> dict:
     hand_joints = [_actuated_joint(m, a) for a in pb.composed.hand_act]
     fingers = list(pb.rollout.hand.hand_actuators)
     hand = np.vstack([pb.rollout.start_ctrl[fingers], pb.rollout.ctrl[:, fingers]])
+    hand = np.vstack([hand, np.repeat(hand[-1:], T - len(hand), axis=0)])  # held while the arm stops
     np.savez_compressed(
         tmp / "trajectory.npz",
         time=times,
-        arm_q=pb.solved.q,
+        arm_q=points,
         arm_qd=vel,
         hand_targets=hand,
         wrist_target=np.concatenate([pb.rollout.reached[:1], pb.rollout.commanded if pb.track == "commanded" else pb.rollout.reached[1:]]),
@@ -187,6 +203,8 @@ def write(pb: Playback, out: Path, bundle) -> dict:
         "format_version": FORMAT_VERSION,
         "bundle": {"task_id": bundle.task_id, "robot": bundle.robot, "version": bundle.version, "build_key": bundle.manifest.get("build_key")},
         "control_dt": pb.rollout.dt,
+        "episode_points": len(pb.solved.q),
+        "stop_points": pb.stop_steps,
         "arm": {
             "name": arm.name,
             "joints": list(arm.joints),
@@ -201,7 +219,7 @@ def write(pb: Playback, out: Path, bundle) -> dict:
         },
         "hand": {"actuators": hand_names, "joints": hand_joints, "units": "the servo targets of each actuator: joint positions (rad, or m for a slide), as the bundle's position servos take them"},
         "start": {"arm_q": pb.solved.q[0].tolist(), "hand_targets": hand[0].tolist(), "note": "move the arm here (and the hand to its targets) before time 0"},
-        "points": [{"time": float(t), "arm_q": qa.tolist(), "arm_qd": qd.tolist(), "hand_targets": h.tolist()} for t, qa, qd, h in zip(times, pb.solved.q, vel, hand)],
+        "points": [{"time": float(t), "arm_q": qa.tolist(), "arm_qd": qd.tolist(), "hand_targets": h.tolist()} for t, qa, qd, h in zip(times, points, vel, hand, strict=True)],
     }
     (tmp / "trajectory.json").write_text(json.dumps(doc, indent=1) + "\n")
     summary = pb.summary()
