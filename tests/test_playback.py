@@ -99,9 +99,10 @@ def test_cli_writes_the_trajectory(dmanus_bundle, tmp_path, capsys):
     assert doc["episode_points"] + doc["stop_points"] == len(times) and doc["episode_points"] == len(z["wrist_target"])
     assert np.array_equal(z["hand_targets"][doc["episode_points"] :], np.repeat(z["hand_targets"][doc["episode_points"] - 1 : doc["episode_points"]], doc["stop_points"], axis=0))
     assert np.allclose(z["arm_q"][0], doc["start"]["arm_q"])
-    # the velocities are the spline's at its points: central differences, at rest at both ends
-    dt = doc["control_dt"]
-    assert np.allclose(z["arm_qd"][1:-1], (z["arm_q"][2:] - z["arm_q"][:-2]) / (2 * dt)) and not z["arm_qd"][[0, -1]].any()
+    # the points and velocities are the B-spline's through the IK's points (ik_q) at its knots: at rest at both ends
+    dt, c = doc["control_dt"], z["ik_q"]
+    assert np.allclose(z["arm_qd"][1:-1], (c[2:] - c[:-2]) / (2 * dt)) and not z["arm_qd"][[0, -1]].any()
+    assert np.allclose(z["arm_q"][1:-1], (c[:-2] + 4 * c[1:-1] + c[2:]) / 6) and np.allclose(z["arm_q"][[0, -1]], c[[0, -1]])
     rep = json.loads((out / "report.json").read_text())
     assert rep["base_search"] and set(rep) >= {"replay", "floating", "ik", "trajectory", "limits_exceeded"}
     assert mujoco.MjModel.from_xml_string((out / "scene.xml").read_text()).nu == 7 + 10
@@ -111,10 +112,10 @@ def test_the_arm_stops_after_the_episode_within_its_torque():
     """A track that ends moving gets stop points after its last: the spline through them runs
     on along the track's last velocity and comes to rest, its torques (inverse dynamics, the hand
     as one rigid body on the UR5's flange) within half of each joint's room at the end; brought
-    to rest at the last point itself, the spline's last segment decelerates at 4 v / dt, at
-    least 3x harder. A track that ends at rest gets none."""
+    to rest at the last point itself, the spline through the points decelerates at 4 v / dt
+    over the last step, at least 3x harder. A track that ends at rest gets none."""
     from task_compiler.playback.arms import arm_spec
-    from task_compiler.playback.replay import sampled, stop_points
+    from task_compiler.playback.replay import hermite, knot_velocities, sampled, stop_points
     from task_compiler.playback.scene import arm_ik_model
 
     arm = arm_spec("ur5")
@@ -126,8 +127,9 @@ def test_the_arm_stops_after_the_episode_within_its_torque():
     tail = stop_points(m, effort, q, dt, 0.5)
     assert len(tail) >= 2 and np.all(np.sign(tail[-1] - q[-1]) == np.sign(v))
     pos, vel, acc = sampled(np.vstack([q, tail]), dt, 10)
-    # at rest at the end; at the episode's last point still moving on (the central difference across it: v (1 - 1 / 4S))
-    assert np.allclose(vel[-1], 0.0) and np.allclose(vel[(len(q) - 1) * 10 - 1], v * (1 - 1 / (4 * len(tail))), rtol=1e-6)
+    # at rest at the end; at the episode's last point still moving on (the central difference across it: v (1 - 1 / 4S), S steps to rest)
+    assert np.allclose(vel[-1], 0.0) and np.allclose(vel[(len(q) - 1) * 10 - 1], v * (1 - 1 / (4 * (len(tail) - 1))), rtol=1e-6)
+    assert np.array_equal(tail[-1], tail[-2])  # the point of rest twice: the B-spline eases out over it
     d.qpos[:n] = q[-1]
     mujoco.mj_forward(m, d)
     room = effort - np.abs(d.qfrc_bias[:n])
@@ -139,8 +141,8 @@ def test_the_arm_stops_after_the_episode_within_its_torque():
         mujoco.mj_fullM(m, d, M)
         shares.append(np.max(np.abs(M @ a) / room))
     assert max(shares) <= 0.5 * 1.05 and max(shares) > 0.3  # within half, and not needlessly gentle
-    _, _, abrupt = sampled(q, dt, 10)  # at rest at the last point
-    assert np.abs(abrupt[-1]) == pytest.approx(4 * np.abs(v) / dt) and np.abs(abrupt).max() > 3 * np.abs(acc[(len(q) - 1) * 10 :]).max()
+    _, _, abrupt = hermite(q, knot_velocities(q, dt), dt, len(q) - 2, 1.0)  # the spline through the points, at rest at the last
+    assert np.abs(abrupt) == pytest.approx(4 * np.abs(v) / dt) and np.abs(abrupt).max() > 3 * np.abs(acc[(len(q) - 1) * 10 :]).max()
     assert len(stop_points(m, effort, np.vstack([q, q[-1:]]), dt, 0.5)) == 0
 
 
@@ -277,23 +279,34 @@ def test_an_adapter_moves_the_hand_out_along_the_flange_and_weighs_its_aluminium
         main(["playback", str(dmanus_bundle.path), "hold", "--adapter", "-5", "--out", "x"])
 
 
-def test_the_arm_follows_a_spline_through_its_points_with_no_corner():
-    """The replay's targets pass through every point, with one velocity on both sides of it (a
-    piecewise-linear target would jump there), starting and ending at rest."""
-    from task_compiler.playback.replay import hermite, knot_velocities, sampled
+def test_the_arm_follows_the_b_spline_of_its_points_with_no_corner():
+    """The replay's targets run along the uniform cubic B-spline whose control points are the
+    IK's: through (q- + 4q + q+) / 6 at each knot with the central-difference velocity, one
+    velocity on both sides of it (a piecewise-linear target would jump there), its acceleration
+    there the points' second difference over dt^2 (where the spline through the points
+    themselves reaches 3x a zigzag's), starting and ending at rest."""
+    from task_compiler.playback.replay import hermite, knot_velocities, knots, sampled
 
     rng = np.random.default_rng(0)
     q, dt = np.cumsum(rng.normal(size=(6, 3)) * 0.02, axis=0), 0.04
-    v = knot_velocities(q, dt)
+    p, v = knots(q), knot_velocities(q, dt)
+    assert np.allclose(p[[0, -1]], q[[0, -1]]) and np.allclose(p[1:-1], (q[:-2] + 4 * q[1:-1] + q[2:]) / 6)
     for k in range(len(q) - 1):
-        p0, v0, _ = hermite(q, v, dt, k, 0.0)
-        p1, v1, _ = hermite(q, v, dt, k, 1.0)
-        assert np.allclose(p0, q[k]) and np.allclose(p1, q[k + 1])
+        p0, v0, a0 = hermite(p, v, dt, k, 0.0)
+        p1, v1, _ = hermite(p, v, dt, k, 1.0)
+        assert np.allclose(p0, p[k]) and np.allclose(p1, p[k + 1])
         assert np.allclose(v0, v[k]) and np.allclose(v1, v[k + 1])
+        if 0 < k < len(q) - 2:  # inside: the B-spline's acceleration at its knot
+            assert np.allclose(a0, (q[k + 1] - 2 * q[k] + q[k - 1]) / dt**2)
     pos, vel, acc = sampled(q, dt, 10)
-    assert pos.shape == (50, 3) and np.allclose(pos[9::10], q[1:]) and np.allclose(vel[-1], 0.0)
+    assert pos.shape == (50, 3) and np.allclose(pos[9::10], p[1:]) and np.allclose(vel[-1], 0.0)
     # the velocity is continuous: no step between physics steps larger than the acceleration allows
     assert np.all(np.abs(np.diff(vel, axis=0)) <= np.abs(acc).max() * dt / 10 * 1.01)
+    zig = np.zeros((8, 1))
+    zig[1::2] = 0.01  # a zigzag: the B-spline's acceleration is its second difference, a third of the interpolating spline's
+    _, _, a_b = sampled(zig, dt, 10)
+    _, _, a_i = hermite(zig, knot_velocities(zig, dt), dt, 3, 0.0)
+    assert np.abs(a_b[30:60]).max() == pytest.approx(0.02 / dt**2) and np.abs(a_i).max() == pytest.approx(0.06 / dt**2)
 
 
 def test_the_base_search_tries_each_branch_of_the_arms_ik():

@@ -62,26 +62,36 @@ class ReplayReport:
 
 
 def knot_velocities(q: np.ndarray, dt: float) -> np.ndarray:
-    """(T, n) joint velocities at the trajectory's points ``q`` (T, n), ``dt`` apart: central
-    differences, zero at the first and last point (the arm starts and ends at rest)."""
+    """(T, n) joint velocities at the trajectory's knots, its points ``q`` (T, n) ``dt`` apart as
+    control points (``knots``): central differences, zero at the first and last point (the arm
+    starts and ends at rest)."""
     v = np.zeros_like(q)
     if len(q) > 2:
         v[1:-1] = (q[2:] - q[:-2]) / (2 * dt)
     return v
 
 
-#: the spline's deceleration at a stop's first point over the stop's own: with the points at
-#: constant velocity v up to the track's last and at constant deceleration a after it, the
-#: central-difference Hermite spline (``knot_velocities``) reaches -1.5 a there (and 0 at the
-#: track's last point: the segment between eases into the stop)
-SPLINE_STOP_OVERSHOOT = 1.5
+def knots(q: np.ndarray) -> np.ndarray:
+    """(T, n) where the arm's trajectory passes at each control step: the uniform cubic B-spline
+    whose control points are ``q`` (the IK's solutions), at its knots (q- + 4q + q+) / 6, the first
+    and last point as they are. With ``knot_velocities`` a cubic Hermite between the knots (what a
+    robot's joint trajectory controller runs) is that B-spline: its acceleration at each knot is
+    the points' second difference over dt^2, linear between, where a spline through the points
+    themselves reaches (2 d2_k - d2_k+1) / dt^2 there, 3x a zigzag's (on the UR5 arm-stiff
+    dmanus-crackerbox policy, schema 13 at 1M steps, the same base and IK: peak torque 1.16x
+    against 2.25x, replay 70.4 % against 45.7 %, docs/playback.md); it passes within |d2| / 6 of
+    each point."""
+    p = np.array(q, dtype=float, copy=True)
+    if len(q) > 2:
+        p[1:-1] = (q[:-2] + 4 * q[1:-1] + q[2:]) / 6
+    return p
 
 
 def stop_points(model: mujoco.MjModel, effort: np.ndarray, q: np.ndarray, dt: float, share: float) -> np.ndarray:
     """(S, n) points after the trajectory ``q``'s last, ``dt`` apart, that bring the arm from the
-    track's last velocity (its last step over dt) to rest at a constant deceleration, so that the
-    spline through them ends at rest with no more than ``share`` of each joint's torque spent on
-    it: the stop's torques M a (``model`` the arm with the hand, ``arm_ik_model``, at the last
+    track's last velocity (its last step over dt) to rest at a constant deceleration, the point
+    of rest twice, so that the spline with them (``sampled``) ends at rest with no more than
+    ``share`` of each joint's torque spent on it: the stop's torques M a (``model`` the arm with the hand, ``arm_ik_model``, at the last
     point) within ``share`` of each joint's ``effort`` less the torque that holds it up there.
     Empty where the track ends at rest (the arm's IK leaves it there, or it held still); never
     longer than the track."""
@@ -96,14 +106,15 @@ def stop_points(model: mujoco.MjModel, effort: np.ndarray, q: np.ndarray, dt: fl
     mujoco.mj_fullM(model, d, M)
     room = share * (effort - np.abs(d.qfrc_bias[:n]))
     held = room > 0  # a joint that cannot hold the arm there is past its limit whatever the stop (the report says so)
-    # the stop's length [s] at the deceleration v / span, the spline's 1.5x at the stop's first point included
-    span = SPLINE_STOP_OVERSHOOT * float(np.max(np.abs(M[:n, :n] @ v)[held] / room[held], initial=0.0))
+    # the stop's length [s] at the deceleration v / span (the B-spline through the points decelerates at it, ``sampled``)
+    span = float(np.max(np.abs(M[:n, :n] @ v)[held] / room[held], initial=0.0))
     steps = min(int(np.ceil(span / dt - 1e-9)), len(q))  # never longer than the track itself
     if steps == 0:
         return np.zeros((0, n))
     T = steps * dt
     t = dt * np.arange(1, steps + 1)[:, None]
-    return q[-1] + v * (t - t**2 / (2 * T))
+    stop = q[-1] + v * (t - t**2 / (2 * T))
+    return np.vstack([stop, stop[-1:]])  # the rest point once more: the B-spline eases out over it (``knots``: its last knot is that point)
 
 
 def hermite(q: np.ndarray, v: np.ndarray, dt: float, k: int, s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -118,10 +129,11 @@ def hermite(q: np.ndarray, v: np.ndarray, dt: float, k: int, s: float) -> tuple[
 
 
 def sampled(q: np.ndarray, dt: float, substeps: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The spline through ``q`` (``knot_velocities``) at every physics step of each control
-    period: (T - 1) * substeps positions, velocities and accelerations, each (.., n)."""
-    v = knot_velocities(q, dt)
-    out = [hermite(q, v, dt, k, (i + 1) / substeps) for k in range(len(q) - 1) for i in range(substeps)]
+    """The arm's trajectory, the spline with the control points ``q`` (``knots``,
+    ``knot_velocities``), at every physics step of each control period: (T - 1) * substeps
+    positions, velocities and accelerations, each (.., n)."""
+    p, v = knots(q), knot_velocities(q, dt)
+    out = [hermite(p, v, dt, k, (i + 1) / substeps) for k in range(len(q) - 1) for i in range(substeps)]
     if not out:
         z = np.zeros((0, q.shape[1]))
         return z, z, z

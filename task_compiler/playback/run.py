@@ -17,7 +17,7 @@ from task_compiler.constants import ACCEL_SHARE, ADAPTER_LENGTHS
 from task_compiler.errors import TaskCompilerError
 from task_compiler.playback.arms import arm_spec, start_postures
 from task_compiler.playback.ik import Solved, choose, place_base, reaches_clear, solve_track
-from task_compiler.playback.replay import ReplayReport, composed_states, knot_velocities, replay, sampled, stop_points
+from task_compiler.playback.replay import ReplayReport, composed_states, knot_velocities, knots, replay, sampled, stop_points
 from task_compiler.playback.rollout import Rollout, roll_out
 from task_compiler.playback.scene import Base, Composed, arm_contacts, arm_ik_model, compose, hand_load, hand_root
 from task_compiler.robots.spec import check_mount
@@ -25,7 +25,7 @@ from task_compiler.robots.spec import check_mount
 FORMAT = "task-compiler-playback"
 #: 2: arm.adapter_m (the spacer between flange and hand); 3: arm.mount; 4: arm_qd the spline's point
 #: velocities (central differences), arm.interpolation; 5: the stop points after the episode
-#: (stop_points, episode_points)
+#: (stop_points, episode_points), and arm_q on the B-spline through the IK's points (ik_q)
 FORMAT_VERSION = 5
 TRACKS = ("auto", "reached", "commanded")
 
@@ -178,7 +178,8 @@ def write(pb: Playback, out: Path, bundle) -> dict:
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
     arm = pb.composed.arm
-    points = pb.solved.q if pb.arm_q is None else pb.arm_q
+    control = pb.solved.q if pb.arm_q is None else pb.arm_q
+    points = knots(control)  # where the arm passes: the B-spline through the IK's points
     T = len(points)
     times = np.arange(T) * pb.rollout.dt
     vel = pb.knot_velocity
@@ -193,6 +194,7 @@ def write(pb: Playback, out: Path, bundle) -> dict:
         time=times,
         arm_q=points,
         arm_qd=vel,
+        ik_q=control,
         hand_targets=hand,
         wrist_target=np.concatenate([pb.rollout.reached[:1], pb.rollout.commanded if pb.track == "commanded" else pb.rollout.reached[1:]]),
         replay_arm_q=pb.report.arm_qpos,
@@ -213,12 +215,12 @@ def write(pb: Playback, out: Path, bundle) -> dict:
             "hand_mount": pb.composed.mount.round(9).tolist(),
             "mount": pb.composed.mount_kind,
             "adapter_m": pb.composed.adapter,
-            "interpolation": "cubic Hermite between points, through arm_q with the velocities arm_qd",
+            "interpolation": "cubic Hermite between points, through arm_q with the velocities arm_qd (the uniform cubic B-spline whose control points are the IK's solutions, ik_q in trajectory.npz)",
             "limits": {"velocity": list(arm.velocity), "effort": list(arm.effort), "acceleration": list(arm.acceleration) if arm.acceleration else None},
             "sources": arm.sources,
         },
         "hand": {"actuators": hand_names, "joints": hand_joints, "units": "the servo targets of each actuator: joint positions (rad, or m for a slide), as the bundle's position servos take them"},
-        "start": {"arm_q": pb.solved.q[0].tolist(), "hand_targets": hand[0].tolist(), "note": "move the arm here (and the hand to its targets) before time 0"},
+        "start": {"arm_q": points[0].tolist(), "hand_targets": hand[0].tolist(), "note": "move the arm here (and the hand to its targets) before time 0"},
         "points": [{"time": float(t), "arm_q": qa.tolist(), "arm_qd": qd.tolist(), "hand_targets": h.tolist()} for t, qa, qd, h in zip(times, points, vel, hand, strict=True)],
     }
     (tmp / "trajectory.json").write_text(json.dumps(doc, indent=1) + "\n")
