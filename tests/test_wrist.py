@@ -229,21 +229,15 @@ def test_the_wrist_acceleration_is_the_arms_with_the_hand(arm_sphere):
     exactly, and along the axes and random directions no joint is past it (inverse dynamics,
     from rest, the joints' accelerations J^+ alpha)."""
     from task_compiler.playback.arms import arm_spec
-    from task_compiler.playback.scene import MOUNT_SITE, arm_ik_model, hand_load, hand_mount, hand_root
+    from task_compiler.playback.scene import at_posture, carrying
 
     manifest = json.loads((arm_sphere / "manifest.json").read_text())
     lim = manifest["robot"]["wrist_limits"]
-    bm = mujoco.MjModel.from_xml_path(str(arm_sphere / "scene.xml"))
-    root = bm.body(hand_root(bm, manifest).body).id
     arm = arm_spec(lim["arm"])
-    m = arm_ik_model(arm, hand_mount(bm, manifest, root, manifest["robot"]["mount"]), hand_load(bm, root))
-    d = mujoco.MjData(m)
+    m = carrying(arm, mujoco.MjModel.from_xml_path(str(arm_sphere / "scene.xml")), manifest)
     n = len(arm.joints)
-    d.qpos[:n] = arm.ready
-    mujoco.mj_forward(m, d)
-    jp, jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
-    mujoco.mj_jacSite(m, d, jp, jr, m.site(MOUNT_SITE).id)
-    pinv = np.linalg.pinv(np.vstack([jp, jr])[:, :n])
+    d, J = at_posture(m, arm, arm.ready)
+    pinv = np.linalg.pinv(J)
     room = np.array(arm.effort) - np.abs(d.qfrc_bias[:n])
 
     def torque_share(alpha):

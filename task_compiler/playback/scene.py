@@ -279,6 +279,25 @@ def arm_ik_model(arm: ArmSpec, mount: np.ndarray, load: tuple[float, np.ndarray,
     return s.compile()
 
 
+def carrying(arm: ArmSpec, model: mujoco.MjModel, manifest: dict, where: Path | None = None) -> mujoco.MjModel:
+    """``arm_ik_model`` with the hand of a bundle's compiled ``model`` on the flange itself, as
+    the bundle's robot mounts it (``hand_mount``), rigid (``hand_load``)."""
+    root = model.body(hand_root(model, manifest, where).body).id
+    return arm_ik_model(arm, hand_mount(model, manifest, root, manifest["robot"].get("mount", "axial")), hand_load(model, root))
+
+
+def at_posture(m: mujoco.MjModel, arm: ArmSpec, q) -> tuple[mujoco.MjData, np.ndarray]:
+    """The IK model ``m`` at rest at the joint angles ``q``, and the 6 x n Jacobian (translation,
+    rotation) of the hand's root there (``MOUNT_SITE``)."""
+    d = mujoco.MjData(m)
+    n = len(arm.joints)
+    d.qpos[:n] = q
+    mujoco.mj_forward(m, d)
+    jp, jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+    mujoco.mj_jacSite(m, d, jp, jr, m.site(MOUNT_SITE).id)
+    return d, np.vstack([jp, jr])[:, :n]
+
+
 def flange_acceleration(arm_name: str, model: mujoco.MjModel, manifest: dict, where: Path | None = None) -> tuple[float, float]:
     """The arm's largest flange accelerations carrying the bundle's hand (translation [m/s^2],
     rotation [rad/s^2]) at its ready posture (``ArmSpec.ready``), the hand on the flange itself as
@@ -290,16 +309,10 @@ def flange_acceleration(arm_name: str, model: mujoco.MjModel, manifest: dict, wh
     direction min_j room_j / |row j| (a row's own direction is the worst for that joint): for a
     translation the rows of M J^+'s first three columns, for a rotation its last three."""
     arm = arm_spec(arm_name)
-    hr = hand_root(model, manifest, where)
-    root = model.body(hr.body).id
-    m = arm_ik_model(arm, hand_mount(model, manifest, root, manifest["robot"].get("mount", "axial")), hand_load(model, root))
-    d = mujoco.MjData(m)
+    root = model.body(hand_root(model, manifest, where).body).id
+    m = carrying(arm, model, manifest, where)
+    d, J = at_posture(m, arm, arm.ready)
     n = len(arm.joints)
-    d.qpos[:n] = arm.ready
-    mujoco.mj_forward(m, d)
-    jp, jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
-    mujoco.mj_jacSite(m, d, jp, jr, m.site(MOUNT_SITE).id)
-    J = np.vstack([jp, jr])[:, :n]
     M = np.zeros((m.nv, m.nv))
     mujoco.mj_fullM(m, d, M)
     A = M[:n, :n] @ np.linalg.pinv(J)
