@@ -144,6 +144,10 @@ def test_the_arm_stops_after_the_episode_within_its_torque():
     _, _, abrupt = hermite(q, knot_velocities(q, dt), dt, len(q) - 2, 1.0)  # the spline through the points, at rest at the last
     assert np.abs(abrupt) == pytest.approx(4 * np.abs(v) / dt) and np.abs(abrupt).max() > 3 * np.abs(acc[(len(q) - 1) * 10 :]).max()
     assert len(stop_points(m, effort, np.vstack([q, q[-1:]]), dt, 0.5)) == 0
+    # a joint 0.11 rad short of its range's end, 0.05 of it kept free: the stop is shorter, its travel within
+    m.jnt_range[3] = [q[-1, 3] - 1.0, q[-1, 3] + 0.11]
+    near = stop_points(m, effort, q, dt, 0.5, margin=0.05)
+    assert len(near) < len(tail) and near[:, 3].max() <= q[-1, 3] + 0.06 + 1e-12 and np.array_equal(near[-1], near[-2])
 
 
 @pytest.mark.slow

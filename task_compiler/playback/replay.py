@@ -87,14 +87,15 @@ def knots(q: np.ndarray) -> np.ndarray:
     return p
 
 
-def stop_points(model: mujoco.MjModel, effort: np.ndarray, q: np.ndarray, dt: float, share: float) -> np.ndarray:
+def stop_points(model: mujoco.MjModel, effort: np.ndarray, q: np.ndarray, dt: float, share: float, margin: float = 0.0) -> np.ndarray:
     """(S, n) points after the trajectory ``q``'s last, ``dt`` apart, that bring the arm from the
     track's last velocity (its last step over dt) to rest at a constant deceleration, the point
     of rest twice, so that the spline with them (``sampled``) ends at rest with no more than
     ``share`` of each joint's torque spent on it: the stop's torques M a (``model`` the arm with the hand, ``arm_ik_model``, at the last
     point) within ``share`` of each joint's ``effort`` less the torque that holds it up there.
-    Empty where the track ends at rest (the arm's IK leaves it there, or it held still); never
-    longer than the track."""
+    Shorter, and harder, where a joint would run within ``margin`` of its range: the stop's
+    travel v T / 2 stays inside. Empty where the track ends at rest (the arm's IK leaves it
+    there, or it held still); never longer than the track."""
     n = q.shape[1]
     if len(q) < 2:
         return np.zeros((0, n))
@@ -111,6 +112,11 @@ def stop_points(model: mujoco.MjModel, effort: np.ndarray, q: np.ndarray, dt: fl
     steps = min(int(np.ceil(span / dt - 1e-9)), len(q))  # never longer than the track itself
     if steps == 0:
         return np.zeros((0, n))
+    lo, hi = np.where(model.jnt_limited[:n].astype(bool), model.jnt_range[:n].T, [[-np.inf] * n, [np.inf] * n])
+    room = np.where(v > 0, hi - margin - q[-1], q[-1] - lo - margin)  # how far each joint may run on
+    moving = np.abs(v) > 1e-12
+    if moving.any():  # the travel v T / 2 within it
+        steps = max(1, min(steps, int(np.floor(np.min(2 * np.maximum(room[moving], 0.0) / np.abs(v[moving])) / dt + 1e-9))))
     T = steps * dt
     t = dt * np.arange(1, steps + 1)[:, None]
     stop = q[-1] + v * (t - t**2 / (2 * T))

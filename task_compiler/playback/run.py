@@ -16,7 +16,7 @@ from task_compiler.bundle.schema import mount as mount_of
 from task_compiler.constants import ACCEL_SHARE, ADAPTER_LENGTHS
 from task_compiler.errors import TaskCompilerError
 from task_compiler.playback.arms import arm_spec, start_postures
-from task_compiler.playback.ik import Solved, choose, place_base, reaches_clear, solve_track
+from task_compiler.playback.ik import JOINT_MARGIN, Solved, choose, place_base, reaches_clear, solve_track
 from task_compiler.playback.replay import ReplayReport, composed_states, knot_velocities, knots, replay, sampled, stop_points
 from task_compiler.playback.rollout import Rollout, roll_out
 from task_compiler.playback.scene import Base, Composed, arm_contacts, arm_ik_model, compose, hand_load, hand_root
@@ -159,7 +159,7 @@ def playback(
     length, base, q0 = pick["adapter_m"], Base(*pick["base"]), start_postures(spec)[pick["branch"]]
     ik_model = ik_models[length]
     solved = solve_track(ik_model, spec, base, poses, ro.dt, q0=np.array(q0))
-    stop = stop_points(ik_model, np.array(spec.effort), solved.q, ro.dt, ACCEL_SHARE)  # to rest after the episode
+    stop = stop_points(ik_model, np.array(spec.effort), solved.q, ro.dt, ACCEL_SHARE, JOINT_MARGIN)  # to rest after the episode
     arm_q = np.vstack([solved.q, stop])
     q_start, q = arm_q[0], arm_q[1:]
     c = compose(bundle, arm, base, length, kind)
