@@ -406,7 +406,7 @@ def _say_playback(s: dict, base, out: Path) -> None:
     drew = f"; the box drawn: half-width {1000 * s['task_draw']['half_width']:.1f} mm, friction {s['task_draw']['friction'][0]:.2f}" if s.get("task_draw") else ""
     print(
         f"{s['arm']} at base {', '.join(f'{v:.3f}' for v in s['base'])} ({'given' if base else 'placed'}), the hand on {mounted}, "
-        f"{s['steps']} steps of {s['control_dt'] * 1000:.0f} ms, following the {s['track']} wrist track{drew}"
+        f"{s['steps']} steps of {s['control_dt'] * 1000:.0f} ms after a lead-in of {s.get('lead_steps', 0)}, following the {s['track']} wrist track{drew}"
     )
     print(f"floating wrist: success {100 * s['floating']['success']:.1f} %, error {s['floating']['error_mm']:.2f} mm; on the arm: success {100 * r['success']:.1f} %, error {r['error_mm']:.2f} mm")
     w = r["wrist_error"]

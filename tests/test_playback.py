@@ -89,15 +89,18 @@ def test_cli_writes_the_trajectory(dmanus_bundle, tmp_path, capsys):
     text = capsys.readouterr().out
     assert "wrist tracking:" in text and "limits exceeded:" in text
     doc = json.loads((out / "trajectory.json").read_text())
-    assert doc["format"] == "task-compiler-playback" and doc["format_version"] == 5 and doc["arm"]["adapter_m"] == 0.0 and doc["arm"]["mount"] == "axial"
+    assert doc["format"] == "task-compiler-playback" and doc["format_version"] == 6 and doc["arm"]["adapter_m"] == 0.0 and doc["arm"]["mount"] == "axial"
     assert doc["arm"]["joints"] == [f"panda_joint{i}" for i in range(1, 8)]
     times = [p["time"] for p in doc["points"]]
     assert times[0] == 0.0 and np.allclose(np.diff(times), doc["control_dt"])
     assert len(doc["points"][0]["hand_targets"]) == len(doc["hand"]["actuators"]) == 10  # D'Manus's finger servos (TCDM's model)
     z = np.load(out / "trajectory.npz")
     assert z["arm_q"].shape == (len(times), 7) and z["hand_targets"].shape == (len(times), 10)
-    assert doc["episode_points"] + doc["stop_points"] == len(times) and doc["episode_points"] == len(z["wrist_target"])
-    assert np.array_equal(z["hand_targets"][doc["episode_points"] :], np.repeat(z["hand_targets"][doc["episode_points"] - 1 : doc["episode_points"]], doc["stop_points"], axis=0))
+    lead, ep = doc["lead_points"], doc["episode_points"]
+    assert lead + ep + doc["stop_points"] == len(times) and ep == len(z["wrist_target"]) and doc["episode_start"] == pytest.approx(lead * doc["control_dt"])
+    assert lead >= 1 and np.array_equal(z["ik_q"][: lead + 1], np.repeat(z["ik_q"][:1], lead + 1, axis=0))  # the arm leaves rest from its start
+    assert np.array_equal(z["hand_targets"][: lead + 1], np.repeat(z["hand_targets"][:1], lead + 1, axis=0))  # the hand waits for it
+    assert np.array_equal(z["hand_targets"][lead + ep :], np.repeat(z["hand_targets"][lead + ep - 1 : lead + ep], doc["stop_points"], axis=0))
     assert np.allclose(z["arm_q"][0], doc["start"]["arm_q"])
     # the points and velocities are the B-spline's through the IK's points (ik_q) at its knots: at rest at both ends
     dt, c = doc["control_dt"], z["ik_q"]
@@ -106,6 +109,58 @@ def test_cli_writes_the_trajectory(dmanus_bundle, tmp_path, capsys):
     rep = json.loads((out / "report.json").read_text())
     assert rep["base_search"] and set(rep) >= {"replay", "floating", "ik", "trajectory", "limits_exceeded"}
     assert mujoco.MjModel.from_xml_string((out / "scene.xml").read_text()).nu == 7 + 10
+
+
+def test_the_arm_leaves_rest_over_a_lead_in():
+    """From rest straight into a track that speeds up evenly, the spline's first segment starts at
+    4 d / dt^2 (d the first step), twice the track's own acceleration; with the lead-in before it
+    (``lead_points``: the start once more) it starts at zero and reaches no more than d / dt^2
+    before the track's, and passes the track's points one period later."""
+    from task_compiler.playback.replay import LEAD_STEPS, hermite, knot_velocities, knots, lead_points, sampled
+
+    dt, a = 0.04, np.array([3.0, -2.0])  # rad/s^2
+    q = 0.5 * a * (dt * np.arange(12))[:, None] ** 2  # from rest, at a
+
+    def start(c):  # the spline's acceleration as it leaves its first point
+        return hermite(knots(c), knot_velocities(c, dt), dt, 0, 0.0)[2]
+
+    assert start(q) == pytest.approx(4 * a / 2)  # 4 d / dt^2, d = a dt^2 / 2
+    lead = lead_points(q)
+    assert len(lead) == LEAD_STEPS == 1 and np.array_equal(lead[0], q[0])
+    led = np.vstack([lead, q])
+    _, _, acc = sampled(led, dt, 20)
+    assert np.allclose(start(led), 0.0, atol=1e-9) and np.all(np.abs(acc[: 20 * LEAD_STEPS]) <= np.abs(a) / 2 + 1e-9)
+    assert np.max(np.abs(acc[:-20])) <= np.max(np.abs(a)) + 1e-9  # no faster than the track itself elsewhere
+    assert np.allclose(knots(led)[LEAD_STEPS + 3], knots(q)[3])  # the same path, a period later
+
+
+@pytest.mark.slow
+def test_the_hand_holds_its_pregrasp_over_the_lead_in(dmanus_bundle, hold_playback):
+    """While the arm leaves rest the fingers are sent where they start (``holding_targets``),
+    not the env's reset targets (0 on D'Manus, which open the pre-grasp): over the lead-in the
+    replay's fingers and object stay where the rollout starts."""
+    import mujoco
+
+    from task_compiler.playback.replay import state_map
+
+    pb = hold_playback
+    ro, c, L = pb.rollout, pb.composed, pb.lead_steps
+    m = mujoco.MjModel.from_xml_path(str(dmanus_bundle.scene_path))
+    fingers = list(ro.hand.hand_actuators)
+    joints = [int(m.jnt_qposadr[m.actuator_trnid[a, 0]]) for a in fingers]
+    assert np.allclose(ro.hold_ctrl[fingers], np.clip(ro.start_qpos[joints], *m.actuator_ctrlrange[fingers].T))
+    assert np.max(np.abs(ro.hold_ctrl[fingers] - ro.start_ctrl[fingers])) > 0.5  # the pre-grasp is closed, the reset's targets open
+
+    def fingers_moved(ctrl):  # [rad] over one control period of the bundle's own scene from the start
+        d = mujoco.MjData(m)
+        d.qpos[:], d.qvel[:], d.ctrl[:] = ro.start_qpos, 0.0, ctrl
+        mujoco.mj_step(m, d, nstep=int(dmanus_bundle.manifest["control"]["substeps"]))
+        return np.max(np.abs(d.qpos[joints] - ro.start_qpos[joints]))
+
+    assert fingers_moved(ro.hold_ctrl) < 0.03 < 0.2 < fingers_moved(ro.start_ctrl)
+    cq, bq, _, _ = state_map(c, m, set(ro.hand.wrist_joints))
+    moved = np.abs(pb.report.qpos[L, cq] - ro.start_qpos[bq])  # the fingers and the object after the lead-in
+    assert L >= 1 and np.max(moved) < 0.03
 
 
 def test_the_arm_stops_after_the_episode_within_its_torque():

@@ -20,7 +20,7 @@ import numpy as np
 
 from task_compiler.constants import ACCEL_SHARE, VELOCITY_SHARE
 from task_compiler.playback.arms import ArmSpec, start_postures
-from task_compiler.playback.replay import sampled, stop_points
+from task_compiler.playback.replay import control_points, sampled
 from task_compiler.playback.scene import MOUNT_SITE, Base
 
 #: the position margin kept from each joint's range [rad]
@@ -181,13 +181,14 @@ def gravity_torque(model: mujoco.MjModel, arm: ArmSpec, q: np.ndarray) -> float:
 def torque_demand(model: mujoco.MjModel, arm: ArmSpec, q: np.ndarray, dt: float, per_step: int = 4) -> float:
     """The largest share of a joint's torque limit that moving along ``q`` (T, n), a frame each
     ``dt``, takes: the arm's inverse dynamics (gravity, inertia and Coriolis, the hand carried as
-    ``arm_ik_model``'s load) along the spline the replay runs through the frames and the stop
-    after them (``sampled``, ``stop_points``), ``per_step`` points per control step. No contact
+    ``arm_ik_model``'s load) along the spline the replay runs through the frames, with the
+    lead-in before them and the stop after them (``control_points``), ``per_step``
+    points per control step. No contact
     is counted."""
     if len(q) < 2:
         return gravity_torque(model, arm, q)
     eff = np.array(arm.effort)
-    pos, vel, acc = sampled(np.vstack([q, stop_points(model, eff, q, dt, ACCEL_SHARE, JOINT_MARGIN)]), dt, per_step)
+    pos, vel, acc = sampled(control_points(model, eff, q, dt, ACCEL_SHARE, JOINT_MARGIN)[0], dt, per_step)
     d = mujoco.MjData(model)
     n = len(eff)
     worst = 0.0

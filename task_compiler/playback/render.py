@@ -36,7 +36,8 @@ def render_replay(pb, path: Path, frames: int = 5, size: tuple[int, int] = (360,
         data.qpos[:] = qpos[s]
         mujoco.mj_forward(model, data)
         r.update_scene(data, camera=cam)
-        label = "start" if s == 0 else (f"step {s} (approach)" if s <= pb.rollout.approach_steps else f"step {s}")
+        e = s - pb.lead_steps  # the episode's step
+        label = "start" if s == 0 else ("lead-in" if e <= 0 else (f"step {e} (approach)" if e <= pb.rollout.approach_steps else f"step {e}"))
         pics.append(_label(r.render().copy(), label))
     r.close()
     return save_png(np.concatenate(pics, axis=1), Path(path))

@@ -27,8 +27,8 @@ class ReplayReport:
     torque_over_s: float  # seconds of the replay's episode with some joint's torque past its limit
     palm_table_penetration_mm: float
     object_com: np.ndarray
-    arm_qpos: np.ndarray  # (T + 1 + S, n) measured
-    qpos: np.ndarray  # (T + 1 + S, nq) the composed scene's state at the start and after each step
+    arm_qpos: np.ndarray  # (1 + L + T + S, n) measured
+    qpos: np.ndarray  # (1 + L + T + S, nq) the composed scene's state at the start and after each step
     stop_peak_velocity: np.ndarray | None = None  # (n,) rad/s over the stop after the episode (``stop_points``)
     stop_peak_torque: np.ndarray | None = None  # (n,) N m, the same
     stop_torque_over_s: float = 0.0
@@ -123,6 +123,29 @@ def stop_points(model: mujoco.MjModel, effort: np.ndarray, q: np.ndarray, dt: fl
     return np.vstack([stop, stop[-1:]])  # the rest point once more: the B-spline eases out over it (``knots``: its last knot is that point)
 
 
+#: control periods the arm spends leaving rest before the episode (``lead_points``)
+LEAD_STEPS = 1
+
+
+def lead_points(q: np.ndarray) -> np.ndarray:
+    """(L, n) points before the trajectory ``q``'s first: that point again, ``LEAD_STEPS`` times,
+    the lead-in over which the arm leaves rest while the hand holds its start targets. The
+    B-spline through them (``knots``, ``sampled``) starts at rest at zero acceleration and reaches
+    the first step's d / dt^2 (d = q1 - q0) where, from rest straight into the episode, the
+    spline's first segment starts at 4 d / dt^2: the one step past the torque limits on the UR5
+    arm-stiff dmanus-crackerbox and dmanus-sim2real policies (1.16x and 1.22x, docs/playback.md).
+    The episode starts ``LEAD_STEPS`` control periods later."""
+    return np.repeat(q[:1], LEAD_STEPS, axis=0)
+
+
+def control_points(model: mujoco.MjModel, effort: np.ndarray, q: np.ndarray, dt: float, share: float, margin: float = 0.0) -> tuple[np.ndarray, int, int]:
+    """The arm's control points for the IK's ``q`` (T, n): the lead-in (``lead_points``), ``q``,
+    then the stop after it (``stop_points``; ``model``, ``effort``, ``share`` and ``margin`` as
+    there). Returns the (L + T + S, n) points, L and S."""
+    lead, stop = lead_points(q), stop_points(model, effort, q, dt, share, margin)
+    return np.vstack([lead, q, stop]), len(lead), len(stop)
+
+
 def hermite(q: np.ndarray, v: np.ndarray, dt: float, k: int, s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Position, velocity and acceleration at time (k + s) dt of the cubic Hermite spline through
     the points ``q`` with the velocities ``v`` (what a robot's joint trajectory controller
@@ -152,10 +175,14 @@ def _rot_deg(Ra: np.ndarray, Rb: np.ndarray) -> float:
     return float(np.degrees(matrix_angle(Ra, Rb)))
 
 
-def replay(c: Composed, ro: Rollout, q: np.ndarray, q_start: np.ndarray, targets: np.ndarray, bundle_model: mujoco.MjModel, index: SceneIndex, substeps: int, ref_com: np.ndarray) -> ReplayReport:
-    """Drive ``c`` with the arm's joint targets ``q`` (T + S, n: the episode's T, then its S stop
-    points, ``stop_points``) from ``q_start`` and the hand's servo targets of the rollout (its last
-    held through the stop), from the rollout's start state (the arm at ``q_start``, at rest).
+def replay(
+    c: Composed, ro: Rollout, q: np.ndarray, q_start: np.ndarray, targets: np.ndarray, bundle_model: mujoco.MjModel, index: SceneIndex, substeps: int, ref_com: np.ndarray, lead_steps: int = 0
+) -> ReplayReport:
+    """Drive ``c`` with the arm's joint targets ``q`` (L + T + S, n: the ``lead_steps`` points of
+    the lead-in, ``lead_points``, the episode's T, then its S stop points, ``stop_points``) from
+    ``q_start`` and the hand's servo targets of the rollout (its start targets held through the
+    lead-in, its last through the stop), from the rollout's start state (the arm at ``q_start``,
+    at rest). The lead-in's torques and speeds count with the episode's.
     ``targets``: the root body's target poses (T, 4, 4), whose steps alone are tracked and scored
     (the stop's torques and speeds are measured too); ``index``: the bundle model's
     SceneIndex, whose object body and table geom the composed scene keeps by name. The arm's
@@ -173,7 +200,7 @@ def replay(c: Composed, ro: Rollout, q: np.ndarray, q_start: np.ndarray, targets
     d.qpos[c.arm_qpos] = q_start
     d.ctrl[c.arm_act] = q_start
     fingers = list(ro.hand.hand_actuators)
-    d.ctrl[c.hand_act] = ro.start_ctrl[fingers]
+    d.ctrl[c.hand_act] = ro.hold_ctrl[fingers]
     mujoco.mj_forward(m, d)
     obj = m.body(bundle_model.body(index.object_body).name).id
     tracker = ErrorTracker(ref_com[1:])
@@ -190,9 +217,10 @@ def replay(c: Composed, ro: Rollout, q: np.ndarray, q_start: np.ndarray, targets
     qd, vd, _ = sampled(np.vstack([q_start[None], q]), substeps * m.opt.timestep, substeps)
     try:
         for k in range(len(q)):
-            # the hand's targets held over the control step (its last after the episode, while the
-            # arm stops), the arm's along the spline
-            d.ctrl[c.hand_act] = ro.ctrl[min(k, len(ro.ctrl) - 1), fingers]
+            e = k - lead_steps  # the episode's step (negative: the lead-in)
+            # the hand's targets held over the control step (the fingers held where they start
+            # while the arm leaves rest, its last after the episode while the arm stops), the arm's along the spline
+            d.ctrl[c.hand_act] = ro.hold_ctrl[fingers] if e < 0 else ro.ctrl[min(e, len(ro.ctrl) - 1), fingers]
             for i in range(substeps):
                 j = k * substeps + i
                 d.ctrl[c.arm_act] = qd[j] + lead * vd[j]
@@ -203,7 +231,7 @@ def replay(c: Composed, ro: Rollout, q: np.ndarray, q_start: np.ndarray, targets
                 m.actuator_forcerange[c.arm_act, 0] = -effort - comp
                 m.actuator_forcerange[c.arm_act, 1] = effort - comp
                 mujoco.mj_step(m, d)
-                part = int(k >= len(targets))  # the episode, or the stop after it
+                part = int(e >= len(targets))  # the lead-in and the episode, or the stop after it
                 np.maximum(peaks[part, 0], np.abs(d.qvel[c.arm_dof]), out=peaks[part, 0])
                 # the arm's joint torque asked for: its servo's, unclamped, and what compensates the load
                 asked = gain * d.ctrl[c.arm_act] + bias[:, 0] + bias[:, 1] * d.actuator_length[c.arm_act] + bias[:, 2] * d.actuator_velocity[c.arm_act]
@@ -215,13 +243,13 @@ def replay(c: Composed, ro: Rollout, q: np.ndarray, q_start: np.ndarray, targets
             qs.append(d.qpos[c.arm_qpos].copy())
             com.append(d.xipos[obj].copy())
             full.append(d.qpos.copy())
-            if k >= len(targets):  # the stop after the episode: its torques and speeds count, not its tracking
+            if e < 0 or e >= len(targets):  # the lead-in, the stop: their torques and speeds count, not their tracking
                 continue
             R, p = d.xmat[c.root_body].reshape(3, 3), d.xpos[c.root_body]
-            pe.append(1000 * float(np.linalg.norm(p - targets[k, :3, 3])))
-            re.append(_rot_deg(R, targets[k, :3, :3]))
-            vs.append(1000 * float(np.linalg.norm(p - ro.reached[k + 1, :3, 3])))
-            if k >= ro.approach_steps:  # TCDM's metric counts the episode, not the approach
+            pe.append(1000 * float(np.linalg.norm(p - targets[e, :3, 3])))
+            re.append(_rot_deg(R, targets[e, :3, :3]))
+            vs.append(1000 * float(np.linalg.norm(p - ro.reached[e + 1, :3, 3])))
+            if e >= ro.approach_steps:  # TCDM's metric counts the episode, not the approach
                 tracker.append(d.xipos[obj].copy())
     finally:
         m.actuator_forcerange[c.arm_act] = np.stack([-effort, effort], axis=1)  # the model as composed
@@ -241,7 +269,7 @@ def replay(c: Composed, ro: Rollout, q: np.ndarray, q_start: np.ndarray, targets
         np.array(com),
         np.array(qs),
         np.array(full),
-        *((peaks[1, 0], peaks[1, 1], over[1] * m.opt.timestep) if len(q) > len(targets) else ()),
+        *((peaks[1, 0], peaks[1, 1], over[1] * m.opt.timestep) if len(q) > lead_steps + len(targets) else ()),
     )
 
 

@@ -20,7 +20,8 @@ class Rollout:
     reached: np.ndarray  # (T + 1, 4, 4) the root body's pose at the start and after each step
     start_qpos: np.ndarray  # the bundle model's qpos and qvel at the start
     start_qvel: np.ndarray
-    start_ctrl: np.ndarray  # the servo targets at the start
+    start_ctrl: np.ndarray  # the servo targets at the start (the env's reset leaves the fingers' at 0)
+    hold_ctrl: np.ndarray  # the servo targets that hold the fingers where they start (``holding_targets``)
     object_com: np.ndarray  # (T + 1, 3)
     success: float  # TCDM's obj_success of the episode
     error: float  # TCDM's obj_err [m]
@@ -40,6 +41,24 @@ def _pose(data: mujoco.MjData, body: int) -> np.ndarray:
     T[:3, :3] = data.xmat[body].reshape(3, 3)
     T[:3, 3] = data.xpos[body]
     return T
+
+
+def holding_targets(model: mujoco.MjModel, qpos: np.ndarray, ctrl: np.ndarray) -> np.ndarray:
+    """``ctrl`` with each position servo's target at its length in the state ``qpos`` (its force
+    kp (target - length) zero there: the servo holds its joint where it is), within its control
+    range; every other actuator keeps its ``ctrl``. What a robot's hand is sent while its arm
+    leaves rest, before the episode (``replay.lead_points``): the env's reset leaves the fingers'
+    targets at 0, which opens the pre-grasp."""
+    d = mujoco.MjData(model)
+    d.qpos[:] = qpos
+    mujoco.mj_forward(model, d)
+    kp, bias = model.actuator_gainprm[:, 0], model.actuator_biasprm[:, :3]
+    servo = (model.actuator_gaintype == mujoco.mjtGain.mjGAIN_FIXED) & (model.actuator_biastype == mujoco.mjtBias.mjBIAS_AFFINE) & (kp > 0) & np.isclose(bias[:, 1], -kp) & (bias[:, 0] == 0)
+    out = np.array(ctrl, dtype=float)
+    out[servo] = d.actuator_length[servo]
+    lim = model.actuator_ctrllimited.astype(bool) & servo
+    out[lim] = np.clip(out[lim], model.actuator_ctrlrange[lim, 0], model.actuator_ctrlrange[lim, 1])
+    return out
 
 
 def roll_out(bundle, policy: str | Path | None, pregrasp: str = "auto", seed: int = 0, randomization=None) -> Rollout:
@@ -107,6 +126,7 @@ def roll_out(bundle, policy: str | Path | None, pregrasp: str = "auto", seed: in
         start_qpos=start_qpos,
         start_qvel=start_qvel,
         start_ctrl=start_ctrl,
+        hold_ctrl=holding_targets(model, start_qpos, start_ctrl),
         object_com=np.array(com),
         success=float(succ),
         error=float(err),

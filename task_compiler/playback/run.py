@@ -17,7 +17,7 @@ from task_compiler.constants import ACCEL_SHARE, ADAPTER_LENGTHS
 from task_compiler.errors import TaskCompilerError
 from task_compiler.playback.arms import arm_spec, start_postures
 from task_compiler.playback.ik import JOINT_MARGIN, Solved, choose, place_base, reaches_clear, solve_track
-from task_compiler.playback.replay import ReplayReport, composed_states, knot_velocities, knots, replay, sampled, stop_points
+from task_compiler.playback.replay import ReplayReport, composed_states, control_points, knot_velocities, knots, replay, sampled
 from task_compiler.playback.rollout import Rollout, roll_out
 from task_compiler.playback.scene import Base, Composed, arm_contacts, arm_ik_model, compose, hand_load, hand_root
 from task_compiler.robots.spec import check_mount
@@ -25,8 +25,9 @@ from task_compiler.robots.spec import check_mount
 FORMAT = "task-compiler-playback"
 #: 2: arm.adapter_m (the spacer between flange and hand); 3: arm.mount; 4: arm_qd the spline's point
 #: velocities (central differences), arm.interpolation; 5: the stop points after the episode
-#: (stop_points, episode_points), and arm_q on the B-spline through the IK's points (ik_q)
-FORMAT_VERSION = 5
+#: (stop_points, episode_points), and arm_q on the B-spline through the IK's points (ik_q); 6: the
+#: lead-in before the episode (lead_points, episode_start)
+FORMAT_VERSION = 6
 TRACKS = ("auto", "reached", "commanded")
 
 
@@ -54,14 +55,15 @@ class Playback:
     track: str
     velocity: np.ndarray  # (.., n) rad/s of the exported trajectory's spline at every physics step
     acceleration: np.ndarray  # (.., n) rad/s^2, the same
-    knot_velocity: np.ndarray  # (T + 1 + S, n) rad/s at its points (``replay.knot_velocities``)
+    knot_velocity: np.ndarray  # (L + T + 1 + S, n) rad/s at its points (``replay.knot_velocities``)
     branch: int = 0  # the start posture's index in ``start_postures(arm)``: its IK branch
-    arm_q: np.ndarray | None = None  # (T + 1 + S, n) the exported points: the IK's (``solved.q``), then the S stop points (``replay.stop_points``)
+    arm_q: np.ndarray | None = None  # (L + T + 1 + S, n) the exported points: the L of the lead-in (``replay.lead_points``), the IK's (``solved.q``), then the S stop points (``replay.stop_points``)
+    lead_steps: int = 0  # L: the control periods the arm leaves rest in before the episode
 
     @property
     def stop_steps(self) -> int:
         """The points after the episode that bring the arm to rest."""
-        return 0 if self.arm_q is None else len(self.arm_q) - len(self.solved.q)
+        return 0 if self.arm_q is None else len(self.arm_q) - len(self.solved.q) - self.lead_steps
 
     def summary(self) -> dict:
         arm = self.composed.arm
@@ -93,6 +95,7 @@ class Playback:
             "ik_branch": self.branch,
             "track": self.track,
             "steps": int(len(self.solved.q)),
+            "lead_steps": self.lead_steps,
             "stop_steps": self.stop_steps,
             "control_dt": self.rollout.dt,
             "floating": {"success": fl, "error_mm": 1000 * self.rollout.error},
@@ -159,15 +162,15 @@ def playback(
     length, base, q0 = pick["adapter_m"], Base(*pick["base"]), start_postures(spec)[pick["branch"]]
     ik_model = ik_models[length]
     solved = solve_track(ik_model, spec, base, poses, ro.dt, q0=np.array(q0))
-    stop = stop_points(ik_model, np.array(spec.effort), solved.q, ro.dt, ACCEL_SHARE, JOINT_MARGIN)  # to rest after the episode
-    arm_q = np.vstack([solved.q, stop])
+    # from rest before the episode, to rest after it
+    arm_q, lead, _ = control_points(ik_model, np.array(spec.effort), solved.q, ro.dt, ACCEL_SHARE, JOINT_MARGIN)
     q_start, q = arm_q[0], arm_q[1:]
     c = compose(bundle, arm, base, length, kind)
     if ro.task_draw is not None:  # the box this episode drew (dmanus-sim2real), in the composed scene too
         ro.task_draws.apply(c.model, ro.task_draw, c.model.geom(ro.task_draw["geom"]).id)
-    rep = replay(c, ro, q, q_start, targets, bm, SceneIndex.of(bm, bundle.manifest), int(bundle.manifest["control"]["substeps"]), ro.ref_com)
+    rep = replay(c, ro, q, q_start, targets, bm, SceneIndex.of(bm, bundle.manifest), int(bundle.manifest["control"]["substeps"]), ro.ref_com, lead)
     _, vel, acc = sampled(arm_q, ro.dt, int(bundle.manifest["control"]["substeps"]))
-    return Playback(ro, solved, c, rep, rows, track, vel, acc, knot_velocities(arm_q, ro.dt), start_postures(spec).index(q0), arm_q)
+    return Playback(ro, solved, c, rep, rows, track, vel, acc, knot_velocities(arm_q, ro.dt), start_postures(spec).index(q0), arm_q, lead)
 
 
 def write(pb: Playback, out: Path, bundle) -> dict:
@@ -187,8 +190,9 @@ def write(pb: Playback, out: Path, bundle) -> dict:
     hand_names = [bundle.manifest["robot"]["actuators"][a] for a in pb.rollout.hand.hand_actuators]
     hand_joints = [_actuated_joint(m, a) for a in pb.composed.hand_act]
     fingers = list(pb.rollout.hand.hand_actuators)
-    hand = np.vstack([pb.rollout.start_ctrl[fingers], pb.rollout.ctrl[:, fingers]])
-    hand = np.vstack([hand, np.repeat(hand[-1:], T - len(hand), axis=0)])  # held while the arm stops
+    start = pb.rollout.hold_ctrl[fingers][None]
+    hand = np.vstack([np.repeat(start, 1 + pb.lead_steps, axis=0), pb.rollout.ctrl[:, fingers]])  # held while the arm leaves rest
+    hand = np.vstack([hand, np.repeat(hand[-1:], T - len(hand), axis=0)])  # and while it stops
     np.savez_compressed(
         tmp / "trajectory.npz",
         time=times,
@@ -205,8 +209,10 @@ def write(pb: Playback, out: Path, bundle) -> dict:
         "format_version": FORMAT_VERSION,
         "bundle": {"task_id": bundle.task_id, "robot": bundle.robot, "version": bundle.version, "build_key": bundle.manifest.get("build_key")},
         "control_dt": pb.rollout.dt,
+        "lead_points": pb.lead_steps,
         "episode_points": len(pb.solved.q),
         "stop_points": pb.stop_steps,
+        "episode_start": float(pb.lead_steps * pb.rollout.dt),
         "arm": {
             "name": arm.name,
             "joints": list(arm.joints),
