@@ -163,6 +163,29 @@ def test_the_hand_holds_its_pregrasp_over_the_lead_in(dmanus_bundle, hold_playba
     assert L >= 1 and np.max(moved) < 0.03
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("arm", ["franka", "ur5"])
+def test_each_arm_servo_is_critically_damped_for_what_it_carries(dmanus_bundle, arm):
+    """The replay's joint servos are damped as the bundle's arm-stiff wrist servos are
+    (``robots/wrist.py``): critically for the arm and hand at the ready posture, kv = 2 sqrt(kp
+    M_ii). Menagerie's UR5e damping is 2.3-5.4x that with D'Manus on the flange, and it halves
+    what the UR5 arm-stiff dmanus-crackerbox policy keeps of its success on the arm."""
+    import mujoco
+
+    from task_compiler.playback.arms import arm_spec
+    from task_compiler.playback.scene import Base, compose
+
+    c = compose(dmanus_bundle, arm, Base(0.6, 0.0, 0.0, np.pi))
+    m, d = c.model, mujoco.MjData(c.model)
+    d.qpos[c.arm_qpos] = arm_spec(arm).ready
+    mujoco.mj_forward(m, d)
+    M = np.zeros((m.nv, m.nv))
+    mujoco.mj_fullM(m, d, M)
+    kp, kv = m.actuator_gainprm[c.arm_act, 0], -m.actuator_biasprm[c.arm_act, 2]
+    zeta = kv / (2.0 * np.sqrt(kp * M[c.arm_dof, c.arm_dof]))
+    assert np.allclose(zeta, 1.0, rtol=1e-9), zeta
+
+
 def test_the_arm_stops_after_the_episode_within_its_torque():
     """A track that ends moving gets stop points after its last: the spline through them runs
     on along the track's last velocity and comes to rest, its torques (inverse dynamics, the hand

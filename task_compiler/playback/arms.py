@@ -10,9 +10,15 @@ Every number here is the arm maker's or a public model's, with its source beside
 - Panda servo stiffness: libfranka's ``setDefaultBehavior`` (examples_common.cpp) joint impedance
   3000, 3000, 3000, 2500, 2500, 2000, 2000 N m/rad; rotor inertia (armature 0.1 kg m^2) and joint
   damping (1 N m s/rad): MuJoCo Menagerie's ``franka_emika_panda/panda.xml``;
-- UR5 servo gains (kp 2000 / 500 N m/rad, kv 400 / 100 N m s/rad) and armature 0.1: MuJoCo
-  Menagerie's ``universal_robots_ur5e/ur5e.xml``; UR publishes no joint acceleration limit for the
-  CB3 UR5 (its URDF has none), so none is checked (the report gives the peak).
+- UR5 servo stiffness (kp 2000 / 500 N m/rad) and armature 0.1: MuJoCo Menagerie's
+  ``universal_robots_ur5e/ur5e.xml``; UR publishes no joint acceleration limit for the CB3 UR5
+  (its URDF has none), so none is checked (the report gives the peak);
+- servo damping (``kv`` None): critical for what each joint carries at the ready posture, the
+  hand included (2 sqrt(kp M_ii), ``scene.compose``), as the bundle's arm-stiff wrist servos are
+  damped (``robots/wrist.py``), on both arms. Menagerie's UR5e damping (kv 400 / 100 N m s/rad)
+  is 2.3-5.4x that with D'Manus on the flange; replayed with it, the UR5 arm-stiff
+  dmanus-crackerbox policy keeps 48 % of its floating success, critically damped 96 %
+  (docs/playback.md).
 
 The flange is the link a tool mounts on (the Panda's ``panda_link8``, the UR5's ``tool0``); the
 Panda's own gripper is removed.
@@ -84,12 +90,12 @@ ARMS: dict[str, ArmSpec] = {
         effort=(150.0, 150.0, 150.0, 28.0, 28.0, 28.0),
         acceleration=None,
         kp=(2000.0, 2000.0, 2000.0, 500.0, 500.0, 500.0),
-        kv=(400.0, 400.0, 400.0, 100.0, 100.0, 100.0),
+        kv=None,
         armature=0.1,
         damping=0.0,
         ready=(0.0, -1.571, 1.571, -1.571, -1.571, 0.0),
         branches=((0.0, -1.571, 1.571, -1.571, 1.571, 0.0),),
-        sources="URDF: example-robot-data 6.0.0; gains, armature: MuJoCo Menagerie ur5e.xml",
+        sources="URDF: example-robot-data 6.0.0; kp, armature: MuJoCo Menagerie ur5e.xml; kv: critical for the arm and hand at the ready posture",
     ),
 }
 

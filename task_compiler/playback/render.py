@@ -9,7 +9,8 @@ import numpy as np
 
 
 def render_replay(pb, path: Path, frames: int = 5, size: tuple[int, int] = (360, 270)) -> Path:
-    """``frames`` pictures of the replay side by side (the first at its start), from one free
+    """``frames`` pictures of the replay side by side (the first at its start, the last at the
+    episode's end: the stop after it is not drawn), from one free
     camera that keeps the arm's base and the hand's track in view."""
     from task_compiler.runtime.render import _renderer, save_png
     from task_compiler.train.diagnose import _label
@@ -18,7 +19,8 @@ def render_replay(pb, path: Path, frames: int = 5, size: tuple[int, int] = (360,
     model = c.model
     data = mujoco.MjData(model)
     qpos = pb.report.qpos
-    steps = sorted({int(s) for s in np.linspace(0, len(qpos) - 1, frames)})
+    end = pb.lead_steps + len(pb.solved.q) - 1  # the episode's last state (the stop after it not drawn)
+    steps = sorted({int(s) for s in np.linspace(0, min(end, len(qpos) - 1), frames)})
     track = pb.rollout.reached[:, :3, 3]
     base = np.array(c.base.as_list()[:3])
     pts = np.vstack([track, base[None]])
