@@ -65,6 +65,17 @@ def _ur5_stiff(stem: str) -> Case:
     return Case(stem, kept=run, wrist_arm="ur5", arms=("ur5",), retime=True, tcdm_start="rest", wrist_servo="arm")
 
 
+def _franka_stiff(stem: str) -> Case:
+    """The same as ``_ur5_stiff`` within the Panda's limits, stiffness and flange inertia, on
+    bundle schema 13 from its first leg: trained under a curriculum (10x to 1x over 1M steps)
+    from the task's unlimited policy."""
+    from bench_learn import Variant, run_name
+
+    task = stem.replace("_", "-")
+    v = Variant(wrist_arm="franka", tcdm_start="rest", retime=True, wrist_servo="arm", curriculum=(10.0, 1_000_000), init_from=f"fast-{task}")
+    return Case(stem, kept=run_name(task, "fast", v), wrist_arm="franka", arms=("franka",), retime=True, tcdm_start="rest", wrist_servo="arm")
+
+
 CASES = {
     "dmanus-crackerbox": Case("dmanus_crackerbox", kept="fast-dmanus-crackerbox"),
     "dmanus-crackerbox-compiler": Case("dmanus_crackerbox", fidelity="compiler", plan=True, wrist_arm="franka"),
@@ -84,6 +95,7 @@ CASES = {
     ),
     "dmanus-crackerbox-ur5-stiff-curriculum": _ur5_stiff("dmanus_crackerbox"),
     "dmanus-sim2real-ur5-stiff-curriculum": _ur5_stiff("dmanus_sim2real"),
+    "dmanus-sim2real-franka-stiff-curriculum": _franka_stiff("dmanus_sim2real"),
     "duck-lift": Case("duck_lift", kept="fast-fixedlr-duck-lift"),
     "banana-pass1-leap": Case("banana_pass1", robot="leap", plan=True, wrist_arm="franka"),
 }
@@ -142,6 +154,7 @@ LABELS = {
         "speeding up within what the UR5 gives the hand, as stiff and heavy as its flange, retimed, curriculum)"
     ),
     "dmanus-sim2real-ur5-stiff-curriculum": "dmanus-sim2real (the same)",
+    "dmanus-sim2real-franka-stiff-curriculum": "dmanus-sim2real (the same within the Panda's limits, stiffness and flange inertia, schema 13 from the first leg)",
     "duck-lift": "duck-lift (Adroit)",
     "banana-pass1-leap": "banana-pass1 onto LEAP (compiler profile, planned, palm-back)",
 }
