@@ -228,6 +228,34 @@ def test_the_arm_stops_after_the_episode_within_its_torque():
     assert len(near) < len(tail) and near[:, 3].max() <= q[-1, 3] + 0.06 + 1e-12 and np.array_equal(near[-1], near[-2])
 
 
+def test_the_stop_keeps_to_the_joints_accelerations_and_past_a_still_joint_at_its_margin():
+    """Where the arm has joint acceleration limits (the Panda's, Franka's FCI), the stop after the
+    episode decelerates within them; a still joint the track leaves at the edge of its margin
+    (the IK's position limit is approached, not met) does not cut the stop to one step
+    (``replay.STOP_SLACK``): cut so, the Panda arm-stiff dmanus-sim2real policy's stop asked joint
+    4 for 1.08x its acceleration limit."""
+    from task_compiler.playback.arms import arm_spec
+    from task_compiler.playback.ik import JOINT_MARGIN
+    from task_compiler.playback.replay import sampled, stop_points
+    from task_compiler.playback.scene import arm_ik_model
+
+    arm = arm_spec("franka")
+    m = arm_ik_model(arm, np.eye(4))
+    dt, accel = 0.04, np.array(arm.acceleration)
+    q = np.repeat(np.array(arm.ready)[None], 10, axis=0)
+    q[:, 3] += np.arange(-9, 1) * dt * 1.5  # 1.5 rad/s on joint 4
+    q[:, 1] = m.jnt_range[1, 0] + JOINT_MARGIN + 1e-6  # joint 2 at its margin's edge,
+    q[-1, 1] -= 1e-7  # still, all but (2.5e-6 rad/s toward its range)
+
+    def peak(stop):
+        _, _, acc = sampled(np.vstack([q, stop]), dt, 10)
+        return np.max(np.abs(acc[90:]) / accel)
+
+    stop = stop_points(m, np.array(arm.effort), q, dt, 0.5, JOINT_MARGIN, accel)
+    assert len(stop) > 3 and peak(stop) <= 1.0
+    assert peak(stop_points(m, np.array(arm.effort), q, dt, 0.5, JOINT_MARGIN)) > 1.0  # by torque alone the stop is harder
+
+
 @pytest.mark.slow
 def test_given_base_out_of_reach_is_reported(dmanus_bundle):
     """A base 3 m away cannot reach the track: the IK's error says so (never hidden)."""

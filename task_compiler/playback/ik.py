@@ -188,7 +188,7 @@ def torque_demand(model: mujoco.MjModel, arm: ArmSpec, q: np.ndarray, dt: float,
     if len(q) < 2:
         return gravity_torque(model, arm, q)
     eff = np.array(arm.effort)
-    pos, vel, acc = sampled(control_points(model, eff, q, dt, ACCEL_SHARE, JOINT_MARGIN)[0], dt, per_step)
+    pos, vel, acc = sampled(control_points(model, eff, q, dt, ACCEL_SHARE, JOINT_MARGIN, arm.acceleration)[0], dt, per_step)
     d = mujoco.MjData(model)
     n = len(eff)
     worst = 0.0

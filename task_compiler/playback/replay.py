@@ -87,14 +87,20 @@ def knots(q: np.ndarray) -> np.ndarray:
     return p
 
 
-def stop_points(model: mujoco.MjModel, effort: np.ndarray, q: np.ndarray, dt: float, share: float, margin: float = 0.0) -> np.ndarray:
+#: how far into its margin the stop after the episode may run a joint [rad] (``stop_points``)
+STOP_SLACK = 1e-3
+
+
+def stop_points(model: mujoco.MjModel, effort: np.ndarray, q: np.ndarray, dt: float, share: float, margin: float = 0.0, accel: np.ndarray | None = None) -> np.ndarray:
     """(S, n) points after the trajectory ``q``'s last, ``dt`` apart, that bring the arm from the
     track's last velocity (its last step over dt) to rest at a constant deceleration, the point
     of rest twice, so that the spline with them (``sampled``) ends at rest with no more than
     ``share`` of each joint's torque spent on it: the stop's torques M a (``model`` the arm with the hand, ``arm_ik_model``, at the last
-    point) within ``share`` of each joint's ``effort`` less the torque that holds it up there.
-    Shorter, and harder, where a joint would run within ``margin`` of its range: the stop's
-    travel v T / 2 stays inside. Empty where the track ends at rest (the arm's IK leaves it
+    point) within ``share`` of each joint's ``effort`` less the torque that holds it up there,
+    and its deceleration within ``share`` of the joint's acceleration limit ``accel`` where the arm
+    has one (the Panda's; the spline reaches 1.5x it at the stop's first point). Shorter, and
+    harder, where a joint would run within ``margin`` of its range: the stop's travel v T / 2
+    stays outside it (``STOP_SLACK`` past it at most). Empty where the track ends at rest (the arm's IK leaves it
     there, or it held still); never longer than the track."""
     n = q.shape[1]
     if len(q) < 2:
@@ -109,11 +115,16 @@ def stop_points(model: mujoco.MjModel, effort: np.ndarray, q: np.ndarray, dt: fl
     held = room > 0  # a joint that cannot hold the arm there is past its limit whatever the stop (the report says so)
     # the stop's length [s] at the deceleration v / span (the B-spline through the points decelerates at it, ``sampled``)
     span = float(np.max(np.abs(M[:n, :n] @ v)[held] / room[held], initial=0.0))
+    if accel is not None:
+        span = max(span, float(np.max(np.abs(v) / (share * np.asarray(accel, dtype=float)))))
     steps = min(int(np.ceil(span / dt - 1e-9)), len(q))  # never longer than the track itself
     if steps == 0:
         return np.zeros((0, n))
     lo, hi = np.where(model.jnt_limited[:n].astype(bool), model.jnt_range[:n].T, [[-np.inf] * n, [np.inf] * n])
-    room = np.where(v > 0, hi - margin - q[-1], q[-1] - lo - margin)  # how far each joint may run on
+    # how far each joint may run on: to its margin, or STOP_SLACK where the track left it at the
+    # margin's edge (the IK's position limit is approached, not met: a still joint there would
+    # otherwise cut the stop to one step)
+    room = np.maximum(np.where(v > 0, hi - margin - q[-1], q[-1] - lo - margin), STOP_SLACK)
     moving = np.abs(v) > 1e-12
     if moving.any():  # the travel v T / 2 within it
         steps = max(1, min(steps, int(np.floor(np.min(2 * np.maximum(room[moving], 0.0) / np.abs(v[moving])) / dt + 1e-9))))
@@ -138,11 +149,11 @@ def lead_points(q: np.ndarray) -> np.ndarray:
     return np.repeat(q[:1], LEAD_STEPS, axis=0)
 
 
-def control_points(model: mujoco.MjModel, effort: np.ndarray, q: np.ndarray, dt: float, share: float, margin: float = 0.0) -> tuple[np.ndarray, int, int]:
+def control_points(model: mujoco.MjModel, effort: np.ndarray, q: np.ndarray, dt: float, share: float, margin: float = 0.0, accel: np.ndarray | None = None) -> tuple[np.ndarray, int, int]:
     """The arm's control points for the IK's ``q`` (T, n): the lead-in (``lead_points``), ``q``,
-    then the stop after it (``stop_points``; ``model``, ``effort``, ``share`` and ``margin`` as
-    there). Returns the (L + T + S, n) points, L and S."""
-    lead, stop = lead_points(q), stop_points(model, effort, q, dt, share, margin)
+    then the stop after it (``stop_points``; ``model``, ``effort``, ``share``, ``margin`` and
+    ``accel`` as there). Returns the (L + T + S, n) points, L and S."""
+    lead, stop = lead_points(q), stop_points(model, effort, q, dt, share, margin, accel)
     return np.vstack([lead, q, stop]), len(lead), len(stop)
 
 

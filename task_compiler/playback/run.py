@@ -163,7 +163,7 @@ def playback(
     ik_model = ik_models[length]
     solved = solve_track(ik_model, spec, base, poses, ro.dt, q0=np.array(q0))
     # from rest before the episode, to rest after it
-    arm_q, lead, _ = control_points(ik_model, np.array(spec.effort), solved.q, ro.dt, ACCEL_SHARE, JOINT_MARGIN)
+    arm_q, lead, _ = control_points(ik_model, np.array(spec.effort), solved.q, ro.dt, ACCEL_SHARE, JOINT_MARGIN, spec.acceleration)
     q_start, q = arm_q[0], arm_q[1:]
     c = compose(bundle, arm, base, length, kind)
     if ro.task_draw is not None:  # the box this episode drew (dmanus-sim2real), in the composed scene too
