@@ -178,17 +178,24 @@ def gravity_torque(model: mujoco.MjModel, arm: ArmSpec, q: np.ndarray) -> float:
     return worst
 
 
+def playback_points(model: mujoco.MjModel, arm: ArmSpec, q: np.ndarray, dt: float) -> tuple[np.ndarray, int, int]:
+    """The control points the arm plays for the IK's frames ``q`` (``replay.control_points``):
+    the lead-in from rest, the frames, and the stop within ``ACCEL_SHARE`` of ``arm``'s torques
+    and accelerations, clear of ``JOINT_MARGIN``; ``model`` the arm with the hand
+    (``arm_ik_model``). Returns the points, L and S."""
+    return control_points(model, np.array(arm.effort), q, dt, ACCEL_SHARE, JOINT_MARGIN, arm.acceleration)
+
+
 def torque_demand(model: mujoco.MjModel, arm: ArmSpec, q: np.ndarray, dt: float, per_step: int = 4) -> float:
     """The largest share of a joint's torque limit that moving along ``q`` (T, n), a frame each
     ``dt``, takes: the arm's inverse dynamics (gravity, inertia and Coriolis, the hand carried as
     ``arm_ik_model``'s load) along the spline the replay runs through the frames, with the
-    lead-in before them and the stop after them (``control_points``), ``per_step``
-    points per control step. No contact
-    is counted."""
+    lead-in before them and the stop after them (``playback_points``), ``per_step`` points per
+    control step. No contact is counted."""
     if len(q) < 2:
         return gravity_torque(model, arm, q)
     eff = np.array(arm.effort)
-    pos, vel, acc = sampled(control_points(model, eff, q, dt, ACCEL_SHARE, JOINT_MARGIN, arm.acceleration)[0], dt, per_step)
+    pos, vel, acc = sampled(playback_points(model, arm, q, dt)[0], dt, per_step)
     d = mujoco.MjData(model)
     n = len(eff)
     worst = 0.0

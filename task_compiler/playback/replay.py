@@ -127,7 +127,7 @@ def stop_points(model: mujoco.MjModel, effort: np.ndarray, q: np.ndarray, dt: fl
     room = np.maximum(np.where(v > 0, hi - margin - q[-1], q[-1] - lo - margin), STOP_SLACK)
     moving = np.abs(v) > 1e-12
     if moving.any():  # the travel v T / 2 within it
-        steps = max(1, min(steps, int(np.floor(np.min(2 * np.maximum(room[moving], 0.0) / np.abs(v[moving])) / dt + 1e-9))))
+        steps = max(1, min(steps, int(np.floor(np.min(2 * room[moving] / np.abs(v[moving])) / dt + 1e-9))))
     T = steps * dt
     t = dt * np.arange(1, steps + 1)[:, None]
     stop = q[-1] + v * (t - t**2 / (2 * T))
@@ -140,7 +140,8 @@ LEAD_STEPS = 1
 
 def lead_points(q: np.ndarray) -> np.ndarray:
     """(L, n) points before the trajectory ``q``'s first: that point again, ``LEAD_STEPS`` times,
-    the lead-in over which the arm leaves rest while the hand holds its start targets. The
+    the lead-in over which the arm leaves rest while the hand holds its pre-grasp
+    (``Rollout.hold_ctrl``). The
     B-spline through them (``knots``, ``sampled``) starts at rest at zero acceleration and reaches
     the first step's d / dt^2 (d = q1 - q0) where, from rest straight into the episode, the
     spline's first segment starts at 4 d / dt^2: the one step past the torque limits on the UR5
@@ -191,8 +192,8 @@ def replay(
 ) -> ReplayReport:
     """Drive ``c`` with the arm's joint targets ``q`` (L + T + S, n: the ``lead_steps`` points of
     the lead-in, ``lead_points``, the episode's T, then its S stop points, ``stop_points``) from
-    ``q_start`` and the hand's servo targets of the rollout (its start targets held through the
-    lead-in, its last through the stop), from the rollout's start state (the arm at ``q_start``,
+    ``q_start`` and the hand's servo targets of the rollout (the fingers held where they start,
+    ``Rollout.hold_ctrl``, through the lead-in, its last targets through the stop), from the rollout's start state (the arm at ``q_start``,
     at rest). The lead-in's torques and speeds count with the episode's.
     ``targets``: the root body's target poses (T, 4, 4), whose steps alone are tracked and scored
     (the stop's torques and speeds are measured too); ``index``: the bundle model's
@@ -229,6 +230,7 @@ def replay(
     try:
         for k in range(len(q)):
             e = k - lead_steps  # the episode's step (negative: the lead-in)
+            part = int(e >= len(targets))  # the lead-in and the episode, or the stop after it
             # the hand's targets held over the control step (the fingers held where they start
             # while the arm leaves rest, its last after the episode while the arm stops), the arm's along the spline
             d.ctrl[c.hand_act] = ro.hold_ctrl[fingers] if e < 0 else ro.ctrl[min(e, len(ro.ctrl) - 1), fingers]
@@ -242,7 +244,6 @@ def replay(
                 m.actuator_forcerange[c.arm_act, 0] = -effort - comp
                 m.actuator_forcerange[c.arm_act, 1] = effort - comp
                 mujoco.mj_step(m, d)
-                part = int(e >= len(targets))  # the lead-in and the episode, or the stop after it
                 np.maximum(peaks[part, 0], np.abs(d.qvel[c.arm_dof]), out=peaks[part, 0])
                 # the arm's joint torque asked for: its servo's, unclamped, and what compensates the load
                 asked = gain * d.ctrl[c.arm_act] + bias[:, 0] + bias[:, 1] * d.actuator_length[c.arm_act] + bias[:, 2] * d.actuator_velocity[c.arm_act]

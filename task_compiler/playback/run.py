@@ -13,11 +13,11 @@ import numpy as np
 
 from task_compiler.bundle.index import SceneIndex
 from task_compiler.bundle.schema import mount as mount_of
-from task_compiler.constants import ACCEL_SHARE, ADAPTER_LENGTHS
+from task_compiler.constants import ADAPTER_LENGTHS
 from task_compiler.errors import TaskCompilerError
 from task_compiler.playback.arms import arm_spec, start_postures
-from task_compiler.playback.ik import JOINT_MARGIN, Solved, choose, place_base, reaches_clear, solve_track
-from task_compiler.playback.replay import ReplayReport, composed_states, control_points, knot_velocities, knots, replay, sampled
+from task_compiler.playback.ik import Solved, choose, place_base, playback_points, reaches_clear, solve_track
+from task_compiler.playback.replay import ReplayReport, composed_states, knot_velocities, knots, replay, sampled
 from task_compiler.playback.rollout import Rollout, roll_out
 from task_compiler.playback.scene import Base, Composed, arm_contacts, arm_ik_model, compose, hand_load, hand_root
 from task_compiler.robots.spec import check_mount
@@ -56,14 +56,14 @@ class Playback:
     velocity: np.ndarray  # (.., n) rad/s of the exported trajectory's spline at every physics step
     acceleration: np.ndarray  # (.., n) rad/s^2, the same
     knot_velocity: np.ndarray  # (L + T + 1 + S, n) rad/s at its points (``replay.knot_velocities``)
+    arm_q: np.ndarray  # (L + T + 1 + S, n) the exported points: the L of the lead-in (``replay.lead_points``), the IK's (``solved.q``), then the S stop points (``replay.stop_points``)
+    lead_steps: int  # L: the control periods the arm leaves rest in before the episode
     branch: int = 0  # the start posture's index in ``start_postures(arm)``: its IK branch
-    arm_q: np.ndarray | None = None  # (L + T + 1 + S, n) the exported points: the L of the lead-in (``replay.lead_points``), the IK's (``solved.q``), then the S stop points (``replay.stop_points``)
-    lead_steps: int = 0  # L: the control periods the arm leaves rest in before the episode
 
     @property
     def stop_steps(self) -> int:
         """The points after the episode that bring the arm to rest."""
-        return 0 if self.arm_q is None else len(self.arm_q) - len(self.solved.q) - self.lead_steps
+        return len(self.arm_q) - len(self.solved.q) - self.lead_steps
 
     def summary(self) -> dict:
         arm = self.composed.arm
@@ -163,14 +163,14 @@ def playback(
     ik_model = ik_models[length]
     solved = solve_track(ik_model, spec, base, poses, ro.dt, q0=np.array(q0))
     # from rest before the episode, to rest after it
-    arm_q, lead, _ = control_points(ik_model, np.array(spec.effort), solved.q, ro.dt, ACCEL_SHARE, JOINT_MARGIN, spec.acceleration)
+    arm_q, lead, _ = playback_points(ik_model, spec, solved.q, ro.dt)
     q_start, q = arm_q[0], arm_q[1:]
     c = compose(bundle, arm, base, length, kind)
     if ro.task_draw is not None:  # the box this episode drew (dmanus-sim2real), in the composed scene too
         ro.task_draws.apply(c.model, ro.task_draw, c.model.geom(ro.task_draw["geom"]).id)
     rep = replay(c, ro, q, q_start, targets, bm, SceneIndex.of(bm, bundle.manifest), int(bundle.manifest["control"]["substeps"]), ro.ref_com, lead)
     _, vel, acc = sampled(arm_q, ro.dt, int(bundle.manifest["control"]["substeps"]))
-    return Playback(ro, solved, c, rep, rows, track, vel, acc, knot_velocities(arm_q, ro.dt), start_postures(spec).index(q0), arm_q, lead)
+    return Playback(ro, solved, c, rep, rows, track, vel, acc, knot_velocities(arm_q, ro.dt), arm_q, lead, start_postures(spec).index(q0))
 
 
 def write(pb: Playback, out: Path, bundle) -> dict:
@@ -181,8 +181,7 @@ def write(pb: Playback, out: Path, bundle) -> dict:
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
     arm = pb.composed.arm
-    control = pb.solved.q if pb.arm_q is None else pb.arm_q
-    points = knots(control)  # where the arm passes: the B-spline through the IK's points
+    points = knots(pb.arm_q)  # where the arm passes: the B-spline through the IK's points
     T = len(points)
     times = np.arange(T) * pb.rollout.dt
     vel = pb.knot_velocity
@@ -198,7 +197,7 @@ def write(pb: Playback, out: Path, bundle) -> dict:
         time=times,
         arm_q=points,
         arm_qd=vel,
-        ik_q=control,
+        ik_q=pb.arm_q,
         hand_targets=hand,
         wrist_target=np.concatenate([pb.rollout.reached[:1], pb.rollout.commanded if pb.track == "commanded" else pb.rollout.reached[1:]]),
         replay_arm_q=pb.report.arm_qpos,
