@@ -186,6 +186,47 @@ def test_each_arm_servo_is_critically_damped_for_what_it_carries(dmanus_bundle, 
     assert np.allclose(zeta, 1.0, rtol=1e-9), zeta
 
 
+def test_the_wrist_acceleration_keeps_to_the_makers_joint_acceleration_limits(dmanus_bundle):
+    """The Panda's flange acceleration with D'Manus (schema 14): along the worst direction its
+    joints' accelerations J^+ alpha reach one joint's published limit exactly and along the axes
+    and random directions pass none; its torques alone would allow more (schema 13's figure), and
+    the UR5, with no published limit, keeps that figure."""
+    from task_compiler.playback.arms import arm_spec
+    from task_compiler.playback.scene import at_posture, carrying, flange_acceleration
+
+    m0 = mujoco.MjModel.from_xml_path(str(dmanus_bundle.scene_path))
+    manifest = dmanus_bundle.manifest
+    lin, ang = flange_acceleration("franka", m0, manifest)
+    arm = arm_spec("franka")
+    m = carrying(arm, m0, manifest)
+    n = len(arm.joints)
+    d, J = at_posture(m, arm, arm.ready)
+    P, acc = np.linalg.pinv(J), np.array(arm.acceleration)
+    M = np.zeros((m.nv, m.nv))
+    mujoco.mj_fullM(m, d, M)
+    room = np.array(arm.effort) - np.abs(d.qfrc_bias[:n])
+    by_torque = np.min(room / np.linalg.norm((M[:n, :n] @ P)[:, :3], axis=1))
+    assert lin < 0.5 * by_torque  # 2.33 against 5.44 m/s^2
+    rng = np.random.default_rng(0)
+    for i, cap in ((slice(0, 3), lin), (slice(3, 6), ang)):
+        j = int(np.argmin(acc / np.linalg.norm(P[:, i], axis=1)))
+        worst = np.zeros(6)
+        worst[i] = P[j, i] / np.linalg.norm(P[j, i])
+        assert np.max(np.abs(P @ (cap * worst)) / acc) <= 1.0 + 1e-9
+        for e in [*np.eye(3), *rng.normal(size=(20, 3))]:
+            alpha = np.zeros(6)
+            alpha[i] = cap * e / np.linalg.norm(e)
+            assert np.max(np.abs(P @ alpha) / acc) <= 1.0 + 1e-9
+    assert abs(P[1, :3] @ (lin * P[1, :3] / np.linalg.norm(P[1, :3]))) == pytest.approx(7.5)  # panda_joint2's
+    ur5 = arm_spec("ur5")
+    mu = carrying(ur5, m0, manifest)
+    du, Ju = at_posture(mu, ur5, ur5.ready)
+    Mu = np.zeros((mu.nv, mu.nv))
+    mujoco.mj_fullM(mu, du, Mu)
+    roomu = np.array(ur5.effort) - np.abs(du.qfrc_bias[:6])
+    assert flange_acceleration("ur5", m0, manifest)[0] == pytest.approx(np.min(roomu / np.linalg.norm((Mu[:6, :6] @ np.linalg.pinv(Ju))[:, :3], axis=1)))
+
+
 def test_the_arm_stops_after_the_episode_within_its_torque():
     """A track that ends moving gets stop points after its last: the spline through them runs
     on along the track's last velocity and comes to rest, its torques (inverse dynamics, the hand

@@ -31,7 +31,10 @@ def hands(reference_data, monkeypatch) -> Path:
 )
 def test_builtin_hands_load_on_our_wrist(hands, name, nu, neq, fixed):
     r = get_robot(name)
-    m = r.build().compile()
+    spec = r.build()
+    m = spec.compile()
+    written = mujoco.MjModel.from_xml_string(spec.to_xml())  # what a bundle's scene.xml holds: the compile checks the model the runtime steps
+    assert np.allclose(m.body_mass, written.body_mass) and np.allclose(m.body_inertia, written.body_inertia)
     assert (m.nu, m.neq) == (nu, neq) and r.wrist_joints == ("ARTx", "ARTy", "ARTz", "ARRx", "ARRy", "ARRz")
     assert len(r.finger_joints) == nu - 6 and r.nq == nu
     assert r.mount == ("palm-back" if name == "leap" else "axial")  # from the hand spec

@@ -52,6 +52,10 @@ v13: adds ``accel_m_s2``, ``angular_accel_rad_s2``, ``accel_share`` and ``accel_
     ``accel_share`` (the slides' change over ``accel_m_s2`` dt^2 plus the hinges' over
     ``angular_accel_rad_s2`` dt^2; ``stepping.rate_limit``). v8-v12 bundles read unchanged
     (absent: no acceleration limit).
+v14: ``accel_m_s2`` and ``angular_accel_rad_s2`` also keep within the arm's joint acceleration
+    limits where its maker gives them (``ArmSpec.acceleration``, the Panda's; ``accel_from`` says
+    so): the flange accelerations whose joint accelerations J^+ alpha reach one of them. The
+    layout is v13's; v13 bundles read unchanged (their bounds from the torques alone).
 """
 
 from __future__ import annotations
@@ -62,8 +66,8 @@ from task_compiler.constants import FIDELITIES  # noqa: F401 - named once there,
 from task_compiler.errors import BundleError
 
 #: The one schema version constant. Readers accept SUPPORTED_SCHEMAS.
-SCHEMA_VERSION = 13
-SUPPORTED_SCHEMAS = (1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13)
+SCHEMA_VERSION = 14
+SUPPORTED_SCHEMAS = (1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14)
 OBJECT_KINDS = ("free", "articulated")
 
 MANIFEST = "manifest.json"

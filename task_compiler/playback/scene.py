@@ -307,7 +307,10 @@ def flange_acceleration(arm_name: str, model: mujoco.MjModel, manifest: dict, wh
     must stay within each joint's effort less the torque that holds the arm and hand up there.
     Along a unit direction e the largest |alpha| is min_j room_j / |(M J^+ e)_j|, and over every
     direction min_j room_j / |row j| (a row's own direction is the worst for that joint): for a
-    translation the rows of M J^+'s first three columns, for a rotation its last three."""
+    translation the rows of M J^+'s first three columns, for a rotation its last three. Where the
+    maker limits the joints' accelerations (``ArmSpec.acceleration``: the Panda's) the same holds
+    of J^+ alpha against them, and the smaller of the two is kept (the Panda with D'Manus: 2.33
+    m/s^2 from panda_joint2's 7.5 rad/s^2 against 5.44 from its torques)."""
     arm = arm_spec(arm_name)
     root = model.body(hand_root(model, manifest, where).body).id
     m = carrying(arm, model, manifest, where)
@@ -322,7 +325,11 @@ def flange_acceleration(arm_name: str, model: mujoco.MjModel, manifest: dict, wh
         hand = f"this {manifest['robot']['name']} hand ({hand_load(model, root)[0]:.2f} kg)"
         why = f"the {arm.name} cannot hold {hand} at its ready posture: {arm.joints[j]} needs {abs(d.qfrc_bias[j]):.1f} of its {arm.effort[j]:g} N m"
         raise BundleError(why, where=where, fix="compile for a stronger arm (--wrist-arm ur5), or the wrist unlimited (--wrist-arm none)")
-    return float(np.min(room / np.linalg.norm(A[:, :3], axis=1))), float(np.min(room / np.linalg.norm(A[:, 3:], axis=1)))
+    lin, ang = np.min(room / np.linalg.norm(A[:, :3], axis=1)), np.min(room / np.linalg.norm(A[:, 3:], axis=1))
+    if arm.acceleration is not None:
+        P, acc = np.linalg.pinv(J), np.array(arm.acceleration)
+        lin, ang = min(lin, np.min(acc / np.linalg.norm(P[:, :3], axis=1))), min(ang, np.min(acc / np.linalg.norm(P[:, 3:], axis=1)))
+    return float(lin), float(ang)
 
 
 @dataclass

@@ -292,7 +292,6 @@ def build(hs: HandSpec) -> object:
     mujoco.mju_quat2Mat(rm, mq)
     rm = rm.reshape(3, 3)
     mount = spec.worldbody.add_body(name="mount", pos=list(MOUNT_POS), quat=mq.tolist())
-    mount.mass, mount.inertia = 1.0, [0.005, 0.005, 0.005]
     for k, (name, rng) in enumerate(zip(WRIST_JOINTS, WRIST_RANGES)):
         axis = [0.0, 0.0, 0.0]
         axis[k % 3] = 1.0

@@ -28,8 +28,12 @@ The targets speed up no faster than the same arm can accelerate the bundle's han
 (``WristLimits.with_acceleration``, computed at compile from the arm's URDF and the compiled
 hand: ``playback/scene.flange_acceleration``): each control step the slide targets' change of
 step over ``accel`` dt^2 plus the hinge targets' over ``angular_accel`` dt^2 stays within
-``accel_share`` (``ACCEL_SHARE``, 0.5; bundles of schema 13). An arm that cannot even hold the
-hand at its ready posture (the Panda under Adroit's hand and forearm) is refused at compile.
+``accel_share`` (``ACCEL_SHARE``, 0.5; bundles of schema 13). Where the arm's maker limits its
+joints' accelerations (the Panda's), the bound is also within those (schema 14): the Panda's
+torques accelerate D'Manus's hand at 5.44 m/s^2, its panda_joint2 at 7.5 rad/s^2 allows 2.33, and
+a policy trained on the first bound had playback's IK frames ask that joint for 1.51x its limit.
+An arm that cannot even hold the hand at its ready posture (the Panda under Adroit's hand and
+forearm) is refused at compile.
 
 The servos' stiffness can stand for the arm too (``--wrist-servo arm``, ``[control] wrist_servo``):
 each slide servo gets ``WristServo.kp_slide`` [N/m] and each hinge ``kp_hinge`` [N m/rad], the
@@ -172,7 +176,10 @@ class WristLimits:
         return replace(self, accel=round(a, 4), angular_accel=round(w, 4))
 
 
-_ACCEL_FROM = "the arm's joint torques (URDF effort less gravity) over its mass matrix with the bundle's hand, at the ready posture, smallest over every direction"
+_ACCEL_FROM = (
+    "the arm's joint torques (URDF effort less gravity) over its mass matrix with the bundle's hand, "
+    "and its joints' acceleration limits where the maker gives them, at the ready posture, smallest over every direction"
+)
 
 
 _DERIVED = (
