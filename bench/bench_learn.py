@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import argparse
 import hashlib
+import json
 import os
 import shutil
 import tempfile
@@ -125,6 +126,24 @@ def keep_run(out: Path, kept: Path) -> None:
     shutil.rmtree(old, ignore_errors=True)
 
 
+def same_bundle(out: Path, bundle: Path) -> None:
+    """Refuse to go on with a run folder whose newest checkpoint was trained on another bundle
+    than ``bundle`` (its JSON's ``bundle.build_key``): a kept copy from before a schema change would
+    otherwise be scored and recorded as the current bundle's run (``train --resume`` refuses it
+    too, but a run already at its steps trains no more)."""
+    from task_compiler.bundle.schema import MANIFEST
+    from task_compiler.errors import TaskCompilerError
+
+    if not (newest := window(out, 1)):
+        return
+    meta = newest[0].with_suffix(".json")
+    trained = json.loads(meta.read_text()).get("bundle", {}).get("build_key") if meta.is_file() else None
+    if trained is not None and trained != json.loads((bundle / MANIFEST).read_text())["build_key"]:
+        raise TaskCompilerError(
+            f"the run's checkpoint was trained on another bundle than {bundle}", where=meta, fix="move the run folder (and its kept copy under --keep) aside to train it anew on this bundle"
+        )
+
+
 def restore_run(kept: Path, out: Path) -> bool:
     """Seed a run folder that holds no checkpoint from a kept copy; True when it did."""
     if window(out, 1) or not window(kept, 1):
@@ -205,6 +224,7 @@ def run(
     init = init_checkpoint(v.init_from, work, keep) if v.init_from else None
     if keep is not None and restore_run(keep / name, out):
         print(f"{task}: run folder {out} seeded from the kept copy {keep / name}", flush=True)
+    same_bundle(out, bundle)
     t0 = time.perf_counter()
     # a run left in --work (stopped by its budget or the session) continues from its newest checkpoint
     start = checkpoint_steps(newest[0]) if (newest := window(out, 1)) else 0

@@ -47,6 +47,29 @@ def test_keep_copies_the_newest_checkpoint_and_logs_and_restores_them(tmp_path):
     assert not bl.restore_run(tmp_path / "nothing", tmp_path / "other")
 
 
+def test_a_run_trained_on_another_bundle_is_refused(tmp_path):
+    """A run folder (or its kept copy) from another bundle, a schema change's for one, is not
+    scored as this bundle's run."""
+    import bench_learn as bl
+
+    from task_compiler.errors import TaskCompilerError
+
+    bundle = tmp_path / "bundle"
+    bundle.mkdir()
+    (bundle / "manifest.json").write_text(json.dumps({"schema_version": 14, "build_key": "new"}))
+    out = tmp_path / "runs" / "t"
+    _fake_run(out, [250_000, 500_000])
+    bl.same_bundle(out, bundle)  # no bundle recorded: nothing to compare
+    for n, key in ((250_000, "new"), (500_000, "old")):
+        (out / "checkpoints" / f"ppo_{n}_steps.json").write_text(json.dumps({"steps": n, "bundle": {"build_key": key}}))
+    with pytest.raises(TaskCompilerError, match="trained on another bundle") as e:
+        bl.same_bundle(out, bundle)
+    assert "ppo_500000_steps.json" in str(e.value.where) and "aside" in e.value.fix
+    (out / "checkpoints" / "ppo_500000_steps.json").write_text(json.dumps({"steps": 500_000, "bundle": {"build_key": "new"}}))
+    bl.same_bundle(out, bundle)
+    bl.same_bundle(tmp_path / "none", bundle)
+
+
 def test_window_takes_the_newest_checkpoints_and_its_line_averages_them(tmp_path):
     import bench_learn as bl
 
