@@ -482,6 +482,28 @@ def test_the_base_search_tries_each_branch_of_the_arms_ik():
     assert chosen == base and {r["branch"] for r in rows} == {0, 1} and q0 in start_postures(spec)
 
 
+def test_the_torque_demand_counts_no_contact_of_the_arms_own_hulls():
+    """At joint 6's low end the Panda's link5 hull reaches into link7's (a contact in the arm's
+    model as MuJoCo imports it): the torque of holding the hand there is gravity's alone, as at
+    any other posture (the IK's model has its contacts off; the composed scene excludes those
+    pairs)."""
+    from task_compiler.playback.arms import arm_mjspec, arm_spec
+    from task_compiler.playback.ik import gravity_torque, torque_demand
+    from task_compiler.playback.scene import arm_ik_model
+
+    spec = arm_spec("franka")
+    q = np.array(spec.ready, dtype=float)
+    q[5] = -0.0175  # joint 6 at its lower limit
+    bare = arm_mjspec("franka").compile()
+    d = mujoco.MjData(bare)
+    d.qpos[:7] = q
+    mujoco.mj_forward(bare, d)
+    assert d.ncon > 0 and min(d.contact[i].dist for i in range(d.ncon)) < -0.005  # the hulls 7 mm into each other
+    model = arm_ik_model(spec, np.eye(4), (3.6, np.array([0.0, 0.0, 0.1]), 0.05 * np.eye(3)))
+    still = np.repeat(q[None], 5, axis=0)
+    assert torque_demand(model, spec, still, 0.04) == pytest.approx(gravity_torque(model, spec, still), rel=1e-6)
+
+
 def test_the_base_search_counts_the_torque_of_moving_the_hand_and_prefers_an_arm_clear_of_it():
     """``torque_demand`` is the arm's inverse dynamics along the replay's spline: at rest it is the
     gravity share, and a hand swung fast asks for more than the joints have; ``choose`` takes a

@@ -265,8 +265,13 @@ def arm_ik_model(arm: ArmSpec, mount: np.ndarray, load: tuple[float, np.ndarray,
     """The arm alone, its base at the origin, with a site where the hand's root body sits and,
     given ``load`` (``hand_load``), the hand there as one rigid body of its mass and inertia (for
     the torques that hold it up and move it); ``mount`` is the hand's place on the flange
-    (``with_adapter`` for a spacer of ``adapter`` m, whose body is added)."""
+    (``with_adapter`` for a spacer of ``adapter`` m, whose body is added). Its contacts are off:
+    the model is for kinematics and torques (``ik.torque_demand``'s inverse dynamics), and the
+    composed scene, which holds what the arm could touch, counts contacts (``arm_contacts``); on,
+    the hulls of the Panda's link5 and link7, 5.2 mm into each other at some postures, added
+    their contact force to the torques (22.9x the limits along a track that takes 1.02x)."""
     s = arm_mjspec(arm.name)
+    s.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
     fl = s.body(arm.flange)
     add_adapter(fl, adapter)
     fl.add_site(name=MOUNT_SITE, pos=mount[:3, 3], quat=_mat_quat(mount[:3, :3]))
