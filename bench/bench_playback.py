@@ -67,8 +67,9 @@ def _ur5_stiff(stem: str) -> Case:
 
 def _franka_stiff(stem: str) -> Case:
     """The same as ``_ur5_stiff`` within the Panda's limits, stiffness and flange inertia, on
-    bundle schema 13 from its first leg: trained under a curriculum (10x to 1x over 1M steps)
-    from the task's unlimited policy."""
+    bundle schema 14 from its first leg (the wrist's acceleration within the Panda's joint
+    acceleration limits): trained under a curriculum (10x to 1x over 1M steps) from the task's
+    unlimited policy."""
     from bench_learn import Variant, run_name
 
     task = stem.replace("_", "-")
@@ -95,6 +96,7 @@ CASES = {
     ),
     "dmanus-crackerbox-ur5-stiff-curriculum": _ur5_stiff("dmanus_crackerbox"),
     "dmanus-sim2real-ur5-stiff-curriculum": _ur5_stiff("dmanus_sim2real"),
+    "dmanus-crackerbox-franka-stiff-curriculum": _franka_stiff("dmanus_crackerbox"),
     "dmanus-sim2real-franka-stiff-curriculum": _franka_stiff("dmanus_sim2real"),
     "duck-lift": Case("duck_lift", kept="fast-fixedlr-duck-lift"),
     "banana-pass1-leap": Case("banana_pass1", robot="leap", plan=True, wrist_arm="franka"),
@@ -154,7 +156,8 @@ LABELS = {
         "speeding up within what the UR5 gives the hand, as stiff and heavy as its flange, retimed, curriculum)"
     ),
     "dmanus-sim2real-ur5-stiff-curriculum": "dmanus-sim2real (the same)",
-    "dmanus-sim2real-franka-stiff-curriculum": "dmanus-sim2real (the same within the Panda's limits, stiffness and flange inertia, schema 13 from the first leg)",
+    "dmanus-crackerbox-franka-stiff-curriculum": "dmanus-crackerbox (the same within the Panda's limits, stiffness and flange inertia, schema 14 from the first leg)",
+    "dmanus-sim2real-franka-stiff-curriculum": "dmanus-sim2real (the same within the Panda's limits, stiffness and flange inertia, schema 14 from the first leg)",
     "duck-lift": "duck-lift (Adroit)",
     "banana-pass1-leap": "banana-pass1 onto LEAP (compiler profile, planned, palm-back)",
 }
