@@ -149,6 +149,12 @@ def choose(rows: list[dict]) -> dict:
     with the most joint margin, then the slowest joints. Where none does: the one with the fewest
     postures in contact, then the least error (an arm that lags its track rather than one that
     runs through the hand or the object)."""
+    return ranked(rows)[0]
+
+
+def ranked(rows: list[dict]) -> list[dict]:
+    """``choose``'s order: the rows that reach clear (from the ready posture's branch where one
+    does), best first; where none does, every row, best first."""
     ok = [r for r in rows if reaches_clear(r)]
     ok = [r for r in ok if r["branch"] == 0] or ok  # another branch only where it clears what the first cannot
 
@@ -160,8 +166,8 @@ def choose(rows: list[dict]) -> dict:
         return r["pos_err_mm"] + 10 * r["rot_err_deg"]
 
     if ok:
-        return max(ok, key=rank)
-    return min(rows, key=lambda r: (r["arm_contacts"], error(r)))
+        return sorted(ok, key=rank, reverse=True)
+    return sorted(rows, key=lambda r: (r["arm_contacts"], error(r)))
 
 
 def gravity_torque(model: mujoco.MjModel, arm: ArmSpec, q: np.ndarray) -> float:

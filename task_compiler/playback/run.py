@@ -16,7 +16,7 @@ from task_compiler.bundle.schema import mount as mount_of
 from task_compiler.constants import ADAPTER_LENGTHS
 from task_compiler.errors import TaskCompilerError
 from task_compiler.playback.arms import arm_spec, start_postures
-from task_compiler.playback.ik import Solved, choose, place_base, playback_points, reaches_clear, solve_track
+from task_compiler.playback.ik import Solved, place_base, playback_points, ranked, reaches_clear, solve_track
 from task_compiler.playback.replay import ReplayReport, composed_states, knot_velocities, knots, replay, sampled
 from task_compiler.playback.rollout import Rollout, roll_out
 from task_compiler.playback.scene import Base, Composed, arm_contacts, arm_ik_model, compose, hand_load, hand_root
@@ -29,6 +29,16 @@ FORMAT = "task-compiler-playback"
 #: lead-in before the episode (lead_points, episode_start)
 FORMAT_VERSION = 6
 TRACKS = ("auto", "reached", "commanded")
+
+
+#: the bases (of those that reach the whole track clear of contact, in ``ik.ranked``'s order)
+#: that playback replays to pick from: the one whose replay keeps the arm's limits and follows the
+#: wrist closest (position error plus ``WRIST_DEG_MM`` mm per degree). The base search's
+#: criteria are kinematic and the arm's inverse dynamics without contact; the UR5 arm-stiff
+#: dmanus-sim2real policy's replay at its first-ranked base (the most joint margin) trailed the
+#: wrist by 6.13 mm and scored 85.3 %, at its second 3.63 mm and 91.2 %, both within every limit.
+VERIFIED_BASES = 3
+WRIST_DEG_MM = 10.0
 
 
 def track_for(manifest: dict, track: str = "auto") -> str:
@@ -133,7 +143,9 @@ def playback(
     ``adapter``: the spacer between flange and hand [m]; None: the shortest of
     ``ADAPTER_LENGTHS`` with which some base reaches the whole track with no arm link touching
     the table, the hand or the object (else the base and spacer ``ik.choose`` ranks first over
-    every try)."""
+    every try). Of the first ``VERIFIED_BASES`` such bases each is replayed, and the one whose
+    replay keeps the arm's limits and follows the wrist closest is kept (its base search rows
+    carry ``replay_wrist_mm``, ``replay_wrist_deg`` and ``replay_over_limits``)."""
     import mujoco
 
     track = track_for(bundle.manifest, track)
@@ -158,19 +170,37 @@ def playback(
         rows += [{**r, "mount": kind, "adapter_m": length} for r in tried]
         if clear := any(reaches_clear(r) for r in tried):  # the shortest spacer with which some base reaches, clear
             break
-    pick = choose([r for r in rows if r["adapter_m"] == length] if clear else rows)
-    length, base, q0 = pick["adapter_m"], Base(*pick["base"]), start_postures(spec)[pick["branch"]]
-    ik_model = ik_models[length]
-    solved = solve_track(ik_model, spec, base, poses, ro.dt, q0=np.array(q0))
-    # from rest before the episode, to rest after it
-    arm_q, lead, _ = playback_points(ik_model, spec, solved.q, ro.dt)
-    q_start, q = arm_q[0], arm_q[1:]
-    c = compose(bundle, arm, base, length, kind)
-    if ro.task_draw is not None:  # the box this episode drew (dmanus-sim2real), in the composed scene too
-        ro.task_draws.apply(c.model, ro.task_draw, c.model.geom(ro.task_draw["geom"]).id)
-    rep = replay(c, ro, q, q_start, targets, bm, SceneIndex.of(bm, bundle.manifest), int(bundle.manifest["control"]["substeps"]), ro.ref_com, lead)
-    _, vel, acc = sampled(arm_q, ro.dt, int(bundle.manifest["control"]["substeps"]))
+    order = ranked([r for r in rows if r["adapter_m"] == length] if clear else rows)
+    tries = [r for r in order if reaches_clear(r)][:VERIFIED_BASES] or order[:1]
+    substeps = int(bundle.manifest["control"]["substeps"])
+    best = None
+    for pick in tries:  # each replayed; the one that keeps the arm's limits and follows the wrist best
+        length, base, q0 = pick["adapter_m"], Base(*pick["base"]), start_postures(spec)[pick["branch"]]
+        ik_model = ik_models[length]
+        solved = solve_track(ik_model, spec, base, poses, ro.dt, q0=np.array(q0))
+        # from rest before the episode, to rest after it
+        arm_q, lead, _ = playback_points(ik_model, spec, solved.q, ro.dt)
+        q_start, q = arm_q[0], arm_q[1:]
+        c = compose(bundle, arm, base, length, kind)
+        if ro.task_draw is not None:  # the box this episode drew (dmanus-sim2real), in the composed scene too
+            ro.task_draws.apply(c.model, ro.task_draw, c.model.geom(ro.task_draw["geom"]).id)
+        rep = replay(c, ro, q, q_start, targets, bm, SceneIndex.of(bm, bundle.manifest), substeps, ro.ref_com, lead)
+        pick["replay_wrist_mm"], pick["replay_wrist_deg"] = rep.wrist_pos_mm, rep.wrist_rot_deg
+        pick["replay_over_limits"] = over_limits(rep, spec)
+        score = (pick["replay_over_limits"], rep.wrist_pos_mm + WRIST_DEG_MM * rep.wrist_rot_deg)
+        if best is None or score < best[0]:
+            best = (score, solved, c, rep, arm_q, lead, q0)
+    _, solved, c, rep, arm_q, lead, q0 = best
+    _, vel, acc = sampled(arm_q, ro.dt, substeps)
     return Playback(ro, solved, c, rep, rows, track, vel, acc, knot_velocities(arm_q, ro.dt), arm_q, lead, start_postures(spec).index(q0))
+
+
+def over_limits(rep: ReplayReport, arm) -> bool:
+    """Whether the replay takes a joint past its speed or torque limit, in the episode or the stop."""
+    v, t = np.array(arm.velocity), np.array(arm.effort)
+    peaks = [rep.peak_velocity / v, rep.peak_torque / t]
+    peaks += [] if rep.stop_peak_velocity is None else [rep.stop_peak_velocity / v, rep.stop_peak_torque / t]
+    return bool(max(float(np.max(p)) for p in peaks) > 1.0)
 
 
 def write(pb: Playback, out: Path, bundle) -> dict:
