@@ -71,17 +71,18 @@ def test_ik_track_is_continuous_and_within_limits(hold_playback):
 
 
 @pytest.mark.slow
-def test_the_base_is_the_one_whose_replay_follows_the_wrist_best(hold_playback):
+def test_the_base_is_the_one_whose_replay_repeats_the_floating_episode_best(hold_playback):
     """Of the first bases the search ranks (each reaching the track clear of contact), each is
-    replayed, and the one kept is the one within the arm's limits whose replay follows the wrist
-    closest."""
-    from task_compiler.playback.run import VERIFIED_BASES, WRIST_DEG_MM
+    replayed, and the one kept is the one within the arm's limits whose replay moves the object
+    closest to the floating-wrist episode."""
+    from task_compiler.playback.run import VERIFIED_BASES, object_deviation
 
-    tried = [r for r in hold_playback.base_search if "replay_wrist_mm" in r]
+    tried = [r for r in hold_playback.base_search if "replay_object_mm" in r]
     assert 1 < len(tried) <= VERIFIED_BASES
-    best = min(tried, key=lambda r: (r["replay_over_limits"], r["replay_wrist_mm"] + WRIST_DEG_MM * r["replay_wrist_deg"]))
+    best = min(tried, key=lambda r: (r["replay_over_limits"], r["replay_object_mm"]))
     assert best["base"] == hold_playback.composed.base.as_list()
     assert best["replay_wrist_mm"] == pytest.approx(hold_playback.report.wrist_pos_mm)
+    assert best["replay_object_mm"] == pytest.approx(object_deviation(hold_playback.report, hold_playback.rollout, hold_playback.lead_steps))
 
 
 def test_hold_replay_matches_the_floating_wrist(hold_playback):

@@ -32,13 +32,15 @@ TRACKS = ("auto", "reached", "commanded")
 
 
 #: the bases (of those that reach the whole track clear of contact, in ``ik.ranked``'s order)
-#: that playback replays to pick from: the one whose replay keeps the arm's limits and follows the
-#: wrist closest (position error plus ``WRIST_DEG_MM`` mm per degree). The base search's
-#: criteria are kinematic and the arm's inverse dynamics without contact; the UR5 arm-stiff
+#: that playback replays to pick from: the one whose replay keeps the arm's limits and moves the
+#: object closest to the floating-wrist episode (``object_deviation``). The base search's
+#: criteria are kinematic and the arm's inverse dynamics without contact: the UR5 arm-stiff
 #: dmanus-sim2real policy's replay at its first-ranked base (the most joint margin) trailed the
-#: wrist by 6.13 mm and scored 85.3 %, at its second 3.63 mm and 91.2 %, both within every limit.
+#: wrist by 6.13 mm and scored 85.3 %, at its second 3.63 mm and 91.2 %; the wrist's error alone
+#: is no guide either (the UR5 arm-stiff dmanus-crackerbox replay closest to the wrist, 3.14 mm,
+#: moved the box 9.24 mm from the floating episode's on average and scored 29.6 %; one at 4.56 mm
+#: moved it 4.78 mm and scored 61.7 % against 64.2 % floating).
 VERIFIED_BASES = 3
-WRIST_DEG_MM = 10.0
 
 
 def track_for(manifest: dict, track: str = "auto") -> str:
@@ -144,8 +146,9 @@ def playback(
     ``ADAPTER_LENGTHS`` with which some base reaches the whole track with no arm link touching
     the table, the hand or the object (else the base and spacer ``ik.choose`` ranks first over
     every try). Of the first ``VERIFIED_BASES`` such bases each is replayed, and the one whose
-    replay keeps the arm's limits and follows the wrist closest is kept (its base search rows
-    carry ``replay_wrist_mm``, ``replay_wrist_deg`` and ``replay_over_limits``)."""
+    replay keeps the arm's limits and moves the object closest to the floating-wrist episode is
+    kept (its base search rows carry ``replay_wrist_mm``, ``replay_wrist_deg``,
+    ``replay_object_mm`` and ``replay_over_limits``)."""
     import mujoco
 
     track = track_for(bundle.manifest, track)
@@ -174,7 +177,7 @@ def playback(
     tries = [r for r in order if reaches_clear(r)][:VERIFIED_BASES] or order[:1]
     substeps = int(bundle.manifest["control"]["substeps"])
     best = None
-    for pick in tries:  # each replayed; the one that keeps the arm's limits and follows the wrist best
+    for pick in tries:  # each replayed; the one that keeps the arm's limits and repeats the floating episode best
         length, base, q0 = pick["adapter_m"], Base(*pick["base"]), start_postures(spec)[pick["branch"]]
         ik_model = ik_models[length]
         solved = solve_track(ik_model, spec, base, poses, ro.dt, q0=np.array(q0))
@@ -187,12 +190,21 @@ def playback(
         rep = replay(c, ro, q, q_start, targets, bm, SceneIndex.of(bm, bundle.manifest), substeps, ro.ref_com, lead)
         pick["replay_wrist_mm"], pick["replay_wrist_deg"] = rep.wrist_pos_mm, rep.wrist_rot_deg
         pick["replay_over_limits"] = over_limits(rep, spec)
-        score = (pick["replay_over_limits"], rep.wrist_pos_mm + WRIST_DEG_MM * rep.wrist_rot_deg)
+        pick["replay_object_mm"] = object_deviation(rep, ro, lead)
+        score = (pick["replay_over_limits"], pick["replay_object_mm"])
         if best is None or score < best[0]:
             best = (score, solved, c, rep, arm_q, lead, q0)
     _, solved, c, rep, arm_q, lead, q0 = best
     _, vel, acc = sampled(arm_q, ro.dt, substeps)
     return Playback(ro, solved, c, rep, rows, track, vel, acc, knot_velocities(arm_q, ro.dt), arm_q, lead, start_postures(spec).index(q0))
+
+
+def object_deviation(rep: ReplayReport, ro: Rollout, lead: int) -> float:
+    """The mean distance [mm] over the episode between the object's centre of mass in the replay
+    and in the floating-wrist rollout, step for step."""
+    T = len(ro.object_com) - 1
+    replayed = rep.object_com[1 + lead : 1 + lead + T]
+    return float(1000 * np.mean(np.linalg.norm(replayed - ro.object_com[1 : 1 + len(replayed)], axis=1)))
 
 
 def over_limits(rep: ReplayReport, arm) -> bool:
