@@ -91,13 +91,9 @@ class Playback:
             for name, values in (
                 ("trajectory velocity", lim["velocity_of_limit"]),
                 ("trajectory acceleration", lim["acceleration_of_limit"] or []),
-                ("replay velocity", rep["peak_velocity_of_limit"]),
-                ("replay torque", rep["peak_torque_of_limit"]),
-                ("stop velocity", rep.get("stop", {}).get("peak_velocity_of_limit", [])),
-                ("stop torque", rep.get("stop", {}).get("peak_torque_of_limit", [])),
             )
-            if any(v > 1.0 - 1e-6 for v in values)
-        ]
+            if past(values)
+        ] + replay_exceeded(rep)
         fl = self.rollout.success
         return {
             "arm": arm.name,
@@ -189,7 +185,7 @@ def playback(
             ro.task_draws.apply(c.model, ro.task_draw, c.model.geom(ro.task_draw["geom"]).id)
         rep = replay(c, ro, q, q_start, targets, bm, SceneIndex.of(bm, bundle.manifest), substeps, ro.ref_com, lead)
         pick["replay_wrist_mm"], pick["replay_wrist_deg"] = rep.wrist_pos_mm, rep.wrist_rot_deg
-        pick["replay_over_limits"] = over_limits(rep, spec)
+        pick["replay_over_limits"] = bool(replay_exceeded(rep.as_dict(spec)))
         pick["replay_object_mm"] = object_deviation(rep, ro, lead)
         score = (pick["replay_over_limits"], pick["replay_object_mm"])
         if best is None or score < best[0]:
@@ -207,12 +203,24 @@ def object_deviation(rep: ReplayReport, ro: Rollout, lead: int) -> float:
     return float(1000 * np.mean(np.linalg.norm(replayed - ro.object_com[1 : 1 + len(replayed)], axis=1)))
 
 
-def over_limits(rep: ReplayReport, arm) -> bool:
-    """Whether the replay takes a joint past its speed or torque limit, in the episode or the stop."""
-    v, t = np.array(arm.velocity), np.array(arm.effort)
-    peaks = [rep.peak_velocity / v, rep.peak_torque / t]
-    peaks += [] if rep.stop_peak_velocity is None else [rep.stop_peak_velocity / v, rep.stop_peak_torque / t]
-    return bool(max(float(np.max(p)) for p in peaks) > 1.0)
+def past(shares) -> bool:
+    """Whether a share of a limit reaches it."""
+    return any(v > 1.0 - 1e-6 for v in shares)
+
+
+def replay_exceeded(rep: dict) -> list[str]:
+    """The replay's limits (``ReplayReport.as_dict``) that some joint reaches, in the episode or the stop."""
+    stop = rep.get("stop", {})
+    return [
+        name
+        for name, values in (
+            ("replay velocity", rep["peak_velocity_of_limit"]),
+            ("replay torque", rep["peak_torque_of_limit"]),
+            ("stop velocity", stop.get("peak_velocity_of_limit", [])),
+            ("stop torque", stop.get("peak_torque_of_limit", [])),
+        )
+        if past(values)
+    ]
 
 
 def write(pb: Playback, out: Path, bundle) -> dict:
