@@ -22,6 +22,7 @@ from task_compiler.world import TABLE_GEOM
 PENALTY = 30.0  # weight of a clearance violation [1/m] relative to fingertip error [1/m]
 STIFFER = (10.0, 100.0)  # the penalty continuation: PENALTY and NEAR times these, where no start meets the conditions
 NEAR = 10.0  # weight of a mapped fingertip farther than ``near`` from the object [1/m]
+SPHERE_SLACK = 1e-4  # [m] bounding spheres this much nearer than they are: rounding never prunes a pair in reach
 
 
 @dataclass
@@ -86,6 +87,37 @@ def solve_pregrasp(
     near_fingers = list(dict.fromkeys(list(rt.tip_fingers) + list(rt.robot.finger_map.values())))
     tip_geoms = [m.geom(rt.robot.fingertips[f][1]).id for f in near_fingers]
 
+    # Exact shortcuts (the residual is the same to the bit): a pair whose bounding spheres lie
+    # farther apart than the clearance adds a term of 0, so only the pairs within it are measured;
+    # a fingertip's nearest object geom is searched in order of those spheres' separation
+    rbound = m.geom_rbound
+    pair_a = np.array([a for a, _ in pairs], dtype=int)
+    pair_b = np.array([b for _, b in pairs], dtype=int)
+    table_h = np.array([h for h, _ in on_table], dtype=int)
+    obj_ids = np.array(obj, dtype=int)
+
+    def within(ga: np.ndarray, gb: np.ndarray, dist: float) -> np.ndarray:
+        apart = np.linalg.norm(d.geom_xpos[ga] - d.geom_xpos[gb], axis=1) - rbound[ga] - rbound[gb]
+        unbounded = (rbound[ga] <= 0) | (rbound[gb] <= 0)  # planes and the like: no sphere bounds them
+        return np.nonzero(unbounded | (apart <= dist + SPHERE_SLACK))[0]
+
+    def above_table(dist: float) -> np.ndarray:
+        if not len(table_h):
+            return np.zeros(0, dtype=int)
+        top = d.geom_xpos[table[0]][2] + m.geom_size[table[0]][2]
+        low = d.geom_xpos[table_h, 2] - rbound[table_h] - top
+        return np.nonzero((rbound[table_h] <= 0) | (low <= dist + SPHERE_SLACK))[0]
+
+    def nearest(g: int, others: np.ndarray, distmax: float) -> float:
+        apart = np.linalg.norm(d.geom_xpos[others] - d.geom_xpos[g], axis=1) - rbound[others] - rbound[g]
+        apart[rbound[others] <= 0] = -np.inf
+        best = np.inf
+        for k in np.argsort(apart, kind="stable"):
+            if apart[k] - SPHERE_SLACK >= best:
+                break  # this geom and the rest are no nearer than the nearest found
+            best = min(best, mujoco.mj_geomDistance(m, d, g, int(others[k]), distmax, ft))
+        return best
+
     def residual(q):
         d.qpos[qadr] = q
         rt.apply_couplings(d.qpos)  # mimic joints follow their source
@@ -94,9 +126,14 @@ def solve_pregrasp(
         mujoco.mj_tendon(m, d)
         tips = np.array([getattr(d, kind)(el).xpos for el, kind in sites])
         r = (tips - targets).ravel()
-        pen = [stiff * PENALTY * max(0.0, clearance - mujoco.mj_geomDistance(m, d, a, b, 0.05, ft)) for a, b in pairs]
-        pen += [stiff * PENALTY * max(0.0, clearance - table_gap(m, d, h, t)) for h, t in on_table]
-        gap = [stiff * NEAR * max(0.0, min(mujoco.mj_geomDistance(m, d, g, o, 0.2, ft) for o in obj) - near) for g in tip_geoms]
+        pen = [0.0] * (len(pairs) + len(on_table))
+        for i in within(pair_a, pair_b, clearance):  # the others are farther apart: their terms are 0
+            a, b = pairs[i]
+            pen[i] = stiff * PENALTY * max(0.0, clearance - mujoco.mj_geomDistance(m, d, a, b, 0.05, ft))
+        for i in above_table(clearance):
+            h, t = on_table[i]
+            pen[len(pairs) + i] = stiff * PENALTY * max(0.0, clearance - table_gap(m, d, h, t))
+        gap = [stiff * NEAR * max(0.0, nearest(g, obj_ids, 0.2) - near) for g in tip_geoms]
         length = d.ten_length[limited]
         ten = 100.0 * (np.maximum(0, t_lo - length) + np.maximum(0, length - t_hi))
         return np.concatenate([r, pen, gap, ten, 1e-3 * (q - q_start)])
