@@ -326,6 +326,8 @@ class ApproachPlanner:
                     continue
                 pair = kind[d.contact.geom[: d.ncon]]  # (ncon, 2) kinds: 1 hand, 2 object, 3 table
                 hand = (pair == 1).any(axis=1)
+                if not hand.any():
+                    continue  # no hand contact: every term below adds 0
                 other = pair.max(axis=1)  # with a hand geom on one side, the other side's kind
                 dist = d.contact.dist[: d.ncon]
                 on_obj = hand & (other == 2)
