@@ -93,30 +93,42 @@ def solve_pregrasp(
     rbound = m.geom_rbound
     pair_a = np.array([a for a, _ in pairs], dtype=int)
     pair_b = np.array([b for _, b in pairs], dtype=int)
+    pair_reach = rbound[pair_a] + rbound[pair_b] + SPHERE_SLACK
+    pair_open = (rbound[pair_a] <= 0) | (rbound[pair_b] <= 0)  # planes and the like: no sphere bounds them
     table_h = np.array([h for h, _ in on_table], dtype=int)
+    table_open = rbound[table_h] <= 0
     obj_ids = np.array(obj, dtype=int)
+    tip_ids = np.array(tip_geoms, dtype=int)
+    tip_reach = rbound[tip_ids][:, None] + rbound[obj_ids][None, :]
 
-    def within(ga: np.ndarray, gb: np.ndarray, dist: float) -> np.ndarray:
-        apart = np.linalg.norm(d.geom_xpos[ga] - d.geom_xpos[gb], axis=1) - rbound[ga] - rbound[gb]
-        unbounded = (rbound[ga] <= 0) | (rbound[gb] <= 0)  # planes and the like: no sphere bounds them
-        return np.nonzero(unbounded | (apart <= dist + SPHERE_SLACK))[0]
+    def within(dist: float) -> np.ndarray:
+        diff = d.geom_xpos[pair_a] - d.geom_xpos[pair_b]
+        apart = np.sqrt(np.einsum("ij,ij->i", diff, diff)) - pair_reach
+        return np.nonzero(pair_open | (apart <= dist))[0]
 
     def above_table(dist: float) -> np.ndarray:
         if not len(table_h):
-            return np.zeros(0, dtype=int)
+            return table_h
         top = d.geom_xpos[table[0]][2] + m.geom_size[table[0]][2]
         low = d.geom_xpos[table_h, 2] - rbound[table_h] - top
-        return np.nonzero((rbound[table_h] <= 0) | (low <= dist + SPHERE_SLACK))[0]
+        return np.nonzero(table_open | (low <= dist + SPHERE_SLACK))[0]
 
-    def nearest(g: int, others: np.ndarray, distmax: float) -> float:
-        apart = np.linalg.norm(d.geom_xpos[others] - d.geom_xpos[g], axis=1) - rbound[others] - rbound[g]
-        apart[rbound[others] <= 0] = -np.inf
-        best = np.inf
-        for k in np.argsort(apart, kind="stable"):
-            if apart[k] - SPHERE_SLACK >= best:
-                break  # this geom and the rest are no nearer than the nearest found
-            best = min(best, mujoco.mj_geomDistance(m, d, g, int(others[k]), distmax, ft))
-        return best
+    def nearest(distmax: float) -> list[float]:
+        """Each fingertip geom's least distance to the object's geoms (as the min over all of them)."""
+        if len(obj_ids) == 1:
+            return [mujoco.mj_geomDistance(m, d, int(g), int(obj_ids[0]), distmax, ft) for g in tip_ids]
+        diff = d.geom_xpos[tip_ids][:, None, :] - d.geom_xpos[obj_ids][None, :, :]
+        apart = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff)) - tip_reach - SPHERE_SLACK
+        apart[:, rbound[obj_ids] <= 0] = -np.inf
+        out = []
+        for g, row in zip(tip_ids, apart):
+            best = np.inf
+            for k in np.argsort(row, kind="stable"):
+                if row[k] >= best:
+                    break  # this geom and the rest are no nearer than the nearest found
+                best = min(best, mujoco.mj_geomDistance(m, d, int(g), int(obj_ids[k]), distmax, ft))
+            out.append(best)
+        return out
 
     def residual(q):
         d.qpos[qadr] = q
@@ -127,13 +139,13 @@ def solve_pregrasp(
         tips = np.array([getattr(d, kind)(el).xpos for el, kind in sites])
         r = (tips - targets).ravel()
         pen = [0.0] * (len(pairs) + len(on_table))
-        for i in within(pair_a, pair_b, clearance):  # the others are farther apart: their terms are 0
+        for i in within(clearance):  # the others are farther apart: their terms are 0
             a, b = pairs[i]
             pen[i] = stiff * PENALTY * max(0.0, clearance - mujoco.mj_geomDistance(m, d, a, b, 0.05, ft))
         for i in above_table(clearance):
             h, t = on_table[i]
             pen[len(pairs) + i] = stiff * PENALTY * max(0.0, clearance - table_gap(m, d, h, t))
-        gap = [stiff * NEAR * max(0.0, nearest(g, obj_ids, 0.2) - near) for g in tip_geoms]
+        gap = [stiff * NEAR * max(0.0, g - near) for g in nearest(0.2)]
         length = d.ten_length[limited]
         ten = 100.0 * (np.maximum(0, t_lo - length) + np.maximum(0, length - t_hi))
         return np.concatenate([r, pen, gap, ten, 1e-3 * (q - q_start)])
