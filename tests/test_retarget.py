@@ -272,3 +272,23 @@ def test_retargeters_reported_clearance_measures_the_table_by_its_top_face():
         gaps.append(rt.min_distance())
     assert gaps[-1] < -0.04
     assert np.allclose(np.diff(gaps), -step * abs(d.xaxis[lift][2]), atol=1e-9)
+
+
+@pytest.mark.slow
+def test_the_pregrasp_refines_shortcuts_change_no_bit(tcdm_tree, tmp_path, monkeypatch):
+    """The refine measures only the geom pairs whose bounding spheres come within the clearance and
+    searches a fingertip's nearest object geom (of the mug's several) by those spheres: with the
+    shortcuts off (an infinite slack keeps every pair and every geom), the transferred pre-grasp is
+    the same to the bit (each refine cut to 40 evaluations of its Jacobian, for time)."""
+    from scipy.optimize import least_squares
+
+    from task_compiler.bundle.reader import read_bundle
+    from task_compiler.pipeline import Cache, compile_task
+    from task_compiler.retarget import pregrasp
+
+    monkeypatch.setattr(pregrasp, "least_squares", lambda *a, **k: least_squares(*a, **{**k, "max_nfev": 40}))
+    f = tcdm_tree / "trajectories" / "mug_drink3.npz"
+    fast = read_bundle(compile_task(f, "dmanus", tmp_path / "a", Cache(tmp_path / "cache-a")).bundle)
+    monkeypatch.setattr(pregrasp, "SPHERE_SLACK", np.inf)
+    full = read_bundle(compile_task(f, "dmanus", tmp_path / "b", Cache(tmp_path / "cache-b")).bundle)
+    assert fast.arrays["pregrasp_qpos"].tobytes() == full.arrays["pregrasp_qpos"].tobytes()
