@@ -95,11 +95,11 @@ def test_sweep_on_a_local_ray_and_on_submitit(tmp_path, shared_cache):
     pytest.importorskip("submitit", reason="the 'scale' extra is not installed")
     import ray
 
-    try:
-        res = sweep(["sphere-pass", "coffeecan-tilt"], None, 2, 4096, make_launcher("ray", workers=2), tmp_path / "ray", shared_cache, DataPaths(), **SMALL)
+    try:  # one task, two seeds on two Ray workers (several tasks in one sweep: the local pool's test)
+        res = sweep(["sphere-pass"], None, 2, 4096, make_launcher("ray", workers=2), tmp_path / "ray", shared_cache, DataPaths(), **SMALL)
     finally:
         ray.shutdown()
-    assert sorted((r["task"], r["seed"]) for r in res) == [("coffeecan-tilt", 0), ("coffeecan-tilt", 1), ("sphere-pass", 0), ("sphere-pass", 1)]
+    assert sorted((r["task"], r["seed"]) for r in res) == [("sphere-pass", 0), ("sphere-pass", 1)]
     assert (tmp_path / "ray" / "summary.md").is_file()
     res2 = sweep(["sphere-pass"], None, 1, 4096, make_launcher("slurm-local", folder=tmp_path / "slurm"), tmp_path / "slurm", shared_cache, DataPaths(), **SMALL)
     assert res2[0]["seed"] == 0 and (tmp_path / "slurm" / "submitit").is_dir()
