@@ -23,12 +23,12 @@ def bundle(tmp_path_factory, sphere_bundle):
 
 @pytest.mark.slow
 def test_plan_reaches_the_pregrasp_without_disturbing_the_object(bundle, capsys):
-    assert main(["plan", str(bundle), "--iterations", "6"]) == 0
+    assert main(["plan", str(bundle), "--iterations", "3"]) == 0
     out = capsys.readouterr().out
     assert "approach ok" in out and "written:" in out
     b = read_bundle(bundle.parent)  # LATEST: the planned version
     assert b.version == "v2" and b.manifest["derived"][-1]["role"] == "approach planned"
-    assert main(["plan", str(bundle), "--iterations", "6"]) == 0  # the same plan again: found, not redone
+    assert main(["plan", str(bundle), "--iterations", "3"]) == 0  # the same plan again: found, not redone
     assert "up to date" in capsys.readouterr().out and sorted(p.name for p in bundle.parent.glob("v*")) == ["v1", "v2"]
     ver = b.manifest["approach"]["verification"]
     assert ver["max_joint_error"] <= 0.05 and ver["max_tip_error"] <= 0.005
@@ -180,7 +180,7 @@ def test_two_plans_of_one_bundle_at_once_write_one_version(sphere_bundle, tmp_pa
 
     home = tmp_path / "sphere-pass" / "adroit"
     shutil.copytree(sphere_bundle.parent, home)
-    cmd = [sys.executable, "-m", "task_compiler.cli", "plan", str(home / sphere_bundle.name), "--iterations", "6"]
+    cmd = [sys.executable, "-m", "task_compiler.cli", "plan", str(home / sphere_bundle.name), "--iterations", "2"]
     procs = [subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True) for _ in range(2)]
     outs = [p.communicate(timeout=900)[0] for p in procs]
     assert [p.returncode for p in procs] == [0, 0], outs

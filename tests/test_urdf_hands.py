@@ -121,7 +121,7 @@ def test_banana_pass1_onto_leap_plans_checks_and_trains(hands, reference_data, t
     b = read_bundle(res.bundle)
     assert b.robot == "leap" and "URDF hand leap_hand_right.urdf" in b.manifest["provenance"]["robot_model"]
     assert b.manifest["robot"]["mount"] == "palm-back"  # the spec's, for playback
-    plan = plan_bundle(res.bundle)
+    plan = plan_bundle(res.bundle, iterations=4)  # half the default CEM budget: LEAP's approach still verifies
     assert plan.verification.ok, plan.verification.line()
     with warnings.catch_warnings():
         warnings.simplefilter("error")
