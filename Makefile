@@ -27,11 +27,14 @@ $(STAMP): pyproject.toml
 	@rm -f $(VENV)/.installed-[0-9]*
 	@touch $(STAMP)
 
-# the tests also need the training stack (torch CPU 2.13.0, stable-baselines3)
-$(TSTAMP): $(STAMP)
+# the tests also need the training stack (torch CPU 2.13.0, stable-baselines3): the test extra holds
+# render, so a fresh venv installs once (one resolve), and the base's stamp is set with it
+$(TSTAMP): pyproject.toml
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	@test -f $(STAMP) || $(BIN)/python -m pip install -q --upgrade pip
 	$(BIN)/python -m pip install -q -e '.[test]'
-	@rm -f $(VENV)/.installed-test-*
-	@touch $(TSTAMP)
+	@rm -f $(VENV)/.installed-*
+	@touch $(STAMP) $(TSTAMP)
 
 compile: setup
 	$(BIN)/task-compiler compile $(TASK) $(if $(ROBOT),--robot $(ROBOT)) --plan $(ARGS)
@@ -59,7 +62,7 @@ lint: setup-test
 test: lint
 	$(BIN)/python -m pytest -q -n auto --dist worksteal --durations=15
 
-# the edit loop: everything but the tests marked slow, on all cores (273 tests, 53-60 s on the 2-core machine)
+# the edit loop: everything but the tests marked slow, on all cores
 test-fast: setup-test
 	$(BIN)/python -m pytest -q -m "not slow" -n auto --dist worksteal
 
