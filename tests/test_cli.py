@@ -99,10 +99,15 @@ def test_render_png(env, tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_compile_with_plan(env, tmp_path, capsys):
+def test_compile_with_plan(env, tmp_path, capsys, monkeypatch):
     """compile --plan: validation, then the approach; a verified plan is a new version, an
-    unverified one a warning (an error with --strict); a second run finds it planned."""
+    unverified one a warning (an error with --strict); a second run finds it planned (the CEM
+    at 3 of its 8 iterations, for time: the approach still verifies)."""
     from task_compiler.bundle.reader import read_bundle
+    from task_compiler.plan import run as plan_run
+
+    full = plan_run.plan_bundle
+    monkeypatch.setattr(plan_run, "plan_bundle", lambda path, **k: full(path, **{"iterations": 3, **k}))
 
     task = sphere_task_with_pregrasp(tmp_path, task_id="plan-sphere")
     rc = main(["compile", str(task), "--plan"])
