@@ -96,10 +96,11 @@ def solve_pregrasp(
     pair_reach = rbound[pair_a] + rbound[pair_b] + SPHERE_SLACK
     pair_open = (rbound[pair_a] <= 0) | (rbound[pair_b] <= 0)  # planes and the like: no sphere bounds them
     table_h = np.array([h for h, _ in on_table], dtype=int)
+    table_reach = rbound[table_h] + SPHERE_SLACK
     table_open = rbound[table_h] <= 0
     obj_ids = np.array(obj, dtype=int)
     tip_ids = np.array(tip_geoms, dtype=int)
-    tip_reach = rbound[tip_ids][:, None] + rbound[obj_ids][None, :]
+    tip_reach = rbound[tip_ids][:, None] + rbound[obj_ids][None, :] + SPHERE_SLACK
 
     def within(dist: float) -> np.ndarray:
         diff = d.geom_xpos[pair_a] - d.geom_xpos[pair_b]
@@ -110,15 +111,15 @@ def solve_pregrasp(
         if not len(table_h):
             return table_h
         top = d.geom_xpos[table[0]][2] + m.geom_size[table[0]][2]
-        low = d.geom_xpos[table_h, 2] - rbound[table_h] - top
-        return np.nonzero(table_open | (low <= dist + SPHERE_SLACK))[0]
+        low = d.geom_xpos[table_h, 2] - table_reach - top
+        return np.nonzero(table_open | (low <= dist))[0]
 
     def nearest(distmax: float) -> list[float]:
         """Each fingertip geom's least distance to the object's geoms (as the min over all of them)."""
         if len(obj_ids) == 1:
             return [mujoco.mj_geomDistance(m, d, int(g), int(obj_ids[0]), distmax, ft) for g in tip_ids]
         diff = d.geom_xpos[tip_ids][:, None, :] - d.geom_xpos[obj_ids][None, :, :]
-        apart = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff)) - tip_reach - SPHERE_SLACK
+        apart = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff)) - tip_reach
         apart[:, rbound[obj_ids] <= 0] = -np.inf
         out = []
         for g, row in zip(tip_ids, apart):
